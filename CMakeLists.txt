@@ -1,0 +1,52 @@
+cmake_minimum_required(VERSION 3.25)
+project(skyprobe VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(SKYPROBE_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(SKYPROBE_BUILD_TESTS "Build the test suite" ON)
+
+include(GNUInstallDirs)
+find_package(PkgConfig REQUIRED)
+find_package(Threads REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(SQLite3 REQUIRED)
+find_package(TIFF REQUIRED)
+# OpenImageIO's CMake package on Debian 12 names /usr/include/opencv4, so use pkg-config.
+pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
+pkg_check_modules(OPENEXR REQUIRED IMPORTED_TARGET OpenEXR)
+pkg_check_modules(LIBRAW REQUIRED IMPORTED_TARGET libraw_r)
+pkg_check_modules(GPHOTO2 REQUIRED IMPORTED_TARGET libgphoto2)
+pkg_check_modules(LIBUSB REQUIRED IMPORTED_TARGET libusb-1.0)
+pkg_check_modules(ERFA REQUIRED IMPORTED_TARGET erfa)
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+# cpp-httplib ships a header and a shared library, but no CMake package.
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+
+# Our own code is held to -Wall -Wextra -Werror; third-party headers come in as SYSTEM.
+add_library(skyprobe_warnings INTERFACE)
+target_compile_options(skyprobe_warnings INTERFACE -Wall -Wextra -Werror -Wno-error=deprecated-declarations)
+
+# Portable baseline: no -march=native. SIMD kernels are dispatched at run time (see hdr/).
+if(SKYPROBE_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+add_subdirectory(config)
+add_subdirectory(capture)
+add_subdirectory(hdr)
+add_subdirectory(storage)
+add_subdirectory(daemon)
+
+if(SKYPROBE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,23 @@
+# The daemon's parts (scheduler, HTTP API, service state) are a library so tests can run them
+# in-process; skyprobed's main only wires them together.
+file(GLOB SKYPROBE_DAEMON_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+if(SKYPROBE_DAEMON_SOURCES)
+  add_library(skyprobe_daemon_core STATIC ${SKYPROBE_DAEMON_SOURCES})
+  target_include_directories(skyprobe_daemon_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_link_libraries(skyprobe_daemon_core PUBLIC skyprobe_storage skyprobe_hdr skyprobe_capture skyprobe_config
+    PRIVATE skyprobe_warnings PkgConfig::HTTPLIB PkgConfig::SYSTEMD)
+  add_executable(skyprobed main.cpp)
+  target_link_libraries(skyprobed PRIVATE skyprobe_daemon_core skyprobe_warnings)
+  install(TARGETS skyprobed RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})
+endif()
+
+# The command-line tool.
+file(GLOB SKYPROBE_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tools/skyprobe/*.cpp)
+add_executable(skyprobe ${SKYPROBE_CLI_SOURCES})
+target_include_directories(skyprobe PRIVATE ${PROJECT_SOURCE_DIR}/tools)
+target_link_libraries(skyprobe PRIVATE skyprobe_hdr skyprobe_capture skyprobe_config skyprobe_warnings PkgConfig::OIIO)
+if(TARGET skyprobe_daemon_core)
+  target_link_libraries(skyprobe PRIVATE skyprobe_daemon_core)
+  target_compile_definitions(skyprobe PRIVATE SKYPROBE_HAVE_DAEMON_CORE=1)
+endif()
+install(TARGETS skyprobe RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

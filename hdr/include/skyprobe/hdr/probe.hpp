@@ -1,0 +1,78 @@
+// One HDR probe of sun and sky: calibrated linear RGB in cd/m² plus a validity channel, and the
+// metadata that travels with it in the OpenEXR header.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "skyprobe/capture/calibration.hpp"
+#include "skyprobe/capture/camera.hpp"
+#include "skyprobe/capture/ephemeris.hpp"
+
+namespace skyprobe {
+
+// Per-pixel validity, stored as its own EXR channel ("validity", float with these integer codes).
+enum class Validity : std::uint8_t {
+    valid = 0,               // at least one sample inside [underexposed, saturated]
+    saturated_all = 1,       // saturated in every frame: the value is a lower bound (shortest frame)
+    underexposed_all = 2,    // underexposed in every frame: the longest frame's (noisy) estimate
+    outside_image = 3,       // outside the fisheye image circle / below the horizon mask: zero
+};
+
+struct FrameRecord {
+    ExposureSettings settings;
+    UtcTime exposure_start{};
+    UtcTime exposure_end{};
+    double saturated_sky_fraction = 0.0;
+    double underexposed_sky_fraction = 0.0;
+    std::string reason;  // why the strategy took it ("meter", "underexposed", "saturated", "plan", ...)
+};
+
+struct ProbeMetadata {
+    UtcTime capture_start{};
+    UtcTime capture_end{};
+    Site site;
+    std::string strategy;
+    std::string calibration_id;
+    CameraIdentity camera;
+    std::vector<FrameRecord> frames;
+    SunPosition sun;  // ephemeris at the mid-point of the capture
+    std::vector<std::string> flags;  // "sun_clipped", "shadows_underexposed", ...
+    std::uint64_t motion_dropped_samples = 0;
+    std::string software_version;
+    bool simulated() const { return camera.simulated; }
+};
+
+struct Probe {
+    int width_px = 0;
+    int height_px = 0;
+    std::vector<float> rgb_cd_m2;        // interleaved RGB, width*height*3, linear Rec.709, cd/m²
+    std::vector<std::uint8_t> validity;  // width*height, Validity codes
+    // Pixel geometry of the probe image (a half-size probe has half the centre and radius).
+    FisheyeGeometry fisheye;
+    Rgb luminance_weights{0.2126, 0.7152, 0.0722};
+    ProbeMetadata metadata;
+};
+
+class ProbeFileError : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+
+enum class ExrPixelType { float32, half };
+
+// Writes atomically (temporary file, fsync, rename, fsync dir). ZIP compression. Half output that
+// would overflow or flush to zero is refused (ProbeFileError) unless a scale is stored
+// (allow_scaled_half): then the header carries skyprobe:halfScale and readers multiply back.
+void write_probe_exr(const Probe& probe, const std::filesystem::path& path,
+                     ExrPixelType type = ExrPixelType::float32, bool allow_scaled_half = false);
+// Reads pixels and metadata back. Throws ProbeFileError naming the file.
+Probe read_probe_exr(const std::filesystem::path& path);
+// Header only (fast): used to re-index files without catalog rows.
+ProbeMetadata read_probe_metadata(const std::filesystem::path& path);
+
+}  // namespace skyprobe

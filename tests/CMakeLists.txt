@@ -1,0 +1,33 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# One GoogleTest executable per area; each test file lives in tests/<area>/.
+# The PTP/IP camera emulator (tests/emulator) is a library of its own: the CLI's
+# `emulate-camera` runs it standalone.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/emulator/CMakeLists.txt)
+  add_subdirectory(emulator)
+endif()
+
+function(skyprobe_test_area area)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/*.cpp)
+  if(NOT sources)
+    return()
+  endif()
+  add_executable(test_${area} ${sources})
+  target_include_directories(test_${area} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(test_${area} PRIVATE ${ARGN} skyprobe_warnings GTest::gtest GTest::gtest_main GTest::gmock)
+  target_compile_definitions(test_${area} PRIVATE
+    SKYPROBE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    SKYPROBE_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  gtest_discover_tests(test_${area} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${area})
+endfunction()
+
+skyprobe_test_area(config skyprobe_config)
+skyprobe_test_area(capture skyprobe_capture PkgConfig::OIIO)
+skyprobe_test_area(hdr skyprobe_hdr PkgConfig::OIIO)
+skyprobe_test_area(storage skyprobe_storage SQLite::SQLite3)
+skyprobe_test_area(daemon skyprobe_daemon_core PkgConfig::HTTPLIB PkgConfig::OIIO)
+if(TARGET skyprobe_ptpip_emulator)
+  skyprobe_test_area(gphoto2 skyprobe_capture skyprobe_hdr skyprobe_ptpip_emulator PkgConfig::GPHOTO2)
+endif()
+skyprobe_test_area(tools skyprobe_capture skyprobe_hdr)
