@@ -40,8 +40,11 @@ if(SKYPROBE_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-add_subdirectory(config)
+list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
+include(SkyprobeLibrary)
+
 add_subdirectory(capture)
+add_subdirectory(config)
 add_subdirectory(hdr)
 add_subdirectory(storage)
 add_subdirectory(daemon)

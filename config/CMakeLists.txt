@@ -1,5 +1,3 @@
-file(GLOB_RECURSE SKYPROBE_CONFIG_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
-add_library(skyprobe_config STATIC ${SKYPROBE_CONFIG_SOURCES})
-target_include_directories(skyprobe_config PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(skyprobe_config PRIVATE skyprobe_warnings)
+skyprobe_library(config)
 target_link_libraries(skyprobe_config PUBLIC nlohmann_json::nlohmann_json)
+target_link_libraries(skyprobe_config PUBLIC skyprobe_capture)

@@ -1,5 +1,2 @@
-file(GLOB_RECURSE SKYPROBE_HDR_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
-add_library(skyprobe_hdr STATIC ${SKYPROBE_HDR_SOURCES})
-target_include_directories(skyprobe_hdr PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(skyprobe_hdr PRIVATE skyprobe_warnings)
+skyprobe_library(hdr)
 target_link_libraries(skyprobe_hdr PUBLIC skyprobe_capture PRIVATE PkgConfig::OIIO PkgConfig::OPENEXR)

@@ -1,5 +1,2 @@
-file(GLOB_RECURSE SKYPROBE_STORAGE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
-add_library(skyprobe_storage STATIC ${SKYPROBE_STORAGE_SOURCES})
-target_include_directories(skyprobe_storage PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(skyprobe_storage PRIVATE skyprobe_warnings)
+skyprobe_library(storage)
 target_link_libraries(skyprobe_storage PUBLIC skyprobe_hdr PRIVATE SQLite::SQLite3 PkgConfig::OIIO)

@@ -1,9 +1,11 @@
 // skyprobe: the command-line tool. Only dispatches to the subcommands.
 #include <cstdio>
 #include <exception>
+#include <stdexcept>
 #include <string>
 
 #include "skyprobe/commands.hpp"
+#include "skyprobe/options.hpp"
 
 namespace {
 
@@ -44,6 +46,12 @@ int main(int argc, char** argv) {
         if (name == c.name) {
             try {
                 return c.run(skyprobe::cli::Args(argv + 2, argv + argc));
+            } catch (const skyprobe::cli::UsageError& e) {
+                std::fprintf(stderr, "skyprobe %s: %s\n", c.name, e.what());
+                return 2;
+            } catch (const std::invalid_argument& e) {
+                std::fprintf(stderr, "skyprobe %s: %s\n", c.name, e.what());
+                return 2;
             } catch (const std::exception& e) {
                 std::fprintf(stderr, "skyprobe %s: error: %s\n", c.name, e.what());
                 return 1;
