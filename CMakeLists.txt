@@ -53,3 +53,5 @@ if(SKYPROBE_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
+
+add_subdirectory(bench)

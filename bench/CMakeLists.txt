@@ -1,0 +1,12 @@
+# Google Benchmark executables, one per bench/*_bench.cpp. Performance targets live here,
+# never in timed unit tests.
+find_package(benchmark REQUIRED)
+file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
+foreach(src ${bench_sources})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE skyprobe_hdr skyprobe_capture skyprobe_warnings benchmark::benchmark)
+  if(TARGET skyprobe_storage)
+    target_link_libraries(${name} PRIVATE skyprobe_storage)
+  endif()
+endforeach()

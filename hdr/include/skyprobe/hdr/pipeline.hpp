@@ -1,0 +1,48 @@
+// One probe end to end: run an exposure strategy on a camera, merge each frame as it arrives,
+// develop the merged mosaic into a calibrated probe. The CLI (`skyprobe capture`), the daemon
+// and the benchmark all capture through this one function.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "skyprobe/capture/calibration.hpp"
+#include "skyprobe/capture/camera.hpp"
+#include "skyprobe/capture/ephemeris.hpp"
+#include "skyprobe/capture/strategy.hpp"
+#include "skyprobe/hdr/probe.hpp"
+
+namespace skyprobe {
+
+enum class DemosaicMode { half_size, full_size };
+
+struct PipelineOptions {
+    std::string strategy = "predictive";  // fixed | paper | predictive | bracket1 (1-stop reference)
+    StrategyLimits limits;                // thresholds, max exposure, ISO, ...
+    DemosaicMode demosaic = DemosaicMode::half_size;
+    Site site;
+    // The previous probe's planning summary (predictive); empty falls back to `paper`.
+    std::optional<SkyRadianceSummary> previous;
+};
+
+struct StageTimings {
+    double analysis_ms = 0.0;
+    double merge_ms = 0.0;
+    double demosaic_ms = 0.0;  // includes calibration (vignetting, ND matrix, absolute scale)
+    double write_ms = 0.0;     // filled by whoever writes the EXR
+};
+
+struct PipelineResult {
+    Probe probe;
+    SkyRadianceSummary summary;  // for the next probe's plan
+    StageTimings cpu;
+    double capture_seconds = 0.0;  // camera-bound: from the first frame's start to the last frame's end, camera clock
+};
+
+// Throws CameraError when the camera fails (the probe is abandoned: nothing is returned).
+PipelineResult capture_probe(Camera& camera, const Calibration& calibration, const PipelineOptions& options,
+                             Clock& clock);
+
+}  // namespace skyprobe
