@@ -1,0 +1,107 @@
+// Exposure strategies: decide, frame by frame, what to shoot next, judging each frame by its
+// sky pixels only (inside the image circle, above the horizon mask).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "skyprobe/capture/calibration.hpp"
+#include "skyprobe/capture/camera.hpp"
+
+namespace skyprobe {
+
+// Raw thresholds in DN above black, for a camera with `reference_white_level_dn`; scaled for
+// cameras with another white level.
+struct ExposureThresholds {
+    int underexposed_dn = 500;
+    int saturated_dn = 9000;
+    int reference_white_level_dn = 16380;
+    // A frame counts as saturated/underexposed only when more sky pixels than this are, so a
+    // handful of hot or dead pixels cannot force extra frames.
+    std::uint32_t tolerance_pixels = 16;
+    ExposureThresholds scaled_to(int white_level_dn) const;
+};
+
+struct StrategyLimits {
+    ExposureThresholds thresholds;
+    double max_exposure_s = 2.0;  // longer frames blur moving clouds
+    int iso = 100;
+    double wide_f_number = 4.0;
+    double narrow_f_number = 16.0;
+    int max_frames = 7;
+};
+
+// The sky pixels of a frame geometry, as row spans, so analysis touches only what matters.
+class SkyMask {
+public:
+    SkyMask() = default;
+    SkyMask(const Calibration& calibration, int width_px, int height_px);
+    struct Span {
+        int y;
+        int x_begin;
+        int x_end;  // exclusive
+    };
+    const std::vector<Span>& spans() const { return spans_; }
+    std::uint64_t pixel_count() const { return pixel_count_; }
+    int width_px() const { return width_px_; }
+    int height_px() const { return height_px_; }
+    bool contains(int x, int y) const;
+
+private:
+    std::vector<Span> spans_;
+    std::uint64_t pixel_count_ = 0;
+    int width_px_ = 0;
+    int height_px_ = 0;
+};
+
+struct FrameAnalysis {
+    std::uint64_t sky_pixels = 0;
+    std::uint64_t saturated_pixels = 0;
+    std::uint64_t underexposed_pixels = 0;
+    double saturated_sky_fraction = 0.0;
+    double underexposed_sky_fraction = 0.0;
+    bool saturated = false;     // beyond the tolerance
+    bool underexposed = false;  // beyond the tolerance
+    std::uint16_t max_dn = 0;   // above black
+};
+
+FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds);
+
+// What the previous probe saw, in raw-referred units (DN above black per unit exposure_factor,
+// vignetting included), over sky pixels: enough to plan the next bracket without metering.
+struct SkyRadianceSummary {
+    UtcTime captured_at{};
+    double low_dn_per_exposure = 0.0;   // a low percentile of sky radiance
+    double high_dn_per_exposure = 0.0;  // a high percentile of sky radiance (excluding the sun)
+    double peak_dn_per_exposure = 0.0;  // the brightest pixel (the sun when visible)
+    bool peak_is_lower_bound = false;   // the peak saturated every frame
+    bool valid() const { return high_dn_per_exposure > 0.0; }
+};
+
+struct PlannedFrame {
+    CaptureRequest request;
+    std::string reason;
+};
+
+class ExposureStrategy {
+public:
+    virtual ~ExposureStrategy() = default;
+    virtual std::string name() const = 0;
+    // The next frame to take, or empty when the probe is complete.
+    virtual std::optional<PlannedFrame> next() = 0;
+    // Called with each frame the camera delivered (settings as really used) and its analysis.
+    virtual void observe(const RawFrame& frame, const FrameAnalysis& analysis) = 0;
+    // Flags for the probe: "sun_clipped", "shadows_underexposed", "fell_back_to_paper", ...
+    virtual std::vector<std::string> flags() const = 0;
+};
+
+// name: fixed | paper | predictive | bracket1. Throws std::invalid_argument for an unknown name.
+std::unique_ptr<ExposureStrategy> make_strategy(const std::string& name, const CameraCapabilities& caps,
+                                                const StrategyLimits& limits,
+                                                const std::optional<SkyRadianceSummary>& previous,
+                                                UtcTime now);
+
+}  // namespace skyprobe
