@@ -1,0 +1,65 @@
+#!/usr/bin/env bash
+# The project's two entry points on a fresh Debian 12 machine (see README):
+#   tools/dev.sh run    install what is needed, build, run the daemon on the simulated camera
+#   tools/dev.sh test   install what is needed, build, run the whole test suite
+# and, for CI, `tools/dev.sh sanitize` (the unit tests under ASan + UBSan).
+set -euo pipefail
+
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$here"
+
+# Debian 12 packages: build tools, libraries (see the README's dependency table), test tools.
+packages=(
+  build-essential cmake ninja-build pkg-config git
+  libgphoto2-dev libusb-1.0-0-dev libopenimageio-dev libopenexr-dev libraw-dev libtiff-dev
+  libspdlog-dev nlohmann-json3-dev libcpp-httplib-dev libsqlite3-dev liberfa-dev libsystemd-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  gphoto2 systemd openimageio-tools sqlite3
+)
+
+as_root() {
+  if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi
+}
+
+install_packages() {
+  local missing=()
+  for p in "${packages[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if [ ${#missing[@]} -gt 0 ]; then
+    echo "dev.sh: installing ${missing[*]}"
+    as_root apt-get update -qq
+    as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  fi
+}
+
+build() {  # build DIR [cmake options...]
+  local dir=$1; shift
+  cmake -S . -B "$dir" -G Ninja "$@" >/dev/null
+  cmake --build "$dir" -j "$(nproc)"
+}
+
+case "${1:-}" in
+  run)
+    install_packages
+    build build -DCMAKE_BUILD_TYPE=Release -DSKYPROBE_BUILD_TESTS=OFF
+    mkdir -p out/data
+    shift
+    exec ./build/daemon/skyprobed --data-dir out/data --listen 127.0.0.1:8080 "$@"
+    ;;
+  test)
+    install_packages
+    build build-test -DCMAKE_BUILD_TYPE=Release -DSKYPROBE_BUILD_TESTS=ON
+    ctest --test-dir build-test --output-on-failure -j "$(nproc)" --timeout 600
+    ;;
+  sanitize)
+    install_packages
+    build build-asan -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g" -DSKYPROBE_SANITIZE=ON
+    ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+      ctest --test-dir build-asan --output-on-failure -j "$(nproc)" --timeout 900 -L "${SKYPROBE_SANITIZE_LABELS:-.}"
+    ;;
+  *)
+    echo "usage: tools/dev.sh run|test|sanitize" >&2
+    exit 2
+    ;;
+esac
