@@ -1,2 +1,4 @@
 skyprobe_library(storage)
-target_link_libraries(skyprobe_storage PUBLIC skyprobe_hdr PRIVATE SQLite::SQLite3 PkgConfig::OIIO)
+# SHA-256 of each EXR (integrity check and HTTP ETag) comes from OpenSSL's libcrypto.
+pkg_check_modules(LIBCRYPTO REQUIRED IMPORTED_TARGET libcrypto)
+target_link_libraries(skyprobe_storage PUBLIC skyprobe_hdr PRIVATE SQLite::SQLite3 PkgConfig::OIIO PkgConfig::LIBCRYPTO)

@@ -1,0 +1,153 @@
+// The daemon's configuration: one JSON file (documented key by key in config/README.md, example
+// in config/skyprobed.example.json). Parsing is strict: unknown keys, wrong types and values out
+// of range are all reported at once, each naming its JSON key path and what is allowed.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/ephemeris.hpp"
+#include "skyprobe/capture/strategy.hpp"
+
+namespace skyprobe {
+
+struct SiteConfig {
+    Site site;                        // latitude_deg, longitude_deg (required), elevation_m
+    std::string time_zone = "UTC";    // IANA name, e.g. "Europe/Zurich"; days in the API are in this zone
+};
+
+struct SimulatorConfig {
+    std::string scene = "clear";  // clear | hazy | scattered | broken | overcast
+    std::uint64_t seed = 1;
+    int width_px = 1200;          // frame size of the simulated sensor
+    int height_px = 800;
+    std::string timing = "paper";  // paper (seven frames in about 50 s) | modern (fast transfers)
+};
+
+// A parsed camera.port: "auto", "usb:BUS,DEV" or "ptpip:HOST[:PORT[:EVENTPORT]]".
+struct CameraPort {
+    enum class Kind { automatic, usb, ptpip };
+    Kind kind = Kind::automatic;
+    int usb_bus = 0;
+    int usb_device = 0;
+    std::string host;
+    int port = 15740;        // PTP/IP command/data connection
+    int event_port = 15740;  // PTP/IP event connection
+    std::string to_string() const;  // canonical form; parses back to the same value
+};
+// Throws std::invalid_argument naming the text and the accepted forms.
+CameraPort parse_camera_port(const std::string& text);
+
+struct CameraConfig {
+    std::string backend = "sim";  // sim | gphoto2 (an empty string in the file means sim)
+    std::string port = "auto";    // validated with parse_camera_port; only meaningful for gphoto2
+    std::string model;            // optional: the model to pick when several cameras are attached
+    ExposureThresholds thresholds;  // underexposed_dn, saturated_dn, reference_white_level_dn, tolerance_pixels
+    std::string strategy = "predictive";  // fixed | paper | predictive
+    double max_exposure_s = 2.0;
+    int iso = 100;
+    SimulatorConfig simulator;
+    bool simulated() const { return backend == "sim"; }
+};
+
+struct ScheduleConfig {
+    double interval_s = 60.0;              // one probe per interval, aligned to the wall clock
+    double min_sun_elevation_deg = -6.0;   // capture only while the sun is above this
+};
+
+struct ClockConfig {
+    double speed = 1.0;               // >1 only with the simulator
+    std::optional<UtcTime> start;     // only with the simulator; empty = now
+};
+
+struct StorageConfig {
+    std::filesystem::path data_dir = "/var/lib/skyprobe";
+    std::uint64_t min_free_bytes = 5'000'000'000ULL;  // free-space floor (5 GB)
+    std::optional<int> max_age_days;                  // empty = keep probes until space runs out
+    int keep_raw_days = 0;                            // 0 = raw frames are not kept
+};
+
+struct HttpConfig {
+    std::string listen = "127.0.0.1:8080";  // HOST:PORT, [IPv6]:PORT; port 0 picks a free port
+    std::optional<std::string> control_token;  // bearer token for POST control; empty = control refused
+};
+
+struct LoggingConfig {
+    std::string level = "info";  // trace | debug | info | warn | error | critical | off
+    std::string format = "text";  // text | json
+};
+
+struct DaemonConfig {
+    SiteConfig site;
+    CameraConfig camera;
+    std::optional<std::filesystem::path> calibration_file;  // required for gphoto2; sim uses its true one
+    ScheduleConfig schedule;
+    ClockConfig clock;
+    StorageConfig storage;
+    HttpConfig http;
+    LoggingConfig logging;
+};
+
+struct ConfigProblem {
+    std::string key_path;  // e.g. "schedule.interval_s"; "" for the document itself
+    std::string message;   // what is wrong and what is allowed
+};
+
+// Every problem found, not just the first. what() lists them one per line, each as
+// "SOURCE: KEY: MESSAGE" (SOURCE is the file name, or "config" for an in-memory document).
+class ConfigError : public std::runtime_error {
+public:
+    ConfigError(std::string source, std::vector<ConfigProblem> problems);
+    const std::string& source() const { return source_; }
+    const std::vector<ConfigProblem>& problems() const { return problems_; }
+    // One line per problem, without the source prefix ("KEY: MESSAGE").
+    std::vector<std::string> lines() const;
+
+private:
+    std::string source_;
+    std::vector<ConfigProblem> problems_;
+};
+
+// Throws ConfigError. `source` names the document in messages.
+DaemonConfig config_from_json(const nlohmann::json& j, const std::string& source = "config");
+// Parses JSON text; syntax errors name the source and the line and column.
+DaemonConfig parse_config_text(const std::string& text, const std::string& source);
+// Reads and parses a file; every error names the file.
+DaemonConfig load_config(const std::filesystem::path& path);
+// The effective configuration with every default filled in; config_from_json(to_json(c)) == c.
+nlohmann::json to_json(const DaemonConfig& c);
+// Checks cross-key rules and ranges of an already-built config (e.g. after overrides).
+std::vector<ConfigProblem> validate_config(const DaemonConfig& c);
+
+// The command-line overrides skyprobed accepts. Applying them re-validates the result; problems
+// name the key path and the option, e.g. "clock.speed (--clock-speed)".
+struct ConfigOverrides {
+    std::optional<std::string> data_dir;     // --data-dir
+    std::optional<std::string> listen;       // --listen
+    std::optional<std::string> camera;       // --camera sim|gphoto2
+    std::optional<double> clock_speed;       // --clock-speed
+    std::optional<std::string> clock_start;  // --clock-start ISO8601
+};
+DaemonConfig apply_overrides(const DaemonConfig& c, const ConfigOverrides& o);  // throws ConfigError
+
+struct ListenAddress {
+    std::string host;  // without brackets for IPv6
+    int port = 8080;
+};
+// "HOST:PORT" or "[V6]:PORT"; throws std::invalid_argument naming the text.
+ListenAddress parse_listen_address(const std::string& text);
+
+// Whether `name` is a known IANA time zone. libstdc++ 12 has no std::chrono::locate_zone, so this
+// checks for a TZif file under /usr/share/zoneinfo (the tzdata package); "UTC" is always known.
+bool is_known_time_zone(const std::string& name);
+
+bool operator==(const DaemonConfig& a, const DaemonConfig& b);
+
+}  // namespace skyprobe

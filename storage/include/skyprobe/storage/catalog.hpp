@@ -1,0 +1,179 @@
+// The SQLite catalog of the archive: a row per probe, a row per frame, a row per failed attempt.
+// One connection guarded by a mutex: the capture loop writes, HTTP threads read; every query is
+// short, and WAL keeps readers of other processes (sqlite3 CLI) from blocking the writer.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "skyprobe/capture/camera.hpp"
+#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/ephemeris.hpp"
+
+struct sqlite3;
+
+namespace skyprobe {
+
+class StorageError : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+// The disk (or the file-size limit) is full: the caller degrades instead of failing.
+class StorageFullError : public StorageError {
+public:
+    using StorageError::StorageError;
+};
+// The database file is not a healthy SQLite catalog.
+class CatalogCorruptError : public StorageError {
+public:
+    using StorageError::StorageError;
+};
+// A malformed or foreign pagination cursor (the client's fault: HTTP 400).
+class CursorError : public std::invalid_argument {
+public:
+    using std::invalid_argument::invalid_argument;
+};
+
+enum class ProbeStatus { ok, missing };
+const char* to_string(ProbeStatus s);  // "ok", "missing"
+
+struct FrameRow {
+    int index = 0;  // 0-based, in capture order
+    ExposureSettings settings;
+    UtcTime exposure_start{};
+    UtcTime exposure_end{};
+    double saturated_sky_fraction = 0.0;
+    double underexposed_sky_fraction = 0.0;
+    std::string reason;
+    std::optional<std::string> raw_path;  // relative to the data directory, when kept
+    std::uint64_t raw_byte_size = 0;
+};
+
+struct ProbeRow {
+    std::int64_t id = 0;  // assigned by insert_probe
+    UtcTime capture_start{};
+    UtcTime capture_end{};
+    Site site;
+    std::string strategy;
+    std::string calibration_id;
+    std::string camera_backend;
+    std::string camera_model;
+    bool simulated = false;
+    std::vector<std::string> flags;  // stored as a JSON array of strings
+    int frame_count = 0;
+    std::string exr_path;   // relative to the data directory
+    std::string jpeg_path;  // relative to the data directory; empty when there is no preview
+    std::uint64_t exr_byte_size = 0;
+    std::uint64_t jpeg_byte_size = 0;
+    std::string exr_sha256;  // lowercase hex SHA-256 of the EXR file (also a strong ETag)
+    double sun_azimuth_deg = 0.0;
+    double sun_elevation_deg = 0.0;
+    std::uint64_t motion_dropped_samples = 0;
+    ProbeStatus status = ProbeStatus::ok;
+    std::vector<FrameRow> frames;  // filled by by_id(); list queries leave it empty
+};
+
+struct FailureRow {
+    std::int64_t id = 0;
+    UtcTime time{};
+    std::string reason;
+};
+
+// Half-open time window [from, to) on capture_start; either end may be open.
+struct ProbeQuery {
+    std::optional<UtcTime> from;
+    std::optional<UtcTime> to;
+    int limit = 100;                    // 1..kMaxPageLimit
+    std::optional<std::string> cursor;  // next_cursor of the previous page
+    bool include_missing = true;        // rows whose files are gone
+};
+inline constexpr int kMaxPageLimit = 1000;
+
+struct ProbePage {
+    std::vector<ProbeRow> probes;  // ascending by (capture_start, id)
+    std::optional<std::string> next_cursor;  // empty on the last page
+};
+
+struct DayCount {
+    std::string utc_date;  // YYYY-MM-DD
+    std::int64_t probes = 0;
+};
+
+struct CatalogTotals {
+    std::int64_t probes = 0;
+    std::int64_t missing_probes = 0;
+    std::int64_t frames = 0;
+    std::int64_t failures = 0;
+    std::uint64_t exr_bytes = 0;
+    std::uint64_t jpeg_bytes = 0;
+    std::uint64_t raw_bytes = 0;
+    std::uint64_t total_bytes() const { return exr_bytes + jpeg_bytes + raw_bytes; }
+};
+
+// The schema version this build writes (PRAGMA user_version).
+inline constexpr int kCatalogSchemaVersion = 2;
+
+class Catalog {
+public:
+    // Opens (creating if needed) and migrates to kCatalogSchemaVersion. Throws CatalogCorruptError
+    // when the file is not a database, StorageError otherwise (both name the file).
+    explicit Catalog(const std::filesystem::path& db_path);
+    ~Catalog();
+    Catalog(const Catalog&) = delete;
+    Catalog& operator=(const Catalog&) = delete;
+
+    const std::filesystem::path& path() const { return path_; }
+    int schema_version() const;
+    // PRAGMA quick_check: "ok" or the first problems SQLite reports.
+    std::string quick_check() const;
+
+    // Inserts the probe and its frames in one transaction; returns the new id. A probe with the
+    // same exr_path already present is a StorageError (the path is unique).
+    std::int64_t insert_probe(const ProbeRow& row);
+    void record_failure(UtcTime time, const std::string& reason);
+
+    std::optional<ProbeRow> latest() const;  // newest "ok" probe by capture_start
+    std::optional<ProbeRow> by_id(std::int64_t id) const;  // with frames
+    std::optional<ProbeRow> by_exr_path(const std::string& relative_path) const;
+    ProbePage list(const ProbeQuery& query) const;  // throws CursorError, std::invalid_argument (limit)
+    std::int64_t count(std::optional<UtcTime> from, std::optional<UtcTime> to) const;
+    std::vector<DayCount> counts_per_utc_day(std::optional<UtcTime> from, std::optional<UtcTime> to) const;
+    std::vector<FailureRow> failures(std::optional<UtcTime> from, std::optional<UtcTime> to, int limit) const;
+    CatalogTotals totals() const;
+    std::uint64_t total_bytes() const { return totals().total_bytes(); }
+
+    // Maintenance used by the archive (reconcile, retention).
+    std::vector<ProbeRow> all_probes() const;  // without frames, ascending
+    void set_status(std::int64_t id, ProbeStatus status);
+    void delete_probe(std::int64_t id);  // frames go with it (ON DELETE CASCADE)
+    // Oldest probes first (capture_start, id).
+    std::vector<ProbeRow> oldest_probes(int limit) const;
+    struct RawRef {
+        std::int64_t probe_id;
+        int frame_index;
+        std::string raw_path;
+        std::uint64_t raw_byte_size;
+        UtcTime capture_start;
+    };
+    std::vector<RawRef> oldest_raws(int limit) const;
+    void clear_raw(std::int64_t probe_id, int frame_index);
+    std::vector<std::string> all_raw_paths() const;
+
+private:
+    void exec(const char* sql) const;
+    void migrate();
+    std::filesystem::path path_;
+    sqlite3* db_ = nullptr;
+    mutable std::mutex mutex_;
+};
+
+// Creates a catalog at an older schema version (for migration tests and tooling).
+void create_catalog_at_version(const std::filesystem::path& db_path, int version);
+
+}  // namespace skyprobe

@@ -1,0 +1,25 @@
+// Where archive files live, relative to the data directory, by the UTC date of capture start:
+//   probes/2026/12/13/20261213T101500Z.exr   (+ .jpg beside it)
+//   raws/2026/12/13/20261213T101500Z-f0.dng  (frame index after -f, only when raws are kept)
+// Two probes starting in the same second get a "-1", "-2", ... suffix before the extension.
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+#include "skyprobe/capture/clock.hpp"
+
+namespace skyprobe {
+
+inline constexpr const char* kCatalogFileName = "catalog.sqlite3";
+
+std::string probe_relative_stem(UtcTime capture_start, int duplicate = 0);  // "probes/2026/12/13/20261213T101500Z"
+std::string probe_exr_relative_path(UtcTime capture_start, int duplicate = 0);
+std::string preview_relative_path(const std::string& exr_relative_path);  // ".exr" -> ".jpg"
+std::string raw_relative_path(UtcTime capture_start, int frame_index, int duplicate = 0);
+
+// A relative archive path a client may ask for: no absolute paths, no "..", no empty or dot
+// segments, only [A-Za-z0-9._-] per segment. Used before touching the file system.
+bool is_safe_relative_path(const std::string& relative_path);
+
+}  // namespace skyprobe
