@@ -77,8 +77,11 @@ struct Calibration {
 
     // Vignetting for an aperture: the calibrated one at that f-number, or interpolated in log(N)
     // between the two nearest (clamped at the ends). Throws when there is none.
-    double vignetting(double f_number, double rho) const;
-    // Pixel centre (x+0.5, y+0.5) to sky direction; empty outside the image circle.
+    // (Named vignetting_at: a member function cannot share the name of the `vignetting` member.)
+    double vignetting_at(double f_number, double rho) const;
+    // Pixel (x, y), taken at its centre (x+0.5, y+0.5), to sky direction; empty outside the image
+    // circle. Continuous coordinates put pixel (x, y) on [x, x+1) x [y, y+1), so
+    // pixel_of_direction(*direction_of_pixel(x, y)) == {x + 0.5, y + 0.5}.
     std::optional<SkyDirection> direction_of_pixel(double x_px, double y_px) const;
     // Sky direction to image position (continuous pixel coordinates); empty below the horizon.
     std::optional<std::array<double, 2>> pixel_of_direction(const SkyDirection& d) const;
