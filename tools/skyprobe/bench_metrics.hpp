@@ -1,0 +1,66 @@
+// Scoring a probe against ground truth, shared by the in-process bench and `bench --score`
+// (the peers' outputs), so every row of every table is measured the same way.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+#include "skyprobe/capture/calibration.hpp"
+#include "skyprobe/hdr/probe.hpp"
+
+namespace skyprobe::bench {
+
+// A linear RGB image in a fisheye geometry (a truth render, a peer's output).
+struct LinearImage {
+    int width_px = 0;
+    int height_px = 0;
+    std::vector<float> rgb;  // interleaved RGB
+    FisheyeGeometry fisheye;
+};
+
+struct SkyMetrics {
+    double sky_rel_rms = 0.0;  // RMS of (probe - truth) / truth over sky pixels, sun's 5 degrees excluded
+    double sky_rel_p99 = 0.0;  // 99th percentile of |probe - truth| / truth over the same pixels
+    std::optional<double> sun_energy_err;  // |E_probe - E_truth| / E_truth in the 5 degree cone; empty: no sun
+    double ghi_err = 0.0;                  // |GHI_probe - GHI_truth| / GHI_truth
+    double no_sample_fraction = 0.0;       // sky pixels flagged saturated_all or underexposed_all
+    std::uint64_t scored_pixels = 0;
+    double ghi_probe_lux = 0.0;
+    double ghi_truth_lux = 0.0;
+    double sun_energy_probe_lux = 0.0;  // illuminance of the cone on a surface facing the sun
+    double sun_energy_truth_lux = 0.0;
+    double scale_applied = 1.0;  // the global scale fitted for relative-unit inputs, 1 otherwise
+};
+
+struct ScoreOptions {
+    double sun_exclusion_deg = 5.0;  // sky error ignores this cone around the sun
+    double sun_cone_deg = 5.0;       // disc + circumsolar energy cone
+    bool fit_global_scale = false;   // for tools that output relative units
+};
+
+// Calibration whose pixel geometry is the probe's (a half-size probe has half the centre and
+// radius), so direction_of_pixel, is_sky and pixel_solid_angle_sr apply to probe pixels.
+Calibration calibration_for_geometry(const Calibration& calibration, const FisheyeGeometry& fisheye, int width_px,
+                                     int height_px);
+
+// Luminance of `image` brought to the probe's grid: each probe pixel is the mean over the image
+// pixels whose centres fall in it (exact for a half-size probe of a full-size render). The two
+// geometries must share the north azimuth (they come from one camera).
+std::vector<double> luminance_on_grid(const LinearImage& image, const Rgb& luminance_weights,
+                                      const FisheyeGeometry& grid, int grid_width_px, int grid_height_px);
+
+// Scores a probe's luminance (and validity, when known) against truth on the same grid.
+// `sun` is where the sun was at the probe's reference time.
+SkyMetrics score_luminance(const std::vector<double>& probe_cd_m2, const std::vector<std::uint8_t>* validity,
+                           const std::vector<double>& truth_cd_m2, const Calibration& grid_calibration,
+                           const SkyDirection& sun, const ScoreOptions& options = {});
+
+// Least-squares scale s minimising sum((s*p - t)/t)^2 over the sky pixels outside the sun's cone
+// where both are positive (relative-error metric, so dim and bright pixels count alike).
+double fit_relative_scale(const std::vector<double>& probe_cd_m2, const std::vector<double>& truth_cd_m2,
+                          const Calibration& grid_calibration, const SkyDirection& sun, double exclusion_deg);
+
+std::vector<double> probe_luminance(const Probe& probe);
+
+}  // namespace skyprobe::bench

@@ -1,0 +1,67 @@
+// One benchmark row per (scene, strategy, merge) and the three ways it is reported: a Markdown
+// table for people, CSV for spreadsheets, JSON for scripts and the bench test.
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json_fwd.hpp>
+
+#include "skyprobe/bench_metrics.hpp"
+
+namespace skyprobe::bench {
+
+struct CpuMs {
+    double analysis = 0.0;
+    double merge = 0.0;
+    double demosaic = 0.0;
+    double write = 0.0;
+    double total() const { return analysis + merge + demosaic + write; }
+};
+
+struct BenchRow {
+    std::string scene;
+    std::string strategy;  // fixed | paper | predictive | bracket1 | a peer tool's name
+    std::string merge;     // inverse_variance | hat | the peer's own
+    int frames = 0;
+    double capture_seconds = 0.0;  // camera-bound, simulated clock
+    CpuMs cpu_ms;
+    double peak_memory_mib = 0.0;
+    SkyMetrics metrics;
+    std::vector<std::string> flags;
+};
+
+// Whole-day summary for one strategy.
+struct DayRow {
+    std::string strategy;
+    int probes = 0;
+    int total_frames = 0;
+    double total_capture_seconds = 0.0;
+    double mean_sky_rel_rms = 0.0;
+    std::optional<double> mean_sun_energy_err;  // over probes where the sun's energy is defined
+    double mean_ghi_err = 0.0;
+    double total_cpu_ms = 0.0;
+};
+
+struct DaySummary {
+    std::string date;
+    double interval_s = 60.0;
+    double latitude_deg = 0.0;
+    double longitude_deg = 0.0;
+    int slots = 0;          // probe times in the day
+    int night_skipped = 0;  // slots with the sun below -6 degrees: no probe
+    std::vector<DayRow> rows;
+};
+
+std::string markdown_table(const std::vector<BenchRow>& rows);
+std::string markdown_table(const DaySummary& day);
+std::string csv(const std::vector<BenchRow>& rows);
+nlohmann::json to_json(const BenchRow& row);
+nlohmann::json to_json(const DaySummary& day);
+
+// Writes `text` to `path` atomically (temporary file + rename); errors name the path.
+void write_text_file(const std::filesystem::path& path, const std::string& text);
+
+}  // namespace skyprobe::bench
