@@ -152,10 +152,11 @@ std::optional<SkyDirection> Calibration::direction_of_pixel(double x_px, double 
     const double dx = x_px + 0.5 - fisheye.center_x_px;
     const double dy = y_px + 0.5 - fisheye.center_y_px;
     const double r = std::hypot(dx, dy);
-    if (!(r <= fisheye.radius_px)) {
+    // The tolerance keeps pixel_of_direction's horizon points (r == R up to rounding) inside.
+    if (!(r <= fisheye.radius_px * (1.0 + 1e-12))) {
         return std::nullopt;
     }
-    const double zenith_deg = 90.0 * r / fisheye.radius_px;
+    const double zenith_deg = std::min(90.0 * r / fisheye.radius_px, 90.0);
     // Image top is north; looking up, east is to the left: x = cx - r sin(a), y = cy - r cos(a).
     const double relative_az_deg = (r > 0.0) ? std::atan2(-dx, -dy) * kDegPerRad : 0.0;
     return SkyDirection{wrap_azimuth_deg(relative_az_deg + fisheye.north_azimuth_deg), 90.0 - zenith_deg};

@@ -119,7 +119,7 @@ CfaPattern CfaPattern::from_name(const std::string& name) {
         ++counts[static_cast<int>(p.at[i])];
     }
     // A Bayer tile has its greens on a diagonal.
-    if (counts[0] != 1 || counts[1] != 2 || counts[2] != 1 || p.at[0] == p.at[1] || p.at[0] == p.at[2]) {
+    if (counts[0] != 1 || counts[1] != 2 || counts[2] != 1 || !(p.at[0] == p.at[3] || p.at[1] == p.at[2])) {
         fail();
     }
     return p;
