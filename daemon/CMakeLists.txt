@@ -21,3 +21,10 @@ if(TARGET skyprobe_daemon_core)
   target_compile_definitions(skyprobe PRIVATE SKYPROBE_HAVE_DAEMON_CORE=1)
 endif()
 install(TARGETS skyprobe RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+# `skyprobe bench` prints the build it ran on (the git revision is the one at configure time).
+execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} describe --always --dirty
+  OUTPUT_VARIABLE SKYPROBE_GIT_DESCRIBE OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+string(TOUPPER "${CMAKE_BUILD_TYPE}" SKYPROBE_BUILD_TYPE_UPPER)
+set_source_files_properties(${PROJECT_SOURCE_DIR}/tools/skyprobe/bench_machine.cpp PROPERTIES COMPILE_DEFINITIONS
+  "SKYPROBE_BUILD_TYPE=\"${CMAKE_BUILD_TYPE}\";SKYPROBE_CXX_FLAGS=\"${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${SKYPROBE_BUILD_TYPE_UPPER}}\";SKYPROBE_GIT_DESCRIBE=\"${SKYPROBE_GIT_DESCRIBE}\"")

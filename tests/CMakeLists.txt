@@ -30,4 +30,10 @@ skyprobe_test_area(daemon skyprobe_daemon_core PkgConfig::HTTPLIB PkgConfig::OII
 if(TARGET skyprobe_ptpip_emulator)
   skyprobe_test_area(gphoto2 skyprobe_capture skyprobe_hdr skyprobe_ptpip_emulator PkgConfig::GPHOTO2)
 endif()
-skyprobe_test_area(tools skyprobe_capture skyprobe_hdr)
+skyprobe_test_area(tools skyprobe_capture skyprobe_hdr PkgConfig::OIIO)
+if(TARGET test_tools)
+  # The bench's scoring is unit-tested in-process; the bench test runs the CLI binary itself.
+  target_sources(test_tools PRIVATE ${PROJECT_SOURCE_DIR}/tools/skyprobe/bench_metrics.cpp)
+  target_include_directories(test_tools PRIVATE ${PROJECT_SOURCE_DIR}/tools)
+  add_dependencies(test_tools skyprobe)
+endif()

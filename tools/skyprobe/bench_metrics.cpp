@@ -33,7 +33,7 @@ struct PixelGeometry {
 
 PixelGeometry pixel_geometry(const Calibration& cal, int x, int y) {
     PixelGeometry g;
-    const auto d = cal.direction_of_pixel(x + 0.5, y + 0.5);
+    const auto d = cal.direction_of_pixel(x, y);  // takes the index; adds the half pixel itself
     if (!d || !cal.is_sky(*d)) return g;
     g.sky = true;
     g.unit = to_unit_vector(*d);
