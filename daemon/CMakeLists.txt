@@ -28,3 +28,7 @@ execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} describe --always --dirty
 string(TOUPPER "${CMAKE_BUILD_TYPE}" SKYPROBE_BUILD_TYPE_UPPER)
 set_source_files_properties(${PROJECT_SOURCE_DIR}/tools/skyprobe/bench_machine.cpp PROPERTIES COMPILE_DEFINITIONS
   "SKYPROBE_BUILD_TYPE=\"${CMAKE_BUILD_TYPE}\";SKYPROBE_CXX_FLAGS=\"${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${SKYPROBE_BUILD_TYPE_UPPER}}\";SKYPROBE_GIT_DESCRIBE=\"${SKYPROBE_GIT_DESCRIBE}\"")
+
+# `skyprobe bench --score` decodes HDRMerge's Deflate-compressed float DNG itself.
+find_package(ZLIB REQUIRED)
+target_link_libraries(skyprobe PRIVATE ZLIB::ZLIB)

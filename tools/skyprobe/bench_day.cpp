@@ -1,0 +1,86 @@
+#include "skyprobe/bench_day.hpp"
+
+#include <memory>
+#include <spdlog/spdlog.h>
+#include <stdexcept>
+
+namespace skyprobe::bench {
+namespace {
+
+constexpr double kDayS = 86400.0;
+
+// One strategy's day: its own clock, camera and previous probe, and the running sums.
+struct StrategyDay {
+    std::unique_ptr<ManualClock> clock;
+    std::unique_ptr<SimulatedCamera> camera;
+    std::optional<SkyRadianceSummary> previous;
+    DayRow row;
+    double sum_rms = 0.0, sum_ghi = 0.0, sum_sun = 0.0;
+    int sun_probes = 0;
+};
+
+}  // namespace
+
+DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
+    if (!(day.interval_s >= 10.0 && day.interval_s <= kDayS)) {
+        throw std::invalid_argument("--interval must be between 10 and 86400 seconds, got " +
+                                    std::to_string(day.interval_s));
+    }
+    const UtcTime midnight = parse_date(day.date);
+    DaySummary summary;
+    summary.date = day.date;
+    summary.interval_s = day.interval_s;
+    summary.latitude_deg = day.scene.site.latitude_deg;
+    summary.longitude_deg = day.scene.site.longitude_deg;
+    std::vector<StrategyDay> runs(day.strategies.size());
+    for (std::size_t i = 0; i < runs.size(); ++i) {
+        runs[i].clock = std::make_unique<ManualClock>(midnight);
+        runs[i].camera = std::make_unique<SimulatedCamera>(day.scene, rig_for(settings), *runs[i].clock);
+        runs[i].row.strategy = day.strategies[i];
+    }
+    const Calibration cal = runs.front().camera->true_calibration();
+    for (double s = 0.0; s < kDayS; s += day.interval_s) {
+        const UtcTime slot = midnight + seconds_to_duration(s);
+        ++summary.slots;
+        if (sun_position(day.scene.site, slot).elevation_deg < day.night_sun_elevation_deg) {
+            ++summary.night_skipped;
+            continue;
+        }
+        for (auto& run : runs) {
+            run.clock->sleep_until(slot);  // a probe that overran its slot starts late, as the daemon would
+            PipelineOptions options;
+            options.strategy = run.row.strategy;
+            options.limits = settings.limits;
+            options.site = day.scene.site;
+            options.previous = run.previous;
+            const PipelineResult r = capture_probe(*run.camera, cal, options, *run.clock);
+            run.previous = r.summary;
+            const SkyMetrics m = score_against_truth(r.probe, *run.camera);
+            ++run.row.probes;
+            run.row.total_frames += static_cast<int>(r.probe.metadata.frames.size());
+            run.row.total_capture_seconds += r.capture_seconds;
+            run.row.total_cpu_ms += r.cpu.analysis_ms + r.cpu.merge_ms + r.cpu.demosaic_ms;
+            run.sum_rms += m.sky_rel_rms;
+            run.sum_ghi += m.ghi_err;
+            if (m.sun_energy_err) {
+                run.sum_sun += *m.sun_energy_err;
+                ++run.sun_probes;
+            }
+        }
+        if (summary.slots % 60 == 0) {
+            spdlog::info("event=bench_day_progress date={} slot={} of={}", day.date, summary.slots,
+                         static_cast<int>(kDayS / day.interval_s));
+        }
+    }
+    for (auto& run : runs) {
+        if (run.row.probes > 0) {
+            run.row.mean_sky_rel_rms = run.sum_rms / run.row.probes;
+            run.row.mean_ghi_err = run.sum_ghi / run.row.probes;
+        }
+        if (run.sun_probes > 0) run.row.mean_sun_energy_err = run.sum_sun / run.sun_probes;
+        summary.rows.push_back(run.row);
+    }
+    return summary;
+}
+
+}  // namespace skyprobe::bench

@@ -1,0 +1,64 @@
+// Running one bench row: a fresh simulated camera on a manual clock (capture time is simulated,
+// not waited), the probe captured, written, and scored against the simulator's truth.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <optional>
+#include <string>
+
+#include "skyprobe/bench_report.hpp"
+#include "skyprobe/bench_scenes.hpp"
+#include "skyprobe/capture/simulator.hpp"
+#include "skyprobe/capture/strategy.hpp"
+#include "skyprobe/hdr/pipeline.hpp"
+
+namespace skyprobe::bench {
+
+struct RunSettings {
+    int width_px = 5616;
+    int height_px = 3744;
+    TimingProfile timing = TimingProfile::paper();
+    StrategyLimits limits;
+    std::filesystem::path scratch_dir;  // probes are written here (timed), then removed
+    bool keep_probes = false;
+    double previous_probe_lead_s = 60.0;  // predictive plans from a probe taken this much earlier
+};
+
+SimRigConfig rig_for(const RunSettings& settings);
+
+// The instant a probe represents: the middle of its first frame, which is also the merge's
+// motion reference (merge.hpp: MergeOptions::reference_time's default).
+UtcTime probe_reference_time(const Probe& probe);
+
+// The probe against the camera's truth at the probe's reference time, on the probe's grid.
+SkyMetrics score_against_truth(const Probe& probe, const SimulatedCamera& camera);
+
+// Production rows: capture_probe() with the strategy (predictive gets a `paper` probe taken
+// previous_probe_lead_s earlier to plan from), merged with inverse-variance weights.
+BenchRow run_production_row(const BenchScene& scene, const std::string& strategy, const RunSettings& settings);
+
+// The hat-weighted (Debevec-style) reference: the bracket1 strategy driven frame by frame and the
+// frames merged with MergeWeighting::hat, then developed like production (the pipeline has no
+// merge-weighting option, so this row is assembled from the lower-level pieces).
+BenchRow run_hat_row(const BenchScene& scene, const RunSettings& settings);
+
+// Drives `strategy` on `camera` as the pipeline does, calling `on_frame` with each frame and its
+// analysis. Returns the frame records and the strategy's flags.
+struct DrivenCapture {
+    std::vector<FrameRecord> frames;
+    std::vector<std::string> flags;
+    double analysis_ms = 0.0;
+    double capture_seconds = 0.0;
+};
+DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibration, ExposureStrategy& strategy,
+                             const StrategyLimits& limits,
+                             const std::function<void(const RawFrame&, const FrameAnalysis&)>& on_frame);
+
+// Writes the frames `strategy` takes on `scene` as DNGs with the truth (truth.exr at the first
+// frame's middle), calibration.json and scene.json (sun direction, frame list) into `dir`, for
+// the peer tools (bench/peers.sh). Returns the number of frames.
+int dump_frames(const BenchScene& scene, const std::string& strategy, const RunSettings& settings,
+                const std::filesystem::path& dir);
+
+}  // namespace skyprobe::bench
