@@ -1,0 +1,116 @@
+// The recovery ladder: a Camera that wraps a real backend and, when a frame fails, climbs
+// retry the frame -> close and reopen -> reset the USB device -> autodetect again -> unavailable,
+// logging each step as `event=camera_recovery step=... port=... result=...`. While unavailable it
+// keeps retrying with exponential backoff on the injectable Clock, and a libusb hotplug
+// notification (where supported) makes the next attempt immediate.
+//
+// A failure the ladder cannot mend throws out of capture(): the pipeline abandons that probe and
+// the daemon records a failed attempt; the next capture() starts from the top again.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+
+#include "skyprobe/capture/camera.hpp"
+#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/gphoto2_camera.hpp"
+
+namespace skyprobe {
+
+// How the ladder reaches the device. The gphoto2 connector is below; tests can supply others.
+class CameraConnector {
+public:
+    virtual ~CameraConnector() = default;
+    // Opens the configured port (or the address the last autodetect found).
+    virtual std::unique_ptr<Camera> open() = 0;
+    // Resets the device at the last port opened (every camera from open() is closed first).
+    // Throws CameraError(unsupported) when the port cannot be reset (PTP/IP).
+    virtual void reset_device() = 0;
+    // Looks for the camera again, e.g. at a new USB address, and opens it.
+    virtual std::unique_ptr<Camera> autodetect() = 0;
+    virtual std::string describe() const = 0;  // the port, for log lines
+};
+
+// Gphoto2Camera behind the ladder. A configured `usb:BUS,DEV` port follows the camera to its new
+// address after an autodetect; ptpip: ports are re-opened at the same address.
+std::unique_ptr<CameraConnector> make_gphoto2_connector(Gphoto2Context& context, Gphoto2Options options,
+                                                        Clock& clock);
+
+enum class RecoveryStep { retry_frame, reopen, usb_reset, autodetect, unavailable };
+const char* to_string(RecoveryStep step);
+
+struct RecoveryPolicy {
+    int frame_retries = 1;       // retries of the same frame before reopening
+    int busy_retries = 3;        // a busy camera gets more, with busy_delay between them
+    double busy_delay_s = 0.5;
+    double initial_backoff_s = 5.0;  // while unavailable: 5 s, 10 s, 20 s, ... up to max_backoff_s
+    double max_backoff_s = 300.0;
+};
+
+// What the daemon's status and /metrics show.
+struct CameraHealth {
+    bool available = false;
+    std::string port;
+    std::string last_error;
+    std::optional<CameraError::Kind> last_error_kind;
+    std::optional<UtcTime> unavailable_since;
+    std::optional<UtcTime> next_attempt;
+    int consecutive_failures = 0;
+    std::uint64_t frames_ok = 0;
+    std::uint64_t frames_failed = 0;  // capture() calls that threw
+    std::uint64_t retries = 0;        // step counts since start
+    std::uint64_t reopens = 0;
+    std::uint64_t usb_resets = 0;
+    std::uint64_t autodetects = 0;
+    std::uint64_t unavailable_episodes = 0;
+    std::uint64_t recoveries = 0;     // failures mended by the ladder
+};
+
+class RecoveringCamera final : public Camera {
+public:
+    // Tries to open at once; if that fails the camera starts unavailable (the constructor never
+    // throws for a camera that is not there: the daemon must run without one).
+    RecoveringCamera(std::unique_ptr<CameraConnector> connector, Clock& clock, RecoveryPolicy policy = {});
+    ~RecoveringCamera() override;
+
+    // From the last successful open; throws CameraError(disconnected) if there never was one.
+    CameraIdentity identity() const override;
+    CameraCapabilities capabilities() const override;
+    // Climbs the ladder on failure; throws CameraError when the frame could not be taken:
+    // `unsupported` requests and refused settings as they are, anything else after the ladder
+    // (then the camera is unavailable until a later attempt succeeds).
+    RawFrame capture(const CaptureRequest& request) override;
+
+    // While unavailable and the backoff has expired (or a device arrived): one reconnect
+    // attempt. Returns whether the camera is available. Cheap when nothing is due.
+    bool poll_recovery();
+    // A USB device appeared: the next attempt is due now.
+    void notify_device_arrived();
+    CameraHealth health() const;
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+};
+
+// libusb hotplug notifications on a thread of its own, calling `on_arrival` for every USB device
+// that appears. Does nothing (active() false) where libusb has no hotplug support.
+class UsbHotplugMonitor {
+public:
+    explicit UsbHotplugMonitor(std::function<void()> on_arrival);
+    ~UsbHotplugMonitor();
+    UsbHotplugMonitor(const UsbHotplugMonitor&) = delete;
+    UsbHotplugMonitor& operator=(const UsbHotplugMonitor&) = delete;
+    bool active() const;
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace skyprobe
