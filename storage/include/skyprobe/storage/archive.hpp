@@ -45,9 +45,10 @@ struct RecoveryReport {
     int temp_files_removed = 0;   // stray temporary files from interrupted writes
     int previews_regenerated = 0; // missing JPEG previews rebuilt from the EXR
     int raws_forgotten = 0;       // raw paths in rows whose file is gone
+    int orphan_raws_removed = 0;  // raw files no row refers to
     bool repaired_anything() const {
         return catalog_was_corrupt || reindexed || marked_missing || restored || temp_files_removed ||
-               previews_regenerated || raws_forgotten;
+               previews_regenerated || raws_forgotten || orphan_raws_removed;
     }
 };
 
@@ -76,9 +77,13 @@ struct StoreOutcome {
 
 class Archive {
 public:
-    // Creates the data directory if needed, opens the catalog and runs recover(). A corrupt
-    // catalog is moved aside and rebuilt from the files (see recovery_report()).
+    // Creates the data directory if needed, takes an exclusive lock on it (a second process on the
+    // same archive is a StorageError), opens the catalog and runs recover(). A corrupt catalog is
+    // moved aside and rebuilt from the files (see recovery_report()).
     explicit Archive(ArchiveOptions options);
+    ~Archive();
+    Archive(const Archive&) = delete;
+    Archive& operator=(const Archive&) = delete;
 
     const std::filesystem::path& data_dir() const { return options_.data_dir; }
     const ArchiveOptions& options() const { return options_; }
@@ -113,16 +118,22 @@ public:
 
 private:
     void open_catalog(RecoveryReport& report);
+    void reconcile(RecoveryReport& report);
+    ProbeRow store_locked(const Probe& probe, const std::vector<RawFrame>* raws);
+    RetentionReport retention_locked(UtcTime now);
+    void delete_probe_files(const ProbeRow& row, std::uint64_t& bytes_freed);
     void remove_quietly(const std::filesystem::path& p) const;
-    ProbeRow index_existing_file(const std::filesystem::path& exr, RecoveryReport& report);
+    void index_existing_file(const std::string& exr_relative, RecoveryReport& report);
     std::uint64_t free_bytes() const;
+    StorageHealth health_from(std::uint64_t free) const;
 
     ArchiveOptions options_;
     std::unique_ptr<Catalog> catalog_;
     RecoveryReport recovery_;
     mutable std::mutex write_mutex_;  // one writer: store, retention, recovery
     mutable std::mutex health_mutex_;
-    bool disk_full_ = false;  // the last store or retention could not keep the floor
+    bool last_store_full_ = false;  // the last store failed for lack of space
+    int lock_fd_ = -1;
 };
 
 // A small sRGB preview: luminance-preserving Reinhard tone map of cd/m² scaled to the probe's

@@ -17,6 +17,8 @@ std::string probe_relative_stem(UtcTime capture_start, int duplicate = 0);  // "
 std::string probe_exr_relative_path(UtcTime capture_start, int duplicate = 0);
 std::string preview_relative_path(const std::string& exr_relative_path);  // ".exr" -> ".jpg"
 std::string raw_relative_path(UtcTime capture_start, int frame_index, int duplicate = 0);
+// The raw beside a given probe: "probes/.../X.exr" -> "raws/.../X-f<i>.dng".
+std::string raw_relative_path_for(const std::string& exr_relative_path, int frame_index);
 
 // A relative archive path a client may ask for: no absolute paths, no "..", no empty or dot
 // segments, only [A-Za-z0-9._-] per segment. Used before touching the file system.

@@ -1,0 +1,74 @@
+#include "skyprobe/storage/paths.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+
+namespace skyprobe {
+
+namespace {
+
+std::string date_directories(UtcTime t) {
+    const std::chrono::year_month_day date{std::chrono::floor<std::chrono::days>(t)};
+    char buffer[32];
+    std::snprintf(buffer, sizeof buffer, "%04d/%02u/%02u", static_cast<int>(date.year()),
+                  static_cast<unsigned>(date.month()), static_cast<unsigned>(date.day()));
+    return buffer;
+}
+
+std::string stem(UtcTime t, int duplicate) {
+    std::string s = format_compact_utc(t);
+    if (duplicate > 0) s += "-" + std::to_string(duplicate);
+    return s;
+}
+
+bool safe_char(char ch) {
+    return (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') || ch == '.' ||
+           ch == '_' || ch == '-';
+}
+
+}  // namespace
+
+std::string probe_relative_stem(UtcTime capture_start, int duplicate) {
+    return "probes/" + date_directories(capture_start) + "/" + stem(capture_start, duplicate);
+}
+
+std::string probe_exr_relative_path(UtcTime capture_start, int duplicate) {
+    return probe_relative_stem(capture_start, duplicate) + ".exr";
+}
+
+std::string preview_relative_path(const std::string& exr_relative_path) {
+    const std::string ext = ".exr";
+    if (exr_relative_path.size() > ext.size() &&
+        exr_relative_path.compare(exr_relative_path.size() - ext.size(), ext.size(), ext) == 0)
+        return exr_relative_path.substr(0, exr_relative_path.size() - ext.size()) + ".jpg";
+    return exr_relative_path + ".jpg";
+}
+
+std::string raw_relative_path(UtcTime capture_start, int frame_index, int duplicate) {
+    return "raws/" + date_directories(capture_start) + "/" + stem(capture_start, duplicate) + "-f" +
+           std::to_string(frame_index) + ".dng";
+}
+
+std::string raw_relative_path_for(const std::string& exr_relative_path, int frame_index) {
+    std::string stem = exr_relative_path;
+    if (stem.rfind("probes/", 0) == 0) stem = "raws/" + stem.substr(7);
+    if (stem.size() > 4 && stem.compare(stem.size() - 4, 4, ".exr") == 0) stem.resize(stem.size() - 4);
+    return stem + "-f" + std::to_string(frame_index) + ".dng";
+}
+
+bool is_safe_relative_path(const std::string& relative_path) {
+    if (relative_path.empty() || relative_path.size() > 512 || relative_path.front() == '/') return false;
+    std::size_t begin = 0;
+    while (begin <= relative_path.size()) {
+        const std::size_t end = std::min(relative_path.find('/', begin), relative_path.size());
+        const std::string segment = relative_path.substr(begin, end - begin);
+        if (segment.empty() || segment == "." || segment == "..") return false;
+        for (char ch : segment)
+            if (!safe_char(ch)) return false;
+        begin = end + 1;
+    }
+    return true;
+}
+
+}  // namespace skyprobe
