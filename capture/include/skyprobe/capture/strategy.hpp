@@ -2,6 +2,7 @@
 // sky pixels only (inside the image circle, above the horizon mask).
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -31,7 +32,18 @@ struct StrategyLimits {
     int iso = 100;
     double wide_f_number = 4.0;
     double narrow_f_number = 16.0;
-    int max_frames = 7;
+    int max_frames = 7;  // fixed | paper | predictive; bracket1 is a reference and takes its whole range
+    // predictive: headroom kept at both ends of the planned bracket, in stops (the sky changes a
+    // little between probes; a bigger surprise is caught by the frame-by-frame verification).
+    double predictive_margin_stops = 0.25;
+    // predictive: a previous summary older than this is stale and the strategy falls back to `paper`.
+    std::chrono::seconds predictive_max_gap{600};
+    // predictive | bracket1: a frame that would need a shutter shorter than this at the wide aperture is
+    // taken at the narrow one instead (the paper's Table 3.1 split: f/4 down to 1/30 s, f/16 below).
+    double shortest_wide_shutter_s = 1.0 / 30.0;
+
+    // Throws std::invalid_argument naming the offending field.
+    void validate() const;
 };
 
 // The sky pixels of a frame geometry, as row spans, so analysis touches only what matters.
@@ -52,6 +64,7 @@ public:
 
 private:
     std::vector<Span> spans_;
+    std::vector<std::uint32_t> row_first_span_;  // height + 1 entries: spans of row y are [first[y], first[y+1])
     std::uint64_t pixel_count_ = 0;
     int width_px_ = 0;
     int height_px_ = 0;
@@ -68,7 +81,21 @@ struct FrameAnalysis {
     std::uint16_t max_dn = 0;   // above black
 };
 
+// Counts, over the mask's sky pixels, raw values at or above black + saturated_dn and below
+// black + underexposed_dn. Throws std::invalid_argument when the mask was built for another size.
 FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds);
+// The same counts with a plain per-pixel loop: the reference the fast path is tested against.
+FrameAnalysis analyze_frame_reference(const RawFrame& frame, const SkyMask& mask,
+                                      const ExposureThresholds& thresholds);
+
+// A centre-weighted average of the whole frame in DN above black, as a camera's meter sees it (it
+// knows nothing of the image circle); `paper` meters with it when the camera has no Av mode.
+// Weight 1 + 3·max(0, 1 − (d/d0)²) with d the distance from the frame centre, d0 half the frame's
+// shorter side; every 4th pixel of every 4th row (a sixteenth of a pass).
+double centre_weighted_mean_dn(const RawFrame& frame);
+// Where a software meter places that average: mid-grey about 3 stops below raw clipping, as
+// DSLR meters do (12.5% of white − black).
+constexpr double kSoftwareMeterTargetFraction = 0.125;
 
 // What the previous probe saw, in raw-referred units (DN above black per unit exposure_factor,
 // vignetting included), over sky pixels: enough to plan the next bracket without metering.

@@ -1,0 +1,274 @@
+// Frame analysis for the exposure strategies: which pixels are sky, and how many of them a frame
+// saturates or underexposes. This runs on the critical path between two exposures, so the counting
+// loop is branch-free over precomputed row spans and small enough for the compiler to vectorise.
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+#include "skyprobe/capture/strategy.hpp"
+
+namespace skyprobe {
+
+ExposureThresholds ExposureThresholds::scaled_to(int white_level_dn) const {
+    if (white_level_dn <= 0) {
+        throw std::invalid_argument("ExposureThresholds::scaled_to: white level must be positive, got " +
+                                    std::to_string(white_level_dn));
+    }
+    if (reference_white_level_dn <= 0) {
+        throw std::invalid_argument("ExposureThresholds: reference_white_level_dn must be positive, got " +
+                                    std::to_string(reference_white_level_dn));
+    }
+    ExposureThresholds scaled = *this;
+    const double ratio = static_cast<double>(white_level_dn) / static_cast<double>(reference_white_level_dn);
+    scaled.underexposed_dn = static_cast<int>(std::lround(underexposed_dn * ratio));
+    scaled.saturated_dn = static_cast<int>(std::lround(saturated_dn * ratio));
+    scaled.reference_white_level_dn = white_level_dn;
+    return scaled;
+}
+
+void StrategyLimits::validate() const {
+    auto fail = [](const std::string& what) { throw std::invalid_argument("strategy limits: " + what); };
+    if (thresholds.underexposed_dn < 1) fail("thresholds.underexposed_dn must be >= 1");
+    if (thresholds.saturated_dn <= thresholds.underexposed_dn) {
+        fail("thresholds.saturated_dn must exceed thresholds.underexposed_dn");
+    }
+    if (thresholds.reference_white_level_dn <= 0) fail("thresholds.reference_white_level_dn must be positive");
+    if (!(max_exposure_s > 0.0) || !std::isfinite(max_exposure_s)) fail("max_exposure_s must be positive");
+    if (iso <= 0) fail("iso must be positive");
+    if (!(wide_f_number > 0.0) || !(narrow_f_number >= wide_f_number)) {
+        fail("need 0 < wide_f_number <= narrow_f_number");
+    }
+    if (max_frames < 1) fail("max_frames must be >= 1");
+    if (!(predictive_margin_stops >= 0.0) || predictive_margin_stops > 3.0) {
+        fail("predictive_margin_stops must be in [0, 3]");
+    }
+    if (predictive_max_gap.count() <= 0) fail("predictive_max_gap must be positive");
+    if (!(shortest_wide_shutter_s > 0.0)) fail("shortest_wide_shutter_s must be positive");
+}
+
+namespace {
+
+// Calibration pixel coordinates of a mask pixel, for a mask built at another resolution than the
+// calibration (a half-size image, say). direction_of_pixel() takes a pixel index and adds 0.5 itself.
+struct PixelScale {
+    double sx = 1.0;
+    double sy = 1.0;
+    double to_cal_x(int x) const { return (x + 0.5) * sx - 0.5; }
+    double to_cal_y(int y) const { return (y + 0.5) * sy - 0.5; }
+};
+
+}  // namespace
+
+SkyMask::SkyMask(const Calibration& calibration, int width_px, int height_px)
+    : width_px_(width_px), height_px_(height_px) {
+    if (width_px <= 0 || height_px <= 0) {
+        throw std::invalid_argument("SkyMask: frame size must be positive, got " + std::to_string(width_px) + "x" +
+                                    std::to_string(height_px));
+    }
+    if (calibration.width_px <= 0 || calibration.height_px <= 0 || !(calibration.fisheye.radius_px > 0.0)) {
+        throw std::invalid_argument("SkyMask: calibration '" + calibration.id + "' has no frame size or fisheye radius");
+    }
+    const PixelScale scale{static_cast<double>(calibration.width_px) / width_px,
+                           static_cast<double>(calibration.height_px) / height_px};
+    auto sky_at = [&](int x, int y) {
+        auto d = calibration.direction_of_pixel(scale.to_cal_x(x), scale.to_cal_y(y));
+        return d.has_value() && calibration.is_sky(*d);
+    };
+    const auto& fe = calibration.fisheye;
+    double max_horizon_deg = 0.0;
+    for (double e : calibration.horizon_min_elevation_deg) max_horizon_deg = std::max(max_horizon_deg, e);
+    const bool has_horizon_mask = max_horizon_deg > 0.0;
+    // Inside this radius every pixel is above any horizon obstruction (one degree of margin).
+    const double safe_radius_px = fe.radius_px * std::max(0.0, 1.0 - (max_horizon_deg + 1.0) / 90.0);
+
+    row_first_span_.assign(static_cast<std::size_t>(height_px) + 1, 0);
+    for (int y = 0; y < height_px; ++y) {
+        row_first_span_[static_cast<std::size_t>(y)] = static_cast<std::uint32_t>(spans_.size());
+        const double dy = (y + 0.5) * scale.sy - fe.center_y_px;
+        // Analytic chord of the image circle, widened by two pixels; the exact edge is decided by
+        // is_sky() itself, so the spans agree with the calibration pixel for pixel.
+        if (std::abs(dy) > fe.radius_px + 2.0 * scale.sy) continue;  // no pixel of this row can be sky
+        const double half_px = std::sqrt(std::max(0.0, fe.radius_px * fe.radius_px - dy * dy));
+        int x0 = static_cast<int>(std::floor((fe.center_x_px - half_px) / scale.sx - 0.5)) - 2;
+        int x1 = static_cast<int>(std::ceil((fe.center_x_px + half_px) / scale.sx - 0.5)) + 3;
+        x0 = std::clamp(x0, 0, width_px);
+        x1 = std::clamp(x1, x0, width_px);
+        if (!has_horizon_mask) {
+            while (x0 < x1 && !sky_at(x0, y)) ++x0;
+            while (x1 > x0 && !sky_at(x1 - 1, y)) --x1;
+            if (x1 > x0) spans_.push_back({y, x0, x1});
+            continue;
+        }
+        // With a horizon mask the row can break into several runs; test pixel by pixel, except the
+        // inner chord that no obstruction reaches.
+        const double safe_sq = safe_radius_px * safe_radius_px - dy * dy;
+        int safe0 = x1, safe1 = x1;
+        if (safe_sq > 0.0) {
+            const double h = std::sqrt(safe_sq);
+            safe0 = std::clamp(static_cast<int>(std::ceil((fe.center_x_px - h) / scale.sx - 0.5)) + 1, x0, x1);
+            safe1 = std::clamp(static_cast<int>(std::floor((fe.center_x_px + h) / scale.sx - 0.5)) - 1, safe0, x1);
+        }
+        int run_start = -1;
+        for (int x = x0; x < x1; ++x) {
+            const bool sky = (x >= safe0 && x < safe1) ? true : sky_at(x, y);
+            if (sky && run_start < 0) run_start = x;
+            if (!sky && run_start >= 0) {
+                spans_.push_back({y, run_start, x});
+                run_start = -1;
+            }
+        }
+        if (run_start >= 0) spans_.push_back({y, run_start, x1});
+    }
+    row_first_span_[static_cast<std::size_t>(height_px)] = static_cast<std::uint32_t>(spans_.size());
+    for (const auto& s : spans_) pixel_count_ += static_cast<std::uint64_t>(s.x_end - s.x_begin);
+}
+
+bool SkyMask::contains(int x, int y) const {
+    if (y < 0 || y >= height_px_ || x < 0 || x >= width_px_) return false;
+    const auto first = row_first_span_[static_cast<std::size_t>(y)];
+    const auto last = row_first_span_[static_cast<std::size_t>(y) + 1];
+    for (auto i = first; i < last; ++i) {
+        if (x >= spans_[i].x_begin && x < spans_[i].x_end) return true;
+    }
+    return false;
+}
+
+namespace {
+
+// Inclusive raw limits: a value v is saturated when v > sat_above, underexposed when v < under_below.
+struct RawLimits {
+    std::uint16_t sat_above;    // black + saturated_dn - 1, clamped to the 16-bit range
+    std::uint16_t under_below;  // black + underexposed_dn, clamped (65535 also counts 65535 as dark)
+    std::uint16_t black;
+};
+
+RawLimits raw_limits(const RawFrame& frame, const ExposureThresholds& t) {
+    const long black = std::max(0, frame.black_level_dn);
+    const long sat = std::clamp(black + t.saturated_dn - 1L, 0L, 65535L);
+    const long under = std::clamp(black + static_cast<long>(t.underexposed_dn), 0L, 65535L);
+    return {static_cast<std::uint16_t>(sat), static_cast<std::uint16_t>(under),
+            static_cast<std::uint16_t>(std::min(black, 65535L))};
+}
+
+void check_sizes(const RawFrame& frame, const SkyMask& mask) {
+    if (frame.width_px != mask.width_px() || frame.height_px != mask.height_px()) {
+        throw std::invalid_argument("analyze_frame: frame is " + std::to_string(frame.width_px) + "x" +
+                                    std::to_string(frame.height_px) + " but the sky mask was built for " +
+                                    std::to_string(mask.width_px()) + "x" + std::to_string(mask.height_px()));
+    }
+    if (frame.cfa_dn.size() != static_cast<std::size_t>(frame.width_px) * static_cast<std::size_t>(frame.height_px)) {
+        throw std::invalid_argument("analyze_frame: frame holds " + std::to_string(frame.cfa_dn.size()) +
+                                    " samples, not width*height");
+    }
+}
+
+FrameAnalysis finish(std::uint64_t sky, std::uint64_t sat, std::uint64_t under, std::uint16_t max_raw,
+                     const RawLimits& lim, const ExposureThresholds& t) {
+    FrameAnalysis a;
+    a.sky_pixels = sky;
+    a.saturated_pixels = sat;
+    a.underexposed_pixels = under;
+    if (sky > 0) {
+        a.saturated_sky_fraction = static_cast<double>(sat) / static_cast<double>(sky);
+        a.underexposed_sky_fraction = static_cast<double>(under) / static_cast<double>(sky);
+    }
+    a.saturated = sat > t.tolerance_pixels;
+    a.underexposed = under > t.tolerance_pixels;
+    a.max_dn = max_raw > lim.black ? static_cast<std::uint16_t>(max_raw - lim.black) : 0;
+    return a;
+}
+
+// Fixed-length block: a constant trip count with 16-bit lane counters lets the compiler vectorise
+// without a scalar epilogue, even at -O2's cheap cost model.
+constexpr int kBlock = 256;
+
+struct BlockCounts {
+    std::uint16_t sat = 0;
+    std::uint16_t under = 0;
+    std::uint16_t max = 0;
+};
+
+inline BlockCounts count_block(const std::uint16_t* p, std::uint16_t sat_above, std::uint16_t under_below) {
+    std::uint16_t sat = 0, under = 0, mx = 0;
+    for (int i = 0; i < kBlock; ++i) {
+        const std::uint16_t v = p[i];
+        sat = static_cast<std::uint16_t>(sat + (v > sat_above));
+        under = static_cast<std::uint16_t>(under + (v < under_below));
+        mx = v > mx ? v : mx;
+    }
+    return {sat, under, mx};
+}
+
+}  // namespace
+
+FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds) {
+    check_sizes(frame, mask);
+    const RawLimits lim = raw_limits(frame, thresholds);
+    const std::uint16_t* base = frame.cfa_dn.data();
+    const auto width = static_cast<std::size_t>(frame.width_px);
+    std::uint64_t sat = 0, under = 0;
+    std::uint16_t mx = 0;
+    for (const auto& span : mask.spans()) {
+        const std::uint16_t* p = base + static_cast<std::size_t>(span.y) * width + static_cast<std::size_t>(span.x_begin);
+        int n = span.x_end - span.x_begin;
+        for (; n >= kBlock; n -= kBlock, p += kBlock) {
+            const BlockCounts c = count_block(p, lim.sat_above, lim.under_below);
+            sat += c.sat;
+            under += c.under;
+            mx = std::max(mx, c.max);
+        }
+        for (int i = 0; i < n; ++i) {
+            const std::uint16_t v = p[i];
+            sat += v > lim.sat_above;
+            under += v < lim.under_below;
+            mx = std::max(mx, v);
+        }
+    }
+    return finish(mask.pixel_count(), sat, under, mx, lim, thresholds);
+}
+
+FrameAnalysis analyze_frame_reference(const RawFrame& frame, const SkyMask& mask,
+                                      const ExposureThresholds& thresholds) {
+    check_sizes(frame, mask);
+    const RawLimits lim = raw_limits(frame, thresholds);
+    const long black = std::max(0, frame.black_level_dn);
+    std::uint64_t sky = 0, sat = 0, under = 0;
+    std::uint16_t mx = 0;
+    for (int y = 0; y < frame.height_px; ++y) {
+        for (int x = 0; x < frame.width_px; ++x) {
+            if (!mask.contains(x, y)) continue;
+            const long v = frame.at(x, y);
+            ++sky;
+            if (v >= black + thresholds.saturated_dn) ++sat;
+            if (v < black + thresholds.underexposed_dn) ++under;
+            mx = std::max(mx, static_cast<std::uint16_t>(v));
+        }
+    }
+    return finish(sky, sat, under, mx, lim, thresholds);
+}
+
+double centre_weighted_mean_dn(const RawFrame& frame) {
+    if (frame.width_px <= 0 || frame.height_px <= 0 ||
+        frame.cfa_dn.size() != static_cast<std::size_t>(frame.width_px) * static_cast<std::size_t>(frame.height_px)) {
+        throw std::invalid_argument("centre_weighted_mean_dn: frame has no pixels or a wrong sample count");
+    }
+    const double cx = frame.width_px / 2.0, cy = frame.height_px / 2.0;
+    const double d0 = std::min(frame.width_px, frame.height_px) / 2.0;
+    const double black = std::max(0, frame.black_level_dn);
+    double weighted = 0.0, weights = 0.0;
+    constexpr int kStep = 4;
+    for (int y = kStep / 2; y < frame.height_px; y += kStep) {
+        const double dy = (y + 0.5 - cy) / d0;
+        for (int x = kStep / 2; x < frame.width_px; x += kStep) {
+            const double dx = (x + 0.5 - cx) / d0;
+            const double w = 1.0 + 3.0 * std::max(0.0, 1.0 - (dx * dx + dy * dy));
+            weighted += w * std::max(0.0, frame.at(x, y) - black);
+            weights += w;
+        }
+    }
+    return weights > 0.0 ? weighted / weights : 0.0;
+}
+
+}  // namespace skyprobe

@@ -1,0 +1,43 @@
+// `paper` (private): predictive falls back to it and extends its plans the same way.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "strategy_internal.hpp"
+
+namespace skyprobe::strategy_detail {
+
+class PaperStrategy final : public ExposureStrategy {
+public:
+    PaperStrategy(const CameraCapabilities& caps, const StrategyLimits& limits);
+    PaperStrategy(const PaperStrategy&) = delete;  // meter_ refers to ladder_
+    PaperStrategy& operator=(const PaperStrategy&) = delete;
+    std::string name() const override { return "paper"; }
+    std::optional<PlannedFrame> next() override;
+    void observe(const RawFrame& frame, const FrameAnalysis& analysis) override;
+    std::vector<std::string> flags() const override;
+
+private:
+    enum class Phase { meter, dark, bright, done };
+
+    std::optional<PlannedFrame> meter_request() const;
+    std::optional<PlannedFrame> dark_step();
+    std::optional<PlannedFrame> bright_step();
+    void observe_image_a(const RawFrame& frame, const FrameAnalysis& analysis);
+    void finish_at_frame_limit();
+
+    StrategyLimits limits_;
+    ExposureLadder ladder_;
+    std::optional<SoftwareMeter> meter_;
+    SequenceRecord record_;
+    Phase phase_ = Phase::meter;
+    bool too_dark_ = false;
+    bool too_bright_ = false;
+    double dark_ideal_factor_ = 0.0;    // the next f/4 frame's ideal exposure factor
+    double bright_ideal_factor_ = 0.0;  // the next f/16 frame's ideal exposure factor
+    std::vector<std::string> flags_;
+};
+
+}  // namespace skyprobe::strategy_detail

@@ -1,0 +1,651 @@
+// Exposure strategies on scripted frame responses: the camera's answer to each request is decided
+// by a two-number scene (the dimmest and the brightest sky radiance, in DN per unit exposure
+// factor), so every expected sequence below can be worked out by hand from the pseudo-code.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "skyprobe/capture/calibration.hpp"
+#include "skyprobe/capture/camera.hpp"
+#include "skyprobe/capture/strategy.hpp"
+
+namespace skyprobe {
+namespace {
+
+CameraCapabilities standard_camera(bool av = true) {
+    CameraCapabilities caps;
+    caps.shutter_speeds_s = standard_shutter_speeds_s(1.0 / 8000, 30.0);
+    caps.f_numbers = standard_f_numbers(2.8, 22.0);
+    caps.isos = {100, 200, 400, 800};
+    caps.aperture_priority = av;
+    caps.width_px = 64;
+    caps.height_px = 64;
+    return caps;
+}
+
+// Sky radiance range of a scripted scene, DN above black per unit exposure factor.
+struct Scene {
+    double low;   // the dimmest sky pixel
+    double high;  // the brightest (sun included)
+    double metered_shutter_s = 1.0 / 60;  // what the camera's Av meter answers at f/4
+};
+
+FrameAnalysis judge(const Scene& scene, const ExposureSettings& s, const ExposureThresholds& t) {
+    const double e = exposure_factor(s);
+    FrameAnalysis a;
+    a.sky_pixels = 1000;
+    a.saturated = scene.high * e >= t.saturated_dn;
+    a.underexposed = scene.low * e < t.underexposed_dn;
+    a.saturated_pixels = a.saturated ? 100 : 0;
+    a.underexposed_pixels = a.underexposed ? 100 : 0;
+    a.saturated_sky_fraction = a.saturated ? 0.1 : 0.0;
+    a.underexposed_sky_fraction = a.underexposed ? 0.1 : 0.0;
+    return a;
+}
+
+struct Taken {
+    ExposureSettings settings;
+    std::string reason;
+    bool metered = false;  // asked in aperture priority
+};
+
+// Drives a strategy against the scene the way the pipeline does: next, capture, analyse, observe.
+std::vector<Taken> run(ExposureStrategy& strategy, const Scene& scene, const CameraCapabilities& caps,
+                       const ExposureThresholds& thresholds = {}) {
+    std::vector<Taken> taken;
+    while (auto planned = strategy.next()) {
+        const auto& r = planned->request;
+        EXPECT_NE(std::find(caps.f_numbers.begin(), caps.f_numbers.end(), r.f_number), caps.f_numbers.end())
+            << "f/" << r.f_number << " is not one of the camera's";
+        if (r.shutter_s) {
+            EXPECT_NE(std::find(caps.shutter_speeds_s.begin(), caps.shutter_speeds_s.end(), *r.shutter_s),
+                      caps.shutter_speeds_s.end())
+                << *r.shutter_s << " s is not one of the camera's";
+        } else {
+            EXPECT_TRUE(caps.aperture_priority) << "Av requested from a camera without it";
+        }
+        RawFrame frame;
+        frame.width_px = 16;
+        frame.height_px = 16;
+        frame.settings = {r.f_number, r.shutter_s.value_or(scene.metered_shutter_s), r.iso};
+        // Uniform frame at the scene's low radiance, for software metering.
+        const double dn = std::min(16380.0, scene.low * exposure_factor(frame.settings));
+        frame.cfa_dn.assign(256, static_cast<std::uint16_t>(std::lround(dn)));
+        taken.push_back({frame.settings, planned->reason, !r.shutter_s.has_value()});
+        strategy.observe(frame, judge(scene, frame.settings, thresholds));
+        if (taken.size() > 40) {
+            ADD_FAILURE() << "the strategy does not terminate";
+            break;
+        }
+    }
+    return taken;
+}
+
+struct Expected {
+    double f_number;
+    double shutter_s;
+    const char* reason;
+};
+
+void expect_sequence(const std::vector<Taken>& taken, const std::vector<Expected>& expected) {
+    ASSERT_EQ(taken.size(), expected.size());
+    for (std::size_t i = 0; i < expected.size(); ++i) {
+        SCOPED_TRACE("frame " + std::to_string(i));
+        EXPECT_DOUBLE_EQ(taken[i].settings.f_number, expected[i].f_number);
+        EXPECT_DOUBLE_EQ(taken[i].settings.shutter_s, expected[i].shutter_s);
+        EXPECT_EQ(taken[i].reason, expected[i].reason);
+        EXPECT_EQ(taken[i].settings.iso, 100);
+    }
+}
+
+bool has_flag(const ExposureStrategy& s, const std::string& flag) {
+    const auto f = s.flags();
+    return std::find(f.begin(), f.end(), flag) != f.end();
+}
+
+std::unique_ptr<ExposureStrategy> paper(const CameraCapabilities& caps, const StrategyLimits& limits = {}) {
+    return make_strategy("paper", caps, limits, std::nullopt, UtcTime{});
+}
+
+// Metered 1/60 s at f/4 is exposure factor 1/960. Thresholds 500 / 9000.
+TEST(PaperStrategy, NeitherDarkNorBrightTakesOnlyTheMeteringFrame) {
+    const auto caps = standard_camera();
+    auto s = paper(caps);
+    const auto taken = run(*s, {480000.0 * 1.01, 8.0e6}, caps);
+    expect_sequence(taken, {{4, 1.0 / 60, "meter"}});
+    EXPECT_TRUE(taken[0].metered);
+    EXPECT_TRUE(s->flags().empty());
+}
+
+TEST(PaperStrategy, DarkOnlyGoesLongerAtF4InStepsOfEight) {
+    const auto caps = standard_camera();
+    auto s = paper(caps);
+    // 1/8 s (factor 1/128) leaves the low sky at 156 DN; 1 s (1/16) lifts it to 1250.
+    const auto taken = run(*s, {20000.0, 1.0e5}, caps);
+    // Ideal 8/60 s snaps to 1/8, ideal 64/60 s to 1 s.
+    expect_sequence(taken, {{4, 1.0 / 60, "meter"}, {4, 1.0 / 8, "underexposed"}, {4, 1.0, "underexposed"}});
+    EXPECT_TRUE(s->flags().empty());
+}
+
+TEST(PaperStrategy, BrightOnlySwitchesToF16AtTwiceTheMeteredTime) {
+    const auto caps = standard_camera();
+    auto s = paper(caps);
+    // A sun at 1.5e10 saturates until f/16 1/8000 s (7324 DN). Ideal 1/15360 s is outside the
+    // camera's range: the clamp to 1/8000 still adds 2 stops, so it is taken.
+    const auto taken = run(*s, {1.0e6, 1.5e10}, caps);
+    expect_sequence(taken, {{4, 1.0 / 60, "meter"},
+                            {16, 1.0 / 30, "saturated"},
+                            {16, 1.0 / 250, "saturated"},
+                            {16, 1.0 / 2000, "saturated"},
+                            {16, 1.0 / 8000, "saturated"}});
+    EXPECT_TRUE(s->flags().empty());
+}
+
+TEST(PaperStrategy, BothLoopsRunDarkFirstThenBrightFromImageA) {
+    const auto caps = standard_camera();
+    auto s = paper(caps);
+    const auto taken = run(*s, {20000.0, 1.5e10}, caps);
+    expect_sequence(taken, {{4, 1.0 / 60, "meter"},
+                            {4, 1.0 / 8, "underexposed"},
+                            {4, 1.0, "underexposed"},
+                            {16, 1.0 / 30, "saturated"},
+                            {16, 1.0 / 250, "saturated"},
+                            {16, 1.0 / 2000, "saturated"},
+                            {16, 1.0 / 8000, "saturated"}});
+    EXPECT_TRUE(s->flags().empty());
+}
+
+TEST(PaperStrategy, MaxExposureEndsTheDarkLoopAndFlagsShadows) {
+    const auto caps = standard_camera();
+    auto s = paper(caps);
+    // Nothing reaches 500 DN: after 1 s the ideal 8.5 s is clamped to max_exposure_s = 2 s, one
+    // stop more (taken); the next clamp adds nothing, so the loop ends.
+    const auto taken = run(*s, {10.0, 1.0e5}, caps);
+    expect_sequence(taken, {{4, 1.0 / 60, "meter"},
+                            {4, 1.0 / 8, "underexposed"},
+                            {4, 1.0, "underexposed"},
+                            {4, 2.0, "underexposed"}});
+    EXPECT_TRUE(has_flag(*s, "shadows_underexposed"));
+    EXPECT_FALSE(has_flag(*s, "sun_clipped"));
+}
+
+TEST(PaperStrategy, ShortestShutterEndsTheBrightLoopAndFlagsTheSun) {
+    const auto caps = standard_camera();
+    auto s = paper(caps);
+    const auto taken = run(*s, {1.0e6, 1.0e12}, caps);
+    expect_sequence(taken, {{4, 1.0 / 60, "meter"},
+                            {16, 1.0 / 30, "saturated"},
+                            {16, 1.0 / 250, "saturated"},
+                            {16, 1.0 / 2000, "saturated"},
+                            {16, 1.0 / 8000, "saturated"}});
+    EXPECT_TRUE(has_flag(*s, "sun_clipped"));
+    EXPECT_FALSE(has_flag(*s, "shadows_underexposed"));
+}
+
+TEST(PaperStrategy, FrameLimitCutsTheSequenceAndSaysWhatIsMissing) {
+    const auto caps = standard_camera();
+    auto s = paper(caps);
+    const auto taken = run(*s, {10.0, 1.5e10}, caps);
+    expect_sequence(taken, {{4, 1.0 / 60, "meter"},
+                            {4, 1.0 / 8, "underexposed"},
+                            {4, 1.0, "underexposed"},
+                            {4, 2.0, "underexposed"},
+                            {16, 1.0 / 30, "saturated"},
+                            {16, 1.0 / 250, "saturated"},
+                            {16, 1.0 / 2000, "saturated"}});
+    EXPECT_TRUE(has_flag(*s, "shadows_underexposed"));
+    EXPECT_TRUE(has_flag(*s, "sun_clipped"));
+    EXPECT_TRUE(has_flag(*s, "frame_limit_reached"));
+}
+
+TEST(PaperStrategy, MeteredTimeLongerThanTheLimitTakesNoDarkFrame) {
+    const auto caps = standard_camera();
+    auto s = paper(caps);
+    Scene night{0.01, 10.0, 4.0};  // Av chose 4 s: already beyond max_exposure_s
+    const auto taken = run(*s, night, caps);
+    expect_sequence(taken, {{4, 4.0, "meter"}});
+    EXPECT_TRUE(has_flag(*s, "shadows_underexposed"));
+}
+
+// A camera whose shutter speeds are 0.7 stops apart (2^(0.7k − 14) s): ×8 never lands on a listed
+// value, so tracking the snapped time instead of the ideal one would drift by a fraction of a stop
+// per frame. From the metered 2^−7 s the ideal times are 2^−4, 2^−1, 2^2 s, which snap to
+// 2^−4.2, 2^−0.7 and 2^2.1 s (re-snapping from the snapped 2^−4.2 would give 2^−1.4 s instead).
+TEST(PaperStrategy, SnappingIsAccountedForInTheSpacing) {
+    CameraCapabilities caps = standard_camera();
+    caps.shutter_speeds_s.clear();
+    for (int k = 0; k <= 26; ++k) caps.shutter_speeds_s.push_back(std::exp2(0.7 * k - 14.0));
+    StrategyLimits limits;
+    limits.max_exposure_s = 16.0;
+    auto s = paper(caps, limits);
+    Scene scene{500.0 / (std::exp2(2.0) / 16.0), 1.0, std::exp2(0.7 * 10 - 14.0)};
+    const auto taken = run(*s, scene, caps);
+    ASSERT_EQ(taken.size(), 4u);
+    const double expected_log2[] = {-7.0, -4.2, -0.7, 2.1};
+    for (int i = 0; i < 4; ++i) EXPECT_NEAR(std::log2(taken[i].settings.shutter_s), expected_log2[i], 1e-9) << i;
+    // On average the frames stay 3 stops apart.
+    EXPECT_NEAR((std::log2(taken[3].settings.shutter_s) - std::log2(taken[0].settings.shutter_s)) / 3.0, 3.03, 0.01);
+}
+
+TEST(PaperStrategy, WithoutAvTheCameraIsMeteredInSoftware) {
+    const auto caps = standard_camera(/*av=*/false);
+    auto s = paper(caps);
+    // The trial at f/4 1/60 s sees a uniform 4096 DN; the meter wants 12.5% of 16380 = 2047.5 DN,
+    // half the exposure: 1/120 s, which the camera lists as 1/125. That frame is imageA; the sun
+    // then needs the f/16 loop from 2/125 s (snapped 1/60).
+    const double low = 4096.0 * 960.0;
+    const auto taken = run(*s, {low, 1.5e10}, caps);
+    ASSERT_GE(taken.size(), 3u);
+    EXPECT_FALSE(taken[0].metered);
+    EXPECT_EQ(taken[0].reason, "meter_trial");
+    EXPECT_DOUBLE_EQ(taken[0].settings.shutter_s, 1.0 / 60);
+    EXPECT_EQ(taken[1].reason, "meter");
+    EXPECT_DOUBLE_EQ(taken[1].settings.shutter_s, 1.0 / 125);
+    EXPECT_EQ(taken[2].reason, "saturated");
+    EXPECT_DOUBLE_EQ(taken[2].settings.f_number, 16.0);
+    EXPECT_DOUBLE_EQ(taken[2].settings.shutter_s, 1.0 / 60);
+    for (const auto& t : taken) EXPECT_FALSE(t.metered);
+}
+
+TEST(PaperStrategy, SoftwareMeterReusesTheTrialWhenItIsAlreadyRight) {
+    const auto caps = standard_camera(/*av=*/false);
+    auto s = paper(caps);
+    const double low = 2047.5 * 960.0;  // the trial lands on the target
+    const auto taken = run(*s, {low, 1.0e6}, caps);
+    expect_sequence(taken, {{4, 1.0 / 60, "meter_trial"}});
+}
+
+TEST(FixedStrategy, ShootsTable31SnappedToTheCamera) {
+    const auto caps = standard_camera();
+    auto s = make_strategy("fixed", caps, {}, std::nullopt, UtcTime{});
+    const auto taken = run(*s, {1.0e3, 1.5e10}, caps);
+    expect_sequence(taken, {{4, 1.0, "table_3_1"},
+                            {4, 1.0 / 4, "table_3_1"},
+                            {4, 1.0 / 30, "table_3_1"},
+                            {16, 1.0 / 15, "table_3_1"},
+                            {16, 1.0 / 125, "table_3_1"},
+                            {16, 1.0 / 1000, "table_3_1"},
+                            {16, 1.0 / 8000, "table_3_1"}});
+    EXPECT_TRUE(has_flag(*s, "shadows_underexposed"));  // 1e3 · 1/16 = 62 DN in the 1 s frame
+    EXPECT_FALSE(has_flag(*s, "sun_clipped"));
+}
+
+TEST(FixedStrategy, FlagsASunTooBrightForTheShortestFrame) {
+    const auto caps = standard_camera();
+    auto s = make_strategy("fixed", caps, {}, std::nullopt, UtcTime{});
+    run(*s, {1.0e6, 1.0e11}, caps);
+    EXPECT_TRUE(has_flag(*s, "sun_clipped"));
+    EXPECT_FALSE(has_flag(*s, "shadows_underexposed"));
+}
+
+TEST(Bracket1Strategy, CoversTheWholeRangeOneStopApart) {
+    const auto caps = standard_camera();
+    auto s = make_strategy("bracket1", caps, {}, std::nullopt, UtcTime{});
+    const auto taken = run(*s, {1.0e3, 1.0e10}, caps);
+    // f/16 1/8000 s (factor 4.9e-7) to f/4 2 s (0.125): 18 stops, 19 frames.
+    ASSERT_EQ(taken.size(), 19u);
+    EXPECT_DOUBLE_EQ(taken.front().settings.f_number, 16.0);
+    EXPECT_DOUBLE_EQ(taken.front().settings.shutter_s, 1.0 / 8000);
+    EXPECT_DOUBLE_EQ(taken.back().settings.f_number, 4.0);
+    EXPECT_DOUBLE_EQ(taken.back().settings.shutter_s, 2.0);
+    for (std::size_t i = 1; i < taken.size(); ++i) {
+        const double step = std::log2(exposure_factor(taken[i].settings) / exposure_factor(taken[i - 1].settings));
+        EXPECT_NEAR(step, 1.0, 0.35) << i;
+    }
+}
+
+TEST(MakeStrategy, UnknownNameListsTheAllowedOnes) {
+    try {
+        make_strategy("hdr", standard_camera(), {}, std::nullopt, UtcTime{});
+        FAIL() << "no exception";
+    } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("fixed, paper, predictive, bracket1"), std::string::npos);
+    }
+}
+
+TEST(MakeStrategy, RejectsInconsistentLimits) {
+    StrategyLimits limits;
+    limits.thresholds.saturated_dn = 400;
+    EXPECT_THROW(make_strategy("paper", standard_camera(), limits, std::nullopt, UtcTime{}), std::invalid_argument);
+    limits = {};
+    limits.max_exposure_s = 1e-5;  // no shutter speed of the camera is that short
+    EXPECT_THROW(make_strategy("paper", standard_camera(), limits, std::nullopt, UtcTime{}), std::invalid_argument);
+}
+
+// --- predictive --------------------------------------------------------------------------------
+
+const UtcTime kNow = UtcTime{} + std::chrono::hours(24 * 365 * 56);
+
+SkyRadianceSummary summary_of(const Scene& scene, double peak, UtcTime at) {
+    SkyRadianceSummary s;
+    s.captured_at = at;
+    s.low_dn_per_exposure = scene.low;
+    s.high_dn_per_exposure = scene.high;
+    s.peak_dn_per_exposure = peak;
+    return s;
+}
+
+std::unique_ptr<ExposureStrategy> predictive(const std::optional<SkyRadianceSummary>& previous,
+                                             const StrategyLimits& limits = {}) {
+    return make_strategy("predictive", standard_camera(), limits, previous, kNow);
+}
+
+TEST(PredictiveStrategy, PlansTheFewestFramesThreeStopsApartFromTheSummary) {
+    const auto caps = standard_camera();
+    // Sky from 4e5 to 2e6, sun 1.5e10: with a quarter stop of margin the shortest frame should keep
+    // the sun under 9000/2^0.25 (factor ≤ 5.0e-7; the camera's shortest, f/16 1/8000 s, is 4.88e-7)
+    // and the longest lift 4e5 above 500·2^0.25 (factor ≥ 1.49e-3): 11.6 stops → 4 steps, 5 frames.
+    const Scene scene{4.0e5, 1.5e10};
+    auto s = predictive(summary_of({4.0e5, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1)));
+    const auto taken = run(*s, scene, caps);
+    ASSERT_EQ(taken.size(), 5u);
+    for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
+    for (const auto& t : taken) EXPECT_FALSE(t.metered);
+    for (std::size_t i = 1; i < taken.size(); ++i) {
+        const double step = std::log2(exposure_factor(taken[i].settings) / exposure_factor(taken[i - 1].settings));
+        EXPECT_NEAR(step, 3.0, 0.5) << i;
+    }
+    EXPECT_FALSE(judge(scene, taken.front().settings, {}).saturated);
+    EXPECT_FALSE(judge(scene, taken.back().settings, {}).underexposed);
+    EXPECT_TRUE(s->flags().empty());
+    // `paper` needs a metering frame on top: Av, one dark frame, four f/16 frames.
+    auto reference = paper(caps);
+    EXPECT_EQ(run(*reference, scene, caps).size(), 6u);
+}
+
+TEST(PredictiveStrategy, OvercastNeedsOneFrameAndNoMeter) {
+    const auto caps = standard_camera();
+    const Scene scene{4.0e4, 2.0e5};  // 2.3 stops of sky, no sun
+    auto s = predictive(summary_of(scene, 2.0e5, kNow - std::chrono::minutes(1)));
+    const auto taken = run(*s, scene, caps);
+    ASSERT_EQ(taken.size(), 1u);
+    EXPECT_EQ(taken[0].reason, "plan");
+    const auto a = judge(scene, taken[0].settings, {});
+    EXPECT_FALSE(a.saturated);
+    EXPECT_FALSE(a.underexposed);
+}
+
+TEST(PredictiveStrategy, ExtendsShorterWhenTheSunComesOut) {
+    const auto caps = standard_camera();
+    // Planned for an overcast sky; now the sun is out at 1.5e10.
+    const Scene now{4.0e4, 1.5e10};
+    auto s = predictive(summary_of({4.0e4, 2.0e5}, 2.0e5, kNow - std::chrono::minutes(1)));
+    const auto taken = run(*s, now, caps);
+    ASSERT_GE(taken.size(), 2u);
+    EXPECT_EQ(taken[0].reason, "plan");
+    for (std::size_t i = 1; i < taken.size(); ++i) EXPECT_EQ(taken[i].reason, "saturated") << i;
+    EXPECT_FALSE(judge(now, taken.back().settings, {}).saturated);
+    for (std::size_t i = 2; i < taken.size(); ++i) {
+        const double step = std::log2(exposure_factor(taken[i - 1].settings) / exposure_factor(taken[i].settings));
+        EXPECT_GE(step, 0.3) << i;  // the last may be a clamp to 1/8000 s
+        EXPECT_LE(step, 3.5) << i;
+    }
+    EXPECT_TRUE(has_flag(*s, "plan_extended"));
+    EXPECT_FALSE(has_flag(*s, "sun_clipped"));
+}
+
+TEST(PredictiveStrategy, ExtendsLongerWhenTheSkyDarkens) {
+    const auto caps = standard_camera();
+    const Scene now{6.0e3, 6.0e4};  // three times darker than planned
+    auto s = predictive(summary_of({2.0e4, 2.0e5}, 2.0e5, kNow - std::chrono::minutes(1)));
+    const auto taken = run(*s, now, caps);
+    ASSERT_GE(taken.size(), 2u);
+    EXPECT_EQ(taken.back().reason, "underexposed");
+    EXPECT_FALSE(judge(now, taken.back().settings, {}).underexposed);
+    EXPECT_TRUE(has_flag(*s, "plan_extended"));
+}
+
+TEST(PredictiveStrategy, SkipsPlannedFramesTheSkyNoLongerNeeds) {
+    const auto caps = standard_camera();
+    // Planned for a sky down to 2e3; the dim part has brightened to 2e5.
+    const Scene now{2.0e5, 1.5e10};
+    const auto previous = summary_of({2.0e3, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1));
+    auto planned = predictive(previous);
+    const auto full = run(*planned, {2.0e3, 1.5e10}, caps);
+    auto s = predictive(previous);
+    const auto taken = run(*s, now, caps);
+    EXPECT_LT(taken.size(), full.size());
+    EXPECT_FALSE(judge(now, taken.back().settings, {}).underexposed);
+    EXPECT_FALSE(has_flag(*s, "plan_extended"));
+}
+
+TEST(PredictiveStrategy, SunClippedWhenEvenTheShortestPlannedFrameSaturates) {
+    const auto caps = standard_camera();
+    auto previous = summary_of({2.0e5, 2.0e6}, 1.0e11, kNow - std::chrono::minutes(1));
+    previous.peak_is_lower_bound = true;
+    auto s = predictive(previous);
+    const auto taken = run(*s, {2.0e5, 1.0e12}, caps);
+    EXPECT_DOUBLE_EQ(taken.front().settings.shutter_s, 1.0 / 8000);
+    EXPECT_DOUBLE_EQ(taken.front().settings.f_number, 16.0);
+    EXPECT_TRUE(has_flag(*s, "sun_clipped"));
+}
+
+TEST(PredictiveStrategy, FallsBackToPaperWithoutASummary) {
+    const auto caps = standard_camera();
+    const Scene scene{20000.0, 1.5e10};
+    auto s = predictive(std::nullopt);
+    auto reference = paper(caps);
+    const auto taken = run(*s, scene, caps);
+    const auto expected = run(*reference, scene, caps);
+    ASSERT_EQ(taken.size(), expected.size());
+    EXPECT_TRUE(taken[0].metered);
+    for (std::size_t i = 0; i < taken.size(); ++i) EXPECT_EQ(taken[i].settings, expected[i].settings);
+    EXPECT_TRUE(has_flag(*s, "fell_back_to_paper"));
+    EXPECT_EQ(s->name(), "predictive");
+}
+
+TEST(PredictiveStrategy, FallsBackAfterALongGapButNotAShortOne) {
+    const auto caps = standard_camera();
+    const Scene scene{4.0e4, 2.0e5};
+    auto stale = predictive(summary_of(scene, 2.0e5, kNow - std::chrono::minutes(11)));
+    EXPECT_TRUE(run(*stale, scene, caps).front().metered);
+    EXPECT_TRUE(has_flag(*stale, "fell_back_to_paper"));
+    auto fresh = predictive(summary_of(scene, 2.0e5, kNow - std::chrono::minutes(9)));
+    EXPECT_FALSE(run(*fresh, scene, caps).front().metered);
+    EXPECT_FALSE(has_flag(*fresh, "fell_back_to_paper"));
+    StrategyLimits limits;
+    limits.predictive_max_gap = std::chrono::minutes(5);  // configurable
+    auto configured = predictive(summary_of(scene, 2.0e5, kNow - std::chrono::minutes(9)), limits);
+    EXPECT_TRUE(has_flag(*configured, "fell_back_to_paper"));
+    auto invalid = predictive(SkyRadianceSummary{});
+    EXPECT_TRUE(has_flag(*invalid, "fell_back_to_paper"));
+}
+
+// --- thresholds, mask, analysis ------------------------------------------------------------------
+
+TEST(ExposureThresholds, ScaleWithTheWhiteLevel) {
+    const ExposureThresholds t;
+    const auto s = t.scaled_to(4095);
+    EXPECT_EQ(s.underexposed_dn, 125);
+    EXPECT_EQ(s.saturated_dn, 2250);
+    EXPECT_EQ(s.reference_white_level_dn, 4095);
+    EXPECT_EQ(s.tolerance_pixels, t.tolerance_pixels);
+    const auto same = t.scaled_to(16380);
+    EXPECT_EQ(same.underexposed_dn, 500);
+    EXPECT_EQ(same.saturated_dn, 9000);
+    EXPECT_EQ(t.scaled_to(65535).saturated_dn, 36008);  // 9000 · 65535/16380 = 36008.2
+    EXPECT_THROW(t.scaled_to(0), std::invalid_argument);
+}
+
+Calibration test_calibration(int w, int h) {
+    Calibration c;
+    c.id = "test";
+    c.width_px = w;
+    c.height_px = h;
+    c.fisheye = {w / 2.0 + 1.3, h / 2.0 - 0.7, h * 0.45, 0.0};
+    return c;
+}
+
+void expect_mask_matches_is_sky(const Calibration& c, int w, int h) {
+    const SkyMask mask(c, w, h);
+    const double sx = static_cast<double>(c.width_px) / w, sy = static_cast<double>(c.height_px) / h;
+    std::uint64_t count = 0;
+    for (int y = 0; y < h; ++y) {
+        for (int x = 0; x < w; ++x) {
+            const auto d = c.direction_of_pixel((x + 0.5) * sx - 0.5, (y + 0.5) * sy - 0.5);
+            const bool sky = d && c.is_sky(*d);
+            ASSERT_EQ(mask.contains(x, y), sky) << x << "," << y;
+            count += sky;
+        }
+    }
+    EXPECT_EQ(mask.pixel_count(), count);
+    EXPECT_GT(count, 0u);
+}
+
+TEST(SkyMask, SpansAreExactlyTheSkyPixels) { expect_mask_matches_is_sky(test_calibration(160, 120), 160, 120); }
+
+TEST(SkyMask, HorizonObstructionSplitsRows) {
+    auto c = test_calibration(160, 120);
+    c.horizon_min_elevation_deg.assign(360, 2.0);
+    // A building to the north (image top): rows through it break into a left and a right run.
+    for (int az = -15; az <= 15; ++az) c.horizon_min_elevation_deg[static_cast<std::size_t>((az + 360) % 360)] = 30.0;
+    expect_mask_matches_is_sky(c, 160, 120);
+    const SkyMask plain(test_calibration(160, 120), 160, 120);
+    const SkyMask masked(c, 160, 120);
+    EXPECT_LT(masked.pixel_count(), plain.pixel_count());
+    EXPECT_GT(masked.spans().size(), plain.spans().size());  // the obstruction breaks rows in two
+}
+
+TEST(SkyMask, CanBeBuiltForAnotherResolution) {
+    expect_mask_matches_is_sky(test_calibration(160, 120), 80, 60);
+}
+
+TEST(SkyMask, RejectsDegenerateInput) {
+    EXPECT_THROW(SkyMask(test_calibration(16, 16), 0, 16), std::invalid_argument);
+    Calibration c;
+    EXPECT_THROW(SkyMask(c, 16, 16), std::invalid_argument);
+}
+
+RawFrame random_frame(int w, int h, int black, std::uint32_t seed) {
+    RawFrame f;
+    f.width_px = w;
+    f.height_px = h;
+    f.black_level_dn = black;
+    f.cfa_dn.resize(static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
+    std::mt19937 rng(seed);
+    std::uniform_int_distribution<int> dn(0, 16380);
+    for (auto& v : f.cfa_dn) v = static_cast<std::uint16_t>(dn(rng));
+    return f;
+}
+
+TEST(AnalyzeFrame, FastPathAgreesWithTheReference) {
+    // Wide enough that rows hold several 256-pixel blocks plus a remainder.
+    const auto c = test_calibration(1200, 700);
+    const SkyMask mask(c, 1200, 700);
+    for (int black : {0, 256, 2047}) {
+        const auto frame = random_frame(1200, 700, black, static_cast<std::uint32_t>(black + 7));
+        const auto fast = analyze_frame(frame, mask, {});
+        const auto ref = analyze_frame_reference(frame, mask, {});
+        EXPECT_EQ(fast.sky_pixels, ref.sky_pixels);
+        EXPECT_EQ(fast.saturated_pixels, ref.saturated_pixels);
+        EXPECT_EQ(fast.underexposed_pixels, ref.underexposed_pixels);
+        EXPECT_EQ(fast.max_dn, ref.max_dn);
+        EXPECT_DOUBLE_EQ(fast.saturated_sky_fraction, ref.saturated_sky_fraction);
+        EXPECT_GT(fast.saturated_pixels, 0u);
+        EXPECT_GT(fast.underexposed_pixels, 0u);
+    }
+}
+
+TEST(AnalyzeFrame, OnlySkyPixelsCountAndThresholdsAreAboveBlack) {
+    const auto c = test_calibration(64, 48);
+    const SkyMask mask(c, 64, 48);
+    RawFrame f;
+    f.width_px = 64;
+    f.height_px = 48;
+    f.black_level_dn = 100;
+    f.cfa_dn.assign(64 * 48, 16380);  // everything outside the circle is saturated
+    for (const auto& s : mask.spans()) {
+        for (int x = s.x_begin; x < s.x_end; ++x) f.cfa_dn[static_cast<std::size_t>(s.y * 64 + x)] = 100 + 600;
+    }
+    auto a = analyze_frame(f, mask, {});
+    EXPECT_EQ(a.sky_pixels, mask.pixel_count());
+    EXPECT_EQ(a.saturated_pixels, 0u);
+    EXPECT_EQ(a.underexposed_pixels, 0u);
+    EXPECT_EQ(a.max_dn, 600);
+    EXPECT_FALSE(a.saturated);
+    EXPECT_FALSE(a.underexposed);
+    // 599 above black is underexposed with a threshold of 600; 8999 is not saturated, 9000 is.
+    ExposureThresholds t;
+    t.underexposed_dn = 601;
+    t.tolerance_pixels = 0;
+    a = analyze_frame(f, mask, t);
+    EXPECT_EQ(a.underexposed_pixels, mask.pixel_count());
+    EXPECT_DOUBLE_EQ(a.underexposed_sky_fraction, 1.0);
+    const auto& s0 = mask.spans()[mask.spans().size() / 2];
+    f.cfa_dn[static_cast<std::size_t>(s0.y * 64 + s0.x_begin)] = 100 + 8999;
+    EXPECT_EQ(analyze_frame(f, mask, {}).saturated_pixels, 0u);
+    f.cfa_dn[static_cast<std::size_t>(s0.y * 64 + s0.x_begin)] = 100 + 9000;
+    EXPECT_EQ(analyze_frame(f, mask, {}).saturated_pixels, 1u);
+}
+
+TEST(AnalyzeFrame, AHandfulOfHotPixelsDoesNotCountAsSaturation) {
+    const auto c = test_calibration(64, 48);
+    const SkyMask mask(c, 64, 48);
+    RawFrame f;
+    f.width_px = 64;
+    f.height_px = 48;
+    f.cfa_dn.assign(64 * 48, 2000);
+    ExposureThresholds t;
+    t.tolerance_pixels = 5;
+    int placed = 0;
+    for (const auto& s : mask.spans()) {
+        if (placed == 5) break;
+        f.cfa_dn[static_cast<std::size_t>(s.y * 64 + s.x_begin)] = 16380;  // hot
+        ++placed;
+    }
+    auto a = analyze_frame(f, mask, t);
+    EXPECT_EQ(a.saturated_pixels, 5u);
+    EXPECT_FALSE(a.saturated);
+    const auto& s = mask.spans()[mask.spans().size() / 2];
+    f.cfa_dn[static_cast<std::size_t>(s.y * 64 + s.x_begin + 1)] = 16380;
+    a = analyze_frame(f, mask, t);
+    EXPECT_EQ(a.saturated_pixels, 6u);
+    EXPECT_TRUE(a.saturated);
+    // Dead pixels likewise.
+    for (auto& v : f.cfa_dn) v = v == 16380 ? 0 : 2000;
+    a = analyze_frame(f, mask, t);
+    EXPECT_EQ(a.underexposed_pixels, 6u);
+    EXPECT_TRUE(a.underexposed);
+    EXPECT_FALSE(a.saturated);
+}
+
+TEST(AnalyzeFrame, ScaledThresholdsJudgeAFourteenBitCamera) {
+    const auto c = test_calibration(64, 48);
+    const SkyMask mask(c, 64, 48);
+    RawFrame f;
+    f.width_px = 64;
+    f.height_px = 48;
+    f.white_level_dn = 4095;
+    f.cfa_dn.assign(64 * 48, 2300);  // above 2250 (9000 scaled to 12 bits), below 9000
+    EXPECT_FALSE(analyze_frame(f, mask, {}).saturated);
+    EXPECT_TRUE(analyze_frame(f, mask, ExposureThresholds{}.scaled_to(f.white_level_dn)).saturated);
+}
+
+TEST(AnalyzeFrame, RejectsAMaskOfAnotherSize) {
+    const SkyMask mask(test_calibration(64, 48), 64, 48);
+    RawFrame f;
+    f.width_px = 32;
+    f.height_px = 24;
+    f.cfa_dn.assign(32 * 24, 0);
+    EXPECT_THROW(analyze_frame(f, mask, {}), std::invalid_argument);
+}
+
+TEST(CentreWeightedMean, WeightsTheCentreMore) {
+    RawFrame f;
+    f.width_px = 64;
+    f.height_px = 64;
+    f.black_level_dn = 10;
+    f.cfa_dn.assign(64 * 64, 10 + 100);
+    EXPECT_NEAR(centre_weighted_mean_dn(f), 100.0, 1e-9);
+    for (int y = 24; y < 40; ++y)
+        for (int x = 24; x < 40; ++x) f.cfa_dn[static_cast<std::size_t>(y * 64 + x)] = 10 + 1100;
+    // The centre patch is 1/16 of the area but carries more than 1/16 of the weight.
+    EXPECT_GT(centre_weighted_mean_dn(f), 100.0 + 1000.0 / 16.0 * 1.5);
+}
+
+}  // namespace
+}  // namespace skyprobe
