@@ -6,7 +6,9 @@ if(SKYPROBE_DAEMON_SOURCES)
   target_include_directories(skyprobe_daemon_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
   target_link_libraries(skyprobe_daemon_core PUBLIC skyprobe_storage skyprobe_hdr skyprobe_capture skyprobe_config
     PRIVATE skyprobe_warnings PkgConfig::HTTPLIB PkgConfig::SYSTEMD)
-  add_executable(skyprobed main.cpp)
+  # skyprobed parses its options with the CLI's strict shared parser (tools/skyprobe/options.*).
+  add_executable(skyprobed main.cpp ${PROJECT_SOURCE_DIR}/tools/skyprobe/options.cpp)
+  target_include_directories(skyprobed PRIVATE ${PROJECT_SOURCE_DIR}/tools)
   target_link_libraries(skyprobed PRIVATE skyprobe_daemon_core skyprobe_warnings)
   install(TARGETS skyprobed RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})
 endif()
@@ -32,3 +34,6 @@ set_source_files_properties(${PROJECT_SOURCE_DIR}/tools/skyprobe/bench_machine.c
 # `skyprobe bench --score` decodes HDRMerge's Deflate-compressed float DNG itself.
 find_package(ZLIB REQUIRED)
 target_link_libraries(skyprobe PRIVATE ZLIB::ZLIB)
+
+# The unit, sysusers snippet, udev rule and example config (systemd/CMakeLists.txt).
+add_subdirectory(${PROJECT_SOURCE_DIR}/systemd ${PROJECT_BINARY_DIR}/systemd)

@@ -1,0 +1,51 @@
+// The HTTP API (cpp-httplib): JSON under /api/v1, /healthz, /metrics, downloads with ETag,
+// Last-Modified, If-None-Match and Range. A bounded thread pool, read/write timeouts and a payload
+// limit keep clients from stalling capture; files are streamed from the archive, never loaded whole.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <thread>
+
+namespace httplib {
+class Server;
+}
+
+namespace skyprobe::daemon {
+
+class Service;
+
+struct HttpOptions {
+    std::string host = "127.0.0.1";
+    int port = 8080;  // 0 picks a free port
+    int threads = 4;
+    int read_timeout_s = 5;
+    int write_timeout_s = 10;
+    std::size_t max_payload_bytes = 64 * 1024;
+};
+
+class HttpApi {
+public:
+    HttpApi(Service& service, HttpOptions options);
+    ~HttpApi();
+    // Binds (throws std::runtime_error naming the address when it cannot) and serves on a thread.
+    void start();
+    void stop();
+    int port() const { return port_; }
+    const std::string& host() const { return options_.host; }
+
+private:
+    void install_routes();
+    Service& service_;
+    HttpOptions options_;
+    std::unique_ptr<httplib::Server> server_;
+    std::thread thread_;
+    int port_ = 0;
+};
+
+// Constant-time comparison of a bearer token (no early exit on the first differing byte).
+bool tokens_equal(const std::string& a, const std::string& b);
+// RFC 7231 IMF-fixdate, e.g. "Sun, 13 Dec 2026 10:15:00 GMT".
+std::string http_date(std::int64_t unix_seconds);
+
+}  // namespace skyprobe::daemon

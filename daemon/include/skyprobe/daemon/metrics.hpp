@@ -1,0 +1,53 @@
+// Counters the capture loop and the HTTP server update, rendered in the Prometheus text format.
+// Lock-free atomics: /metrics never waits for a probe.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <string>
+
+namespace skyprobe::daemon {
+
+// Failure kinds are a fixed, small set so label cardinality stays bounded.
+enum class FailureKind { camera, storage_full, storage, pipeline, count_ };
+const char* to_string(FailureKind kind);
+
+class Metrics {
+public:
+    void record_probe(int frames, double probe_seconds, double camera_seconds, double service_overhead_seconds);
+    void record_failure(FailureKind kind);
+    void record_skipped_slots(std::uint64_t n) { skipped_slots_ += n; }
+    void record_http(int status);
+
+    std::uint64_t probes() const { return probes_; }
+    std::uint64_t frames() const { return frames_; }
+    std::uint64_t failures(FailureKind kind) const { return failures_[static_cast<int>(kind)]; }
+    std::uint64_t failures_total() const;
+    std::uint64_t skipped_slots() const { return skipped_slots_; }
+
+    // Gauges sampled at render time by the caller.
+    struct Gauges {
+        double uptime_s = 0.0;
+        std::uint64_t disk_free_bytes = 0;
+        std::uint64_t archive_bytes = 0;
+        bool camera_available = false;
+        bool camera_simulated = false;
+        bool degraded = false;
+        bool paused = false;
+        std::int64_t catalog_probes = 0;
+    };
+    std::string render_prometheus(const Gauges& gauges) const;
+
+private:
+    std::atomic<std::uint64_t> probes_{0};
+    std::atomic<std::uint64_t> frames_{0};
+    std::atomic<std::uint64_t> failures_[static_cast<int>(FailureKind::count_)]{};
+    std::atomic<std::uint64_t> skipped_slots_{0};
+    // Durations as integer microseconds so they can be atomics; sums stay exact far past decades.
+    std::atomic<std::uint64_t> probe_us_sum_{0};
+    std::atomic<std::uint64_t> camera_us_sum_{0};
+    std::atomic<std::uint64_t> overhead_us_sum_{0};
+    std::atomic<std::uint64_t> http_2xx_{0}, http_3xx_{0}, http_4xx_{0}, http_5xx_{0};
+};
+
+}  // namespace skyprobe::daemon

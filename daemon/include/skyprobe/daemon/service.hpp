@@ -1,0 +1,164 @@
+// The observatory service: owns the config, the clock, the camera, the archive and the capture
+// loop thread, and exposes the state the HTTP API and systemd report. The daemon never exits
+// because of a camera: failures become failed attempts in the catalog and a degraded state.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "skyprobe/capture/calibration.hpp"
+#include "skyprobe/capture/camera.hpp"
+#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/strategy.hpp"
+#include "skyprobe/config/config.hpp"
+#include "skyprobe/daemon/metrics.hpp"
+#include "skyprobe/daemon/scheduler.hpp"
+#include "skyprobe/daemon/systemd_notify.hpp"
+#include "skyprobe/daemon/time_zone.hpp"
+#include "skyprobe/storage/archive.hpp"
+
+namespace skyprobe::daemon {
+
+class HttpApi;
+
+enum class ServiceState { starting, capturing, sleeping, paused, degraded, stopping };
+const char* to_string(ServiceState s);
+
+struct CameraSetup {
+    std::unique_ptr<Camera> camera;
+    Calibration calibration;
+};
+// Builds the configured camera (simulated for backend "sim"). May throw: the service retries later.
+using CameraFactory = std::function<CameraSetup(const DaemonConfig&, Clock&)>;
+CameraSetup make_configured_camera(const DaemonConfig& config, Clock& clock);
+// The system clock, or for the simulator an accelerated one when clock.speed/start ask for it.
+std::unique_ptr<Clock> make_configured_clock(const DaemonConfig& config);
+
+struct ServiceOptions {
+    DaemonConfig config;
+    std::optional<std::filesystem::path> config_file;  // re-read on reload()
+    std::unique_ptr<Clock> clock;                      // null: make_configured_clock(config)
+    CameraFactory camera_factory;                      // null: make_configured_camera
+    std::shared_ptr<StorageIo> storage_io;             // null: the real file system
+    std::shared_ptr<FreeSpaceProbe> free_space;        // null: statvfs
+    bool serve_http = true;
+};
+
+struct LastError {
+    UtcTime time{};
+    std::string message;
+};
+
+struct ServiceStatus {
+    ServiceState state = ServiceState::starting;
+    std::optional<UtcTime> sleeping_until;  // set while sleeping (night / polar night)
+    std::vector<std::string> degraded_reasons;  // disk_full, camera_unavailable, storage_error
+    bool paused = false;
+    CameraIdentity camera;
+    bool camera_connected = false;
+    std::optional<ProbeRow> last_probe;
+    std::optional<UtcTime> next_probe_at;
+    std::int64_t probes_today = 0;  // in the site's time zone
+    StorageHealth storage;
+    std::uint64_t archive_bytes = 0;
+    UtcTime clock_now{};
+    double clock_speed = 1.0;
+    UtcTime started_at{};
+    double uptime_s = 0.0;  // real seconds
+    std::optional<LastError> last_error;
+    std::uint64_t consecutive_failures = 0;
+    bool loop_alive = false;
+    std::string summary() const;  // one line for sd_notify STATUS= and the log
+};
+
+class Service {
+public:
+    explicit Service(ServiceOptions options);  // validates; throws ConfigError / StorageError
+    ~Service();
+    Service(const Service&) = delete;
+    Service& operator=(const Service&) = delete;
+
+    // Opens the archive (recovery), starts the HTTP server and the capture loop, sends READY=1.
+    void start();
+    // Stops within a few seconds: a probe in progress is abandoned (the camera's clock waits are
+    // interrupted) or, when it is already being archived, finished. Idempotent.
+    void stop();
+
+    // Re-reads the config file. Returns false (logging the reason, keeping the old config) when
+    // it is invalid. Keys that need a restart (data_dir, listen, camera, clock) are reported.
+    bool reload();
+    bool apply_config(const DaemonConfig& config);
+
+    // Control (the HTTP API checks the token).
+    void request_capture();
+    void pause();
+    void resume();
+
+    ServiceStatus status() const;
+    DaemonConfig config() const;
+    const TimeZone& time_zone() const;  // the site's
+    Archive& archive() { return *archive_; }
+    Catalog& catalog() { return archive_->catalog(); }
+    Metrics& metrics() { return metrics_; }
+    Clock& clock() { return *clock_; }
+    // The bound HTTP port (useful with port 0), 0 when not serving.
+    int http_port() const;
+    std::string base_url() const;
+
+private:
+    void loop();
+    void capture_once(std::optional<UtcTime> slot);
+    bool sleep_until_interruptible(UtcTime t);
+    bool ensure_camera();
+    void set_state(ServiceState s, std::optional<UtcTime> until = {});
+    void record_failure(FailureKind kind, const std::string& reason);
+    void refresh_storage_health();
+    void maybe_enforce_retention(UtcTime now);
+    void notify_status() const;
+    Metrics::Gauges gauges() const;
+    friend class HttpApi;
+
+    ServiceOptions options_;
+    std::unique_ptr<Clock> clock_;
+    CameraFactory camera_factory_;
+    std::unique_ptr<Archive> archive_;
+    std::unique_ptr<HttpApi> http_;
+    SystemdNotifier notifier_;
+    Metrics metrics_;
+    TimeZone time_zone_;
+    std::chrono::steady_clock::time_point started_real_;
+
+    mutable std::mutex mutex_;  // everything below
+    DaemonConfig config_;
+    Scheduler scheduler_;
+    std::unique_ptr<Camera> camera_;
+    std::optional<Calibration> calibration_;
+    CameraIdentity camera_identity_;
+    bool camera_connected_ = false;
+    std::optional<SkyRadianceSummary> previous_summary_;
+    ServiceState state_ = ServiceState::starting;
+    std::optional<UtcTime> sleeping_until_;
+    std::optional<UtcTime> next_probe_at_;
+    std::optional<ProbeRow> last_probe_;
+    std::optional<LastError> last_error_;
+    StorageHealth storage_health_;
+    bool storage_error_ = false;
+    std::uint64_t consecutive_failures_ = 0;
+    std::optional<UtcTime> last_retention_;
+    bool paused_ = false;
+    bool capture_requested_ = false;
+    bool stop_requested_ = false;
+    bool probing_ = false;  // the loop is inside a probe: control requests must not interrupt the clock
+    std::atomic<bool> loop_alive_{false};
+    std::thread thread_;
+};
+
+}  // namespace skyprobe::daemon

@@ -1,0 +1,508 @@
+#include "skyprobe/daemon/http_api.hpp"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <ctime>
+#include <set>
+
+#include <httplib.h>
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include "skyprobe/daemon/service.hpp"
+#include "skyprobe/storage/paths.hpp"
+
+namespace skyprobe::daemon {
+
+using nlohmann::json;
+
+bool tokens_equal(const std::string& a, const std::string& b) {
+    unsigned char diff = a.size() == b.size() ? 0 : 1;
+    const std::size_t n = std::max(a.size(), b.size());
+    for (std::size_t i = 0; i < n; ++i) {
+        const unsigned char x = i < a.size() ? static_cast<unsigned char>(a[i]) : 0;
+        const unsigned char y = i < b.size() ? static_cast<unsigned char>(b[i]) : 0;
+        diff |= static_cast<unsigned char>(x ^ y);
+    }
+    return diff == 0;
+}
+
+std::string http_date(std::int64_t unix_seconds) {
+    const std::time_t t = static_cast<std::time_t>(unix_seconds);
+    std::tm tm{};
+    gmtime_r(&t, &tm);
+    char buf[64];
+    std::strftime(buf, sizeof buf, "%a, %d %b %Y %H:%M:%S GMT", &tm);
+    return buf;
+}
+
+namespace {
+
+constexpr std::size_t kMaxParamBytes = 256;
+constexpr std::size_t kStreamChunkBytes = 64 * 1024;
+
+// A client error with its HTTP status and a stable machine-readable code.
+struct ApiError {
+    int status;
+    std::string code;
+    std::string message;
+};
+
+void send_json(httplib::Response& res, int status, const json& body) {
+    res.status = status;
+    res.set_content(body.dump(), "application/json");
+}
+
+void send_error(httplib::Response& res, const ApiError& e) {
+    send_json(res, e.status, json{{"error", {{"code", e.code}, {"message", e.message}}}});
+}
+
+std::string iso(UtcTime t) { return format_iso8601_utc(t); }
+
+json site_json(const Site& s) {
+    return {{"latitude_deg", s.latitude_deg}, {"longitude_deg", s.longitude_deg}, {"elevation_m", s.elevation_m}};
+}
+
+json probe_json(const ProbeRow& p, bool with_frames) {
+    const std::string base = "/api/v1/probes/" + std::to_string(p.id);
+    json j{{"id", p.id},
+           {"capture_start", iso(p.capture_start)},
+           {"capture_end", iso(p.capture_end)},
+           {"site", site_json(p.site)},
+           {"strategy", p.strategy},
+           {"calibration_id", p.calibration_id},
+           {"camera", {{"backend", p.camera_backend}, {"model", p.camera_model}, {"simulated", p.simulated}}},
+           {"simulated", p.simulated},
+           {"flags", p.flags},
+           {"frame_count", p.frame_count},
+           {"sun", {{"azimuth_deg", p.sun_azimuth_deg}, {"elevation_deg", p.sun_elevation_deg}}},
+           {"motion_dropped_samples", p.motion_dropped_samples},
+           {"status", to_string(p.status)},
+           {"url", base},
+           {"exr", {{"url", base + ".exr"}, {"bytes", p.exr_byte_size}, {"sha256", p.exr_sha256}}},
+           {"jpeg", p.jpeg_path.empty() ? json(nullptr) : json{{"url", base + ".jpg"}, {"bytes", p.jpeg_byte_size}}}};
+    if (with_frames) {
+        json frames = json::array();
+        for (const auto& f : p.frames) {
+            frames.push_back({{"index", f.index},
+                              {"f_number", f.settings.f_number},
+                              {"shutter_s", f.settings.shutter_s},
+                              {"iso", f.settings.iso},
+                              {"exposure_start", iso(f.exposure_start)},
+                              {"exposure_end", iso(f.exposure_end)},
+                              {"saturated_sky_fraction", f.saturated_sky_fraction},
+                              {"underexposed_sky_fraction", f.underexposed_sky_fraction},
+                              {"reason", f.reason},
+                              {"raw_kept", f.raw_path.has_value()}});
+        }
+        j["frames"] = std::move(frames);
+    }
+    return j;
+}
+
+json status_json(const ServiceStatus& s, const Service& service) {
+    std::string detail = to_string(s.state);
+    if (s.state == ServiceState::sleeping && s.sleeping_until) detail += " until " + iso(*s.sleeping_until);
+    if (s.state == ServiceState::degraded) {
+        detail += " (";
+        for (std::size_t i = 0; i < s.degraded_reasons.size(); ++i) detail += (i ? ", " : "") + s.degraded_reasons[i];
+        detail += ")";
+    }
+    json j{{"state", to_string(s.state)},
+           {"state_detail", detail},
+           {"sleeping_until", s.sleeping_until ? json(iso(*s.sleeping_until)) : json(nullptr)},
+           {"degraded_reasons", s.degraded_reasons},
+           {"paused", s.paused},
+           {"camera",
+            {{"backend", s.camera.backend},
+             {"make", s.camera.make},
+             {"model", s.camera.model},
+             {"serial", s.camera.serial},
+             {"connected", s.camera_connected},
+             {"simulated", s.camera.simulated}}},
+           {"last_probe", s.last_probe ? probe_json(*s.last_probe, false) : json(nullptr)},
+           {"next_probe_at", s.next_probe_at && !s.paused ? json(iso(*s.next_probe_at)) : json(nullptr)},
+           {"probes_today", s.probes_today},
+           {"time_zone", service.time_zone().name()},
+           {"disk",
+            {{"free_bytes", s.storage.free_bytes},
+             {"min_free_bytes", s.storage.min_free_bytes},
+             {"archive_bytes", s.archive_bytes},
+             {"degraded", s.storage.degraded}}},
+           {"clock", {{"now", iso(s.clock_now)}, {"speed", s.clock_speed}}},
+           {"uptime_s", s.uptime_s},
+           {"consecutive_failures", s.consecutive_failures},
+           {"last_error", s.last_error ? json{{"time", iso(s.last_error->time)}, {"message", s.last_error->message}}
+                                       : json(nullptr)}};
+    return j;
+}
+
+std::int64_t parse_id(const std::string& text) {
+    if (text.empty() || text.size() > 18 ||
+        !std::all_of(text.begin(), text.end(), [](char c) { return c >= '0' && c <= '9'; })) {
+        throw ApiError{400, "bad_id", "probe id '" + text.substr(0, 40) + "' is not a positive integer"};
+    }
+    std::int64_t id = 0;
+    std::from_chars(text.data(), text.data() + text.size(), id);
+    if (id <= 0) throw ApiError{400, "bad_id", "probe id must be positive"};
+    return id;
+}
+
+UtcTime parse_time_param(const std::string& name, const std::string& text) {
+    if (text.size() > 40) throw ApiError{400, "bad_parameter", name + " is too long"};
+    try {
+        return parse_iso8601(text);
+    } catch (const std::exception& e) {
+        throw ApiError{400, "bad_parameter", name + ": '" + text + "' is not an ISO-8601 time with a zone (" +
+                                                 e.what() + ")"};
+    }
+}
+
+void check_params(const httplib::Request& req, const std::set<std::string>& allowed) {
+    for (const auto& [key, value] : req.params) {
+        if (!allowed.count(key)) {
+            std::string list;
+            for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+            throw ApiError{400, "unknown_parameter",
+                           "unknown query parameter '" + key.substr(0, 40) + "' (allowed: " +
+                               (list.empty() ? "none" : list) + ")"};
+        }
+        if (value.size() > kMaxParamBytes) {
+            throw ApiError{400, "parameter_too_long", "query parameter '" + key + "' is longer than " +
+                                                          std::to_string(kMaxParamBytes) + " bytes"};
+        }
+        if (req.get_param_value_count(key) > 1) {
+            throw ApiError{400, "repeated_parameter", "query parameter '" + key + "' given more than once"};
+        }
+    }
+}
+
+// An open archive file, streamed with pread: HTTP threads never hold a lock while sending.
+struct OpenFile {
+    int fd = -1;
+    std::uint64_t size = 0;
+    std::int64_t mtime_s = 0;
+    ~OpenFile() {
+        if (fd >= 0) ::close(fd);
+    }
+};
+
+bool etag_matches(const std::string& if_none_match, const std::string& etag) {
+    if (if_none_match.find('*') != std::string::npos) return true;
+    std::size_t pos = 0;
+    while (pos < if_none_match.size()) {
+        auto comma = if_none_match.find(',', pos);
+        if (comma == std::string::npos) comma = if_none_match.size();
+        std::string tag = if_none_match.substr(pos, comma - pos);
+        tag.erase(0, tag.find_first_not_of(" \t"));
+        tag.erase(tag.find_last_not_of(" \t") + 1);
+        if (tag.rfind("W/", 0) == 0) tag = tag.substr(2);  // weak comparison, RFC 7232 §3.2
+        if (tag == etag) return true;
+        pos = comma + 1;
+    }
+    return false;
+}
+
+bool ranges_satisfiable(const httplib::Ranges& ranges, std::uint64_t size) {
+    for (const auto& [first, last] : ranges) {
+        if (first == -1) {
+            if (last <= 0) return false;  // suffix range of zero bytes
+            continue;
+        }
+        if (first < 0 || static_cast<std::uint64_t>(first) >= size) return false;
+        if (last != -1 && last < first) return false;
+    }
+    return true;
+}
+
+void serve_file(const httplib::Request& req, httplib::Response& res, const Archive& archive,
+                const std::string& relative_path, const std::string& content_type, const std::string& download_name,
+                const std::string& etag_seed) {
+    if (relative_path.empty() || !is_safe_relative_path(relative_path)) {
+        throw ApiError{404, "file_not_found", "this probe has no such file"};
+    }
+    const auto path = archive.absolute_path(relative_path);
+    auto file = std::make_shared<OpenFile>();
+    file->fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
+    struct stat st {};
+    if (file->fd < 0 || ::fstat(file->fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+        throw ApiError{404, "file_missing", "the file of this probe is missing from the archive"};
+    }
+    file->size = static_cast<std::uint64_t>(st.st_size);
+    file->mtime_s = static_cast<std::int64_t>(st.st_mtime);
+    const std::string etag = "\"" + etag_seed + "-" + std::to_string(file->size) + "\"";
+    res.set_header("ETag", etag);
+    res.set_header("Last-Modified", http_date(file->mtime_s));
+    res.set_header("Accept-Ranges", "bytes");
+    res.set_header("Cache-Control", "public, max-age=31536000, immutable");
+    if (!download_name.empty()) res.set_header("Content-Disposition", "attachment; filename=\"" + download_name + "\"");
+    if (req.has_header("If-None-Match") && etag_matches(req.get_header_value("If-None-Match"), etag)) {
+        res.status = 304;
+        return;
+    }
+    if (!req.ranges.empty() && !ranges_satisfiable(req.ranges, file->size)) {
+        res.set_header("Content-Range", "bytes */" + std::to_string(file->size));
+        send_error(res, {416, "range_not_satisfiable",
+                         "the requested range lies outside the file's " + std::to_string(file->size) + " bytes"});
+        return;
+    }
+    res.status = req.ranges.empty() ? 200 : 206;
+    res.set_content_provider(static_cast<std::size_t>(file->size), content_type,
+                             [file](std::size_t offset, std::size_t length, httplib::DataSink& sink) {
+                                 std::vector<char> buf(std::min(length, kStreamChunkBytes));
+                                 const ssize_t n = ::pread(file->fd, buf.data(), buf.size(), static_cast<off_t>(offset));
+                                 if (n <= 0) return false;
+                                 return sink.write(buf.data(), static_cast<std::size_t>(n));
+                             });
+}
+
+std::string url_encode(const std::string& text) {
+    static const char* hex = "0123456789ABCDEF";
+    std::string out;
+    for (unsigned char c : text) {
+        if (std::isalnum(c) || c == '-' || c == '_' || c == '.' || c == '~') {
+            out += static_cast<char>(c);
+        } else {
+            out += '%';
+            out += hex[c >> 4];
+            out += hex[c & 15];
+        }
+    }
+    return out;
+}
+
+std::string download_base(const ProbeRow& row) {
+    std::string name = row.exr_path.substr(row.exr_path.find_last_of('/') + 1);
+    if (auto dot = name.rfind('.'); dot != std::string::npos) name.resize(dot);
+    return "skyprobe-" + name;
+}
+
+}  // namespace
+
+HttpApi::HttpApi(Service& service, HttpOptions options)
+    : service_(service), options_(std::move(options)), server_(std::make_unique<httplib::Server>()) {
+    install_routes();
+}
+
+HttpApi::~HttpApi() { stop(); }
+
+void HttpApi::start() {
+    const int threads = options_.threads;
+    server_->new_task_queue = [threads] { return new httplib::ThreadPool(static_cast<std::size_t>(threads)); };
+    server_->set_read_timeout(options_.read_timeout_s, 0);
+    server_->set_write_timeout(options_.write_timeout_s, 0);
+    server_->set_idle_interval(0, 100000);
+    server_->set_payload_max_length(options_.max_payload_bytes);
+    server_->set_keep_alive_max_count(1000);
+    server_->set_keep_alive_timeout(5);
+    if (options_.port == 0) {
+        port_ = server_->bind_to_any_port(options_.host);
+        if (port_ <= 0) throw std::runtime_error("http: cannot bind " + options_.host + " to any port");
+    } else {
+        if (!server_->bind_to_port(options_.host, options_.port)) {
+            throw std::runtime_error("http: cannot bind " + options_.host + ":" + std::to_string(options_.port) +
+                                     " (in use, or not an address of this machine) — see http.listen");
+        }
+        port_ = options_.port;
+    }
+    thread_ = std::thread([this] { server_->listen_after_bind(); });
+}
+
+void HttpApi::stop() {
+    if (server_) server_->stop();
+    if (thread_.joinable()) thread_.join();
+}
+
+void HttpApi::install_routes() {
+    auto& s = *server_;
+    Service& svc = service_;
+
+    // Wraps a handler so every ApiError and exception becomes a JSON error with its status.
+    auto guarded = [](auto handler) {
+        return [handler](const httplib::Request& req, httplib::Response& res) {
+            try {
+                handler(req, res);
+            } catch (const ApiError& e) {
+                send_error(res, e);
+            } catch (const CursorError& e) {
+                send_error(res, {400, "bad_cursor", e.what()});
+            } catch (const std::invalid_argument& e) {
+                send_error(res, {400, "bad_request", e.what()});
+            } catch (const std::exception& e) {
+                spdlog::error("event=http_error path={} reason=\"{}\"", req.path, e.what());
+                send_error(res, {500, "internal", "internal error; see the daemon log"});
+            }
+        };
+    };
+
+    s.set_pre_routing_handler([](const httplib::Request& req, httplib::Response& res) {
+        // The decoded path may not climb: "..", encoded dots and NULs are refused before routing.
+        std::string lower = req.target;
+        std::transform(lower.begin(), lower.end(), lower.begin(), [](unsigned char c) { return std::tolower(c); });
+        if (req.path.find("..") != std::string::npos || req.path.find('\0') != std::string::npos ||
+            req.path.find('\\') != std::string::npos || lower.find("%2e%2e") != std::string::npos ||
+            lower.find("%2f") != std::string::npos || lower.find("%00") != std::string::npos) {
+            send_error(res, {400, "bad_path", "path segments like '..' are not allowed"});
+            return httplib::Server::HandlerResponse::Handled;
+        }
+        return httplib::Server::HandlerResponse::Unhandled;
+    });
+    s.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+        if (!res.body.empty() || res.status == 304) return;
+        switch (res.status) {
+            case 404: send_error(res, {404, "not_found", "no such endpoint: " + req.path.substr(0, 100)}); break;
+            case 405: send_error(res, {405, "method_not_allowed", "method not allowed here"}); break;
+            case 413: send_error(res, {413, "payload_too_large", "request body too large"}); break;
+            case 414: send_error(res, {414, "uri_too_long", "request URI too long"}); break;
+            case 416: send_error(res, {416, "range_not_satisfiable", "malformed Range header"}); break;
+            default:
+                if (res.status >= 400) send_error(res, {res.status, "http_" + std::to_string(res.status), "request failed"});
+        }
+    });
+    s.set_logger([&svc](const httplib::Request& req, const httplib::Response& res) {
+        svc.metrics().record_http(res.status);
+        spdlog::debug("event=http method={} path={} status={}", req.method, req.path, res.status);
+    });
+
+    s.Get("/healthz", guarded([&svc](const httplib::Request& req, httplib::Response& res) {
+        check_params(req, {});
+        const auto st = svc.status();
+        const bool ok = st.loop_alive;
+        send_json(res, ok ? 200 : 503, {{"status", ok ? "ok" : "capture loop not running"}, {"state", to_string(st.state)}});
+    }));
+    s.Get("/metrics", guarded([&svc](const httplib::Request& req, httplib::Response& res) {
+        check_params(req, {});
+        res.set_content(svc.metrics().render_prometheus(svc.gauges()), "text/plain; version=0.0.4; charset=utf-8");
+    }));
+    s.Get("/api/v1/status", guarded([&svc](const httplib::Request& req, httplib::Response& res) {
+        check_params(req, {});
+        send_json(res, 200, status_json(svc.status(), svc));
+    }));
+    s.Get("/api/v1/probes", guarded([&svc](const httplib::Request& req, httplib::Response& res) {
+        check_params(req, {"date", "from", "to", "limit", "cursor"});
+        ProbeQuery q;
+        json window;
+        if (req.has_param("date")) {
+            if (req.has_param("from") || req.has_param("to")) {
+                throw ApiError{400, "bad_parameter", "use either date or from/to, not both"};
+            }
+            const std::string text = req.get_param_value("date");
+            std::chrono::year_month_day day;
+            try {
+                day = parse_date(text);
+            } catch (const std::invalid_argument& e) {
+                throw ApiError{400, "bad_date", e.what()};
+            }
+            const auto [begin, end] = svc.time_zone().local_day_utc(day);
+            q.from = begin;
+            q.to = end;
+            window = {{"date", text}, {"time_zone", svc.time_zone().name()}};
+        }
+        if (req.has_param("from")) q.from = parse_time_param("from", req.get_param_value("from"));
+        if (req.has_param("to")) q.to = parse_time_param("to", req.get_param_value("to"));
+        if (q.from && q.to && *q.to < *q.from) throw ApiError{400, "bad_parameter", "to is before from"};
+        if (req.has_param("limit")) {
+            const std::string text = req.get_param_value("limit");
+            int limit = 0;
+            const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), limit);
+            if (ec != std::errc{} || ptr != text.data() + text.size() || limit < 1 || limit > kMaxPageLimit) {
+                throw ApiError{400, "bad_limit", "limit must be an integer in [1, " + std::to_string(kMaxPageLimit) +
+                                                     "], not '" + text.substr(0, 40) + "'"};
+            }
+            q.limit = limit;
+        }
+        if (req.has_param("cursor")) q.cursor = req.get_param_value("cursor");
+        const ProbePage page = svc.catalog().list(q);
+        json probes = json::array();
+        for (const auto& p : page.probes) probes.push_back(probe_json(p, false));
+        window["from"] = q.from ? json(iso(*q.from)) : json(nullptr);
+        window["to"] = q.to ? json(iso(*q.to)) : json(nullptr);
+        json body{{"probes", std::move(probes)},
+                  {"count", page.probes.size()},
+                  {"window", window},
+                  {"next_cursor", page.next_cursor ? json(*page.next_cursor) : json(nullptr)}};
+        if (page.next_cursor) {
+            std::string next = "/api/v1/probes?limit=" + std::to_string(q.limit) + "&cursor=" +
+                               url_encode(*page.next_cursor);
+            if (req.has_param("date")) next += "&date=" + req.get_param_value("date");
+            if (req.has_param("from")) next += "&from=" + url_encode(req.get_param_value("from"));
+            if (req.has_param("to")) next += "&to=" + url_encode(req.get_param_value("to"));
+            body["next"] = next;
+        }
+        send_json(res, 200, body);
+    }));
+    s.Get(R"(/api/v1/probes/([^/]+))", guarded([&svc](const httplib::Request& req, httplib::Response& res) {
+        check_params(req, {});
+        std::string name = req.matches[1];
+        std::string ext;
+        for (const char* e : {".exr", ".jpg"}) {
+            if (name.size() > 4 && name.compare(name.size() - 4, 4, e) == 0) {
+                ext = e;
+                name.resize(name.size() - 4);
+            }
+        }
+        std::optional<ProbeRow> row;
+        if (name == "latest") {
+            row = svc.catalog().latest();
+            if (!row) throw ApiError{404, "no_probes", "the archive has no probes yet"};
+        } else {
+            const std::int64_t id = parse_id(name);
+            row = svc.catalog().by_id(id);
+            if (!row) throw ApiError{404, "unknown_probe", "no probe with id " + std::to_string(id)};
+        }
+        if (ext.empty()) {
+            if (name == "latest") row = svc.catalog().by_id(row->id);  // with frames
+            send_json(res, 200, probe_json(*row, true));
+            return;
+        }
+        if (row->status == ProbeStatus::missing) {
+            throw ApiError{410, "file_missing", "probe " + std::to_string(row->id) + "'s file is missing from the archive"};
+        }
+        if (ext == ".exr") {
+            serve_file(req, res, svc.archive(), row->exr_path, "image/x-exr", download_base(*row) + ".exr",
+                       row->exr_sha256.empty() ? "exr-" + std::to_string(row->id) : row->exr_sha256);
+        } else {
+            if (row->jpeg_path.empty()) throw ApiError{404, "no_preview", "this probe has no JPEG preview"};
+            serve_file(req, res, svc.archive(), row->jpeg_path, "image/jpeg", "",
+                       "jpg-" + (row->exr_sha256.empty() ? std::to_string(row->id) : row->exr_sha256.substr(0, 32)));
+        }
+    }));
+
+    // Control: a bearer token from the config; refused outright when none is configured.
+    auto control = [&svc, guarded](auto action) {
+        return guarded([&svc, action](const httplib::Request& req, httplib::Response& res) {
+            check_params(req, {});
+            const auto token = svc.config().http.control_token;
+            if (!token || token->empty()) {
+                throw ApiError{403, "control_disabled",
+                               "control endpoints are disabled: set http.control_token in the config"};
+            }
+            const std::string auth = req.get_header_value("Authorization");
+            const std::string prefix = "Bearer ";
+            if (auth.rfind(prefix, 0) != 0 || !tokens_equal(auth.substr(prefix.size()), *token)) {
+                res.set_header("WWW-Authenticate", "Bearer realm=\"skyprobe\"");
+                throw ApiError{401, "unauthorized", "missing or wrong bearer token"};
+            }
+            action(svc, res);
+        });
+    };
+    s.Post("/api/v1/capture", control([](Service& service, httplib::Response& res) {
+        service.request_capture();
+        send_json(res, 202, {{"accepted", true}, {"message", "a probe will be captured now"}});
+    }));
+    s.Post("/api/v1/pause", control([](Service& service, httplib::Response& res) {
+        service.pause();
+        send_json(res, 200, {{"paused", true}});
+    }));
+    s.Post("/api/v1/resume", control([](Service& service, httplib::Response& res) {
+        service.resume();
+        send_json(res, 200, {{"paused", false}});
+    }));
+}
+
+}  // namespace skyprobe::daemon

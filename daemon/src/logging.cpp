@@ -1,0 +1,62 @@
+#include "skyprobe/daemon/logging.hpp"
+
+#include <memory>
+#include <stdexcept>
+
+#include <spdlog/pattern_formatter.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+namespace skyprobe::daemon {
+
+namespace {
+
+// %*: the message as a JSON string body (quotes, backslashes and control characters escaped).
+class JsonEscapedMessage final : public spdlog::custom_flag_formatter {
+public:
+    void format(const spdlog::details::log_msg& msg, const std::tm&, spdlog::memory_buf_t& dest) override {
+        static const char* hex = "0123456789abcdef";
+        for (char c : std::string_view(msg.payload.data(), msg.payload.size())) {
+            const auto u = static_cast<unsigned char>(c);
+            if (c == '"' || c == '\\') {
+                dest.push_back('\\');
+                dest.push_back(c);
+            } else if (u < 0x20) {
+                const char esc[] = {'\\', 'u', '0', '0', hex[u >> 4], hex[u & 15]};
+                dest.append(esc, esc + 6);
+            } else {
+                dest.push_back(c);
+            }
+        }
+    }
+    std::unique_ptr<custom_flag_formatter> clone() const override { return std::make_unique<JsonEscapedMessage>(); }
+};
+
+}  // namespace
+
+void configure_logging(const std::string& level, const std::string& format) {
+    const auto lvl = spdlog::level::from_str(level);
+    if (lvl == spdlog::level::off && level != "off") {
+        throw std::invalid_argument("logging.level '" + level + "' is not one of trace|debug|info|warn|error|critical|off");
+    }
+    auto logger = spdlog::get("skyprobed");
+    if (!logger) {
+        logger = spdlog::stderr_color_mt("skyprobed");
+        spdlog::set_default_logger(logger);
+    }
+    if (format == "json") {
+        auto formatter = std::make_unique<spdlog::pattern_formatter>(spdlog::pattern_time_type::utc);
+        formatter->add_flag<JsonEscapedMessage>('*').set_pattern(
+            R"({"time":"%Y-%m-%dT%H:%M:%S.%eZ","level":"%l","thread":%t,"msg":"%*"})");
+        logger->set_formatter(std::move(formatter));
+    } else if (format == "text") {
+        logger->set_formatter(std::make_unique<spdlog::pattern_formatter>("%Y-%m-%dT%H:%M:%S.%eZ %l %v",
+                                                                          spdlog::pattern_time_type::utc));
+    } else {
+        throw std::invalid_argument("logging.format '" + format + "' is not one of text|json");
+    }
+    logger->set_level(lvl);
+    logger->flush_on(spdlog::level::info);
+}
+
+}  // namespace skyprobe::daemon

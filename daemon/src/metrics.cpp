@@ -1,0 +1,99 @@
+#include "skyprobe/daemon/metrics.hpp"
+
+#include <cmath>
+#include <sstream>
+
+namespace skyprobe::daemon {
+
+const char* to_string(FailureKind kind) {
+    switch (kind) {
+        case FailureKind::camera: return "camera";
+        case FailureKind::storage_full: return "storage_full";
+        case FailureKind::storage: return "storage";
+        case FailureKind::pipeline: return "pipeline";
+        case FailureKind::count_: break;
+    }
+    return "unknown";
+}
+
+namespace {
+std::uint64_t to_us(double seconds) {
+    if (!std::isfinite(seconds) || seconds <= 0.0) return 0;
+    return static_cast<std::uint64_t>(std::llround(seconds * 1e6));
+}
+}  // namespace
+
+void Metrics::record_probe(int frames, double probe_seconds, double camera_seconds, double service_overhead_seconds) {
+    ++probes_;
+    frames_ += static_cast<std::uint64_t>(frames > 0 ? frames : 0);
+    probe_us_sum_ += to_us(probe_seconds);
+    camera_us_sum_ += to_us(camera_seconds);
+    overhead_us_sum_ += to_us(service_overhead_seconds);
+}
+
+void Metrics::record_failure(FailureKind kind) { ++failures_[static_cast<int>(kind)]; }
+
+std::uint64_t Metrics::failures_total() const {
+    std::uint64_t n = 0;
+    for (const auto& f : failures_) n += f;
+    return n;
+}
+
+void Metrics::record_http(int status) {
+    if (status < 300) ++http_2xx_;
+    else if (status < 400) ++http_3xx_;
+    else if (status < 500) ++http_4xx_;
+    else ++http_5xx_;
+}
+
+std::string Metrics::render_prometheus(const Gauges& g) const {
+    std::ostringstream out;
+    auto metric = [&](const char* name, const char* type, const char* help) {
+        out << "# HELP " << name << ' ' << help << "\n# TYPE " << name << ' ' << type << '\n';
+    };
+    metric("skyprobe_probes_total", "counter", "Probes captured and archived by this process.");
+    out << "skyprobe_probes_total " << probes_ << '\n';
+    metric("skyprobe_frames_total", "counter", "Raw frames in the archived probes.");
+    out << "skyprobe_frames_total " << frames_ << '\n';
+    metric("skyprobe_failures_total", "counter", "Failed probe attempts by kind.");
+    for (int k = 0; k < static_cast<int>(FailureKind::count_); ++k) {
+        out << "skyprobe_failures_total{kind=\"" << to_string(static_cast<FailureKind>(k)) << "\"} " << failures_[k]
+            << '\n';
+    }
+    metric("skyprobe_skipped_slots_total", "counter", "Schedule slots skipped because a probe overran.");
+    out << "skyprobe_skipped_slots_total " << skipped_slots_ << '\n';
+    const double n = static_cast<double>(probes_.load());
+    metric("skyprobe_probe_duration_seconds", "summary", "Wall time of a probe, capture to catalog row (clock seconds).");
+    out << "skyprobe_probe_duration_seconds_sum " << static_cast<double>(probe_us_sum_) / 1e6 << '\n'
+        << "skyprobe_probe_duration_seconds_count " << n << '\n';
+    metric("skyprobe_camera_duration_seconds", "summary", "Camera-bound part of a probe (camera clock seconds).");
+    out << "skyprobe_camera_duration_seconds_sum " << static_cast<double>(camera_us_sum_) / 1e6 << '\n'
+        << "skyprobe_camera_duration_seconds_count " << n << '\n';
+    metric("skyprobe_service_overhead_seconds", "summary", "Archiving cost per probe: files, preview, catalog (real s).");
+    out << "skyprobe_service_overhead_seconds_sum " << static_cast<double>(overhead_us_sum_) / 1e6 << '\n'
+        << "skyprobe_service_overhead_seconds_count " << n << '\n';
+    metric("skyprobe_http_responses_total", "counter", "HTTP responses by status class.");
+    out << "skyprobe_http_responses_total{class=\"2xx\"} " << http_2xx_ << '\n'
+        << "skyprobe_http_responses_total{class=\"3xx\"} " << http_3xx_ << '\n'
+        << "skyprobe_http_responses_total{class=\"4xx\"} " << http_4xx_ << '\n'
+        << "skyprobe_http_responses_total{class=\"5xx\"} " << http_5xx_ << '\n';
+    metric("skyprobe_uptime_seconds", "gauge", "Seconds since the daemon started (real time).");
+    out << "skyprobe_uptime_seconds " << g.uptime_s << '\n';
+    metric("skyprobe_disk_free_bytes", "gauge", "Free bytes on the data directory's file system.");
+    out << "skyprobe_disk_free_bytes " << g.disk_free_bytes << '\n';
+    metric("skyprobe_archive_bytes", "gauge", "Bytes of probes, previews and raws in the catalog.");
+    out << "skyprobe_archive_bytes " << g.archive_bytes << '\n';
+    metric("skyprobe_catalog_probes", "gauge", "Probe rows in the catalog.");
+    out << "skyprobe_catalog_probes " << g.catalog_probes << '\n';
+    metric("skyprobe_camera_available", "gauge", "1 when the last camera interaction succeeded.");
+    out << "skyprobe_camera_available " << (g.camera_available ? 1 : 0) << '\n';
+    metric("skyprobe_camera_simulated", "gauge", "1 when running on the simulated camera.");
+    out << "skyprobe_camera_simulated " << (g.camera_simulated ? 1 : 0) << '\n';
+    metric("skyprobe_degraded", "gauge", "1 while the service is degraded (see /api/v1/status).");
+    out << "skyprobe_degraded " << (g.degraded ? 1 : 0) << '\n';
+    metric("skyprobe_paused", "gauge", "1 while capture is paused.");
+    out << "skyprobe_paused " << (g.paused ? 1 : 0) << '\n';
+    return out.str();
+}
+
+}  // namespace skyprobe::daemon

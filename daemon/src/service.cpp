@@ -1,0 +1,602 @@
+#include "skyprobe/daemon/service.hpp"
+
+#include <algorithm>
+#include <sstream>
+
+#include <spdlog/spdlog.h>
+
+#include "skyprobe/daemon/http_api.hpp"
+#include "skyprobe/hdr/pipeline.hpp"
+
+namespace skyprobe::daemon {
+
+const char* to_string(ServiceState s) {
+    switch (s) {
+        case ServiceState::starting: return "starting";
+        case ServiceState::capturing: return "capturing";
+        case ServiceState::sleeping: return "sleeping";
+        case ServiceState::paused: return "paused";
+        case ServiceState::degraded: return "degraded";
+        case ServiceState::stopping: return "stopping";
+    }
+    return "unknown";
+}
+
+namespace {
+
+// Retention and free-space bookkeeping run at most this often (clock time), besides the
+// floor check try_store_probe makes before every probe.
+constexpr auto kRetentionPeriod = std::chrono::minutes(15);
+
+ScheduleOptions schedule_options(const DaemonConfig& c, const Clock& clock) {
+    ScheduleOptions o;
+    o.site = c.site.site;
+    o.interval = seconds_to_duration(c.schedule.interval_s);
+    o.min_sun_elevation_deg = c.schedule.min_sun_elevation_deg;
+    // A jump is something no scheduling delay explains: beyond 5 s of clock time, or beyond
+    // 2 s of real time on an accelerated clock (where one real second spans many clock seconds).
+    const double real_per_clock = clock.real_seconds_per_clock_second();
+    const double tolerance_s = real_per_clock > 0.0 ? std::max(5.0, 2.0 / real_per_clock) : 5.0;
+    o.clock_jump_tolerance = seconds_to_duration(tolerance_s);
+    return o;
+}
+
+ArchiveOptions archive_options(const ServiceOptions& s) {
+    ArchiveOptions a;
+    a.data_dir = s.config.storage.data_dir;
+    a.min_free_bytes = s.config.storage.min_free_bytes;
+    a.max_age_days = s.config.storage.max_age_days;
+    a.keep_raw_days = s.config.storage.keep_raw_days;
+    a.io = s.storage_io;
+    a.free_space = s.free_space;
+    return a;
+}
+
+PipelineOptions pipeline_options(const DaemonConfig& c, const std::optional<SkyRadianceSummary>& previous) {
+    PipelineOptions o;
+    o.strategy = c.camera.strategy;
+    o.limits.thresholds = c.camera.thresholds;
+    o.limits.max_exposure_s = c.camera.max_exposure_s;
+    o.limits.iso = c.camera.iso;
+    o.site = c.site.site;
+    o.previous = previous;
+    return o;
+}
+
+std::unique_ptr<Clock> checked_clock(ServiceOptions& o) {
+    if (o.clock) return std::move(o.clock);
+    return make_configured_clock(o.config);
+}
+
+void throw_if_invalid(const DaemonConfig& c, const std::string& source) {
+    auto problems = validate_config(c);
+    if (!problems.empty()) throw ConfigError(source, std::move(problems));
+}
+
+// Which changed keys a reload cannot apply to a running daemon.
+std::vector<std::string> restart_only_changes(const DaemonConfig& a, const DaemonConfig& b) {
+    std::vector<std::string> keys;
+    if (a.storage.data_dir != b.storage.data_dir) keys.push_back("storage.data_dir");
+    if (a.http.listen != b.http.listen) keys.push_back("http.listen");
+    if (a.camera.backend != b.camera.backend) keys.push_back("camera.backend");
+    if (a.camera.port != b.camera.port) keys.push_back("camera.port");
+    if (a.camera.model != b.camera.model) keys.push_back("camera.model");
+    if (to_json(a)["camera"]["simulator"] != to_json(b)["camera"]["simulator"]) keys.push_back("camera.simulator");
+    if (a.calibration_file != b.calibration_file) keys.push_back("calibration_file");
+    if (a.clock.speed != b.clock.speed || a.clock.start != b.clock.start) keys.push_back("clock");
+    if (a.site.time_zone != b.site.time_zone) keys.push_back("site.time_zone");
+    return keys;
+}
+
+std::string join_flags(const std::vector<std::string>& flags) {
+    std::string out;
+    for (const auto& f : flags) out += (out.empty() ? "" : ",") + f;
+    return out.empty() ? "none" : out;
+}
+
+}  // namespace
+
+std::string ServiceStatus::summary() const {
+    std::ostringstream s;
+    s << to_string(state);
+    if (state == ServiceState::sleeping && sleeping_until) s << " until " << format_iso8601_utc(*sleeping_until);
+    for (const auto& r : degraded_reasons) s << " [" << r << "]";
+    s << "; camera " << (camera.backend.empty() ? "none" : camera.backend) << (camera.simulated ? " (simulated)" : "")
+      << "; probes today " << probes_today;
+    if (last_probe) s << "; last " << format_iso8601_utc(last_probe->capture_start);
+    if (next_probe_at && state != ServiceState::paused) s << "; next " << format_iso8601_utc(*next_probe_at);
+    return s.str();
+}
+
+Service::Service(ServiceOptions options)
+    : options_(std::move(options)),
+      clock_(checked_clock(options_)),
+      camera_factory_(options_.camera_factory ? options_.camera_factory : CameraFactory(make_configured_camera)),
+      started_real_(std::chrono::steady_clock::now()),
+      config_(options_.config),
+      scheduler_(schedule_options(options_.config, *clock_)) {
+    throw_if_invalid(config_, options_.config_file ? options_.config_file->string() : "config");
+    time_zone_ = TimeZone::load(config_.site.time_zone);
+}
+
+Service::~Service() { stop(); }
+
+void Service::start() {
+    spdlog::info("event=service_starting data_dir={} camera={} strategy={} interval_s={} min_sun_elevation_deg={}",
+                 config_.storage.data_dir.string(), config_.camera.backend, config_.camera.strategy,
+                 config_.schedule.interval_s, config_.schedule.min_sun_elevation_deg);
+    if (config_.camera.simulated()) {
+        spdlog::warn("event=camera_simulated note=\"no camera configured: running on the simulated sky camera; "
+                     "probes are marked simulated in the status, EXR headers and catalog\"");
+    }
+    if (clock_->real_seconds_per_clock_second() != 1.0) {
+        spdlog::info("event=clock_accelerated now={} real_seconds_per_clock_second={}",
+                     format_iso8601_utc(clock_->now()), clock_->real_seconds_per_clock_second());
+    }
+    archive_ = std::make_unique<Archive>(archive_options(options_));
+    const auto& report = archive_->recovery_report();
+    spdlog::info("event=archive_open quick_check=\"{}\" reindexed={} marked_missing={} restored={} temp_removed={}",
+                 report.quick_check, report.reindexed, report.marked_missing, report.restored,
+                 report.temp_files_removed);
+    {
+        std::lock_guard lock(mutex_);
+        last_probe_ = archive_->catalog().latest();
+    }
+    refresh_storage_health();
+    ensure_camera();
+    if (options_.serve_http) {
+        const auto address = parse_listen_address(config_.http.listen);
+        HttpOptions http;
+        http.host = address.host;
+        http.port = address.port;
+        http_ = std::make_unique<HttpApi>(*this, http);
+        http_->start();
+        spdlog::info("event=http_listening url={}/api/v1/status", base_url());
+    }
+    loop_alive_ = true;
+    thread_ = std::thread([this] { loop(); });
+    notifier_.ready(status().summary());
+    spdlog::info("event=service_ready status=\"{}\"", status().summary());
+}
+
+void Service::stop() {
+    {
+        std::lock_guard lock(mutex_);
+        if (stop_requested_ && !thread_.joinable() && !http_) return;
+        stop_requested_ = true;
+        state_ = ServiceState::stopping;
+    }
+    notifier_.stopping();
+    clock_->interrupt();
+    if (thread_.joinable()) thread_.join();
+    if (http_) {
+        http_->stop();
+        http_.reset();
+    }
+    spdlog::info("event=service_stopped");
+}
+
+bool Service::reload() {
+    if (!options_.config_file) {
+        spdlog::warn("event=config_reload_skipped reason=\"no --config file: running on defaults\"");
+        return false;
+    }
+    try {
+        return apply_config(load_config(*options_.config_file));
+    } catch (const std::exception& e) {
+        spdlog::error("event=config_reload_rejected file={} reason=\"{}\" note=\"keeping the running config\"",
+                      options_.config_file->string(), e.what());
+        return false;
+    }
+}
+
+bool Service::apply_config(const DaemonConfig& incoming) {
+    DaemonConfig next = incoming;
+    auto problems = validate_config(next);
+    if (!problems.empty()) {
+        spdlog::error("event=config_reload_rejected reason=\"{}\" note=\"keeping the running config\"",
+                      ConfigError("config", problems).what());
+        return false;
+    }
+    std::lock_guard lock(mutex_);
+    for (const auto& key : restart_only_changes(config_, next)) {
+        spdlog::warn("event=config_reload_needs_restart key={} note=\"kept the running value\"", key);
+    }
+    // Keep what only a restart can change; take the rest.
+    next.storage.data_dir = config_.storage.data_dir;
+    next.http.listen = config_.http.listen;
+    next.camera.backend = config_.camera.backend;
+    next.camera.port = config_.camera.port;
+    next.camera.model = config_.camera.model;
+    next.camera.simulator = config_.camera.simulator;
+    next.calibration_file = config_.calibration_file;
+    next.clock = config_.clock;
+    next.site.time_zone = config_.site.time_zone;
+    const auto last = scheduler_.last_slot();
+    scheduler_ = Scheduler(schedule_options(next, *clock_));
+    if (last) scheduler_.mark_done(*last);
+    config_ = next;
+    spdlog::info("event=config_reloaded interval_s={} min_sun_elevation_deg={} strategy={}", config_.schedule.interval_s,
+                 config_.schedule.min_sun_elevation_deg, config_.camera.strategy);
+    if (!probing_) clock_->interrupt();  // re-plan with the new schedule now
+    return true;
+}
+
+void Service::request_capture() {
+    std::lock_guard lock(mutex_);
+    capture_requested_ = true;
+    spdlog::info("event=capture_requested");
+    if (!probing_) clock_->interrupt();
+}
+
+void Service::pause() {
+    std::lock_guard lock(mutex_);
+    paused_ = true;
+    spdlog::info("event=paused");
+    if (!probing_) clock_->interrupt();
+}
+
+void Service::resume() {
+    std::lock_guard lock(mutex_);
+    paused_ = false;
+    spdlog::info("event=resumed");
+    if (!probing_) clock_->interrupt();
+}
+
+DaemonConfig Service::config() const {
+    std::lock_guard lock(mutex_);
+    return config_;
+}
+
+const TimeZone& Service::time_zone() const { return time_zone_; }
+
+int Service::http_port() const { return http_ ? http_->port() : 0; }
+
+std::string Service::base_url() const {
+    if (!http_) return "";
+    const std::string& host = http_->host();
+    const bool v6 = host.find(':') != std::string::npos;
+    const std::string shown = (host == "0.0.0.0" || host == "::") ? "127.0.0.1" : host;
+    return "http://" + ((v6 && shown == host) ? "[" + shown + "]" : shown) + ":" + std::to_string(http_->port());
+}
+
+ServiceStatus Service::status() const {
+    ServiceStatus s;
+    {
+        std::lock_guard lock(mutex_);
+        s.paused = paused_;
+        s.sleeping_until = sleeping_until_;
+        s.camera = camera_identity_;
+        s.camera_connected = camera_connected_;
+        s.last_probe = last_probe_;
+        s.next_probe_at = next_probe_at_;
+        s.storage = storage_health_;
+        s.last_error = last_error_;
+        s.consecutive_failures = consecutive_failures_;
+        if (storage_health_.degraded) s.degraded_reasons.push_back(storage_health_.reason.empty() ? "disk_full"
+                                                                                                  : storage_health_.reason);
+        if (storage_error_) s.degraded_reasons.push_back("storage_error");
+        if (!camera_connected_ && state_ != ServiceState::starting) s.degraded_reasons.push_back("camera_unavailable");
+        s.state = state_;
+        if (paused_ && state_ != ServiceState::stopping) s.state = ServiceState::paused;
+        else if (!s.degraded_reasons.empty() && state_ != ServiceState::stopping && state_ != ServiceState::starting)
+            s.state = ServiceState::degraded;
+    }
+    s.clock_now = clock_->now();
+    const double real_per_clock = clock_->real_seconds_per_clock_second();
+    s.clock_speed = real_per_clock > 0.0 ? 1.0 / real_per_clock : 0.0;
+    s.uptime_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_real_).count();
+    s.started_at = clock_->now() - seconds_to_duration(s.uptime_s / (real_per_clock > 0.0 ? real_per_clock : 1.0));
+    s.loop_alive = loop_alive_;
+    if (archive_) {
+        const auto [begin, end] = time_zone_.local_day_utc(time_zone_.local_date(s.clock_now));
+        s.probes_today = archive_->catalog().count(begin, end);
+        s.archive_bytes = archive_->catalog().total_bytes();
+    }
+    return s;
+}
+
+Metrics::Gauges Service::gauges() const {
+    const auto s = status();
+    Metrics::Gauges g;
+    g.uptime_s = s.uptime_s;
+    g.disk_free_bytes = s.storage.free_bytes;
+    g.archive_bytes = s.archive_bytes;
+    g.camera_available = s.camera_connected;
+    g.camera_simulated = s.camera.simulated;
+    g.degraded = !s.degraded_reasons.empty();
+    g.paused = s.paused;
+    if (archive_) g.catalog_probes = archive_->catalog().totals().probes;
+    return g;
+}
+
+void Service::set_state(ServiceState s, std::optional<UtcTime> until) {
+    bool changed = false;
+    {
+        std::lock_guard lock(mutex_);
+        if (state_ == ServiceState::stopping) return;
+        changed = state_ != s || sleeping_until_ != until;
+        state_ = s;
+        sleeping_until_ = until;
+    }
+    if (changed) {
+        if (s == ServiceState::sleeping && until) {
+            spdlog::info("event=state state=sleeping until={}", format_iso8601_utc(*until));
+        } else {
+            spdlog::info("event=state state={}", to_string(s));
+        }
+        notify_status();
+    }
+}
+
+void Service::notify_status() const { notifier_.status(status().summary()); }
+
+void Service::record_failure(FailureKind kind, const std::string& reason) {
+    const UtcTime now = clock_->now();
+    metrics_.record_failure(kind);
+    archive_->record_failure(now, reason);
+    {
+        std::lock_guard lock(mutex_);
+        last_error_ = LastError{now, reason};
+        ++consecutive_failures_;
+    }
+    spdlog::warn("event=probe_failed kind={} reason=\"{}\"", to_string(kind), reason);
+}
+
+void Service::refresh_storage_health() {
+    const StorageHealth health = archive_->health();
+    bool changed = false;
+    {
+        std::lock_guard lock(mutex_);
+        changed = health.degraded != storage_health_.degraded;
+        storage_health_ = health;
+    }
+    if (changed) {
+        if (health.degraded) {
+            spdlog::warn("event=storage_degraded reason={} free_bytes={} min_free_bytes={}", health.reason,
+                         health.free_bytes, health.min_free_bytes);
+        } else {
+            spdlog::info("event=storage_recovered free_bytes={}", health.free_bytes);
+        }
+        notify_status();
+    }
+}
+
+void Service::maybe_enforce_retention(UtcTime now) {
+    {
+        std::lock_guard lock(mutex_);
+        if (last_retention_ && now - *last_retention_ < kRetentionPeriod && now >= *last_retention_) return;
+        last_retention_ = now;
+    }
+    try {
+        const auto report = archive_->enforce_retention(now);
+        if (report.raws_deleted || report.probes_deleted) {
+            spdlog::info("event=retention raws_deleted={} probes_deleted={} bytes_freed={}", report.raws_deleted,
+                         report.probes_deleted, report.bytes_freed);
+        }
+    } catch (const std::exception& e) {
+        spdlog::error("event=retention_failed reason=\"{}\"", e.what());
+    }
+    refresh_storage_health();
+}
+
+bool Service::ensure_camera() {
+    {
+        std::lock_guard lock(mutex_);
+        if (camera_) return true;
+    }
+    const DaemonConfig config = this->config();
+    try {
+        CameraSetup setup = camera_factory_(config, *clock_);
+        const CameraIdentity identity = setup.camera->identity();
+        // A real camera behind the recovery ladder may start unavailable: it has capabilities
+        // only once it has been opened.
+        bool connected = true;
+        try {
+            setup.camera->capabilities();
+        } catch (const CameraError&) {
+            connected = false;
+        }
+        std::lock_guard lock(mutex_);
+        camera_identity_ = identity;
+        camera_connected_ = connected;
+        calibration_ = std::move(setup.calibration);
+        camera_ = std::move(setup.camera);
+        spdlog::info("event=camera_open backend={} make=\"{}\" model=\"{}\" simulated={} calibration={}",
+                     identity.backend, identity.make, identity.model, identity.simulated, calibration_->id);
+        return true;
+    } catch (const std::exception& e) {
+        {
+            std::lock_guard lock(mutex_);
+            camera_connected_ = false;
+            camera_identity_.backend = config.camera.backend;
+            camera_identity_.simulated = config.camera.simulated();
+        }
+        record_failure(FailureKind::camera, std::string("camera_unavailable: ") + e.what());
+        return false;
+    }
+}
+
+bool Service::sleep_until_interruptible(UtcTime t) {
+    // Sleep in slices so the watchdog keeps being pinged from this (living) loop, even through a
+    // whole night; each slice is at most half the watchdog period in real time.
+    const auto watchdog = notifier_.watchdog_interval();
+    const double real_per_clock = clock_->real_seconds_per_clock_second();
+    Duration slice = std::chrono::hours(24);
+    if (watchdog && real_per_clock > 0.0) {
+        slice = seconds_to_duration(std::chrono::duration<double>(*watchdog).count() / real_per_clock);
+    }
+    while (true) {
+        notifier_.watchdog();
+        const UtcTime now = clock_->now();
+        if (now >= t) return true;
+        const UtcTime until = std::min(t, now + slice);
+        if (!clock_->sleep_until(until)) return false;
+    }
+}
+
+void Service::loop() {
+    spdlog::info("event=capture_loop_started");
+    UtcTime last_wake_expected = clock_->now();
+    bool have_expected = false;
+    while (true) {
+        clock_->reset_interrupt();
+        bool capture_now = false;
+        bool paused = false;
+        {
+            std::lock_guard lock(mutex_);
+            if (stop_requested_) break;
+            capture_now = capture_requested_;
+            capture_requested_ = false;
+            paused = paused_;
+        }
+        notifier_.watchdog();
+        const UtcTime now = clock_->now();
+        if (have_expected) {
+            std::optional<ClockJump> jump;
+            {
+                std::lock_guard lock(mutex_);
+                jump = scheduler_.check_clock(last_wake_expected, now);
+            }
+            if (jump) {
+                spdlog::warn("event=clock_jump expected={} now={} jump_s={:.3f}", format_iso8601_utc(last_wake_expected),
+                             format_iso8601_utc(now), duration_to_seconds(jump->amount));
+            }
+            have_expected = false;
+        }
+        maybe_enforce_retention(now);
+        if (capture_now) {
+            capture_once(std::nullopt);
+            continue;
+        }
+        if (paused) {
+            set_state(ServiceState::paused);
+            sleep_until_interruptible(now + std::chrono::hours(24));
+            continue;
+        }
+        Plan plan;
+        {
+            std::lock_guard lock(mutex_);
+            plan = scheduler_.plan(now);
+            next_probe_at_ = plan.kind == Plan::Kind::capture ? std::optional<UtcTime>(plan.at) : std::nullopt;
+        }
+        if (plan.skipped_slots > 0) {
+            metrics_.record_skipped_slots(plan.skipped_slots);
+            spdlog::warn("event=slots_skipped count={} next={} reason=\"previous probe overran the interval\"",
+                         plan.skipped_slots, format_iso8601_utc(plan.at));
+        }
+        const bool night = plan.kind == Plan::Kind::recheck || plan.after_night;
+        set_state(night ? ServiceState::sleeping : ServiceState::capturing,
+                  night ? std::optional<UtcTime>(plan.at) : std::nullopt);
+        if (night) notify_status();
+        if (!sleep_until_interruptible(plan.at)) continue;  // woken: stop, control or reload
+        last_wake_expected = plan.at;
+        have_expected = true;
+        if (plan.kind == Plan::Kind::recheck) continue;
+        set_state(ServiceState::capturing);
+        capture_once(plan.at);
+    }
+    loop_alive_ = false;
+    spdlog::info("event=capture_loop_stopped");
+}
+
+void Service::capture_once(std::optional<UtcTime> slot) {
+    DaemonConfig config;
+    std::optional<SkyRadianceSummary> previous;
+    {
+        std::lock_guard lock(mutex_);
+        if (stop_requested_) return;
+        probing_ = true;
+        config = config_;
+        previous = previous_summary_;
+        if (slot) scheduler_.mark_done(*slot);
+    }
+    // No control request interrupts the clock from here on (probing_), so only stop() can.
+    clock_->reset_interrupt();
+    struct ProbingGuard {
+        Service& s;
+        ~ProbingGuard() {
+            std::lock_guard lock(s.mutex_);
+            s.probing_ = false;
+        }
+    } guard{*this};
+    auto stopping = [this] {
+        std::lock_guard lock(mutex_);
+        return stop_requested_;
+    };
+
+    if (!ensure_camera()) return;
+    const UtcTime started = clock_->now();
+    spdlog::info("event=probe_start slot={} strategy={}", slot ? format_iso8601_utc(*slot) : "manual",
+                 config.camera.strategy);
+    PipelineResult result;
+    try {
+        result = capture_probe(*camera_, *calibration_, pipeline_options(config, previous), *clock_);
+    } catch (const CameraError& e) {
+        if (stopping()) {
+            spdlog::info("event=probe_abandoned reason=stopping detail=\"{}\"", e.what());
+            return;
+        }
+        {
+            std::lock_guard lock(mutex_);
+            camera_connected_ = e.kind() != CameraError::Kind::disconnected ? camera_connected_ : false;
+            if (e.kind() == CameraError::Kind::disconnected || e.kind() == CameraError::Kind::timeout) {
+                camera_connected_ = false;
+            }
+        }
+        record_failure(FailureKind::camera, std::string("camera ") + to_string(e.kind()) + ": " + e.what());
+        return;
+    } catch (const std::exception& e) {
+        if (stopping()) {
+            spdlog::info("event=probe_abandoned reason=stopping detail=\"{}\"", e.what());
+            return;
+        }
+        record_failure(FailureKind::pipeline, std::string("pipeline: ") + e.what());
+        return;
+    }
+    {
+        const CameraIdentity identity = camera_->identity();
+        std::lock_guard lock(mutex_);
+        camera_connected_ = true;
+        camera_identity_ = identity;
+    }
+    // The probe is complete: archive it even when a stop is pending ("finished, never half-recorded").
+    const auto store_begin = std::chrono::steady_clock::now();
+    StoreOutcome outcome = archive_->try_store_probe(result.probe);
+    const double store_real_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - store_begin).count();
+    const UtcTime finished = clock_->now();
+    switch (outcome.status) {
+        case StoreStatus::stored: {
+            metrics_.record_probe(static_cast<int>(result.probe.metadata.frames.size()),
+                                  duration_to_seconds(finished - started), result.capture_seconds, store_real_s);
+            {
+                std::lock_guard lock(mutex_);
+                previous_summary_ = result.summary;
+                last_probe_ = outcome.row;
+                consecutive_failures_ = 0;
+                storage_error_ = false;
+            }
+            spdlog::info("event=probe_stored id={} path={} frames={} flags={} camera_s={:.2f} store_ms={:.1f} "
+                         "simulated={}",
+                         outcome.row->id, outcome.row->exr_path, outcome.row->frame_count,
+                         join_flags(outcome.row->flags), result.capture_seconds, store_real_s * 1e3,
+                         outcome.row->simulated);
+            break;
+        }
+        case StoreStatus::disk_full:
+            record_failure(FailureKind::storage_full, "disk_full: " + outcome.error);
+            break;
+        case StoreStatus::failed: {
+            {
+                std::lock_guard lock(mutex_);
+                storage_error_ = true;
+            }
+            record_failure(FailureKind::storage, "storage: " + outcome.error);
+            break;
+        }
+    }
+    refresh_storage_health();
+    notify_status();
+}
+
+}  // namespace skyprobe::daemon
