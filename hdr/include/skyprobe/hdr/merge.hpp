@@ -1,0 +1,113 @@
+// Streaming HDR assembly in the raw CFA domain: each frame is folded into per-pixel accumulators as
+// it arrives, so memory holds the accumulators plus the one frame being added, and the merged
+// mosaic is ready right after the last frame.
+//
+// Estimator (per pixel, over the samples inside [underexposed, saturated] DN above black):
+//   x = Σ wᵢ·dᵢ/eᵢ / Σ wᵢ,   dᵢ = yᵢ − blackᵢ,   eᵢ = exposure_factor(settingsᵢ) · V_N(ρ)
+// with inverse-variance weights of the shot + read noise model evaluated on a pilot estimate p of
+// the pixel's radiance (never on the sample's own value, which biases shadows low):
+//   wᵢ = eᵢ² / (p·eᵢ/g + r²) = (g/p) · eᵢ / (1 + aᵢ),   aᵢ = r²g / (p·eᵢ).
+// Valid samples have p·eᵢ ≈ dᵢ ≥ 500 DN, so aᵢ is small and the weight is linearised in the read
+// noise: wᵢ ∝ eᵢ − u with u = r²g/p. That streams exactly with four accumulators (Σd, Σe, Σd/e, n):
+//   pilot p = Σd/Σe (the shot-noise-optimal estimate, which needs no pilot itself),
+//   x = (Σd − u·Σd/e) / (Σe − u·n).
+// The linearisation changes each weight by a relative aᵢ²/(1+aᵢ) (≤ 0.8% for aᵢ ≤ 0.1), which
+// costs only second order in efficiency; u is capped at half the mean eᵢ so weights stay positive
+// for any noise model. The tests check the streamed result against a double-precision two-pass
+// evaluation of this estimator (1e-5 relative) and its error against the Cramér–Rao bound.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "skyprobe/capture/calibration.hpp"
+#include "skyprobe/capture/camera.hpp"
+#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/strategy.hpp"
+#include "skyprobe/hdr/probe.hpp"
+
+namespace skyprobe {
+
+enum class MergeWeighting {
+    inverse_variance,  // production
+    hat,               // Debevec-style hat over [underexposed, saturated]; for comparisons only (scalar, no motion test)
+};
+
+enum class MergeKernel { automatic, scalar, avx2 };
+
+struct MergeOptions {
+    // Thresholds in DN above black for `reference_white_level_dn`; scaled per frame to its white level.
+    ExposureThresholds thresholds;
+    MergeWeighting weighting = MergeWeighting::inverse_variance;
+    // Motion: a valid sample further than k·σ (noise model, sample and running estimate combined) from
+    // the running estimate is dropped. k below kMinMotionKSigma is refused: with Gaussian noise k = 4
+    // triggers on 6e-5 of static comparisons, k = 3 already on 0.3%.
+    bool motion_rejection = true;
+    double motion_k_sigma = 4.0;
+    // On a disagreement the samples of the frame nearest this time are kept. Empty: the middle of the
+    // first frame added.
+    std::optional<UtcTime> reference_time;
+    int threads = 2;  // row bands
+    MergeKernel kernel = MergeKernel::automatic;  // automatic: AVX2 when the CPU has it
+};
+inline constexpr double kMinMotionKSigma = 3.0;
+inline constexpr int kMaxMergeFrames = 63;
+
+struct MergedMosaic {
+    int width_px = 0;
+    int height_px = 0;
+    CfaPattern cfa;
+    // Sensor-referred radiance: DN above black per unit exposure_factor, vignetting removed.
+    std::vector<float> value;
+    std::vector<std::uint8_t> validity;  // Validity codes
+    std::uint64_t valid_pixels = 0;
+    std::uint64_t saturated_all_pixels = 0;
+    std::uint64_t underexposed_all_pixels = 0;
+    std::uint64_t outside_pixels = 0;
+    std::uint64_t motion_dropped_samples = 0;
+    // Pixels whose accumulators could not give a finite estimate (never expected; the shot-noise
+    // estimate is used instead and the count reported).
+    std::uint64_t numeric_fallback_pixels = 0;
+    int frame_count = 0;
+    ExposureSettings shortest;  // smallest exposure_factor merged
+    ExposureSettings longest;   // largest exposure_factor merged
+    std::vector<double> f_numbers;  // distinct apertures merged, ascending
+    Validity validity_at(int x, int y) const {
+        return static_cast<Validity>(validity[static_cast<std::size_t>(y) * static_cast<std::size_t>(width_px) +
+                                              static_cast<std::size_t>(x)]);
+    }
+    float value_at(int x, int y) const {
+        return value[static_cast<std::size_t>(y) * static_cast<std::size_t>(width_px) + static_cast<std::size_t>(x)];
+    }
+};
+
+// True when this CPU can run the AVX2 kernel.
+bool merge_avx2_available();
+
+class StreamingMerger {
+public:
+    // Throws std::invalid_argument when the size disagrees with the calibration, the options are out
+    // of range or the calibration cannot be used (no vignetting, no fisheye radius, bad noise model).
+    StreamingMerger(const Calibration& calibration, int width_px, int height_px, MergeOptions options = {});
+    ~StreamingMerger();
+    StreamingMerger(StreamingMerger&&) noexcept;
+    StreamingMerger& operator=(StreamingMerger&&) noexcept;
+    StreamingMerger(const StreamingMerger&) = delete;
+    StreamingMerger& operator=(const StreamingMerger&) = delete;
+
+    // Folds one frame in. Throws std::invalid_argument (the merger is unchanged) for a frame of another
+    // size or CFA pattern, non-finite or non-positive shutter/f-number/ISO, black >= white, an aperture
+    // without vignetting, or more than kMaxMergeFrames frames.
+    void add(const RawFrame& frame);
+    int frames_added() const;
+    // The merged mosaic. The merger is spent afterwards (add/finish throw std::logic_error).
+    MergedMosaic finish();
+
+private:
+    struct State;
+    std::unique_ptr<State> state_;
+};
+
+}  // namespace skyprobe

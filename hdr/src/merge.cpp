@@ -1,0 +1,750 @@
+// Streaming raw-domain merge. See merge.hpp for the estimator. Layout: structure-of-arrays
+// accumulators over the whole frame, only pixels inside the image circle are touched.
+//
+// Per pixel state (16 bytes, plus 1 byte for the reference-time bookkeeping):
+//   sum_d  Σ dᵢ over accepted samples (hat: Σ wᵢ·xᵢ)
+//   sum_e  Σ eᵢ                        (hat: Σ wᵢ)
+//   sum_x  Σ dᵢ/eᵢ                     (the read-noise correction term)
+//   nflags bits 0-5: accepted samples n; bit 6: saturated in some frame; bit 7: underexposed in some frame
+//   keep   index of the accepted frame nearest the reference time (motion decisions)
+//   fb_x, fb_f  the longest underexposed frame's estimate and its exposure_factor (no-sample fallback)
+// The AVX2 kernel and the scalar kernel perform the same IEEE operations in the same order (this
+// file is compiled without floating-point contraction), so they agree bit for bit; the tests check.
+#include "skyprobe/hdr/merge.hpp"
+
+#include <immintrin.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <thread>
+
+#include <spdlog/spdlog.h>
+
+namespace skyprobe {
+
+namespace {
+
+constexpr int kLutIntervals = 4096;  // vignetting table over rho in [0, 1], linear interpolation
+constexpr std::uint8_t kCountMask = 0x3f;
+constexpr std::uint8_t kSaturatedSeen = 0x40;
+constexpr std::uint8_t kUnderexposedSeen = 0x80;
+
+struct FrameParams {
+    float factor = 0.0f;  // exposure_factor(settings)
+    const float* lut = nullptr;
+    int black_dn = 0;
+    int lo_raw = 0;  // raw value: valid when lo_raw <= y < hi_raw
+    int hi_raw = 0;
+    int underexposed_dn = 0;
+    int saturated_dn = 0;
+    std::uint8_t index = 0;
+    float dt_s = 0.0f;  // |frame middle - reference time|
+};
+
+struct NoiseParams {
+    float inv_gain = 1.0f;   // 1/g, DN per electron
+    float read_var = 0.0f;   // r², DN²
+    float k2 = 16.0f;        // k_sigma²
+    bool motion = true;
+    bool hat = false;
+};
+
+struct Accumulators {
+    float* sum_d = nullptr;
+    float* sum_e = nullptr;
+    float* sum_x = nullptr;
+    std::uint8_t* nflags = nullptr;
+    std::uint8_t* keep = nullptr;
+    float* fb_x = nullptr;
+    float* fb_f = nullptr;
+};
+
+struct RowGeometry {
+    float half_minus_cx = 0.0f;  // 0.5 - cx
+    float inv_radius = 0.0f;
+};
+
+inline float rho_of(int x, float dy2, const RowGeometry& g) {
+    const float dx = static_cast<float>(x) + g.half_minus_cx;
+    return std::sqrt(dx * dx + dy2) * g.inv_radius;
+}
+
+inline float lut_value(const float* lut, float rho) {
+    const float t = rho * static_cast<float>(kLutIntervals);
+    const int i = static_cast<int>(t);
+    const float frac = t - static_cast<float>(i);
+    const float l0 = lut[i];
+    const float l1 = lut[i + 1];
+    return l0 + frac * (l1 - l0);
+}
+
+// A valid sample that disagrees with the running estimate: keep whichever side has the frame nearest
+// the reference time. Returns the number of samples dropped.
+inline std::uint64_t resolve_conflict(const Accumulators& a, std::size_t i, float d, float e, float xi,
+                                      const FrameParams& fp, const float* dt_table) {
+    const std::uint8_t nf = a.nflags[i];
+    const std::uint8_t n = nf & kCountMask;
+    if (fp.dt_s < dt_table[a.keep[i] & kCountMask]) {
+        a.sum_d[i] = d;
+        a.sum_e[i] = e;
+        a.sum_x[i] = xi;
+        a.nflags[i] = static_cast<std::uint8_t>((nf & ~kCountMask) | 1);
+        a.keep[i] = fp.index;
+        return n;
+    }
+    return 1;
+}
+
+// One pixel, scalar. Returns the number of samples dropped by the motion test.
+inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw, float e, const FrameParams& fp,
+                                const NoiseParams& np, const float* dt_table) {
+    const float d = static_cast<float>(y_raw - fp.black_dn);
+    const float xi = d / e;
+    std::uint8_t nf = a.nflags[i];
+    if (y_raw < fp.lo_raw) {
+        if (!(nf & kUnderexposedSeen) || fp.factor > a.fb_f[i]) {
+            a.fb_x[i] = xi;
+            a.fb_f[i] = fp.factor;
+        }
+        a.nflags[i] = nf | kUnderexposedSeen;
+        return 0;
+    }
+    if (y_raw >= fp.hi_raw) {
+        a.nflags[i] = nf | kSaturatedSeen;
+        return 0;
+    }
+    const std::uint8_t n = nf & kCountMask;
+    if (np.hat) {
+        const float w = static_cast<float>(std::min(y_raw - fp.lo_raw, fp.hi_raw - 1 - y_raw) + 1);
+        if (n == 0) {
+            a.sum_d[i] = w * xi;
+            a.sum_e[i] = w;
+            a.sum_x[i] = xi;
+        } else {
+            a.sum_d[i] = a.sum_d[i] + w * xi;
+            a.sum_e[i] = a.sum_e[i] + w;
+            a.sum_x[i] = a.sum_x[i] + xi;
+        }
+        a.nflags[i] = static_cast<std::uint8_t>(nf + 1);
+        return 0;
+    }
+    if (n == 0) {
+        a.sum_d[i] = d;
+        a.sum_e[i] = e;
+        a.sum_x[i] = xi;
+        a.keep[i] = fp.index;
+        a.nflags[i] = static_cast<std::uint8_t>(nf + 1);
+        return 0;
+    }
+    const float sd = a.sum_d[i];
+    const float se = a.sum_e[i];
+    if (np.motion) {
+        const float xh = sd / se;
+        const float var_i = (xh * e * np.inv_gain + np.read_var) / (e * e);
+        const float var_est = (xh * se * np.inv_gain + static_cast<float>(n) * np.read_var) / (se * se);
+        const float diff = xi - xh;
+        if (diff * diff > np.k2 * (var_i + var_est)) {
+            return resolve_conflict(a, i, d, e, xi, fp, dt_table);
+        }
+    }
+    a.sum_d[i] = sd + d;
+    a.sum_e[i] = se + e;
+    a.sum_x[i] = a.sum_x[i] + xi;
+    if (fp.dt_s < dt_table[a.keep[i] & kCountMask]) {
+        a.keep[i] = fp.index;
+    }
+    a.nflags[i] = static_cast<std::uint8_t>(nf + 1);
+    return 0;
+}
+
+std::uint64_t scalar_row(const Accumulators& a, const std::uint16_t* raw_row, std::size_t row_offset, int x_begin,
+                         int x_end, float dy2, const RowGeometry& g, const FrameParams& fp, const NoiseParams& np,
+                         const float* dt_table) {
+    std::uint64_t dropped = 0;
+    for (int x = x_begin; x < x_end; ++x) {
+        const float v = lut_value(fp.lut, rho_of(x, dy2, g));
+        const float e = fp.factor * v;
+        dropped += step_pixel(a, row_offset + static_cast<std::size_t>(x), raw_row[x], e, fp, np, dt_table);
+    }
+    return dropped;
+}
+
+__attribute__((target("avx2"))) inline void store_bytes8(std::uint8_t* out, __m256i v) {
+    const __m256i p16 = _mm256_packus_epi32(v, v);
+    const __m256i p8 = _mm256_packus_epi16(p16, p16);
+    const std::uint32_t lo = static_cast<std::uint32_t>(_mm256_extract_epi32(p8, 0));
+    const std::uint32_t hi = static_cast<std::uint32_t>(_mm256_extract_epi32(p8, 4));
+    std::memcpy(out, &lo, 4);
+    std::memcpy(out + 4, &hi, 4);
+}
+
+__attribute__((target("avx2"))) inline __m256i load_bytes8(const std::uint8_t* in) {
+    return _mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(in)));
+}
+
+__attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, const std::uint16_t* raw_row,
+                                                      std::size_t row_offset, int x_begin, int x_end, float dy2,
+                                                      const RowGeometry& g, const FrameParams& fp,
+                                                      const NoiseParams& np, const float* dt_table) {
+    std::uint64_t dropped = 0;
+    const __m256 iota = _mm256_setr_ps(0, 1, 2, 3, 4, 5, 6, 7);
+    const __m256 v_half_minus_cx = _mm256_set1_ps(g.half_minus_cx);
+    const __m256 v_dy2 = _mm256_set1_ps(dy2);
+    const __m256 v_inv_r = _mm256_set1_ps(g.inv_radius);
+    const __m256 v_scale = _mm256_set1_ps(static_cast<float>(kLutIntervals));
+    const __m256 v_factor = _mm256_set1_ps(fp.factor);
+    const __m256i v_black = _mm256_set1_epi32(fp.black_dn);
+    const __m256i v_lo = _mm256_set1_epi32(fp.lo_raw);
+    const __m256i v_hi = _mm256_set1_epi32(fp.hi_raw);
+    const __m256 v_inv_gain = _mm256_set1_ps(np.inv_gain);
+    const __m256 v_read_var = _mm256_set1_ps(np.read_var);
+    const __m256 v_k2 = _mm256_set1_ps(np.k2);
+    const __m256 v_dt = _mm256_set1_ps(fp.dt_s);
+    const __m256i v_index = _mm256_set1_epi32(fp.index);
+    const __m256i v_count_mask = _mm256_set1_epi32(kCountMask);
+    const __m256i v_one = _mm256_set1_epi32(1);
+    const __m256i v_zero = _mm256_setzero_si256();
+    const __m256i v_sat_bit = _mm256_set1_epi32(kSaturatedSeen);
+    const __m256i v_under_bit = _mm256_set1_epi32(kUnderexposedSeen);
+
+    int x = x_begin;
+    for (; x + 8 <= x_end; x += 8) {
+        const std::size_t i = row_offset + static_cast<std::size_t>(x);
+        const __m256i y = _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(raw_row + x)));
+        const __m256 d = _mm256_cvtepi32_ps(_mm256_sub_epi32(y, v_black));
+        const __m256i under = _mm256_cmpgt_epi32(v_lo, y);  // y < lo
+        const __m256i not_sat = _mm256_cmpgt_epi32(v_hi, y);   // y < hi
+        const __m256i valid = _mm256_andnot_si256(under, not_sat);
+        const __m256i sat = _mm256_xor_si256(not_sat, _mm256_set1_epi32(-1));
+
+        const __m256 xf = _mm256_add_ps(_mm256_set1_ps(static_cast<float>(x)), iota);
+        const __m256 dx = _mm256_add_ps(xf, v_half_minus_cx);
+        const __m256 rho = _mm256_mul_ps(_mm256_sqrt_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), v_dy2)), v_inv_r);
+        const __m256 t = _mm256_mul_ps(rho, v_scale);
+        const __m256i ti = _mm256_cvttps_epi32(t);
+        const __m256 frac = _mm256_sub_ps(t, _mm256_cvtepi32_ps(ti));
+        const __m256 l0 = _mm256_i32gather_ps(fp.lut, ti, 4);
+        const __m256 l1 = _mm256_i32gather_ps(fp.lut + 1, ti, 4);
+        const __m256 vig = _mm256_add_ps(l0, _mm256_mul_ps(frac, _mm256_sub_ps(l1, l0)));
+        const __m256 e = _mm256_mul_ps(v_factor, vig);
+        const __m256 xi = _mm256_div_ps(d, e);
+
+        const __m256i nf = load_bytes8(a.nflags + i);
+        __m256i nf_new = _mm256_or_si256(nf, _mm256_and_si256(sat, v_sat_bit));
+        nf_new = _mm256_or_si256(nf_new, _mm256_and_si256(under, v_under_bit));
+
+        std::uint32_t conflict_bits = 0;
+        if (!_mm256_testz_si256(valid, valid)) {
+            const __m256i n = _mm256_and_si256(nf, v_count_mask);
+            const __m256i has = _mm256_cmpgt_epi32(n, v_zero);
+            const __m256 sd = _mm256_loadu_ps(a.sum_d + i);
+            const __m256 se = _mm256_loadu_ps(a.sum_e + i);
+            const __m256 sx = _mm256_loadu_ps(a.sum_x + i);
+            __m256i accept = valid;
+            if (np.motion) {
+                const __m256 xh = _mm256_div_ps(sd, se);
+                const __m256 var_i = _mm256_div_ps(
+                    _mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(xh, e), v_inv_gain), v_read_var), _mm256_mul_ps(e, e));
+                const __m256 var_est =
+                    _mm256_div_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(xh, se), v_inv_gain),
+                                                _mm256_mul_ps(_mm256_cvtepi32_ps(n), v_read_var)),
+                                  _mm256_mul_ps(se, se));
+                const __m256 diff = _mm256_sub_ps(xi, xh);
+                const __m256 far =
+                    _mm256_cmp_ps(_mm256_mul_ps(diff, diff), _mm256_mul_ps(v_k2, _mm256_add_ps(var_i, var_est)),
+                                  _CMP_GT_OQ);
+                const __m256i conflict = _mm256_and_si256(_mm256_and_si256(valid, has), _mm256_castps_si256(far));
+                accept = _mm256_andnot_si256(conflict, valid);
+                conflict_bits = static_cast<std::uint32_t>(_mm256_movemask_ps(_mm256_castsi256_ps(conflict)));
+            }
+            const __m256 hasf = _mm256_castsi256_ps(has);
+            const __m256 acc = _mm256_castsi256_ps(accept);
+            const __m256 sd_new = _mm256_blendv_ps(d, _mm256_add_ps(sd, d), hasf);
+            const __m256 se_new = _mm256_blendv_ps(e, _mm256_add_ps(se, e), hasf);
+            const __m256 sx_new = _mm256_blendv_ps(xi, _mm256_add_ps(sx, xi), hasf);
+            _mm256_storeu_ps(a.sum_d + i, _mm256_blendv_ps(sd, sd_new, acc));
+            _mm256_storeu_ps(a.sum_e + i, _mm256_blendv_ps(se, se_new, acc));
+            _mm256_storeu_ps(a.sum_x + i, _mm256_blendv_ps(sx, sx_new, acc));
+            nf_new = _mm256_add_epi32(nf_new, _mm256_and_si256(accept, v_one));
+
+            const __m256i keep = _mm256_and_si256(load_bytes8(a.keep + i), v_count_mask);
+            const __m256 keep_dt = _mm256_i32gather_ps(dt_table, keep, 4);
+            const __m256i nearer = _mm256_castps_si256(_mm256_cmp_ps(v_dt, keep_dt, _CMP_LT_OQ));
+            const __m256i take = _mm256_and_si256(accept, _mm256_or_si256(_mm256_xor_si256(has, _mm256_set1_epi32(-1)),
+                                                                         nearer));
+            if (!_mm256_testz_si256(take, take)) {
+                store_bytes8(a.keep + i, _mm256_blendv_epi8(keep, v_index, take));
+            }
+        }
+        if (!_mm256_testz_si256(under, under)) {
+            const __m256 fbf = _mm256_loadu_ps(a.fb_f + i);
+            const __m256 fbx = _mm256_loadu_ps(a.fb_x + i);
+            const __m256i first = _mm256_cmpeq_epi32(_mm256_and_si256(nf, v_under_bit), v_zero);
+            const __m256i longer = _mm256_castps_si256(_mm256_cmp_ps(v_factor, fbf, _CMP_GT_OQ));
+            const __m256 upd = _mm256_castsi256_ps(_mm256_and_si256(under, _mm256_or_si256(first, longer)));
+            _mm256_storeu_ps(a.fb_x + i, _mm256_blendv_ps(fbx, xi, upd));
+            _mm256_storeu_ps(a.fb_f + i, _mm256_blendv_ps(fbf, v_factor, upd));
+        }
+        const __m256i changed = _mm256_xor_si256(nf_new, nf);
+        if (!_mm256_testz_si256(changed, changed)) {
+            store_bytes8(a.nflags + i, nf_new);
+        }
+        while (conflict_bits != 0) {
+            const int lane = __builtin_ctz(conflict_bits);
+            conflict_bits &= conflict_bits - 1;
+            alignas(32) float d_l[8];
+            alignas(32) float e_l[8];
+            alignas(32) float x_l[8];
+            _mm256_store_ps(d_l, d);
+            _mm256_store_ps(e_l, e);
+            _mm256_store_ps(x_l, xi);
+            dropped += resolve_conflict(a, i + static_cast<std::size_t>(lane), d_l[lane], e_l[lane], x_l[lane], fp,
+                                        dt_table);
+        }
+    }
+    dropped += scalar_row(a, raw_row, row_offset, x, x_end, dy2, g, fp, np, dt_table);
+    return dropped;
+}
+
+bool cpu_has_avx2() {
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2");
+}
+
+template <class T>
+std::unique_ptr<T[]> uninitialised(std::size_t n) {
+    // Default-initialised on purpose: the kernels read a slot only after its count says it was
+    // written, and large allocations come zeroed from the OS anyway.
+    return std::unique_ptr<T[]>(new T[n]);
+}
+
+std::string describe(const ExposureSettings& s) {
+    std::ostringstream out;
+    out << "f/" << s.f_number << " " << s.shutter_s << " s ISO " << s.iso;
+    return out.str();
+}
+
+struct FrameRecordInternal {
+    ExposureSettings settings;
+    double factor = 0.0;
+    int underexposed_dn = 0;
+    int saturated_dn = 0;
+};
+
+}  // namespace
+
+bool merge_avx2_available() { return cpu_has_avx2(); }
+
+struct StreamingMerger::State {
+    Calibration calibration;
+    MergeOptions options;
+    int width = 0;
+    int height = 0;
+    std::size_t pixels = 0;
+    RowGeometry geometry;
+    std::vector<float> dy2;  // per row
+    std::vector<int> x_begin;
+    std::vector<int> x_end;
+    std::vector<int> band_rows;  // row boundaries of the thread bands (threads + 1 entries)
+    std::unique_ptr<float[]> sum_d, sum_e, sum_x, fb_x, fb_f;
+    std::unique_ptr<std::uint8_t[]> nflags, keep;
+    std::map<double, std::vector<float>> luts;  // per f-number
+    std::array<float, 64> dt_table{};
+    std::vector<FrameRecordInternal> frames;
+    std::optional<CfaPattern> cfa;
+    std::optional<UtcTime> reference_time;
+    NoiseParams noise;
+    bool use_avx2 = false;
+    std::uint64_t motion_dropped = 0;
+    bool finished = false;
+
+    Accumulators accumulators() const {
+        return {sum_d.get(), sum_e.get(), sum_x.get(), nflags.get(), keep.get(), fb_x.get(), fb_f.get()};
+    }
+
+    const std::vector<float>& lut_for(double f_number) {
+        auto it = luts.find(f_number);
+        if (it != luts.end()) {
+            return it->second;
+        }
+        std::vector<float> lut(kLutIntervals + 2);
+        for (int k = 0; k <= kLutIntervals; ++k) {
+            const double rho = static_cast<double>(k) / kLutIntervals;
+            double v = 0.0;
+            try {
+                v = calibration.vignetting_at(f_number, rho);
+            } catch (const std::exception& ex) {
+                throw std::invalid_argument("merge: no vignetting for f/" + std::to_string(f_number) + " in calibration '" +
+                                            calibration.id + "': " + ex.what());
+            }
+            if (!(v > 1e-6) || !std::isfinite(v)) {
+                throw std::invalid_argument("merge: vignetting of calibration '" + calibration.id + "' at f/" +
+                                            std::to_string(f_number) + " is not positive at rho=" +
+                                            std::to_string(rho) + " (" + std::to_string(v) + ")");
+            }
+            lut[static_cast<std::size_t>(k)] = static_cast<float>(v);
+        }
+        lut[kLutIntervals + 1] = lut[kLutIntervals];
+        return luts.emplace(f_number, std::move(lut)).first->second;
+    }
+};
+
+StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, int height_px, MergeOptions options)
+    : state_(std::make_unique<State>()) {
+    State& s = *state_;
+    if (width_px <= 0 || height_px <= 0 || width_px % 2 != 0 || height_px % 2 != 0) {
+        throw std::invalid_argument("merge: frame size must be positive and even, got " + std::to_string(width_px) +
+                                    "x" + std::to_string(height_px));
+    }
+    if (calibration.width_px != width_px || calibration.height_px != height_px) {
+        throw std::invalid_argument("merge: calibration '" + calibration.id + "' is for " +
+                                    std::to_string(calibration.width_px) + "x" + std::to_string(calibration.height_px) +
+                                    " frames, not " + std::to_string(width_px) + "x" + std::to_string(height_px));
+    }
+    if (!(calibration.fisheye.radius_px > 0.0) || !std::isfinite(calibration.fisheye.radius_px) ||
+        !std::isfinite(calibration.fisheye.center_x_px) || !std::isfinite(calibration.fisheye.center_y_px)) {
+        throw std::invalid_argument("merge: calibration '" + calibration.id + "' has no usable fisheye geometry");
+    }
+    const NoiseModel& nm = calibration.noise;
+    if (!(nm.gain_electrons_per_dn > 0.0) || !std::isfinite(nm.gain_electrons_per_dn) || !(nm.read_noise_dn >= 0.0) ||
+        !std::isfinite(nm.read_noise_dn)) {
+        throw std::invalid_argument("merge: calibration '" + calibration.id +
+                                    "' noise model needs gain_electrons_per_dn > 0 and read_noise_dn >= 0");
+    }
+    if (!(options.motion_k_sigma >= kMinMotionKSigma) || !std::isfinite(options.motion_k_sigma)) {
+        throw std::invalid_argument("merge: motion_k_sigma must be >= " + std::to_string(kMinMotionKSigma) +
+                                    " (noise alone would trigger it), got " + std::to_string(options.motion_k_sigma));
+    }
+    if (options.threads < 1 || options.threads > 64) {
+        throw std::invalid_argument("merge: threads must be in [1, 64], got " + std::to_string(options.threads));
+    }
+    const auto& th = options.thresholds;
+    if (th.underexposed_dn < 1 || th.saturated_dn <= th.underexposed_dn || th.reference_white_level_dn <= 0) {
+        throw std::invalid_argument("merge: thresholds need 1 <= underexposed_dn < saturated_dn, got " +
+                                    std::to_string(th.underexposed_dn) + " and " + std::to_string(th.saturated_dn));
+    }
+    if (options.kernel == MergeKernel::avx2 && !cpu_has_avx2()) {
+        throw std::invalid_argument("merge: the AVX2 kernel was requested but this CPU has no AVX2");
+    }
+    s.calibration = calibration;
+    s.options = options;
+    s.width = width_px;
+    s.height = height_px;
+    s.pixels = static_cast<std::size_t>(width_px) * static_cast<std::size_t>(height_px);
+    s.reference_time = options.reference_time;
+    s.noise.inv_gain = static_cast<float>(1.0 / nm.gain_electrons_per_dn);
+    s.noise.read_var = static_cast<float>(nm.read_noise_dn * nm.read_noise_dn);
+    s.noise.k2 = static_cast<float>(options.motion_k_sigma * options.motion_k_sigma);
+    s.noise.hat = options.weighting == MergeWeighting::hat;
+    s.noise.motion = options.motion_rejection && !s.noise.hat;
+    s.use_avx2 = !s.noise.hat && (options.kernel == MergeKernel::avx2 ||
+                                  (options.kernel == MergeKernel::automatic && cpu_has_avx2()));
+
+    s.geometry.half_minus_cx = static_cast<float>(0.5 - calibration.fisheye.center_x_px);
+    s.geometry.inv_radius = static_cast<float>(1.0 / calibration.fisheye.radius_px);
+    const float half_minus_cy = static_cast<float>(0.5 - calibration.fisheye.center_y_px);
+    s.dy2.resize(static_cast<std::size_t>(height_px));
+    s.x_begin.assign(static_cast<std::size_t>(height_px), 0);
+    s.x_end.assign(static_cast<std::size_t>(height_px), 0);
+    std::vector<std::uint64_t> cumulative(static_cast<std::size_t>(height_px) + 1, 0);
+    for (int y = 0; y < height_px; ++y) {
+        const float dy = static_cast<float>(y) + half_minus_cy;
+        const float dy2 = dy * dy;
+        s.dy2[static_cast<std::size_t>(y)] = dy2;
+        // The circle's span on this row, decided with exactly the kernels' rho so the LUT index stays in range.
+        int begin = width_px;
+        int end = 0;
+        for (int x = 0; x < width_px; ++x) {
+            if (rho_of(x, dy2, s.geometry) <= 1.0f) {
+                begin = std::min(begin, x);
+                end = x + 1;
+            }
+        }
+        if (end <= begin) {
+            begin = end = 0;
+        }
+        s.x_begin[static_cast<std::size_t>(y)] = begin;
+        s.x_end[static_cast<std::size_t>(y)] = end;
+        cumulative[static_cast<std::size_t>(y) + 1] =
+            cumulative[static_cast<std::size_t>(y)] + static_cast<std::uint64_t>(end - begin);
+    }
+    // Bands of equal work (pixels inside the circle), not equal rows.
+    s.band_rows.push_back(0);
+    for (int b = 1; b < options.threads; ++b) {
+        const std::uint64_t target = cumulative.back() * static_cast<std::uint64_t>(b) /
+                                     static_cast<std::uint64_t>(options.threads);
+        const auto it = std::lower_bound(cumulative.begin(), cumulative.end(), target);
+        s.band_rows.push_back(std::max(s.band_rows.back(), static_cast<int>(it - cumulative.begin())));
+    }
+    s.band_rows.push_back(height_px);
+
+    s.sum_d = uninitialised<float>(s.pixels);
+    s.sum_e = uninitialised<float>(s.pixels);
+    s.sum_x = uninitialised<float>(s.pixels);
+    s.fb_x = uninitialised<float>(s.pixels);
+    s.fb_f = uninitialised<float>(s.pixels);
+    s.keep = uninitialised<std::uint8_t>(s.pixels);
+    s.nflags = std::unique_ptr<std::uint8_t[]>(new std::uint8_t[s.pixels]());
+    s.dt_table.fill(std::numeric_limits<float>::max());
+}
+
+StreamingMerger::~StreamingMerger() = default;
+StreamingMerger::StreamingMerger(StreamingMerger&&) noexcept = default;
+StreamingMerger& StreamingMerger::operator=(StreamingMerger&&) noexcept = default;
+
+int StreamingMerger::frames_added() const { return static_cast<int>(state_->frames.size()); }
+
+namespace {
+
+void validate_frame(const RawFrame& f, int width, int height, const std::optional<CfaPattern>& cfa, std::size_t count) {
+    const std::string what = "merge: frame " + std::to_string(count + 1) + " (" + describe(f.settings) + "): ";
+    if (f.width_px != width || f.height_px != height) {
+        throw std::invalid_argument(what + "size " + std::to_string(f.width_px) + "x" + std::to_string(f.height_px) +
+                                    " does not match the calibration's " + std::to_string(width) + "x" +
+                                    std::to_string(height));
+    }
+    if (f.cfa_dn.size() != static_cast<std::size_t>(width) * static_cast<std::size_t>(height)) {
+        throw std::invalid_argument(what + "has " + std::to_string(f.cfa_dn.size()) + " samples for a " +
+                                    std::to_string(width) + "x" + std::to_string(height) + " frame");
+    }
+    const auto& s = f.settings;
+    if (!std::isfinite(s.shutter_s) || !(s.shutter_s > 0.0) || s.shutter_s > 3600.0) {
+        throw std::invalid_argument(what + "shutter_s must be finite and in (0, 3600], got " +
+                                    std::to_string(s.shutter_s));
+    }
+    if (!std::isfinite(s.f_number) || !(s.f_number >= 0.5) || s.f_number > 256.0) {
+        throw std::invalid_argument(what + "f_number must be finite and in [0.5, 256], got " +
+                                    std::to_string(s.f_number));
+    }
+    if (s.iso < 1 || s.iso > 1000000) {
+        throw std::invalid_argument(what + "iso must be in [1, 1000000], got " + std::to_string(s.iso));
+    }
+    const double factor = exposure_factor(s);
+    if (!(factor >= 1e-15) || !(factor <= 1e15)) {
+        throw std::invalid_argument(what + "exposure_factor " + std::to_string(factor) + " is out of range");
+    }
+    if (f.black_level_dn < 0 || f.white_level_dn > 65535 || f.black_level_dn >= f.white_level_dn) {
+        throw std::invalid_argument(what + "needs 0 <= black_level_dn < white_level_dn <= 65535, got black " +
+                                    std::to_string(f.black_level_dn) + " white " + std::to_string(f.white_level_dn));
+    }
+    if (cfa && !(*cfa == f.cfa)) {
+        throw std::invalid_argument(what + "CFA pattern " + f.cfa.name() + " differs from the first frame's " +
+                                    cfa->name());
+    }
+    if (count >= static_cast<std::size_t>(kMaxMergeFrames)) {
+        throw std::invalid_argument(what + "more than " + std::to_string(kMaxMergeFrames) + " frames");
+    }
+}
+
+UtcTime frame_middle(const RawFrame& f) {
+    if (f.exposure_end > f.exposure_start) {
+        return f.exposure_start + (f.exposure_end - f.exposure_start) / 2;
+    }
+    return f.exposure_start;
+}
+
+template <class Fn>
+void run_bands(const std::vector<int>& band_rows, Fn&& fn) {
+    const std::size_t bands = band_rows.size() - 1;
+    std::vector<std::thread> workers;
+    workers.reserve(bands > 0 ? bands - 1 : 0);
+    for (std::size_t b = 1; b < bands; ++b) {
+        workers.emplace_back([&fn, &band_rows, b] { fn(b, band_rows[b], band_rows[b + 1]); });
+    }
+    fn(0, band_rows[0], band_rows[1]);
+    for (auto& w : workers) {
+        w.join();
+    }
+}
+
+}  // namespace
+
+void StreamingMerger::add(const RawFrame& frame) {
+    State& s = *state_;
+    if (s.finished) {
+        throw std::logic_error("merge: add() after finish()");
+    }
+    validate_frame(frame, s.width, s.height, s.cfa, s.frames.size());
+    const ExposureThresholds th = s.options.thresholds.scaled_to(frame.white_level_dn);
+    if (th.saturated_dn > frame.white_level_dn - frame.black_level_dn || th.underexposed_dn < 1) {
+        throw std::invalid_argument("merge: frame " + std::to_string(s.frames.size() + 1) +
+                                    ": saturation threshold exceeds the white level");
+    }
+    const std::vector<float>& lut = s.lut_for(frame.settings.f_number);  // may throw: merger unchanged
+
+    if (!s.cfa) {
+        s.cfa = frame.cfa;
+    }
+    if (!s.reference_time) {
+        s.reference_time = frame_middle(frame);
+    }
+    FrameParams fp;
+    fp.factor = static_cast<float>(exposure_factor(frame.settings));
+    fp.lut = lut.data();
+    fp.black_dn = frame.black_level_dn;
+    fp.underexposed_dn = th.underexposed_dn;
+    fp.saturated_dn = th.saturated_dn;
+    fp.lo_raw = frame.black_level_dn + th.underexposed_dn;
+    fp.hi_raw = frame.black_level_dn + th.saturated_dn;
+    fp.index = static_cast<std::uint8_t>(s.frames.size());
+    fp.dt_s = static_cast<float>(std::abs(duration_to_seconds(frame_middle(frame) - *s.reference_time)));
+    s.dt_table[fp.index] = fp.dt_s;
+    s.frames.push_back({frame.settings, exposure_factor(frame.settings), th.underexposed_dn, th.saturated_dn});
+
+    const Accumulators acc = s.accumulators();
+    std::vector<std::uint64_t> dropped(s.band_rows.size(), 0);
+    const bool avx2 = s.use_avx2;
+    run_bands(s.band_rows, [&](std::size_t band, int row_begin, int row_end) {
+        std::uint64_t local = 0;
+        for (int y = row_begin; y < row_end; ++y) {
+            const std::size_t offset = static_cast<std::size_t>(y) * static_cast<std::size_t>(s.width);
+            const std::uint16_t* raw_row = frame.cfa_dn.data() + offset;
+            const int xb = s.x_begin[static_cast<std::size_t>(y)];
+            const int xe = s.x_end[static_cast<std::size_t>(y)];
+            const float dy2 = s.dy2[static_cast<std::size_t>(y)];
+            local += avx2 ? avx2_row(acc, raw_row, offset, xb, xe, dy2, s.geometry, fp, s.noise, s.dt_table.data())
+                          : scalar_row(acc, raw_row, offset, xb, xe, dy2, s.geometry, fp, s.noise, s.dt_table.data());
+        }
+        dropped[band] = local;
+    });
+    std::uint64_t total = 0;
+    for (auto v : dropped) {
+        total += v;
+    }
+    s.motion_dropped += total;
+    spdlog::debug("event=merge_add frame={} f_number={} shutter_s={} iso={} motion_dropped={} kernel={}",
+                  s.frames.size(), frame.settings.f_number, frame.settings.shutter_s, frame.settings.iso, total,
+                  avx2 ? "avx2" : "scalar");
+}
+
+MergedMosaic StreamingMerger::finish() {
+    State& s = *state_;
+    if (s.finished) {
+        throw std::logic_error("merge: finish() called twice");
+    }
+    if (s.frames.empty()) {
+        throw std::logic_error("merge: finish() without any frame");
+    }
+    s.finished = true;
+
+    std::size_t shortest = 0;
+    std::size_t longest = 0;
+    for (std::size_t k = 0; k < s.frames.size(); ++k) {
+        if (s.frames[k].factor < s.frames[shortest].factor) {
+            shortest = k;
+        }
+        if (s.frames[k].factor > s.frames[longest].factor) {
+            longest = k;
+        }
+    }
+    const FrameRecordInternal& short_frame = s.frames[shortest];
+    const float* short_lut = s.lut_for(short_frame.settings.f_number).data();
+    const float short_factor = static_cast<float>(short_frame.factor);
+    const double read_coefficient =
+        s.calibration.noise.read_noise_dn * s.calibration.noise.read_noise_dn * s.calibration.noise.gain_electrons_per_dn;
+    const bool hat = s.noise.hat;
+
+    MergedMosaic m;
+    m.width_px = s.width;
+    m.height_px = s.height;
+    m.cfa = *s.cfa;
+    m.value.assign(s.pixels, 0.0f);
+    m.validity.assign(s.pixels, static_cast<std::uint8_t>(Validity::outside_image));
+    m.frame_count = static_cast<int>(s.frames.size());
+    m.shortest = short_frame.settings;
+    m.longest = s.frames[longest].settings;
+    for (const auto& f : s.frames) {
+        if (std::find(m.f_numbers.begin(), m.f_numbers.end(), f.settings.f_number) == m.f_numbers.end()) {
+            m.f_numbers.push_back(f.settings.f_number);
+        }
+    }
+    std::sort(m.f_numbers.begin(), m.f_numbers.end());
+    m.motion_dropped_samples = s.motion_dropped;
+
+    struct Counts {
+        std::uint64_t valid = 0, saturated = 0, under = 0, inside = 0, fallback = 0;
+    };
+    std::vector<Counts> counts(s.band_rows.size());
+    run_bands(s.band_rows, [&](std::size_t band, int row_begin, int row_end) {
+        Counts c;
+        for (int y = row_begin; y < row_end; ++y) {
+            const std::size_t offset = static_cast<std::size_t>(y) * static_cast<std::size_t>(s.width);
+            const float dy2 = s.dy2[static_cast<std::size_t>(y)];
+            for (int x = s.x_begin[static_cast<std::size_t>(y)]; x < s.x_end[static_cast<std::size_t>(y)]; ++x) {
+                const std::size_t i = offset + static_cast<std::size_t>(x);
+                ++c.inside;
+                const std::uint8_t nf = s.nflags[i];
+                const int n = nf & kCountMask;
+                double value = 0.0;
+                Validity code = Validity::valid;
+                if (n > 0) {
+                    const double sd = s.sum_d[i];
+                    const double se = s.sum_e[i];
+                    if (hat) {
+                        value = sd / se;
+                    } else {
+                        const double pilot = sd / se;
+                        // Linearised read-noise weights e - u; u capped at half the mean e keeps them positive.
+                        const double u = std::min(read_coefficient / pilot, 0.5 * se / n);
+                        value = (sd - u * static_cast<double>(s.sum_x[i])) / (se - u * n);
+                        if (!std::isfinite(value) || !(value > 0.0)) {
+                            value = pilot;
+                            ++c.fallback;
+                        }
+                    }
+                    ++c.valid;
+                } else if (nf & kUnderexposedSeen) {
+                    value = s.fb_x[i];
+                    code = Validity::underexposed_all;
+                    ++c.under;
+                } else {
+                    const float e = short_factor * lut_value(short_lut, rho_of(x, dy2, s.geometry));
+                    value = static_cast<double>(short_frame.saturated_dn) / static_cast<double>(e);
+                    code = Validity::saturated_all;
+                    ++c.saturated;
+                }
+                float out = static_cast<float>(value);
+                if (!std::isfinite(out)) {
+                    out = std::numeric_limits<float>::max();
+                    ++c.fallback;
+                }
+                m.value[i] = out;
+                m.validity[i] = static_cast<std::uint8_t>(code);
+            }
+        }
+        counts[band] = c;
+    });
+    std::uint64_t inside = 0;
+    for (const auto& c : counts) {
+        m.valid_pixels += c.valid;
+        m.saturated_all_pixels += c.saturated;
+        m.underexposed_all_pixels += c.under;
+        m.numeric_fallback_pixels += c.fallback;
+        inside += c.inside;
+    }
+    m.outside_pixels = s.pixels - inside;
+    if (m.numeric_fallback_pixels > 0) {
+        spdlog::warn("event=merge_numeric_fallback pixels={}", m.numeric_fallback_pixels);
+    }
+    spdlog::debug("event=merge_finish frames={} valid={} saturated_all={} underexposed_all={} motion_dropped={}",
+                  m.frame_count, m.valid_pixels, m.saturated_all_pixels, m.underexposed_all_pixels,
+                  m.motion_dropped_samples);
+    // Release the accumulators now: the mosaic is what lives on.
+    s.sum_d.reset();
+    s.sum_e.reset();
+    s.sum_x.reset();
+    s.fb_x.reset();
+    s.fb_f.reset();
+    s.nflags.reset();
+    s.keep.reset();
+    return m;
+}
+
+}  // namespace skyprobe

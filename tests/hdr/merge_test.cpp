@@ -1,0 +1,372 @@
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <random>
+
+#include "hdr/synthetic.hpp"
+#include "skyprobe/hdr/merge.hpp"
+
+namespace skyprobe {
+namespace {
+
+using test::Field;
+
+std::size_t index_of(const Calibration& c, int x, int y) {
+    return static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) + static_cast<std::size_t>(x);
+}
+
+std::vector<RawFrame> render_stack(const Calibration& c, const Field& field, const std::vector<ExposureSettings>& s,
+                                   std::mt19937_64* rng) {
+    std::vector<RawFrame> frames;
+    UtcTime t{};
+    for (const auto& e : s) {
+        frames.push_back(test::render_frame(c, field, e, rng, 512, 16383, t));
+        t += std::chrono::seconds(3);
+    }
+    return frames;
+}
+
+TEST(Merge, NoiseFreeSceneOf22StopsMatchesTruthWithinAThousandth) {
+    const auto c = test::synthetic_calibration(320, 240, 2.0, 8.0);
+    const Field field = test::log_uniform_field(320, 240, 4200.0, 1.8e10, 1);
+    ASSERT_GE(std::log2(1.8e10 / 4200.0), 22.0);
+    const auto frames = render_stack(c, field, test::seven_frame_bracket(), nullptr);
+    const MergedMosaic m = test::merge_all(c, frames);
+    std::uint64_t checked = 0;
+    double worst = 0.0;
+    for (int y = 0; y < c.height_px; ++y) {
+        for (int x = 0; x < c.width_px; ++x) {
+            const auto i = index_of(c, x, y);
+            if (m.validity[i] != static_cast<std::uint8_t>(Validity::valid)) {
+                continue;
+            }
+            worst = std::max(worst, std::abs(m.value[i] / field[i] - 1.0));
+            ++checked;
+        }
+    }
+    EXPECT_LE(worst, 1e-3);
+    const std::uint64_t inside = m.valid_pixels + m.saturated_all_pixels + m.underexposed_all_pixels;
+    EXPECT_EQ(checked, m.valid_pixels);
+    EXPECT_GT(static_cast<double>(m.valid_pixels), 0.95 * static_cast<double>(inside));
+    EXPECT_EQ(m.motion_dropped_samples, 0u);
+    EXPECT_EQ(m.numeric_fallback_pixels, 0u);
+    EXPECT_EQ(m.frame_count, 7);
+    EXPECT_EQ(m.shortest.shutter_s, 1.0 / 8192.0);
+    EXPECT_EQ(m.longest.shutter_s, 2.0);
+    EXPECT_EQ(m.f_numbers, (std::vector<double>{4.0, 16.0}));
+}
+
+// Per 3-stop radiance bin: the RMS relative error against the Cramér–Rao bound of the noise model
+// (over the samples inside the thresholds), and against a hat-weighted merge of the same frames.
+TEST(Merge, NoisyErrorIsNearTheInverseVarianceBoundAndBelowHatWeights) {
+    const auto c = test::synthetic_calibration(640, 480, 2.0, 8.0);
+    const Field field = test::log_uniform_field(640, 480, 6000.0, 1.5e10, 2);
+    std::mt19937_64 rng(3);
+    const auto settings = test::seven_frame_bracket();
+    const auto frames = render_stack(c, field, settings, &rng);
+    const MergedMosaic ours = test::merge_all(c, frames);
+    MergeOptions hat_options;
+    hat_options.weighting = MergeWeighting::hat;
+    const MergedMosaic hat = test::merge_all(c, frames, hat_options);
+
+    struct Bin {
+        double ours = 0, hat = 0, bound = 0;
+        int n = 0;
+    };
+    std::map<int, Bin> bins;
+    const double g = c.noise.gain_electrons_per_dn;
+    const double r2 = c.noise.read_noise_dn * c.noise.read_noise_dn;
+    for (int y = 0; y < c.height_px; ++y) {
+        for (int x = 0; x < c.width_px; ++x) {
+            const auto i = index_of(c, x, y);
+            if (ours.validity[i] != 0 || hat.validity[i] != 0) {
+                continue;
+            }
+            const double rho = test::rho_of_pixel(c, x, y);
+            const double truth = field[i];
+            double fisher = 0.0;
+            for (const auto& s : settings) {
+                const double e = exposure_factor(s) * c.vignetting_at(s.f_number, rho);
+                const double mean_dn = truth * e;
+                if (mean_dn >= 500.0 && mean_dn < 9000.0) {
+                    fisher += e * e / (mean_dn / g + r2);
+                }
+            }
+            if (fisher == 0.0) {
+                continue;
+            }
+            Bin& b = bins[static_cast<int>(std::floor(std::log2(truth) / 3.0))];
+            b.ours += std::pow(ours.value[i] / truth - 1.0, 2);
+            b.hat += std::pow(hat.value[i] / truth - 1.0, 2);
+            b.bound += 1.0 / fisher / (truth * truth);
+            ++b.n;
+        }
+    }
+    ASSERT_GE(bins.size(), 6u);
+    double total_ours = 0, total_hat = 0;
+    for (const auto& [key, b] : bins) {
+        if (b.n < 2000) {
+            continue;  // a partial bin at the ends of the range
+        }
+        const double rms_ours = std::sqrt(b.ours / b.n);
+        const double rms_bound = std::sqrt(b.bound / b.n);
+        const double rms_hat = std::sqrt(b.hat / b.n);
+        SCOPED_TRACE("bin 2^" + std::to_string(3 * key) + " n=" + std::to_string(b.n));
+        EXPECT_LE(rms_ours, 1.10 * rms_bound);
+        EXPECT_LE(rms_ours, rms_hat);
+        total_ours += b.ours;
+        total_hat += b.hat;
+    }
+    EXPECT_LT(total_ours, total_hat);
+}
+
+TEST(Merge, PixelsWithoutAValidSampleAreFlaggedWithDefinedValues) {
+    const auto c = test::synthetic_calibration(64, 64, 2.0, 8.0);
+    Field field(64 * 64, 1e6);
+    const int bright_x = 32, bright_y = 32, dark_x = 20, dark_y = 30;
+    field[index_of(c, bright_x, bright_y)] = 1e13;  // saturates even 1/8192 s at f/16
+    field[index_of(c, dark_x, dark_y)] = 100.0;     // underexposed even at 2 s f/4
+    const auto settings = test::seven_frame_bracket();
+    const auto frames = render_stack(c, field, settings, nullptr);
+    const MergedMosaic m = test::merge_all(c, frames);
+    EXPECT_EQ(m.validity_at(bright_x, bright_y), Validity::saturated_all);
+    EXPECT_EQ(m.validity_at(dark_x, dark_y), Validity::underexposed_all);
+    EXPECT_EQ(m.saturated_all_pixels, 1u);
+    EXPECT_EQ(m.underexposed_all_pixels, 1u);
+    // Lower bound: the saturation threshold in the shortest frame.
+    const double rho_b = test::rho_of_pixel(c, bright_x, bright_y);
+    const double e_short = exposure_factor(settings.back()) * c.vignetting_at(16.0, rho_b);
+    const double bound = ExposureThresholds{}.scaled_to(16383).saturated_dn / e_short;
+    EXPECT_NEAR(m.value_at(bright_x, bright_y) / bound, 1.0, 1e-5);
+    EXPECT_LT(m.value_at(bright_x, bright_y), 1e13);
+    // The longest frame's estimate: 100 * 0.125 * V = ~12 DN, quantised.
+    const double rho_d = test::rho_of_pixel(c, dark_x, dark_y);
+    const double e_long = exposure_factor(settings.front()) * c.vignetting_at(4.0, rho_d);
+    const double expected = std::round(100.0 * e_long) / e_long;
+    EXPECT_NEAR(m.value_at(dark_x, dark_y) / expected, 1.0, 1e-5);
+    EXPECT_EQ(m.validity_at(0, 0), Validity::outside_image);
+    EXPECT_EQ(m.value_at(0, 0), 0.0f);
+    EXPECT_GT(m.outside_pixels, 0u);
+}
+
+TEST(Merge, MotionDropsAMovingBlobAndAlmostNothingOnAStaticNoisyScene) {
+    const auto c = test::synthetic_calibration(256, 256, 2.0, 8.0);
+    // 4e4..4e5: the reference frame (1/4 s f/4) is valid everywhere, and one or both others too.
+    const Field field = test::log_uniform_field(256, 256, 4e4, 4e5, 4);
+    std::mt19937_64 rng(5);
+    const std::vector<ExposureSettings> settings = {{4.0, 0.25, 100}, {4.0, 1.0 / 32.0, 100}, {4.0, 0.125, 100}};
+    auto static_frames = render_stack(c, field, settings, &rng);
+    MergeOptions options;
+    options.reference_time = static_frames[0].exposure_start;  // frame 0 is the reference
+    const MergedMosaic still = test::merge_all(c, static_frames, options);
+    const double samples = 3.0 * static_cast<double>(still.valid_pixels);
+    EXPECT_LE(static_cast<double>(still.motion_dropped_samples), 1e-3 * samples);
+
+    // A cloud: a disc 3x brighter in frames 1 and 2 only.
+    Field moved = field;
+    std::uint64_t blob_pixels = 0;
+    for (int y = 0; y < 256; ++y) {
+        for (int x = 0; x < 256; ++x) {
+            if (std::hypot(x - 100.0, y - 120.0) < 20.0) {
+                moved[index_of(c, x, y)] *= 3.0;
+                ++blob_pixels;
+            }
+        }
+    }
+    std::mt19937_64 rng2(6);
+    std::vector<RawFrame> frames;
+    frames.push_back(test::render_frame(c, field, settings[0], &rng2, 512, 16383, UtcTime{}));
+    frames.push_back(test::render_frame(c, moved, settings[1], &rng2, 512, 16383, UtcTime{} + std::chrono::seconds(3)));
+    frames.push_back(test::render_frame(c, moved, settings[2], &rng2, 512, 16383, UtcTime{} + std::chrono::seconds(6)));
+    const MergedMosaic m = test::merge_all(c, frames, options);
+    EXPECT_GE(static_cast<double>(m.motion_dropped_samples), 0.9 * static_cast<double>(blob_pixels));
+    // Inside the blob the reference frame's radiance survives.
+    int near_truth = 0, blob_valid = 0;
+    for (int y = 0; y < 256; ++y) {
+        for (int x = 0; x < 256; ++x) {
+            const auto i = index_of(c, x, y);
+            if (std::hypot(x - 100.0, y - 120.0) < 19.0 && m.validity[i] == 0) {
+                ++blob_valid;
+                near_truth += std::abs(m.value[i] / field[i] - 1.0) < 0.2 ? 1 : 0;
+            }
+        }
+    }
+    ASSERT_GT(blob_valid, 1000);
+    EXPECT_GT(near_truth, 0.98 * blob_valid);
+
+    std::uint64_t ref_dropped = 0;
+    test::reference_merge(c, frames, options, &ref_dropped);
+    EXPECT_EQ(m.motion_dropped_samples, ref_dropped);
+}
+
+// Random stacks over 40 stops of radiance: random exposure orders, duplicates, single frames, all
+// saturated and all dark pixels, noise on. The streamed float merge equals the double two-pass
+// reference within 1e-5 and never produces NaN/Inf.
+TEST(Merge, PropertyRandomStacksMatchTheDoubleReference) {
+    std::mt19937_64 rng(7);
+    const double f_numbers[] = {1.0, 2.0, 4.0, 8.0, 16.0};
+    const int isos[] = {100, 400, 1600, 6400, 25600, 102400};
+    for (int trial = 0; trial < 24; ++trial) {
+        SCOPED_TRACE("trial " + std::to_string(trial));
+        const auto c = test::synthetic_calibration(96, 64, 0.5 + trial * 0.3, 1.0 + trial * 0.7);
+        auto cal = c;
+        cal.vignetting.push_back({1.0, {1.0, -0.1, -0.2}});
+        cal.vignetting.push_back({2.0, {1.0, 0.0, -0.25}});
+        cal.vignetting.push_back({8.0, {1.0, 0.0, -0.1}});
+        const Field field = test::log_uniform_field(96, 64, 1e-4, 1e10, 100 + trial);
+        const int n_frames = trial % 5 == 0 ? 1 : 2 + static_cast<int>(rng() % 6);
+        std::vector<ExposureSettings> settings;
+        std::uniform_real_distribution<double> log_t(std::log(1e-4), std::log(3600.0));
+        for (int k = 0; k < n_frames; ++k) {
+            if (k > 0 && rng() % 4 == 0) {
+                settings.push_back(settings[rng() % settings.size()]);  // a duplicate exposure
+                continue;
+            }
+            settings.push_back({f_numbers[rng() % 5], std::exp(log_t(rng)), isos[rng() % 6]});
+        }
+        std::vector<RawFrame> frames;
+        UtcTime t{};
+        for (const auto& s : settings) {
+            const int white = 4095 + static_cast<int>(rng() % 3) * 6144;  // 12-, ~13.6- and 16-bit ranges
+            const int black = static_cast<int>(rng() % static_cast<unsigned>(white / 8));
+            frames.push_back(test::render_frame(cal, field, s, &rng, black, std::min(white, 65535), t));
+            t += seconds_to_duration(s.shutter_s + 0.5);
+        }
+        MergeOptions options;
+        options.reference_time = UtcTime{} + seconds_to_duration(static_cast<double>(rng() % 10));
+        const MergedMosaic m = test::merge_all(cal, frames, options);
+        std::uint64_t ref_dropped = 0;
+        const auto ref = test::reference_merge(cal, frames, options, &ref_dropped);
+        int mismatches = 0, borderline = 0;
+        for (std::size_t i = 0; i < ref.size(); ++i) {
+            ASSERT_TRUE(std::isfinite(m.value[i])) << "pixel " << i;
+            if (ref[i].borderline_motion) {
+                ++borderline;
+                continue;
+            }
+            if (m.validity[i] != static_cast<std::uint8_t>(ref[i].validity)) {
+                ++mismatches;
+                continue;
+            }
+            if (ref[i].validity == Validity::outside_image) {
+                EXPECT_EQ(m.value[i], 0.0f);
+                continue;
+            }
+            const double tol = 1e-5 * std::abs(ref[i].value) + 1e-30;
+            if (std::abs(m.value[i] - ref[i].value) > tol) {
+                ++mismatches;
+                ADD_FAILURE() << "pixel " << i << " merged " << m.value[i] << " reference " << ref[i].value;
+                if (mismatches > 5) {
+                    return;
+                }
+            }
+        }
+        EXPECT_EQ(mismatches, 0);
+        EXPECT_LE(borderline, 2);
+        if (borderline == 0) {
+            EXPECT_EQ(m.motion_dropped_samples, ref_dropped);
+        }
+    }
+}
+
+TEST(Merge, ScalarAndAvx2KernelsAgreeBitForBit) {
+    if (!merge_avx2_available()) {
+        GTEST_SKIP() << "no AVX2 on this CPU";
+    }
+    const auto c = test::synthetic_calibration(203 * 2, 77 * 2, 2.0, 8.0);  // odd span lengths exercise tails
+    Field field = test::log_uniform_field(c.width_px, c.height_px, 1e2, 1e11, 8);
+    std::mt19937_64 rng(9);
+    auto frames = render_stack(c, field, test::seven_frame_bracket(), &rng);
+    // Some motion, so the conflict path runs in both kernels.
+    for (std::size_t i = 0; i < field.size(); i += 7) {
+        field[i] *= 4.0;
+    }
+    frames.push_back(test::render_frame(c, field, {4.0, 1.0 / 32.0, 100}, &rng, 512, 16383,
+                                        UtcTime{} + std::chrono::seconds(30)));
+    MergeOptions scalar_options;
+    scalar_options.kernel = MergeKernel::scalar;
+    MergeOptions avx2_options;
+    avx2_options.kernel = MergeKernel::avx2;
+    avx2_options.threads = 1;
+    const auto a = test::merge_all(c, frames, scalar_options);
+    const auto b = test::merge_all(c, frames, avx2_options);
+    ASSERT_GT(a.motion_dropped_samples, 100u);
+    EXPECT_EQ(a.motion_dropped_samples, b.motion_dropped_samples);
+    EXPECT_EQ(a.validity, b.validity);
+    std::size_t differ = 0;
+    for (std::size_t i = 0; i < a.value.size(); ++i) {
+        if (a.value[i] != b.value[i] && differ++ < 3) {
+            std::string samples;
+            for (const auto& f : frames) samples += std::to_string(f.cfa_dn[i]) + " ";
+            ADD_FAILURE() << "pixel " << i << " x=" << i % c.width_px << " scalar " << a.value[i] << " avx2 " << b.value[i]
+                          << " validity " << int(a.validity[i]) << "/" << int(b.validity[i]) << " raw " << samples;
+        }
+    }
+    EXPECT_EQ(differ, 0u);
+}
+
+TEST(Merge, RejectsBadFramesWithMessagesThatNameTheCause) {
+    const auto c = test::synthetic_calibration(64, 48);
+    const Field field(64 * 48, 1e5);
+    const RawFrame good = test::render_frame(c, field, {4.0, 0.25, 100}, nullptr);
+    StreamingMerger m(c, 64, 48);
+    auto expect_rejected = [&](RawFrame f, const std::string& needle) {
+        try {
+            m.add(f);
+            ADD_FAILURE() << "accepted a frame that should fail with '" << needle << "'";
+        } catch (const std::invalid_argument& e) {
+            EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+        }
+    };
+    RawFrame f = good;
+    f.settings.shutter_s = std::nan("");
+    expect_rejected(f, "shutter_s");
+    f.settings.shutter_s = std::numeric_limits<double>::infinity();
+    expect_rejected(f, "shutter_s");
+    f.settings.shutter_s = 0.0;
+    expect_rejected(f, "shutter_s");
+    f.settings.shutter_s = -1.0;
+    expect_rejected(f, "shutter_s");
+    f = good;
+    f.settings.f_number = std::nan("");
+    expect_rejected(f, "f_number");
+    f = good;
+    f.settings.iso = 0;
+    expect_rejected(f, "iso");
+    f = good;
+    f.width_px = 32;
+    expect_rejected(f, "size");
+    f = good;
+    f.cfa_dn.resize(10);
+    expect_rejected(f, "samples");
+    f = good;
+    f.black_level_dn = 20000;
+    expect_rejected(f, "black_level_dn");
+    f = good;
+    f.settings.f_number = 2.8;  // interpolated between calibrated apertures: accepted
+    EXPECT_NO_THROW(m.add(f));
+    f = good;
+    f.cfa = CfaPattern::from_name("BGGR");
+    expect_rejected(f, "CFA");
+    EXPECT_EQ(m.frames_added(), 1);
+    EXPECT_NO_THROW(m.add(good));
+    EXPECT_EQ(m.finish().frame_count, 2);
+    EXPECT_THROW(m.add(good), std::logic_error);
+
+    EXPECT_THROW(StreamingMerger(c, 66, 48), std::invalid_argument);
+    MergeOptions low_k;
+    low_k.motion_k_sigma = 1.0;
+    EXPECT_THROW(StreamingMerger(c, 64, 48, low_k), std::invalid_argument);
+    auto no_vignetting = c;
+    no_vignetting.vignetting.clear();
+    StreamingMerger m2(no_vignetting, 64, 48);
+    EXPECT_THROW(m2.add(good), std::invalid_argument);
+    StreamingMerger m3(c, 64, 48);
+    EXPECT_THROW(m3.finish(), std::logic_error);
+}
+
+}  // namespace
+}  // namespace skyprobe

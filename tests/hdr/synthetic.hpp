@@ -1,0 +1,225 @@
+// Synthetic raw stacks from a known radiance field, for the hdr tests: exact ground truth, no simulator.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <optional>
+#include <random>
+#include <vector>
+
+#include "skyprobe/capture/calibration.hpp"
+#include "skyprobe/capture/camera.hpp"
+#include "skyprobe/hdr/merge.hpp"
+
+namespace skyprobe::test {
+
+inline Calibration synthetic_calibration(int width, int height, double gain = 2.0, double read_noise = 8.0) {
+    Calibration c;
+    c.id = "synthetic-test";
+    c.width_px = width;
+    c.height_px = height;
+    c.fisheye.center_x_px = width / 2.0;
+    c.fisheye.center_y_px = height / 2.0;
+    c.fisheye.radius_px = std::min(width, height) / 2.0 - 2.0;
+    c.vignetting = {{4.0, {1.0, 0.0, -0.30, 0.0, -0.05}}, {16.0, {1.0, 0.0, -0.06}}};
+    c.noise.gain_electrons_per_dn = gain;
+    c.noise.read_noise_dn = read_noise;
+    return c;
+}
+
+// Radiance (sensor units: DN per unit exposure_factor, no vignetting) per pixel.
+using Field = std::vector<double>;
+
+// Log-uniform random radiance between lo and hi, independently per pixel.
+inline Field log_uniform_field(int width, int height, double lo, double hi, std::uint32_t seed) {
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> u(std::log(lo), std::log(hi));
+    Field f(static_cast<std::size_t>(width) * static_cast<std::size_t>(height));
+    for (auto& v : f) {
+        v = std::exp(u(rng));
+    }
+    return f;
+}
+
+inline double rho_of_pixel(const Calibration& c, int x, int y) {
+    const double dx = x + 0.5 - c.fisheye.center_x_px;
+    const double dy = y + 0.5 - c.fisheye.center_y_px;
+    return std::hypot(dx, dy) / c.fisheye.radius_px;
+}
+
+// One raw frame of the field. noise: Gaussian shot + read noise of the calibration's model.
+inline RawFrame render_frame(const Calibration& c, const Field& field, const ExposureSettings& s, std::mt19937_64* rng,
+                             int black = 512, int white = 16383, UtcTime start = UtcTime{}) {
+    RawFrame f;
+    f.width_px = c.width_px;
+    f.height_px = c.height_px;
+    f.black_level_dn = black;
+    f.white_level_dn = white;
+    f.settings = s;
+    f.exposure_start = start;
+    f.exposure_end = start + seconds_to_duration(s.shutter_s);
+    f.cfa_dn.resize(field.size());
+    std::normal_distribution<double> normal(0.0, 1.0);
+    const double factor = exposure_factor(s);
+    for (int y = 0; y < c.height_px; ++y) {
+        for (int x = 0; x < c.width_px; ++x) {
+            const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) +
+                                  static_cast<std::size_t>(x);
+            const double rho = std::min(rho_of_pixel(c, x, y), 1.0);
+            double mean_dn = field[i] * factor * c.vignetting_at(s.f_number, rho);
+            mean_dn = std::min(mean_dn, 1e9);
+            double dn = mean_dn;
+            if (rng != nullptr) {
+                dn += normal(*rng) * std::sqrt(c.noise.variance_dn2(mean_dn));
+            }
+            const double raw = std::clamp(std::round(black + dn), 0.0, static_cast<double>(white));
+            f.cfa_dn[i] = static_cast<std::uint16_t>(raw);
+        }
+    }
+    return f;
+}
+
+// The paper-like 7-frame bracket, 3 stops apart, f/4 then f/16 (exposure factors 1/8 ... 1/2^21).
+inline std::vector<ExposureSettings> seven_frame_bracket() {
+    return {{4.0, 2.0, 100},         {4.0, 0.25, 100},         {4.0, 1.0 / 32.0, 100},  {16.0, 1.0 / 16.0, 100},
+            {16.0, 1.0 / 128.0, 100}, {16.0, 1.0 / 1024.0, 100}, {16.0, 1.0 / 8192.0, 100}};
+}
+
+struct ReferencePixel {
+    double value = 0.0;
+    Validity validity = Validity::outside_image;
+    bool borderline_motion = false;  // a motion decision within 1e-3 of its threshold
+};
+
+// Double-precision, two-pass evaluation of the estimator documented in merge.hpp, frame by frame in the
+// same order (the motion decisions are sequential by definition).
+inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const std::vector<RawFrame>& frames,
+                                                   const MergeOptions& o, std::uint64_t* dropped = nullptr) {
+    const std::size_t n_px = static_cast<std::size_t>(c.width_px) * static_cast<std::size_t>(c.height_px);
+    std::vector<ReferencePixel> out(n_px);
+    const UtcTime ref = o.reference_time ? *o.reference_time
+                                         : frames[0].exposure_start + (frames[0].exposure_end - frames[0].exposure_start) / 2;
+    std::vector<double> dt(frames.size());
+    std::size_t shortest = 0;
+    for (std::size_t k = 0; k < frames.size(); ++k) {
+        const auto& f = frames[k];
+        dt[k] = std::abs(duration_to_seconds(f.exposure_start + (f.exposure_end - f.exposure_start) / 2 - ref));
+        if (exposure_factor(f.settings) < exposure_factor(frames[shortest].settings)) {
+            shortest = k;
+        }
+    }
+    const double g = c.noise.gain_electrons_per_dn;
+    const double r2 = c.noise.read_noise_dn * c.noise.read_noise_dn;
+    const double k2 = o.motion_k_sigma * o.motion_k_sigma;
+    std::uint64_t total_dropped = 0;
+    for (int y = 0; y < c.height_px; ++y) {
+        for (int x = 0; x < c.width_px; ++x) {
+            const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) +
+                                  static_cast<std::size_t>(x);
+            const double rho = rho_of_pixel(c, x, y);
+            if (rho > 1.0) {
+                continue;
+            }
+            struct Sample {
+                double d, e;
+                std::size_t frame;
+                double lo, hi;
+            };
+            std::vector<Sample> kept;
+            bool under_seen = false;
+            double fb_x = 0.0, fb_f = 0.0;
+            for (std::size_t k = 0; k < frames.size(); ++k) {
+                const auto& f = frames[k];
+                const auto th = o.thresholds.scaled_to(f.white_level_dn);
+                const int yraw = f.cfa_dn[i];
+                const double d = yraw - f.black_level_dn;
+                const double factor = exposure_factor(f.settings);
+                const double e = factor * c.vignetting_at(f.settings.f_number, rho);
+                if (d < th.underexposed_dn) {
+                    if (!under_seen || factor > fb_f) {
+                        fb_x = d / e;
+                        fb_f = factor;
+                    }
+                    under_seen = true;
+                    continue;
+                }
+                if (d >= th.saturated_dn) {
+                    continue;
+                }
+                if (kept.empty() || !o.motion_rejection) {
+                    kept.push_back({d, e, k, double(th.underexposed_dn), double(th.saturated_dn)});
+                    continue;
+                }
+                double sd = 0, se = 0;
+                std::size_t nearest = kept[0].frame;
+                for (const auto& s : kept) {
+                    sd += s.d;
+                    se += s.e;
+                    if (dt[s.frame] < dt[nearest]) {
+                        nearest = s.frame;
+                    }
+                }
+                const double xh = sd / se;
+                const double var = (xh * e / g + r2) / (e * e) + (xh * se / g + kept.size() * r2) / (se * se);
+                const double stat = (d / e - xh) * (d / e - xh) / (k2 * var);
+                if (std::abs(stat - 1.0) < 1e-3) {
+                    out[i].borderline_motion = true;
+                }
+                if (stat > 1.0) {
+                    if (dt[k] < dt[nearest]) {
+                        total_dropped += kept.size();
+                        kept.assign(1, {d, e, k, double(th.underexposed_dn), double(th.saturated_dn)});
+                    } else {
+                        total_dropped += 1;
+                    }
+                } else {
+                    kept.push_back({d, e, k, double(th.underexposed_dn), double(th.saturated_dn)});
+                }
+            }
+            auto& px = out[i];
+            if (!kept.empty()) {
+                // Pass 1: the shot-noise pilot. Pass 2: linearised inverse-variance weights e - u.
+                double sd = 0, se = 0;
+                for (const auto& s : kept) {
+                    sd += s.d;
+                    se += s.e;
+                }
+                const double pilot = sd / se;
+                const double u = std::min(r2 * g / pilot, 0.5 * se / static_cast<double>(kept.size()));
+                double num = 0, den = 0;
+                for (const auto& s : kept) {
+                    const double w = o.weighting == MergeWeighting::hat
+                                         ? std::min(s.d - s.lo, s.hi - 1.0 - s.d) + 1.0
+                                         : s.e - u;
+                    num += w * s.d / s.e;
+                    den += w;
+                }
+                px.value = num / den;
+                px.validity = Validity::valid;
+            } else if (under_seen) {
+                px.value = fb_x;
+                px.validity = Validity::underexposed_all;
+            } else {
+                const auto& f = frames[shortest];
+                px.value = o.thresholds.scaled_to(f.white_level_dn).saturated_dn /
+                           (exposure_factor(f.settings) * c.vignetting_at(f.settings.f_number, rho));
+                px.validity = Validity::saturated_all;
+            }
+        }
+    }
+    if (dropped != nullptr) {
+        *dropped = total_dropped;
+    }
+    return out;
+}
+
+inline MergedMosaic merge_all(const Calibration& c, const std::vector<RawFrame>& frames, const MergeOptions& o = {}) {
+    StreamingMerger m(c, c.width_px, c.height_px, o);
+    for (const auto& f : frames) {
+        m.add(f);
+    }
+    return m.finish();
+}
+
+}  // namespace skyprobe::test
