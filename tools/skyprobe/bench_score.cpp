@@ -6,6 +6,9 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "skyprobe/bench_float_dng.hpp"
+#include "skyprobe/hdr/develop.hpp"
+
 namespace skyprobe::bench {
 
 FisheyeGeometry scaled_geometry(const Calibration& cal, int width_px) {
@@ -50,20 +53,76 @@ void write_linear_image_exr(const LinearImage& image, const std::filesystem::pat
     }
 }
 
+namespace {
+
+double vignetting_of_pixel(const Calibration& cal, const FisheyeGeometry& g, int x, int y, double f_number) {
+    const double rho = std::hypot(x + 0.5 - g.center_x_px, y + 0.5 - g.center_y_px) / g.radius_px;
+    return cal.vignetting_at(f_number, std::min(rho, 1.0));
+}
+
+void flat_field(LinearImage& image, const Calibration& cal, double f_number) {
+    for (int y = 0; y < image.height_px; ++y) {
+        for (int x = 0; x < image.width_px; ++x) {
+            const double v = vignetting_of_pixel(cal, image.fisheye, x, y, f_number);
+            float* p = &image.rgb[3 * (static_cast<std::size_t>(y) * static_cast<std::size_t>(image.width_px) +
+                                       static_cast<std::size_t>(x))];
+            for (int c = 0; c < 3; ++c) p[c] = static_cast<float>(p[c] / v);
+        }
+    }
+}
+
+// A raw-domain HDR (HDRMerge's float DNG) developed exactly like our merged mosaic: black
+// subtracted, flat-fielded, then the production demosaic and colour calibration.
+LinearImage develop_float_dng(const std::filesystem::path& path, const Calibration& cal, double f_number) {
+    const FloatMosaic raw = read_float_dng(path);
+    if (raw.width_px != cal.width_px || raw.height_px != cal.height_px) {
+        throw std::runtime_error(path.string() + ": " + std::to_string(raw.width_px) + "x" +
+                                 std::to_string(raw.height_px) + " is not the calibration's size (was it cropped?)");
+    }
+    MergedMosaic mosaic;
+    mosaic.width_px = raw.width_px;
+    mosaic.height_px = raw.height_px;
+    mosaic.cfa = raw.cfa;
+    mosaic.value.resize(raw.value.size());
+    mosaic.validity.assign(raw.value.size(), static_cast<std::uint8_t>(Validity::valid));
+    for (int y = 0; y < raw.height_px; ++y) {
+        for (int x = 0; x < raw.width_px; ++x) {
+            const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(raw.width_px) +
+                                  static_cast<std::size_t>(x);
+            const double v = f_number > 0.0 ? vignetting_of_pixel(cal, cal.fisheye, x, y, f_number) : 1.0;
+            mosaic.value[i] = static_cast<float>(std::max(0.0, raw.value[i] - raw.black_level) / v);
+        }
+    }
+    mosaic.valid_pixels = raw.value.size();
+    mosaic.frame_count = 1;
+    ProbeMetadata metadata;
+    metadata.strategy = "float_dng";
+    metadata.calibration_id = cal.id;
+    const Probe probe = develop(mosaic, cal, DemosaicMode::half_size, metadata);
+    LinearImage image;
+    image.width_px = probe.width_px;
+    image.height_px = probe.height_px;
+    image.rgb = probe.rgb_cd_m2;
+    image.fisheye = probe.fisheye;
+    return image;
+}
+
+bool is_dng(const std::filesystem::path& path) {
+    std::string ext = path.extension().string();
+    for (auto& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return ext == ".dng";
+}
+
+}  // namespace
+
 SkyMetrics score_file(const std::filesystem::path& file, const std::filesystem::path& truth_path,
                       const Calibration& cal, const SkyDirection& sun, const ScoreFileOptions& options) {
-    LinearImage image = read_linear_image(file, cal);
-    if (options.flat_field_f_number > 0.0) {
-        const auto& g = image.fisheye;
-        for (int y = 0; y < image.height_px; ++y) {
-            for (int x = 0; x < image.width_px; ++x) {
-                const double rho = std::hypot(x + 0.5 - g.center_x_px, y + 0.5 - g.center_y_px) / g.radius_px;
-                const double v = cal.vignetting_at(options.flat_field_f_number, std::min(rho, 1.0));
-                float* p = &image.rgb[3 * (static_cast<std::size_t>(y) * static_cast<std::size_t>(image.width_px) +
-                                           static_cast<std::size_t>(x))];
-                for (int c = 0; c < 3; ++c) p[c] = static_cast<float>(p[c] / v);
-            }
-        }
+    LinearImage image;
+    if (is_dng(file)) {
+        image = develop_float_dng(file, cal, options.flat_field_f_number);
+    } else {
+        image = read_linear_image(file, cal);
+        if (options.flat_field_f_number > 0.0) flat_field(image, cal, options.flat_field_f_number);
     }
     const LinearImage truth = read_linear_image(truth_path, cal);
     // Everything is scored on the production probe's (half-size) grid.

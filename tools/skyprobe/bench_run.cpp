@@ -1,0 +1,225 @@
+#include "skyprobe/bench_run.hpp"
+
+#include <chrono>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+
+#include "skyprobe/bench_machine.hpp"
+#include "skyprobe/capture/raw_io.hpp"
+#include "skyprobe/hdr/develop.hpp"
+#include "skyprobe/hdr/merge.hpp"
+
+namespace skyprobe::bench {
+namespace {
+
+constexpr int kMaxDrivenFrames = 64;  // a strategy that never finishes is a bug, not a long probe
+
+// Elapsed real time of a computation (benchmark measurement, not the time of day).
+class Stopwatch {
+public:
+    double ms() const {
+        return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start_).count();
+    }
+
+private:
+    std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+};
+
+LinearImage as_linear_image(TruthImage&& truth, const Calibration& calibration) {
+    LinearImage img;
+    img.width_px = truth.width_px;
+    img.height_px = truth.height_px;
+    img.rgb = std::move(truth.rgb);
+    img.fisheye = calibration.fisheye;
+    return img;
+}
+
+std::filesystem::path probe_path(const RunSettings& settings, const std::string& scene, const std::string& tag) {
+    return settings.scratch_dir / (scene + "_" + tag + ".exr");
+}
+
+// Writes the probe (timed: the write stage) and returns the elapsed milliseconds.
+double write_timed(const Probe& probe, const std::filesystem::path& path, bool keep) {
+    const Stopwatch w;
+    write_probe_exr(probe, path);
+    const double ms = w.ms();
+    if (!keep) std::filesystem::remove(path);
+    return ms;
+}
+
+}  // namespace
+
+SimRigConfig rig_for(const RunSettings& settings) {
+    SimRigConfig rig = SimRigConfig::with_size(settings.width_px, settings.height_px);
+    rig.timing = settings.timing;
+    return rig;
+}
+
+UtcTime probe_reference_time(const Probe& probe) {
+    if (probe.metadata.frames.empty()) throw std::invalid_argument("probe has no frames: no reference time");
+    const auto& f = probe.metadata.frames.front();
+    return f.exposure_start + (f.exposure_end - f.exposure_start) / 2;
+}
+
+SkyMetrics score_against_truth(const Probe& probe, const SimulatedCamera& camera) {
+    const UtcTime t = probe_reference_time(probe);
+    const Calibration cal = camera.true_calibration();
+    std::vector<double> truth;
+    {
+        const LinearImage image = as_linear_image(camera.render_truth(t), cal);
+        truth = luminance_on_grid(image, cal.luminance_weights, probe.fisheye, probe.width_px, probe.height_px);
+    }
+    const Calibration grid = calibration_for_geometry(cal, probe.fisheye, probe.width_px, probe.height_px);
+    const SkyDirection sun = camera.scene().at(t).sun().direction();
+    return score_luminance(probe_luminance(probe), &probe.validity, truth, grid, sun);
+}
+
+BenchRow run_production_row(const BenchScene& scene, const std::string& strategy, const RunSettings& settings) {
+    const bool predictive = strategy == "predictive";
+    ManualClock clock(scene.time - (predictive ? seconds_to_duration(settings.previous_probe_lead_s) : Duration{}));
+    SimulatedCamera camera(scene.config, rig_for(settings), clock);
+    const Calibration cal = camera.true_calibration();
+    PipelineOptions options;
+    options.strategy = strategy;
+    options.limits = settings.limits;
+    options.site = scene.config.site;
+    if (predictive) {
+        PipelineOptions first = options;
+        first.strategy = "paper";
+        options.previous = capture_probe(camera, cal, first, clock).summary;
+        clock.sleep_until(scene.time);
+    }
+    BenchRow row;
+    row.scene = scene.name;
+    row.strategy = strategy;
+    row.merge = "inverse_variance";
+    const PeakMemory memory;
+    PipelineResult result = capture_probe(camera, cal, options, clock);
+    result.cpu.write_ms = write_timed(result.probe, probe_path(settings, scene.name, strategy), settings.keep_probes);
+    row.peak_memory_mib = memory.peak_mib();
+    row.frames = static_cast<int>(result.probe.metadata.frames.size());
+    row.capture_seconds = result.capture_seconds;
+    row.cpu_ms = {result.cpu.analysis_ms, result.cpu.merge_ms, result.cpu.demosaic_ms, result.cpu.write_ms};
+    row.flags = result.probe.metadata.flags;
+    row.metrics = score_against_truth(result.probe, camera);
+    return row;
+}
+
+DrivenCapture drive_strategy(SimulatedCamera& camera, Clock& clock, const Calibration& calibration,
+                             ExposureStrategy& strategy, const StrategyLimits& limits,
+                             const std::function<void(const RawFrame&, const FrameAnalysis&)>& on_frame) {
+    const CameraCapabilities caps = camera.capabilities();
+    const SkyMask mask(calibration, caps.width_px, caps.height_px);
+    DrivenCapture out;
+    const UtcTime start = clock.now();
+    while (auto plan = strategy.next()) {
+        if (static_cast<int>(out.frames.size()) >= kMaxDrivenFrames) {
+            throw std::runtime_error("strategy " + strategy.name() + " asked for more than " +
+                                     std::to_string(kMaxDrivenFrames) + " frames");
+        }
+        const RawFrame frame = camera.capture(plan->request);
+        const Stopwatch w;
+        const FrameAnalysis analysis = analyze_frame(frame, mask, limits.thresholds.scaled_to(frame.white_level_dn));
+        strategy.observe(frame, analysis);
+        out.analysis_ms += w.ms();
+        out.frames.push_back({frame.settings, frame.exposure_start, frame.exposure_end,
+                              analysis.saturated_sky_fraction, analysis.underexposed_sky_fraction, plan->reason});
+        on_frame(frame, analysis);
+    }
+    out.flags = strategy.flags();
+    // Camera-bound: every frame's shutter lag, exposure and transfer, on the camera's clock.
+    out.capture_seconds = duration_to_seconds(clock.now() - start);
+    return out;
+}
+
+int dump_frames(const BenchScene& scene, const std::string& strategy_name, const RunSettings& settings,
+                const std::filesystem::path& dir) {
+    std::filesystem::create_directories(dir / "frames");
+    ManualClock clock(scene.time);
+    SimulatedCamera camera(scene.config, rig_for(settings), clock);
+    const Calibration cal = camera.true_calibration();
+    auto strategy = make_strategy(strategy_name, camera.capabilities(), settings.limits, std::nullopt, clock.now());
+    nlohmann::json frames = nlohmann::json::array();
+    const DrivenCapture capture =
+        drive_strategy(camera, clock, cal, *strategy, settings.limits, [&](const RawFrame& frame, const FrameAnalysis&) {
+            char name[32];
+            std::snprintf(name, sizeof name, "frame_%02zu.dng", frames.size());
+            write_dng(frame, dir / "frames" / name);
+            frames.push_back({{"file", std::string("frames/") + name},
+                              {"f_number", frame.settings.f_number},
+                              {"shutter_s", frame.settings.shutter_s},
+                              {"iso", frame.settings.iso}});
+        });
+    if (capture.frames.empty()) throw std::runtime_error("strategy " + strategy_name + " took no frames");
+    const auto& first = capture.frames.front();
+    const UtcTime reference = first.exposure_start + (first.exposure_end - first.exposure_start) / 2;
+    write_truth_exr(camera.render_truth(reference), dir / "truth.exr");
+    save_calibration(cal, dir / "calibration.json");
+    const SunPosition sun = camera.scene().at(reference).sun();
+    const nlohmann::json scene_json{{"scene", scene.name},
+                                    {"strategy", strategy_name},
+                                    {"reference_time", format_iso8601_utc(reference)},
+                                    {"sun_azimuth_deg", sun.azimuth_deg},
+                                    {"sun_elevation_deg", sun.elevation_deg},
+                                    {"width_px", settings.width_px},
+                                    {"height_px", settings.height_px},
+                                    {"capture_seconds", capture.capture_seconds},
+                                    {"flags", capture.flags},
+                                    {"frames", frames}};
+    write_text_file(dir / "scene.json", scene_json.dump(2) + "\n");
+    return static_cast<int>(capture.frames.size());
+}
+
+BenchRow run_hat_row(const BenchScene& scene, const RunSettings& settings) {
+    ManualClock clock(scene.time);
+    SimulatedCamera camera(scene.config, rig_for(settings), clock);
+    const Calibration cal = camera.true_calibration();
+    BenchRow row;
+    row.scene = scene.name;
+    row.strategy = "bracket1";
+    row.merge = "hat";
+    Probe probe;
+    {
+        const PeakMemory memory;
+        auto strategy = make_strategy("bracket1", camera.capabilities(), settings.limits, std::nullopt, clock.now());
+        MergeOptions merge_options;
+        merge_options.thresholds = settings.limits.thresholds;
+        merge_options.weighting = MergeWeighting::hat;
+        StreamingMerger merger(cal, settings.width_px, settings.height_px, merge_options);
+        const DrivenCapture capture = drive_strategy(camera, clock, cal, *strategy, settings.limits,
+                                                     [&](const RawFrame& frame, const FrameAnalysis&) {
+                                                         const Stopwatch w;
+                                                         merger.add(frame);
+                                                         row.cpu_ms.merge += w.ms();
+                                                     });
+        if (capture.frames.empty()) throw std::runtime_error("bracket1 took no frames on scene " + scene.name);
+        const Stopwatch finish;
+        const MergedMosaic mosaic = merger.finish();
+        row.cpu_ms.merge += finish.ms();
+        ProbeMetadata metadata;
+        metadata.capture_start = capture.frames.front().exposure_start;
+        metadata.capture_end = capture.frames.back().exposure_end;
+        metadata.site = scene.config.site;
+        metadata.strategy = "bracket1";
+        metadata.calibration_id = cal.id;
+        metadata.camera = camera.identity();
+        metadata.frames = capture.frames;
+        metadata.flags = capture.flags;
+        metadata.sun = sun_position(scene.config.site,
+                                    metadata.capture_start + (metadata.capture_end - metadata.capture_start) / 2);
+        const Stopwatch develop_time;
+        probe = develop(mosaic, cal, DemosaicMode::half_size, metadata);
+        row.cpu_ms.demosaic = develop_time.ms();
+        row.cpu_ms.analysis = capture.analysis_ms;
+        row.cpu_ms.write = write_timed(probe, probe_path(settings, scene.name, "bracket1_hat"), settings.keep_probes);
+        row.peak_memory_mib = memory.peak_mib();
+        row.frames = static_cast<int>(capture.frames.size());
+        row.capture_seconds = capture.capture_seconds;
+        row.flags = capture.flags;
+    }
+    row.metrics = score_against_truth(probe, camera);
+    return row;
+}
+
+}  // namespace skyprobe::bench
