@@ -73,6 +73,11 @@ bool read_exact(int fd, std::uint8_t* out, std::size_t size) {
         if (n < 0 && errno == EINTR) continue;
         if (n <= 0) return false;
         got += static_cast<std::size_t>(n);
+        // libgphoto2 writes a data phase as two small writes (StartData, then the data): with
+        // Nagle on its side and delayed ACKs on ours, the second waits ~40 ms. Acknowledge at
+        // once, as a camera does (QUICKACK does not stick, so it is set after every read).
+        const int one = 1;
+        ::setsockopt(fd, IPPROTO_TCP, TCP_QUICKACK, &one, sizeof one);
     }
     return true;
 }
@@ -197,6 +202,13 @@ FrameSource test_pattern_source(const TestPattern& pattern) {
             }
         }
         return frame;
+    };
+}
+
+FrameSource simulator_source(const SimulatedCamera& simulator, Clock& clock) {
+    return [&simulator, &clock](const ExposureSettings& settings) {
+        const UtcTime start = clock.now();
+        return simulator.render_frame(settings, start, start + seconds_to_duration(settings.shutter_s));
     };
 }
 

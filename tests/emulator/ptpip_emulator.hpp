@@ -14,6 +14,8 @@
 #include <vector>
 
 #include "skyprobe/capture/camera.hpp"
+#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/simulator.hpp"
 
 namespace skyprobe::emulator {
 
@@ -33,6 +35,9 @@ struct TestPattern {
     int white_level_dn = 16383;
 };
 FrameSource test_pattern_source(const TestPattern& pattern);
+// The simulator's sky: each frame is rendered at the clock's current time (the exposure starts
+// when the emulator renders it). Both must outlive the source.
+FrameSource simulator_source(const SimulatedCamera& simulator, Clock& clock);
 
 enum class Fault {
     drop_mid_transfer,    // GetObject: half the data, then both connections are closed

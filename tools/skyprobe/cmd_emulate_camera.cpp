@@ -4,6 +4,7 @@
 //   gphoto2 --port ptpip:127.0.0.1:15740:15740 --camera "PTP/IP Camera" --capture-image-and-download
 #include <csignal>
 #include <iostream>
+#include <memory>
 #include <string>
 
 #include <spdlog/spdlog.h>
@@ -13,6 +14,8 @@
 
 #ifdef SKYPROBE_HAVE_EMULATOR
 #include "ptpip_emulator.hpp"
+#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/simulator.hpp"
 #endif
 
 namespace skyprobe::cli {
@@ -22,13 +25,15 @@ namespace {
 constexpr const char* kUsage =
     "usage: skyprobe emulate-camera [--port N] [--fault NAME[:COUNT][,NAME[:COUNT]...]]\n"
     "                               [--exposure-scale X] [--transfer-seconds S] [--stall-seconds S]\n"
-    "                               [--width PX] [--height PX] [--no-aperture-priority]\n"
+    "                               [--width PX] [--height PX] [--weather PRESET] [--latitude DEG]\n"
+    "                               [--longitude DEG] [--test-pattern] [--no-aperture-priority]\n"
     "  Serves a PTP/IP camera on 127.0.0.1:N (default 15740; 0 picks a free port) until SIGINT/SIGTERM.\n"
     "  Address it as ptpip:127.0.0.1:N:N with camera model \"PTP/IP Camera\".\n"
     "  --fault: inject faults, COUNT times each (default 1, -1 = always): drop_mid_transfer,\n"
     "           no_capture_complete, device_busy, stall_transfer, refuse_property, ignore_property\n"
     "  --exposure-scale: real seconds waited per second of exposure (default 1)\n"
-    "  frames: a linear test scene, DN proportional to exposure (see tests/emulator)\n";
+    "  frames: the simulator's sky now at the site (default 600x400 px, clear), or with --test-pattern\n"
+    "          a linear ramp whose DN is proportional to exposure\n";
 
 #ifdef SKYPROBE_HAVE_EMULATOR
 // "drop_mid_transfer:2,device_busy" -> faults with counts.
@@ -55,8 +60,8 @@ void inject_faults(emulator::PtpIpEmulator& emu, const std::string& spec) {
 int cmd_emulate_camera(const Args& args) {
     const Options options(args,
                           {"--port", "--fault", "--exposure-scale", "--transfer-seconds", "--stall-seconds", "--width",
-                           "--height"},
-                          {"--help", "--no-aperture-priority"});
+                           "--height", "--weather", "--latitude", "--longitude"},
+                          {"--help", "--no-aperture-priority", "--test-pattern"});
     if (options.flag("--help")) {
         std::cout << kUsage;
         return 0;
@@ -75,11 +80,26 @@ int cmd_emulate_camera(const Args& args) {
         emu_options.stall_seconds < 0) {
         throw UsageError("--exposure-scale, --transfer-seconds and --stall-seconds must be >= 0");
     }
-    emulator::TestPattern pattern;
-    pattern.width_px = static_cast<int>(options.integer("--width", 600));
-    pattern.height_px = static_cast<int>(options.integer("--height", 400));
-    if (pattern.width_px < 2 || pattern.height_px < 2 || pattern.width_px > 20000 || pattern.height_px > 20000) {
-        throw UsageError("--width and --height must be 2..20000 pixels");
+    const int width_px = static_cast<int>(options.integer("--width", 600));
+    const int height_px = static_cast<int>(options.integer("--height", 400));
+    if (width_px < 16 || height_px < 16 || width_px > 20000 || height_px > 20000) {
+        throw UsageError("--width and --height must be 16..20000 pixels");
+    }
+    SceneConfig scene;
+    scene.weather = weather_preset_from_name(options.get_or("--weather", "clear"));
+    scene.site.latitude_deg = options.number("--latitude", 34.02);
+    scene.site.longitude_deg = options.number("--longitude", -118.29);
+    const auto clock = make_system_clock();
+    std::unique_ptr<SimulatedCamera> simulator;
+    emulator::FrameSource source;
+    if (options.flag("--test-pattern")) {
+        emulator::TestPattern pattern;
+        pattern.width_px = width_px;
+        pattern.height_px = height_px;
+        source = emulator::test_pattern_source(pattern);
+    } else {
+        simulator = std::make_unique<SimulatedCamera>(scene, SimRigConfig::with_size(width_px, height_px), *clock);
+        source = emulator::simulator_source(*simulator, *clock);
     }
 
     // Block the signals before any thread starts so every thread inherits the mask and the
@@ -90,7 +110,7 @@ int cmd_emulate_camera(const Args& args) {
     sigaddset(&signals, SIGTERM);
     pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-    emulator::PtpIpEmulator emu(emu_options, emulator::test_pattern_source(pattern));
+    emulator::PtpIpEmulator emu(emu_options, source);
     if (auto faults = options.get("--fault")) inject_faults(emu, *faults);
     emu.start();
     spdlog::info("event=emulator_ready port={} address={} camera=\"PTP/IP Camera\"", emu.port(), emu.gphoto2_port());
