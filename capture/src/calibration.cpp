@@ -33,8 +33,7 @@ bool all_finite(const Matrix3& m) {
 }
 
 double determinant(const Matrix3& m) {
-    return m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) +
-           m[2] * (m[3] * m[7] - m[4] * m[6]);
+    return m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) + m[2] * (m[3] * m[7] - m[4] * m[6]);
 }
 
 }  // namespace
@@ -278,9 +277,8 @@ void Calibration::validate() const {
         for (int s = 0; s <= 100; ++s) {
             const double v = p.evaluate(s / 100.0);
             if (!(v > 0.0) || v > 1.5) {
-                invalid(key + ".coefficients",
-                        "V(rho) must lie in (0, 1.5] for rho in [0, 1]; V(" + std::to_string(s / 100.0) +
-                            ") = " + std::to_string(v));
+                invalid(key + ".coefficients", "V(rho) must lie in (0, 1.5] for rho in [0, 1]; V(" +
+                                                   std::to_string(s / 100.0) + ") = " + std::to_string(v));
             }
         }
     }
@@ -305,9 +303,8 @@ void Calibration::validate() const {
     }
     if (!horizon_min_elevation_deg.empty()) {
         if (horizon_min_elevation_deg.size() != 360) {
-            invalid("horizon_min_elevation_deg",
-                    "must have 360 values (one per degree of azimuth), got " +
-                        std::to_string(horizon_min_elevation_deg.size()));
+            invalid("horizon_min_elevation_deg", "must have 360 values (one per degree of azimuth), got " +
+                                                     std::to_string(horizon_min_elevation_deg.size()));
         }
         for (std::size_t i = 0; i < 360; ++i) {
             const double v = horizon_min_elevation_deg[i];
@@ -485,8 +482,7 @@ nlohmann::json to_json(const Calibration& c) {
     j["nd_filter"] = {{"transmission", c.nd_transmission}, {"correction_matrix", c.nd_correction}};
     j["camera_to_rgb_cd_m2"] = c.camera_to_rgb_cd_m2;
     j["luminance_weights"] = c.luminance_weights;
-    j["noise"] = {{"gain_electrons_per_dn", c.noise.gain_electrons_per_dn},
-                  {"read_noise_dn", c.noise.read_noise_dn}};
+    j["noise"] = {{"gain_electrons_per_dn", c.noise.gain_electrons_per_dn}, {"read_noise_dn", c.noise.read_noise_dn}};
     if (!c.horizon_min_elevation_deg.empty()) {
         j["horizon_min_elevation_deg"] = c.horizon_min_elevation_deg;
     }
@@ -519,8 +515,7 @@ Calibration load_calibration(const std::filesystem::path& path) {
 void save_calibration(const Calibration& c, const std::filesystem::path& path) {
     c.validate();
     const std::string text = to_json(c).dump(2) + "\n";
-    detail::write_file_atomically(
-        path, std::span(reinterpret_cast<const unsigned char*>(text.data()), text.size()));
+    detail::write_file_atomically(path, std::span(reinterpret_cast<const unsigned char*>(text.data()), text.size()));
 }
 
 }  // namespace skyprobe

@@ -1,5 +1,6 @@
 #include "skyprobe/capture/clock.hpp"
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <cstdint>
@@ -164,9 +165,10 @@ namespace {
 // Sleeps on a condition variable in real time so interrupt() wakes a sleeper at once.
 class InterruptibleSleeper {
 public:
-    // Waits for `real` of steady time; false when interrupted.
+    // Waits for `real` of steady time (at most an hour per call, so a far-future target cannot
+    // overflow the deadline; callers loop); false when interrupted.
     bool wait_for(Duration real) {
-        const auto deadline = std::chrono::steady_clock::now() + real;
+        const auto deadline = std::chrono::steady_clock::now() + std::min<Duration>(real, std::chrono::hours(1));
         std::unique_lock lock(mutex_);
         return !cv_.wait_until(lock, deadline, [&] { return interrupted_; });
     }
@@ -194,9 +196,7 @@ private:
 
 class SystemClock final : public Clock {
 public:
-    UtcTime now() const override {
-        return std::chrono::time_point_cast<Duration>(std::chrono::system_clock::now());
-    }
+    UtcTime now() const override { return std::chrono::time_point_cast<Duration>(std::chrono::system_clock::now()); }
     bool sleep_until(UtcTime t) override {
         // Re-check against the wall clock after each wait: it can be stepped (NTP) while we sleep.
         while (true) {

@@ -156,8 +156,8 @@ void validate_frame(const RawFrame& f) {
              std::to_string(f.height_px));
     }
     if (f.black_level_dn < 0 || f.white_level_dn <= f.black_level_dn || f.white_level_dn > 65535) {
-        fail("black level " + std::to_string(f.black_level_dn) + " / white level " +
-             std::to_string(f.white_level_dn) + " are inconsistent");
+        fail("black level " + std::to_string(f.black_level_dn) + " / white level " + std::to_string(f.white_level_dn) +
+             " are inconsistent");
     }
     if (!(f.settings.shutter_s > 0.0) || !(f.settings.f_number > 0.0) || f.settings.iso <= 0 ||
         f.settings.iso > 65535) {
@@ -388,8 +388,8 @@ RawFrame decode_with(LibRaw& raw, const std::string& name) {
     const std::size_t pitch = s.raw_pitch / sizeof(std::uint16_t);
     frame.cfa_dn.resize(static_cast<std::size_t>(frame.width_px) * static_cast<std::size_t>(frame.height_px));
     for (int y = 0; y < frame.height_px; ++y) {
-        const std::uint16_t* src = d.rawdata.raw_image + (static_cast<std::size_t>(y) + s.top_margin) * pitch +
-                                   s.left_margin;
+        const std::uint16_t* src =
+            d.rawdata.raw_image + (static_cast<std::size_t>(y) + s.top_margin) * pitch + s.left_margin;
         std::copy(src, src + frame.width_px, frame.cfa_dn.begin() + static_cast<std::ptrdiff_t>(y) * frame.width_px);
     }
 

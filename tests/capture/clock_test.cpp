@@ -25,9 +25,7 @@ TEST(Clock, FormatsIso8601WithMilliseconds) {
     EXPECT_EQ(format_iso8601_utc(at(1969, 12, 31, 23, 59, 59, 500)), "1969-12-31T23:59:59.500Z");
 }
 
-TEST(Clock, FormatsCompact) {
-    EXPECT_EQ(format_compact_utc(at(2026, 12, 13, 10, 15, 0, 700)), "20261213T101500Z");
-}
+TEST(Clock, FormatsCompact) { EXPECT_EQ(format_compact_utc(at(2026, 12, 13, 10, 15, 0, 700)), "20261213T101500Z"); }
 
 TEST(Clock, ParsesZuluAndOffsets) {
     EXPECT_EQ(parse_iso8601("2026-12-13T10:15:00Z"), at(2026, 12, 13, 10, 15, 0));
@@ -55,10 +53,10 @@ TEST(Clock, RejectsTimesWithoutZoneNamingTheInput) {
 }
 
 TEST(Clock, RejectsMalformedTimes) {
-    for (const char* bad : {"", "2026-13-01T00:00:00Z", "2026-02-30T00:00:00Z", "2025-02-29T00:00:00Z",
-                            "2026-12-13 25:00:00Z", "2026-12-13T10:60:00Z", "2026-12-13T10:15:00Q",
-                            "2026-12-13T10:15:00Zjunk", "2026-12-13T10:15:00.Z", "20261213T101500Z",
-                            "2026-12-13T10:15:00+25:00", "yesterday"}) {
+    for (const char* bad :
+         {"", "2026-13-01T00:00:00Z", "2026-02-30T00:00:00Z", "2025-02-29T00:00:00Z", "2026-12-13 25:00:00Z",
+          "2026-12-13T10:60:00Z", "2026-12-13T10:15:00Q", "2026-12-13T10:15:00Zjunk", "2026-12-13T10:15:00.Z",
+          "20261213T101500Z", "2026-12-13T10:15:00+25:00", "yesterday"}) {
         EXPECT_THROW(parse_iso8601(bad), std::invalid_argument) << bad;
     }
 }

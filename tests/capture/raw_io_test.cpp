@@ -5,12 +5,12 @@
 
 #include <OpenImageIO/imageio.h>
 
+#include <unistd.h>
 #include <cstdio>
 #include <cstdlib>
-#include <unistd.h>
 #include <filesystem>
-#include <functional>
 #include <fstream>
+#include <functional>
 #include <random>
 
 namespace skyprobe {
@@ -40,9 +40,9 @@ RawFrame test_frame(int width = 600, int height = 400, CfaPattern cfa = CfaPatte
 }
 
 std::filesystem::path temp_dir() {
-    const auto dir = std::filesystem::temp_directory_path() /
-                     ("skyprobe_raw_io_test_" + std::to_string(::getpid()) + "_" +
-                      ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    const auto dir =
+        std::filesystem::temp_directory_path() / ("skyprobe_raw_io_test_" + std::to_string(::getpid()) + "_" +
+                                                  ::testing::UnitTest::GetInstance()->current_test_info()->name());
     std::filesystem::remove_all(dir);
     std::filesystem::create_directories(dir);
     return dir;
