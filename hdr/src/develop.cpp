@@ -1,0 +1,225 @@
+#include "skyprobe/hdr/develop.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <spdlog/spdlog.h>
+
+namespace skyprobe {
+
+int validity_severity(Validity v) {
+    switch (v) {
+        case Validity::valid:
+            return 0;
+        case Validity::underexposed_all:
+            return 1;
+        case Validity::saturated_all:
+            return 2;
+        case Validity::outside_image:
+            return 3;
+    }
+    return 3;
+}
+
+namespace {
+
+Validity worse(Validity a, Validity b) { return validity_severity(a) >= validity_severity(b) ? a : b; }
+
+struct Converter {
+    Matrix3 m{};  // camera RGB (through the ND) -> linear Rec.709 cd/m²
+    bool has_horizon = false;
+    const Calibration* calibration = nullptr;
+
+    // Writes the calibrated RGB of one camera RGB triple, clipping and counting out-of-range channels.
+    void convert(const std::array<double, 3>& cam, float* out, DevelopStats& st) const {
+        for (int r = 0; r < 3; ++r) {
+            double v = m[static_cast<std::size_t>(r * 3)] * cam[0] + m[static_cast<std::size_t>(r * 3 + 1)] * cam[1] +
+                       m[static_cast<std::size_t>(r * 3 + 2)] * cam[2];
+            if (!std::isfinite(v) || v > std::numeric_limits<float>::max()) {
+                v = std::numeric_limits<float>::max();
+                ++st.nonfinite_clamped;
+            } else if (v < 0.0) {
+                v = 0.0;
+                ++st.negative_clipped;
+            }
+            out[r] = static_cast<float>(v);
+        }
+    }
+    // Full-resolution pixel coordinates of the output pixel's centre (continuous), minus 0.5: the
+    // index-like argument Calibration::direction_of_pixel takes.
+    bool below_horizon(double x_index, double y_index) const {
+        if (!has_horizon) {
+            return false;
+        }
+        const auto d = calibration->direction_of_pixel(x_index, y_index);
+        return !d || !calibration->is_sky(*d);
+    }
+};
+
+template <class Fn>
+void parallel_rows(int rows, Fn&& fn) {
+    const int mid = rows / 2;
+    std::thread worker([&] { fn(mid, rows, 1); });
+    fn(0, mid, 0);
+    worker.join();
+}
+
+void develop_half(const MergedMosaic& m, const Converter& conv, Probe& p, std::array<DevelopStats, 2>& stats) {
+    const int w = m.width_px / 2;
+    const int h = m.height_px / 2;
+    parallel_rows(h, [&](int row_begin, int row_end, int band) {
+        DevelopStats& st = stats[static_cast<std::size_t>(band)];
+        for (int j = row_begin; j < row_end; ++j) {
+            for (int i = 0; i < w; ++i) {
+                std::array<double, 3> cam{0, 0, 0};
+                Validity v = Validity::valid;
+                for (int k = 0; k < 4; ++k) {
+                    const int x = 2 * i + (k & 1);
+                    const int y = 2 * j + (k >> 1);
+                    v = worse(v, m.validity_at(x, y));
+                    cam[static_cast<std::size_t>(m.cfa.color(x, y))] += m.value_at(x, y);
+                }
+                cam[1] *= 0.5;
+                const std::size_t o = static_cast<std::size_t>(j) * static_cast<std::size_t>(w) + static_cast<std::size_t>(i);
+                if (v != Validity::outside_image && conv.below_horizon(2.0 * i + 0.5, 2.0 * j + 0.5)) {
+                    v = Validity::outside_image;
+                    ++st.below_horizon_px;
+                }
+                p.validity[o] = static_cast<std::uint8_t>(v);
+                if (v == Validity::outside_image) {
+                    continue;  // already zero
+                }
+                conv.convert(cam, &p.rgb_cd_m2[3 * o], st);
+            }
+        }
+    });
+}
+
+void develop_full(const MergedMosaic& m, const Converter& conv, Probe& p, std::array<DevelopStats, 2>& stats) {
+    const int w = m.width_px;
+    const int h = m.height_px;
+    parallel_rows(h, [&](int row_begin, int row_end, int band) {
+        DevelopStats& st = stats[static_cast<std::size_t>(band)];
+        for (int y = row_begin; y < row_end; ++y) {
+            for (int x = 0; x < w; ++x) {
+                const std::size_t o = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
+                Validity v = m.validity_at(x, y);
+                if (v == Validity::outside_image) {
+                    p.validity[o] = static_cast<std::uint8_t>(v);
+                    continue;
+                }
+                const auto own = static_cast<std::size_t>(m.cfa.color(x, y));
+                std::array<double, 3> sum{0, 0, 0};
+                std::array<int, 3> count{0, 0, 0};
+                sum[own] = m.value_at(x, y);
+                count[own] = 1;
+                std::array<Validity, 3> worst{Validity::valid, Validity::valid, Validity::valid};
+                worst[own] = v;
+                for (int dy = -1; dy <= 1; ++dy) {
+                    for (int dx = -1; dx <= 1; ++dx) {
+                        const int xx = x + dx;
+                        const int yy = y + dy;
+                        if ((dx == 0 && dy == 0) || xx < 0 || yy < 0 || xx >= w || yy >= h) {
+                            continue;
+                        }
+                        const auto c = static_cast<std::size_t>(m.cfa.color(xx, yy));
+                        const Validity nv = m.validity_at(xx, yy);
+                        if (c == own || nv == Validity::outside_image) {
+                            continue;
+                        }
+                        sum[c] += m.value_at(xx, yy);
+                        ++count[c];
+                        worst[c] = worse(worst[c], nv);
+                    }
+                }
+                std::array<double, 3> cam{};
+                for (std::size_t c = 0; c < 3; ++c) {
+                    if (count[c] == 0) {
+                        v = Validity::outside_image;  // the circle's rim: a colour has no inside neighbour
+                        break;
+                    }
+                    cam[c] = sum[c] / count[c];
+                    v = worse(v, worst[c]);
+                }
+                if (v != Validity::outside_image && conv.below_horizon(x, y)) {
+                    v = Validity::outside_image;
+                    ++st.below_horizon_px;
+                }
+                p.validity[o] = static_cast<std::uint8_t>(v);
+                if (v != Validity::outside_image) {
+                    conv.convert(cam, &p.rgb_cd_m2[3 * o], st);
+                }
+            }
+        }
+    });
+}
+
+}  // namespace
+
+Probe develop(const MergedMosaic& mosaic, const Calibration& calibration, DemosaicMode mode,
+              const ProbeMetadata& metadata, DevelopStats* stats) {
+    if (mosaic.width_px <= 0 || mosaic.height_px <= 0 || mosaic.width_px % 2 != 0 || mosaic.height_px % 2 != 0 ||
+        mosaic.value.size() != static_cast<std::size_t>(mosaic.width_px) * static_cast<std::size_t>(mosaic.height_px) ||
+        mosaic.validity.size() != mosaic.value.size()) {
+        throw std::invalid_argument("develop: the mosaic is empty or inconsistent (" + std::to_string(mosaic.width_px) +
+                                    "x" + std::to_string(mosaic.height_px) + ")");
+    }
+    if (calibration.width_px != mosaic.width_px || calibration.height_px != mosaic.height_px) {
+        throw std::invalid_argument("develop: calibration '" + calibration.id + "' is for " +
+                                    std::to_string(calibration.width_px) + "x" + std::to_string(calibration.height_px) +
+                                    ", the mosaic is " + std::to_string(mosaic.width_px) + "x" +
+                                    std::to_string(mosaic.height_px));
+    }
+    Converter conv;
+    conv.m = multiply(calibration.camera_to_rgb_cd_m2, calibration.nd_correction);
+    conv.has_horizon = !calibration.horizon_min_elevation_deg.empty();
+    conv.calibration = &calibration;
+
+    Probe p;
+    const bool half = mode == DemosaicMode::half_size;
+    p.width_px = half ? mosaic.width_px / 2 : mosaic.width_px;
+    p.height_px = half ? mosaic.height_px / 2 : mosaic.height_px;
+    const std::size_t n = static_cast<std::size_t>(p.width_px) * static_cast<std::size_t>(p.height_px);
+    p.rgb_cd_m2.assign(3 * n, 0.0f);
+    p.validity.assign(n, static_cast<std::uint8_t>(Validity::outside_image));
+    p.fisheye = calibration.fisheye;
+    if (half) {
+        p.fisheye.center_x_px /= 2.0;
+        p.fisheye.center_y_px /= 2.0;
+        p.fisheye.radius_px /= 2.0;
+    }
+    p.luminance_weights = calibration.luminance_weights;
+    p.metadata = metadata;
+    p.metadata.motion_dropped_samples = mosaic.motion_dropped_samples;
+
+    std::array<DevelopStats, 2> band_stats{};
+    if (half) {
+        develop_half(mosaic, conv, p, band_stats);
+    } else {
+        develop_full(mosaic, conv, p, band_stats);
+    }
+    DevelopStats total;
+    for (const auto& s : band_stats) {
+        total.negative_clipped += s.negative_clipped;
+        total.nonfinite_clamped += s.nonfinite_clamped;
+        total.below_horizon_px += s.below_horizon_px;
+    }
+    if (total.nonfinite_clamped > 0) {
+        spdlog::warn("event=develop_nonfinite_clamped channels={}", total.nonfinite_clamped);
+    }
+    spdlog::debug("event=develop mode={} width={} height={} negative_clipped={} below_horizon={}",
+                  half ? "half_size" : "full_size", p.width_px, p.height_px, total.negative_clipped,
+                  total.below_horizon_px);
+    if (stats != nullptr) {
+        *stats = total;
+    }
+    return p;
+}
+
+}  // namespace skyprobe
