@@ -180,53 +180,103 @@ FrameAnalysis finish(std::uint64_t sky, std::uint64_t sat, std::uint64_t under, 
     return a;
 }
 
-// Fixed-length block: a constant trip count with 16-bit lane counters lets the compiler vectorise
-// without a scalar epilogue, even at -O2's cheap cost model.
-constexpr int kBlock = 256;
+// Fixed-length blocks: a constant trip count with 16-bit lane counters lets the compiler vectorise
+// without a scalar epilogue, even at -O2's cheap cost model. Long blocks amortise the horizontal
+// reduction; the 16-pixel blocks keep the ends of each span vectorised too.
+constexpr int kLongBlock = 2048;  // counters stay below 65536
+constexpr int kShortBlock = 16;
 
-struct BlockCounts {
-    std::uint16_t sat = 0;
-    std::uint16_t under = 0;
+struct Totals {
+    std::uint64_t sat = 0;
+    std::uint64_t under = 0;
     std::uint16_t max = 0;
 };
 
-inline BlockCounts count_block(const std::uint16_t* p, std::uint16_t sat_above, std::uint16_t under_below) {
+template <int N>
+[[gnu::always_inline]] inline void count_block(const std::uint16_t* p, std::uint16_t sat_above,
+                                               std::uint16_t under_below, Totals& totals) {
     std::uint16_t sat = 0, under = 0, mx = 0;
-    for (int i = 0; i < kBlock; ++i) {
+    for (int i = 0; i < N; ++i) {
         const std::uint16_t v = p[i];
         sat = static_cast<std::uint16_t>(sat + (v > sat_above));
         under = static_cast<std::uint16_t>(under + (v < under_below));
         mx = v > mx ? v : mx;
     }
-    return {sat, under, mx};
+    totals.sat += sat;
+    totals.under += under;
+    totals.max = std::max(totals.max, mx);
 }
 
-}  // namespace
-
-FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds) {
-    check_sizes(frame, mask);
-    const RawLimits lim = raw_limits(frame, thresholds);
+[[gnu::always_inline]] inline Totals count_spans(const RawFrame& frame, const SkyMask& mask, const RawLimits& lim) {
     const std::uint16_t* base = frame.cfa_dn.data();
     const auto width = static_cast<std::size_t>(frame.width_px);
-    std::uint64_t sat = 0, under = 0;
-    std::uint16_t mx = 0;
+    Totals totals;
     for (const auto& span : mask.spans()) {
         const std::uint16_t* p = base + static_cast<std::size_t>(span.y) * width + static_cast<std::size_t>(span.x_begin);
         int n = span.x_end - span.x_begin;
-        for (; n >= kBlock; n -= kBlock, p += kBlock) {
-            const BlockCounts c = count_block(p, lim.sat_above, lim.under_below);
-            sat += c.sat;
-            under += c.under;
-            mx = std::max(mx, c.max);
+        for (; n >= kLongBlock; n -= kLongBlock, p += kLongBlock) {
+            count_block<kLongBlock>(p, lim.sat_above, lim.under_below, totals);
+        }
+        for (; n >= kShortBlock; n -= kShortBlock, p += kShortBlock) {
+            count_block<kShortBlock>(p, lim.sat_above, lim.under_below, totals);
         }
         for (int i = 0; i < n; ++i) {
             const std::uint16_t v = p[i];
-            sat += v > lim.sat_above;
-            under += v < lim.under_below;
-            mx = std::max(mx, v);
+            totals.sat += v > lim.sat_above;
+            totals.under += v < lim.under_below;
+            totals.max = std::max(totals.max, v);
         }
     }
-    return finish(mask.pixel_count(), sat, under, mx, lim, thresholds);
+    return totals;
+}
+
+// The same source compiled twice: for the portable baseline (SSE2 on x86-64) and, chosen at run
+// time, for AVX2 (twice the lanes).
+Totals count_spans_baseline(const RawFrame& frame, const SkyMask& mask, const RawLimits& lim) {
+    return count_spans(frame, mask, lim);
+}
+
+#if defined(__x86_64__) || defined(__i386__)
+#define SKYPROBE_ANALYSIS_AVX2 1
+__attribute__((target("avx2"))) Totals count_spans_avx2(const RawFrame& frame, const SkyMask& mask,
+                                                        const RawLimits& lim) {
+    return count_spans(frame, mask, lim);
+}
+#endif
+
+}  // namespace
+
+bool analysis_avx2_available() {
+#ifdef SKYPROBE_ANALYSIS_AVX2
+    return __builtin_cpu_supports("avx2");
+#else
+    return false;
+#endif
+}
+
+FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
+                            AnalysisKernel kernel) {
+    check_sizes(frame, mask);
+    const RawLimits lim = raw_limits(frame, thresholds);
+    if (kernel == AnalysisKernel::automatic) {
+        kernel = analysis_avx2_available() ? AnalysisKernel::avx2 : AnalysisKernel::baseline;
+    }
+    Totals t;
+    if (kernel == AnalysisKernel::avx2) {
+#ifdef SKYPROBE_ANALYSIS_AVX2
+        if (!analysis_avx2_available()) throw std::invalid_argument("analyze_frame: this CPU has no AVX2");
+        t = count_spans_avx2(frame, mask, lim);
+#else
+        throw std::invalid_argument("analyze_frame: AVX2 kernel not built for this architecture");
+#endif
+    } else {
+        t = count_spans_baseline(frame, mask, lim);
+    }
+    return finish(mask.pixel_count(), t.sat, t.under, t.max, lim, thresholds);
+}
+
+FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds) {
+    return analyze_frame(frame, mask, thresholds, AnalysisKernel::automatic);
 }
 
 FrameAnalysis analyze_frame_reference(const RawFrame& frame, const SkyMask& mask,

@@ -533,20 +533,26 @@ RawFrame random_frame(int w, int h, int black, std::uint32_t seed) {
 }
 
 TEST(AnalyzeFrame, FastPathAgreesWithTheReference) {
-    // Wide enough that rows hold several 256-pixel blocks plus a remainder.
-    const auto c = test_calibration(1200, 700);
-    const SkyMask mask(c, 1200, 700);
+    // Wide enough that middle rows hold a 2048-pixel block, 16-pixel blocks and a remainder.
+    auto c = test_calibration(4800, 2200);
+    c.fisheye.radius_px = 1300;  // the circle overflows the frame's height: middle spans of 2600 pixels
+    const SkyMask mask(c, 4800, 2200);
     for (int black : {0, 256, 2047}) {
-        const auto frame = random_frame(1200, 700, black, static_cast<std::uint32_t>(black + 7));
-        const auto fast = analyze_frame(frame, mask, {});
+        const auto frame = random_frame(4800, 2200, black, static_cast<std::uint32_t>(black + 7));
         const auto ref = analyze_frame_reference(frame, mask, {});
-        EXPECT_EQ(fast.sky_pixels, ref.sky_pixels);
-        EXPECT_EQ(fast.saturated_pixels, ref.saturated_pixels);
-        EXPECT_EQ(fast.underexposed_pixels, ref.underexposed_pixels);
-        EXPECT_EQ(fast.max_dn, ref.max_dn);
-        EXPECT_DOUBLE_EQ(fast.saturated_sky_fraction, ref.saturated_sky_fraction);
-        EXPECT_GT(fast.saturated_pixels, 0u);
-        EXPECT_GT(fast.underexposed_pixels, 0u);
+        std::vector<AnalysisKernel> kernels{AnalysisKernel::automatic, AnalysisKernel::baseline};
+        if (analysis_avx2_available()) kernels.push_back(AnalysisKernel::avx2);
+        for (auto kernel : kernels) {
+            SCOPED_TRACE("kernel " + std::to_string(static_cast<int>(kernel)));
+            const auto fast = analyze_frame(frame, mask, {}, kernel);
+            EXPECT_EQ(fast.sky_pixels, ref.sky_pixels);
+            EXPECT_EQ(fast.saturated_pixels, ref.saturated_pixels);
+            EXPECT_EQ(fast.underexposed_pixels, ref.underexposed_pixels);
+            EXPECT_EQ(fast.max_dn, ref.max_dn);
+            EXPECT_DOUBLE_EQ(fast.saturated_sky_fraction, ref.saturated_sky_fraction);
+        }
+        EXPECT_GT(ref.saturated_pixels, 0u);
+        EXPECT_GT(ref.underexposed_pixels, 0u);
     }
 }
 

@@ -84,6 +84,12 @@ struct FrameAnalysis {
 // Counts, over the mask's sky pixels, raw values at or above black + saturated_dn and below
 // black + underexposed_dn. Throws std::invalid_argument when the mask was built for another size.
 FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds);
+// The counting kernel, chosen at run time by default (AVX2 when the CPU has it); the explicit
+// choices exist so tests can check that both agree. Asking for AVX2 on a CPU without it throws.
+enum class AnalysisKernel { automatic, baseline, avx2 };
+FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
+                            AnalysisKernel kernel);
+bool analysis_avx2_available();
 // The same counts with a plain per-pixel loop: the reference the fast path is tested against.
 FrameAnalysis analyze_frame_reference(const RawFrame& frame, const SkyMask& mask,
                                       const ExposureThresholds& thresholds);
