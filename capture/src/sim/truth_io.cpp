@@ -1,0 +1,137 @@
+// OpenEXR I/O for the simulator: reading equirectangular environment maps and writing the
+// ground-truth radiance image, plus the fisheye truth renderer.
+#include <cmath>
+#include <filesystem>
+#include <stdexcept>
+#include <string>
+#include <system_error>
+
+#include <OpenImageIO/imageio.h>
+#include <spdlog/spdlog.h>
+
+#include "parallel_rows.hpp"
+#include "sky_model.hpp"
+
+namespace skyprobe {
+
+std::shared_ptr<const sim::EnvMapData> load_environment_map(const EnvironmentMapSource& source) {
+    const std::string name = source.path.string();
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(source.path, ec))
+        throw std::invalid_argument("env map '" + name + "' does not exist or is not a file");
+    if (!(std::isfinite(source.scale) && source.scale > 0.0))
+        throw std::invalid_argument("env map '" + name + "': scale must be a positive finite number");
+    if (!std::isfinite(source.rotate_deg))
+        throw std::invalid_argument("env map '" + name + "': rotation must be finite degrees");
+    auto in = OIIO::ImageInput::open(name);
+    if (!in) {
+        const std::string err = OIIO::geterror();
+        throw std::invalid_argument("env map '" + name + "' cannot be read as an image: " + err);
+    }
+    const std::string format = in->format_name();
+    if (format != "openexr") {
+        in->close();
+        throw std::invalid_argument("env map '" + name + "' is not an OpenEXR file (it is " + format + ")");
+    }
+    const OIIO::ImageSpec& spec = in->spec();
+    if (spec.width != 2 * spec.height || spec.height < 2) {
+        in->close();
+        throw std::invalid_argument("env map '" + name + "' is " + std::to_string(spec.width) + "x" +
+                                    std::to_string(spec.height) + "; an equirectangular map must be 2:1");
+    }
+    const int channels = spec.nchannels;
+    std::vector<float> raw(static_cast<std::size_t>(spec.width) * static_cast<std::size_t>(spec.height) *
+                           static_cast<std::size_t>(channels));
+    if (!in->read_image(0, 0, 0, channels, OIIO::TypeDesc::FLOAT, raw.data())) {
+        const std::string err = in->geterror();
+        in->close();
+        throw std::invalid_argument("env map '" + name + "' cannot be decoded: " + err);
+    }
+    in->close();
+    auto env = std::make_shared<sim::EnvMapData>();
+    env->width = spec.width;
+    env->height = spec.height;
+    env->rotate_deg = static_cast<float>(source.rotate_deg);
+    const std::size_t n = static_cast<std::size_t>(spec.width) * static_cast<std::size_t>(spec.height);
+    env->rgb.resize(n * 3);
+    for (std::size_t i = 0; i < n; ++i) {
+        for (std::size_t c = 0; c < 3; ++c) {
+            const std::size_t src = channels >= 3 ? c : 0;
+            const double v = static_cast<double>(raw[i * static_cast<std::size_t>(channels) + src]) * source.scale;
+            if (!std::isfinite(v) || v < 0.0 || v > 3.0e38) {
+                throw std::invalid_argument("env map '" + name + "' has a non-finite, negative or overflowing value at pixel (" +
+                                            std::to_string(i % static_cast<std::size_t>(spec.width)) + ", " +
+                                            std::to_string(i / static_cast<std::size_t>(spec.width)) + ")");
+            }
+            env->rgb[i * 3 + c] = static_cast<float>(v);
+        }
+    }
+    spdlog::info("event=sim_env_map_loaded path={} width={} height={} rotate_deg={} scale={}", name, spec.width,
+                 spec.height, source.rotate_deg, source.scale);
+    return env;
+}
+
+Rgb TruthImage::at(int x, int y) const {
+    const std::size_t i = (static_cast<std::size_t>(y) * static_cast<std::size_t>(width_px) + static_cast<std::size_t>(x)) * 3;
+    return {rgb[i], rgb[i + 1], rgb[i + 2]};
+}
+
+void write_truth_exr(const TruthImage& image, const std::filesystem::path& path) {
+    const std::string name = path.string();
+    if (image.width_px <= 0 || image.height_px <= 0 ||
+        image.rgb.size() != static_cast<std::size_t>(image.width_px) * static_cast<std::size_t>(image.height_px) * 3)
+        throw std::runtime_error("truth image for '" + name + "' has inconsistent dimensions");
+    const std::filesystem::path tmp = path.string() + ".tmp.exr";
+    auto out = OIIO::ImageOutput::create(tmp.string());
+    if (!out) throw std::runtime_error("cannot create OpenEXR writer for '" + name + "': " + OIIO::geterror());
+    OIIO::ImageSpec spec(image.width_px, image.height_px, 3, OIIO::TypeDesc::FLOAT);
+    spec.channelnames = {"R", "G", "B"};
+    spec.attribute("compression", "zip");
+    spec.attribute("skyprobe:units", "linear Rec.709 RGB, luminance in cd/m2");
+    if (!out->open(tmp.string(), spec)) throw std::runtime_error("cannot open '" + name + "' for writing: " + out->geterror());
+    if (!out->write_image(OIIO::TypeDesc::FLOAT, image.rgb.data()))
+        throw std::runtime_error("cannot write '" + name + "': " + out->geterror());
+    if (!out->close()) throw std::runtime_error("cannot finish '" + name + "': " + out->geterror());
+    std::error_code ec;
+    std::filesystem::rename(tmp, path, ec);
+    if (ec) throw std::runtime_error("cannot move the truth image into place at '" + name + "': " + ec.message());
+}
+
+TruthImage render_fisheye(const SkySnapshot& snapshot, const Calibration& calibration, int threads) {
+    const sim::SkyKernel& k = snapshot.impl().kernel;
+    const sim::FisheyeMapper mapper(calibration.fisheye);
+    const sim::HorizonMask mask(calibration.horizon_min_elevation_deg);
+    const sim::SunFootprint sun = sim::sun_footprint(k, mapper);
+    TruthImage img;
+    img.width_px = calibration.width_px;
+    img.height_px = calibration.height_px;
+    img.rgb.assign(static_cast<std::size_t>(img.width_px) * static_cast<std::size_t>(img.height_px) * 3, 0.f);
+    std::vector<std::uint64_t> bad_rows(static_cast<std::size_t>(img.height_px), 0);
+    sim::parallel_rows(img.height_px, threads, [&](int y) {
+        float* row = img.rgb.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(img.width_px) * 3;
+        std::uint64_t bad = 0;
+        for (int x = 0; x < img.width_px; ++x) {
+            sim::Vec3f d;
+            float rho;
+            if (!mapper.direction(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f, d, rho)) continue;
+            const sim::Rgbf c = sim::pixel_radiance(k, mapper, mask, sun, x, y, d);
+            if (!(std::isfinite(c.r) && std::isfinite(c.g) && std::isfinite(c.b))) {
+                ++bad;
+                continue;
+            }
+            row[x * 3] = c.r;
+            row[x * 3 + 1] = c.g;
+            row[x * 3 + 2] = c.b;
+        }
+        bad_rows[static_cast<std::size_t>(y)] = bad;
+    });
+    std::uint64_t bad = 0;
+    for (auto b : bad_rows) bad += b;
+    if (bad > 0) {
+        spdlog::error("event=sim_nonfinite_radiance pixels={}", bad);
+        throw std::runtime_error("simulator produced " + std::to_string(bad) + " non-finite radiance values");
+    }
+    return img;
+}
+
+}  // namespace skyprobe
