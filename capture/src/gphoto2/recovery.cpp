@@ -92,9 +92,13 @@ struct RecoveringCamera::Impl {
         : connector(std::move(c)), clock(k), policy(p) {}
 
     void log_step(RecoveryStep step, const char* result, const std::string& error = {}) {
+        log_step(to_string(step), result, error);
+    }
+    // `step=open` is the first open, before any failure; the others are the ladder's rungs.
+    void log_step(const char* step, const char* result, const std::string& error = {}) {
         const auto level = std::string_view(result) == "ok" ? spdlog::level::info : spdlog::level::warn;
-        spdlog::log(level, "event=camera_recovery step={} port={} result={} consecutive_failures={}{}",
-                    to_string(step), connector->describe(), result, health.consecutive_failures,
+        spdlog::log(level, "event=camera_recovery step={} port={} result={} consecutive_failures={}{}", step,
+                    connector->describe(), result, health.consecutive_failures,
                     error.empty() ? std::string() : " error=\"" + error + "\"");
     }
 
@@ -116,8 +120,8 @@ struct RecoveringCamera::Impl {
     }
 
     // Opens through `how`; false (and the error recorded) when that fails.
-    template <typename Open>
-    bool try_open(RecoveryStep step, Open how) {
+    template <typename Step, typename Open>
+    bool try_open(Step step, Open how) {
         try {
             adopt(how());
             log_step(step, "ok");
@@ -240,7 +244,7 @@ RecoveringCamera::RecoveringCamera(std::unique_ptr<CameraConnector> connector, C
     : impl_(std::make_unique<Impl>(std::move(connector), clock, policy)) {
     std::lock_guard lock(impl_->mutex);
     impl_->health.port = impl_->connector->describe();
-    if (!impl_->try_open(RecoveryStep::reopen, [&] { return impl_->connector->open(); })) impl_->become_unavailable();
+    if (!impl_->try_open("open", [&] { return impl_->connector->open(); })) impl_->become_unavailable();
 }
 
 RecoveringCamera::~RecoveringCamera() = default;
