@@ -31,16 +31,27 @@ struct PixelGeometry {
     double solid_angle_sr = 0.0;
 };
 
+// A grid pixel whose footprint crosses the image circle mixes sky with the dark outside (and a
+// half-size demosaic flags it outside_image), so only pixels wholly inside are scored, for every
+// tool alike: the pixel's corner farthest out must be inside the circle.
+constexpr double kHalfDiagonalPx = 0.7072;
+
 PixelGeometry pixel_geometry(const Calibration& cal, int x, int y) {
     PixelGeometry g;
+    const double dx = x + 0.5 - cal.fisheye.center_x_px;
+    const double dy = y + 0.5 - cal.fisheye.center_y_px;
+    const double r = std::sqrt(dx * dx + dy * dy);
+    if (r + kHalfDiagonalPx > cal.fisheye.radius_px) return g;
     const auto d = cal.direction_of_pixel(x, y);  // takes the index; adds the half pixel itself
     if (!d || !cal.is_sky(*d)) return g;
     g.sky = true;
     g.unit = to_unit_vector(*d);
-    const double dx = x + 0.5 - cal.fisheye.center_x_px;
-    const double dy = y + 0.5 - cal.fisheye.center_y_px;
-    g.solid_angle_sr = cal.pixel_solid_angle_sr(std::sqrt(dx * dx + dy * dy) / cal.fisheye.radius_px);
+    g.solid_angle_sr = cal.pixel_solid_angle_sr(r / cal.fisheye.radius_px);
     return g;
+}
+
+bool outside_for_probe(const std::vector<std::uint8_t>* validity, std::size_t i) {
+    return validity && (*validity)[i] == static_cast<std::uint8_t>(Validity::outside_image);
 }
 
 double dot(const std::array<double, 3>& a, const std::array<double, 3>& b) {
@@ -153,7 +164,7 @@ SkyMetrics score_luminance(const std::vector<double>& probe_in, const std::vecto
             const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(cal.width_px) +
                                   static_cast<std::size_t>(x);
             const PixelGeometry g = pixel_geometry(cal, x, y);
-            if (!g.sky) continue;
+            if (!g.sky || outside_for_probe(validity, i)) continue;
             ++sky;
             if (validity && ((*validity)[i] == static_cast<std::uint8_t>(Validity::saturated_all) ||
                              (*validity)[i] == static_cast<std::uint8_t>(Validity::underexposed_all))) {

@@ -50,7 +50,8 @@ Calibration calibration_for_geometry(const Calibration& calibration, const Fishe
 std::vector<double> luminance_on_grid(const LinearImage& image, const Rgb& luminance_weights,
                                       const FisheyeGeometry& grid, int grid_width_px, int grid_height_px);
 
-// Scores a probe's luminance (and validity, when known) against truth on the same grid.
+// Scores a probe's luminance (and validity, when known) against truth on the same grid, over the
+// sky pixels wholly inside the image circle (and not flagged outside_image by the probe).
 // `sun` is where the sun was at the probe's reference time.
 SkyMetrics score_luminance(const std::vector<double>& probe_cd_m2, const std::vector<std::uint8_t>* validity,
                            const std::vector<double>& truth_cd_m2, const Calibration& grid_calibration,
