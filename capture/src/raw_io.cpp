@@ -215,6 +215,8 @@ std::vector<unsigned char> encode_dng(const RawFrame& frame) {
     set_or_throw(TIFFSetField(t, EXIFTAG_OFFSETTIMEORIGINAL, "+00:00"), "OffsetTimeOriginal");
     std::uint64_t exif_offset = 0;
     set_or_throw(TIFFWriteCustomDirectory(t, &exif_offset) != 0, "EXIF directory");
+    // TIFFCreateDirectory does not release a custom directory's values; free them first.
+    TIFFFreeDirectory(t);
     set_or_throw(TIFFCreateDirectory(t) == 0, "IFD0");
 
     const auto width = static_cast<std::uint32_t>(frame.width_px);
