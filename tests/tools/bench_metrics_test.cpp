@@ -96,7 +96,12 @@ TEST(BenchMetrics, NoSampleFractionCountsFlaggedSkyPixels) {
     std::size_t sky_pixels = 0, flagged = 0;
     for (int y = 0; y < cal.height_px; ++y) {
         for (int x = 0; x < cal.width_px; ++x) {
-            if (!cal.direction_of_pixel(x, y)) continue;
+            // Well inside the circle (the scoring skips pixels straddling its edge; here those
+            // stay marked outside, so both sides count the same pixels).
+            if (std::hypot(x + 0.5 - cal.fisheye.center_x_px, y + 0.5 - cal.fisheye.center_y_px) + 1.0 >
+                cal.fisheye.radius_px) {
+                continue;
+            }
             const auto i = static_cast<std::size_t>(y) * cal.width_px + x;
             const bool flag = (sky_pixels++ % 10) == 0;
             flagged += flag;
