@@ -7,6 +7,7 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 namespace skyprobe {
 
@@ -118,6 +119,35 @@ double geometric_elevation_deg(const Site& site, UtcTime t) {
     return 90.0 - observe_sun(ctx.astrom).zenith_deg;
 }
 
+// Golden-section search for the maximum of a unimodal f on [a, b], to a second.
+template <typename F>
+std::pair<UtcTime, double> maximize(const F& f, UtcTime a, UtcTime b) {
+    const double ratio = (std::sqrt(5.0) - 1.0) / 2.0;
+    double lo = 0.0;
+    double hi = duration_to_seconds(b - a);
+    const auto at = [&](double s) { return a + seconds_to_duration(s); };
+    double x1 = hi - ratio * (hi - lo);
+    double x2 = lo + ratio * (hi - lo);
+    double f1 = f(at(x1));
+    double f2 = f(at(x2));
+    while (hi - lo > 1.0) {
+        if (f1 < f2) {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + ratio * (hi - lo);
+            f2 = f(at(x2));
+        } else {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - ratio * (hi - lo);
+            f1 = f(at(x1));
+        }
+    }
+    return f1 >= f2 ? std::pair{at(x1), f1} : std::pair{at(x2), f2};
+}
+
 }  // namespace
 
 SunPosition sun_position(const Site& site, UtcTime t) {
@@ -148,35 +178,53 @@ std::optional<UtcTime> next_sun_crossing(const Site& site, UtcTime from, double 
         throw std::invalid_argument("sun crossing search horizon must be between 0 and 400 days, got " +
                                     std::to_string(duration_to_seconds(horizon)) + " s");
     }
-    // The sun's elevation moves at most 0.25 deg/min, so 5-minute steps see every crossing but
-    // a graze shallower than about a degree, and each step costs one ERFA evaluation.
+    // The sun's elevation moves at most 0.25 deg/min, so 5-minute steps see every crossing except
+    // a graze (the sun peaking just past the threshold between two samples, as it does near the
+    // start and end of polar night); a sampled local extremum is therefore refined before moving on.
     const Duration step = std::chrono::minutes(5);
     // For a rising crossing f goes from < 0 to >= 0; for a setting one it does so for -f.
     const auto f = [&](UtcTime t) {
         const double above = geometric_elevation_deg(site, t) - elevation_deg;
         return rising ? above : -above;
     };
-    const UtcTime end = from + horizon;
-    UtcTime lo = from;
-    double f_lo = f(lo);
-    while (lo < end) {
-        const UtcTime hi = std::min(lo + step, end);
-        const double f_hi = f(hi);
-        if (f_lo < 0.0 && f_hi >= 0.0) {
-            UtcTime a = lo;
-            UtcTime b = hi;
-            while (b - a > std::chrono::seconds(1)) {
-                const UtcTime mid = a + (b - a) / 2;
-                if (f(mid) >= 0.0) {
-                    b = mid;
-                } else {
-                    a = mid;
-                }
+    const auto bisect = [&](UtcTime a, UtcTime b) {  // f(a) < 0 <= f(b)
+        while (b - a > std::chrono::seconds(1)) {
+            const UtcTime mid = a + (b - a) / 2;
+            if (f(mid) >= 0.0) {
+                b = mid;
+            } else {
+                a = mid;
             }
-            return b;
         }
-        lo = hi;
-        f_lo = f_hi;
+        return b;
+    };
+    const UtcTime end = from + horizon;
+    UtcTime t0 = from;
+    double f0 = f(t0);
+    std::optional<std::pair<UtcTime, double>> previous;
+    while (t0 < end) {
+        const UtcTime t1 = std::min(t0 + step, end);
+        const double f1 = f(t1);
+        if (f0 < 0.0 && f1 >= 0.0) {
+            return bisect(t0, t1);
+        }
+        if (previous && f0 < 0.0 && f0 > previous->second && f0 >= f1) {
+            // A sampled peak below zero: f may poke above zero between the samples.
+            const auto [t_peak, f_peak] = maximize(f, previous->first, t1);
+            if (f_peak >= 0.0) {
+                return bisect(previous->first, t_peak);
+            }
+        }
+        if (previous && f0 >= 0.0 && f0 < previous->second && f0 <= f1) {
+            // A sampled trough at or above zero: f may dip below zero and come back up.
+            const auto [t_trough, minus_f] = maximize([&](UtcTime t) { return -f(t); }, previous->first, t1);
+            if (-minus_f < 0.0) {
+                return bisect(t_trough, t1);
+            }
+        }
+        previous = std::pair{t0, f0};
+        t0 = t1;
+        f0 = f1;
     }
     return std::nullopt;
 }

@@ -144,6 +144,39 @@ TEST(Ephemeris, PolarDayAndPolarNight) {
     EXPECT_NEAR(duration_to_seconds(middle - parse_iso8601("2026-12-15T10:45:00Z")), 0.0, 20.0 * 60.0);
 }
 
+TEST(Ephemeris, FindsAGrazingSunrise) {
+    // Near the end of polar night the sun peaks barely above a threshold for a few minutes,
+    // shorter than the search step. Put the threshold 0.0005° under the day's peak (above it
+    // for about three minutes) and the search must still find the rising and the setting.
+    const auto noon = parse_iso8601("2026-11-25T10:45:00Z");
+    double peak_deg = -90.0;
+    UtcTime peak_time = noon;
+    for (auto t = noon - 90min; t <= noon + 90min; t += 10s) {
+        const double el = sun_position(kTromso, t).elevation_deg;
+        if (el > peak_deg) {
+            peak_deg = el;
+            peak_time = t;
+        }
+    }
+    const double threshold = peak_deg - 0.0005;
+    // Start the search at several phases of its 5-minute grid so some grids straddle the peak.
+    for (int offset_s = 0; offset_s < 300; offset_s += 30) {
+        const auto from = peak_time - 3h + std::chrono::seconds(offset_s);
+        const auto rise = next_sun_crossing(kTromso, from, threshold, true, 6h);
+        const auto set = next_sun_crossing(kTromso, from, threshold, false, 6h);
+        ASSERT_TRUE(rise) << "offset " << offset_s << " s, peak " << peak_deg << " at "
+                          << format_iso8601_utc(peak_time);
+        ASSERT_TRUE(set) << "offset " << offset_s << " s";
+        EXPECT_LT(*rise, peak_time + 10s);
+        EXPECT_GT(*set, peak_time - 10s);
+        EXPECT_LT(*set - *rise, 10min);
+        EXPECT_GE(sun_position(kTromso, *rise).elevation_deg, threshold);
+    }
+    const auto from = parse_iso8601("2026-11-25T00:00:00Z");
+    // A threshold above the peak is never reached that day.
+    EXPECT_FALSE(next_sun_crossing(kTromso, from, peak_deg + 0.01, true, 20h));
+}
+
 TEST(Ephemeris, RejectsInvalidSitesAndSearches) {
     const auto t = parse_iso8601("2026-12-13T12:00:00Z");
     EXPECT_THROW(sun_position({90.5, 0.0, 0.0}, t), std::invalid_argument);
