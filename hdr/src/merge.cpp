@@ -13,10 +13,12 @@
 #include "skyprobe/hdr/merge.hpp"
 
 #include <immintrin.h>
+#include <sys/mman.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <limits>
 #include <map>
@@ -318,11 +320,42 @@ bool cpu_has_avx2() {
     return __builtin_cpu_supports("avx2");
 }
 
+constexpr std::size_t kHugePage = std::size_t{2} << 20;
+
+// Transparent huge pages for the big buffers: first touch of ~0.5 GB in 4 KiB pages costs more
+// than the merge itself (one fault per page, expensive under virtualisation).
+void advise_huge_pages(void* p, std::size_t bytes) {
+    const auto begin = (reinterpret_cast<std::uintptr_t>(p) + kHugePage - 1) & ~(kHugePage - 1);
+    const auto end = (reinterpret_cast<std::uintptr_t>(p) + bytes) & ~(kHugePage - 1);
+    if (end > begin) {
+        ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);  // advisory: failure is harmless
+    }
+}
+
+struct FreeDeleter {
+    void operator()(void* p) const { std::free(p); }
+};
 template <class T>
-std::unique_ptr<T[]> uninitialised(std::size_t n) {
-    // Default-initialised on purpose: the kernels read a slot only after its count says it was
-    // written, and large allocations come zeroed from the OS anyway.
-    return std::unique_ptr<T[]>(new T[n]);
+using Buffer = std::unique_ptr<T[], FreeDeleter>;
+
+// Left uninitialised on purpose: the kernels read a slot only after its count says it was written.
+template <class T>
+Buffer<T> uninitialised(std::size_t n) {
+    const std::size_t bytes = (n * sizeof(T) + kHugePage - 1) & ~(kHugePage - 1);
+    void* p = std::aligned_alloc(kHugePage, bytes);
+    if (p == nullptr) {
+        throw std::bad_alloc();
+    }
+    advise_huge_pages(p, bytes);
+    return Buffer<T>(static_cast<T*>(p));
+}
+
+template <class T>
+void huge_vector_assign(std::vector<T>& v, std::size_t n, T value) {
+    v.clear();
+    v.reserve(n);
+    advise_huge_pages(v.data(), n * sizeof(T));
+    v.assign(n, value);
 }
 
 std::string describe(const ExposureSettings& s) {
@@ -353,8 +386,8 @@ struct StreamingMerger::State {
     std::vector<int> x_begin;
     std::vector<int> x_end;
     std::vector<int> band_rows;  // row boundaries of the thread bands (threads + 1 entries)
-    std::unique_ptr<float[]> sum_d, sum_e, sum_x, fb_x, fb_f;
-    std::unique_ptr<std::uint8_t[]> nflags, keep;
+    Buffer<float> sum_d, sum_e, sum_x, fb_x, fb_f;
+    Buffer<std::uint8_t> nflags, keep;
     std::map<double, std::vector<float>> luts;  // per f-number
     std::array<float, 64> dt_table{};
     std::vector<FrameRecordInternal> frames;
@@ -491,7 +524,8 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
     s.fb_x = uninitialised<float>(s.pixels);
     s.fb_f = uninitialised<float>(s.pixels);
     s.keep = uninitialised<std::uint8_t>(s.pixels);
-    s.nflags = std::unique_ptr<std::uint8_t[]>(new std::uint8_t[s.pixels]());
+    s.nflags = uninitialised<std::uint8_t>(s.pixels);
+    std::memset(s.nflags.get(), 0, s.pixels);
     s.dt_table.fill(std::numeric_limits<float>::max());
 }
 
@@ -655,8 +689,8 @@ MergedMosaic StreamingMerger::finish() {
     m.width_px = s.width;
     m.height_px = s.height;
     m.cfa = *s.cfa;
-    m.value.assign(s.pixels, 0.0f);
-    m.validity.assign(s.pixels, static_cast<std::uint8_t>(Validity::outside_image));
+    huge_vector_assign(m.value, s.pixels, 0.0f);
+    huge_vector_assign(m.validity, s.pixels, static_cast<std::uint8_t>(Validity::outside_image));
     m.frame_count = static_cast<int>(s.frames.size());
     m.shortest = short_frame.settings;
     m.longest = s.frames[longest].settings;
