@@ -192,6 +192,8 @@ void set_or_throw(bool ok, const char* tag) {
 std::vector<unsigned char> encode_dng(const RawFrame& frame) {
     validate_frame(frame);
     MemoryStream stream;
+    // The strip plus a few kB of tags: one allocation instead of repeated growth of ~40 MB.
+    stream.bytes.reserve(frame.cfa_dn.size() * sizeof(std::uint16_t) + 64 * 1024);
     std::unique_ptr<TIFF, TiffCloser> tif(TIFFClientOpen("skyprobe.dng", "w", &stream, stream_read, stream_write,
                                                          stream_seek, stream_close, stream_size, stream_map,
                                                          stream_unmap));
@@ -366,6 +368,11 @@ RawFrame decode_with(LibRaw& raw, const std::string& name) {
     }
     if (d.idata.filters < 1000) {
         raw_error(name, "has a non-Bayer colour filter array (filters code " + std::to_string(d.idata.filters) + ")");
+    }
+    // LibRaw's colour indices mean R, G, B, G only for an RGB sensor (not CMYG and the like).
+    const std::string colours(d.idata.cdesc, strnlen(d.idata.cdesc, sizeof d.idata.cdesc));
+    if (colours.substr(0, 3) != "RGB" || d.idata.colors != 3) {
+        raw_error(name, "is not an RGB Bayer raw (colours '" + colours + "')");
     }
     if (!(d.other.shutter > 0.0f) || !(d.other.aperture > 0.0f) || !(d.other.iso_speed > 0.0f)) {
         raw_error(name, "is missing exposure tags (ExposureTime " + std::to_string(d.other.shutter) + ", FNumber " +
