@@ -115,6 +115,15 @@ Imf::Header make_header(const Probe& p) {
     put_string(h, "skyprobe:motionDroppedSamples", std::to_string(m.motion_dropped_samples));
     put_string(h, "skyprobe:softwareVersion", m.software_version);
     put_string(h, "skyprobe:frames", frames_json(m.frames).dump());
+    if (m.planning) {
+        put_string(h, "skyprobe:planning",
+                   nlohmann::json{{"captured_at_ns", ns_string(m.planning->captured_at)},
+                                  {"low_dn_per_exposure", m.planning->low_dn_per_exposure},
+                                  {"high_dn_per_exposure", m.planning->high_dn_per_exposure},
+                                  {"peak_dn_per_exposure", m.planning->peak_dn_per_exposure},
+                                  {"peak_is_lower_bound", m.planning->peak_is_lower_bound}}
+                       .dump());
+    }
     h.insert("skyprobe:frameCount", Imf::IntAttribute(static_cast<int>(m.frames.size())));
     for (std::size_t k = 0; k < m.frames.size(); ++k) {
         const std::string prefix = "skyprobe:frame." + std::to_string(k) + ".";
@@ -182,6 +191,16 @@ ProbeMetadata metadata_from_header(const Imf::Header& h) {
     const std::string dropped = get_string(h, "skyprobe:motionDroppedSamples");
     m.motion_dropped_samples = dropped.empty() ? 0 : std::stoull(dropped);
     m.software_version = get_string(h, "skyprobe:softwareVersion");
+    if (const std::string planning = get_string(h, "skyprobe:planning"); !planning.empty()) {
+        const auto j = nlohmann::json::parse(planning);
+        SkyRadianceSummary p;
+        p.captured_at = from_ns_string(j.at("captured_at_ns").get<std::string>());
+        p.low_dn_per_exposure = j.at("low_dn_per_exposure").get<double>();
+        p.high_dn_per_exposure = j.at("high_dn_per_exposure").get<double>();
+        p.peak_dn_per_exposure = j.at("peak_dn_per_exposure").get<double>();
+        p.peak_is_lower_bound = j.at("peak_is_lower_bound").get<bool>();
+        m.planning = p;
+    }
     const std::string frames = get_string(h, "skyprobe:frames");
     if (!frames.empty()) {
         for (const auto& f : nlohmann::json::parse(frames)) {

@@ -3,6 +3,7 @@
 // and the benchmark all capture through this one function.
 #pragma once
 
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -44,5 +45,15 @@ struct PipelineResult {
 // Throws CameraError when the camera fails (the probe is abandoned: nothing is returned).
 PipelineResult capture_probe(Camera& camera, const Calibration& calibration, const PipelineOptions& options,
                              Clock& clock);
+
+// Frames already taken (raw files from disk, `skyprobe merge`): the same analysis, merge, flags,
+// develop and planning summary as capture_probe, without a strategy (options.strategy is ignored;
+// the probe's strategy is "merge"). `next_frame` hands over one frame at a time, empty when done, so
+// only one is held in memory. Throws std::invalid_argument for a frame the merge refuses (size,
+// CFA, settings), with the frame's index; callers add the file name. Without a known site
+// (site_known false) no sun position is computed and the probe is flagged "site_unknown".
+using FrameSource = std::function<std::optional<RawFrame>()>;
+PipelineResult merge_probe(const FrameSource& next_frame, const Calibration& calibration,
+                           const PipelineOptions& options, bool site_known = true);
 
 }  // namespace skyprobe

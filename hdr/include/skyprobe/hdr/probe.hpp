@@ -12,6 +12,7 @@
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/camera.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
+#include "skyprobe/capture/strategy.hpp"
 
 namespace skyprobe {
 
@@ -44,6 +45,9 @@ struct ProbeMetadata {
     std::vector<std::string> flags;  // "sun_clipped", "shadows_underexposed", ...
     std::uint64_t motion_dropped_samples = 0;
     std::string software_version;
+    // What the next probe's predictive plan needs (header attribute skyprobe:planning, JSON), so a
+    // probe file alone is enough to plan from (`skyprobe capture --previous PROBE.exr`).
+    std::optional<SkyRadianceSummary> planning;
     bool simulated() const { return camera.simulated; }
 };
 

@@ -1,0 +1,237 @@
+// One probe end to end. The frames are merged as they arrive, so right after the last one only the
+// finish, the demosaic and the summary remain; the camera's time (lag, exposure, transfer) is
+// measured on its own clock from the frames' timestamps, and our CPU stages on steady_clock.
+#include "skyprobe/hdr/pipeline.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include <spdlog/spdlog.h>
+
+#include "skyprobe/hdr/develop.hpp"
+#include "skyprobe/hdr/integrals.hpp"
+#include "skyprobe/hdr/merge.hpp"
+
+#ifndef SKYPROBE_VERSION_STRING
+#error "SKYPROBE_VERSION_STRING must be defined by the build (hdr/CMakeLists.txt)"
+#endif
+
+namespace skyprobe {
+
+namespace {
+
+// Accumulates the wall time of CPU-bound stages (the camera never runs inside one).
+class StageTimer {
+public:
+    explicit StageTimer(double& total_ms) : total_ms_(total_ms), start_(std::chrono::steady_clock::now()) {}
+    ~StageTimer() {
+        total_ms_ += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start_).count();
+    }
+    StageTimer(const StageTimer&) = delete;
+    StageTimer& operator=(const StageTimer&) = delete;
+
+private:
+    double& total_ms_;
+    std::chrono::steady_clock::time_point start_;
+};
+
+void add_flag(std::vector<std::string>& flags, const std::string& flag) {
+    if (std::find(flags.begin(), flags.end(), flag) == flags.end()) flags.push_back(flag);
+}
+
+void check_geometry(const CameraCapabilities& caps, const Calibration& calibration) {
+    if (caps.width_px != calibration.width_px || caps.height_px != calibration.height_px) {
+        throw std::invalid_argument("capture_probe: calibration '" + calibration.id + "' is for " +
+                                    std::to_string(calibration.width_px) + "x" + std::to_string(calibration.height_px) +
+                                    " frames, the camera delivers " + std::to_string(caps.width_px) + "x" +
+                                    std::to_string(caps.height_px));
+    }
+}
+
+// Pixels saturated in every frame near the sun (its disc plus a degree, at least two pixels), and
+// elsewhere. The strategy's tolerance keeps a few hot pixels from forcing frames, but on a small
+// sensor the whole solar disc is only a few pixels: the merged mosaic says for sure.
+struct SaturationSplit {
+    std::uint64_t near_sun = 0;
+    std::uint64_t elsewhere = 0;
+};
+
+SaturationSplit split_saturated(const MergedMosaic& mosaic, const Calibration& calibration, const SunPosition& sun) {
+    SaturationSplit split;
+    split.elsewhere = mosaic.saturated_all_pixels;
+    if (mosaic.saturated_all_pixels == 0 || sun.elevation_deg < -1.0) return split;
+    const auto pos = calibration.pixel_of_direction({sun.azimuth_deg, std::max(0.0, sun.elevation_deg)});
+    if (!pos) return split;
+    const double radius_px = std::max(2.0, calibration.fisheye.radius_px * (0.265 + 1.0) / 90.0);
+    const int x0 = std::max(0, static_cast<int>(std::floor((*pos)[0] - radius_px)));
+    const int x1 = std::min(mosaic.width_px - 1, static_cast<int>(std::ceil((*pos)[0] + radius_px)));
+    const int y0 = std::max(0, static_cast<int>(std::floor((*pos)[1] - radius_px)));
+    const int y1 = std::min(mosaic.height_px - 1, static_cast<int>(std::ceil((*pos)[1] + radius_px)));
+    for (int y = y0; y <= y1; ++y) {
+        for (int x = x0; x <= x1; ++x) {
+            const double dx = x + 0.5 - (*pos)[0], dy = y + 0.5 - (*pos)[1];
+            if (dx * dx + dy * dy <= radius_px * radius_px && mosaic.validity_at(x, y) == Validity::saturated_all) {
+                ++split.near_sun;
+            }
+        }
+    }
+    split.elsewhere -= split.near_sun;
+    return split;
+}
+
+// Flags the merged data itself supports, beyond what the strategy concluded from its counts.
+void add_merge_flags(const MergedMosaic& mosaic, const Calibration& calibration, const SunPosition& sun,
+                     const ExposureThresholds& thresholds, std::vector<std::string>& flags) {
+    const SaturationSplit split = split_saturated(mosaic, calibration, sun);
+    if (split.near_sun > 0) add_flag(flags, "sun_clipped");
+    if (split.elsewhere > thresholds.tolerance_pixels) add_flag(flags, "sky_saturated");
+    if (mosaic.underexposed_all_pixels > thresholds.tolerance_pixels) add_flag(flags, "shadows_underexposed");
+    if (mosaic.numeric_fallback_pixels > 0) add_flag(flags, "numeric_fallback");
+}
+
+UtcTime midpoint(UtcTime a, UtcTime b) { return a + (b - a) / 2; }
+
+std::string fmt_flags(const std::vector<std::string>& flags) {
+    std::string out;
+    for (const auto& f : flags) out += (out.empty() ? "" : ",") + f;
+    return out.empty() ? "none" : out;
+}
+
+// Merges frames as they arrive and turns them into a probe: shared by capture_probe and merge_probe.
+class ProbeAssembler {
+public:
+    ProbeAssembler(const Calibration& calibration, int width_px, int height_px, const PipelineOptions& options,
+                   std::string strategy_name, StageTimings& cpu)
+        : calibration_(calibration), options_(options), cpu_(cpu) {
+        {
+            StageTimer t(cpu_.analysis_ms);
+            mask_.emplace(calibration, width_px, height_px);
+        }
+        MergeOptions merge_options;
+        merge_options.thresholds = options.limits.thresholds;
+        merger_.emplace(calibration, width_px, height_px, merge_options);
+        meta_.site = options.site;
+        meta_.strategy = std::move(strategy_name);
+        meta_.calibration_id = calibration.id;
+        meta_.software_version = SKYPROBE_VERSION_STRING;
+    }
+
+    FrameAnalysis analyze(const RawFrame& frame) {
+        StageTimer t(cpu_.analysis_ms);
+        return analyze_frame(frame, *mask_, options_.limits.thresholds.scaled_to(frame.white_level_dn));
+    }
+
+    void add(const RawFrame& frame, const FrameAnalysis& analysis, const std::string& reason) {
+        {
+            StageTimer t(cpu_.merge_ms);
+            merger_->add(frame);
+        }
+        if (meta_.frames.empty()) meta_.camera = frame.camera;
+        meta_.frames.push_back({frame.settings, frame.exposure_start, frame.exposure_end,
+                                analysis.saturated_sky_fraction, analysis.underexposed_sky_fraction, reason});
+        spdlog::debug("event=frame strategy={} reason={} f_number={} shutter_s={} iso={} sat_frac={} under_frac={}",
+                      meta_.strategy, reason, frame.settings.f_number, frame.settings.shutter_s, frame.settings.iso,
+                      analysis.saturated_sky_fraction, analysis.underexposed_sky_fraction);
+    }
+
+    ProbeMetadata& metadata() { return meta_; }
+
+    PipelineResult finish(std::vector<std::string> strategy_flags, bool site_known) {
+        if (meta_.frames.empty()) throw std::invalid_argument("no frames to merge (" + meta_.strategy + ")");
+        PipelineResult result;
+        MergedMosaic mosaic;
+        {
+            StageTimer t(cpu_.merge_ms);
+            mosaic = merger_->finish();
+        }
+        meta_.capture_start = meta_.frames.front().exposure_start;
+        meta_.capture_end = meta_.frames.front().exposure_end;
+        for (const auto& f : meta_.frames) {
+            meta_.capture_start = std::min(meta_.capture_start, f.exposure_start);
+            meta_.capture_end = std::max(meta_.capture_end, f.exposure_end);
+        }
+        const UtcTime mid = midpoint(meta_.capture_start, meta_.capture_end);
+        meta_.flags = std::move(strategy_flags);
+        if (site_known) {
+            meta_.sun = sun_position(options_.site, mid);
+            add_merge_flags(mosaic, calibration_, meta_.sun, options_.limits.thresholds, meta_.flags);
+        } else {
+            // No site, no ephemeris: the sun's position stays unknown rather than made up.
+            add_flag(meta_.flags, "site_unknown");
+            SunPosition nowhere;
+            nowhere.elevation_deg = -90.0;
+            add_merge_flags(mosaic, calibration_, nowhere, options_.limits.thresholds, meta_.flags);
+        }
+        meta_.motion_dropped_samples = mosaic.motion_dropped_samples;
+        {
+            StageTimer t(cpu_.merge_ms);  // the summary reads the merged mosaic
+            result.summary = summarize_for_planning(mosaic, calibration_, mid);
+        }
+        meta_.planning = result.summary;
+        {
+            StageTimer t(cpu_.demosaic_ms);
+            result.probe = develop(mosaic, calibration_, options_.demosaic, meta_);
+        }
+        result.capture_seconds = duration_to_seconds(meta_.capture_end - meta_.capture_start);
+        result.cpu = cpu_;
+        spdlog::info("event=probe_assembled strategy={} frames={} capture_s={:.3f} analysis_ms={:.2f} merge_ms={:.2f} "
+                     "demosaic_ms={:.2f} flags={}",
+                     meta_.strategy, meta_.frames.size(), result.capture_seconds, cpu_.analysis_ms, cpu_.merge_ms,
+                     cpu_.demosaic_ms, fmt_flags(meta_.flags));
+        return result;
+    }
+
+private:
+    const Calibration& calibration_;
+    const PipelineOptions& options_;
+    StageTimings& cpu_;
+    std::optional<SkyMask> mask_;
+    std::optional<StreamingMerger> merger_;
+    ProbeMetadata meta_;
+};
+
+}  // namespace
+
+PipelineResult capture_probe(Camera& camera, const Calibration& calibration, const PipelineOptions& options,
+                             Clock& clock) {
+    const CameraCapabilities caps = camera.capabilities();
+    check_geometry(caps, calibration);
+    auto strategy = make_strategy(options.strategy, caps, options.limits, options.previous, clock.now());
+    StageTimings cpu;
+    ProbeAssembler assembler(calibration, caps.width_px, caps.height_px, options, strategy->name(), cpu);
+    assembler.metadata().camera = camera.identity();
+    while (auto planned = strategy->next()) {
+        RawFrame frame = camera.capture(planned->request);  // CameraError propagates: the probe is abandoned
+        const FrameAnalysis analysis = assembler.analyze(frame);
+        strategy->observe(frame, analysis);
+        assembler.add(frame, analysis, planned->reason);
+    }
+    const CameraIdentity identity = camera.identity();
+    PipelineResult result = assembler.finish(strategy->flags(), true);
+    result.probe.metadata.camera = identity;
+    return result;
+}
+
+PipelineResult merge_probe(const FrameSource& next_frame, const Calibration& calibration,
+                           const PipelineOptions& options, bool site_known) {
+    StageTimings cpu;
+    std::optional<ProbeAssembler> assembler;
+    int index = 0;
+    while (auto frame = next_frame()) {
+        if (!assembler) assembler.emplace(calibration, frame->width_px, frame->height_px, options, "merge", cpu);
+        try {
+            const FrameAnalysis analysis = assembler->analyze(*frame);
+            assembler->add(*frame, analysis, "file");
+        } catch (const std::invalid_argument& e) {
+            throw std::invalid_argument("frame " + std::to_string(index) + ": " + e.what());
+        }
+        ++index;
+    }
+    if (!assembler) throw std::invalid_argument("merge_probe: no frames");
+    return assembler->finish({}, site_known);
+}
+
+}  // namespace skyprobe
