@@ -1,7 +1,7 @@
 // Streaming raw-domain merge. See merge.hpp for the estimator. Layout: structure-of-arrays
 // accumulators over the whole frame, only pixels inside the image circle are touched.
 //
-// Per pixel state (16 bytes, plus 1 byte for the reference-time bookkeeping):
+// Per in-circle pixel state (packed row by row: pixels outside the circle have none):
 //   sum_d  Σ dᵢ over accepted samples (hat: Σ wᵢ·xᵢ)
 //   sum_e  Σ eᵢ                        (hat: Σ wᵢ)
 //   sum_x  Σ dᵢ/eᵢ                     (the read-noise correction term)
@@ -166,14 +166,15 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
     return 0;
 }
 
-std::uint64_t scalar_row(const Accumulators& a, const std::uint16_t* raw_row, std::size_t row_offset, int x_begin,
+// Accumulator index of pixel x on a row: acc_shift + x (only in-circle pixels have accumulators).
+std::uint64_t scalar_row(const Accumulators& a, const std::uint16_t* raw_row, std::ptrdiff_t acc_shift, int x_begin,
                          int x_end, float dy2, const RowGeometry& g, const FrameParams& fp, const NoiseParams& np,
                          const float* dt_table) {
     std::uint64_t dropped = 0;
     for (int x = x_begin; x < x_end; ++x) {
         const float v = lut_value(fp.lut, rho_of(x, dy2, g));
         const float e = fp.factor * v;
-        dropped += step_pixel(a, row_offset + static_cast<std::size_t>(x), raw_row[x], e, fp, np, dt_table);
+        dropped += step_pixel(a, static_cast<std::size_t>(acc_shift + x), raw_row[x], e, fp, np, dt_table);
     }
     return dropped;
 }
@@ -192,7 +193,7 @@ __attribute__((target("avx2"))) inline __m256i load_bytes8(const std::uint8_t* i
 }
 
 __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, const std::uint16_t* raw_row,
-                                                      std::size_t row_offset, int x_begin, int x_end, float dy2,
+                                                      std::ptrdiff_t acc_shift, int x_begin, int x_end, float dy2,
                                                       const RowGeometry& g, const FrameParams& fp,
                                                       const NoiseParams& np, const float* dt_table) {
     std::uint64_t dropped = 0;
@@ -218,7 +219,7 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
 
     int x = x_begin;
     for (; x + 8 <= x_end; x += 8) {
-        const std::size_t i = row_offset + static_cast<std::size_t>(x);
+        const std::size_t i = static_cast<std::size_t>(acc_shift + x);
         const __m256i y = _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(raw_row + x)));
         const __m256 d = _mm256_cvtepi32_ps(_mm256_sub_epi32(y, v_black));
         const __m256i under = _mm256_cmpgt_epi32(v_lo, y);  // y < lo
@@ -311,7 +312,7 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
                                         dt_table);
         }
     }
-    dropped += scalar_row(a, raw_row, row_offset, x, x_end, dy2, g, fp, np, dt_table);
+    dropped += scalar_row(a, raw_row, acc_shift, x, x_end, dy2, g, fp, np, dt_table);
     return dropped;
 }
 
@@ -332,22 +333,31 @@ void advise_huge_pages(void* p, std::size_t bytes) {
     }
 }
 
-struct FreeDeleter {
-    void operator()(void* p) const { std::free(p); }
+struct MappedDeleter {
+    std::size_t bytes = 0;
+    void operator()(void* p) const {
+        if (p != nullptr) {
+            ::munmap(p, bytes);
+        }
+    }
 };
 template <class T>
-using Buffer = std::unique_ptr<T[], FreeDeleter>;
+using Buffer = std::unique_ptr<T[], MappedDeleter>;
 
+// Anonymous mapping on huge pages, populated in one call rather than by ~10^5 separate faults.
 // Left uninitialised on purpose: the kernels read a slot only after its count says it was written.
 template <class T>
 Buffer<T> uninitialised(std::size_t n) {
-    const std::size_t bytes = (n * sizeof(T) + kHugePage - 1) & ~(kHugePage - 1);
-    void* p = std::aligned_alloc(kHugePage, bytes);
-    if (p == nullptr) {
+    const std::size_t bytes = std::max<std::size_t>((n * sizeof(T) + kHugePage - 1) & ~(kHugePage - 1), kHugePage);
+    void* p = ::mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (p == MAP_FAILED) {
         throw std::bad_alloc();
     }
     advise_huge_pages(p, bytes);
-    return Buffer<T>(static_cast<T*>(p));
+#ifdef MADV_POPULATE_WRITE
+    ::madvise(p, bytes, MADV_POPULATE_WRITE);  // advisory: without it pages fault in on first touch
+#endif
+    return Buffer<T>(static_cast<T*>(p), MappedDeleter{bytes});
 }
 
 template <class T>
@@ -355,6 +365,14 @@ void huge_vector_assign(std::vector<T>& v, std::size_t n, T value) {
     v.clear();
     v.reserve(n);
     advise_huge_pages(v.data(), n * sizeof(T));
+#ifdef MADV_POPULATE_WRITE
+    const auto page = static_cast<std::uintptr_t>(4096);
+    const auto begin = (reinterpret_cast<std::uintptr_t>(v.data()) + page - 1) & ~(page - 1);
+    const auto end = (reinterpret_cast<std::uintptr_t>(v.data()) + n * sizeof(T)) & ~(page - 1);
+    if (end > begin) {
+        ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_POPULATE_WRITE);
+    }
+#endif
     v.assign(n, value);
 }
 
@@ -385,6 +403,8 @@ struct StreamingMerger::State {
     std::vector<float> dy2;  // per row
     std::vector<int> x_begin;
     std::vector<int> x_end;
+    std::vector<std::size_t> row_start;  // accumulator index of each row's first in-circle pixel
+    std::size_t inside = 0;
     std::vector<int> band_rows;  // row boundaries of the thread bands (threads + 1 entries)
     Buffer<float> sum_d, sum_e, sum_x, fb_x, fb_f;
     Buffer<std::uint8_t> nflags, keep;
@@ -518,14 +538,20 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
     }
     s.band_rows.push_back(height_px);
 
-    s.sum_d = uninitialised<float>(s.pixels);
-    s.sum_e = uninitialised<float>(s.pixels);
-    s.sum_x = uninitialised<float>(s.pixels);
-    s.fb_x = uninitialised<float>(s.pixels);
-    s.fb_f = uninitialised<float>(s.pixels);
-    s.keep = uninitialised<std::uint8_t>(s.pixels);
-    s.nflags = uninitialised<std::uint8_t>(s.pixels);
-    std::memset(s.nflags.get(), 0, s.pixels);
+    s.row_start.resize(static_cast<std::size_t>(height_px));
+    for (int y = 0; y < height_px; ++y) {
+        s.row_start[static_cast<std::size_t>(y)] = cumulative[static_cast<std::size_t>(y)];
+    }
+    s.inside = cumulative.back();
+    const std::size_t slots = std::max<std::size_t>(s.inside, 1);
+    s.sum_d = uninitialised<float>(slots);
+    s.sum_e = uninitialised<float>(slots);
+    s.sum_x = uninitialised<float>(slots);
+    s.fb_x = uninitialised<float>(slots);
+    s.fb_f = uninitialised<float>(slots);
+    s.keep = uninitialised<std::uint8_t>(slots);
+    s.nflags = uninitialised<std::uint8_t>(slots);
+    std::memset(s.nflags.get(), 0, slots);
     s.dt_table.fill(std::numeric_limits<float>::max());
 }
 
@@ -643,8 +669,9 @@ void StreamingMerger::add(const RawFrame& frame) {
             const int xb = s.x_begin[static_cast<std::size_t>(y)];
             const int xe = s.x_end[static_cast<std::size_t>(y)];
             const float dy2 = s.dy2[static_cast<std::size_t>(y)];
-            local += avx2 ? avx2_row(acc, raw_row, offset, xb, xe, dy2, s.geometry, fp, s.noise, s.dt_table.data())
-                          : scalar_row(acc, raw_row, offset, xb, xe, dy2, s.geometry, fp, s.noise, s.dt_table.data());
+            const auto shift = static_cast<std::ptrdiff_t>(s.row_start[static_cast<std::size_t>(y)]) - xb;
+            local += avx2 ? avx2_row(acc, raw_row, shift, xb, xe, dy2, s.geometry, fp, s.noise, s.dt_table.data())
+                          : scalar_row(acc, raw_row, shift, xb, xe, dy2, s.geometry, fp, s.noise, s.dt_table.data());
         }
         dropped[band] = local;
     });
@@ -711,8 +738,11 @@ MergedMosaic StreamingMerger::finish() {
         for (int y = row_begin; y < row_end; ++y) {
             const std::size_t offset = static_cast<std::size_t>(y) * static_cast<std::size_t>(s.width);
             const float dy2 = s.dy2[static_cast<std::size_t>(y)];
-            for (int x = s.x_begin[static_cast<std::size_t>(y)]; x < s.x_end[static_cast<std::size_t>(y)]; ++x) {
-                const std::size_t i = offset + static_cast<std::size_t>(x);
+            const int xb = s.x_begin[static_cast<std::size_t>(y)];
+            const std::size_t acc_row = s.row_start[static_cast<std::size_t>(y)];
+            for (int x = xb; x < s.x_end[static_cast<std::size_t>(y)]; ++x) {
+                const std::size_t i = acc_row + static_cast<std::size_t>(x - xb);
+                const std::size_t out_i = offset + static_cast<std::size_t>(x);
                 ++c.inside;
                 const std::uint8_t nf = s.nflags[i];
                 const int n = nf & kCountMask;
@@ -749,8 +779,8 @@ MergedMosaic StreamingMerger::finish() {
                     out = std::numeric_limits<float>::max();
                     ++c.fallback;
                 }
-                m.value[i] = out;
-                m.validity[i] = static_cast<std::uint8_t>(code);
+                m.value[out_i] = out;
+                m.validity[out_i] = static_cast<std::uint8_t>(code);
             }
         }
         counts[band] = c;
