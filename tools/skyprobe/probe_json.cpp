@@ -1,0 +1,47 @@
+#include "skyprobe/probe_json.hpp"
+
+namespace skyprobe::cli {
+
+nlohmann::json probe_result_json(const PipelineResult& result) {
+    const ProbeMetadata& m = result.probe.metadata;
+    nlohmann::json frames = nlohmann::json::array();
+    for (const auto& f : m.frames) {
+        frames.push_back({{"f_number", f.settings.f_number},
+                          {"shutter_s", f.settings.shutter_s},
+                          {"iso", f.settings.iso},
+                          {"start", format_iso8601_utc(f.exposure_start)},
+                          {"end", format_iso8601_utc(f.exposure_end)},
+                          {"saturated_sky_fraction", f.saturated_sky_fraction},
+                          {"underexposed_sky_fraction", f.underexposed_sky_fraction},
+                          {"reason", f.reason}});
+    }
+    const StageTimings& c = result.cpu;
+    nlohmann::json j{
+        {"strategy", m.strategy},
+        {"frames", frames},
+        {"flags", m.flags},
+        {"capture_seconds", result.capture_seconds},
+        {"capture_start", format_iso8601_utc(m.capture_start)},
+        {"capture_end", format_iso8601_utc(m.capture_end)},
+        {"cpu_ms",
+         {{"analysis", c.analysis_ms},
+          {"merge", c.merge_ms},
+          {"demosaic", c.demosaic_ms},
+          {"write", c.write_ms},
+          {"total", c.analysis_ms + c.merge_ms + c.demosaic_ms + c.write_ms}}},
+        {"sun", {{"azimuth_deg", m.sun.azimuth_deg}, {"elevation_deg", m.sun.elevation_deg}}},
+        {"motion_dropped_samples", m.motion_dropped_samples},
+        {"calibration_id", m.calibration_id},
+        {"width_px", result.probe.width_px},
+        {"height_px", result.probe.height_px},
+    };
+    if (result.summary.valid()) {
+        j["planning"] = {{"low_dn_per_exposure", result.summary.low_dn_per_exposure},
+                         {"high_dn_per_exposure", result.summary.high_dn_per_exposure},
+                         {"peak_dn_per_exposure", result.summary.peak_dn_per_exposure},
+                         {"peak_is_lower_bound", result.summary.peak_is_lower_bound}};
+    }
+    return j;
+}
+
+}  // namespace skyprobe::cli

@@ -1,0 +1,15 @@
+// The JSON object `skyprobe capture` and `skyprobe merge` print for a probe.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include "skyprobe/hdr/pipeline.hpp"
+
+namespace skyprobe::cli {
+
+// frames (f_number, shutter_s, iso, start, end, saturated/underexposed sky fractions, reason),
+// flags, capture_seconds, cpu_ms by stage (analysis, merge, demosaic, write, total), strategy,
+// sun, the planning summary and the probe's size.
+nlohmann::json probe_result_json(const PipelineResult& result);
+
+}  // namespace skyprobe::cli
