@@ -219,10 +219,16 @@ void Archive::index_existing_file(const std::string& exr_relative, RecoveryRepor
         const std::string jpeg_relative = preview_relative_path(exr_relative);
         const fs::path jpeg = options_.data_dir / jpeg_relative;
         if (!fs::exists(jpeg)) {
-            const Probe probe = read_probe_exr(exr);
-            options_.io->write_file_atomic(jpeg, encode_preview_jpeg(probe, options_.preview_width_px,
-                                                                     options_.preview_jpeg_quality));
-            ++report.previews_regenerated;
+            // A preview is a convenience: failing to rebuild it must not keep the probe unindexed
+            // (the next recovery tries again).
+            try {
+                const Probe probe = read_probe_exr(exr);
+                options_.io->write_file_atomic(jpeg, encode_preview_jpeg(probe, options_.preview_width_px,
+                                                                         options_.preview_jpeg_quality));
+                ++report.previews_regenerated;
+            } catch (const std::exception& e) {
+                spdlog::error("event=preview_regeneration_failed path={} error=\"{}\"", jpeg_relative, e.what());
+            }
         }
         row.jpeg_path = jpeg_relative;
         row.jpeg_byte_size = file_size_or_zero(jpeg);
