@@ -35,7 +35,8 @@ add_library(skyprobe_warnings INTERFACE)
 target_compile_options(skyprobe_warnings INTERFACE -Wall -Wextra -Werror -Wno-error=deprecated-declarations
   # GCC 12 reports false -Wrestrict/-Wstringop-overflow inside libstdc++'s std::string at -O3
   # (GCC bug 105329); keep them visible as warnings, not build breakers.
-  $<$<CXX_COMPILER_ID:GNU>:-Wno-error=restrict -Wno-error=stringop-overflow>)
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-error=restrict>
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-error=stringop-overflow>)
 
 # Portable baseline: no -march=native. SIMD kernels are dispatched at run time (see hdr/).
 if(SKYPROBE_SANITIZE)
