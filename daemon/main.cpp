@@ -53,6 +53,13 @@ skyprobe::DaemonConfig build_config(const skyprobe::cli::Options& opts) {
 
 int main(int argc, char** argv) {
     skyprobe::daemon::configure_logging("info", "text");
+    std::optional<skyprobe::daemon::SignalReader> signals;
+    try {
+        signals.emplace();
+    } catch (const std::exception& e) {
+        spdlog::critical("event=fatal reason=\"cannot set up signal handling: {}\"", e.what());
+        return kExitFailure;
+    }
     const std::vector<std::string> args(argv + 1, argv + argc);
     std::optional<skyprobe::cli::Options> opts;
     try {
@@ -89,8 +96,6 @@ int main(int argc, char** argv) {
     }
 
     try {
-        // Before any thread exists, so every thread inherits the blocked signal mask.
-        skyprobe::daemon::SignalReader signals;
         skyprobe::daemon::ServiceOptions service_options;
         service_options.config = config;
         if (auto file = opts->get("--config")) service_options.config_file = *file;
@@ -98,7 +103,7 @@ int main(int argc, char** argv) {
         service.start();
         spdlog::info("event=open_in_browser url={}/api/v1/status", service.base_url());
         while (true) {
-            const int sig = signals.wait(std::chrono::milliseconds(1000));
+            const int sig = signals->wait(std::chrono::milliseconds(1000));
             if (sig == SIGHUP) {
                 spdlog::info("event=signal signal=SIGHUP action=reload");
                 service.reload();

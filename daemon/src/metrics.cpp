@@ -31,6 +31,23 @@ void Metrics::record_probe(int frames, double probe_seconds, double camera_secon
     overhead_us_sum_ += to_us(service_overhead_seconds);
 }
 
+void Metrics::record_schedule_lateness(double seconds) {
+    const std::uint64_t us = to_us(seconds);
+    ++lateness_count_;
+    lateness_us_sum_ += us;
+    std::uint64_t seen = lateness_us_max_;
+    while (us > seen && !lateness_us_max_.compare_exchange_weak(seen, us)) {
+    }
+}
+
+Metrics::Lateness Metrics::schedule_lateness() const {
+    Lateness l;
+    l.count = lateness_count_;
+    l.mean_s = l.count ? static_cast<double>(lateness_us_sum_) / 1e6 / static_cast<double>(l.count) : 0.0;
+    l.max_s = static_cast<double>(lateness_us_max_) / 1e6;
+    return l;
+}
+
 void Metrics::record_failure(FailureKind kind) { ++failures_[static_cast<int>(kind)]; }
 
 std::uint64_t Metrics::failures_total() const {
@@ -72,6 +89,9 @@ std::string Metrics::render_prometheus(const Gauges& g) const {
     metric("skyprobe_service_overhead_seconds", "summary", "Archiving cost per probe: files, preview, catalog (real s).");
     out << "skyprobe_service_overhead_seconds_sum " << static_cast<double>(overhead_us_sum_) / 1e6 << '\n'
         << "skyprobe_service_overhead_seconds_count " << n << '\n';
+    metric("skyprobe_schedule_lateness_seconds", "summary", "How late scheduled probes started after their slot.");
+    out << "skyprobe_schedule_lateness_seconds_sum " << static_cast<double>(lateness_us_sum_) / 1e6 << '\n'
+        << "skyprobe_schedule_lateness_seconds_count " << lateness_count_ << '\n';
     metric("skyprobe_http_responses_total", "counter", "HTTP responses by status class.");
     out << "skyprobe_http_responses_total{class=\"2xx\"} " << http_2xx_ << '\n'
         << "skyprobe_http_responses_total{class=\"3xx\"} " << http_3xx_ << '\n'

@@ -527,6 +527,7 @@ void Service::capture_once(std::optional<UtcTime> slot) {
 
     if (!ensure_camera()) return;
     const UtcTime started = clock_->now();
+    if (slot) metrics_.record_schedule_lateness(duration_to_seconds(started - *slot));
     spdlog::info("event=probe_start slot={} strategy={}", slot ? format_iso8601_utc(*slot) : "manual",
                  config.camera.strategy);
     PipelineResult result;

@@ -18,12 +18,20 @@ public:
     void record_failure(FailureKind kind);
     void record_skipped_slots(std::uint64_t n) { skipped_slots_ += n; }
     void record_http(int status);
+    // How late a scheduled probe started after its slot (clock seconds): the schedule's jitter.
+    void record_schedule_lateness(double seconds);
 
     std::uint64_t probes() const { return probes_; }
     std::uint64_t frames() const { return frames_; }
     std::uint64_t failures(FailureKind kind) const { return failures_[static_cast<int>(kind)]; }
     std::uint64_t failures_total() const;
     std::uint64_t skipped_slots() const { return skipped_slots_; }
+    struct Lateness {
+        std::uint64_t count = 0;
+        double mean_s = 0.0;
+        double max_s = 0.0;
+    };
+    Lateness schedule_lateness() const;
 
     // Gauges sampled at render time by the caller.
     struct Gauges {
@@ -47,6 +55,9 @@ private:
     std::atomic<std::uint64_t> probe_us_sum_{0};
     std::atomic<std::uint64_t> camera_us_sum_{0};
     std::atomic<std::uint64_t> overhead_us_sum_{0};
+    std::atomic<std::uint64_t> lateness_count_{0};
+    std::atomic<std::uint64_t> lateness_us_sum_{0};
+    std::atomic<std::uint64_t> lateness_us_max_{0};
     std::atomic<std::uint64_t> http_2xx_{0}, http_3xx_{0}, http_4xx_{0}, http_5xx_{0};
 };
 

@@ -1,0 +1,167 @@
+// The service's costs against what they must not disturb:
+//  * per-probe overhead of archiving (EXR, JPEG preview, fsyncs, checksum, catalog row) vs the
+//    capture cycle (the camera-bound time of a probe, and the 60 s interval) — target < 2%;
+//  * /api/v1/status requests per second on loopback while the daemon captures — target >= 1000/s;
+//  * the capture schedule's lateness (jitter) with and without concurrent EXR downloads.
+#include <httplib.h>
+
+#include <atomic>
+#include <filesystem>
+#include <random>
+#include <thread>
+
+#include <benchmark/benchmark.h>
+#include <spdlog/spdlog.h>
+
+#include "skyprobe/capture/simulator.hpp"
+#include "skyprobe/daemon/service.hpp"
+#include "skyprobe/hdr/pipeline.hpp"
+#include "skyprobe/storage/archive.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace skyprobe;
+using namespace skyprobe::daemon;
+
+fs::path bench_dir(const std::string& tag) {
+    const fs::path dir = fs::temp_directory_path() / ("skyprobe-service-bench-" + tag + "-" + std::to_string(getpid()));
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    return dir;
+}
+
+const Site kSite{47.3769, 8.5417, 408.0};
+
+// Archiving one probe from a real pipeline run (simulator, the daemon's default 1200 x 800 frames
+// and the paper's camera timings), compared with that probe's camera time.
+void BM_ServiceOverheadPerProbe(benchmark::State& state) {
+    spdlog::set_level(spdlog::level::warn);
+    const int width = static_cast<int>(state.range(0));
+    const int height = width * 2 / 3;
+    ManualClock clock(parse_iso8601("2026-06-21T10:00:00Z"));
+    SceneConfig scene;
+    scene.site = kSite;
+    scene.weather = WeatherPreset::scattered;
+    SimulatedCamera camera(scene, SimRigConfig::with_size(width, height), clock);
+    PipelineOptions options;
+    options.site = kSite;
+    options.strategy = "paper";
+    const PipelineResult result = capture_probe(camera, camera.true_calibration(), options, clock);
+    const fs::path dir = bench_dir("overhead");
+    ArchiveOptions archive_options;
+    archive_options.data_dir = dir;
+    archive_options.min_free_bytes = 1;
+    Archive archive(archive_options);
+    Probe probe = result.probe;
+    double store_s = 0.0;
+    for (auto _ : state) {
+        probe.metadata.capture_start += std::chrono::minutes(1);
+        probe.metadata.capture_end += std::chrono::minutes(1);
+        const auto t0 = std::chrono::steady_clock::now();
+        benchmark::DoNotOptimize(archive.store_probe(probe));
+        store_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    }
+    const double per_probe_s = store_s / static_cast<double>(state.iterations());
+    state.counters["store_ms"] = per_probe_s * 1e3;
+    state.counters["camera_cycle_s"] = result.capture_seconds;
+    state.counters["probe_px"] = static_cast<double>(probe.width_px) * probe.height_px;
+    state.counters["overhead_pct_of_camera_cycle"] = 100.0 * per_probe_s / result.capture_seconds;
+    state.counters["overhead_pct_of_interval"] = 100.0 * per_probe_s / 60.0;
+    state.counters["pipeline_cpu_ms"] = result.cpu.analysis_ms + result.cpu.merge_ms + result.cpu.demosaic_ms;
+    fs::remove_all(dir);
+}
+BENCHMARK(BM_ServiceOverheadPerProbe)->Arg(1200)->Arg(2808)->Unit(benchmark::kMillisecond)->Iterations(8);
+
+// A running daemon on the simulator (60x clock, in daylight: it captures continuously).
+struct RunningService {
+    fs::path dir;
+    std::unique_ptr<Service> service;
+    explicit RunningService(const std::string& tag, double speed = 60.0) : dir(bench_dir(tag)) {
+        spdlog::set_level(spdlog::level::warn);
+        DaemonConfig c;
+        c.site.site = kSite;
+        c.camera.simulator.width_px = 600;
+        c.camera.simulator.height_px = 400;
+        c.camera.simulator.timing = "modern";
+        c.clock.speed = speed;
+        c.clock.start = parse_iso8601("2026-06-21T10:00:30Z");
+        c.storage.data_dir = dir / "data";
+        c.storage.min_free_bytes = 1;
+        c.http.listen = "127.0.0.1:0";
+        ServiceOptions o;
+        o.config = c;
+        service = std::make_unique<Service>(std::move(o));
+        service->start();
+        while (service->catalog().totals().probes < 1) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ~RunningService() {
+        service.reset();
+        fs::remove_all(dir);
+    }
+};
+
+void BM_StatusRequestsWhileCapturing(benchmark::State& state) {
+    static std::unique_ptr<RunningService> running;
+    if (state.thread_index() == 0) running = std::make_unique<RunningService>("status");
+    // Other threads wait for the service: Google Benchmark starts all threads together.
+    while (!running || !running->service) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    httplib::Client client("127.0.0.1", running->service->http_port());
+    client.set_keep_alive(true);
+    std::int64_t failures = 0;
+    const auto probes_before = running->service->catalog().totals().probes;
+    for (auto _ : state) {
+        auto r = client.Get("/api/v1/status");
+        if (!r || r->status != 200) ++failures;
+    }
+    state.SetItemsProcessed(state.iterations());
+    state.counters["failures"] = static_cast<double>(failures);
+    state.counters["probes_during_run"] =
+        static_cast<double>(running->service->catalog().totals().probes - probes_before);
+    if (state.thread_index() == 0) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        running.reset();
+    }
+}
+BENCHMARK(BM_StatusRequestsWhileCapturing)->Threads(2)->UseRealTime()->MinTime(3.0);
+
+// The schedule's lateness (probe start - slot) over ~10 s real (10 slots at 60x), with 0 or 2
+// threads downloading the latest EXR in a loop. Reported in real milliseconds.
+void BM_ScheduleJitter(benchmark::State& state) {
+    const int downloaders = static_cast<int>(state.range(0));
+    for (auto _ : state) {
+        RunningService running("jitter" + std::to_string(downloaders));
+        std::atomic<bool> stop{false};
+        std::atomic<std::uint64_t> bytes{0};
+        std::vector<std::thread> threads;
+        for (int i = 0; i < downloaders; ++i) {
+            threads.emplace_back([&] {
+                httplib::Client client("127.0.0.1", running.service->http_port());
+                while (!stop) {
+                    auto r = client.Get("/api/v1/probes/latest.exr");
+                    if (r) bytes += r->body.size();
+                }
+            });
+        }
+        const auto before = running.service->metrics().schedule_lateness();
+        std::this_thread::sleep_for(std::chrono::seconds(10));
+        const auto after = running.service->metrics().schedule_lateness();
+        stop = true;
+        for (auto& t : threads) t.join();
+        const double real_per_clock = running.service->clock().real_seconds_per_clock_second();
+        const double n = static_cast<double>(after.count - before.count);
+        const double mean_clock_s =
+            n > 0 ? (after.mean_s * static_cast<double>(after.count) - before.mean_s * static_cast<double>(before.count)) / n
+                  : 0.0;
+        state.counters["slots"] = n;
+        state.counters["lateness_mean_real_ms"] = mean_clock_s * real_per_clock * 1e3;
+        state.counters["lateness_max_real_ms"] = after.max_s * real_per_clock * 1e3;
+        state.counters["download_MB_per_s"] = static_cast<double>(bytes) / 1e6 / 10.0;
+        state.counters["skipped_slots"] = static_cast<double>(running.service->metrics().skipped_slots());
+    }
+}
+BENCHMARK(BM_ScheduleJitter)->Arg(0)->Arg(2)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+
+BENCHMARK_MAIN();
