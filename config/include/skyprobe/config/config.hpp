@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <iosfwd>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -149,5 +150,9 @@ ListenAddress parse_listen_address(const std::string& text);
 bool is_known_time_zone(const std::string& name);
 
 bool operator==(const DaemonConfig& a, const DaemonConfig& b);
+
+// `skyprobe config check FILE`: the effective config as JSON on `out` (returns 0), or each
+// problem as "FILE: KEY: MESSAGE" on `err` (returns 2).
+int run_config_check(const std::filesystem::path& path, std::ostream& out, std::ostream& err);
 
 }  // namespace skyprobe
