@@ -13,8 +13,8 @@ packages=(
   build-essential cmake ninja-build pkg-config git
   libgphoto2-dev libusb-1.0-0-dev libopenimageio-dev libopenexr-dev libraw-dev libtiff-dev
   libspdlog-dev nlohmann-json3-dev libcpp-httplib-dev libsqlite3-dev liberfa-dev libsystemd-dev
-  libgtest-dev libgmock-dev libbenchmark-dev
-  gphoto2 systemd openimageio-tools sqlite3
+  libssl-dev zlib1g-dev libgtest-dev libgmock-dev libbenchmark-dev
+  gphoto2 dcraw systemd openimageio-tools sqlite3
 )
 
 as_root() {
