@@ -50,6 +50,7 @@ protected:
     void start_emulator(emulator::EmulatorOptions options, emulator::TestPattern pattern = {}) {
         temporary_home();
         if (emulator_) emulator_->stop();
+        pattern_ = pattern;
         emulator_ = std::make_unique<emulator::PtpIpEmulator>(options, emulator::test_pattern_source(pattern));
         emulator_->start();
     }
@@ -58,6 +59,8 @@ protected:
         Gphoto2Options o;
         o.port = emulator_->gphoto2_port();
         o.transfer_budget_s = 2.0;
+        o.frame_width_px = pattern_.width_px;  // no test frame at open: the counts below stay exact
+        o.frame_height_px = pattern_.height_px;
         return o;
     }
 
@@ -67,6 +70,7 @@ protected:
 
     std::unique_ptr<Clock> clock_ = make_system_clock();
     std::unique_ptr<emulator::PtpIpEmulator> emulator_;
+    emulator::TestPattern pattern_;
 };
 
 }  // namespace skyprobe::test

@@ -442,6 +442,13 @@ struct Gphoto2Camera::Impl {
         const double expected = shutter_s.value_or(caps.shutter_speeds_s.back());
         Captured c = trigger_and_download(expected);
         verify(c.frame, c.file, f_number, shutter_s, iso);
+        if (caps.width_px > 0 && (c.frame.width_px != caps.width_px || c.frame.height_px != caps.height_px)) {
+            throw CameraError(CameraError::Kind::protocol,
+                              "camera at " + port + " delivered a " + std::to_string(c.frame.width_px) + "x" +
+                                  std::to_string(c.frame.height_px) + " frame, " + std::to_string(caps.width_px) +
+                                  "x" + std::to_string(caps.height_px) +
+                                  " expected (check the raw quality setting against the calibration)");
+        }
         caps.width_px = c.frame.width_px;
         caps.height_px = c.frame.height_px;
         spdlog::debug("event=camera_frame port={} file={} f_number={} shutter_s={} iso={}", port, c.file,
@@ -479,6 +486,15 @@ Gphoto2Camera::Gphoto2Camera(Gphoto2Context& context, Gphoto2Options options, Cl
     impl_->open();
     impl_->inspect();
     impl_->prefer_raw_to_ram();
+    if (impl_->options.frame_width_px > 0 && impl_->options.frame_height_px > 0) {
+        impl_->caps.width_px = impl_->options.frame_width_px;
+        impl_->caps.height_px = impl_->options.frame_height_px;
+    } else {
+        const RawFrame dark = impl_->capture_at(impl_->caps.f_numbers.back(), impl_->caps.shutter_speeds_s.front(),
+                                                impl_->caps.isos.front());
+        spdlog::info("event=camera_frame_size port={} width_px={} height_px={}", impl_->port, dark.width_px,
+                     dark.height_px);
+    }
 }
 
 Gphoto2Camera::~Gphoto2Camera() = default;

@@ -1,3 +1,5 @@
+#include <csignal>
+
 #include <spdlog/spdlog.h>
 
 #include "gphoto2_internal.hpp"
@@ -29,6 +31,12 @@ void Gphoto2Context::Impl::reload_ports() {
 }
 
 Gphoto2Context::Gphoto2Context() : impl_(std::make_unique<Impl>()) {
+    // libgphoto2's PTP/IP driver writes to its sockets with write(): a camera that drops the
+    // connection would kill the whole process with SIGPIPE. The process must survive a camera,
+    // so SIGPIPE is ignored (unless the program installed a handler of its own); the write then
+    // fails with EPIPE, which libgphoto2 reports as an I/O error.
+    struct sigaction current {};
+    if (sigaction(SIGPIPE, nullptr, &current) == 0 && current.sa_handler == SIG_DFL) std::signal(SIGPIPE, SIG_IGN);
     impl_->context = gp_context_new();
     if (!impl_->context) throw CameraError(CameraError::Kind::protocol, "gp_context_new failed");
     gp_context_set_error_func(impl_->context, log_context_error, nullptr);

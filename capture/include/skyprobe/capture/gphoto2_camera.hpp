@@ -17,7 +17,9 @@ namespace skyprobe {
 
 // libgphoto2's camera abilities and port lists, loaded once per process (every load leaks inside
 // libgphoto2). The owner (the daemon, the CLI, a test) creates one and passes it to every camera.
-// libgphoto2 writes settings under $HOME: the process needs a writable home.
+// libgphoto2 writes settings under $HOME: the process needs a writable home. Creating one
+// ignores SIGPIPE process-wide (if it has the default action): libgphoto2's PTP/IP driver writes
+// with write(), and a camera dropping the connection must not kill the process.
 class Gphoto2Context {
 public:
     Gphoto2Context();  // throws CameraError(protocol) when libgphoto2 cannot load its lists
@@ -53,6 +55,11 @@ struct Gphoto2Options {
     // fraction of the raw range, and how many test frames may be taken.
     double metering_target_fraction = 0.18;
     int metering_max_test_frames = 3;
+    // The raw frame size (the calibration's). 0: learnt at open from one dark test frame (the
+    // narrowest aperture, shortest shutter, lowest ISO), since PTP does not say it up front.
+    // Frames of another size are a CameraError(protocol).
+    int frame_width_px = 0;
+    int frame_height_px = 0;
 };
 
 // How the backend drives the camera's controls; chosen from the widgets the camera exposes.
