@@ -106,13 +106,12 @@ BenchRow run_production_row(const BenchScene& scene, const std::string& strategy
     return row;
 }
 
-DrivenCapture drive_strategy(SimulatedCamera& camera, Clock& clock, const Calibration& calibration,
+DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibration,
                              ExposureStrategy& strategy, const StrategyLimits& limits,
                              const std::function<void(const RawFrame&, const FrameAnalysis&)>& on_frame) {
     const CameraCapabilities caps = camera.capabilities();
     const SkyMask mask(calibration, caps.width_px, caps.height_px);
     DrivenCapture out;
-    const UtcTime start = clock.now();
     while (auto plan = strategy.next()) {
         if (static_cast<int>(out.frames.size()) >= kMaxDrivenFrames) {
             throw std::runtime_error("strategy " + strategy.name() + " asked for more than " +
@@ -128,8 +127,11 @@ DrivenCapture drive_strategy(SimulatedCamera& camera, Clock& clock, const Calibr
         on_frame(frame, analysis);
     }
     out.flags = strategy.flags();
-    // Camera-bound: every frame's shutter lag, exposure and transfer, on the camera's clock.
-    out.capture_seconds = duration_to_seconds(clock.now() - start);
+    // Camera-bound, defined as the pipeline does (PipelineResult::capture_seconds): from the first
+    // frame's exposure start to the last frame's exposure end, on the camera's clock.
+    if (!out.frames.empty()) {
+        out.capture_seconds = duration_to_seconds(out.frames.back().exposure_end - out.frames.front().exposure_start);
+    }
     return out;
 }
 
@@ -142,7 +144,7 @@ int dump_frames(const BenchScene& scene, const std::string& strategy_name, const
     auto strategy = make_strategy(strategy_name, camera.capabilities(), settings.limits, std::nullopt, clock.now());
     nlohmann::json frames = nlohmann::json::array();
     const DrivenCapture capture =
-        drive_strategy(camera, clock, cal, *strategy, settings.limits, [&](const RawFrame& frame, const FrameAnalysis&) {
+        drive_strategy(camera, cal, *strategy, settings.limits, [&](const RawFrame& frame, const FrameAnalysis&) {
             char name[32];
             std::snprintf(name, sizeof name, "frame_%02zu.dng", frames.size());
             write_dng(frame, dir / "frames" / name);
@@ -187,7 +189,7 @@ BenchRow run_hat_row(const BenchScene& scene, const RunSettings& settings) {
         merge_options.thresholds = settings.limits.thresholds;
         merge_options.weighting = MergeWeighting::hat;
         StreamingMerger merger(cal, settings.width_px, settings.height_px, merge_options);
-        const DrivenCapture capture = drive_strategy(camera, clock, cal, *strategy, settings.limits,
+        const DrivenCapture capture = drive_strategy(camera, cal, *strategy, settings.limits,
                                                      [&](const RawFrame& frame, const FrameAnalysis&) {
                                                          const Stopwatch w;
                                                          merger.add(frame);

@@ -44,14 +44,14 @@ BenchRow run_production_row(const BenchScene& scene, const std::string& strategy
 BenchRow run_hat_row(const BenchScene& scene, const RunSettings& settings);
 
 // Drives `strategy` on `camera` as the pipeline does, calling `on_frame` with each frame and its
-// analysis. Returns the frame records, the strategy's flags and the camera-bound time on `clock`.
+// analysis. Returns the frame records, the strategy's flags and the camera-bound time.
 struct DrivenCapture {
     std::vector<FrameRecord> frames;
     std::vector<std::string> flags;
     double analysis_ms = 0.0;
     double capture_seconds = 0.0;
 };
-DrivenCapture drive_strategy(SimulatedCamera& camera, Clock& clock, const Calibration& calibration,
+DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibration,
                              ExposureStrategy& strategy, const StrategyLimits& limits,
                              const std::function<void(const RawFrame&, const FrameAnalysis&)>& on_frame);
 
