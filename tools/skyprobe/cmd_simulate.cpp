@@ -1,0 +1,173 @@
+// `skyprobe simulate`: renders one raw frame of the simulated sky camera and writes
+// DIR/frame.dng, DIR/truth.exr (the true radiance, cd/m²) and DIR/calibration.json (the true
+// calibration), then prints one JSON object describing the frame on stdout.
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+#include <limits>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "skyprobe/capture/calibration.hpp"
+#include "skyprobe/capture/camera.hpp"
+#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/ephemeris.hpp"
+#include "skyprobe/capture/raw_io.hpp"
+#include "skyprobe/capture/simulator.hpp"
+#include "skyprobe/capture/strategy.hpp"
+#include "skyprobe/commands.hpp"
+#include "skyprobe/options.hpp"
+
+namespace skyprobe::cli {
+namespace {
+
+constexpr const char* kUsage =
+    "usage: skyprobe simulate --lat DEG --lon DEG [--elevation M] --time ISO8601\n"
+    "         [--scene clear|hazy|scattered|broken|overcast] [--seed N]\n"
+    "         [--env-map FILE.exr --env-rotate DEG --env-scale X]\n"
+    "         --aperture F --shutter 1/8000 [--iso 100] [--width W --height H] --out DIR\n"
+    "  writes DIR/frame.dng, DIR/truth.exr, DIR/calibration.json and prints a JSON summary\n";
+
+double require_in_range(const Options& o, const std::string& key, double lo, double hi) {
+    const double v = o.require_number(key);
+    if (!(v >= lo && v <= hi)) {
+        std::ostringstream s;
+        s << key << " " << v << " is out of range [" << lo << ", " << hi << "]";
+        throw UsageError(s.str());
+    }
+    return v;
+}
+
+// Max raw value above black within the sun's disc (plus a pixel), when the sun is in view.
+std::optional<int> max_raw_in_sun_disc(const RawFrame& f, const Calibration& cal, const std::array<double, 2>& p) {
+    const double radius_px = 0.265 / 90.0 * cal.fisheye.radius_px * 1.6 + 1.5;
+    std::optional<int> best;
+    for (int y = static_cast<int>(std::floor(p[1] - radius_px)); y <= static_cast<int>(std::ceil(p[1] + radius_px)); ++y) {
+        for (int x = static_cast<int>(std::floor(p[0] - radius_px)); x <= static_cast<int>(std::ceil(p[0] + radius_px));
+             ++x) {
+            if (x < 0 || y < 0 || x >= f.width_px || y >= f.height_px) continue;
+            if (std::hypot(x + 0.5 - p[0], y + 0.5 - p[1]) > radius_px) continue;
+            const int v = static_cast<int>(f.at(x, y)) - f.black_level_dn;
+            best = std::max(best.value_or(std::numeric_limits<int>::min()), v);
+        }
+    }
+    return best;
+}
+
+}  // namespace
+
+int cmd_simulate(const Args& args) {
+    const Options o(args,
+                    {"--lat", "--lon", "--elevation", "--time", "--scene", "--seed", "--env-map", "--env-rotate",
+                     "--env-scale", "--aperture", "--shutter", "--iso", "--width", "--height", "--out"},
+                    {"--help"});
+    if (o.flag("--help")) {
+        std::cout << kUsage;
+        return 0;
+    }
+    if (!o.positional().empty()) throw UsageError("unexpected argument '" + o.positional().front() + "'");
+
+    SceneConfig scene;
+    scene.site.latitude_deg = require_in_range(o, "--lat", -90.0, 90.0);
+    scene.site.longitude_deg = require_in_range(o, "--lon", -180.0, 180.0);
+    scene.site.elevation_m = o.number("--elevation", 0.0);
+    if (!(scene.site.elevation_m >= -500.0 && scene.site.elevation_m <= 9000.0))
+        throw UsageError("--elevation must be within [-500, 9000] m");
+    const UtcTime time = parse_iso8601(o.require("--time"));  // a time without a zone is an error
+    scene.weather = weather_preset_from_name(o.get_or("--scene", "clear"));
+    const long long seed = o.integer("--seed", 1);
+    if (seed < 0) throw UsageError("--seed must be a non-negative integer");
+    scene.seed = static_cast<std::uint64_t>(seed);
+    if (o.has("--env-map")) {
+        scene.env_map = EnvironmentMapSource{o.require("--env-map"), o.number("--env-rotate", 0.0),
+                                             o.number("--env-scale", 1.0)};
+    } else if (o.has("--env-rotate") || o.has("--env-scale")) {
+        throw UsageError("--env-rotate and --env-scale need --env-map");
+    }
+    const double f_number = o.require_number("--aperture");
+    const double shutter_s = parse_shutter(o.require("--shutter"));
+    const long long iso = o.integer("--iso", 100);
+    const long long width = o.integer("--width", 5616);
+    const long long height = o.integer("--height", 3744);
+    if (width < 16 || height < 16 || width > 20000 || height > 20000 || width % 2 || height % 2)
+        throw UsageError("--width and --height must be even and within 16..20000 px");
+    const std::filesystem::path out = o.require("--out");
+
+    SimRigConfig rig = SimRigConfig::with_size(static_cast<int>(width), static_cast<int>(height));
+    // Start the clock one shutter lag early so the exposure begins exactly at --time.
+    ManualClock clock(time - seconds_to_duration(rig.timing.shutter_lag_s));
+    SimulatedCamera camera(scene, rig, clock);
+    RawFrame frame;
+    try {
+        frame = camera.capture({f_number, shutter_s, static_cast<int>(iso)});
+    } catch (const CameraError& e) {
+        if (e.kind() == CameraError::Kind::unsupported) throw UsageError(e.what());
+        throw;
+    }
+    const Calibration calibration = camera.true_calibration();
+    const UtcTime scene_time = SimulatedCamera::scene_time(frame);
+    const TruthImage truth = camera.render_truth(scene_time);
+
+    std::filesystem::create_directories(out);
+    write_dng(frame, out / "frame.dng");
+    write_truth_exr(truth, out / "truth.exr");
+    save_calibration(calibration, out / "calibration.json");
+
+    const SunPosition sun = sun_position(scene.site, scene_time);
+    nlohmann::json sun_json{{"azimuth_deg", sun.azimuth_deg},
+                            {"elevation_deg", sun.elevation_deg},
+                            {"apparent_elevation_deg", sun.apparent_elevation_deg}};
+    nlohmann::json max_sun = nullptr;
+    const SkyDirection seen{sun.azimuth_deg, sun.apparent_elevation_deg};
+    const auto pixel = calibration.pixel_of_direction(seen);
+    const bool in_view = pixel && calibration.is_sky(seen);
+    sun_json["in_view"] = in_view;
+    if (in_view) {
+        sun_json["pixel"] = {{"x", (*pixel)[0]}, {"y", (*pixel)[1]}};
+        if (auto m = max_raw_in_sun_disc(frame, calibration, *pixel)) max_sun = *m;
+    }
+    const SkyMask mask(calibration, frame.width_px, frame.height_px);
+    const ExposureThresholds thresholds = ExposureThresholds{}.scaled_to(frame.white_level_dn);
+    const FrameAnalysis analysis = analyze_frame(frame, mask, thresholds);
+
+    nlohmann::json j{
+        {"settings",
+         {{"f_number", frame.settings.f_number},
+          {"shutter_s", frame.settings.shutter_s},
+          {"shutter", format_shutter(frame.settings.shutter_s)},
+          {"iso", frame.settings.iso}}},
+        {"exposure_start", format_iso8601_utc(frame.exposure_start)},
+        {"exposure_end", format_iso8601_utc(frame.exposure_end)},
+        {"site",
+         {{"latitude_deg", scene.site.latitude_deg},
+          {"longitude_deg", scene.site.longitude_deg},
+          {"elevation_m", scene.site.elevation_m}}},
+        {"scene", scene.env_map ? "env-map" : to_string(scene.weather)},
+        {"seed", scene.seed},
+        {"turbidity", camera.scene().turbidity()},
+        {"width_px", frame.width_px},
+        {"height_px", frame.height_px},
+        {"black_level_dn", frame.black_level_dn},
+        {"white_level_dn", frame.white_level_dn},
+        {"sun", sun_json},
+        {"max_raw_in_sun_disc", max_sun},
+        {"sky_pixels", analysis.sky_pixels},
+        {"saturated_sky_fraction", analysis.saturated_sky_fraction},
+        {"underexposed_sky_fraction", analysis.underexposed_sky_fraction},
+        {"thresholds_dn", {{"underexposed", thresholds.underexposed_dn}, {"saturated", thresholds.saturated_dn}}},
+        {"files",
+         {{"frame", (out / "frame.dng").string()},
+          {"truth", (out / "truth.exr").string()},
+          {"calibration", (out / "calibration.json").string()}}},
+    };
+    if (scene.env_map) {
+        j["env_map"] = {{"path", scene.env_map->path.string()},
+                        {"rotate_deg", scene.env_map->rotate_deg},
+                        {"scale", scene.env_map->scale}};
+    }
+    std::cout << j.dump() << "\n";
+    return 0;
+}
+
+}  // namespace skyprobe::cli
