@@ -3,6 +3,7 @@
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
+#include <fcntl.h>
 #include <poll.h>
 #include <sys/eventfd.h>
 #include <sys/socket.h>
@@ -103,6 +104,15 @@ std::optional<Packet> read_packet(int fd) {
     p.payload.resize(length - ptp::kHeaderBytes);
     if (!p.payload.empty() && !read_exact(fd, p.payload.data(), p.payload.size())) return std::nullopt;
     return p;
+}
+
+// Keeps the emulator's sockets off fds 0-2: libgphoto2's PTP/IP disconnect closes fd 0 (its
+// unused jpgfd), which must never be one of ours.
+int above_stdio(int fd) {
+    if (fd < 0 || fd > 2) return fd;
+    const int moved = ::fcntl(fd, F_DUPFD_CLOEXEC, 3);
+    ::close(fd);
+    return moved;
 }
 
 void set_nodelay(int fd) {
@@ -358,7 +368,7 @@ struct PtpIpEmulator::Impl {
     // --- networking ---------------------------------------------------------------------------
 
     void start() {
-        listen_fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+        listen_fd = above_stdio(::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0));
         if (listen_fd < 0) throw std::runtime_error(std::string("emulator: socket(): ") + std::strerror(errno));
         const int one = 1;
         ::setsockopt(listen_fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
@@ -376,7 +386,7 @@ struct PtpIpEmulator::Impl {
         socklen_t len = sizeof addr;
         ::getsockname(listen_fd, reinterpret_cast<sockaddr*>(&addr), &len);
         bound_port = ntohs(addr.sin_port);
-        wake_fd = ::eventfd(0, EFD_CLOEXEC);
+        wake_fd = above_stdio(::eventfd(0, EFD_CLOEXEC));
         accept_thread = std::thread([this] { accept_loop(); });
         spdlog::info("event=emulator_listening address=127.0.0.1 port={} gphoto2_port=ptpip:127.0.0.1:{}:{}",
                      bound_port, bound_port, bound_port);
@@ -419,7 +429,7 @@ struct PtpIpEmulator::Impl {
             }
             if (fds[1].revents != 0) return;
             if ((fds[0].revents & POLLIN) == 0) continue;
-            const int fd = ::accept4(listen_fd, nullptr, nullptr, SOCK_CLOEXEC);
+            const int fd = above_stdio(::accept4(listen_fd, nullptr, nullptr, SOCK_CLOEXEC));
             if (fd < 0) continue;
             set_nodelay(fd);
             std::lock_guard lock(mutex);

@@ -104,7 +104,8 @@ TEST(RecoveryLadder, EscalatesThroughResetAndAutodetectThenGoesUnavailable) {
         camera.capture(kRequest);
         FAIL() << "the ladder claimed success";
     } catch (const CameraError& e) {
-        EXPECT_EQ(e.kind(), Kind::timeout);
+        EXPECT_EQ(e.kind(), Kind::disconnected);
+        EXPECT_NE(std::string(e.what()).find("scripted timeout"), std::string::npos) << e.what();
     }
     EXPECT_EQ(s.calls,
               (std::vector<std::string>{"open", "capture", "capture", "open", "reset", "autodetect"}));

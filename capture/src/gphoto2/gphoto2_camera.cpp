@@ -3,6 +3,10 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <cstdlib>
 #include <map>
 
@@ -162,6 +166,17 @@ struct Gphoto2Camera::Impl {
         gp_camera_exit(camera, gp());
         gp_camera_unref(camera);
         camera = nullptr;
+        keep_stdin_occupied();
+    }
+
+    // libgphoto2 2.5.30's PTP/IP disconnect also closes its unused `jpgfd`, which is 0: it closes
+    // standard input. The next socket anyone opens then gets fd 0, and the next disconnect closes
+    // that live socket. Parking /dev/null on fd 0 again keeps those stray closes harmless.
+    static void keep_stdin_occupied() {
+        if (::fcntl(0, F_GETFD) == -1 && errno == EBADF) {
+            const int fd = ::open("/dev/null", O_RDONLY);
+            if (fd > 0) ::close(fd);  // someone else took 0 meanwhile; nothing more to do
+        }
     }
 
     // --- opening ----------------------------------------------------------------------------

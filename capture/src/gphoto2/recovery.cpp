@@ -182,6 +182,13 @@ struct RecoveringCamera::Impl {
         return false;
     }
 
+    // The ladder ran out: whatever the frame's own error was, the camera is now unavailable.
+    [[noreturn]] void fail_unavailable(const CameraError& e) {
+        become_unavailable();
+        fail(CameraError(CameraError::Kind::disconnected,
+                         "camera at " + connector->describe() + " is unavailable after recovery failed: " + e.what()));
+    }
+
     [[noreturn]] void fail(const CameraError& e) {
         ++health.frames_failed;
         throw e;
@@ -224,14 +231,12 @@ struct RecoveringCamera::Impl {
                 if (climbed) {
                     // The ladder already gave us a fresh connection and the frame failed again.
                     if (e.kind() == CameraError::Kind::setting_rejected) fail(e);
-                    become_unavailable();
-                    fail(e);
+                    fail_unavailable(e);
                 }
                 climbed = true;
                 if (!climb()) {
                     if (e.kind() == CameraError::Kind::setting_rejected) fail(e);
-                    become_unavailable();
-                    fail(e);
+                    fail_unavailable(e);
                 }
                 retries = policy.frame_retries;  // one try on the new connection, then give up
                 busy = policy.busy_retries;
