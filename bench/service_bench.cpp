@@ -108,6 +108,7 @@ void BM_StatusRequestsWhileCapturing(benchmark::State& state) {
     while (!running || !running->service) std::this_thread::sleep_for(std::chrono::milliseconds(5));
     httplib::Client client("127.0.0.1", running->service->http_port());
     client.set_keep_alive(true);
+    client.set_tcp_nodelay(true);
     std::int64_t failures = 0;
     const auto probes_before = running->service->catalog().totals().probes;
     for (auto _ : state) {

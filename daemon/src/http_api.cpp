@@ -300,6 +300,8 @@ void HttpApi::start() {
     server_->set_payload_max_length(options_.max_payload_bytes);
     server_->set_keep_alive_max_count(1000);
     server_->set_keep_alive_timeout(5);
+    // Small JSON answers must not wait for Nagle + delayed ACK (~40 ms per request otherwise).
+    server_->set_tcp_nodelay(true);
     if (options_.port == 0) {
         port_ = server_->bind_to_any_port(options_.host);
         if (port_ <= 0) throw std::runtime_error("http: cannot bind " + options_.host + " to any port");
