@@ -9,6 +9,8 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/simulator.hpp"
@@ -67,6 +69,8 @@ DemosaicMode demosaic_mode(const std::string& text) {
 }  // namespace
 
 int cmd_capture(const Args& args) {
+    // stdout carries exactly one JSON object: logs go to stderr.
+    spdlog::set_default_logger(spdlog::stderr_color_mt("skyprobe-capture"));
     auto valued = scene_valued_options();
     valued.insert({"--camera", "--strategy", "--previous", "--out", "--demosaic", "--max-exposure",
                    "--tolerance-pixels"});

@@ -12,6 +12,8 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/raw_io.hpp"
@@ -68,6 +70,8 @@ void check_matches(const std::filesystem::path& path, const RawFrame& f, const R
 }  // namespace
 
 int cmd_merge(const Args& args) {
+    // stdout carries exactly one JSON object: logs go to stderr.
+    spdlog::set_default_logger(spdlog::stderr_color_mt("skyprobe-merge"));
     const Options o(args, {"--calibration", "--out", "--lat", "--lon", "--elevation", "--demosaic"}, {"--help"});
     if (o.flag("--help")) {
         std::cout << kUsage;
