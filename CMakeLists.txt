@@ -11,6 +11,7 @@ endif()
 
 option(SKYPROBE_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(SKYPROBE_BUILD_TESTS "Build the test suite" ON)
+option(SKYPROBE_BUILD_BENCH "Build the Google Benchmark programs" ON)
 
 include(GNUInstallDirs)
 find_package(PkgConfig REQUIRED)
@@ -48,6 +49,7 @@ list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
 include(SkyprobeLibrary)
 
 add_subdirectory(capture)
+add_subdirectory(tests/emulator)
 add_subdirectory(config)
 add_subdirectory(hdr)
 add_subdirectory(storage)
@@ -58,4 +60,6 @@ if(SKYPROBE_BUILD_TESTS)
   add_subdirectory(tests)
 endif()
 
-add_subdirectory(bench)
+if(SKYPROBE_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

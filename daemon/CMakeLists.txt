@@ -17,10 +17,10 @@ endif()
 file(GLOB SKYPROBE_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tools/skyprobe/*.cpp)
 add_executable(skyprobe ${SKYPROBE_CLI_SOURCES})
 target_include_directories(skyprobe PRIVATE ${PROJECT_SOURCE_DIR}/tools)
-target_link_libraries(skyprobe PRIVATE skyprobe_hdr skyprobe_capture skyprobe_config skyprobe_warnings PkgConfig::OIIO)
+target_link_libraries(skyprobe PRIVATE skyprobe_hdr skyprobe_capture skyprobe_config skyprobe_ptpip_emulator
+  skyprobe_warnings PkgConfig::OIIO)
 if(TARGET skyprobe_daemon_core)
   target_link_libraries(skyprobe PRIVATE skyprobe_daemon_core)
-  target_compile_definitions(skyprobe PRIVATE SKYPROBE_HAVE_DAEMON_CORE=1)
 endif()
 install(TARGETS skyprobe RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 

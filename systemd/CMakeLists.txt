@@ -19,6 +19,3 @@ install(CODE "
     message(STATUS \"Installing: \${live} (from the example config)\")
     file(COPY_FILE \"${SKYPROBE_EXAMPLE_CONFIG}\" \"\${live}\")
   endif()")
-# `skyprobe bench --score` decodes HDRMerge's Deflate-compressed float DNG itself.
-find_package(ZLIB REQUIRED)
-target_link_libraries(skyprobe PRIVATE ZLIB::ZLIB)

@@ -2,13 +2,16 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 # One GoogleTest executable per area; each test file lives in tests/<area>/.
-# The PTP/IP camera emulator (tests/emulator) is a library of its own: the CLI's
-# `emulate-camera` runs it standalone.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/emulator/CMakeLists.txt)
-  add_subdirectory(emulator)
-endif()
+# The PTP/IP camera emulator (tests/emulator) is built from the top level: the CLI's
+# `emulate-camera` runs it standalone even when the tests are not built.
+
+# Which areas to build: the sanitizer build in CI takes the unit-test areas only.
+set(SKYPROBE_TEST_AREAS "config;capture;hdr;storage;daemon;gphoto2;tools" CACHE STRING "test areas to build")
 
 function(skyprobe_test_area area)
+  if(NOT area IN_LIST SKYPROBE_TEST_AREAS)
+    return()
+  endif()
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/*.cpp)
   if(NOT sources)
     return()

@@ -33,30 +33,34 @@ install_packages() {
   fi
 }
 
-build() {  # build DIR [cmake options...]
+configure() {  # configure DIR [cmake options...]
   local dir=$1; shift
   cmake -S . -B "$dir" -G Ninja "$@" >/dev/null
-  cmake --build "$dir" -j "$(nproc)"
 }
 
 case "${1:-}" in
   run)
     install_packages
-    build build -DCMAKE_BUILD_TYPE=Release -DSKYPROBE_BUILD_TESTS=OFF
+    configure build -DCMAKE_BUILD_TYPE=Release -DSKYPROBE_BUILD_TESTS=OFF -DSKYPROBE_BUILD_BENCH=OFF
+    cmake --build build -j "$(nproc)"
     mkdir -p out/data
     shift
     exec ./build/daemon/skyprobed --data-dir out/data --listen 127.0.0.1:8080 "$@"
     ;;
   test)
     install_packages
-    build build-test -DCMAKE_BUILD_TYPE=Release -DSKYPROBE_BUILD_TESTS=ON
+    configure build-test -DCMAKE_BUILD_TYPE=Release -DSKYPROBE_BUILD_TESTS=ON
+    cmake --build build-test -j "$(nproc)"
     ctest --test-dir build-test --output-on-failure -j "$(nproc)" --timeout 600
     ;;
   sanitize)
+    # The unit-test areas (including the numerical stress tests) under ASan + UBSan.
     install_packages
-    build build-asan -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g" -DSKYPROBE_SANITIZE=ON
+    configure build-asan -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g" -DSKYPROBE_SANITIZE=ON \
+      -DSKYPROBE_BUILD_BENCH=OFF -DSKYPROBE_TEST_AREAS="config;capture;hdr;storage"
+    cmake --build build-asan -j "$(nproc)" --target test_config test_capture test_hdr test_storage
     ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-      ctest --test-dir build-asan --output-on-failure -j "$(nproc)" --timeout 900 -L "${SKYPROBE_SANITIZE_LABELS:-.}"
+      ctest --test-dir build-asan --output-on-failure -j "$(nproc)" --timeout 900
     ;;
   *)
     echo "usage: tools/dev.sh run|test|sanitize" >&2

@@ -12,11 +12,9 @@
 #include "skyprobe/commands.hpp"
 #include "skyprobe/options.hpp"
 
-#ifdef SKYPROBE_HAVE_EMULATOR
 #include "ptpip_emulator.hpp"
 #include "skyprobe/capture/clock.hpp"
 #include "skyprobe/capture/simulator.hpp"
-#endif
 
 namespace skyprobe::cli {
 
@@ -35,7 +33,6 @@ constexpr const char* kUsage =
     "  frames: the simulator's sky now at the site (default 600x400 px, clear), or with --test-pattern\n"
     "          a linear ramp whose DN is proportional to exposure\n";
 
-#ifdef SKYPROBE_HAVE_EMULATOR
 // "drop_mid_transfer:2,device_busy" -> faults with counts.
 void inject_faults(emulator::PtpIpEmulator& emu, const std::string& spec) {
     std::size_t begin = 0;
@@ -53,7 +50,6 @@ void inject_faults(emulator::PtpIpEmulator& emu, const std::string& spec) {
         begin = comma + 1;
     }
 }
-#endif
 
 }  // namespace
 
@@ -67,7 +63,6 @@ int cmd_emulate_camera(const Args& args) {
         return 0;
     }
     if (!options.positional().empty()) throw UsageError("unexpected argument '" + options.positional().front() + "'");
-#ifdef SKYPROBE_HAVE_EMULATOR
     const long long port = options.integer("--port", 15740);
     if (port < 0 || port > 65535) throw UsageError("--port must be 0..65535, got " + std::to_string(port));
     emulator::EmulatorOptions emu_options;
@@ -121,10 +116,6 @@ int cmd_emulate_camera(const Args& args) {
     spdlog::info("event=emulator_stopping signal={}", received);
     emu.stop();
     return 0;
-#else
-    std::cerr << "skyprobe emulate-camera: this build has no emulator (configure with SKYPROBE_BUILD_TESTS=ON)\n";
-    return 1;
-#endif
 }
 
 }  // namespace skyprobe::cli
