@@ -54,7 +54,7 @@ std::optional<PlannedFrame> PaperStrategy::meter_request() const {
         return PlannedFrame{r, "meter"};
     }
     // Aperture priority: the camera meters (centre-weighted average) and reports the Tv it chose.
-    CaptureRequest r{ladder_.wide_f_number(), std::nullopt, ladder_.iso()};
+    CaptureRequest r{ladder_.wide_f_number(), std::nullopt, ladder_.iso(), ladder_.longest_shutter_s()};
     return PlannedFrame{r, "meter"};
 }
 

@@ -307,6 +307,15 @@ TEST(Simulator, AvMeteringPicksAPlausibleListedShutter) {
     EXPECT_LT(sky[sky.size() / 2], 12000);
 }
 
+TEST(Simulator, AvMeteringHonoursTheLongestAllowedShutter) {
+    // Deep twilight: unconstrained, the meter wants far more than 2 s at f/4.
+    ManualClock clock(high_sun_time() - std::chrono::hours(9));
+    SimulatedCamera cam(scene(WeatherPreset::clear), small_rig(), clock);
+    ASSERT_GT(cam.meter_shutter_s(4.0, 100, clock.now()), 2.0);
+    const RawFrame capped = cam.capture({4.0, std::nullopt, 100, 2.0});
+    EXPECT_DOUBLE_EQ(capped.settings.shutter_s, 2.0);
+}
+
 TEST(Simulator, OnlyDiscreteSettingsAreAccepted) {
     ManualClock clock(high_sun_time());
     SimulatedCamera cam(scene(WeatherPreset::clear), small_rig(64, 48), clock);

@@ -200,6 +200,9 @@ RawFrame SimulatedCamera::capture(const CaptureRequest& request) {
             if (matches(*request.shutter_s, v)) shutter = v;
     } else {
         shutter = meter_shutter_s(f_number, request.iso, start);
+        if (request.av_longest_shutter_s && shutter > *request.av_longest_shutter_s) {
+            shutter = snap_shutter(caps_, *request.av_longest_shutter_s).value;
+        }
     }
     const ExposureSettings settings{f_number, shutter, request.iso};
     const UtcTime end = start + seconds_to_duration(shutter);

@@ -34,9 +34,16 @@ struct ExposureSettings {
 
 // What is asked of a camera. shutter_s empty means aperture priority (Av): the camera meters.
 struct CaptureRequest {
+    CaptureRequest() = default;
+    CaptureRequest(double f, std::optional<double> shutter = std::nullopt, int iso_value = 100,
+                   std::optional<double> av_longest = std::nullopt)
+        : f_number(f), shutter_s(shutter), iso(iso_value), av_longest_shutter_s(av_longest) {}
     double f_number = 4.0;
     std::optional<double> shutter_s;
     int iso = 100;
+    // In aperture priority, the longest shutter the camera may pick: a dim sky must not get a
+    // 30 s metering frame when the probe allows 2 s (moving clouds blur).
+    std::optional<double> av_longest_shutter_s;
 };
 
 struct CameraIdentity {
