@@ -5,6 +5,8 @@
 #include <filesystem>
 #include <iostream>
 #include <limits>
+#include <set>
+#include <string>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
@@ -18,26 +20,14 @@
 #include "skyprobe/capture/strategy.hpp"
 #include "skyprobe/commands.hpp"
 #include "skyprobe/options.hpp"
+#include "skyprobe/scene_options.hpp"
 
 namespace skyprobe::cli {
 namespace {
 
 constexpr const char* kUsage =
-    "usage: skyprobe simulate --lat DEG --lon DEG [--elevation M] --time ISO8601\n"
-    "         [--scene clear|hazy|scattered|broken|overcast] [--seed N]\n"
-    "         [--env-map FILE.exr --env-rotate DEG --env-scale X]\n"
-    "         --aperture F --shutter 1/8000 [--iso 100] [--width W --height H] --out DIR\n"
+    "usage: skyprobe simulate SCENE --aperture F --shutter 1/8000 [--iso 100] --out DIR\n"
     "  writes DIR/frame.dng, DIR/truth.exr, DIR/calibration.json and prints a JSON summary\n";
-
-double require_in_range(const Options& o, const std::string& key, double lo, double hi) {
-    const double v = o.require_number(key);
-    if (!(v >= lo && v <= hi)) {
-        std::ostringstream s;
-        s << key << " " << v << " is out of range [" << lo << ", " << hi << "]";
-        throw UsageError(s.str());
-    }
-    return v;
-}
 
 // Max raw value above black within the sun's disc (plus a pixel), when the sun is in view.
 std::optional<int> max_raw_in_sun_disc(const RawFrame& f, const Calibration& cal, const std::array<double, 2>& p) {
@@ -58,43 +48,26 @@ std::optional<int> max_raw_in_sun_disc(const RawFrame& f, const Calibration& cal
 }  // namespace
 
 int cmd_simulate(const Args& args) {
-    const Options o(args,
-                    {"--lat", "--lon", "--elevation", "--time", "--scene", "--seed", "--env-map", "--env-rotate",
-                     "--env-scale", "--aperture", "--shutter", "--iso", "--width", "--height", "--out"},
-                    {"--help"});
+    std::set<std::string> valued = scene_valued_options();
+    valued.insert({"--aperture", "--shutter", "--iso", "--out"});
+    std::set<std::string> flags = scene_flag_options();
+    flags.insert("--help");
+    const Options o(args, valued, flags);
     if (o.flag("--help")) {
-        std::cout << kUsage;
+        std::cout << kUsage << scene_options_usage();
         return 0;
     }
     if (!o.positional().empty()) throw UsageError("unexpected argument '" + o.positional().front() + "'");
 
-    SceneConfig scene;
-    scene.site.latitude_deg = require_in_range(o, "--lat", -90.0, 90.0);
-    scene.site.longitude_deg = require_in_range(o, "--lon", -180.0, 180.0);
-    scene.site.elevation_m = o.number("--elevation", 0.0);
-    if (!(scene.site.elevation_m >= -500.0 && scene.site.elevation_m <= 9000.0))
-        throw UsageError("--elevation must be within [-500, 9000] m");
-    const UtcTime time = parse_iso8601(o.require("--time"));  // a time without a zone is an error
-    scene.weather = weather_preset_from_name(o.get_or("--scene", "clear"));
-    const long long seed = o.integer("--seed", 1);
-    if (seed < 0) throw UsageError("--seed must be a non-negative integer");
-    scene.seed = static_cast<std::uint64_t>(seed);
-    if (o.has("--env-map")) {
-        scene.env_map = EnvironmentMapSource{o.require("--env-map"), o.number("--env-rotate", 0.0),
-                                             o.number("--env-scale", 1.0)};
-    } else if (o.has("--env-rotate") || o.has("--env-scale")) {
-        throw UsageError("--env-rotate and --env-scale need --env-map");
-    }
+    const SceneOptions parsed = parse_scene_options(o);
+    const SceneConfig& scene = parsed.scene;
+    const SimRigConfig& rig = parsed.rig;
+    const UtcTime time = parsed.time;
     const double f_number = o.require_number("--aperture");
     const double shutter_s = parse_shutter(o.require("--shutter"));
     const long long iso = o.integer("--iso", 100);
-    const long long width = o.integer("--width", 5616);
-    const long long height = o.integer("--height", 3744);
-    if (width < 16 || height < 16 || width > 20000 || height > 20000 || width % 2 || height % 2)
-        throw UsageError("--width and --height must be even and within 16..20000 px");
     const std::filesystem::path out = o.require("--out");
 
-    SimRigConfig rig = SimRigConfig::with_size(static_cast<int>(width), static_cast<int>(height));
     // Start the clock one shutter lag early so the exposure begins exactly at --time.
     ManualClock clock(time - seconds_to_duration(rig.timing.shutter_lag_s));
     SimulatedCamera camera(scene, rig, clock);
