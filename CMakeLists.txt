@@ -39,7 +39,8 @@ target_compile_options(skyprobe_warnings INTERFACE -Wall -Wextra -Werror -Wno-er
   $<$<CXX_COMPILER_ID:GNU>:-Wno-error=restrict>
   $<$<CXX_COMPILER_ID:GNU>:-Wno-error=stringop-overflow>)
 
-# Portable baseline: no -march=native. SIMD kernels are dispatched at run time (see hdr/).
+# Portable baseline: no host-specific -march flag (the roof PC is another CPU); SIMD kernels are
+# dispatched at run time (hdr/src/merge.cpp, capture/src/strategy_analysis.cpp).
 if(SKYPROBE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
