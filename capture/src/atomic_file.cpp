@@ -1,4 +1,4 @@
-#include "atomic_file.hpp"
+#include "skyprobe/capture/atomic_file.hpp"
 
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -6,19 +6,41 @@
 
 #include <cerrno>
 #include <cstdlib>
-#include <cstring>
-#include <stdexcept>
 #include <string>
+#include <system_error>
+#include <utility>
 
-namespace skyprobe::detail {
+namespace skyprobe {
 
 namespace {
 
-[[noreturn]] void fail(const std::filesystem::path& path, const char* step, int error) {
-    throw std::runtime_error("cannot write '" + path.string() + "': " + step + ": " + std::strerror(error));
+[[noreturn]] void fail(const std::filesystem::path& path, const std::string& step, int error) {
+    throw std::system_error(error, std::generic_category(), "cannot write '" + path.string() + "': " + step);
 }
 
-void write_all(int fd, std::span<const unsigned char> bytes, const std::filesystem::path& temp) {
+struct TemporaryFile {
+    int fd = -1;
+    std::filesystem::path path;
+};
+
+// mkostemps gives a unique name, so concurrent writers of the same target never share a file.
+TemporaryFile create_temporary_beside(const std::filesystem::path& path) {
+    if (path.filename().empty() || path.filename() == "." || path.filename() == "..") {
+        fail(path, "not a file name", EINVAL);
+    }
+    const std::string extension = path.extension().string();
+    std::string name = (path.parent_path() / ("." + path.filename().string() + kTempMarker + ".XXXXXX" + extension))
+                           .string();
+    const int fd = ::mkostemps(name.data(), static_cast<int>(extension.size()), O_CLOEXEC);
+    if (fd < 0) {
+        fail(path, "create temporary file", errno);
+    }
+    // mkostemps creates 0600; probes, previews and raw files are ordinary data others may read.
+    ::fchmod(fd, 0644);
+    return {fd, name};
+}
+
+void write_all(int fd, std::span<const unsigned char> bytes, const std::filesystem::path& temporary) {
     std::size_t written = 0;
     while (written < bytes.size()) {
         const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
@@ -26,54 +48,79 @@ void write_all(int fd, std::span<const unsigned char> bytes, const std::filesyst
             if (errno == EINTR) {
                 continue;
             }
-            fail(temp, "write", errno);
+            fail(temporary, "write", errno);
         }
         written += static_cast<std::size_t>(n);
     }
 }
 
-}  // namespace
-
-void write_file_atomically(const std::filesystem::path& path, std::span<const unsigned char> bytes) {
-    if (path.filename().empty()) {
-        throw std::runtime_error("cannot write '" + path.string() + "': not a file name");
-    }
-    // mkostemp gives a unique name, so concurrent writers of the same target never share a temp file.
-    std::string temp_template = (path.parent_path() / ("." + path.filename().string() + ".tmp.XXXXXX")).string();
-    const int fd = ::mkostemp(temp_template.data(), O_CLOEXEC);
-    if (fd < 0) {
-        fail(path, "create temporary file", errno);
-    }
-    const std::filesystem::path temp = temp_template;
-    // mkostemp creates 0600; a calibration or raw file is ordinary data others may read.
-    ::fchmod(fd, 0644);
-    try {
-        write_all(fd, bytes, temp);
-        if (::fsync(fd) != 0) {
-            fail(path, "fsync", errno);
-        }
-    } catch (...) {
+void sync_and_close(int fd, const std::filesystem::path& temporary) {
+    if (::fsync(fd) != 0) {
+        const int error = errno;
         ::close(fd);
-        ::unlink(temp.c_str());
-        throw;
+        fail(temporary, "fsync", error);
     }
     if (::close(fd) != 0) {
-        const int error = errno;
-        ::unlink(temp.c_str());
-        fail(path, "close", error);
-    }
-    if (::rename(temp.c_str(), path.c_str()) != 0) {
-        const int error = errno;
-        ::unlink(temp.c_str());
-        fail(path, "rename", error);
-    }
-    // The rename is only durable once the directory entry is on disk.
-    const auto directory = path.parent_path().empty() ? std::filesystem::path(".") : path.parent_path();
-    const int dir_fd = ::open(directory.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-    if (dir_fd >= 0) {
-        ::fsync(dir_fd);
-        ::close(dir_fd);
+        fail(temporary, "close", errno);
     }
 }
 
-}  // namespace skyprobe::detail
+void rename_into_place(const std::filesystem::path& temporary, const std::filesystem::path& path) {
+    if (::rename(temporary.c_str(), path.c_str()) != 0) {
+        fail(path, "rename from " + temporary.filename().string(), errno);
+    }
+    fsync_directory(path.parent_path().empty() ? std::filesystem::path(".") : path.parent_path());
+}
+
+}  // namespace
+
+void fsync_directory(const std::filesystem::path& directory) {
+    const int fd = ::open(directory.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (fd < 0) {
+        throw std::system_error(errno, std::generic_category(), "cannot open directory '" + directory.string() + "' to sync it");
+    }
+    const int rc = ::fsync(fd);
+    const int error = errno;
+    ::close(fd);
+    // EINVAL: the file system cannot sync directories (some FUSE mounts); the rename stands.
+    if (rc != 0 && error != EINVAL) {
+        throw std::system_error(error, std::generic_category(), "cannot sync directory '" + directory.string() + "'");
+    }
+}
+
+void write_file_atomically(const std::filesystem::path& path, std::span<const unsigned char> bytes) {
+    TemporaryFile temporary = create_temporary_beside(path);
+    try {
+        write_all(temporary.fd, bytes, temporary.path);
+        const int fd = std::exchange(temporary.fd, -1);
+        sync_and_close(fd, temporary.path);
+        rename_into_place(temporary.path, path);
+    } catch (...) {
+        if (temporary.fd >= 0) {
+            ::close(temporary.fd);
+        }
+        ::unlink(temporary.path.c_str());
+        throw;
+    }
+}
+
+void replace_file_atomically(const std::filesystem::path& path,
+                             const std::function<void(const std::filesystem::path& temporary)>& write_temporary) {
+    TemporaryFile temporary = create_temporary_beside(path);
+    ::close(temporary.fd);
+    try {
+        write_temporary(temporary.path);
+        // Reopen by name: the writer may have replaced the inode mkostemps created.
+        const int fd = ::open(temporary.path.c_str(), O_RDONLY | O_CLOEXEC);
+        if (fd < 0) {
+            fail(temporary.path, "reopen to sync", errno);
+        }
+        sync_and_close(fd, temporary.path);
+        rename_into_place(temporary.path, path);
+    } catch (...) {
+        ::unlink(temporary.path.c_str());
+        throw;
+    }
+}
+
+}  // namespace skyprobe

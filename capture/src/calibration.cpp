@@ -10,7 +10,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "atomic_file.hpp"
+#include "skyprobe/capture/atomic_file.hpp"
 
 namespace skyprobe {
 
@@ -515,7 +515,7 @@ Calibration load_calibration(const std::filesystem::path& path) {
 void save_calibration(const Calibration& c, const std::filesystem::path& path) {
     c.validate();
     const std::string text = to_json(c).dump(2) + "\n";
-    detail::write_file_atomically(path, std::span(reinterpret_cast<const unsigned char*>(text.data()), text.size()));
+    write_file_atomically(path, std::span(reinterpret_cast<const unsigned char*>(text.data()), text.size()));
 }
 
 }  // namespace skyprobe

@@ -13,7 +13,7 @@
 #include <memory>
 #include <sstream>
 
-#include "atomic_file.hpp"
+#include "skyprobe/capture/atomic_file.hpp"
 
 namespace skyprobe {
 
@@ -292,7 +292,7 @@ void write_dng(const RawFrame& frame, const std::filesystem::path& path) {
         throw RawFileError(std::string(e.what()) + " (file '" + path.string() + "')");
     }
     try {
-        detail::write_file_atomically(path, bytes);
+        write_file_atomically(path, bytes);
     } catch (const std::runtime_error& e) {
         throw RawFileError(e.what());
     }

@@ -1,8 +1,6 @@
 // Probe files: OpenEXR, float32 (or checked half) RGB in cd/m² plus a float `validity` channel, ZIP
 // compressed, with the capture's metadata in the header. Every OpenEXR/Iex exception is caught here
 // and rethrown as ProbeFileError naming the file.
-#include <fcntl.h>
-#include <unistd.h>
 
 #include <OpenEXR/ImfChannelList.h>
 #include <OpenEXR/ImfChromaticitiesAttribute.h>
@@ -18,12 +16,10 @@
 #include <Imath/half.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
-#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -31,6 +27,7 @@
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
+#include "skyprobe/capture/atomic_file.hpp"
 #include "skyprobe/hdr/probe.hpp"
 
 namespace skyprobe {
@@ -261,19 +258,6 @@ double half_scale_for(const Probe& p, const std::filesystem::path& path, bool al
     return scale;
 }
 
-void fsync_path(const std::filesystem::path& path, bool directory) {
-    const int fd = ::open(path.c_str(), directory ? (O_RDONLY | O_DIRECTORY) : O_RDONLY);
-    if (fd < 0) {
-        throw ProbeFileError("write_probe_exr: cannot open " + path.string() + " to sync: " + std::strerror(errno));
-    }
-    const int rc = ::fsync(fd);
-    const int err = errno;
-    ::close(fd);
-    if (rc != 0) {
-        throw ProbeFileError("write_probe_exr: fsync of " + path.string() + " failed: " + std::strerror(err));
-    }
-}
-
 }  // namespace
 
 void write_probe_exr(const Probe& probe, const std::filesystem::path& path, ExrPixelType type,
@@ -285,10 +269,6 @@ void write_probe_exr(const Probe& probe, const std::filesystem::path& path, ExrP
     const bool use_half = type == ExrPixelType::half;
     const double scale = use_half ? half_scale_for(probe, path, allow_scaled_half) : 1.0;
 
-    const std::filesystem::path dir = path.has_parent_path() ? path.parent_path() : std::filesystem::path(".");
-    std::random_device rd;
-    const std::filesystem::path tmp =
-        dir / ("." + path.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" + std::to_string(rd()));
     try {
         Imf::Header header = make_header(probe);
         header.insert("skyprobe:pixelType", Imf::StringAttribute(use_half ? "half" : "float32"));
@@ -325,21 +305,14 @@ void write_probe_exr(const Probe& probe, const std::filesystem::path& path, ExrP
         fb.insert("B", Imf::Slice(pt, const_cast<char*>(base + 2 * component), xs, ys));
         fb.insert("validity", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(validity.data()), sizeof(float),
                                          sizeof(float) * static_cast<std::size_t>(probe.width_px)));
-        {
-            Imf::OutputFile out(tmp.c_str(), header);
+        replace_file_atomically(path, [&](const std::filesystem::path& temporary) {
+            Imf::OutputFile out(temporary.c_str(), header);
             out.setFrameBuffer(fb);
             out.writePixels(probe.height_px);
-        }
-        fsync_path(tmp, false);
-        std::filesystem::rename(tmp, path);
-        fsync_path(dir, true);
+        });
     } catch (const ProbeFileError&) {
-        std::error_code ec;
-        std::filesystem::remove(tmp, ec);
         throw;
     } catch (const std::exception& e) {
-        std::error_code ec;
-        std::filesystem::remove(tmp, ec);
         throw ProbeFileError("write_probe_exr: " + path.string() + ": " + e.what());
     }
     spdlog::debug("event=probe_written path={} type={} half_scale={}", path.string(), use_half ? "half" : "float32", scale);

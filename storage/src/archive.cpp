@@ -38,14 +38,7 @@ void create_directories_durably(const fs::path& dir) {
     std::vector<fs::path> created;
     for (fs::path p = dir; !p.empty() && !fs::exists(p); p = p.parent_path()) created.push_back(p);
     fs::create_directories(dir);
-    for (const auto& p : created) {
-        const int fd = ::open(p.parent_path().c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-        if (fd < 0) throw std::system_error(errno, std::generic_category(), "opening " + p.parent_path().string());
-        const int rc = ::fsync(fd);
-        const int err = errno;
-        ::close(fd);
-        if (rc != 0) throw std::system_error(err, std::generic_category(), "fsync of " + p.parent_path().string());
-    }
+    for (const auto& p : created) fsync_directory(p.parent_path());
 }
 
 ProbeRow row_from_metadata(const ProbeMetadata& m) {

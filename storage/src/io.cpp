@@ -11,6 +11,7 @@
 
 #include <openssl/evp.h>
 
+#include "skyprobe/capture/atomic_file.hpp"
 #include "skyprobe/storage/catalog.hpp"
 
 namespace skyprobe {
@@ -41,24 +42,6 @@ private:
     int fd_;
 };
 
-void write_all(int fd, const unsigned char* data, std::size_t size, const std::string& name) {
-    while (size > 0) {
-        const ssize_t n = ::write(fd, data, size);
-        if (n < 0) {
-            if (errno == EINTR) continue;
-            throw_errno(errno, "writing " + name);
-        }
-        data += n;
-        size -= static_cast<std::size_t>(n);
-    }
-}
-
-void fsync_directory(const std::filesystem::path& dir) {
-    Fd fd(::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC));
-    if (fd.get() < 0) throw_errno(errno, "opening directory " + dir.string());
-    if (::fsync(fd.get()) != 0) throw_errno(errno, "fsync of directory " + dir.string());
-}
-
 class PosixStorageIo final : public StorageIo {
 public:
     void write_exr(const Probe& probe, const std::filesystem::path& path) override {
@@ -66,19 +49,7 @@ public:
     }
 
     void write_file_atomic(const std::filesystem::path& path, const std::vector<unsigned char>& bytes) override {
-        std::string temp = (path.parent_path() / ("." + path.filename().string() + kTempMarker + ".XXXXXX")).string();
-        Fd fd(::mkostemp(temp.data(), O_CLOEXEC));
-        if (fd.get() < 0) throw_errno(errno, "creating a temporary file beside " + path.string());
-        try {
-            write_all(fd.get(), bytes.data(), bytes.size(), temp);
-            if (::fsync(fd.get()) != 0) throw_errno(errno, "fsync of " + temp);
-            if (::close(fd.release()) != 0) throw_errno(errno, "closing " + temp);
-            if (::rename(temp.c_str(), path.c_str()) != 0) throw_errno(errno, "renaming " + temp + " to " + path.string());
-        } catch (...) {
-            ::unlink(temp.c_str());
-            throw;
-        }
-        fsync_directory(path.parent_path());
+        write_file_atomically(path, bytes);
     }
 
     void remove_file(const std::filesystem::path& path) override {

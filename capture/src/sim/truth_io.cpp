@@ -10,6 +10,7 @@
 #include <spdlog/spdlog.h>
 
 #include "parallel_rows.hpp"
+#include "skyprobe/capture/atomic_file.hpp"
 #include "sky_model.hpp"
 
 namespace skyprobe {
@@ -81,20 +82,19 @@ void write_truth_exr(const TruthImage& image, const std::filesystem::path& path)
     if (image.width_px <= 0 || image.height_px <= 0 ||
         image.rgb.size() != static_cast<std::size_t>(image.width_px) * static_cast<std::size_t>(image.height_px) * 3)
         throw std::runtime_error("truth image for '" + name + "' has inconsistent dimensions");
-    const std::filesystem::path tmp = path.string() + ".tmp.exr";
-    auto out = OIIO::ImageOutput::create(tmp.string());
-    if (!out) throw std::runtime_error("cannot create OpenEXR writer for '" + name + "': " + OIIO::geterror());
-    OIIO::ImageSpec spec(image.width_px, image.height_px, 3, OIIO::TypeDesc::FLOAT);
-    spec.channelnames = {"R", "G", "B"};
-    spec.attribute("compression", "zip");
-    spec.attribute("skyprobe:units", "linear Rec.709 RGB, luminance in cd/m2");
-    if (!out->open(tmp.string(), spec)) throw std::runtime_error("cannot open '" + name + "' for writing: " + out->geterror());
-    if (!out->write_image(OIIO::TypeDesc::FLOAT, image.rgb.data()))
-        throw std::runtime_error("cannot write '" + name + "': " + out->geterror());
-    if (!out->close()) throw std::runtime_error("cannot finish '" + name + "': " + out->geterror());
-    std::error_code ec;
-    std::filesystem::rename(tmp, path, ec);
-    if (ec) throw std::runtime_error("cannot move the truth image into place at '" + name + "': " + ec.message());
+    replace_file_atomically(path, [&](const std::filesystem::path& temporary) {
+        auto out = OIIO::ImageOutput::create(temporary.string());
+        if (!out) throw std::runtime_error("cannot create OpenEXR writer for '" + name + "': " + OIIO::geterror());
+        OIIO::ImageSpec spec(image.width_px, image.height_px, 3, OIIO::TypeDesc::FLOAT);
+        spec.channelnames = {"R", "G", "B"};
+        spec.attribute("compression", "zip");
+        spec.attribute("skyprobe:units", "linear Rec.709 RGB, luminance in cd/m2");
+        if (!out->open(temporary.string(), spec))
+            throw std::runtime_error("cannot open '" + name + "' for writing: " + out->geterror());
+        if (!out->write_image(OIIO::TypeDesc::FLOAT, image.rgb.data()))
+            throw std::runtime_error("cannot write '" + name + "': " + out->geterror());
+        if (!out->close()) throw std::runtime_error("cannot finish '" + name + "': " + out->geterror());
+    });
 }
 
 TruthImage render_fisheye(const SkySnapshot& snapshot, const Calibration& calibration, int threads) {

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "skyprobe/capture/atomic_file.hpp"  // kTempMarker, shared with every writer
 #include "skyprobe/hdr/probe.hpp"
 
 namespace skyprobe {
@@ -25,11 +26,8 @@ public:
     virtual void remove_file(const std::filesystem::path& path) = 0;  // missing is not an error
 };
 
-// The real thing: write_probe_exr (float32, ZIP) and POSIX open/write/fsync/rename.
+// The real thing: write_probe_exr (float32, ZIP) and write_file_atomically.
 std::shared_ptr<StorageIo> make_posix_storage_io();
-
-// Temporary files (ours and the EXR writer's) carry this in their name.
-inline constexpr const char* kTempMarker = ".tmp";
 
 class FreeSpaceProbe {
 public:
