@@ -194,11 +194,11 @@ private:
     bool interrupted_ = false;
 };
 
-class SystemClock final : public Clock {
+// Sleeps in real time for a span of clock time; re-reads now() after each wait because the wall
+// clock can be stepped (NTP) while we sleep and a wait is capped at an hour.
+class RealTimeSleepingClock : public Clock {
 public:
-    UtcTime now() const override { return std::chrono::time_point_cast<Duration>(std::chrono::system_clock::now()); }
     bool sleep_until(UtcTime t) override {
-        // Re-check against the wall clock after each wait: it can be stepped (NTP) while we sleep.
         while (true) {
             if (sleeper_.interrupted()) {
                 return false;
@@ -207,20 +207,26 @@ public:
             if (remaining <= Duration::zero()) {
                 return true;
             }
-            if (!sleeper_.wait_for(remaining)) {
+            const Duration real = seconds_to_duration(duration_to_seconds(remaining) * real_seconds_per_clock_second());
+            if (!sleeper_.wait_for(real)) {
                 return false;
             }
         }
     }
     void interrupt() override { sleeper_.interrupt(); }
     void reset_interrupt() override { sleeper_.reset(); }
-    double real_seconds_per_clock_second() const override { return 1.0; }
 
 private:
     InterruptibleSleeper sleeper_;
 };
 
-class AcceleratedClock final : public Clock {
+class SystemClock final : public RealTimeSleepingClock {
+public:
+    UtcTime now() const override { return std::chrono::time_point_cast<Duration>(std::chrono::system_clock::now()); }
+    double real_seconds_per_clock_second() const override { return 1.0; }
+};
+
+class AcceleratedClock final : public RealTimeSleepingClock {
 public:
     AcceleratedClock(UtcTime start, double speed)
         : start_(start), real_start_(std::chrono::steady_clock::now()), speed_(speed) {}
@@ -230,30 +236,12 @@ public:
         const double clock_elapsed_s = std::chrono::duration<double>(real_elapsed).count() * speed_;
         return start_ + seconds_to_duration(clock_elapsed_s);
     }
-    bool sleep_until(UtcTime t) override {
-        while (true) {
-            if (sleeper_.interrupted()) {
-                return false;
-            }
-            const Duration remaining = t - now();
-            if (remaining <= Duration::zero()) {
-                return true;
-            }
-            const Duration real = seconds_to_duration(duration_to_seconds(remaining) / speed_);
-            if (!sleeper_.wait_for(real)) {
-                return false;
-            }
-        }
-    }
-    void interrupt() override { sleeper_.interrupt(); }
-    void reset_interrupt() override { sleeper_.reset(); }
     double real_seconds_per_clock_second() const override { return 1.0 / speed_; }
 
 private:
     UtcTime start_;
     std::chrono::steady_clock::time_point real_start_;
     double speed_;
-    InterruptibleSleeper sleeper_;
 };
 
 }  // namespace
