@@ -28,6 +28,16 @@ ExposureThresholds ExposureThresholds::scaled_to(int white_level_dn) const {
     return scaled;
 }
 
+std::uint64_t ExposureThresholds::tolerance_for(std::uint64_t frame_px) const {
+    if (tolerance_pixels == 0 || frame_px == 0) return 0;
+    if (tolerance_reference_frame_px == 0) return tolerance_pixels;  // unscaled by request
+    // Rounded up; in double so no product can overflow (a hair of slack keeps exact ratios exact).
+    const double scaled = static_cast<double>(tolerance_pixels) * static_cast<double>(frame_px) /
+                          static_cast<double>(tolerance_reference_frame_px);
+    const auto rounded_up = static_cast<std::uint64_t>(std::ceil(scaled - 1e-9));
+    return std::max<std::uint64_t>(rounded_up, std::min(tolerance_min_pixels, tolerance_pixels));
+}
+
 void StrategyLimits::validate() const {
     auto fail = [](const std::string& what) { throw std::invalid_argument("strategy limits: " + what); };
     if (thresholds.underexposed_dn < 1) fail("thresholds.underexposed_dn must be >= 1");
@@ -135,6 +145,34 @@ bool SkyMask::contains(int x, int y) const {
     return false;
 }
 
+bool SunRegion::contains(int x, int y) const {
+    const double dx = x + 0.5 - x_px, dy = y + 0.5 - y_px;
+    return dx * dx + dy * dy <= radius_px * radius_px;
+}
+
+std::optional<SunRegion> sun_region(const Calibration& calibration, const Site& site, UtcTime at, int width_px,
+                                    int height_px, double margin_deg) {
+    if (width_px <= 0 || height_px <= 0 || calibration.width_px <= 0 || calibration.height_px <= 0 ||
+        !(calibration.fisheye.radius_px > 0.0)) {
+        throw std::invalid_argument("sun_region: calibration '" + calibration.id + "' or frame size is degenerate");
+    }
+    if (!(margin_deg >= 0.0)) throw std::invalid_argument("sun_region: margin_deg must be >= 0");
+    constexpr double kSunRadiusDeg = 0.265;
+    const SunPosition sun = sun_position(site, at);
+    // Below the horizon by more than the region itself: nothing of the disc can be in the frame.
+    if (sun.elevation_deg < -(kSunRadiusDeg + margin_deg)) return std::nullopt;
+    const auto pos = calibration.pixel_of_direction({sun.azimuth_deg, std::max(0.0, sun.elevation_deg)});
+    if (!pos) return std::nullopt;
+    const double sx = static_cast<double>(width_px) / calibration.width_px;
+    const double sy = static_cast<double>(height_px) / calibration.height_px;
+    const double radius_cal_px = calibration.fisheye.radius_px * (kSunRadiusDeg + margin_deg) / 90.0;
+    SunRegion r;
+    r.x_px = (*pos)[0] * sx;
+    r.y_px = (*pos)[1] * sy;
+    r.radius_px = std::max(2.0, radius_cal_px * std::max(sx, sy));
+    return r;
+}
+
 namespace {
 
 // Inclusive raw limits: a value v is saturated when v > sat_above, underexposed when v < under_below.
@@ -164,8 +202,46 @@ void check_sizes(const RawFrame& frame, const SkyMask& mask) {
     }
 }
 
-FrameAnalysis finish(std::uint64_t sky, std::uint64_t sat, std::uint64_t under, std::uint16_t max_raw,
-                     const RawLimits& lim, const ExposureThresholds& t) {
+// Whether a few saturated sky pixels (within the tolerance) are lone defects or something real.
+// Runs only when 0 < saturated <= tolerance, which bounds the work: one pass over the spans that
+// stops at the last saturated pixel, and 8 neighbour reads for each of at most `tolerance` pixels.
+struct SaturationShape {
+    bool at_sun = false;
+    bool cluster = false;
+};
+
+SaturationShape examine_saturated(const RawFrame& frame, const SkyMask& mask, const RawLimits& lim,
+                                  std::uint64_t saturated, const std::optional<SunRegion>& sun) {
+    SaturationShape shape;
+    std::uint64_t seen = 0;
+    auto is_saturated = [&](int x, int y) {
+        // Any pixel of the frame counts as a neighbour, sky or not: a bright blob straddling the
+        // horizon mask is still a blob.
+        return x >= 0 && y >= 0 && x < frame.width_px && y < frame.height_px && frame.at(x, y) > lim.sat_above;
+    };
+    for (const auto& span : mask.spans()) {
+        for (int x = span.x_begin; x < span.x_end && seen < saturated; ++x) {
+            if (frame.at(x, span.y) <= lim.sat_above) continue;
+            ++seen;
+            if (sun && sun->contains(x, span.y)) shape.at_sun = true;
+            for (int dy = -1; dy <= 1 && !shape.cluster; ++dy) {
+                for (int dx = -1; dx <= 1; ++dx) {
+                    if ((dx != 0 || dy != 0) && is_saturated(x + dx, span.y + dy)) {
+                        shape.cluster = true;
+                        break;
+                    }
+                }
+            }
+            if (shape.at_sun && shape.cluster) return shape;
+        }
+        if (seen >= saturated) break;
+    }
+    return shape;
+}
+
+FrameAnalysis finish(const RawFrame& frame, const SkyMask& mask, std::uint64_t sky, std::uint64_t sat,
+                     std::uint64_t under, std::uint16_t max_raw, const RawLimits& lim, const ExposureThresholds& t,
+                     const std::optional<SunRegion>& sun) {
     FrameAnalysis a;
     a.sky_pixels = sky;
     a.saturated_pixels = sat;
@@ -174,8 +250,15 @@ FrameAnalysis finish(std::uint64_t sky, std::uint64_t sat, std::uint64_t under, 
         a.saturated_sky_fraction = static_cast<double>(sat) / static_cast<double>(sky);
         a.underexposed_sky_fraction = static_cast<double>(under) / static_cast<double>(sky);
     }
-    a.saturated = sat > t.tolerance_pixels;
-    a.underexposed = under > t.tolerance_pixels;
+    a.tolerance_px = t.tolerance_for(static_cast<std::uint64_t>(frame.width_px) * static_cast<std::uint64_t>(frame.height_px));
+    a.saturated = sat > a.tolerance_px;
+    if (sat > 0 && !a.saturated) {
+        const SaturationShape shape = examine_saturated(frame, mask, lim, sat, sun);
+        a.saturated_at_sun = shape.at_sun;
+        a.saturated_cluster = shape.cluster;
+        a.saturated = shape.at_sun || shape.cluster;
+    }
+    a.underexposed = under > a.tolerance_px;
     a.max_dn = max_raw > lim.black ? static_cast<std::uint16_t>(max_raw - lim.black) : 0;
     return a;
 }
@@ -255,7 +338,7 @@ bool analysis_avx2_available() {
 }
 
 FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
-                            AnalysisKernel kernel) {
+                            const std::optional<SunRegion>& sun, AnalysisKernel kernel) {
     check_sizes(frame, mask);
     const RawLimits lim = raw_limits(frame, thresholds);
     if (kernel == AnalysisKernel::automatic) {
@@ -272,15 +355,20 @@ FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const Ex
     } else {
         t = count_spans_baseline(frame, mask, lim);
     }
-    return finish(mask.pixel_count(), t.sat, t.under, t.max, lim, thresholds);
+    return finish(frame, mask, mask.pixel_count(), t.sat, t.under, t.max, lim, thresholds, sun);
+}
+
+FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
+                            AnalysisKernel kernel) {
+    return analyze_frame(frame, mask, thresholds, std::nullopt, kernel);
 }
 
 FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds) {
-    return analyze_frame(frame, mask, thresholds, AnalysisKernel::automatic);
+    return analyze_frame(frame, mask, thresholds, std::nullopt, AnalysisKernel::automatic);
 }
 
-FrameAnalysis analyze_frame_reference(const RawFrame& frame, const SkyMask& mask,
-                                      const ExposureThresholds& thresholds) {
+FrameAnalysis analyze_frame_reference(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
+                                      const std::optional<SunRegion>& sun) {
     check_sizes(frame, mask);
     const RawLimits lim = raw_limits(frame, thresholds);
     const long black = std::max(0, frame.black_level_dn);
@@ -296,7 +384,7 @@ FrameAnalysis analyze_frame_reference(const RawFrame& frame, const SkyMask& mask
             mx = std::max(mx, static_cast<std::uint16_t>(v));
         }
     }
-    return finish(sky, sat, under, mx, lim, thresholds);
+    return finish(frame, mask, sky, sat, under, mx, lim, thresholds, sun);
 }
 
 double centre_weighted_mean_dn(const RawFrame& frame) {

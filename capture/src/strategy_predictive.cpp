@@ -12,6 +12,10 @@
 //  * a frame no longer underexposed → the longer frames planned after it are not needed;
 //  * the longest frame still underexposed → extend longer in ×8 steps.
 // Limits (camera range, max_exposure_s, max_frames) end an extension with the same flags as `paper`.
+//
+// The thresholds are scaled to the camera's white level (ExposureThresholds::scaled_to), taken
+// from the summary; a summary that does not say is planned at the reference white level, and
+// the frames still to come are re-planned as soon as the first frame tells the real one.
 #include "strategy_predictive.hpp"
 
 #include <algorithm>
@@ -22,9 +26,10 @@
 namespace skyprobe::strategy_detail {
 
 std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
-                                          const StrategyLimits& limits) {
+                                          const StrategyLimits& limits, int white_level_dn) {
     const double margin = std::exp2(limits.predictive_margin_stops);
-    const double sat_dn = limits.thresholds.saturated_dn, under_dn = limits.thresholds.underexposed_dn;
+    const ExposureThresholds thresholds = limits.thresholds.scaled_to(white_level_dn);
+    const double sat_dn = thresholds.saturated_dn, under_dn = thresholds.underexposed_dn;
     const double low = std::max(summary.low_dn_per_exposure, 1e-300);
     const double brightest = std::max(summary.high_dn_per_exposure, summary.peak_dn_per_exposure);
     const double min_f = ladder.min_exposure_factor(), max_f = ladder.max_exposure_factor();
@@ -61,7 +66,10 @@ PredictiveStrategy::PredictiveStrategy(const CameraCapabilities& caps, const Str
         add_flag(flags_, "fell_back_to_paper");
         return;
     }
-    planned_ = plan_exposure_factors(*previous, ladder_, limits_);
+    summary_ = *previous;
+    planned_white_level_dn_ =
+        previous->white_level_dn > 0 ? previous->white_level_dn : limits_.thresholds.reference_white_level_dn;
+    planned_ = plan_exposure_factors(*previous, ladder_, limits_, planned_white_level_dn_);
     spdlog::debug("event=strategy_plan strategy=predictive frames={} shortest_factor={} longest_factor={}",
                   planned_.size(), planned_.front(), planned_.back());
 }
@@ -106,12 +114,36 @@ std::optional<PlannedFrame> PredictiveStrategy::next() {
     return std::nullopt;
 }
 
+void PredictiveStrategy::replan_for_white_level(int white_level_dn) {
+    // The plan was made for another white level: plan again, and keep of the new plan only the
+    // frames longer than any taken so far (the frame just taken stays the current entry; a
+    // shorter end is the extension rules' business, as for any surprise).
+    const std::vector<double> replanned = plan_exposure_factors(*summary_, ladder_, limits_, white_level_dn);
+    spdlog::info("event=strategy_replan strategy=predictive reason=white_level planned_for={} camera={}",
+                 planned_white_level_dn_, white_level_dn);
+    planned_white_level_dn_ = white_level_dn;
+    std::vector<double> remaining(planned_.begin(), planned_.begin() + static_cast<std::ptrdiff_t>(next_planned_) + 1);
+    for (double f : replanned) {
+        if (record_.stops_beyond_longest(ladder_.at(ladder_.aperture_for(f), f).exposure_factor) >=
+            kMinUsefulExtensionStops) {
+            remaining.push_back(f);
+        }
+    }
+    planned_ = std::move(remaining);
+}
+
 void PredictiveStrategy::observe(const RawFrame& frame, const FrameAnalysis& analysis) {
     if (fallback_) {
         fallback_->observe(frame, analysis);
         return;
     }
     record_.add(frame, analysis);
+    // A white level within 1% of the planned one moves the thresholds by less than a camera's
+    // snapping does (16383 against the reference 16380, say): not worth a new plan.
+    if (pending_ == Pending::planned && frame.white_level_dn > 0 &&
+        std::abs(std::log2(static_cast<double>(frame.white_level_dn) / planned_white_level_dn_)) > 0.0144) {
+        replan_for_white_level(frame.white_level_dn);
+    }
     switch (pending_) {
         case Pending::planned: {
             const double ideal = planned_[next_planned_];

@@ -10,9 +10,10 @@
 
 namespace skyprobe::strategy_detail {
 
-// The planned exposure factors, ascending (see strategy_predictive.cpp for the rule).
+// The planned exposure factors, ascending (see strategy_predictive.cpp for the rule), for a
+// camera with `white_level_dn`: the thresholds are limits.thresholds.scaled_to(white_level_dn).
 std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
-                                          const StrategyLimits& limits);
+                                          const StrategyLimits& limits, int white_level_dn);
 
 class PredictiveStrategy final : public ExposureStrategy {
 public:
@@ -29,6 +30,10 @@ private:
     StrategyLimits limits_;
     ExposureLadder ladder_;
     std::unique_ptr<PaperStrategy> fallback_;  // no usable previous summary
+    void replan_for_white_level(int white_level_dn);
+
+    std::optional<SkyRadianceSummary> summary_;
+    int planned_white_level_dn_ = 0;  // the white level the plan's thresholds were scaled to
     std::vector<double> planned_;
     std::size_t next_planned_ = 0;
     bool extending_short_ = false;

@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
+#include <optional>
 #include <cmath>
 #include <random>
 #include <string>
@@ -11,6 +13,7 @@
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/camera.hpp"
+#include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/capture/strategy.hpp"
 
 namespace skyprobe {
@@ -55,7 +58,7 @@ struct Taken {
 
 // Drives a strategy against the scene the way the pipeline does: next, capture, analyse, observe.
 std::vector<Taken> run(ExposureStrategy& strategy, const Scene& scene, const CameraCapabilities& caps,
-                       const ExposureThresholds& thresholds = {}) {
+                       const ExposureThresholds& thresholds = {}, int white_level_dn = 16380) {
     std::vector<Taken> taken;
     while (auto planned = strategy.next()) {
         const auto& r = planned->request;
@@ -71,9 +74,10 @@ std::vector<Taken> run(ExposureStrategy& strategy, const Scene& scene, const Cam
         RawFrame frame;
         frame.width_px = 16;
         frame.height_px = 16;
+        frame.white_level_dn = white_level_dn;
         frame.settings = {r.f_number, r.shutter_s.value_or(scene.metered_shutter_s), r.iso};
         // Uniform frame at the scene's low radiance, for software metering.
-        const double dn = std::min(16380.0, scene.low * exposure_factor(frame.settings));
+        const double dn = std::min(static_cast<double>(white_level_dn), scene.low * exposure_factor(frame.settings));
         frame.cfa_dn.assign(256, static_cast<std::uint16_t>(std::lround(dn)));
         taken.push_back({frame.settings, planned->reason, !r.shutter_s.has_value()});
         strategy.observe(frame, judge(scene, frame.settings, thresholds));
@@ -455,6 +459,67 @@ TEST(PredictiveStrategy, FallsBackAfterALongGapButNotAShortOne) {
     EXPECT_TRUE(has_flag(*invalid, "fell_back_to_paper"));
 }
 
+// A 12-bit camera (white level 4095): the thresholds scale to 125 / 2250 DN. The scene is the one
+// of PlansTheFewestFramesThreeStopsApartFromTheSummary in this camera's DN (a quarter of them).
+const Scene kTwelveBitScene{1.0e5, 3.75e9};
+
+TEST(PredictiveStrategy, PlansWithThresholdsScaledToTheCamerasWhiteLevel) {
+    const auto caps = standard_camera();
+    auto previous = summary_of({1.0e5, 5.0e5}, 3.75e9, kNow - std::chrono::minutes(1));
+    previous.white_level_dn = 4095;
+    auto s = predictive(previous);
+    const ExposureThresholds scaled = ExposureThresholds{}.scaled_to(4095);
+    const auto taken = run(*s, kTwelveBitScene, caps, scaled, 4095);
+    ASSERT_EQ(taken.size(), 5u);
+    for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
+    EXPECT_FALSE(judge(kTwelveBitScene, taken.front().settings, scaled).saturated);
+    EXPECT_FALSE(judge(kTwelveBitScene, taken.back().settings, scaled).underexposed);
+    EXPECT_FALSE(has_flag(*s, "plan_extended"));  // unscaled, the first frame would saturate at 2250 DN
+}
+
+TEST(PredictiveStrategy, ReplansWhenTheFirstFrameRevealsAnotherWhiteLevel) {
+    const auto caps = standard_camera();
+    // The summary does not say which camera: the plan assumes the reference 16380 and its first
+    // frame saturates the 12-bit camera; the frames after it follow the 12-bit plan.
+    const auto unknown = summary_of({1.0e5, 5.0e5}, 3.75e9, kNow - std::chrono::minutes(1));
+    ASSERT_EQ(unknown.white_level_dn, 0);
+    auto s = predictive(unknown);
+    const ExposureThresholds scaled = ExposureThresholds{}.scaled_to(4095);
+    const auto taken = run(*s, kTwelveBitScene, caps, scaled, 4095);
+    ASSERT_GE(taken.size(), 3u);
+    EXPECT_TRUE(judge(kTwelveBitScene, taken.front().settings, scaled).saturated);
+    EXPECT_EQ(taken[1].reason, "saturated");
+    EXPECT_FALSE(judge(kTwelveBitScene, taken[1].settings, scaled).saturated);
+    EXPECT_FALSE(has_flag(*s, "sun_clipped"));
+
+    auto known = summary_of({1.0e5, 5.0e5}, 3.75e9, kNow - std::chrono::minutes(1));
+    known.white_level_dn = 4095;
+    auto reference = predictive(known);
+    const auto planned_for_twelve_bits = run(*reference, kTwelveBitScene, caps, scaled, 4095);
+    EXPECT_EQ(taken.back().settings, planned_for_twelve_bits.back().settings);
+    EXPECT_FALSE(judge(kTwelveBitScene, taken.back().settings, scaled).underexposed);
+}
+
+TEST(PredictiveStrategy, FourteenBitCameraWithThresholdsConfiguredForTwelveBits) {
+    const auto caps = standard_camera();
+    StrategyLimits limits;
+    limits.thresholds.underexposed_dn = 125;
+    limits.thresholds.saturated_dn = 2250;
+    limits.thresholds.reference_white_level_dn = 4095;
+    const ExposureThresholds scaled = limits.thresholds.scaled_to(16383);
+    EXPECT_EQ(scaled.underexposed_dn, 500);
+    EXPECT_EQ(scaled.saturated_dn, 9002);
+    auto previous = summary_of({4.0e5, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1));
+    previous.white_level_dn = 16383;
+    auto s = predictive(previous, limits);
+    const Scene scene{4.0e5, 1.5e10};
+    const auto taken = run(*s, scene, caps, scaled, 16383);
+    ASSERT_EQ(taken.size(), 5u);  // as for the reference camera: the same sky in 14-bit DN
+    EXPECT_FALSE(judge(scene, taken.front().settings, scaled).saturated);
+    EXPECT_FALSE(judge(scene, taken.back().settings, scaled).underexposed);
+    EXPECT_FALSE(has_flag(*s, "plan_extended"));
+}
+
 // --- thresholds, mask, analysis ------------------------------------------------------------------
 
 TEST(ExposureThresholds, ScaleWithTheWhiteLevel) {
@@ -469,6 +534,24 @@ TEST(ExposureThresholds, ScaleWithTheWhiteLevel) {
     EXPECT_EQ(same.saturated_dn, 9000);
     EXPECT_EQ(t.scaled_to(65535).saturated_dn, 36008);  // 9000 · 65535/16380 = 36008.2
     EXPECT_THROW(t.scaled_to(0), std::invalid_argument);
+}
+
+TEST(ExposureThresholds, ToleranceScalesWithFrameAreaWithAFloor) {
+    ExposureThresholds t;  // 16 pixels at 21 MP, never fewer than 4
+    EXPECT_EQ(t.tolerance_for(5616ULL * 3744ULL), 16u);
+    EXPECT_EQ(t.tolerance_for(4ULL * 5616ULL * 3744ULL), 64u);
+    EXPECT_EQ(t.tolerance_for(5616ULL * 3744ULL / 2), 8u);
+    EXPECT_EQ(t.tolerance_for(5616ULL * 3744ULL / 2 + 1), 9u);  // rounded up
+    EXPECT_EQ(t.tolerance_for(600 * 400), 4u);                   // the floor, not 0.18
+    EXPECT_EQ(t.tolerance_for(0), 0u);
+    EXPECT_EQ(t.scaled_to(4095).tolerance_for(600 * 400), 4u);   // a pixel count: the white level leaves it
+    t.tolerance_reference_frame_px = 0;  // unscaled
+    EXPECT_EQ(t.tolerance_for(600 * 400), 16u);
+    t = {};
+    t.tolerance_pixels = 2;  // the floor never exceeds the tolerance itself
+    EXPECT_EQ(t.tolerance_for(600 * 400), 2u);
+    t.tolerance_pixels = 0;  // no tolerance at all
+    EXPECT_EQ(t.tolerance_for(5616ULL * 3744ULL), 0u);
 }
 
 Calibration test_calibration(int w, int h) {
@@ -597,17 +680,21 @@ TEST(AnalyzeFrame, AHandfulOfHotPixelsDoesNotCountAsSaturation) {
     f.cfa_dn.assign(64 * 48, 2000);
     ExposureThresholds t;
     t.tolerance_pixels = 5;
+    t.tolerance_reference_frame_px = 0;  // the count as is
     int placed = 0;
-    for (const auto& s : mask.spans()) {
-        if (placed == 5) break;
+    // Every third row: lone defects, no two of them neighbours.
+    for (std::size_t i = 0; i < mask.spans().size() && placed < 5; i += 3) {
+        const auto& s = mask.spans()[i];
         f.cfa_dn[static_cast<std::size_t>(s.y * 64 + s.x_begin)] = 16380;  // hot
         ++placed;
     }
     auto a = analyze_frame(f, mask, t);
     EXPECT_EQ(a.saturated_pixels, 5u);
+    EXPECT_EQ(a.tolerance_px, 5u);
     EXPECT_FALSE(a.saturated);
-    const auto& s = mask.spans()[mask.spans().size() / 2];
-    f.cfa_dn[static_cast<std::size_t>(s.y * 64 + s.x_begin + 1)] = 16380;
+    EXPECT_FALSE(a.saturated_cluster);
+    const auto& s = mask.spans()[mask.spans().size() / 2 + 1];
+    f.cfa_dn[static_cast<std::size_t>(s.y * 64 + s.x_begin + 3)] = 16380;
     a = analyze_frame(f, mask, t);
     EXPECT_EQ(a.saturated_pixels, 6u);
     EXPECT_TRUE(a.saturated);
@@ -619,7 +706,107 @@ TEST(AnalyzeFrame, AHandfulOfHotPixelsDoesNotCountAsSaturation) {
     EXPECT_FALSE(a.saturated);
 }
 
-TEST(AnalyzeFrame, ScaledThresholdsJudgeAFourteenBitCamera) {
+// Sky pixels of test_calibration(64, 48) (centre 33.3, 23.3; radius 21.6), far from each other.
+constexpr int kLone[][2] = {{25, 16}, {41, 16}, {25, 30}, {41, 30}};
+
+RawFrame uniform_frame(int w, int h, std::uint16_t dn) {
+    RawFrame f;
+    f.width_px = w;
+    f.height_px = h;
+    f.cfa_dn.assign(static_cast<std::size_t>(w) * static_cast<std::size_t>(h), dn);
+    return f;
+}
+
+void set_dn(RawFrame& f, int x, int y, std::uint16_t dn) {
+    f.cfa_dn[static_cast<std::size_t>(y) * static_cast<std::size_t>(f.width_px) + static_cast<std::size_t>(x)] = dn;
+}
+
+ExposureThresholds tolerating(std::uint32_t pixels) {
+    ExposureThresholds t;
+    t.tolerance_pixels = pixels;
+    t.tolerance_reference_frame_px = 0;
+    return t;
+}
+
+void expect_same_verdict(const FrameAnalysis& a, const FrameAnalysis& b) {
+    EXPECT_EQ(a.saturated, b.saturated);
+    EXPECT_EQ(a.saturated_at_sun, b.saturated_at_sun);
+    EXPECT_EQ(a.saturated_cluster, b.saturated_cluster);
+    EXPECT_EQ(a.saturated_pixels, b.saturated_pixels);
+    EXPECT_EQ(a.tolerance_px, b.tolerance_px);
+}
+
+TEST(AnalyzeFrame, LoneDefectsAreToleratedButTouchingSaturatedPixelsAreNot) {
+    const SkyMask mask(test_calibration(64, 48), 64, 48);
+    RawFrame f = uniform_frame(64, 48, 2000);
+    for (const auto& p : kLone) {
+        ASSERT_TRUE(mask.contains(p[0], p[1]));
+        set_dn(f, p[0], p[1], 16380);
+    }
+    const auto t = tolerating(6);
+    auto a = analyze_frame(f, mask, t);
+    EXPECT_EQ(a.saturated_pixels, 4u);
+    EXPECT_FALSE(a.saturated);
+    EXPECT_FALSE(a.saturated_cluster);
+    expect_same_verdict(a, analyze_frame_reference(f, mask, t));
+    // A diagonal neighbour of one of them: two saturated pixels touching are a bright spot
+    // (a sun of two pixels, a cloud edge), not two defects, although 5 <= 6.
+    set_dn(f, kLone[2][0] + 1, kLone[2][1] + 1, 16380);
+    a = analyze_frame(f, mask, t);
+    EXPECT_EQ(a.saturated_pixels, 5u);
+    EXPECT_TRUE(a.saturated);
+    EXPECT_TRUE(a.saturated_cluster);
+    EXPECT_FALSE(a.saturated_at_sun);
+    expect_same_verdict(a, analyze_frame_reference(f, mask, t));
+    std::vector<AnalysisKernel> kernels{AnalysisKernel::baseline};
+    if (analysis_avx2_available()) kernels.push_back(AnalysisKernel::avx2);
+    for (auto k : kernels) expect_same_verdict(a, analyze_frame(f, mask, t, std::nullopt, k));
+}
+
+TEST(AnalyzeFrame, ASaturatedPixelAtTheSunIsNeverTolerated) {
+    const SkyMask mask(test_calibration(64, 48), 64, 48);
+    RawFrame f = uniform_frame(64, 48, 2000);
+    set_dn(f, 30, 20, 16380);  // a one-pixel sun, or a stuck pixel: only the ephemeris can tell
+    const auto t = tolerating(6);
+    EXPECT_FALSE(analyze_frame(f, mask, t).saturated);
+    const SunRegion at_the_sun{31.2, 20.9, 2.0};
+    auto a = analyze_frame(f, mask, t, at_the_sun);
+    EXPECT_TRUE(a.saturated);
+    EXPECT_TRUE(a.saturated_at_sun);
+    EXPECT_FALSE(a.saturated_cluster);
+    expect_same_verdict(a, analyze_frame_reference(f, mask, t, at_the_sun));
+    const SunRegion elsewhere{45.0, 30.0, 2.0};
+    a = analyze_frame(f, mask, t, elsewhere);
+    EXPECT_FALSE(a.saturated);
+    expect_same_verdict(a, analyze_frame_reference(f, mask, t, elsewhere));
+    // Beyond the tolerance the frame is saturated wherever the pixels are.
+    for (const auto& p : kLone) set_dn(f, p[0], p[1], 16380);
+    EXPECT_TRUE(analyze_frame(f, mask, tolerating(4), elsewhere).saturated);
+}
+
+TEST(SunRegion, FollowsTheEphemerisThroughTheCalibrationAtAnySize) {
+    Calibration c = test_calibration(1600, 1200);
+    c.fisheye.radius_px = 560.0;
+    const Site la{34.02, -118.29, 70.0};
+    const UtcTime noon = parse_iso8601("2026-06-21T19:50:00Z");
+    const auto full = sun_region(c, la, noon, 1600, 1200);
+    ASSERT_TRUE(full.has_value());
+    const auto expected = c.pixel_of_direction(sun_position(la, noon).direction());
+    ASSERT_TRUE(expected.has_value());
+    EXPECT_NEAR(full->x_px, (*expected)[0], 1e-9);
+    EXPECT_NEAR(full->y_px, (*expected)[1], 1e-9);
+    EXPECT_NEAR(full->radius_px, 560.0 * (0.265 + kSunRegionMarginDeg) / 90.0, 1e-9);
+    const auto half = sun_region(c, la, noon, 800, 600);  // a mask or frame at half size
+    ASSERT_TRUE(half.has_value());
+    EXPECT_NEAR(half->x_px, full->x_px / 2, 1e-9);
+    EXPECT_NEAR(half->y_px, full->y_px / 2, 1e-9);
+    // Never under two pixels, however small the frame.
+    EXPECT_DOUBLE_EQ(sun_region(c, la, noon, 160, 120)->radius_px, 2.0);
+    EXPECT_FALSE(sun_region(c, la, parse_iso8601("2026-06-21T10:00:00Z"), 1600, 1200).has_value());  // 3 a.m.
+    EXPECT_THROW(sun_region(Calibration{}, la, noon, 16, 16), std::invalid_argument);
+}
+
+TEST(AnalyzeFrame, ScaledThresholdsJudgeATwelveBitCamera) {
     const auto c = test_calibration(64, 48);
     const SkyMask mask(c, 64, 48);
     RawFrame f;
@@ -629,6 +816,17 @@ TEST(AnalyzeFrame, ScaledThresholdsJudgeAFourteenBitCamera) {
     f.cfa_dn.assign(64 * 48, 2300);  // above 2250 (9000 scaled to 12 bits), below 9000
     EXPECT_FALSE(analyze_frame(f, mask, {}).saturated);
     EXPECT_TRUE(analyze_frame(f, mask, ExposureThresholds{}.scaled_to(f.white_level_dn)).saturated);
+    // A 14-bit camera judged by thresholds configured for a 12-bit one: 2250 DN becomes 9002.
+    ExposureThresholds twelve_bit;
+    twelve_bit.underexposed_dn = 125;
+    twelve_bit.saturated_dn = 2250;
+    twelve_bit.reference_white_level_dn = 4095;
+    f.white_level_dn = 16383;
+    f.cfa_dn.assign(64 * 48, 9000);
+    EXPECT_TRUE(analyze_frame(f, mask, twelve_bit).saturated);
+    EXPECT_FALSE(analyze_frame(f, mask, twelve_bit.scaled_to(f.white_level_dn)).saturated);
+    f.cfa_dn.assign(64 * 48, 9002);
+    EXPECT_TRUE(analyze_frame(f, mask, twelve_bit.scaled_to(f.white_level_dn)).saturated);
 }
 
 TEST(AnalyzeFrame, RejectsAMaskOfAnotherSize) {
@@ -651,6 +849,156 @@ TEST(CentreWeightedMean, WeightsTheCentreMore) {
         for (int x = 24; x < 40; ++x) f.cfa_dn[static_cast<std::size_t>(y * 64 + x)] = 10 + 1100;
     // The centre patch is 1/16 of the area but carries more than 1/16 of the weight.
     EXPECT_GT(centre_weighted_mean_dn(f), 100.0 + 1000.0 / 16.0 * 1.5);
+}
+
+// --- simulated sky at a small frame size -----------------------------------------------------------
+// At 600x400 the solar disc (0.53°) is about one pixel: a tolerance of a few pixels used to let a
+// saturated sun pass as a defect, so `paper` stopped after three frames and clipped the sun.
+
+struct SimulatedRun {
+    std::vector<ExposureSettings> frames;
+    std::vector<FrameAnalysis> analyses;
+    std::vector<std::string> flags;
+};
+
+struct SimulatedSky {
+    WeatherPreset weather = WeatherPreset::clear;
+    const char* time = "2026-06-21T19:50:00Z";  // local noon in Los Angeles: sun at 79°
+    std::optional<double> sun_luminance_cd_m2;
+    // Defects painted into every frame after capture: stuck at white, and dead at black.
+    std::vector<std::array<int, 2>> stuck_px;
+    std::vector<std::array<int, 2>> dead_px;
+    bool sun_aware = true;  // pass the ephemeris sun region to the analysis
+    int max_frames = StrategyLimits{}.max_frames;
+};
+
+// The pipeline's loop (next, capture, analyse, observe) on the simulated camera.
+SimulatedRun simulate(const std::string& strategy_name, const SimulatedSky& sky) {
+    SceneConfig scene;
+    scene.site = {34.02, -118.29, 70.0};
+    scene.weather = sky.weather;
+    scene.sun_luminance_cd_m2 = sky.sun_luminance_cd_m2;
+    ManualClock clock(parse_iso8601(sky.time));
+    SimulatedCamera camera(scene, SimRigConfig::with_size(600, 400), clock);
+    const Calibration calibration = camera.true_calibration();
+    StrategyLimits limits;
+    limits.max_frames = sky.max_frames;
+    auto strategy = make_strategy(strategy_name, camera.capabilities(), limits, std::nullopt, clock.now());
+    const SkyMask mask(calibration, 600, 400);
+    SimulatedRun run;
+    while (auto planned = strategy->next()) {
+        RawFrame frame = camera.capture(planned->request);
+        for (const auto& p : sky.stuck_px) set_dn(frame, p[0], p[1], static_cast<std::uint16_t>(frame.white_level_dn));
+        for (const auto& p : sky.dead_px) set_dn(frame, p[0], p[1], 0);
+        const UtcTime mid = frame.exposure_start + (frame.exposure_end - frame.exposure_start) / 2;
+        const auto sun = sky.sun_aware ? sun_region(calibration, scene.site, mid, 600, 400) : std::nullopt;
+        const auto analysis = analyze_frame(frame, mask, limits.thresholds.scaled_to(frame.white_level_dn), sun);
+        strategy->observe(frame, analysis);
+        run.frames.push_back(frame.settings);
+        run.analyses.push_back(analysis);
+        if (run.frames.size() > 40) {
+            ADD_FAILURE() << strategy_name << " does not terminate";
+            break;
+        }
+    }
+    run.flags = strategy->flags();
+    return run;
+}
+
+bool has(const std::vector<std::string>& flags, const std::string& flag) {
+    return std::find(flags.begin(), flags.end(), flag) != flags.end();
+}
+
+std::size_t shortest(const SimulatedRun& r) {
+    std::size_t best = 0;
+    for (std::size_t i = 1; i < r.frames.size(); ++i) {
+        if (exposure_factor(r.frames[i]) < exposure_factor(r.frames[best])) best = i;
+    }
+    return best;
+}
+
+TEST(SimulatedSmallFrame, PaperDrivesASaturatedOnePixelSunDownToF16At8000) {
+    const SimulatedRun r = simulate("paper", {});
+    ASSERT_FALSE(r.frames.empty());
+    const std::size_t s = shortest(r);
+    EXPECT_DOUBLE_EQ(r.frames[s].f_number, 16.0);
+    EXPECT_DOUBLE_EQ(r.frames[s].shutter_s, 1.0 / 8000);
+    EXPECT_EQ(r.analyses[s].saturated_pixels, 0u);  // the sun's core holds in the shortest frame
+    EXPECT_FALSE(has(r.flags, "sun_clipped"));
+    EXPECT_GT(r.frames.size(), 3u);
+    // Every f/16 frame but the last saw the sun saturated, however few its pixels.
+    for (std::size_t i = 0; i + 1 < r.frames.size(); ++i) {
+        if (r.frames[i].f_number == 16.0) {
+            EXPECT_TRUE(r.analyses[i].saturated) << i;
+        }
+    }
+}
+
+TEST(SimulatedSmallFrame, AHandfulOfDefectsForcesNoFrames) {
+    // Stuck and dead pixels well away from the sun (which is near the image centre at noon).
+    SimulatedSky defective;
+    defective.stuck_px = {{200, 120}, {420, 300}, {380, 110}};
+    defective.dead_px = {{220, 280}, {410, 200}, {180, 200}};
+    for (const auto weather : {WeatherPreset::clear, WeatherPreset::overcast}) {
+        SCOPED_TRACE(to_string(weather));
+        SimulatedSky clean;
+        clean.weather = defective.weather = weather;
+        const SimulatedRun a = simulate("paper", clean);
+        const SimulatedRun b = simulate("paper", defective);
+        ASSERT_EQ(b.frames.size(), a.frames.size());
+        for (std::size_t i = 0; i < a.frames.size(); ++i) EXPECT_EQ(b.frames[i], a.frames[i]) << i;
+        EXPECT_EQ(b.flags, a.flags);
+        EXPECT_GT(b.analyses.back().saturated_pixels + b.analyses.back().underexposed_pixels, 0u);
+    }
+}
+
+TEST(SimulatedSmallFrame, SunClippedOnlyWhenEvenTheShortestFrameSaturates) {
+    SimulatedSky too_bright;  // a sun 30 times brighter than any the ND filter was chosen for
+    too_bright.sun_luminance_cd_m2 = 5.0e10;
+    // Its glare makes the meter pick 1/160 s, so the dark loop takes three frames first and the
+    // default seven run out before 1/8000 s: clipped, and said so.
+    const SimulatedRun cut = simulate("paper", too_bright);
+    EXPECT_EQ(cut.frames.size(), 7u);
+    EXPECT_TRUE(has(cut.flags, "frame_limit_reached"));
+    EXPECT_TRUE(has(cut.flags, "sun_clipped"));
+    too_bright.max_frames = 10;
+    const SimulatedRun r = simulate("paper", too_bright);
+    const std::size_t s = shortest(r);
+    EXPECT_DOUBLE_EQ(r.frames[s].f_number, 16.0);
+    EXPECT_DOUBLE_EQ(r.frames[s].shutter_s, 1.0 / 8000);
+    EXPECT_TRUE(r.analyses[s].saturated);
+    EXPECT_TRUE(r.analyses[s].saturated_at_sun || r.analyses[s].saturated_pixels > r.analyses[s].tolerance_px);
+    EXPECT_TRUE(has(r.flags, "sun_clipped"));
+    EXPECT_FALSE(has(r.flags, "frame_limit_reached"));
+    // The same scene at the ordinary sun is not clipped (PaperDrivesASaturatedOnePixelSunDownToF16At8000).
+}
+
+TEST(SimulatedSmallFrame, WithoutTheSunRegionTheClusterRuleStillCarriesPaperToTheCore) {
+    // A caller that does not know the site: the sun's saturated pixels touch one another in every
+    // f/16 frame until the one that holds it, so touching pixels are never tolerated either. (A
+    // sun saturating one lone pixel would pass as a defect: see ASaturatedPixelAtTheSunIsNeverTolerated.)
+    SimulatedSky blind;
+    blind.sun_aware = false;
+    const SimulatedRun r = simulate("paper", blind);
+    const std::size_t s = shortest(r);
+    EXPECT_DOUBLE_EQ(r.frames[s].shutter_s, 1.0 / 8000);
+    EXPECT_EQ(r.analyses[s].saturated_pixels, 0u);
+    EXPECT_FALSE(has(r.flags, "sun_clipped"));
+    bool cluster_decided = false;
+    for (const auto& a : r.analyses) cluster_decided |= a.saturated_cluster;
+    EXPECT_TRUE(cluster_decided);
+}
+
+TEST(SimulatedSmallFrame, Bracket1ReachesTheSunsCore) {
+    const SimulatedRun r = simulate("bracket1", {});
+    const std::size_t s = shortest(r);
+    EXPECT_DOUBLE_EQ(r.frames[s].shutter_s, 1.0 / 8000);
+    EXPECT_EQ(r.analyses[s].saturated_pixels, 0u);
+    EXPECT_FALSE(has(r.flags, "sun_clipped"));
+    // The frames next to it do saturate the one-pixel sun: the sun region keeps them honest.
+    bool some_saturated_at_sun = false;
+    for (const auto& a : r.analyses) some_saturated_at_sun |= a.saturated_at_sun;
+    EXPECT_TRUE(some_saturated_at_sun);
 }
 
 }  // namespace

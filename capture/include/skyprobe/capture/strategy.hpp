@@ -11,6 +11,7 @@
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/camera.hpp"
+#include "skyprobe/capture/ephemeris.hpp"
 
 namespace skyprobe {
 
@@ -21,9 +22,22 @@ struct ExposureThresholds {
     int saturated_dn = 9000;
     int reference_white_level_dn = 16380;
     // A frame counts as saturated/underexposed only when more sky pixels than this are, so a
-    // handful of hot or dead pixels cannot force extra frames.
+    // handful of hot or dead pixels cannot force extra frames. The count is for a frame of
+    // tolerance_reference_frame_px pixels and scales with the frame's area (sensor defects are a
+    // density), rounded up, with a floor of tolerance_min_pixels.
+    // Saturated pixels that touch another saturated pixel, or lie in the sun's region, are never
+    // tolerated (see analyze_frame): on a small frame the whole solar disc is one or two pixels.
     std::uint32_t tolerance_pixels = 16;
+    // A 21 MP full-frame sensor; 0 applies tolerance_pixels as is at any frame size.
+    std::uint64_t tolerance_reference_frame_px = 5616ULL * 3744ULL;
+    // Never less than this (nor more than tolerance_pixels) however small the frame: a handful of
+    // lone defects stays tolerated on a small frame too (clusters and the sun never are).
+    std::uint32_t tolerance_min_pixels = 4;
+    // The one scaling function for other white levels: every DN threshold any strategy or the
+    // analysis uses goes through it (the tolerance is a pixel count and stays).
     ExposureThresholds scaled_to(int white_level_dn) const;
+    // tolerance_pixels scaled to a frame of `frame_px` pixels (see above).
+    std::uint64_t tolerance_for(std::uint64_t frame_px) const;
 };
 
 struct StrategyLimits {
@@ -70,29 +84,56 @@ private:
     int height_px_ = 0;
 };
 
+// Where the ephemeris puts the sun in a frame, with a margin: saturated pixels inside are the sun
+// (or its aureole), never a sensor defect, however few they are.
+struct SunRegion {
+    double x_px = 0.0;  // continuous frame coordinates (pixel (x, y) spans [x, x+1) x [y, y+1))
+    double y_px = 0.0;
+    double radius_px = 0.0;
+    bool contains(int x, int y) const;  // the pixel's centre lies within radius_px
+};
+// Half the solar disc (0.265°) plus a margin for the sun's motion during a bracket (0.25°/min),
+// the ephemeris and the calibration.
+constexpr double kSunRegionMarginDeg = 2.0;
+// The sun at `at` from `site`, in a frame of width_px x height_px taken through `calibration`
+// (which may be for another resolution: positions scale); empty when the sun is below the horizon.
+// Never smaller than two pixels across, whatever the frame size.
+std::optional<SunRegion> sun_region(const Calibration& calibration, const Site& site, UtcTime at, int width_px,
+                                    int height_px, double margin_deg = kSunRegionMarginDeg);
+
 struct FrameAnalysis {
     std::uint64_t sky_pixels = 0;
     std::uint64_t saturated_pixels = 0;
     std::uint64_t underexposed_pixels = 0;
     double saturated_sky_fraction = 0.0;
     double underexposed_sky_fraction = 0.0;
-    bool saturated = false;     // beyond the tolerance
+    bool saturated = false;     // beyond the tolerance (or at the sun, or clustered)
     bool underexposed = false;  // beyond the tolerance
     std::uint16_t max_dn = 0;   // above black
+    std::uint64_t tolerance_px = 0;  // the tolerance applied to this frame (scaled to its area)
+    // Why a frame within the tolerance still counts as saturated (only examined then):
+    bool saturated_at_sun = false;    // a saturated pixel lies in the sun's region
+    bool saturated_cluster = false;   // a saturated pixel has a saturated 8-neighbour
 };
 
 // Counts, over the mask's sky pixels, raw values at or above black + saturated_dn and below
 // black + underexposed_dn. Throws std::invalid_argument when the mask was built for another size.
+// `saturated` is set when more than the tolerance are saturated, or when even fewer are but one
+// lies in `sun` or touches another saturated pixel: a lone defect is isolated, the sun and a
+// bright cloud edge are not. Without a sun region a one-pixel sun looks like a defect, so
+// callers that know the site and time should pass it.
 FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds);
 // The counting kernel, chosen at run time by default (AVX2 when the CPU has it); the explicit
 // choices exist so tests can check that both agree. Asking for AVX2 on a CPU without it throws.
 enum class AnalysisKernel { automatic, baseline, avx2 };
 FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
                             AnalysisKernel kernel);
+FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
+                            const std::optional<SunRegion>& sun, AnalysisKernel kernel = AnalysisKernel::automatic);
 bool analysis_avx2_available();
 // The same counts with a plain per-pixel loop: the reference the fast path is tested against.
-FrameAnalysis analyze_frame_reference(const RawFrame& frame, const SkyMask& mask,
-                                      const ExposureThresholds& thresholds);
+FrameAnalysis analyze_frame_reference(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
+                                      const std::optional<SunRegion>& sun = std::nullopt);
 
 // A centre-weighted average of the whole frame in DN above black, as a camera's meter sees it (it
 // knows nothing of the image circle); `paper` meters with it when the camera has no Av mode.
@@ -111,6 +152,9 @@ struct SkyRadianceSummary {
     double high_dn_per_exposure = 0.0;  // a high percentile of sky radiance (excluding the sun)
     double peak_dn_per_exposure = 0.0;  // the brightest pixel (the sun when visible)
     bool peak_is_lower_bound = false;   // the peak saturated every frame
+    // The white level of the camera whose DN these are; 0 when unknown (then the thresholds'
+    // reference_white_level_dn is assumed until the first frame tells).
+    int white_level_dn = 0;
     bool valid() const { return high_dn_per_exposure > 0.0; }
 };
 
