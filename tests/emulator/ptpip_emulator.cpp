@@ -916,6 +916,19 @@ void PtpIpEmulator::disconnect() {
     impl_->cv.notify_all();
 }
 
+void PtpIpEmulator::turn_dials(const ExposureSettings& settings) {
+    std::lock_guard lock(impl_->mutex);
+    const auto set = [&](std::uint16_t code, std::uint32_t value, const char* what) {
+        Property& p = impl_->properties.at(code);
+        if (!p.allows(value)) throw std::invalid_argument(std::string("the emulator lists no ") + what + " " +
+                                                          std::to_string(value) + " (PTP units)");
+        p.current = value;
+    };
+    set(ptp::kExposureTime, exposure_units(settings.shutter_s), "ExposureTime");
+    set(ptp::kFNumber, static_cast<std::uint32_t>(std::round(settings.f_number * kFNumberUnits)), "FNumber");
+    set(ptp::kExposureIndex, static_cast<std::uint32_t>(settings.iso), "ExposureIndex");
+}
+
 EmulatorStats PtpIpEmulator::stats() const {
     std::lock_guard lock(impl_->mutex);
     return impl_->stats;

@@ -109,6 +109,10 @@ public:
     // Closes the current session's connections, as if the camera had been switched off.
     void disconnect();
 
+    // Sets the camera's exposure as someone at the camera would, behind the initiator's back.
+    // Each value must be one the camera lists; throws std::invalid_argument otherwise.
+    void turn_dials(const ExposureSettings& settings);
+
     EmulatorStats stats() const;
     ExposureSettings current_settings() const;
     // The values the camera lists (after quantisation to PTP units).

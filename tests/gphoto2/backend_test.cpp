@@ -4,6 +4,7 @@
 #include <gphoto2/gphoto2-port-result.h>
 #include <gphoto2/gphoto2-result.h>
 
+#include <atomic>
 #include <cmath>
 
 #include "emulator_fixture.hpp"
@@ -152,6 +153,109 @@ TEST_F(EmulatorTest, AperturePriorityLetsTheCameraMeter) {
     const double fraction = mean_above_black(frame) / (frame.white_level_dn - frame.black_level_dn);
     EXPECT_GT(fraction, 0.18 / 1.6);
     EXPECT_LT(fraction, 0.18 * 1.6);
+}
+
+// A sky whose brightness the test switches: the emulator renders one of two test patterns.
+class SwitchableSky {
+public:
+    SwitchableSky(emulator::TestPattern dim, emulator::TestPattern bright)
+        : dim_(emulator::test_pattern_source(dim)), bright_(emulator::test_pattern_source(bright)) {}
+    emulator::FrameSource source() {
+        return [this](const ExposureSettings& s) { return brighter_ ? bright_(s) : dim_(s); };
+    }
+    void brighten() { brighter_ = true; }
+
+private:
+    emulator::FrameSource dim_;
+    emulator::FrameSource bright_;
+    std::atomic<bool> brighter_{false};
+};
+
+emulator::TestPattern dim_sky() {
+    emulator::TestPattern p;
+    p.low_dn_per_exposure = 20.0;  // at f/8 the camera's meter wants its longest shutter (30 s)
+    p.high_dn_per_exposure = 200.0;
+    return p;
+}
+
+emulator::TestPattern bright_sky() {
+    emulator::TestPattern p;
+    p.low_dn_per_exposure = 2.0e5;  // at f/8, 0.5 s is far over the metering target
+    p.high_dn_per_exposure = 2.0e7;
+    return p;
+}
+
+TEST_F(EmulatorTest, AvHonoursTheLongestShutterAndMetersAgainWhenTheSkyBrightens) {
+    SwitchableSky sky(dim_sky(), bright_sky());
+    emulator_->stop();
+    emulator_ = std::make_unique<emulator::PtpIpEmulator>(fast_emulator_options(), sky.source());
+    emulator_->start();
+    auto camera = open_backend();
+    const CaptureRequest capped{8.0, std::nullopt, 100, 0.5};
+
+    RawFrame f = camera->capture(capped);
+    EXPECT_NEAR(f.settings.shutter_s, 0.5, 1e-9);
+    EXPECT_TRUE(camera->last_capture_capped());
+    EXPECT_EQ(emulator_->stats().captures, 2);  // the camera's Av frame (30 s), then the manual one at the cap
+
+    // Still dim: straight to the manual frame at the cap, no long exposure.
+    f = camera->capture(capped);
+    EXPECT_NEAR(f.settings.shutter_s, 0.5, 1e-9);
+    EXPECT_TRUE(camera->last_capture_capped());
+    EXPECT_EQ(emulator_->stats().captures, 3);
+
+    // A cap between listed speeds: the longest listed one within it (0.5 s; 0.6 s is listed too).
+    f = camera->capture({8.0, std::nullopt, 100, 0.55});
+    EXPECT_NEAR(f.settings.shutter_s, 0.5, 1e-9);
+    EXPECT_EQ(emulator_->stats().captures, 4);
+
+    // Brighter: the frame at the cap is over the metering target, so the camera meters again.
+    sky.brighten();
+    f = camera->capture(capped);
+    EXPECT_FALSE(camera->last_capture_capped());
+    EXPECT_LT(f.settings.shutter_s, 0.5);
+    EXPECT_EQ(emulator_->stats().captures, 6);  // the frame at the cap, then the Av frame
+    f = camera->capture(capped);
+    EXPECT_FALSE(camera->last_capture_capped());
+    EXPECT_LT(f.settings.shutter_s, 0.5);
+    EXPECT_EQ(emulator_->stats().captures, 7);  // Av at once
+
+    // Without a cap the camera's choice stands, however long.
+    const RawFrame uncapped = camera->capture({8.0, std::nullopt, 100});
+    EXPECT_FALSE(camera->last_capture_capped());
+    EXPECT_EQ(emulator_->stats().objects_on_card, 0);
+    EXPECT_GT(uncapped.settings.shutter_s, 0.0);
+}
+
+TEST_F(EmulatorTest, SoftwareMeteringNeverGoesBeyondTheLongestShutter) {
+    auto options = fast_emulator_options();
+    options.aperture_priority = false;
+    start_emulator(options, dim_sky());
+    auto camera = open_backend();
+    const RawFrame f = camera->capture({8.0, std::nullopt, 100, 0.5});
+    EXPECT_TRUE(camera->last_capture_metered_in_software());
+    EXPECT_NEAR(f.settings.shutter_s, 0.5, 1e-9);  // the dim sky wants more; the cap holds
+    EXPECT_LE(emulator_->stats().last_settings.shutter_s, 0.5 + 1e-9);
+}
+
+TEST_F(EmulatorTest, UnchangedSettingsAreNotRewrittenButADriftedCameraIsCaught) {
+    auto camera = open_backend();
+    camera->capture({5.6, 0.01, 400});
+    EXPECT_GE(camera->last_frame_timing().widgets_written, 3);
+    camera->capture({5.6, 0.01, 400});
+    EXPECT_EQ(camera->last_frame_timing().widgets_written, 0);
+    EXPECT_GE(camera->last_frame_timing().widgets_unchanged, 3);
+    camera->capture({5.6, 0.02, 400});
+    EXPECT_EQ(camera->last_frame_timing().widgets_written, 1);  // the shutter alone
+
+    // Someone turns the ISO dial on the camera: the next frame comes back at ISO 100, the backend
+    // rewrites every widget and takes the frame again.
+    const int captures = emulator_->stats().captures;
+    emulator_->turn_dials({5.6, 0.02, 100});
+    const RawFrame f = camera->capture({5.6, 0.02, 400});
+    EXPECT_EQ(f.settings.iso, 400);
+    EXPECT_EQ(emulator_->stats().captures, captures + 2);
+    EXPECT_GE(camera->last_frame_timing().widgets_written, 3);
 }
 
 TEST_F(EmulatorTest, WithoutAvTheBackendMetersInSoftware) {

@@ -153,6 +153,15 @@ struct Gphoto2Camera::Impl {
     CameraIdentity ident;
     CameraCapabilities caps;
     bool metered_in_software = false;
+    bool capped = false;
+    // The last Av frame went past the caller's longest shutter: the sky is that dim, so capped
+    // Av requests take the manual frame at the cap directly until it shows the sky brighter.
+    bool av_beyond_cap = false;
+    // Widget values the camera holds because we wrote them: rewriting one is two PTP round trips
+    // per widget per frame for nothing. Cleared on any failure; the raw's EXIF check catches a
+    // camera whose dial was turned behind our back (then every widget is rewritten once).
+    std::map<std::string, std::string> held;
+    Gphoto2FrameTiming timing;
     std::mutex mutex;  // one capture at a time
 
     Impl(Gphoto2Context& c, Gphoto2Options o, Clock& k) : context(c), options(std::move(o)), clock(k) {}
@@ -346,6 +355,22 @@ struct Gphoto2Camera::Impl {
     double clock_seconds(double real_seconds) const {
         return real_seconds / clock.real_seconds_per_clock_second();
     }
+    double real_seconds_since(UtcTime t0) const {
+        return duration_to_seconds(clock.now() - t0) * clock.real_seconds_per_clock_second();
+    }
+
+    // Writes a widget unless the camera already holds that value from our last write.
+    void apply_widget(const std::string& name, const std::string& value) {
+        const auto it = held.find(name);
+        if (it != held.end() && it->second == value) {
+            ++timing.widgets_unchanged;
+            return;
+        }
+        held.erase(name);
+        set_widget(name, value);
+        held[name] = value;
+        ++timing.widgets_written;
+    }
 
     struct Captured {
         RawFrame frame;
@@ -358,6 +383,8 @@ struct Gphoto2Camera::Impl {
         const UtcTime start = clock.now();
         const UtcTime deadline = start + seconds_to_duration(clock_seconds(deadline_real_s));
         check_gphoto2(gp_camera_trigger_capture(camera, gp()), "triggering a capture at " + port);
+        timing.trigger_s = real_seconds_since(start);
+        const UtcTime wait_start = clock.now();
 
         std::optional<CameraFilePath> added;
         bool complete = false;
@@ -385,23 +412,33 @@ struct Gphoto2Camera::Impl {
             }
             if (type == GP_EVENT_TIMEOUT) clock.sleep_for(seconds_to_duration(clock_seconds(options.event_poll_s)));
         }
+        timing.wait_s = real_seconds_since(wait_start);
         Captured out;
         out.file = std::string(added->folder) + (std::string(added->folder).ends_with("/") ? "" : "/") + added->name;
-        std::vector<unsigned char> bytes = download(*added);
+        UtcTime step = clock.now();
+        const std::vector<unsigned char>& bytes = download(*added);
+        timing.download_s = real_seconds_since(step);
+        step = clock.now();
         delete_file(*added);
+        timing.delete_s = real_seconds_since(step);
+        step = clock.now();
         try {
             out.frame = decode_raw(bytes, port + out.file);
         } catch (const std::exception& e) {
             throw CameraError(CameraError::Kind::decode, std::string("cannot decode ") + out.file + " from " + port +
                                                              ": " + e.what());
         }
+        timing.decode_s = real_seconds_since(step);
         out.frame.exposure_start = start;
         out.frame.exposure_end = start + seconds_to_duration(out.frame.settings.shutter_s);
         out.frame.camera = ident;
         return out;
     }
 
-    std::vector<unsigned char> download(const CameraFilePath& path) {
+    // Reused from frame to frame: a fresh multi-megabyte buffer per frame is page faults.
+    std::vector<unsigned char> download_buffer;
+
+    const std::vector<unsigned char>& download(const CameraFilePath& path) {
         CameraFile* file = nullptr;
         check_gphoto2(gp_file_new(&file), "gp_file_new");
         const int rc = gp_camera_file_get(camera, path.folder, path.name, GP_FILE_TYPE_NORMAL, file, gp());
@@ -412,10 +449,10 @@ struct Gphoto2Camera::Impl {
         const char* data = nullptr;
         unsigned long size = 0;
         gp_file_get_data_and_size(file, &data, &size);
-        std::vector<unsigned char> bytes(reinterpret_cast<const unsigned char*>(data),
-                                         reinterpret_cast<const unsigned char*>(data) + size);
+        download_buffer.assign(reinterpret_cast<const unsigned char*>(data),
+                               reinterpret_cast<const unsigned char*>(data) + size);
         gp_file_unref(file);
-        return bytes;
+        return download_buffer;
     }
 
     void delete_file(const CameraFilePath& path) {
@@ -442,21 +479,46 @@ struct Gphoto2Camera::Impl {
         if (shutter_s) check("shutter (s)", frame.settings.shutter_s, *shutter_s, 1.0);
     }
 
-    RawFrame capture_at(double f_number, std::optional<double> shutter_s, int iso) {
+    Captured trigger_at(double f_number, std::optional<double> shutter_s, int iso) {
         const auto& f = require_choice(apertures, f_number, "aperture");
         const auto& i = require_choice(isos, iso, "ISO");
+        timing = {};
+        const UtcTime start = clock.now();
         if (shutter_s) {
             const auto& s = require_choice(shutters, *shutter_s, "shutter speed");
-            if (!program_manual.empty()) set_widget(widgets.program, program_manual);
-            set_widget(widgets.shutter, s.text);
+            if (!program_manual.empty()) apply_widget(widgets.program, program_manual);
+            apply_widget(widgets.shutter, s.text);
         } else {
-            set_widget(widgets.program, program_av);
+            apply_widget(widgets.program, program_av);
+            held.erase(widgets.shutter);  // in Av the camera sets the shutter itself
         }
-        set_widget(widgets.aperture, f.text);
-        set_widget(widgets.iso, i.text);
-        const double expected = shutter_s.value_or(caps.shutter_speeds_s.back());
-        Captured c = trigger_and_download(expected);
-        verify(c.frame, c.file, f_number, shutter_s, iso);
+        apply_widget(widgets.aperture, f.text);
+        apply_widget(widgets.iso, i.text);
+        timing.settings_s = real_seconds_since(start);
+        return trigger_and_download(shutter_s.value_or(caps.shutter_speeds_s.back()));
+    }
+
+    RawFrame capture_at(double f_number, std::optional<double> shutter_s, int iso) {
+        try {
+            return capture_verified(f_number, shutter_s, iso);
+        } catch (...) {
+            held.clear();  // after any failure nothing is known about what the camera holds
+            throw;
+        }
+    }
+
+    RawFrame capture_verified(double f_number, std::optional<double> shutter_s, int iso) {
+        Captured c = trigger_at(f_number, shutter_s, iso);
+        try {
+            verify(c.frame, c.file, f_number, shutter_s, iso);
+        } catch (const CameraError& e) {
+            if (timing.widgets_unchanged == 0) throw;
+            // Some widgets were not rewritten: the camera may have been changed behind our back.
+            spdlog::warn("event=camera_settings_drifted port={} error=\"{}\" action=rewrite_all", port, e.what());
+            held.clear();
+            c = trigger_at(f_number, shutter_s, iso);
+            verify(c.frame, c.file, f_number, shutter_s, iso);
+        }
         if (caps.width_px > 0 && (c.frame.width_px != caps.width_px || c.frame.height_px != caps.height_px)) {
             throw CameraError(CameraError::Kind::protocol,
                               "camera at " + port + " delivered a " + std::to_string(c.frame.width_px) + "x" +
@@ -466,14 +528,57 @@ struct Gphoto2Camera::Impl {
         }
         caps.width_px = c.frame.width_px;
         caps.height_px = c.frame.height_px;
-        spdlog::debug("event=camera_frame port={} file={} f_number={} shutter_s={} iso={}", port, c.file,
-                      c.frame.settings.f_number, c.frame.settings.shutter_s, c.frame.settings.iso);
+        spdlog::debug(
+            "event=camera_frame port={} file={} f_number={} shutter_s={} iso={} settings_ms={:.2f} trigger_ms={:.2f} "
+            "wait_ms={:.2f} download_ms={:.2f} delete_ms={:.2f} decode_ms={:.2f} widgets_written={} "
+            "widgets_unchanged={}",
+            port, c.file, c.frame.settings.f_number, c.frame.settings.shutter_s, c.frame.settings.iso,
+            1e3 * timing.settings_s, 1e3 * timing.trigger_s, 1e3 * timing.wait_s, 1e3 * timing.download_s,
+            1e3 * timing.delete_s, 1e3 * timing.decode_s, timing.widgets_written, timing.widgets_unchanged);
         return std::move(c.frame);
     }
 
-    // No Av mode: test frames at the camera's own speeds, scaled towards a mid-grey mean.
-    RawFrame meter_in_software(double f_number, int iso) {
-        double shutter = caps.shutter_speeds_s[caps.shutter_speeds_s.size() / 2];
+    // The longest listed shutter not beyond `cap_s` (the shortest one when all are beyond it).
+    double longest_shutter_within(std::optional<double> cap_s) const {
+        if (!cap_s) return caps.shutter_speeds_s.back();
+        double best = caps.shutter_speeds_s.front();
+        for (const double s : caps.shutter_speeds_s) {
+            if (s <= *cap_s * (1.0 + 1e-9)) best = s;
+        }
+        return best;
+    }
+
+    bool at_least_metering_target(const RawFrame& frame) const {
+        const double range = frame.white_level_dn - frame.black_level_dn;
+        return mean_dn_above_black(frame) >= options.metering_target_fraction * range;
+    }
+
+    // Aperture priority with a longest shutter; see the header for the policy.
+    RawFrame capture_av_capped(double f_number, int iso, double cap_s) {
+        const double within = longest_shutter_within(cap_s);
+        if (av_beyond_cap) {
+            RawFrame at_cap = capture_at(f_number, within, iso);
+            if (!at_least_metering_target(at_cap)) {
+                capped = true;
+                return at_cap;
+            }
+            av_beyond_cap = false;  // bright enough now: the camera's meter picks a shorter shutter
+            spdlog::info("event=av_metering_resumed port={} cap_s={} shutter_s={}", port, cap_s, within);
+        }
+        RawFrame av = capture_at(f_number, std::nullopt, iso);
+        if (av.settings.shutter_s <= cap_s * (1.0 + 1e-3)) return av;
+        spdlog::info("event=av_shutter_capped port={} metered_shutter_s={} cap_s={} shutter_s={}", port,
+                     av.settings.shutter_s, cap_s, within);
+        av_beyond_cap = true;
+        capped = true;
+        return capture_at(f_number, within, iso);
+    }
+
+    // No Av mode: test frames at the camera's own speeds, scaled towards a mid-grey mean, never
+    // beyond the caller's longest shutter.
+    RawFrame meter_in_software(double f_number, int iso, std::optional<double> cap_s) {
+        const double longest = longest_shutter_within(cap_s);
+        double shutter = std::min(caps.shutter_speeds_s[caps.shutter_speeds_s.size() / 2], longest);
         RawFrame frame;
         for (int n = 0; n < std::max(1, options.metering_max_test_frames); ++n) {
             frame = capture_at(f_number, shutter, iso);
@@ -481,7 +586,7 @@ struct Gphoto2Camera::Impl {
             const double mean = mean_dn_above_black(frame);
             // A black frame says nothing about how much longer to go: try 16x (4 stops).
             const double ratio = mean > 0.0 ? options.metering_target_fraction * range / mean : 16.0;
-            const double next = snap_shutter(caps, shutter * ratio).value;
+            const double next = std::min(snap_shutter(caps, shutter * ratio).value, longest);
             spdlog::debug("event=software_metering test_frame={} shutter_s={} mean_dn={} next_shutter_s={}", n + 1,
                           shutter, mean, next);
             if (stops_between(next, shutter) < 1e-6) return frame;
@@ -525,16 +630,26 @@ RawFrame Gphoto2Camera::capture(const CaptureRequest& request) {
     std::lock_guard lock(impl_->mutex);
     if (!impl_->camera) throw CameraError(CameraError::Kind::disconnected, "camera at " + impl_->port + " is closed");
     impl_->metered_in_software = false;
-    if (request.shutter_s || !impl_->program_av.empty()) {
-        return impl_->capture_at(request.f_number, request.shutter_s, request.iso);
+    impl_->capped = false;
+    if (request.shutter_s) return impl_->capture_at(request.f_number, request.shutter_s, request.iso);
+    if (!impl_->program_av.empty()) {
+        if (request.av_longest_shutter_s) {
+            return impl_->capture_av_capped(request.f_number, request.iso, *request.av_longest_shutter_s);
+        }
+        return impl_->capture_at(request.f_number, std::nullopt, request.iso);
     }
     impl_->metered_in_software = true;
-    return impl_->meter_in_software(request.f_number, request.iso);
+    return impl_->meter_in_software(request.f_number, request.iso, request.av_longest_shutter_s);
 }
 
 const std::string& Gphoto2Camera::port() const { return impl_->port; }
 Gphoto2Family Gphoto2Camera::family() const { return impl_->family; }
 bool Gphoto2Camera::last_capture_metered_in_software() const { return impl_->metered_in_software; }
+bool Gphoto2Camera::last_capture_capped() const { return impl_->capped; }
+Gphoto2FrameTiming Gphoto2Camera::last_frame_timing() const {
+    std::lock_guard lock(impl_->mutex);
+    return impl_->timing;
+}
 
 void Gphoto2Camera::reset_port_and_close() {
     std::lock_guard lock(impl_->mutex);

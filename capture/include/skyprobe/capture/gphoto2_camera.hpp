@@ -62,6 +62,21 @@ struct Gphoto2Options {
     int frame_height_px = 0;
 };
 
+// Where the real time of the last frame went (seconds, measured on the camera's clock and
+// converted to real time). wait_s includes the camera's own exposure and card write; the rest is
+// the backend and libgphoto2.
+struct Gphoto2FrameTiming {
+    double settings_s = 0.0;  // writing the widgets (skipped when the camera already holds the value)
+    double trigger_s = 0.0;   // gp_camera_trigger_capture
+    double wait_s = 0.0;      // the event loop until ObjectAdded and CaptureComplete
+    double download_s = 0.0;  // gp_camera_file_get into memory
+    double delete_s = 0.0;    // gp_camera_file_delete
+    double decode_s = 0.0;    // LibRaw decode and the EXIF check
+    int widgets_written = 0;
+    int widgets_unchanged = 0;  // not written: the camera already held the value (verified by EXIF)
+    double total_s() const { return settings_s + trigger_s + wait_s + download_s + delete_s + decode_s; }
+};
+
 // How the backend drives the camera's controls; chosen from the widgets the camera exposes.
 enum class Gphoto2Family { canon_eos, nikon, generic_ptp };
 const char* to_string(Gphoto2Family family);
@@ -79,12 +94,21 @@ public:
     CameraCapabilities capabilities() const override;
     // shutter_s empty: aperture priority when the camera offers it, else software metering
     // (test frames at the camera's own speeds, scaled to metering_target_fraction).
+    // av_longest_shutter_s caps the metered shutter. A camera's Av mode has no such cap, so: an
+    // Av frame longer than the cap is replaced by a manual frame at the longest listed shutter
+    // within it, and while the sky stays that dim the next Av requests go straight to that manual
+    // frame (no long exposure at all); once such a frame is brighter than the metering target the
+    // camera meters again. Software metering never tries a shutter beyond the cap.
     RawFrame capture(const CaptureRequest& request) override;
 
     const std::string& port() const;  // the port really opened (autodetect resolves "auto")
     Gphoto2Family family() const;
     // True when the last Av capture was metered in software rather than by the camera.
     bool last_capture_metered_in_software() const;
+    // True when the last Av capture hit CaptureRequest::av_longest_shutter_s: the frame was taken
+    // in manual at the longest listed shutter within the cap instead.
+    bool last_capture_capped() const;
+    Gphoto2FrameTiming last_frame_timing() const;
 
     // Closes the camera and resets its port (USB reset); afterwards the object is unusable and
     // must be replaced by a new one. Throws CameraError(unsupported) for ports that cannot be
