@@ -4,10 +4,19 @@
 # the bench's own metrics (`skyprobe bench --score`), one Markdown table of time and error.
 #
 #   bench/peers.sh [--build DIR] [--out DIR] [--size WxH] [--scenes "a b ..."] [--strategy NAME]
+#                  [--threads N] [--repeat R]
 #
 # Relative-unit outputs (pfshdrcalibrate, HDRMerge) get one global scale fit and the lens's f/4
-# vignetting divided out (a user would flat-field); skyprobe's probe is scored as written (cd/m²).
-# Times: wall and CPU (user + sys) seconds of each tool from the DNGs on disk to its output file.
+# vignetting divided out (a user would flat-field); skyprobe's probe is scored as written (cd/m²),
+# with its validity channel (pixels without a valid sample are counted, not scored).
+#
+# Times: wall and CPU (user + sys) seconds of each tool from the DNGs on disk to its output file,
+# the median of R runs. Every tool, and the baseline, runs pinned to the same N CPUs with
+# OMP_NUM_THREADS=N, so no tool gets more cores than another. The baseline, measured in the same
+# run on the same CPUs, is sha256sum over the scene's DNGs; the "cpu x base" column divides each
+# tool's CPU time by it, which stays comparable when other work loads the machine.
+# skyprobe is timed twice: as the whole `skyprobe merge` process (decode, merge, develop, write:
+# what the peers' times cover) and as its merge stage alone (cpu_ms.merge from its JSON).
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -16,6 +25,8 @@ out="$here/out/peers"
 size="5616x3744"
 scenes="clear_high_sun clear_low_sun overcast twilight sun_behind_cloud"
 strategy="paper"
+threads=1
+repeat=3
 while [ $# -gt 0 ]; do
   case "$1" in
     --build) build=$2; shift 2 ;;
@@ -23,9 +34,17 @@ while [ $# -gt 0 ]; do
     --size) size=$2; shift 2 ;;
     --scenes) scenes=$2; shift 2 ;;
     --strategy) strategy=$2; shift 2 ;;
+    --threads) threads=$2; shift 2 ;;
+    --repeat) repeat=$2; shift 2 ;;
     *) echo "peers.sh: unknown option $1 (see the header of $0)" >&2; exit 2 ;;
   esac
 done
+case "$threads" in '' | *[!0-9]* | 0) echo "peers.sh: --threads must be a positive integer" >&2; exit 2 ;; esac
+case "$repeat" in '' | *[!0-9]* | 0) echo "peers.sh: --repeat must be a positive integer" >&2; exit 2 ;; esac
+[ "$threads" -le "$(nproc)" ] || { echo "peers.sh: --threads $threads exceeds the $(nproc) CPUs here" >&2; exit 2; }
+# The script pins itself: every tool it starts inherits the same CPUs.
+taskset -cp "0-$((threads - 1))" $$ >/dev/null
+export OMP_NUM_THREADS=$threads
 skyprobe="$build/daemon/skyprobe"
 [ -x "$skyprobe" ] || { echo "peers.sh: $skyprobe not built (cmake --build $build --target skyprobe)" >&2; exit 2; }
 
@@ -42,12 +61,26 @@ if [ ${#missing[@]} -gt 0 ]; then
   $sudo_ env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-# timed LOG CMD...: runs CMD, appends "wall cpu" seconds to LOG.
+# timed LOG CMD...: runs CMD $repeat times; writes the median "wall cpu" seconds
+# to LOG (cpu = user + sys) and keeps the last run's output in LOG.out.
 timed() {
   local log=$1; shift
   local TIMEFORMAT='%R %U %S'
-  { time "$@" >"$log.out" 2>&1; } 2>"$log.time" || { echo "peers.sh: failed: $*" >&2; cat "$log.out" >&2; return 1; }
-  awk '{ printf "%s %.3f\n", $1, $2 + $3 }' "$log.time" >"$log"
+  : >"$log.runs"
+  for _ in $(seq "$repeat"); do
+    { time "$@" >"$log.out" 2>&1; } 2>"$log.time" ||
+      { echo "peers.sh: failed: $*" >&2; cat "$log.out" >&2; return 1; }
+    awk '{ printf "%s %.3f\n", $1, $2 + $3 }' "$log.time" >>"$log.runs"
+  done
+  python3 - "$log.runs" >"$log" <<'PY'
+import statistics, sys
+runs = [tuple(map(float, l.split())) for l in open(sys.argv[1]) if l.strip()]
+print(f"{statistics.median(r[0] for r in runs):.3f} {statistics.median(r[1] for r in runs):.3f}")
+PY
+}
+
+baseline() {  # DIR: the same-run CPU yardstick, over the same bytes every tool reads
+  sha256sum "$1"/frames/*.dng >/dev/null
 }
 
 pfs_merge() {  # DIR: dcraw_emu (what pfsindcraw runs) to 16-bit linear PPM, then pfshdrcalibrate
@@ -67,25 +100,38 @@ hdrmerge_merge() {  # DIR
     hdrmerge -o "$1/hdrmerge.dng" -b 32 --no-align --no-crop -p none "$1"/frames/*.dng
 }
 
-ours_merge() {  # DIR
+ours_merge() {  # DIR (stdout: skyprobe's JSON, with cpu_ms per stage)
   "$skyprobe" merge "$1"/frames/*.dng --calibration "$1/calibration.json" --out "$1/skyprobe.exr"
+}
+
+merge_stage_s() {  # DIR: the merge stage's CPU seconds from the last `skyprobe merge` run's JSON
+  python3 - "$1/skyprobe.seconds.out" <<'PY'
+import json, sys
+line = [l for l in open(sys.argv[1]) if l.startswith("{")][-1]
+print(f"{json.loads(line)['cpu_ms']['merge'] / 1000.0:.3f}")
+PY
 }
 
 score() {  # DIR TOOL FILE [extra score options]
   local dir=$1 tool=$2 file=$3; shift 3
+  local wall cpu base_wall base_cpu stage=None
   read -r wall cpu <"$dir/$tool.seconds"
+  read -r base_wall base_cpu <"$dir/baseline.seconds"
+  [ "$tool" != skyprobe ] || stage=$(merge_stage_s "$dir")
   "$skyprobe" bench --score "$file" --truth "$dir/truth.exr" --calibration "$dir/calibration.json" \
     --scene-json "$dir/scene.json" --tool "$tool" --seconds "$wall" "$@" |
-    python3 -c "import json,sys; r=json.loads(sys.stdin.read()); r['wall_s']=$wall; r['cpu_s']=$cpu; print(json.dumps(r))" \
-    >>"$out/peers.jsonl"
+    python3 -c "import json,sys; r=json.loads(sys.stdin.read()); r.update(wall_s=$wall, cpu_s=$cpu, baseline_wall_s=$base_wall, baseline_cpu_s=$base_cpu, merge_stage_s=$stage); print(json.dumps(r))" \
+      >>"$out/peers.jsonl"
 }
 
 mkdir -p "$out"
 : >"$out/peers.jsonl"
+load_start=$(cut -d' ' -f1-3 /proc/loadavg)
 for scene in $scenes; do
   dir="$out/$scene"
   rm -rf "$dir"
   "$skyprobe" bench --frames-out "$dir" --scene "$scene" --strategy "$strategy" --size "$size" >/dev/null
+  timed "$dir/baseline.seconds" baseline "$dir"
   timed "$dir/skyprobe.seconds" ours_merge "$dir"
   score "$dir" skyprobe "$dir/skyprobe.exr"
   timed "$dir/pfshdrcalibrate.seconds" pfs_merge "$dir"
@@ -95,17 +141,28 @@ for scene in $scenes; do
   rm -f "$dir"/frames/*.ppm
   echo "peers.sh: $scene done" >&2
 done
+load_end=$(cut -d' ' -f1-3 /proc/loadavg)
 
-python3 - "$out/peers.jsonl" "$size" "$strategy" >"$out/peers.md" <<'PY'
+python3 - "$out/peers.jsonl" "$size" "$strategy" "$threads" "$repeat" "$load_start" "$load_end" >"$out/peers.md" <<'PY'
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1]) if l.strip()]
-print(f"Frames {sys.argv[2]}, taken by the `{sys.argv[3]}` strategy; each tool merges the same DNGs from disk.\n")
-print("| scene | tool | frames | wall s | cpu s | scale fit | sky rel RMS % | sky rel p99 % | sun energy err % | GHI err % |")
-print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+size, strategy, threads, repeat, load_start, load_end = sys.argv[2:8]
+print(f"Frames {size}, taken by the `{strategy}` strategy; each tool merges the same DNGs from disk, "
+      f"pinned to {threads} CPU(s) with OMP_NUM_THREADS={threads}, median of {repeat} runs. "
+      f"Load average (1, 5, 15 min) at the start: {load_start}; at the end: {load_end}.\n")
+print("| scene | tool | frames | wall s | cpu s | cpu x base | merge stage cpu s | scale fit "
+      "| sky rel RMS % | sky rel p99 % | sun energy err % | GHI err % | no-sample % |")
+print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 pct = lambda v: "n/a" if v is None else f"{100 * v:.3f}"
+ratio = lambda a, b: f"{a / b:.1f}" if b else "n/a"
 for r in rows:
+    stage = r.get("merge_stage_s")
     print(f"| {r['scene']} | {r['strategy']} | {r['frames']} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | "
+          f"{ratio(r['cpu_s'], r['baseline_cpu_s'])} | {'' if stage is None else f'{stage:.2f}'} | "
           f"{r['scale_applied']:.4g} | {pct(r['sky_rel_rms'])} | {pct(r['sky_rel_p99'])} | "
-          f"{pct(r['sun_energy_err'])} | {pct(r['ghi_err'])} |")
+          f"{pct(r['sun_energy_err'])} | {pct(r['ghi_err'])} | {100 * r.get('no_sample_fraction', 0):.4f} |")
+print()
+print("Baseline (sha256sum of the same DNGs on the same CPUs), cpu s: " +
+      ", ".join(f"{r['scene']} {r['baseline_cpu_s']:.3f}" for r in rows if r['strategy'] == 'skyprobe') + ".")
 PY
 cat "$out/peers.md"

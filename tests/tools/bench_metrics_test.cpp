@@ -58,8 +58,9 @@ TEST(BenchMetrics, UniformScaleErrorIsReportedAndFittedAway) {
     const auto m = score_luminance(probe, nullptr, truth, cal, kSun);
     EXPECT_NEAR(m.sky_rel_rms, 0.1, 1e-12);
     EXPECT_NEAR(m.sky_rel_p99, 0.1, 1e-12);
-    EXPECT_NEAR(m.ghi_err, 0.1, 1e-12);
-    EXPECT_NEAR(*m.sun_energy_err, 0.1, 1e-12);
+    // The integrals run on a float probe grid (hdr/integrals.hpp), so they agree to float precision.
+    EXPECT_NEAR(m.ghi_err, 0.1, 1e-6);
+    EXPECT_NEAR(*m.sun_energy_err, 0.1, 1e-6);
     ScoreOptions fit;
     fit.fit_global_scale = true;
     const auto f = score_luminance(probe, nullptr, truth, cal, kSun, fit);
@@ -89,27 +90,98 @@ TEST(BenchMetrics, UniformSkyIlluminanceIsPiTimesLuminance) {
     EXPECT_FALSE(m.sun_energy_err.has_value()) << "the sun is below the horizon: no sun energy to compare";
 }
 
-TEST(BenchMetrics, NoSampleFractionCountsFlaggedSkyPixels) {
-    const auto cal = grid(240, 160, 76.0);
-    const auto truth = sky(cal, kSun);
-    std::vector<std::uint8_t> validity(truth.size(), static_cast<std::uint8_t>(Validity::outside_image));
-    std::size_t sky_pixels = 0, flagged = 0;
+// Validity codes for the grid: pixels well inside the circle get codes from `flag_of(k)` (k counts
+// them), the rest stay outside_image (the scoring skips pixels straddling the edge; marking them
+// outside keeps both sides of each count on the same pixels).
+template <class Fn>
+std::vector<std::uint8_t> validity_inside(const Calibration& cal, Fn&& flag_of, std::size_t& inside) {
+    std::vector<std::uint8_t> validity(static_cast<std::size_t>(cal.width_px) * cal.height_px,
+                                       static_cast<std::uint8_t>(Validity::outside_image));
+    inside = 0;
     for (int y = 0; y < cal.height_px; ++y) {
         for (int x = 0; x < cal.width_px; ++x) {
-            // Well inside the circle (the scoring skips pixels straddling its edge; here those
-            // stay marked outside, so both sides count the same pixels).
             if (std::hypot(x + 0.5 - cal.fisheye.center_x_px, y + 0.5 - cal.fisheye.center_y_px) + 1.0 >
                 cal.fisheye.radius_px) {
                 continue;
             }
-            const auto i = static_cast<std::size_t>(y) * cal.width_px + x;
-            const bool flag = (sky_pixels++ % 10) == 0;
-            flagged += flag;
-            validity[i] = static_cast<std::uint8_t>(flag ? Validity::underexposed_all : Validity::valid);
+            validity[static_cast<std::size_t>(y) * cal.width_px + x] = static_cast<std::uint8_t>(flag_of(inside++));
         }
     }
+    return validity;
+}
+
+TEST(BenchMetrics, NoSampleFractionCountsFlaggedSkyPixels) {
+    const auto cal = grid(240, 160, 76.0);
+    const auto truth = sky(cal, kSun);
+    std::size_t sky_pixels = 0;
+    const auto validity = validity_inside(
+        cal,
+        [](std::size_t k) {
+            return k % 10 == 0 ? Validity::underexposed_all : k % 10 == 1 ? Validity::saturated_all : Validity::valid;
+        },
+        sky_pixels);
+    std::size_t underexposed = 0, saturated = 0;
+    for (const auto v : validity) {
+        underexposed += v == static_cast<std::uint8_t>(Validity::underexposed_all);
+        saturated += v == static_cast<std::uint8_t>(Validity::saturated_all);
+    }
     const auto m = score_luminance(truth, &validity, truth, cal, kSun);
-    EXPECT_DOUBLE_EQ(m.no_sample_fraction, static_cast<double>(flagged) / static_cast<double>(sky_pixels));
+    EXPECT_EQ(m.sky_pixels, sky_pixels);
+    EXPECT_EQ(m.underexposed_pixels, underexposed);
+    EXPECT_EQ(m.saturated_pixels, saturated);
+    EXPECT_EQ(m.non_finite_pixels, 0u);
+    EXPECT_DOUBLE_EQ(m.no_sample_fraction,
+                     static_cast<double>(underexposed + saturated) / static_cast<double>(sky_pixels));
+    EXPECT_TRUE(m.ghi_lower_bound) << "saturated pixels are in the GHI integral, which is then a lower bound";
+    EXPECT_TRUE(m.sky_error_defined());
+}
+
+TEST(BenchMetrics, ASkyWithoutAnyValidSampleHasNoSkyError) {
+    const auto cal = grid(240, 160, 76.0);
+    const auto truth = sky(cal, kSun);
+    std::size_t sky_pixels = 0;
+    const auto validity = validity_inside(cal, [](std::size_t) { return Validity::underexposed_all; }, sky_pixels);
+    std::vector<double> probe = truth;
+    for (auto& v : probe) v *= 1.2;
+    const auto m = score_luminance(probe, &validity, truth, cal, kSun);
+    EXPECT_FALSE(m.sky_error_defined());
+    EXPECT_EQ(m.scored_pixels, 0u);
+    EXPECT_EQ(m.no_sample_fraction, 1.0);
+    EXPECT_NEAR(m.no_sample_rel_rms, 0.2, 1e-9) << "the estimate's error is still measured, apart";
+    EXPECT_NEAR(m.ghi_err, 0.2, 1e-6);
+}
+
+TEST(BenchMetrics, SkyErrorIsOnlyOverPixelsWithAValidSample) {
+    const auto cal = grid(240, 160, 76.0);
+    const auto truth = sky(cal, kSun);
+    std::size_t sky_pixels = 0;
+    const auto validity = validity_inside(
+        cal, [](std::size_t k) { return k % 4 == 0 ? Validity::underexposed_all : Validity::valid; }, sky_pixels);
+    // The flagged pixels carry the longest frame's noisy estimate (here: 3x truth); the valid ones
+    // are 1% high. Mixed in, the flagged quarter would dominate the RMS.
+    std::vector<double> probe = truth;
+    for (std::size_t i = 0; i < probe.size(); ++i) {
+        probe[i] *= validity[i] == static_cast<std::uint8_t>(Validity::underexposed_all) ? 3.0 : 1.01;
+    }
+    const auto m = score_luminance(probe, &validity, truth, cal, kSun);
+    EXPECT_NEAR(m.sky_rel_rms, 0.01, 1e-9);
+    EXPECT_NEAR(m.sky_rel_p99, 0.01, 1e-9);
+    EXPECT_NEAR(m.no_sample_fraction, 0.25, 0.01);
+    EXPECT_FALSE(m.ghi_lower_bound) << "no saturated pixel";
+    // The flagged pixels' own error is reported apart.
+    EXPECT_NEAR(m.no_sample_rel_rms, 2.0, 1e-9);
+    EXPECT_GT(m.no_sample_scored_pixels, m.scored_pixels / 4);
+    // Without the validity channel the same values are all "sampled" and the error is far larger.
+    const auto blind = score_luminance(probe, nullptr, truth, cal, kSun);
+    EXPECT_GT(blind.sky_rel_rms, 0.5);
+    EXPECT_EQ(blind.no_sample_fraction, 0.0);
+    EXPECT_EQ(blind.no_sample_scored_pixels, 0u);
+    EXPECT_GT(blind.scored_pixels, m.scored_pixels);
+    // The integrals keep every sky pixel, flagged ones included: the same GHI either way (up to the
+    // ring at the circle's edge that only the blind score includes), and more wrong than the valid
+    // pixels' 1%.
+    EXPECT_NEAR(m.ghi_err, blind.ghi_err, 1e-5);
+    EXPECT_GT(m.ghi_err, 0.02);
 }
 
 TEST(BenchMetrics, NonFiniteProbeValuesNeverPoisonTheMetrics) {
@@ -121,8 +193,11 @@ TEST(BenchMetrics, NonFiniteProbeValuesNeverPoisonTheMetrics) {
     const auto m = score_luminance(probe, nullptr, truth, cal, kSun);
     EXPECT_TRUE(std::isfinite(m.sky_rel_rms));
     EXPECT_TRUE(std::isfinite(m.ghi_err));
-    EXPECT_GT(m.sky_rel_rms, 0.0);
-    EXPECT_NEAR(m.sky_rel_p99, 0.0, 1e-12) << "two bad pixels of ~18000 stay out of the 99th percentile";
+    EXPECT_GT(m.ghi_err, 0.0) << "the two pixels integrate as zero";
+    EXPECT_EQ(m.non_finite_pixels, 2u);
+    EXPECT_EQ(m.sky_rel_rms, 0.0) << "non-finite pixels have no sample: counted, not scored";
+    EXPECT_EQ(m.no_sample_scored_pixels, 0u) << "a non-finite value has no error to measure";
+    EXPECT_DOUBLE_EQ(m.no_sample_fraction, 2.0 / static_cast<double>(m.sky_pixels));
 }
 
 TEST(BenchMetrics, FullSizeImageAveragesOntoAHalfSizeGrid) {

@@ -87,8 +87,17 @@ TEST_F(BenchQuick, JsonRowsHaveFiniteMetrics) {
     for (const auto& row : j["rows"]) {
         SCOPED_TRACE(row.dump());
         EXPECT_GE(row["frames"].get<int>(), 1);
-        for (const char* key : {"sky_rel_rms", "sky_rel_p99", "ghi_err", "no_sample_fraction", "capture_seconds",
-                                "peak_memory_mib"}) {
+        // A sky without any valid sample (twilight through the ND filter) has no sky error: null,
+        // never a 0 that would read as perfect.
+        if (row["scored_pixels"].get<long long>() == 0) {
+            EXPECT_EQ(row["no_sample_fraction"].get<double>(), 1.0);
+            EXPECT_TRUE(row["sky_rel_rms"].is_null());
+            EXPECT_TRUE(row["sky_rel_p99"].is_null());
+        }
+        EXPECT_GT(row["sky_pixels"].get<long long>(), 0);
+        std::vector<const char*> keys{"ghi_err", "no_sample_fraction", "capture_seconds", "peak_memory_mib"};
+        if (row["scored_pixels"].get<long long>() > 0) keys.insert(keys.end(), {"sky_rel_rms", "sky_rel_p99"});
+        for (const char* key : keys) {
             ASSERT_TRUE(row[key].is_number()) << key;
             EXPECT_TRUE(std::isfinite(row[key].get<double>())) << key;
             EXPECT_GE(row[key].get<double>(), 0.0) << key;
@@ -99,7 +108,6 @@ TEST_F(BenchQuick, JsonRowsHaveFiniteMetrics) {
         for (const char* stage : {"analysis", "merge", "demosaic", "write", "total"}) {
             EXPECT_TRUE(std::isfinite(row["cpu_ms"][stage].get<double>())) << stage;
         }
-        EXPECT_GT(row["scored_pixels"].get<long long>(), 0);
     }
     EXPECT_TRUE(j["machine"]["cpu_model"].is_string());
     EXPECT_TRUE(j["build"]["compiler"].is_string());
@@ -157,6 +165,78 @@ TEST_F(BenchQuick, DimScenesTakeFewerFramesThanClearHighSun) {
         EXPECT_LT(frames["overcast/" + strategy], frames["clear_high_sun/" + strategy]);
         EXPECT_LT(frames["twilight/" + strategy], frames["clear_high_sun/" + strategy]);
     }
+}
+
+// A small equirectangular sky (2:1, row 0 at the zenith): brighter towards the horizon and with
+// a brighter eastern half, so the bench has structure to get right.
+void write_equirect_sky(const fs::path& path, int width_px, int height_px) {
+    std::vector<float> rgb(static_cast<std::size_t>(width_px) * static_cast<std::size_t>(height_px) * 3);
+    for (int y = 0; y < height_px; ++y) {
+        const double elevation_deg = 90.0 - 180.0 * (y + 0.5) / height_px;
+        for (int x = 0; x < width_px; ++x) {
+            const double cd_m2 = elevation_deg < 0.0 ? 500.0
+                                 : (4000.0 + 60.0 * (90.0 - elevation_deg)) * (x < width_px / 2 ? 1.5 : 1.0);
+            float* p = &rgb[3 * (static_cast<std::size_t>(y) * static_cast<std::size_t>(width_px) +
+                                 static_cast<std::size_t>(x))];
+            p[0] = static_cast<float>(cd_m2 * 0.9);
+            p[1] = static_cast<float>(cd_m2);
+            p[2] = static_cast<float>(cd_m2 * 1.2);
+        }
+    }
+    OIIO::ImageSpec spec(width_px, height_px, 3, OIIO::TypeDesc::FLOAT);
+    auto out = OIIO::ImageOutput::create(path.string());
+    ASSERT_TRUE(out) << OIIO::geterror();
+    ASSERT_TRUE(out->open(path.string(), spec)) << out->geterror();
+    ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, rgb.data())) << out->geterror();
+    ASSERT_TRUE(out->close());
+}
+
+TEST(BenchEnvMap, AnEquirectangularExrIsASceneScoredAgainstItself) {
+    const fs::path dir = fs::temp_directory_path() / ("skyprobe-bench-envmap-" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    write_equirect_sky(dir / "sky.exr", 128, 64);
+    const CliRun run = run_skyprobe("bench --scenes env_map --env-map " + (dir / "sky.exr").string() +
+                                        " --env-scale 2 --strategies paper,predictive --size 320x214 --out " +
+                                        (dir / "out").string(),
+                                    dir / "stdout.txt");
+    ASSERT_EQ(run.exit_code, 0) << run.output;
+    std::ifstream in(dir / "out" / "bench.json");
+    const auto j = nlohmann::json::parse(in);
+    ASSERT_EQ(j["rows"].size(), 3u) << "paper, predictive and the hat-weighted bracket1 row";
+    for (const auto& row : j["rows"]) {
+        SCOPED_TRACE(row.dump());
+        EXPECT_EQ(row["scene"], "env_map");
+        EXPECT_GE(row["frames"].get<int>(), 1);
+        EXPECT_GT(row["scored_pixels"].get<long long>(), 1000);
+        // The map's sky is smooth and well inside the sensor's range: every production probe
+        // recovers it closely, and its illuminance with it.
+        if (row["merge"] == "inverse_variance") {
+            EXPECT_LT(row["sky_rel_rms"].get<double>(), 0.05);
+            EXPECT_LT(row["ghi_err"].get<double>(), 0.05);
+            EXPECT_LT(row["no_sample_fraction"].get<double>(), 0.01);
+        }
+    }
+    // The truth is the map (scaled by --env-scale), not the procedural sky: a uniform-ish sky of
+    // ~2 x 4000..9400 cd/m2 has GHI of order pi x 1e4 lux.
+    const double ghi_truth = j["rows"][0]["ghi_truth_lux"].get<double>();
+    EXPECT_GT(ghi_truth, 2.0e4);
+    EXPECT_LT(ghi_truth, 8.0e4);
+    fs::remove_all(dir);
+}
+
+TEST(BenchEnvMap, AMapThatIsNotTwoToOneIsRejectedByName) {
+    const fs::path dir = fs::temp_directory_path() / ("skyprobe-bench-envmap-bad-" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    write_equirect_sky(dir / "square.exr", 64, 64);
+    const CliRun run = run_skyprobe("bench --scenes env_map --env-map " + (dir / "square.exr").string() +
+                                        " --strategies paper --no-hat --size 128x86",
+                                    dir / "stdout.txt");
+    EXPECT_NE(run.exit_code, 0);
+    EXPECT_NE(run.output.find("square.exr"), std::string::npos) << run.output;
+    EXPECT_NE(run.output.find("2:1"), std::string::npos) << run.output;
+    fs::remove_all(dir);
 }
 
 TEST(BenchCli, RejectsUnknownOptionsAndBadSizes) {

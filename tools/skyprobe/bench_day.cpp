@@ -3,6 +3,7 @@
 #include <memory>
 #include <spdlog/spdlog.h>
 #include <stdexcept>
+#include <string>
 
 namespace skyprobe::bench {
 namespace {
@@ -15,7 +16,7 @@ struct StrategyDay {
     std::unique_ptr<SimulatedCamera> camera;
     std::optional<SkyRadianceSummary> previous;
     DayRow row;
-    double sum_rms = 0.0, sum_ghi = 0.0, sum_sun = 0.0;
+    double sum_rms = 0.0, sum_ghi = 0.0, sum_sun = 0.0, sum_no_sample = 0.0;
     int sun_probes = 0;
 };
 
@@ -60,7 +61,13 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
             run.row.total_frames += static_cast<int>(r.probe.metadata.frames.size());
             run.row.total_capture_seconds += r.capture_seconds;
             run.row.total_cpu_ms += r.cpu.analysis_ms + r.cpu.merge_ms + r.cpu.demosaic_ms;
-            run.sum_rms += m.sky_rel_rms;
+            // A probe without any valid sky sample has no sky error: it is counted, not averaged as 0.
+            if (m.sky_error_defined()) {
+                run.sum_rms += m.sky_rel_rms;
+            } else {
+                ++run.row.probes_without_valid_sky;
+            }
+            run.sum_no_sample += m.no_sample_fraction;
             run.sum_ghi += m.ghi_err;
             if (m.sun_energy_err) {
                 run.sum_sun += *m.sun_energy_err;
@@ -73,11 +80,20 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
         }
     }
     for (auto& run : runs) {
+        const int with_sky = run.row.probes - run.row.probes_without_valid_sky;
+        if (with_sky > 0) run.row.mean_sky_rel_rms = run.sum_rms / with_sky;
         if (run.row.probes > 0) {
-            run.row.mean_sky_rel_rms = run.sum_rms / run.row.probes;
             run.row.mean_ghi_err = run.sum_ghi / run.row.probes;
+            run.row.mean_no_sample_fraction = run.sum_no_sample / run.row.probes;
         }
         if (run.sun_probes > 0) run.row.mean_sun_energy_err = run.sum_sun / run.sun_probes;
+        spdlog::info("event=bench_day_strategy strategy={} probes={} frames={} capture_s={:.1f} mean_sky_rel_rms={:.6f} "
+                     "probes_without_valid_sky={} mean_no_sample_fraction={:.6f} mean_sun_energy_err={} "
+                     "mean_ghi_err={:.6f}",
+                     run.row.strategy, run.row.probes, run.row.total_frames, run.row.total_capture_seconds,
+                     run.row.mean_sky_rel_rms, run.row.probes_without_valid_sky, run.row.mean_no_sample_fraction,
+                     run.row.mean_sun_energy_err ? std::to_string(*run.row.mean_sun_energy_err) : "n/a",
+                     run.row.mean_ghi_err);
         summary.rows.push_back(run.row);
     }
     return summary;

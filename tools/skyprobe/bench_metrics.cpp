@@ -6,29 +6,15 @@
 #include <stdexcept>
 #include <string>
 
+#include "skyprobe/hdr/integrals.hpp"
+
 namespace skyprobe::bench {
 namespace {
 
-// Neumaier-compensated sum: the integrals add millions of terms spanning 20+ stops.
-class CompensatedSum {
-public:
-    void add(double x) {
-        const double t = sum_ + x;
-        carry_ += std::abs(sum_) >= std::abs(x) ? (sum_ - t) + x : (x - t) + sum_;
-        sum_ = t;
-    }
-    double value() const { return sum_ + carry_; }
-
-private:
-    double sum_ = 0.0;
-    double carry_ = 0.0;
-};
-
-// What one probe pixel is: a sky direction (or none) with its solid angle.
+// What one grid pixel is: a sky direction (or none) with its unit vector.
 struct PixelGeometry {
     bool sky = false;
     std::array<double, 3> unit{};
-    double solid_angle_sr = 0.0;
 };
 
 // A grid pixel whose footprint crosses the image circle mixes sky with the dark outside (and a
@@ -40,19 +26,15 @@ PixelGeometry pixel_geometry(const Calibration& cal, int x, int y) {
     PixelGeometry g;
     const double dx = x + 0.5 - cal.fisheye.center_x_px;
     const double dy = y + 0.5 - cal.fisheye.center_y_px;
-    const double r = std::sqrt(dx * dx + dy * dy);
-    if (r + kHalfDiagonalPx > cal.fisheye.radius_px) return g;
+    if (std::sqrt(dx * dx + dy * dy) + kHalfDiagonalPx > cal.fisheye.radius_px) return g;
     const auto d = cal.direction_of_pixel(x, y);  // takes the index; adds the half pixel itself
     if (!d || !cal.is_sky(*d)) return g;
     g.sky = true;
     g.unit = to_unit_vector(*d);
-    g.solid_angle_sr = cal.pixel_solid_angle_sr(r / cal.fisheye.radius_px);
     return g;
 }
 
-bool outside_for_probe(const std::vector<std::uint8_t>* validity, std::size_t i) {
-    return validity && (*validity)[i] == static_cast<std::uint8_t>(Validity::outside_image);
-}
+std::uint8_t code(Validity v) { return static_cast<std::uint8_t>(v); }
 
 double dot(const std::array<double, 3>& a, const std::array<double, 3>& b) {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
@@ -60,13 +42,34 @@ double dot(const std::array<double, 3>& a, const std::array<double, 3>& b) {
 
 double relative_difference(double probe, double truth) { return std::abs(probe - truth) / truth; }
 
-void check_sizes(std::size_t probe, std::size_t truth, const Calibration& cal) {
+void check_sizes(std::size_t probe, std::size_t truth, const std::vector<std::uint8_t>* validity,
+                 const Calibration& cal) {
     const auto n = static_cast<std::size_t>(cal.width_px) * static_cast<std::size_t>(cal.height_px);
-    if (probe != n || truth != n) {
-        throw std::invalid_argument("score: probe (" + std::to_string(probe) + ") and truth (" +
-                                    std::to_string(truth) + ") pixel counts must both equal the grid's " +
-                                    std::to_string(cal.width_px) + "x" + std::to_string(cal.height_px));
+    if (probe != n || truth != n || (validity && validity->size() != n)) {
+        throw std::invalid_argument("score: probe (" + std::to_string(probe) + "), truth (" + std::to_string(truth) +
+                                    ") and validity (" + std::to_string(validity ? validity->size() : n) +
+                                    ") pixel counts must all equal the grid's " + std::to_string(cal.width_px) +
+                                    "x" + std::to_string(cal.height_px));
     }
+}
+
+// A luminance grid as a Probe (luminance in R, weights {1, 0, 0}) so the bench integrates through
+// hdr/integrals.hpp exactly as production does. Pixels outside the scored set are marked
+// outside_image, which the integrals skip; the others keep their validity code, so an integral
+// over a pixel saturated in every frame comes back as a lower bound.
+Probe as_probe(const std::vector<double>& lum_cd_m2, const std::vector<std::uint8_t>& validity,
+               const Calibration& cal) {
+    Probe p;
+    p.width_px = cal.width_px;
+    p.height_px = cal.height_px;
+    p.fisheye = cal.fisheye;
+    p.luminance_weights = {1.0, 0.0, 0.0};
+    p.validity = validity;
+    p.rgb_cd_m2.assign(3 * lum_cd_m2.size(), 0.0f);
+    for (std::size_t i = 0; i < lum_cd_m2.size(); ++i) {
+        if (validity[i] != code(Validity::outside_image)) p.rgb_cd_m2[3 * i] = static_cast<float>(lum_cd_m2[i]);
+    }
+    return p;
 }
 
 }  // namespace
@@ -123,16 +126,18 @@ std::vector<double> probe_luminance(const Probe& probe) {
     return lum;
 }
 
-double fit_relative_scale(const std::vector<double>& probe, const std::vector<double>& truth, const Calibration& cal,
-                          const SkyDirection& sun, double exclusion_deg) {
-    check_sizes(probe.size(), truth.size(), cal);
+double fit_relative_scale(const std::vector<double>& probe, const std::vector<std::uint8_t>* validity,
+                          const std::vector<double>& truth, const Calibration& cal, const SkyDirection& sun,
+                          double exclusion_deg) {
+    check_sizes(probe.size(), truth.size(), validity, cal);
     const auto sun_unit = to_unit_vector(sun);
     const double cos_exclusion = std::cos(exclusion_deg * std::numbers::pi / 180.0);
-    CompensatedSum ratio, ratio2;
+    NeumaierSum ratio, ratio2;
     for (int y = 0; y < cal.height_px; ++y) {
         for (int x = 0; x < cal.width_px; ++x) {
             const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(cal.width_px) +
                                   static_cast<std::size_t>(x);
+            if (validity && (*validity)[i] != code(Validity::valid)) continue;
             if (!(truth[i] > 0.0) || !(probe[i] > 0.0) || !std::isfinite(probe[i])) continue;
             const PixelGeometry g = pixel_geometry(cal, x, y);
             if (!g.sky || dot(g.unit, sun_unit) > cos_exclusion) continue;
@@ -148,42 +153,49 @@ double fit_relative_scale(const std::vector<double>& probe, const std::vector<do
 SkyMetrics score_luminance(const std::vector<double>& probe_in, const std::vector<std::uint8_t>* validity,
                            const std::vector<double>& truth, const Calibration& cal, const SkyDirection& sun,
                            const ScoreOptions& options) {
-    check_sizes(probe_in.size(), truth.size(), cal);
+    check_sizes(probe_in.size(), truth.size(), validity, cal);
     SkyMetrics m;
     m.scale_applied = options.fit_global_scale
-                          ? fit_relative_scale(probe_in, truth, cal, sun, options.sun_exclusion_deg)
+                          ? fit_relative_scale(probe_in, validity, truth, cal, sun, options.sun_exclusion_deg)
                           : 1.0;
     const auto sun_unit = to_unit_vector(sun);
     const double cos_exclusion = std::cos(options.sun_exclusion_deg * std::numbers::pi / 180.0);
-    const double cos_cone = std::cos(options.sun_cone_deg * std::numbers::pi / 180.0);
-    CompensatedSum sq, ghi_p, ghi_t, sun_p, sun_t;
+    const std::vector<std::uint8_t> outside(probe_in.size(), code(Validity::outside_image));
+    // Both sides integrate the same pixels: the probe keeps its validity codes (saturated pixels make
+    // its integrals lower bounds), the truth is valid wherever the probe is scored.
+    std::vector<double> probe_lum(probe_in.size(), 0.0);
+    std::vector<std::uint8_t> probe_codes = outside, truth_codes = outside;
+    NeumaierSum sq, no_sample_sq;
     std::vector<double> abs_err;
-    std::uint64_t sky = 0, no_sample = 0;
     for (int y = 0; y < cal.height_px; ++y) {
         for (int x = 0; x < cal.width_px; ++x) {
             const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(cal.width_px) +
                                   static_cast<std::size_t>(x);
+            const std::uint8_t v = validity ? (*validity)[i] : code(Validity::valid);
+            if (v == code(Validity::outside_image)) continue;
             const PixelGeometry g = pixel_geometry(cal, x, y);
-            if (!g.sky || outside_for_probe(validity, i)) continue;
-            ++sky;
-            if (validity && ((*validity)[i] == static_cast<std::uint8_t>(Validity::saturated_all) ||
-                             (*validity)[i] == static_cast<std::uint8_t>(Validity::underexposed_all))) {
-                ++no_sample;
-            }
-            // A non-finite probe value scores as a total miss rather than poisoning the sums.
-            const double p = std::isfinite(probe_in[i]) ? probe_in[i] * m.scale_applied : 0.0;
-            const double cos_zenith = std::max(0.0, g.unit[2]);
-            ghi_p.add(p * cos_zenith * g.solid_angle_sr);
-            ghi_t.add(truth[i] * cos_zenith * g.solid_angle_sr);
-            const double cos_sun = dot(g.unit, sun_unit);
-            if (cos_sun > cos_cone) {
-                sun_p.add(p * cos_sun * g.solid_angle_sr);
-                sun_t.add(truth[i] * cos_sun * g.solid_angle_sr);
-            }
-            if (cos_sun > cos_exclusion || !(truth[i] > 0.0)) continue;
+            if (!g.sky) continue;
+            ++m.sky_pixels;
+            probe_codes[i] = v;
+            truth_codes[i] = code(Validity::valid);
+            m.saturated_pixels += v == code(Validity::saturated_all);
+            m.underexposed_pixels += v == code(Validity::underexposed_all);
+            // A non-finite value is no sample: it integrates as zero (a total miss) and is counted.
+            const bool finite = std::isfinite(probe_in[i]);
+            m.non_finite_pixels += !finite;
+            const double p = finite ? probe_in[i] * m.scale_applied : 0.0;
+            probe_lum[i] = p;
+            // The sky error is over pixels with a valid sample only; the others are counted in
+            // no_sample_fraction and their own error is kept apart, never mixed in.
+            if (!finite || dot(g.unit, sun_unit) > cos_exclusion || !(truth[i] > 0.0)) continue;
             const double e = relative_difference(p, truth[i]);
-            sq.add(e * e);
-            abs_err.push_back(e);
+            if (v == code(Validity::valid)) {
+                sq.add(e * e);
+                abs_err.push_back(e);
+            } else {
+                no_sample_sq.add(e * e);
+                ++m.no_sample_scored_pixels;
+            }
         }
     }
     m.scored_pixels = abs_err.size();
@@ -193,12 +205,23 @@ SkyMetrics score_luminance(const std::vector<double>& probe_in, const std::vecto
         std::nth_element(abs_err.begin(), abs_err.begin() + static_cast<std::ptrdiff_t>(k), abs_err.end());
         m.sky_rel_p99 = abs_err[k];
     }
-    m.no_sample_fraction = sky ? static_cast<double>(no_sample) / static_cast<double>(sky) : 0.0;
-    m.ghi_probe_lux = ghi_p.value();
-    m.ghi_truth_lux = ghi_t.value();
+    if (m.no_sample_scored_pixels > 0) {
+        m.no_sample_rel_rms = std::sqrt(no_sample_sq.value() / static_cast<double>(m.no_sample_scored_pixels));
+    }
+    const std::uint64_t no_sample = m.saturated_pixels + m.underexposed_pixels + m.non_finite_pixels;
+    m.no_sample_fraction = m.sky_pixels ? static_cast<double>(no_sample) / static_cast<double>(m.sky_pixels) : 0.0;
+
+    const Probe probe_grid = as_probe(probe_lum, probe_codes, cal);
+    const Probe truth_grid = as_probe(truth, truth_codes, cal);
+    const ProbeIntegral ghi_p = global_horizontal_illuminance(probe_grid, cal);
+    const ProbeIntegral sun_p = sun_energy(probe_grid, cal, sun, options.circumsolar_deg);
+    m.ghi_probe_lux = ghi_p.luminance_lx;
+    m.ghi_truth_lux = global_horizontal_illuminance(truth_grid, cal).luminance_lx;
+    m.ghi_lower_bound = ghi_p.lower_bound;
     m.ghi_err = m.ghi_truth_lux > 0.0 ? relative_difference(m.ghi_probe_lux, m.ghi_truth_lux) : 0.0;
-    m.sun_energy_probe_lux = sun_p.value();
-    m.sun_energy_truth_lux = sun_t.value();
+    m.sun_energy_probe_lux = sun_p.luminance_lx;
+    m.sun_energy_truth_lux = sun_energy(truth_grid, cal, sun, options.circumsolar_deg).luminance_lx;
+    m.sun_energy_lower_bound = sun_p.lower_bound;
     // Below the horizon (twilight) the cone holds no truth energy: the error is undefined, not zero.
     if (m.sun_energy_truth_lux > 0.0) m.sun_energy_err = relative_difference(m.sun_energy_probe_lux, m.sun_energy_truth_lux);
     return m;

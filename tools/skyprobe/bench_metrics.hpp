@@ -20,22 +20,37 @@ struct LinearImage {
 };
 
 struct SkyMetrics {
-    double sky_rel_rms = 0.0;  // RMS of (probe - truth) / truth over sky pixels, sun's 5 degrees excluded
-    double sky_rel_p99 = 0.0;  // 99th percentile of |probe - truth| / truth over the same pixels
-    std::optional<double> sun_energy_err;  // |E_probe - E_truth| / E_truth in the 5 degree cone; empty: no sun
+    // Over the sky pixels with a valid sample (validity == valid, finite), the sun's 5 degrees excluded:
+    double sky_rel_rms = 0.0;  // RMS of (probe - truth) / truth
+    double sky_rel_p99 = 0.0;  // 99th percentile of |probe - truth| / truth
+    // Integrals (hdr/integrals.hpp) over every scored sky pixel, flagged ones included:
+    std::optional<double> sun_energy_err;  // |E_probe - E_truth| / E_truth, disc + 5 deg; empty: no sun
     double ghi_err = 0.0;                  // |GHI_probe - GHI_truth| / GHI_truth
-    double no_sample_fraction = 0.0;       // sky pixels flagged saturated_all or underexposed_all
-    std::uint64_t scored_pixels = 0;
+    bool ghi_lower_bound = false;          // a pixel in it was saturated in every frame
+    bool sun_energy_lower_bound = false;
+    // Sky pixels without any valid sample (saturated or underexposed in every frame, or non-finite),
+    // as a fraction of sky_pixels; they are counted here and left out of the sky error.
+    double no_sample_fraction = 0.0;
+    std::uint64_t sky_pixels = 0;           // scored sky pixels (wholly inside the circle, above the mask)
+    std::uint64_t saturated_pixels = 0;     // of those, saturated_all
+    std::uint64_t underexposed_pixels = 0;  // underexposed_all
+    std::uint64_t non_finite_pixels = 0;    // NaN or Inf in the probe (integrated as zero)
+    std::uint64_t scored_pixels = 0;        // pixels in sky_rel_rms / sky_rel_p99 (0: both undefined)
+    // The flagged pixels' own error, apart: RMS of (probe - truth) / truth over the finite
+    // no-sample pixels outside the sun's cone (a lower bound or the longest frame's noisy estimate).
+    double no_sample_rel_rms = 0.0;
+    std::uint64_t no_sample_scored_pixels = 0;  // 0: no_sample_rel_rms undefined
+    bool sky_error_defined() const { return scored_pixels > 0; }
     double ghi_probe_lux = 0.0;
     double ghi_truth_lux = 0.0;
-    double sun_energy_probe_lux = 0.0;  // illuminance of the cone on a surface facing the sun
+    double sun_energy_probe_lux = 0.0;  // hdr::sun_energy: the cone's illuminance at normal incidence
     double sun_energy_truth_lux = 0.0;
     double scale_applied = 1.0;  // the global scale fitted for relative-unit inputs, 1 otherwise
 };
 
 struct ScoreOptions {
     double sun_exclusion_deg = 5.0;  // sky error ignores this cone around the sun
-    double sun_cone_deg = 5.0;       // disc + circumsolar energy cone
+    double circumsolar_deg = 5.0;    // sun energy: the disc plus this much around it (hdr::sun_energy)
     bool fit_global_scale = false;   // for tools that output relative units
 };
 
@@ -50,16 +65,19 @@ Calibration calibration_for_geometry(const Calibration& calibration, const Fishe
 std::vector<double> luminance_on_grid(const LinearImage& image, const Rgb& luminance_weights,
                                       const FisheyeGeometry& grid, int grid_width_px, int grid_height_px);
 
-// Scores a probe's luminance (and validity, when known) against truth on the same grid, over the
-// sky pixels wholly inside the image circle (and not flagged outside_image by the probe).
-// `sun` is where the sun was at the probe's reference time.
+// Scores a probe's luminance (and validity, when known; without it every finite pixel counts as
+// sampled) against truth on the same grid, over the sky pixels wholly inside the image circle (and
+// not flagged outside_image by the probe). GHI and sun energy are hdr/integrals.hpp's integrals
+// of both images over those pixels. `sun` is where the sun was at the probe's reference time.
 SkyMetrics score_luminance(const std::vector<double>& probe_cd_m2, const std::vector<std::uint8_t>* validity,
                            const std::vector<double>& truth_cd_m2, const Calibration& grid_calibration,
                            const SkyDirection& sun, const ScoreOptions& options = {});
 
 // Least-squares scale s minimising sum((s*p - t)/t)^2 over the sky pixels outside the sun's cone
-// where both are positive (relative-error metric, so dim and bright pixels count alike).
-double fit_relative_scale(const std::vector<double>& probe_cd_m2, const std::vector<double>& truth_cd_m2,
+// where both are positive and the probe has a valid sample (relative-error metric, so dim and
+// bright pixels count alike).
+double fit_relative_scale(const std::vector<double>& probe_cd_m2, const std::vector<std::uint8_t>* validity,
+                          const std::vector<double>& truth_cd_m2,
                           const Calibration& grid_calibration, const SkyDirection& sun, double exclusion_deg);
 
 std::vector<double> probe_luminance(const Probe& probe);

@@ -39,7 +39,9 @@ struct DayRow {
     int probes = 0;
     int total_frames = 0;
     double total_capture_seconds = 0.0;
-    double mean_sky_rel_rms = 0.0;
+    double mean_sky_rel_rms = 0.0;  // over the probes with a valid sky sample (sky_error_defined)
+    int probes_without_valid_sky = 0;  // every sky pixel flagged (e.g. twilight through the ND filter)
+    double mean_no_sample_fraction = 0.0;
     std::optional<double> mean_sun_energy_err;  // over probes where the sun's energy is defined
     double mean_ghi_err = 0.0;
     double total_cpu_ms = 0.0;

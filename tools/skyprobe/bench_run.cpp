@@ -48,6 +48,13 @@ double write_timed(const Probe& probe, const std::filesystem::path& path, bool k
     return ms;
 }
 
+// What the scoring found that the strategy's own flags may not say: an integral that is only a lower
+// bound because it includes pixels saturated in every frame.
+void add_score_flags(BenchRow& row) {
+    if (row.metrics.ghi_lower_bound) row.flags.emplace_back("ghi_lower_bound");
+    if (row.metrics.sun_energy_lower_bound) row.flags.emplace_back("sun_energy_lower_bound");
+}
+
 }  // namespace
 
 SimRigConfig rig_for(const RunSettings& settings) {
@@ -103,6 +110,7 @@ BenchRow run_production_row(const BenchScene& scene, const std::string& strategy
     row.cpu_ms = {result.cpu.analysis_ms, result.cpu.merge_ms, result.cpu.demosaic_ms, result.cpu.write_ms};
     row.flags = result.probe.metadata.flags;
     row.metrics = score_against_truth(result.probe, camera);
+    add_score_flags(row);
     return row;
 }
 
@@ -221,6 +229,7 @@ BenchRow run_hat_row(const BenchScene& scene, const RunSettings& settings) {
         row.flags = capture.flags;
     }
     row.metrics = score_against_truth(probe, camera);
+    add_score_flags(row);
     return row;
 }
 

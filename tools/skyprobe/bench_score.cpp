@@ -3,11 +3,13 @@
 #include <OpenImageIO/imagebuf.h>
 #include <OpenImageIO/imageio.h>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
 #include "skyprobe/bench_float_dng.hpp"
 #include "skyprobe/hdr/develop.hpp"
+#include "skyprobe/hdr/probe.hpp"
 
 namespace skyprobe::bench {
 
@@ -113,10 +115,30 @@ bool is_dng(const std::filesystem::path& path) {
     return ext == ".dng";
 }
 
+// A skyprobe probe (an EXR with the validity channel) rather than another tool's plain image.
+bool is_probe_exr(const std::filesystem::path& path) {
+    auto in = OIIO::ImageInput::open(path.string());
+    if (!in) return false;
+    const auto& names = in->spec().channelnames;
+    return std::find(names.begin(), names.end(), "validity") != names.end();
+}
+
 }  // namespace
 
 SkyMetrics score_file(const std::filesystem::path& file, const std::filesystem::path& truth_path,
                       const Calibration& cal, const SkyDirection& sun, const ScoreFileOptions& options) {
+    const LinearImage truth = read_linear_image(truth_path, cal);
+    ScoreOptions so;
+    so.fit_global_scale = options.fit_global_scale;
+    if (is_probe_exr(file)) {
+        // Our own probe: scored on its own grid with its validity channel, as the in-process bench does.
+        const Probe probe = read_probe_exr(file);
+        const auto truth_lum =
+            luminance_on_grid(truth, cal.luminance_weights, probe.fisheye, probe.width_px, probe.height_px);
+        return score_luminance(probe_luminance(probe), &probe.validity, truth_lum,
+                               calibration_for_geometry(cal, probe.fisheye, probe.width_px, probe.height_px), sun,
+                               so);
+    }
     LinearImage image;
     if (is_dng(file)) {
         image = develop_float_dng(file, cal, options.flat_field_f_number);
@@ -124,14 +146,12 @@ SkyMetrics score_file(const std::filesystem::path& file, const std::filesystem::
         image = read_linear_image(file, cal);
         if (options.flat_field_f_number > 0.0) flat_field(image, cal, options.flat_field_f_number);
     }
-    const LinearImage truth = read_linear_image(truth_path, cal);
-    // Everything is scored on the production probe's (half-size) grid.
+    // Everything else is scored on the production probe's (half-size) grid. These tools have no
+    // validity channel: every finite pixel counts as a sample.
     const int w = cal.width_px / 2, h = cal.height_px / 2;
     const FisheyeGeometry grid = scaled_geometry(cal, w);
     const auto probe_lum = luminance_on_grid(image, cal.luminance_weights, grid, w, h);
     const auto truth_lum = luminance_on_grid(truth, cal.luminance_weights, grid, w, h);
-    ScoreOptions so;
-    so.fit_global_scale = options.fit_global_scale;
     return score_luminance(probe_lum, nullptr, truth_lum, calibration_for_geometry(cal, grid, w, h), sun, so);
 }
 

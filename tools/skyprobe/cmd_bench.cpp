@@ -121,6 +121,7 @@ int run_frames_out(const Options& o, const RunSettings& settings, const SceneSet
 std::vector<PlotPoint> plot_points(const std::vector<BenchRow>& rows) {
     std::vector<PlotPoint> points;
     for (const auto& r : rows) {
+        if (!r.metrics.sky_error_defined()) continue;  // no valid sky sample: no error to plot
         const std::string series = r.merge == "inverse_variance" ? r.strategy : r.strategy + "+" + r.merge;
         points.push_back({series, r.scene, r.capture_seconds + r.cpu_ms.total() / 1000.0, r.metrics.sky_rel_rms});
     }
