@@ -105,6 +105,40 @@ json probe_json(const ProbeRow& p, bool with_frames) {
     return j;
 }
 
+json optional_time(const std::optional<UtcTime>& t) { return t ? json(iso(*t)) : json(nullptr); }
+
+// The camera's recovery ladder: where it stands, its last failure, when it tries again.
+json recovery_json(const CameraRecoveryStatus& r) {
+    const CameraHealth& h = r.health;
+    json last_failure = nullptr;
+    if (r.ladder && !h.last_error.empty()) {
+        last_failure = {{"message", h.last_error},
+                        {"kind", h.last_error_kind ? json(to_string(*h.last_error_kind)) : json(nullptr)},
+                        {"time", optional_time(r.last_failure_at)}};
+    }
+    return {{"ladder", r.ladder},
+            {"step", r.step},
+            {"available", r.ladder ? h.available : true},
+            {"port", h.port.empty() ? json(nullptr) : json(h.port)},
+            {"consecutive_failures", h.consecutive_failures},
+            {"last_failure", last_failure},
+            {"last_step", r.last_step ? json(to_string(*r.last_step)) : json(nullptr)},
+            {"last_step_at", optional_time(r.last_step_at)},
+            {"unavailable_since", optional_time(h.unavailable_since)},
+            {"backoff_until", optional_time(h.next_attempt)},
+            {"next_retry_at", optional_time(r.next_retry_at)},
+            {"sampled_at", optional_time(r.sampled_at)},
+            {"steps",
+             {{"retry_frame", h.retries},
+              {"reopen", h.reopens},
+              {"usb_reset", h.usb_resets},
+              {"autodetect", h.autodetects},
+              {"unavailable", h.unavailable_episodes}}},
+            {"recoveries", h.recoveries},
+            {"frames_ok", h.frames_ok},
+            {"frames_failed", h.frames_failed}};
+}
+
 json status_json(const ServiceStatus& s, const Service& service) {
     std::string detail = to_string(s.state);
     if (s.state == ServiceState::sleeping && s.sleeping_until) detail += " until " + iso(*s.sleeping_until);
@@ -124,7 +158,8 @@ json status_json(const ServiceStatus& s, const Service& service) {
              {"model", s.camera.model},
              {"serial", s.camera.serial},
              {"connected", s.camera_connected},
-             {"simulated", s.camera.simulated}}},
+             {"simulated", s.camera.simulated},
+             {"recovery", recovery_json(s.camera_recovery)}}},
            {"last_probe", s.last_probe ? probe_json(*s.last_probe, false) : json(nullptr)},
            {"next_probe_at", s.next_probe_at && !s.paused ? json(iso(*s.next_probe_at)) : json(nullptr)},
            {"probes_today", s.probes_today},

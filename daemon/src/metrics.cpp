@@ -105,8 +105,28 @@ std::string Metrics::render_prometheus(const Gauges& g) const {
     out << "skyprobe_archive_bytes " << g.archive_bytes << '\n';
     metric("skyprobe_catalog_probes", "gauge", "Probe rows in the catalog.");
     out << "skyprobe_catalog_probes " << g.catalog_probes << '\n';
-    metric("skyprobe_camera_available", "gauge", "1 when the last camera interaction succeeded.");
+    metric("skyprobe_camera_available", "gauge", "1 when the camera is connected (the recovery ladder's state, or the last probe's).");
     out << "skyprobe_camera_available " << (g.camera_available ? 1 : 0) << '\n';
+    metric("skyprobe_camera_recovery_ladder", "gauge", "1 when the camera runs behind the recovery ladder.");
+    out << "skyprobe_camera_recovery_ladder " << (g.camera_ladder ? 1 : 0) << '\n';
+    const CameraHealth& h = g.camera_health;
+    metric("skyprobe_camera_consecutive_failures", "gauge", "Camera failures since the last frame that worked.");
+    out << "skyprobe_camera_consecutive_failures " << h.consecutive_failures << '\n';
+    metric("skyprobe_camera_recovery_steps_total", "counter",
+           "Recovery ladder steps taken, by step (unavailable: episodes of the camera being unavailable).");
+    const std::pair<RecoveryStep, std::uint64_t> steps[] = {{RecoveryStep::retry_frame, h.retries},
+                                                            {RecoveryStep::reopen, h.reopens},
+                                                            {RecoveryStep::usb_reset, h.usb_resets},
+                                                            {RecoveryStep::autodetect, h.autodetects},
+                                                            {RecoveryStep::unavailable, h.unavailable_episodes}};
+    for (const auto& [step, count] : steps) {
+        out << "skyprobe_camera_recovery_steps_total{step=\"" << to_string(step) << "\"} " << count << '\n';
+    }
+    metric("skyprobe_camera_recoveries_total", "counter", "Camera failures the recovery ladder mended.");
+    out << "skyprobe_camera_recoveries_total " << h.recoveries << '\n';
+    metric("skyprobe_camera_frames_total", "counter", "Frames asked of the camera behind the ladder, by result.");
+    out << "skyprobe_camera_frames_total{result=\"ok\"} " << h.frames_ok << '\n'
+        << "skyprobe_camera_frames_total{result=\"failed\"} " << h.frames_failed << '\n';
     metric("skyprobe_camera_simulated", "gauge", "1 when running on the simulated camera.");
     out << "skyprobe_camera_simulated " << (g.camera_simulated ? 1 : 0) << '\n';
     metric("skyprobe_degraded", "gauge", "1 while the service is degraded (see /api/v1/status).");

@@ -101,8 +101,11 @@ std::string ServiceStatus::summary() const {
     s << to_string(state);
     if (state == ServiceState::sleeping && sleeping_until) s << " until " << format_iso8601_utc(*sleeping_until);
     for (const auto& r : degraded_reasons) s << " [" << r << "]";
-    s << "; camera " << (camera.backend.empty() ? "none" : camera.backend) << (camera.simulated ? " (simulated)" : "")
-      << "; probes today " << probes_today;
+    s << "; camera " << (camera.backend.empty() ? "none" : camera.backend) << (camera.simulated ? " (simulated)" : "");
+    if (camera_recovery.ladder && camera_recovery.step != "none") {
+        s << " " << camera_recovery.step << " (" << camera_recovery.health.consecutive_failures << " failures)";
+    }
+    s << "; probes today " << probes_today;
     if (last_probe) s << "; last " << format_iso8601_utc(last_probe->capture_start);
     if (next_probe_at && state != ServiceState::paused) s << "; next " << format_iso8601_utc(*next_probe_at);
     return s.str();
@@ -268,6 +271,19 @@ ServiceStatus Service::status() const {
         s.sleeping_until = sleeping_until_;
         s.camera = camera_identity_;
         s.camera_connected = camera_connected_;
+        s.camera_recovery = camera_recovery_;
+        if (camera_recovery_.ladder && !camera_recovery_.health.available) {
+            // The ladder reconnects only when a frame is asked for: at the first probe slot at or
+            // after its backoff.
+            const auto backoff = camera_recovery_.health.next_attempt;
+            if (!next_probe_at_ || paused_) {
+                s.camera_recovery.next_retry_at = backoff;
+            } else if (!backoff || *next_probe_at_ >= *backoff) {
+                s.camera_recovery.next_retry_at = next_probe_at_;
+            } else {
+                s.camera_recovery.next_retry_at = scheduler_.align_up(*backoff);
+            }
+        }
         s.last_probe = last_probe_;
         s.next_probe_at = next_probe_at_;
         s.storage = storage_health_;
@@ -306,6 +322,8 @@ Metrics::Gauges Service::gauges() const {
     g.camera_simulated = s.camera.simulated;
     g.degraded = !s.degraded_reasons.empty();
     g.paused = s.paused;
+    g.camera_ladder = s.camera_recovery.ladder;
+    g.camera_health = s.camera_recovery.health;
     if (archive_) g.catalog_probes = archive_->catalog().totals().probes;
     return g;
 }
@@ -397,13 +415,27 @@ bool Service::ensure_camera() {
         } catch (const CameraError&) {
             connected = false;
         }
-        std::lock_guard lock(mutex_);
-        camera_identity_ = identity;
-        camera_connected_ = connected;
-        calibration_ = std::move(setup.calibration);
-        camera_ = std::move(setup.camera);
-        spdlog::info("event=camera_open backend={} make=\"{}\" model=\"{}\" simulated={} calibration={}",
-                     identity.backend, identity.make, identity.model, identity.simulated, calibration_->id);
+        std::function<CameraHealth()> health = std::move(setup.health);
+        if (!health) {
+            if (auto* ladder = dynamic_cast<RecoveringCamera*>(setup.camera.get())) {
+                health = [ladder] { return ladder->health(); };
+            }
+        }
+        {
+            std::lock_guard lock(mutex_);
+            camera_identity_ = identity;
+            camera_connected_ = connected;
+            calibration_ = std::move(setup.calibration);
+            camera_ = std::move(setup.camera);
+            camera_health_source_ = std::move(health);
+            camera_recovery_ = CameraRecoveryStatus{};
+            camera_recovery_.ladder = static_cast<bool>(camera_health_source_);
+            spdlog::info("event=camera_open backend={} make=\"{}\" model=\"{}\" simulated={} calibration={} "
+                         "recovery_ladder={}",
+                         identity.backend, identity.make, identity.model, identity.simulated, calibration_->id,
+                         camera_recovery_.ladder);
+        }
+        sample_camera_health();
         return true;
     } catch (const std::exception& e) {
         {
@@ -415,6 +447,58 @@ bool Service::ensure_camera() {
         record_failure(FailureKind::camera, std::string("camera_unavailable: ") + e.what());
         return false;
     }
+}
+
+namespace {
+
+// The highest rung whose count grew between two samples of the ladder's health.
+std::optional<RecoveryStep> highest_rung_climbed(const CameraHealth& before, const CameraHealth& after) {
+    if (after.unavailable_episodes > before.unavailable_episodes) return RecoveryStep::unavailable;
+    if (after.autodetects > before.autodetects) return RecoveryStep::autodetect;
+    if (after.usb_resets > before.usb_resets) return RecoveryStep::usb_reset;
+    if (after.reopens > before.reopens) return RecoveryStep::reopen;
+    if (after.retries > before.retries) return RecoveryStep::retry_frame;
+    return std::nullopt;
+}
+
+}  // namespace
+
+void Service::sample_camera_health() {
+    std::function<CameraHealth()> source;
+    {
+        std::lock_guard lock(mutex_);
+        source = camera_health_source_;
+    }
+    if (!source) return;  // no ladder: connected is what the last probe said
+    CameraHealth health;
+    try {
+        health = source();  // outside mutex_: it waits for a frame in progress
+    } catch (const std::exception& e) {
+        spdlog::error("event=camera_health_failed reason=\"{}\"", e.what());
+        return;
+    }
+    const UtcTime now = clock_->now();
+    std::lock_guard lock(mutex_);
+    CameraRecoveryStatus& r = camera_recovery_;
+    const auto climbed = highest_rung_climbed(r.health, health);
+    if (climbed) {
+        r.last_step = climbed;
+        r.last_step_at = now;
+    }
+    const bool new_failure = health.consecutive_failures > r.health.consecutive_failures ||
+                             health.frames_failed > r.health.frames_failed ||
+                             (!health.last_error.empty() && health.last_error != r.health.last_error);
+    if (new_failure) r.last_failure_at = now;
+    r.health = health;
+    r.sampled_at = now;
+    if (!health.available) {
+        r.step = to_string(RecoveryStep::unavailable);
+    } else if (health.consecutive_failures > 0) {
+        r.step = r.last_step ? to_string(*r.last_step) : to_string(RecoveryStep::retry_frame);
+    } else {
+        r.step = "none";
+    }
+    camera_connected_ = health.available;
 }
 
 bool Service::sleep_until_interruptible(UtcTime t) {
@@ -531,6 +615,11 @@ void Service::capture_once(std::optional<UtcTime> slot) {
     spdlog::info("event=probe_start slot={} strategy={}", slot ? format_iso8601_utc(*slot) : "manual",
                  config.camera.strategy);
     PipelineResult result;
+    // Whatever the probe's outcome, the status shows the ladder as it left it.
+    struct HealthSample {
+        Service& s;
+        ~HealthSample() { s.sample_camera_health(); }
+    } health_sample{*this};
     try {
         result = capture_probe(*camera_, *calibration_, pipeline_options(config, previous), *clock_);
     } catch (const CameraError& e) {
@@ -540,8 +629,9 @@ void Service::capture_once(std::optional<UtcTime> slot) {
         }
         {
             std::lock_guard lock(mutex_);
-            camera_connected_ = e.kind() != CameraError::Kind::disconnected ? camera_connected_ : false;
-            if (e.kind() == CameraError::Kind::disconnected || e.kind() == CameraError::Kind::timeout) {
+            // A camera behind the ladder says itself whether it is connected (sampled below).
+            if (!camera_health_source_ &&
+                (e.kind() == CameraError::Kind::disconnected || e.kind() == CameraError::Kind::timeout)) {
                 camera_connected_ = false;
             }
         }
@@ -558,7 +648,7 @@ void Service::capture_once(std::optional<UtcTime> slot) {
     {
         const CameraIdentity identity = camera_->identity();
         std::lock_guard lock(mutex_);
-        camera_connected_ = true;
+        if (!camera_health_source_) camera_connected_ = true;
         camera_identity_ = identity;
     }
     // The probe is complete: archive it even when a stop is pending ("finished, never half-recorded").

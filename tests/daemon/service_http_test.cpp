@@ -97,6 +97,12 @@ TEST_F(ServiceHttp, CapturesOnlyAfterSunriseAndSaysItIsSimulated) {
     EXPECT_TRUE(s["camera"]["simulated"].get<bool>());
     EXPECT_EQ(s["camera"]["backend"], "sim");
     EXPECT_TRUE(s["camera"]["connected"].get<bool>());
+    // The simulator has no recovery ladder: always connected, nothing to recover.
+    EXPECT_FALSE(s["camera"]["recovery"]["ladder"].get<bool>());
+    EXPECT_EQ(s["camera"]["recovery"]["step"], "none");
+    EXPECT_TRUE(s["camera"]["recovery"]["available"].get<bool>());
+    EXPECT_EQ(s["camera"]["recovery"]["consecutive_failures"], 0);
+    EXPECT_TRUE(s["camera"]["recovery"]["next_retry_at"].is_null());
     EXPECT_TRUE(s["state"] == "capturing" || s["state"] == "paused") << s.dump();
     EXPECT_FALSE(s["last_probe"].is_null());
     EXPECT_FALSE(s["next_probe_at"].is_null());
@@ -333,7 +339,9 @@ TEST_F(ServiceHttp, HealthAndPrometheusMetrics) {
     EXPECT_NE(m->get_header_value("Content-Type").find("text/plain"), std::string::npos);
     for (const char* name : {"skyprobe_probes_total ", "skyprobe_frames_total ", "skyprobe_failures_total{kind=\"camera\"}",
                              "skyprobe_probe_duration_seconds_sum", "skyprobe_disk_free_bytes ",
-                             "skyprobe_camera_available 1", "skyprobe_camera_simulated 1", "# TYPE skyprobe_probes_total counter"}) {
+                             "skyprobe_camera_available 1", "skyprobe_camera_simulated 1", "# TYPE skyprobe_probes_total counter",
+                             "skyprobe_camera_recovery_ladder 0", "skyprobe_camera_recovery_steps_total{step=\"reopen\"} 0",
+                             "# TYPE skyprobe_camera_recovery_steps_total counter"}) {
         EXPECT_NE(m->body.find(name), std::string::npos) << name;
     }
 }

@@ -6,6 +6,8 @@
 #include <cstdint>
 #include <string>
 
+#include "skyprobe/capture/recovery.hpp"
+
 namespace skyprobe::daemon {
 
 // Failure kinds are a fixed, small set so label cardinality stays bounded.
@@ -43,6 +45,8 @@ public:
         bool degraded = false;
         bool paused = false;
         std::int64_t catalog_probes = 0;
+        bool camera_ladder = false;  // behind the recovery ladder: camera_health is its last sample
+        CameraHealth camera_health;
     };
     std::string render_prometheus(const Gauges& gauges) const;
 

@@ -17,6 +17,7 @@
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/camera.hpp"
 #include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/recovery.hpp"
 #include "skyprobe/capture/strategy.hpp"
 #include "skyprobe/config/config.hpp"
 #include "skyprobe/daemon/metrics.hpp"
@@ -33,8 +34,17 @@ enum class ServiceState { starting, capturing, sleeping, paused, degraded, stopp
 const char* to_string(ServiceState s);
 
 struct CameraSetup {
+    CameraSetup() = default;
+    CameraSetup(std::unique_ptr<Camera> camera_in, Calibration calibration_in,
+                std::function<CameraHealth()> health_in = {})
+        : camera(std::move(camera_in)), calibration(std::move(calibration_in)), health(std::move(health_in)) {}
     std::unique_ptr<Camera> camera;
     Calibration calibration;
+    // The recovery ladder's state for a camera behind one (RecoveringCamera::health()). The
+    // capture loop calls it only between probes, because health() waits while a frame is taken;
+    // HTTP handlers see the loop's last sample. Empty: the camera's own health() when it is a
+    // RecoveringCamera, else the camera has no ladder and counts as always connected (the simulator).
+    std::function<CameraHealth()> health;
 };
 // Builds the configured camera (simulated for backend "sim"). May throw: the service retries later.
 using CameraFactory = std::function<CameraSetup(const DaemonConfig&, Clock&)>;
@@ -57,6 +67,22 @@ struct LastError {
     std::string message;
 };
 
+// The camera's recovery ladder as the capture loop last saw it.
+struct CameraRecoveryStatus {
+    bool ladder = false;  // false: no recovery ladder (the simulator: always connected)
+    CameraHealth health;  // the ladder's counters and state at `sampled_at`
+    std::optional<UtcTime> sampled_at;
+    // "none" (working), "unavailable" (waiting out the backoff), or while failures are
+    // outstanding on an available camera, the highest rung the last attempt climbed.
+    std::string step = "none";
+    std::optional<RecoveryStep> last_step;  // the highest rung of the latest attempt that climbed one
+    std::optional<UtcTime> last_step_at;
+    std::optional<UtcTime> last_failure_at;  // when health.last_error was last seen to change
+    // While unavailable: the first probe attempt at or after the ladder's backoff, when the
+    // reconnect will actually be tried (the ladder only tries when a frame is asked for).
+    std::optional<UtcTime> next_retry_at;
+};
+
 struct ServiceStatus {
     ServiceState state = ServiceState::starting;
     std::optional<UtcTime> sleeping_until;  // set while sleeping (night / polar night)
@@ -64,6 +90,7 @@ struct ServiceStatus {
     bool paused = false;
     CameraIdentity camera;
     bool camera_connected = false;
+    CameraRecoveryStatus camera_recovery;
     std::optional<ProbeRow> last_probe;
     std::optional<UtcTime> next_probe_at;
     std::int64_t probes_today = 0;  // in the site's time zone
@@ -118,6 +145,8 @@ private:
     void capture_once(std::optional<UtcTime> slot);
     bool sleep_until_interruptible(UtcTime t);
     bool ensure_camera();
+    // Takes the ladder's health (loop thread only, never while a frame is being taken).
+    void sample_camera_health();
     void set_state(ServiceState s, std::optional<UtcTime> until = {});
     void record_failure(FailureKind kind, const std::string& reason);
     void refresh_storage_health();
@@ -143,6 +172,8 @@ private:
     std::optional<Calibration> calibration_;
     CameraIdentity camera_identity_;
     bool camera_connected_ = false;
+    std::function<CameraHealth()> camera_health_source_;  // set with camera_, called by the loop only
+    CameraRecoveryStatus camera_recovery_;
     std::optional<SkyRadianceSummary> previous_summary_;
     ServiceState state_ = ServiceState::starting;
     std::optional<UtcTime> sleeping_until_;
