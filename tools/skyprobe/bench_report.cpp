@@ -28,22 +28,36 @@ std::string optional_pct(const std::optional<double>& v) { return v ? fmt("%.3f"
 
 nlohmann::json optional_json(const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(); }
 
+// The sky error exists only over pixels with a valid sample; a sky without any (twilight through
+// the ND filter) reports it as undefined, never as a 0 that would read as perfect.
+std::optional<double> sky_rms(const SkyMetrics& m) {
+    return m.sky_error_defined() ? std::optional(m.sky_rel_rms) : std::nullopt;
+}
+std::optional<double> sky_p99(const SkyMetrics& m) {
+    return m.sky_error_defined() ? std::optional(m.sky_rel_p99) : std::nullopt;
+}
+std::optional<double> no_sample_rms(const SkyMetrics& m) {
+    return m.no_sample_scored_pixels > 0 ? std::optional(m.no_sample_rel_rms) : std::nullopt;
+}
+std::string optional_csv(const std::optional<double>& v) { return v ? fmt("%.9g", *v) : std::string(); }
+
 }  // namespace
 
 std::string markdown_table(const std::vector<BenchRow>& rows) {
     std::ostringstream out;
     out << "| scene | strategy | merge | frames | capture s | analysis ms | merge ms | demosaic ms | write ms | cpu ms "
-           "| peak MiB | sky rel RMS % | sky rel p99 % | sun energy err % | GHI err % | no-sample % | flags |\n"
-        << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
+           "| peak MiB | sky rel RMS % | sky rel p99 % | sun energy err % | GHI err % | no-sample % "
+           "| no-sample RMS % | flags |\n"
+        << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
     for (const auto& r : rows) {
         out << "| " << r.scene << " | " << r.strategy << " | " << r.merge << " | " << r.frames << " | "
             << fmt("%.2f", r.capture_seconds) << " | " << fmt("%.1f", r.cpu_ms.analysis) << " | "
             << fmt("%.1f", r.cpu_ms.merge) << " | " << fmt("%.1f", r.cpu_ms.demosaic) << " | "
             << fmt("%.1f", r.cpu_ms.write) << " | " << fmt("%.1f", r.cpu_ms.total()) << " | "
-            << fmt("%.0f", r.peak_memory_mib) << " | " << fmt("%.3f", 100.0 * r.metrics.sky_rel_rms) << " | "
-            << fmt("%.3f", 100.0 * r.metrics.sky_rel_p99) << " | " << optional_pct(r.metrics.sun_energy_err) << " | "
+            << fmt("%.0f", r.peak_memory_mib) << " | " << optional_pct(sky_rms(r.metrics)) << " | "
+            << optional_pct(sky_p99(r.metrics)) << " | " << optional_pct(r.metrics.sun_energy_err) << " | "
             << fmt("%.3f", 100.0 * r.metrics.ghi_err) << " | " << fmt("%.4f", 100.0 * r.metrics.no_sample_fraction)
-            << " | " << join(r.flags, " ") << " |\n";
+            << " | " << optional_pct(no_sample_rms(r.metrics)) << " | " << join(r.flags, " ") << " |\n";
     }
     return out.str();
 }
@@ -53,12 +67,15 @@ std::string markdown_table(const DaySummary& day) {
     out << "Day " << day.date << " at " << fmt("%.4f", day.latitude_deg) << ", " << fmt("%.4f", day.longitude_deg)
         << ", every " << fmt("%.0f", day.interval_s) << " s: " << day.slots << " slots, " << day.night_skipped
         << " skipped at night (sun below -6 deg).\n\n"
-        << "| strategy | probes | total frames | total capture s | mean sky rel RMS % | mean sun energy err % "
-           "| mean GHI err % | total cpu s |\n"
-        << "|---|---:|---:|---:|---:|---:|---:|---:|\n";
+        << "| strategy | probes | total frames | total capture s | mean sky rel RMS % | probes without a valid "
+           "sky sample | mean no-sample % | mean sun energy err % | mean GHI err % | total cpu s |\n"
+        << "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
     for (const auto& r : day.rows) {
+        const bool rms_defined = r.probes > r.probes_without_valid_sky;
         out << "| " << r.strategy << " | " << r.probes << " | " << r.total_frames << " | "
-            << fmt("%.1f", r.total_capture_seconds) << " | " << fmt("%.3f", 100.0 * r.mean_sky_rel_rms) << " | "
+            << fmt("%.1f", r.total_capture_seconds) << " | "
+            << (rms_defined ? fmt("%.3f", 100.0 * r.mean_sky_rel_rms) : std::string("n/a")) << " | "
+            << r.probes_without_valid_sky << " | " << fmt("%.3f", 100.0 * r.mean_no_sample_fraction) << " | "
             << optional_pct(r.mean_sun_energy_err) << " | " << fmt("%.3f", 100.0 * r.mean_ghi_err) << " | "
             << fmt("%.1f", r.total_cpu_ms / 1000.0) << " |\n";
     }
@@ -68,17 +85,19 @@ std::string markdown_table(const DaySummary& day) {
 std::string csv(const std::vector<BenchRow>& rows) {
     std::ostringstream out;
     out << "scene,strategy,merge,frames,capture_seconds,cpu_ms_analysis,cpu_ms_merge,cpu_ms_demosaic,cpu_ms_write,"
-           "cpu_ms_total,peak_memory_mib,sky_rel_rms,sky_rel_p99,sun_energy_err,ghi_err,no_sample_fraction,flags\n";
+           "cpu_ms_total,peak_memory_mib,sky_rel_rms,sky_rel_p99,sun_energy_err,ghi_err,no_sample_fraction,"
+           "no_sample_rel_rms,sky_pixels,saturated_pixels,underexposed_pixels,non_finite_pixels,flags\n";
     for (const auto& r : rows) {
         out << r.scene << ',' << r.strategy << ',' << r.merge << ',' << r.frames << ','
             << fmt("%.6g", r.capture_seconds) << ',' << fmt("%.6g", r.cpu_ms.analysis) << ','
             << fmt("%.6g", r.cpu_ms.merge) << ',' << fmt("%.6g", r.cpu_ms.demosaic) << ','
             << fmt("%.6g", r.cpu_ms.write) << ',' << fmt("%.6g", r.cpu_ms.total()) << ','
-            << fmt("%.6g", r.peak_memory_mib) << ',' << fmt("%.9g", r.metrics.sky_rel_rms) << ','
-            << fmt("%.9g", r.metrics.sky_rel_p99) << ','
-            << (r.metrics.sun_energy_err ? fmt("%.9g", *r.metrics.sun_energy_err) : std::string()) << ','
+            << fmt("%.6g", r.peak_memory_mib) << ',' << optional_csv(sky_rms(r.metrics)) << ','
+            << optional_csv(sky_p99(r.metrics)) << ',' << optional_csv(r.metrics.sun_energy_err) << ','
             << fmt("%.9g", r.metrics.ghi_err) << ',' << fmt("%.9g", r.metrics.no_sample_fraction) << ','
-            << join(r.flags, ";") << '\n';
+            << optional_csv(no_sample_rms(r.metrics)) << ',' << r.metrics.sky_pixels << ','
+            << r.metrics.saturated_pixels << ',' << r.metrics.underexposed_pixels << ','
+            << r.metrics.non_finite_pixels << ',' << join(r.flags, ";") << '\n';
     }
     return out.str();
 }
@@ -97,11 +116,19 @@ nlohmann::json to_json(const BenchRow& r) {
               {"write", r.cpu_ms.write},
               {"total", r.cpu_ms.total()}}},
             {"peak_memory_mib", r.peak_memory_mib},
-            {"sky_rel_rms", m.sky_rel_rms},
-            {"sky_rel_p99", m.sky_rel_p99},
+            {"sky_rel_rms", optional_json(sky_rms(m))},
+            {"sky_rel_p99", optional_json(sky_p99(m))},
             {"sun_energy_err", optional_json(m.sun_energy_err)},
+            {"sun_energy_lower_bound", m.sun_energy_lower_bound},
             {"ghi_err", m.ghi_err},
+            {"ghi_lower_bound", m.ghi_lower_bound},
             {"no_sample_fraction", m.no_sample_fraction},
+            {"no_sample_rel_rms", optional_json(no_sample_rms(m))},
+            {"no_sample_scored_pixels", m.no_sample_scored_pixels},
+            {"sky_pixels", m.sky_pixels},
+            {"saturated_pixels", m.saturated_pixels},
+            {"underexposed_pixels", m.underexposed_pixels},
+            {"non_finite_pixels", m.non_finite_pixels},
             {"scored_pixels", m.scored_pixels},
             {"ghi_probe_lux", m.ghi_probe_lux},
             {"ghi_truth_lux", m.ghi_truth_lux},
@@ -118,7 +145,10 @@ nlohmann::json to_json(const DaySummary& day) {
                         {"probes", r.probes},
                         {"total_frames", r.total_frames},
                         {"total_capture_seconds", r.total_capture_seconds},
-                        {"mean_sky_rel_rms", r.mean_sky_rel_rms},
+                        {"mean_sky_rel_rms", r.probes > r.probes_without_valid_sky ? nlohmann::json(r.mean_sky_rel_rms)
+                                                                                   : nlohmann::json()},
+                        {"probes_without_valid_sky", r.probes_without_valid_sky},
+                        {"mean_no_sample_fraction", r.mean_no_sample_fraction},
                         {"mean_sun_energy_err", optional_json(r.mean_sun_energy_err)},
                         {"mean_ghi_err", r.mean_ghi_err},
                         {"total_cpu_ms", r.total_cpu_ms}});
