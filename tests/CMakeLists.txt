@@ -31,9 +31,13 @@ skyprobe_test_area(hdr skyprobe_hdr PkgConfig::OIIO PkgConfig::OPENEXR)
 skyprobe_test_area(storage skyprobe_storage SQLite::SQLite3 PkgConfig::OIIO)
 skyprobe_test_area(daemon skyprobe_daemon_core PkgConfig::HTTPLIB PkgConfig::OIIO)
 if(TARGET skyprobe_ptpip_emulator)
-  skyprobe_test_area(gphoto2 skyprobe_capture skyprobe_hdr skyprobe_ptpip_emulator PkgConfig::GPHOTO2)
+  skyprobe_test_area(gphoto2 skyprobe_capture skyprobe_hdr skyprobe_config skyprobe_ptpip_emulator PkgConfig::GPHOTO2
+    PkgConfig::HTTPLIB)
+  if(TARGET test_gphoto2 AND TARGET skyprobed)
+    add_dependencies(test_gphoto2 skyprobed)  # the end-to-end test runs the daemon binary
+  endif()
 endif()
-skyprobe_test_area(tools skyprobe_capture skyprobe_hdr PkgConfig::OIIO)
+skyprobe_test_area(tools skyprobe_capture skyprobe_hdr skyprobe_ptpip_emulator PkgConfig::OIIO)
 if(TARGET test_tools)
   # The bench's scoring is unit-tested in-process; the bench test runs the CLI binary itself.
   target_sources(test_tools PRIVATE ${PROJECT_SOURCE_DIR}/tools/skyprobe/bench_metrics.cpp)

@@ -29,10 +29,15 @@ CameraSetup make_simulated_camera(const DaemonConfig& config, Clock& clock) {
 // leaks inside libgphoto2) and the USB hotplug monitor living exactly as long as it does.
 class Gphoto2Rig final : public Camera {
 public:
-    Gphoto2Rig(const DaemonConfig& config, Clock& clock) : context_(std::make_unique<Gphoto2Context>()) {
+    Gphoto2Rig(const DaemonConfig& config, const Calibration& calibration, Clock& clock)
+        : context_(std::make_unique<Gphoto2Context>()) {
         Gphoto2Options options;
         options.port = config.camera.port;
         options.model = config.camera.model;
+        // The calibration says the raw's size: no dark test frame at every (re)open to learn it, and
+        // a camera set to another raw size is an error the first frame reports.
+        options.frame_width_px = calibration.width_px;
+        options.frame_height_px = calibration.height_px;
         fallback_.backend = "gphoto2";
         fallback_.model = config.camera.model.empty() ? "(not connected)" : config.camera.model;
         camera_ = std::make_unique<RecoveringCamera>(make_gphoto2_connector(*context_, options, clock), clock);
@@ -51,6 +56,7 @@ public:
     }
     CameraCapabilities capabilities() const override { return camera_->capabilities(); }
     RawFrame capture(const CaptureRequest& request) override { return camera_->capture(request); }
+    CameraHealth health() const { return camera_->health(); }
 
 private:
     std::unique_ptr<Gphoto2Context> context_;
@@ -64,10 +70,12 @@ CameraSetup make_gphoto2_camera(const DaemonConfig& config, Clock& clock) {
         throw std::invalid_argument("calibration_file: is required with camera.backend \"gphoto2\"");
     }
     Calibration calibration = load_calibration(*config.calibration_file);
-    auto rig = std::make_unique<Gphoto2Rig>(config, clock);
+    auto rig = std::make_unique<Gphoto2Rig>(config, calibration, clock);
     spdlog::info("event=gphoto2_camera port={} model=\"{}\" calibration={}", config.camera.port, config.camera.model,
                  calibration.id);
-    return {std::move(rig), std::move(calibration)};
+    // The ladder's state for status and /metrics; the rig lives as long as the setup's camera.
+    const Gphoto2Rig* ladder = rig.get();
+    return {std::move(rig), std::move(calibration), [ladder] { return ladder->health(); }};
 }
 
 }  // namespace
