@@ -30,6 +30,10 @@ skyprobe_test_area(capture skyprobe_capture PkgConfig::OIIO)
 skyprobe_test_area(hdr skyprobe_hdr PkgConfig::OIIO PkgConfig::OPENEXR)
 skyprobe_test_area(storage skyprobe_storage SQLite::SQLite3 PkgConfig::OIIO)
 skyprobe_test_area(daemon skyprobe_daemon_core PkgConfig::HTTPLIB PkgConfig::OIIO)
+if(TARGET test_daemon)
+  # The process tests run skyprobed; the install test installs it and the CLI.
+  add_dependencies(test_daemon skyprobed skyprobe)
+endif()
 if(TARGET skyprobe_ptpip_emulator)
   skyprobe_test_area(gphoto2 skyprobe_capture skyprobe_hdr skyprobe_config skyprobe_ptpip_emulator PkgConfig::GPHOTO2
     PkgConfig::HTTPLIB)

@@ -210,6 +210,8 @@ struct SaturationShape {
     bool cluster = false;
 };
 
+constexpr int kScanBlock = 32;
+
 SaturationShape examine_saturated(const RawFrame& frame, const SkyMask& mask, const RawLimits& lim,
                                   std::uint64_t saturated, const std::optional<SunRegion>& sun) {
     SaturationShape shape;
@@ -219,9 +221,22 @@ SaturationShape examine_saturated(const RawFrame& frame, const SkyMask& mask, co
         // horizon mask is still a blob.
         return x >= 0 && y >= 0 && x < frame.width_px && y < frame.height_px && frame.at(x, y) > lim.sat_above;
     };
+    const std::uint16_t* base = frame.cfa_dn.data();
+    const auto width = static_cast<std::size_t>(frame.width_px);
     for (const auto& span : mask.spans()) {
+        const std::uint16_t* row = base + static_cast<std::size_t>(span.y) * width;
         for (int x = span.x_begin; x < span.x_end && seen < saturated; ++x) {
-            if (frame.at(x, span.y) <= lim.sat_above) continue;
+            // Whole blocks below the limit are skipped with a vectorisable max: the scan costs
+            // about what the counting pass does, not a scalar pass over the frame.
+            if (x + kScanBlock <= span.x_end) {
+                std::uint16_t mx = 0;
+                for (int i = 0; i < kScanBlock; ++i) mx = row[x + i] > mx ? row[x + i] : mx;
+                if (mx <= lim.sat_above) {
+                    x += kScanBlock - 1;
+                    continue;
+                }
+            }
+            if (row[x] <= lim.sat_above) continue;
             ++seen;
             if (sun && sun->contains(x, span.y)) shape.at_sun = true;
             for (int dy = -1; dy <= 1 && !shape.cluster; ++dy) {

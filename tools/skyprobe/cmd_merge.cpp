@@ -22,6 +22,7 @@
 #include "skyprobe/hdr/probe.hpp"
 #include "skyprobe/options.hpp"
 #include "skyprobe/probe_json.hpp"
+#include "skyprobe/site_options.hpp"
 
 namespace skyprobe::cli {
 namespace {
@@ -94,14 +95,9 @@ int cmd_merge(const Args& args) {
     const std::string demosaic = o.get_or("--demosaic", "half");
     if (demosaic != "half" && demosaic != "full") throw UsageError("--demosaic '" + demosaic + "' is not one of: half, full");
     options.demosaic = demosaic == "half" ? DemosaicMode::half_size : DemosaicMode::full_size;
-    const bool site_known = o.has("--lat") || o.has("--lon");
-    if (site_known) {
-        options.site.latitude_deg = o.require_number("--lat");
-        options.site.longitude_deg = o.require_number("--lon");
-        options.site.elevation_m = o.number("--elevation", 0.0);
-        if (std::abs(options.site.latitude_deg) > 90.0) throw UsageError("--lat must be within [-90, 90]");
-        if (std::abs(options.site.longitude_deg) > 180.0) throw UsageError("--lon must be within [-180, 180]");
-    }
+    const std::optional<Site> site = site_options(o);
+    const bool site_known = site.has_value();
+    if (site) options.site = *site;
 
     Calibration calibration;
     try {
