@@ -33,23 +33,54 @@ Validity worse(Validity a, Validity b) { return validity_severity(a) >= validity
 
 struct Converter {
     Matrix3 m{};  // camera RGB (through the ND) -> linear Rec.709 cd/m²
+    std::array<double, 3> luminance_weights{0.2126, 0.7152, 0.0722};
     bool has_horizon = false;
     const Calibration* calibration = nullptr;
 
-    // Writes the calibrated RGB of one camera RGB triple, clipping and counting out-of-range channels.
+    // Writes the calibrated RGB of one camera RGB triple. A channel the matrix drives below zero
+    // (a colour outside the output gamut: noise in dark pixels, or a sharp feature such as the
+    // solar disc seen by one CFA colour of a block) is brought to zero by desaturating the pixel
+    // towards the grey of the same luminance, so its luminance -- and every lux integral of the
+    // probe -- stays exactly what the linear develop gives; clipping the channel alone would add
+    // energy (+0.5% on the sun's disc at full resolution). Only a pixel whose luminance itself is
+    // not positive goes to black.
     void convert(const std::array<double, 3>& cam, float* out, DevelopStats& st) const {
+        std::array<double, 3> v{};
         for (int r = 0; r < 3; ++r) {
-            double v = m[static_cast<std::size_t>(r * 3)] * cam[0] + m[static_cast<std::size_t>(r * 3 + 1)] * cam[1] +
-                       m[static_cast<std::size_t>(r * 3 + 2)] * cam[2];
-            if (!std::isfinite(v) || v > std::numeric_limits<float>::max()) {
-                v = std::numeric_limits<float>::max();
-                ++st.nonfinite_clamped;
-            } else if (v < 0.0) {
-                v = 0.0;
-                ++st.negative_clipped;
-            }
-            out[r] = static_cast<float>(v);
+            v[static_cast<std::size_t>(r)] = m[static_cast<std::size_t>(r * 3)] * cam[0] +
+                                             m[static_cast<std::size_t>(r * 3 + 1)] * cam[1] +
+                                             m[static_cast<std::size_t>(r * 3 + 2)] * cam[2];
         }
+        const double lowest = std::min({v[0], v[1], v[2]});
+        if (lowest < 0.0) {
+            desaturate_into_gamut(v, lowest, st);
+        }
+        for (std::size_t r = 0; r < 3; ++r) {
+            double c = v[r];
+            if (!std::isfinite(c) || c > std::numeric_limits<float>::max()) {
+                c = std::numeric_limits<float>::max();
+                ++st.nonfinite_clamped;
+            }
+            out[r] = static_cast<float>(std::max(0.0, c));
+        }
+    }
+
+    void desaturate_into_gamut(std::array<double, 3>& v, double lowest, DevelopStats& st) const {
+        const double weight_sum = luminance_weights[0] + luminance_weights[1] + luminance_weights[2];
+        const double luminance = luminance_weights[0] * v[0] + luminance_weights[1] * v[1] + luminance_weights[2] * v[2];
+        const double grey = luminance / weight_sum;
+        if (!(grey > 0.0) || !std::isfinite(grey)) {
+            for (double& c : v) {
+                if (c < 0.0) ++st.negative_clipped;
+                c = std::max(0.0, c);
+            }
+            return;
+        }
+        // v' = grey + s (v - grey) keeps the luminance for any s; the largest s with no channel below
+        // zero puts the lowest channel exactly at zero.
+        const double s = grey / (grey - lowest);
+        for (double& c : v) c = grey + s * (c - grey);
+        ++st.gamut_desaturated_px;
     }
     // Full-resolution pixel coordinates of the output pixel's centre (continuous), minus 0.5: the
     // index-like argument Calibration::direction_of_pixel takes.
@@ -178,6 +209,8 @@ Probe develop(const MergedMosaic& mosaic, const Calibration& calibration, Demosa
     }
     Converter conv;
     conv.m = multiply(calibration.camera_to_rgb_cd_m2, calibration.nd_correction);
+    conv.luminance_weights = {calibration.luminance_weights[0], calibration.luminance_weights[1],
+                              calibration.luminance_weights[2]};
     conv.has_horizon = !calibration.horizon_min_elevation_deg.empty();
     conv.calibration = &calibration;
 
@@ -207,15 +240,16 @@ Probe develop(const MergedMosaic& mosaic, const Calibration& calibration, Demosa
     DevelopStats total;
     for (const auto& s : band_stats) {
         total.negative_clipped += s.negative_clipped;
+        total.gamut_desaturated_px += s.gamut_desaturated_px;
         total.nonfinite_clamped += s.nonfinite_clamped;
         total.below_horizon_px += s.below_horizon_px;
     }
     if (total.nonfinite_clamped > 0) {
         spdlog::warn("event=develop_nonfinite_clamped channels={}", total.nonfinite_clamped);
     }
-    spdlog::debug("event=develop mode={} width={} height={} negative_clipped={} below_horizon={}",
-                  half ? "half_size" : "full_size", p.width_px, p.height_px, total.negative_clipped,
-                  total.below_horizon_px);
+    spdlog::debug("event=develop mode={} width={} height={} gamut_desaturated={} negative_clipped={} below_horizon={}",
+                  half ? "half_size" : "full_size", p.width_px, p.height_px, total.gamut_desaturated_px,
+                  total.negative_clipped, total.below_horizon_px);
     if (stats != nullptr) {
         *stats = total;
     }

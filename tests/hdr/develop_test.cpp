@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "hdr/synthetic.hpp"
@@ -101,16 +102,58 @@ TEST(Develop, FullSizeBilinearReproducesAConstantColourAndMasksTheRim) {
     EXPECT_GT(inside, 1200);
 }
 
-TEST(Develop, NegativeChannelsFromTheMatrixAreClippedAndCounted) {
+TEST(Develop, ChannelsBelowZeroAreDesaturatedKeepingTheLuminance) {
     const auto c = colour_calibration();
     // Pure green camera signal: the matrix's negative off-diagonals drive red and blue below zero.
     const MergedMosaic m = constant_mosaic(c, 0.0, 3.0, 0.0);
     DevelopStats stats;
     const Probe p = develop(m, c, DemosaicMode::half_size, {}, &stats);
-    EXPECT_GT(stats.negative_clipped, 0u);
+    EXPECT_GT(stats.gamut_desaturated_px, 0u);
+    EXPECT_EQ(stats.negative_clipped, 0u);
+    const double want_luminance = c.luminance_cd_m2(expected_rgb(c, {0.0, 3.0, 0.0}));
+    ASSERT_GT(want_luminance, 0.0);
+    const std::size_t centre = static_cast<std::size_t>(12 * 32 + 16);
+    const Rgb got{p.rgb_cd_m2[3 * centre], p.rgb_cd_m2[3 * centre + 1], p.rgb_cd_m2[3 * centre + 2]};
+    EXPECT_NEAR(c.luminance_cd_m2(got), want_luminance, 1e-6 * want_luminance);
+    EXPECT_EQ(std::min({got[0], got[1], got[2]}), 0.0);
     for (float v : p.rgb_cd_m2) {
         ASSERT_GE(v, 0.0f);
         ASSERT_TRUE(std::isfinite(v));
+    }
+}
+
+TEST(Develop, APointSourceOnOneCfaColourKeepsItsLuminanceIntegral) {
+    // The sun's disc on a small frame lights one CFA sample of a block: the block's colour is far
+    // outside the gamut. Clipping the negative channels used to add energy to the disc (+0.5% of
+    // the sun's energy at full resolution); the integral must be what the linear develop gives.
+    const auto c = colour_calibration();
+    for (const auto mode : {DemosaicMode::half_size, DemosaicMode::full_size}) {
+        for (const int x : {32, 33}) {  // a red and a green sample of row 24
+            MergedMosaic m = constant_mosaic(c, 2.0, 3.0, 1.5);
+            const std::size_t i = static_cast<std::size_t>(24 * 64 + x);
+            const double background = m.value[i];
+            m.value[i] = 1e6f;
+            const Probe bright = develop(m, c, mode, {});
+            const Probe flat = develop(constant_mosaic(c, 2.0, 3.0, 1.5), c, mode, {});
+            double excess = 0.0;
+            for (std::size_t o = 0; o < bright.validity.size(); ++o) {
+                const Rgb a{bright.rgb_cd_m2[3 * o], bright.rgb_cd_m2[3 * o + 1], bright.rgb_cd_m2[3 * o + 2]};
+                const Rgb b{flat.rgb_cd_m2[3 * o], flat.rgb_cd_m2[3 * o + 1], flat.rgb_cd_m2[3 * o + 2]};
+                excess += c.luminance_cd_m2(a) - c.luminance_cd_m2(b);
+            }
+            // Linear develop: the extra camera signal on colour `col` through the matrices, times the
+            // weight the demosaic gives that one sample summed over the probe's pixels: half size, 1
+            // (a green is half of its block's mean of two); full size, 1 for the pixel itself plus the
+            // bilinear shares of its neighbours (red/blue: 4 x 1/2 + 4 x 1/4, green: 4 x 1/4).
+            Rgb cam{0.0, 0.0, 0.0};
+            const auto col = static_cast<std::size_t>(m.cfa.color(x, 24));
+            cam[col] = 1e6 - background;
+            const double per_sample = c.luminance_cd_m2(expected_rgb(c, cam));
+            const double weight = mode == DemosaicMode::half_size ? (col == 1 ? 0.5 : 1.0) : (col == 1 ? 2.0 : 4.0);
+            const double want = per_sample * weight;
+            EXPECT_NEAR(excess, want, 1e-5 * std::abs(want)) << (mode == DemosaicMode::half_size ? "half" : "full")
+                                                             << " colour " << col;
+        }
     }
 }
 

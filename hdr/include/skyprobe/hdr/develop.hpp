@@ -12,9 +12,13 @@
 namespace skyprobe {
 
 struct DevelopStats {
-    // Channels the colour matrices drove below zero (noise in dark pixels through negative
-    // off-diagonal terms); they are clipped to 0 — a negative radiance has no meaning downstream.
+    // Channels set to 0 because the pixel's luminance itself was not positive (noise in the darkest
+    // pixels) — a negative radiance has no meaning downstream.
     std::uint64_t negative_clipped = 0;
+    // Pixels with a channel the colour matrices drove below zero but a positive luminance (noise, or a
+    // sharp feature such as the sun's disc seen by one CFA colour of a block): desaturated towards the
+    // grey of the same luminance until the lowest channel is 0, so luminance and its integrals are kept.
+    std::uint64_t gamut_desaturated_px = 0;
     // Channels that left float range (never expected: the merged values are bounded); clamped to FLT_MAX.
     std::uint64_t nonfinite_clamped = 0;
     std::uint64_t below_horizon_px = 0;  // inside the circle but under the horizon mask: set outside_image
