@@ -284,7 +284,11 @@ RawFrame SimulatedCamera::render_frame(const ExposureSettings& settings, UtcTime
 
     const float gain = static_cast<float>(sc.gain_electrons_per_dn * 100.0 / settings.iso);
     const float read2 = static_cast<float>(sc.read_noise_dn * sc.read_noise_dn);
-    const float dark_dn = static_cast<float>(sc.dark_current_electrons_per_s * settings.shutter_s) / gain;
+    // Dark current adds its shot noise but not its mean: the camera clamps each frame's black level
+    // to its optical-black (masked) pixels, which collect the same dark charge, so the reported
+    // black_level_dn already includes the mean dark signal -- as on a real 1Ds. (Adding the mean here
+    // left a 3.6 DN bias at 30 s that no black subtraction could remove: 0.1-0.2% on a dark sky.)
+    const float dark_var_dn2 = static_cast<float>(sc.dark_current_electrons_per_s * settings.shutter_s) / (gain * gain);
     const float black = static_cast<float>(sc.black_level_dn);
     const float linear = static_cast<float>(sc.linear_limit_dn);
     const float white = static_cast<float>(sc.white_level_dn);
@@ -321,8 +325,10 @@ RawFrame SimulatedCamera::render_frame(const ExposureSettings& settings, UtcTime
                 const float* r = rows.row[static_cast<int>(sc.cfa.color(x, y))];
                 signal = (r[0] * c.r + r[1] * c.g + r[2] * c.b) * lut_at(vig, n_lut, rho);
             }
-            float v = signal + dark_dn;
-            if (sc.noise) v += std::sqrt(std::max(0.f, v) / gain + read2) * normal_from_counter(key, base + static_cast<std::size_t>(x));
+            float v = signal;
+            if (sc.noise)
+                v += std::sqrt(std::max(0.f, v) / gain + dark_var_dn2 + read2) *
+                     normal_from_counter(key, base + static_cast<std::size_t>(x));
             v += black;
             if (!(v == v) || std::isinf(signal)) {  // NaN or infinite radiance: flag, never cast
                 ++bad;

@@ -549,9 +549,10 @@ double SkyScene::cloud_coverage() const { return impl_->coverage; }
 
 SkySnapshot SkyScene::at(UtcTime t) const {
     auto s = std::make_shared<SkySnapshot::Impl>();
-    s->time = t;
+    const UtcTime scene_time = impl_->config.frozen_at.value_or(t);
+    s->time = scene_time;
     s->env = impl_->env;
-    s->kernel = sim::make_kernel(*impl_, t);
+    s->kernel = sim::make_kernel(*impl_, scene_time);
     return SkySnapshot(std::move(s));
 }
 

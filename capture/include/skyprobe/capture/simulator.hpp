@@ -44,6 +44,11 @@ struct SceneConfig {
     // too bright for the ND filter. Clouds still attenuate it.
     std::optional<double> sun_luminance_cd_m2;
     bool limb_darkening = true;
+    // Accuracy tests only: evaluate the scene at this one instant whatever time is asked for, so the
+    // sun and the clouds stand still across a bracket and every frame sees the same radiance as the
+    // truth image. Empty (the default): the sky moves in real time, as it does on a roof (the sun
+    // drifts about 0.5° during a 2-minute bracket). The camera's clock and timestamps are unaffected.
+    std::optional<UtcTime> frozen_at;
 };
 
 struct SensorConfig {
@@ -54,6 +59,7 @@ struct SensorConfig {
     int quantisation_step_dn = 4;   // 12-bit data on a 0..16380 scale
     double gain_electrons_per_dn = 2.5;  // at ISO 100; scales as 100/ISO
     double read_noise_dn = 6.0;
+    // Its shot noise only: the mean dark signal is in each frame's optical-black-clamped black level.
     double dark_current_electrons_per_s = 0.3;
     bool noise = true;  // off: the expected value, only quantised (noise-free accuracy tests)
     // Camera raw RGB from linear Rec.709 RGB (relative spectral response; white -> (0.70, 1, 0.78)).
