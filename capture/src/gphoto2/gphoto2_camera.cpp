@@ -13,6 +13,7 @@
 #include <spdlog/spdlog.h>
 
 #include "gphoto2_internal.hpp"
+#include "skyprobe/capture/recovery.hpp"
 #include "skyprobe/capture/raw_io.hpp"
 
 namespace skyprobe {
@@ -657,7 +658,8 @@ void Gphoto2Camera::reset_port_and_close() {
     if (!starts_with(impl_->port, "usb:")) {
         throw CameraError(CameraError::Kind::unsupported, "port " + impl_->port + " has no USB device to reset");
     }
-    reset_usb_device(impl_->port);
+    const auto usb = make_libusb_resetter();
+    reset_usb_device(impl_->port, *usb);
 }
 
 }  // namespace skyprobe

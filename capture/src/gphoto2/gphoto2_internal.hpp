@@ -30,8 +30,5 @@ inline int check_gphoto2(int gp_result, const std::string& what) {
     return gp_result;
 }
 
-// Resets the USB device at "usb:BUS,DEV" through libusb. Throws CameraError(disconnected) when
-// the device is not there (it may have come back at a new address: autodetect).
-void reset_usb_device(const std::string& port);
 
 }  // namespace skyprobe

@@ -11,6 +11,7 @@
 #include <spdlog/spdlog.h>
 
 #include "gphoto2_internal.hpp"
+#include "skyprobe/capture/recovery.hpp"
 
 namespace skyprobe {
 
@@ -137,43 +138,73 @@ void throw_gphoto2_error(int gp_result, const std::string& what) {
     throw CameraError(gphoto2_error_kind(gp_result), message);
 }
 
-void reset_usb_device(const std::string& port) {
+namespace {
+
+class LibusbResetter final : public UsbResetter {
+public:
+    Outcome reset(unsigned bus, unsigned address) override {
+        libusb_context* usb = nullptr;
+        if (const int rc = libusb_init(&usb); rc != 0) {
+            return {Result::failed, std::string("libusb_init: ") + libusb_error_name(rc)};
+        }
+        libusb_device** devices = nullptr;
+        const ssize_t count = libusb_get_device_list(usb, &devices);
+        libusb_device_handle* handle = nullptr;
+        bool found = false;
+        int open_rc = LIBUSB_ERROR_NOT_FOUND;
+        for (ssize_t i = 0; i < count; ++i) {
+            if (libusb_get_bus_number(devices[i]) == bus && libusb_get_device_address(devices[i]) == address) {
+                found = true;
+                open_rc = libusb_open(devices[i], &handle);
+                break;
+            }
+        }
+        if (count >= 0) libusb_free_device_list(devices, 1);
+        int reset_rc = open_rc;
+        if (open_rc == 0 && handle) {
+            reset_rc = libusb_reset_device(handle);
+            libusb_close(handle);
+        }
+        libusb_exit(usb);
+        if (!found) return {Result::not_found, ""};
+        if (open_rc != 0) {
+            return {open_rc == LIBUSB_ERROR_ACCESS ? Result::no_access : Result::failed, libusb_error_name(open_rc)};
+        }
+        // NOT_FOUND from the reset itself means the device re-enumerated at a new address.
+        if (reset_rc == 0) return {Result::reset, ""};
+        if (reset_rc == LIBUSB_ERROR_NOT_FOUND) return {Result::re_enumerated, libusb_error_name(reset_rc)};
+        return {reset_rc == LIBUSB_ERROR_ACCESS ? Result::no_access : Result::failed, libusb_error_name(reset_rc)};
+    }
+};
+
+}  // namespace
+
+std::unique_ptr<UsbResetter> make_libusb_resetter() { return std::make_unique<LibusbResetter>(); }
+
+void reset_usb_device(const std::string& port, UsbResetter& usb) {
     unsigned bus = 0;
     unsigned address = 0;
-    if (std::sscanf(port.c_str(), "usb:%u,%u", &bus, &address) != 2) {
+    char rest = 0;
+    if (std::sscanf(port.c_str(), "usb:%u,%u%c", &bus, &address, &rest) != 2) {
         throw CameraError(CameraError::Kind::unsupported, "cannot USB-reset port '" + port + "': not usb:BUS,DEV");
     }
-    libusb_context* usb = nullptr;
-    if (const int rc = libusb_init(&usb); rc != 0) {
-        throw CameraError(CameraError::Kind::disconnected, std::string("libusb_init: ") + libusb_error_name(rc));
-    }
-    libusb_device** devices = nullptr;
-    const ssize_t count = libusb_get_device_list(usb, &devices);
-    libusb_device_handle* handle = nullptr;
-    int rc = LIBUSB_ERROR_NOT_FOUND;
-    bool found = false;
-    for (ssize_t i = 0; i < count; ++i) {
-        if (libusb_get_bus_number(devices[i]) == bus && libusb_get_device_address(devices[i]) == address) {
-            found = true;
-            rc = libusb_open(devices[i], &handle);
+    const UsbResetter::Outcome outcome = usb.reset(bus, address);
+    const std::string detail = outcome.detail.empty() ? "" : " (" + outcome.detail + ")";
+    switch (outcome.result) {
+        case UsbResetter::Result::reset:
+        case UsbResetter::Result::re_enumerated:
+            spdlog::info("event=usb_reset port={} result={}", port,
+                         outcome.result == UsbResetter::Result::reset ? "same_address" : "re_enumerated");
+            return;
+        case UsbResetter::Result::not_found:
+            throw CameraError(CameraError::Kind::disconnected, "no USB device at " + port + " to reset");
+        case UsbResetter::Result::no_access:
+            throw CameraError(CameraError::Kind::disconnected, "libusb reset of " + port + " refused" + detail +
+                                                                   ": permission; see the udev rule in docs/real-rig.md");
+        case UsbResetter::Result::failed:
             break;
-        }
     }
-    if (count >= 0) libusb_free_device_list(devices, 1);
-    if (rc == 0 && handle) {
-        rc = libusb_reset_device(handle);
-        libusb_close(handle);
-    }
-    libusb_exit(usb);
-    if (!found) throw CameraError(CameraError::Kind::disconnected, "no USB device at " + port + " to reset");
-    // NOT_FOUND from the reset itself means the device re-enumerated at a new address: the reset
-    // worked, and the next step (autodetect) finds it.
-    if (rc != 0 && rc != LIBUSB_ERROR_NOT_FOUND) {
-        throw CameraError(CameraError::Kind::disconnected,
-                          "libusb reset of " + port + " failed: " + libusb_error_name(rc) +
-                              (rc == LIBUSB_ERROR_ACCESS ? " (permission: see the udev rule in docs/real-rig.md)" : ""));
-    }
-    spdlog::info("event=usb_reset port={} result={}", port, rc == 0 ? "same_address" : "re_enumerated");
+    throw CameraError(CameraError::Kind::disconnected, "libusb reset of " + port + " failed" + detail);
 }
 
 }  // namespace skyprobe

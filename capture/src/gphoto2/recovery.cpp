@@ -15,8 +15,10 @@ namespace {
 
 class Gphoto2Connector final : public CameraConnector {
 public:
-    Gphoto2Connector(Gphoto2Context& context, Gphoto2Options options, Clock& clock)
-        : context_(context), options_(std::move(options)), clock_(clock) {}
+    Gphoto2Connector(Gphoto2Context& context, Gphoto2Options options, Clock& clock, std::shared_ptr<UsbResetter> usb)
+        : context_(context), options_(std::move(options)), clock_(clock), usb_(std::move(usb)) {
+        if (!usb_) usb_ = make_libusb_resetter();
+    }
 
     std::unique_ptr<Camera> open() override {
         auto camera = std::make_unique<Gphoto2Camera>(context_, options_, clock_);
@@ -29,7 +31,7 @@ public:
         if (port.rfind("usb:", 0) != 0) {
             throw CameraError(CameraError::Kind::unsupported, "port " + port + " is not a USB device: nothing to reset");
         }
-        reset_usb_device(port);
+        reset_usb_device(port, *usb_);
     }
 
     std::unique_ptr<Camera> autodetect() override {
@@ -50,14 +52,15 @@ private:
     Gphoto2Context& context_;
     Gphoto2Options options_;
     Clock& clock_;
+    std::shared_ptr<UsbResetter> usb_;
     std::string last_port_;
 };
 
 }  // namespace
 
 std::unique_ptr<CameraConnector> make_gphoto2_connector(Gphoto2Context& context, Gphoto2Options options,
-                                                        Clock& clock) {
-    return std::make_unique<Gphoto2Connector>(context, std::move(options), clock);
+                                                        Clock& clock, std::shared_ptr<UsbResetter> usb) {
+    return std::make_unique<Gphoto2Connector>(context, std::move(options), clock, std::move(usb));
 }
 
 const char* to_string(RecoveryStep step) {

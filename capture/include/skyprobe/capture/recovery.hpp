@@ -36,10 +36,35 @@ public:
     virtual std::string describe() const = 0;  // the port, for log lines
 };
 
+// The USB reset rung's access to the bus: libusb in the real rig, a scripted stand-in in tests
+// (there is no USB camera on a test machine, so the rung's decisions are tested through this).
+class UsbResetter {
+public:
+    enum class Result {
+        reset,          // libusb_reset_device succeeded; the device kept its address
+        re_enumerated,  // the reset worked and the device came back at a new address
+        not_found,      // no device at that bus and address
+        no_access,      // the device may not be opened (permissions: the udev rule)
+        failed          // anything else; `detail` says what libusb said
+    };
+    struct Outcome {
+        Result result = Result::failed;
+        std::string detail;  // libusb's error name, when there is one
+    };
+    virtual ~UsbResetter() = default;
+    virtual Outcome reset(unsigned bus, unsigned address) = 0;
+};
+std::unique_ptr<UsbResetter> make_libusb_resetter();
+// Resets the device at "usb:BUS,DEV". Throws CameraError: unsupported for another kind of port,
+// disconnected when the device is not there (autodetect is next), cannot be opened (the message
+// names the udev rule) or the reset failed.
+void reset_usb_device(const std::string& port, UsbResetter& usb);
+
 // Gphoto2Camera behind the ladder. A configured `usb:BUS,DEV` port follows the camera to its new
-// address after an autodetect; ptpip: ports are re-opened at the same address.
+// address after an autodetect; ptpip: ports are re-opened at the same address. `usb` is the reset
+// rung's access to the bus (null: libusb).
 std::unique_ptr<CameraConnector> make_gphoto2_connector(Gphoto2Context& context, Gphoto2Options options,
-                                                        Clock& clock);
+                                                        Clock& clock, std::shared_ptr<UsbResetter> usb = nullptr);
 
 enum class RecoveryStep { retry_frame, reopen, usb_reset, autodetect, unavailable };
 const char* to_string(RecoveryStep step);
