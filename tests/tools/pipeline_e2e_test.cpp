@@ -196,6 +196,64 @@ Comparison compare_with_truth(const ProbeRun& run, double tolerance) {
     return c;
 }
 
+// The sensor model itself, one long frame: with noise off each raw sample is the truth through the
+// optics and the sensor, rounded to the 4 DN step, so it is within half a step of the expectation.
+// (Before the dark current's mean was left to the black level, a 30 s frame carried 3.6 DN more.)
+TEST(Simulator, NoiseFreeFrameIsTheTruthWithinHalfAQuantisationStep) {
+    SceneConfig scene;
+    scene.site = {34.02, -118.29, 100.0};
+    SimRigConfig rig = SimRigConfig::with_size(kWidth, kHeight);
+    rig.sensor.noise = false;
+    ManualClock clock(parse_iso8601("2026-06-21T19:50:00Z"));
+    SimulatedCamera camera(scene, rig, clock);
+    const Calibration cal = camera.true_calibration();
+    const ExposureSettings settings{16.0, 30.0, 100};
+    const RawFrame frame = camera.render_frame(settings, clock.now(), clock.now() + seconds_to_duration(30.0));
+    const TruthImage truth = camera.render_truth(SimulatedCamera::scene_time(frame));
+    const Matrix3 to_camera = invert(multiply(cal.camera_to_rgb_cd_m2, cal.nd_correction));
+    const double half_step_dn = rig.sensor.quantisation_step_dn / 2.0;
+    std::uint64_t compared = 0, outside = 0;
+    double sum_error_dn = 0.0;
+    for (int y = 0; y < kHeight; ++y) {
+        for (int x = 0; x < kWidth; ++x) {
+            const auto d = cal.direction_of_pixel(x, y);
+            if (!d || (x % 7 && y % 7)) continue;  // a sparse sample is plenty
+            const double rho = std::hypot(x + 0.5 - cal.fisheye.center_x_px, y + 0.5 - cal.fisheye.center_y_px) /
+                               cal.fisheye.radius_px;
+            const double want_dn = multiply(to_camera, truth.at(x, y))[static_cast<std::size_t>(frame.cfa.color(x, y))] *
+                                   exposure_factor(settings) * cal.vignetting_at(settings.f_number, rho);
+            const int raw = frame.cfa_dn[static_cast<std::size_t>(y) * kWidth + static_cast<std::size_t>(x)];
+            const double got_dn = raw - frame.black_level_dn;
+            if (want_dn < 500.0 || raw > rig.sensor.linear_limit_dn - 100) continue;  // the linear range only
+            ++compared;
+            sum_error_dn += got_dn - want_dn;
+            // Float evaluation inside the simulator: a little slack on top of the half step.
+            if (std::abs(got_dn - want_dn) > half_step_dn + 1e-4 * want_dn) ++outside;
+        }
+    }
+    ASSERT_GT(compared, 5000u);
+    EXPECT_EQ(outside, 0u);
+    EXPECT_LT(std::abs(sum_error_dn / static_cast<double>(compared)), 0.2) << "mean error, DN";
+}
+
+TEST(Simulator, AFrozenSceneIsTheSameSkyAtEveryTime) {
+    SceneConfig scene;
+    scene.site = {34.02, -118.29, 100.0};
+    scene.weather = WeatherPreset::broken;  // clouds move with the wind too
+    scene.frozen_at = parse_iso8601("2026-06-21T19:50:00Z");
+    const SkyScene frozen(scene);
+    const SkySnapshot a = frozen.at(parse_iso8601("2026-06-21T19:50:00Z"));
+    const SkySnapshot b = frozen.at(parse_iso8601("2026-06-21T19:52:00Z"));
+    EXPECT_EQ(a.sun().azimuth_deg, b.sun().azimuth_deg);
+    for (const SkyDirection d : {SkyDirection{10.0, 30.0}, SkyDirection{200.0, 60.0}, SkyDirection{95.0, 5.0}}) {
+        EXPECT_EQ(a.luminance_cd_m2(d), b.luminance_cd_m2(d));
+    }
+    scene.frozen_at.reset();
+    const SkyScene moving(scene);
+    EXPECT_NE(moving.at(parse_iso8601("2026-06-21T19:50:00Z")).sun().azimuth_deg,
+              moving.at(parse_iso8601("2026-06-21T19:52:00Z")).sun().azimuth_deg);
+}
+
 TEST(EndToEnd, NoiseFreeProbeMatchesTruthOnEveryValidSkyPixel) {
     // The sun just above the horizon with its disc at high-sun brightness: the sky's dark side
     // against the sun spans more than 22 stops. bracket1 (1 stop apart) gives every pixel a sample
