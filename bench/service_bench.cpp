@@ -72,25 +72,37 @@ void BM_ServiceOverheadPerProbe(benchmark::State& state) {
     fs::remove_all(dir);
 }
 BENCHMARK(BM_ServiceOverheadPerProbe)->Arg(1200)->Arg(2808)->Unit(benchmark::kMillisecond)->Iterations(8);
+// The full 5616 x 3744 (21 MP) frame of the reference body: fewer iterations, each is ~10^8 bytes.
+BENCHMARK(BM_ServiceOverheadPerProbe)->Arg(5616)->Unit(benchmark::kMillisecond)->Iterations(3);
 
-// A running daemon on the simulator (60x clock, in daylight: it captures continuously).
+// A running daemon on the simulator, in daylight: it captures every interval.
 struct RunningService {
     fs::path dir;
     std::unique_ptr<Service> service;
-    explicit RunningService(const std::string& tag, double speed = 60.0) : dir(bench_dir(tag)) {
+    struct Setup {
+        double speed = 60.0;
+        double interval_s = 60.0;
+        int width_px = 600;
+        int http_worker_nice = HttpOptions{}.worker_nice;
+        std::uint64_t download_bytes_per_s = 0;
+    };
+    RunningService(const std::string& tag, Setup setup) : dir(bench_dir(tag)) {
         spdlog::set_level(spdlog::level::warn);
         DaemonConfig c;
         c.site.site = kSite;
-        c.camera.simulator.width_px = 600;
-        c.camera.simulator.height_px = 400;
+        c.camera.simulator.width_px = setup.width_px;
+        c.camera.simulator.height_px = setup.width_px * 2 / 3;
         c.camera.simulator.timing = "modern";
-        c.clock.speed = speed;
+        c.schedule.interval_s = setup.interval_s;
+        c.clock.speed = setup.speed;
         c.clock.start = parse_iso8601("2026-06-21T10:00:30Z");
         c.storage.data_dir = dir / "data";
         c.storage.min_free_bytes = 1;
         c.http.listen = "127.0.0.1:0";
         ServiceOptions o;
         o.config = c;
+        o.http_worker_nice = setup.http_worker_nice;
+        o.http_download_bytes_per_s = setup.download_bytes_per_s;
         service = std::make_unique<Service>(std::move(o));
         service->start();
         while (service->catalog().totals().probes < 1) std::this_thread::sleep_for(std::chrono::milliseconds(20));
@@ -103,7 +115,7 @@ struct RunningService {
 
 void BM_StatusRequestsWhileCapturing(benchmark::State& state) {
     static std::unique_ptr<RunningService> running;
-    if (state.thread_index() == 0) running = std::make_unique<RunningService>("status");
+    if (state.thread_index() == 0) running = std::make_unique<RunningService>("status", RunningService::Setup{});
     // Other threads wait for the service: Google Benchmark starts all threads together.
     while (!running || !running->service) std::this_thread::sleep_for(std::chrono::milliseconds(5));
     httplib::Client client("127.0.0.1", running->service->http_port());
@@ -126,12 +138,23 @@ void BM_StatusRequestsWhileCapturing(benchmark::State& state) {
 }
 BENCHMARK(BM_StatusRequestsWhileCapturing)->Threads(2)->UseRealTime()->MinTime(3.0);
 
-// The schedule's lateness (probe start - slot) over ~10 s real (10 slots at 60x), with 0 or 2
-// threads downloading the latest EXR in a loop. Reported in real milliseconds.
+// The schedule's lateness (probe start - slot) in real time, as a real camera runs it: a 1x clock,
+// 600 x 400 frames (a probe's CPU stays well inside the interval on a loaded 2-core machine), a
+// probe every 5 s for 40 s (8 slots), with 0 or 2
+// threads downloading the latest EXR over loopback as fast as they can.
+// Args: downloaders, the HTTP threads' nice increment (0: the capture loop's own priority, as
+// before they were lowered), the download cap in MB/s (0: none).
 void BM_ScheduleJitter(benchmark::State& state) {
     const int downloaders = static_cast<int>(state.range(0));
+    RunningService::Setup setup;
+    setup.speed = 1.0;
+    setup.interval_s = 5.0;
+    setup.width_px = 600;
+    setup.http_worker_nice = static_cast<int>(state.range(1));
+    setup.download_bytes_per_s = static_cast<std::uint64_t>(state.range(2)) * 1000000u;
+    constexpr auto kWindow = std::chrono::seconds(40);
     for (auto _ : state) {
-        RunningService running("jitter" + std::to_string(downloaders));
+        RunningService running("jitter" + std::to_string(downloaders), setup);
         std::atomic<bool> stop{false};
         std::atomic<std::uint64_t> bytes{0};
         std::vector<std::thread> threads;
@@ -145,8 +168,12 @@ void BM_ScheduleJitter(benchmark::State& state) {
             });
         }
         const auto before = running.service->metrics().schedule_lateness();
-        std::this_thread::sleep_for(std::chrono::seconds(10));
+        const auto skipped_before = running.service->metrics().skipped_slots();
+        const auto t0 = std::chrono::steady_clock::now();
+        std::this_thread::sleep_for(kWindow);
         const auto after = running.service->metrics().schedule_lateness();
+        const double window_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        const double download_mb = static_cast<double>(bytes) / 1e6;
         stop = true;
         for (auto& t : threads) t.join();
         const double real_per_clock = running.service->clock().real_seconds_per_clock_second();
@@ -157,11 +184,19 @@ void BM_ScheduleJitter(benchmark::State& state) {
         state.counters["slots"] = n;
         state.counters["lateness_mean_real_ms"] = mean_clock_s * real_per_clock * 1e3;
         state.counters["lateness_max_real_ms"] = after.max_s * real_per_clock * 1e3;
-        state.counters["download_MB_per_s"] = static_cast<double>(bytes) / 1e6 / 10.0;
-        state.counters["skipped_slots"] = static_cast<double>(running.service->metrics().skipped_slots());
+        state.counters["download_MB_per_s"] = download_mb / window_s;
+        state.counters["skipped_slots"] =
+            static_cast<double>(running.service->metrics().skipped_slots() - skipped_before);
     }
 }
-BENCHMARK(BM_ScheduleJitter)->Arg(0)->Arg(2)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_ScheduleJitter)
+    ->ArgNames({"downloaders", "nice", "cap_MBps"})
+    ->Args({0, 10, 0})
+    ->Args({2, 0, 0})
+    ->Args({2, 10, 0})
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 }  // namespace
 

@@ -1,13 +1,19 @@
 #include "skyprobe/daemon/http_api.hpp"
 
 #include <fcntl.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <charconv>
+#include <condition_variable>
+#include <cstring>
 #include <ctime>
+#include <deque>
+#include <mutex>
 #include <set>
 
 #include <httplib.h>
@@ -41,7 +47,94 @@ std::string http_date(std::int64_t unix_seconds) {
     return buf;
 }
 
+bool lower_current_thread_priority(int increment) {
+    if (increment <= 0) return true;
+    const auto tid = static_cast<id_t>(::gettid());
+    errno = 0;
+    const int current = ::getpriority(PRIO_PROCESS, tid);
+    if (current == -1 && errno != 0) return false;
+    return ::setpriority(PRIO_PROCESS, tid, std::min(19, current + increment)) == 0;
+}
+
+// All downloads together at most `bytes_per_s`: each chunk books its send time on one shared
+// timeline and its HTTP thread sleeps until then. Real (steady) time on purpose: bandwidth is a
+// property of the link, not of the (possibly accelerated) observatory clock.
+class DownloadThrottle {
+public:
+    explicit DownloadThrottle(std::uint64_t bytes_per_s) : bytes_per_s_(static_cast<double>(bytes_per_s)) {}
+    void acquire(std::size_t bytes) {
+        if (bytes_per_s_ <= 0.0) return;
+        std::chrono::steady_clock::time_point send_at;
+        {
+            std::lock_guard lock(mutex_);
+            const auto now = std::chrono::steady_clock::now();
+            if (next_ < now) next_ = now;  // idle time is not banked as a burst
+            send_at = next_;
+            next_ += std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                std::chrono::duration<double>(static_cast<double>(bytes) / bytes_per_s_));
+        }
+        std::this_thread::sleep_until(send_at);
+    }
+
+private:
+    double bytes_per_s_;
+    std::mutex mutex_;
+    std::chrono::steady_clock::time_point next_{};
+};
+
 namespace {
+
+// httplib's fixed pool, with every worker lowered below the capture loop's priority before it
+// takes its first connection, so a CPU-bound burst of downloads yields to a probe.
+class LowPriorityPool final : public httplib::TaskQueue {
+public:
+    LowPriorityPool(std::size_t threads, int nice_increment) {
+        for (std::size_t i = 0; i < threads; ++i) {
+            threads_.emplace_back([this, nice_increment] {
+                if (!lower_current_thread_priority(nice_increment)) {
+                    spdlog::warn("event=http_priority_unchanged reason=\"{}\"", std::strerror(errno));
+                }
+                work();
+            });
+        }
+    }
+    ~LowPriorityPool() override = default;
+    void enqueue(std::function<void()> fn) override {
+        {
+            std::lock_guard lock(mutex_);
+            jobs_.push_back(std::move(fn));
+        }
+        cond_.notify_one();
+    }
+    void shutdown() override {
+        {
+            std::lock_guard lock(mutex_);
+            shutdown_ = true;
+        }
+        cond_.notify_all();
+        for (auto& t : threads_) t.join();
+    }
+
+private:
+    void work() {
+        while (true) {
+            std::function<void()> fn;
+            {
+                std::unique_lock lock(mutex_);
+                cond_.wait(lock, [this] { return shutdown_ || !jobs_.empty(); });
+                if (shutdown_ && jobs_.empty()) return;
+                fn = std::move(jobs_.front());
+                jobs_.pop_front();
+            }
+            fn();
+        }
+    }
+    std::vector<std::thread> threads_;
+    std::deque<std::function<void()>> jobs_;
+    bool shutdown_ = false;
+    std::mutex mutex_;
+    std::condition_variable cond_;
+};
 
 constexpr std::size_t kMaxParamBytes = 256;
 constexpr std::size_t kStreamChunkBytes = 64 * 1024;
@@ -257,7 +350,7 @@ bool ranges_satisfiable(const httplib::Ranges& ranges, std::uint64_t size) {
 
 void serve_file(const httplib::Request& req, httplib::Response& res, const Archive& archive,
                 const std::string& relative_path, const std::string& content_type, const std::string& download_name,
-                const std::string& etag_seed) {
+                const std::string& etag_seed, const std::shared_ptr<DownloadThrottle>& throttle) {
     if (relative_path.empty() || !is_safe_relative_path(relative_path)) {
         throw ApiError{404, "file_not_found", "this probe has no such file"};
     }
@@ -288,10 +381,11 @@ void serve_file(const httplib::Request& req, httplib::Response& res, const Archi
     }
     res.status = req.ranges.empty() ? 200 : 206;
     res.set_content_provider(static_cast<std::size_t>(file->size), content_type,
-                             [file](std::size_t offset, std::size_t length, httplib::DataSink& sink) {
+                             [file, throttle](std::size_t offset, std::size_t length, httplib::DataSink& sink) {
                                  std::vector<char> buf(std::min(length, kStreamChunkBytes));
                                  const ssize_t n = ::pread(file->fd, buf.data(), buf.size(), static_cast<off_t>(offset));
                                  if (n <= 0) return false;
+                                 throttle->acquire(static_cast<std::size_t>(n));
                                  return sink.write(buf.data(), static_cast<std::size_t>(n));
                              });
 }
@@ -320,15 +414,19 @@ std::string download_base(const ProbeRow& row) {
 }  // namespace
 
 HttpApi::HttpApi(Service& service, HttpOptions options)
-    : service_(service), options_(std::move(options)), server_(std::make_unique<httplib::Server>()) {
+    : service_(service),
+      options_(std::move(options)),
+      throttle_(std::make_shared<DownloadThrottle>(options_.download_bytes_per_s)),
+      server_(std::make_unique<httplib::Server>()) {
     install_routes();
 }
 
 HttpApi::~HttpApi() { stop(); }
 
 void HttpApi::start() {
-    const int threads = options_.threads;
-    server_->new_task_queue = [threads] { return new httplib::ThreadPool(static_cast<std::size_t>(threads)); };
+    const auto threads = static_cast<std::size_t>(std::max(1, options_.threads));
+    const int nice = options_.worker_nice;
+    server_->new_task_queue = [threads, nice] { return new LowPriorityPool(threads, nice); };
     server_->set_read_timeout(options_.read_timeout_s, 0);
     server_->set_write_timeout(options_.write_timeout_s, 0);
     server_->set_idle_interval(0, 100000);
@@ -347,7 +445,12 @@ void HttpApi::start() {
         }
         port_ = options_.port;
     }
-    thread_ = std::thread([this] { server_->listen_after_bind(); });
+    thread_ = std::thread([this, nice] {
+        lower_current_thread_priority(nice);  // the accept loop, like the workers
+        server_->listen_after_bind();
+    });
+    spdlog::info("event=http_threads workers={} nice_increment={} download_bytes_per_s={}", threads, nice,
+                 options_.download_bytes_per_s);
 }
 
 void HttpApi::stop() {
@@ -358,6 +461,7 @@ void HttpApi::stop() {
 void HttpApi::install_routes() {
     auto& s = *server_;
     Service& svc = service_;
+    const std::shared_ptr<DownloadThrottle> throttle = throttle_;
 
     // Wraps a handler so every ApiError and exception becomes a JSON error with its status.
     auto guarded = [](auto handler) {
@@ -473,7 +577,7 @@ void HttpApi::install_routes() {
         }
         send_json(res, 200, body);
     }));
-    s.Get(R"(/api/v1/probes/([^/]+))", guarded([&svc](const httplib::Request& req, httplib::Response& res) {
+    s.Get(R"(/api/v1/probes/([^/]+))", guarded([&svc, throttle](const httplib::Request& req, httplib::Response& res) {
         check_params(req, {});
         std::string name = req.matches[1];
         std::string ext;
@@ -502,11 +606,12 @@ void HttpApi::install_routes() {
         }
         if (ext == ".exr") {
             serve_file(req, res, svc.archive(), row->exr_path, "image/x-exr", download_base(*row) + ".exr",
-                       row->exr_sha256.empty() ? "exr-" + std::to_string(row->id) : row->exr_sha256);
+                       row->exr_sha256.empty() ? "exr-" + std::to_string(row->id) : row->exr_sha256, throttle);
         } else {
             if (row->jpeg_path.empty()) throw ApiError{404, "no_preview", "this probe has no JPEG preview"};
             serve_file(req, res, svc.archive(), row->jpeg_path, "image/jpeg", "",
-                       "jpg-" + (row->exr_sha256.empty() ? std::to_string(row->id) : row->exr_sha256.substr(0, 32)));
+                       "jpg-" + (row->exr_sha256.empty() ? std::to_string(row->id) : row->exr_sha256.substr(0, 32)),
+                       throttle);
         }
     }));
 

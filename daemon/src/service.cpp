@@ -152,6 +152,8 @@ void Service::start() {
         HttpOptions http;
         http.host = address.host;
         http.port = address.port;
+        http.worker_nice = options_.http_worker_nice;
+        http.download_bytes_per_s = options_.http_download_bytes_per_s;
         http_ = std::make_unique<HttpApi>(*this, http);
         http_->start();
         spdlog::info("event=http_listening url={}/api/v1/status", base_url());
@@ -519,10 +521,21 @@ bool Service::sleep_until_interruptible(UtcTime t) {
     }
 }
 
+void Service::check_wake_up(UtcTime expected) {
+    const UtcTime now = clock_->now();
+    std::optional<ClockJump> jump;
+    {
+        std::lock_guard lock(mutex_);
+        jump = scheduler_.check_clock(expected, now);
+    }
+    if (jump) {
+        spdlog::warn("event=clock_jump expected={} now={} jump_s={:.3f}", format_iso8601_utc(expected),
+                     format_iso8601_utc(now), duration_to_seconds(jump->amount));
+    }
+}
+
 void Service::loop() {
     spdlog::info("event=capture_loop_started");
-    UtcTime last_wake_expected = clock_->now();
-    bool have_expected = false;
     while (true) {
         clock_->reset_interrupt();
         bool capture_now = false;
@@ -536,18 +549,6 @@ void Service::loop() {
         }
         notifier_.watchdog();
         const UtcTime now = clock_->now();
-        if (have_expected) {
-            std::optional<ClockJump> jump;
-            {
-                std::lock_guard lock(mutex_);
-                jump = scheduler_.check_clock(last_wake_expected, now);
-            }
-            if (jump) {
-                spdlog::warn("event=clock_jump expected={} now={} jump_s={:.3f}", format_iso8601_utc(last_wake_expected),
-                             format_iso8601_utc(now), duration_to_seconds(jump->amount));
-            }
-            have_expected = false;
-        }
         maybe_enforce_retention(now);
         if (capture_now) {
             capture_once(std::nullopt);
@@ -574,8 +575,7 @@ void Service::loop() {
                   night ? std::optional<UtcTime>(plan.at) : std::nullopt);
         if (night) notify_status();
         if (!sleep_until_interruptible(plan.at)) continue;  // woken: stop, control or reload
-        last_wake_expected = plan.at;
-        have_expected = true;
+        check_wake_up(plan.at);  // right after the sleep: a probe's own duration is no clock jump
         if (plan.kind == Plan::Kind::recheck) continue;
         set_state(ServiceState::capturing);
         capture_once(plan.at);

@@ -97,11 +97,17 @@ inline bool wait_for(const std::function<bool()>& done, std::chrono::millisecond
 
 inline fs::path skyprobed_path() { return fs::path(SKYPROBE_BINARY_DIR) / "daemon" / "skyprobed"; }
 
-// skyprobed as a child process, its stderr (the log) in a file.
+// skyprobed as a child process, its stderr (the log) in a file; `env` adds NAME=VALUE entries to
+// the inherited environment.
 class Daemon {
 public:
-    Daemon(const std::vector<std::string>& args, const fs::path& log) : log_(log) {
-        std::vector<std::string> argv_storage{skyprobed_path().string()};
+    Daemon(const std::vector<std::string>& args, const fs::path& log, const std::vector<std::string>& env = {},
+           const fs::path& program = skyprobed_path())
+        : log_(log) {
+        std::vector<std::string> env_storage;
+        for (char** e = environ; *e; ++e) env_storage.emplace_back(*e);
+        env_storage.insert(env_storage.end(), env.begin(), env.end());
+        std::vector<std::string> argv_storage{program.string()};
         argv_storage.insert(argv_storage.end(), args.begin(), args.end());
         pid_ = fork();
         if (pid_ == 0) {
@@ -113,7 +119,10 @@ public:
             std::vector<char*> argv;
             for (auto& a : argv_storage) argv.push_back(a.data());
             argv.push_back(nullptr);
-            execv(argv[0], argv.data());
+            std::vector<char*> envp;
+            for (auto& e : env_storage) envp.push_back(e.data());
+            envp.push_back(nullptr);
+            execve(argv[0], argv.data(), envp.data());
             _exit(127);
         }
     }

@@ -3,6 +3,7 @@
 // limit keep clients from stalling capture; files are streamed from the archive, never loaded whole.
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <thread>
@@ -22,7 +23,14 @@ struct HttpOptions {
     int read_timeout_s = 5;
     int write_timeout_s = 10;
     std::size_t max_payload_bytes = 64 * 1024;
+    // Serving files must never delay a probe: the HTTP threads (workers and the accept loop) run
+    // this much nicer than the capture loop (0: the same priority; raising nice needs no
+    // privilege), and downloads together are capped at this rate (0: no cap).
+    int worker_nice = 10;
+    std::uint64_t download_bytes_per_s = 0;
 };
+
+class DownloadThrottle;
 
 class HttpApi {
 public:
@@ -38,10 +46,15 @@ private:
     void install_routes();
     Service& service_;
     HttpOptions options_;
+    std::shared_ptr<DownloadThrottle> throttle_;
     std::unique_ptr<httplib::Server> server_;
     std::thread thread_;
     int port_ = 0;
 };
+
+// Raises the calling thread's nice value by `increment` (Linux: nice is per thread). Returns
+// false, with errno set, when the system refuses.
+bool lower_current_thread_priority(int increment);
 
 // Constant-time comparison of a bearer token (no early exit on the first differing byte).
 bool tokens_equal(const std::string& a, const std::string& b);

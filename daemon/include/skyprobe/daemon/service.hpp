@@ -20,6 +20,7 @@
 #include "skyprobe/capture/recovery.hpp"
 #include "skyprobe/capture/strategy.hpp"
 #include "skyprobe/config/config.hpp"
+#include "skyprobe/daemon/http_api.hpp"
 #include "skyprobe/daemon/metrics.hpp"
 #include "skyprobe/daemon/scheduler.hpp"
 #include "skyprobe/daemon/systemd_notify.hpp"
@@ -27,8 +28,6 @@
 #include "skyprobe/storage/archive.hpp"
 
 namespace skyprobe::daemon {
-
-class HttpApi;
 
 enum class ServiceState { starting, capturing, sleeping, paused, degraded, stopping };
 const char* to_string(ServiceState s);
@@ -60,6 +59,9 @@ struct ServiceOptions {
     std::shared_ptr<StorageIo> storage_io;             // null: the real file system
     std::shared_ptr<FreeSpaceProbe> free_space;        // null: statvfs
     bool serve_http = true;
+    // The HTTP threads' nice increment and the downloads' bandwidth cap (HttpOptions).
+    int http_worker_nice = HttpOptions{}.worker_nice;
+    std::uint64_t http_download_bytes_per_s = HttpOptions{}.download_bytes_per_s;
 };
 
 struct LastError {
@@ -144,6 +146,8 @@ private:
     void loop();
     void capture_once(std::optional<UtcTime> slot);
     bool sleep_until_interruptible(UtcTime t);
+    // After a sleep to `expected`: logs a clock jump when the wake-up is far off.
+    void check_wake_up(UtcTime expected);
     bool ensure_camera();
     // Takes the ladder's health (loop thread only, never while a frame is being taken).
     void sample_camera_health();
