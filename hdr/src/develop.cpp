@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <array>
+#include <cstdint>
+#include <initializer_list>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -10,6 +12,10 @@
 #include <vector>
 
 #include <spdlog/spdlog.h>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 namespace skyprobe {
 
@@ -132,18 +138,132 @@ void develop_half(const MergedMosaic& m, const Converter& conv, Probe& p, std::a
     });
 }
 
-void develop_full(const MergedMosaic& m, const Converter& conv, Probe& p, std::array<DevelopStats, 2>& stats) {
+// A full-size probe is 270 MB of fresh memory. With transparent huge pages on request only (the
+// common "madvise" setting) the first touch takes one page fault per 4 KiB -- 67,000 of them, which
+// cost more than the demosaic itself. Asking for huge pages before the first touch makes that ~130.
+// Only a hint: where it is refused or unavailable nothing changes.
+template <class T>
+void reserve_with_huge_pages(std::vector<T>& v, std::size_t count) {
+    v.reserve(count);
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    constexpr std::uintptr_t kHugePage = 2u << 20;
+    const std::size_t bytes = count * sizeof(T);
+    if (bytes < 4 * kHugePage) return;
+    const auto begin = reinterpret_cast<std::uintptr_t>(v.data());
+    const std::uintptr_t first = (begin + kHugePage - 1) & ~(kHugePage - 1);
+    const std::uintptr_t last = (begin + bytes) & ~(kHugePage - 1);
+    if (last > first) (void)madvise(reinterpret_cast<void*>(first), last - first, MADV_HUGEPAGE);
+#endif
+}
+
+// A 2x2 Bayer layout: the two greens on one diagonal, red and blue on the other.
+bool is_bayer(const CfaPattern& cfa) {
+    const auto& a = cfa.at;
+    const bool greens_main = a[0] == CfaColor::green && a[3] == CfaColor::green;
+    const bool greens_anti = a[1] == CfaColor::green && a[2] == CfaColor::green;
+    if (greens_main == greens_anti) return false;
+    const CfaColor p = greens_main ? a[1] : a[0];
+    const CfaColor q = greens_main ? a[2] : a[3];
+    return (p == CfaColor::red && q == CfaColor::blue) || (p == CfaColor::blue && q == CfaColor::red);
+}
+
+// Bilinear at an interior pixel of a Bayer mosaic whose 3x3 neighbourhood lies inside the image
+// circle: the neighbours' colours follow from the pixel's own, so the sums are written out instead
+// of testing every neighbour's colour, position and validity. The additions are the general loop's,
+// in its order (rows top to bottom, left to right), so the result is bit-identical (tested).
+// `up`, `mid`, `down` point at the pixel in rows y-1, y, y+1 (values and validity codes).
+struct Rows3 {
+    const float* up;
+    const float* mid;
+    const float* down;
+    const std::uint8_t* vup;
+    const std::uint8_t* vmid;
+    const std::uint8_t* vdown;
+};
+
+inline bool all_inside(const Rows3& r) {
+    constexpr auto out = static_cast<std::uint8_t>(Validity::outside_image);
+    bool inside = true;
+    for (int dx = -1; dx <= 1; ++dx) inside &= r.vup[dx] != out && r.vmid[dx] != out && r.vdown[dx] != out;
+    return inside;
+}
+
+inline Validity worst_of(std::initializer_list<std::uint8_t> codes) {
+    Validity v = Validity::valid;
+    for (auto c : codes) v = worse(v, static_cast<Validity>(c));
+    return v;
+}
+
+// own is red or blue: green from the four orthogonal neighbours, the other colour from the diagonals.
+inline Validity bilinear_at_red_or_blue(const Rows3& r, std::size_t own, std::size_t other, std::array<double, 3>& cam) {
+    cam[own] = static_cast<double>(r.mid[0]);
+    double g = 0.0;
+    g += r.up[0];
+    g += r.mid[-1];
+    g += r.mid[1];
+    g += r.down[0];
+    double d = 0.0;
+    d += r.up[-1];
+    d += r.up[1];
+    d += r.down[-1];
+    d += r.down[1];
+    cam[1] = g / 4;
+    cam[other] = d / 4;
+    return worst_of({r.vmid[0], r.vup[-1], r.vup[0], r.vup[1], r.vmid[-1], r.vmid[1], r.vdown[-1], r.vdown[0], r.vdown[1]});
+}
+
+// own is green: one colour from the left/right pair, the other from the up/down pair.
+inline Validity bilinear_at_green(const Rows3& r, std::size_t horizontal, std::size_t vertical, std::array<double, 3>& cam) {
+    cam[1] = static_cast<double>(r.mid[0]);
+    double hsum = 0.0;
+    hsum += r.mid[-1];
+    hsum += r.mid[1];
+    double vsum = 0.0;
+    vsum += r.up[0];
+    vsum += r.down[0];
+    cam[horizontal] = hsum / 2;
+    cam[vertical] = vsum / 2;
+    return worst_of({r.vmid[0], r.vup[0], r.vmid[-1], r.vmid[1], r.vdown[0]});
+}
+
+void develop_full(const MergedMosaic& m, const Converter& conv, Probe& p, std::array<DevelopStats, 2>& stats,
+                  bool allow_fast_path) {
     const int w = m.width_px;
     const int h = m.height_px;
+    const bool bayer = allow_fast_path && is_bayer(m.cfa);
     parallel_rows(h, [&](int row_begin, int row_end, int band) {
         DevelopStats& st = stats[static_cast<std::size_t>(band)];
         for (int y = row_begin; y < row_end; ++y) {
+            const bool interior_row = bayer && y > 0 && y + 1 < h;
+            const std::size_t row = static_cast<std::size_t>(y) * static_cast<std::size_t>(w);
             for (int x = 0; x < w; ++x) {
-                const std::size_t o = static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x);
+                const std::size_t o = row + static_cast<std::size_t>(x);
                 Validity v = m.validity_at(x, y);
                 if (v == Validity::outside_image) {
                     p.validity[o] = static_cast<std::uint8_t>(v);
                     continue;
+                }
+                if (interior_row && x > 0 && x + 1 < w) {
+                    const std::size_t sw = static_cast<std::size_t>(w);
+                    const Rows3 r{&m.value[o - sw], &m.value[o], &m.value[o + sw],
+                                  &m.validity[o - sw], &m.validity[o], &m.validity[o + sw]};
+                    if (all_inside(r)) {
+                        std::array<double, 3> cam{};
+                        const auto own = static_cast<std::size_t>(m.cfa.color(x, y));
+                        if (own == 1) {
+                            v = bilinear_at_green(r, static_cast<std::size_t>(m.cfa.color(x + 1, y)),
+                                                  static_cast<std::size_t>(m.cfa.color(x, y + 1)), cam);
+                        } else {
+                            v = bilinear_at_red_or_blue(r, own, 2 - own, cam);
+                        }
+                        if (conv.below_horizon(x, y)) {
+                            v = Validity::outside_image;
+                            ++st.below_horizon_px;
+                        }
+                        p.validity[o] = static_cast<std::uint8_t>(v);
+                        if (v != Validity::outside_image) conv.convert(cam, &p.rgb_cd_m2[3 * o], st);
+                        continue;
+                    }
                 }
                 const auto own = static_cast<std::size_t>(m.cfa.color(x, y));
                 std::array<double, 3> sum{0, 0, 0};
@@ -194,7 +314,7 @@ void develop_full(const MergedMosaic& m, const Converter& conv, Probe& p, std::a
 }  // namespace
 
 Probe develop(const MergedMosaic& mosaic, const Calibration& calibration, DemosaicMode mode,
-              const ProbeMetadata& metadata, DevelopStats* stats) {
+              const ProbeMetadata& metadata, DevelopStats* stats, DevelopKernel kernel) {
     if (mosaic.width_px <= 0 || mosaic.height_px <= 0 || mosaic.width_px % 2 != 0 || mosaic.height_px % 2 != 0 ||
         mosaic.value.size() != static_cast<std::size_t>(mosaic.width_px) * static_cast<std::size_t>(mosaic.height_px) ||
         mosaic.validity.size() != mosaic.value.size()) {
@@ -219,7 +339,9 @@ Probe develop(const MergedMosaic& mosaic, const Calibration& calibration, Demosa
     p.width_px = half ? mosaic.width_px / 2 : mosaic.width_px;
     p.height_px = half ? mosaic.height_px / 2 : mosaic.height_px;
     const std::size_t n = static_cast<std::size_t>(p.width_px) * static_cast<std::size_t>(p.height_px);
+    reserve_with_huge_pages(p.rgb_cd_m2, 3 * n);
     p.rgb_cd_m2.assign(3 * n, 0.0f);
+    reserve_with_huge_pages(p.validity, n);
     p.validity.assign(n, static_cast<std::uint8_t>(Validity::outside_image));
     p.fisheye = calibration.fisheye;
     if (half) {
@@ -235,7 +357,7 @@ Probe develop(const MergedMosaic& mosaic, const Calibration& calibration, Demosa
     if (half) {
         develop_half(mosaic, conv, p, band_stats);
     } else {
-        develop_full(mosaic, conv, p, band_stats);
+        develop_full(mosaic, conv, p, band_stats, kernel == DevelopKernel::automatic);
     }
     DevelopStats total;
     for (const auto& s : band_stats) {

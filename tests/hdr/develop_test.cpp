@@ -157,6 +157,42 @@ TEST(Develop, APointSourceOnOneCfaColourKeepsItsLuminanceIntegral) {
     }
 }
 
+// A mosaic with structure everywhere: every pixel its own value, some samples saturated or
+// underexposed, a horizon mask, and each Bayer layout.
+MergedMosaic textured_mosaic(const Calibration& c, const CfaPattern& cfa) {
+    MergedMosaic m = constant_mosaic(c, 1.0, 1.0, 1.0);
+    m.cfa = cfa;
+    std::uint32_t state = 12345u;
+    for (std::size_t i = 0; i < m.value.size(); ++i) {
+        state = state * 1664525u + 1013904223u;
+        if (m.validity[i] == static_cast<std::uint8_t>(Validity::outside_image)) continue;
+        m.value[i] = 0.5f + static_cast<float>(state >> 8) * (1.0f / 16777216.0f) * 1e4f;
+        if ((state >> 4) % 97 == 0) m.validity[i] = static_cast<std::uint8_t>(Validity::saturated_all);
+        if ((state >> 4) % 89 == 0) m.validity[i] = static_cast<std::uint8_t>(Validity::underexposed_all);
+    }
+    return m;
+}
+
+TEST(Develop, FullSizeFastPathIsBitIdenticalToTheReferenceLoop) {
+    auto c = colour_calibration();
+    c.horizon_min_elevation_deg.assign(360, 0.0);
+    for (int az = 200; az <= 230; ++az) c.horizon_min_elevation_deg[static_cast<std::size_t>(az)] = 30.0;
+    for (const char* layout : {"RGGB", "BGGR", "GRBG", "GBRG"}) {
+        const MergedMosaic m = textured_mosaic(c, CfaPattern::from_name(layout));
+        DevelopStats fast_stats, reference_stats;
+        const Probe fast = develop(m, c, DemosaicMode::full_size, {}, &fast_stats, DevelopKernel::automatic);
+        const Probe reference = develop(m, c, DemosaicMode::full_size, {}, &reference_stats, DevelopKernel::reference);
+        ASSERT_EQ(fast.validity, reference.validity) << layout;
+        ASSERT_EQ(fast.rgb_cd_m2.size(), reference.rgb_cd_m2.size());
+        for (std::size_t i = 0; i < fast.rgb_cd_m2.size(); ++i) {
+            ASSERT_EQ(fast.rgb_cd_m2[i], reference.rgb_cd_m2[i]) << layout << " at " << i / 3;
+        }
+        EXPECT_EQ(fast_stats.below_horizon_px, reference_stats.below_horizon_px);
+        EXPECT_EQ(fast_stats.gamut_desaturated_px, reference_stats.gamut_desaturated_px);
+        EXPECT_GT(reference_stats.below_horizon_px, 0u);
+    }
+}
+
 TEST(Develop, HorizonMaskSetsPixelsOutside) {
     auto c = colour_calibration();
     c.horizon_min_elevation_deg.assign(360, 0.0);

@@ -31,8 +31,13 @@ struct DevelopStats {
 // colours that lie inside the image circle; validity is the worst over the samples used.
 // Outside the image circle or below the calibration's horizon mask: zero, Validity::outside_image.
 // metadata.motion_dropped_samples is taken from the mosaic.
+// automatic: the full-size demosaic writes the bilinear sums out for interior pixels of a Bayer
+// mosaic; reference: the general per-neighbour loop everywhere (what tests compare it with: the two
+// are bit-identical). The half-size demosaic has one path.
+enum class DevelopKernel { automatic, reference };
 Probe develop(const MergedMosaic& mosaic, const Calibration& calibration, DemosaicMode mode,
-              const ProbeMetadata& metadata, DevelopStats* stats = nullptr);
+              const ProbeMetadata& metadata, DevelopStats* stats = nullptr,
+              DevelopKernel kernel = DevelopKernel::automatic);
 
 // Severity of a validity code for combining samples (higher is worse).
 int validity_severity(Validity v);
