@@ -93,7 +93,7 @@ TEST(DaemonProcess, KillDashNineLoopNeverCorruptsTheArchive) {
     DaemonConfig c = simulator_config(dir.path / "data", 10s, 600.0);
     const fs::path config = write_config(dir.path, c);
     std::mt19937 rng(12345);
-    std::uniform_int_distribution<int> delay_ms(150, 900);
+    std::uniform_int_distribution<int> delay_ms(100, 600);
     std::int64_t previous = 0;
     for (int round = 0; round < 6; ++round) {
         {
@@ -164,8 +164,10 @@ TEST(DaemonProcess, BadCommandLinesAndConfigsNameTheCause) {
         {{}, "{ \"site\": { \"latitude_deg\": 47, \"longitude_deg\": 8 }, \"bogus\": 1 }", 78, "bogus"},
         {{}, "{ not json", 78, "line"},
     };
-    int n = 0;
-    for (const auto& bad : cases) {
+    // All at once: each process spends most of its life loading libraries, not in our code.
+    std::vector<std::unique_ptr<Daemon>> daemons;
+    for (std::size_t n = 0; n < cases.size(); ++n) {
+        const auto& bad = cases[n];
         std::vector<std::string> args = bad.args;
         if (!bad.config_text.empty()) {
             const fs::path file = dir.path / ("bad" + std::to_string(n) + ".json");
@@ -173,9 +175,14 @@ TEST(DaemonProcess, BadCommandLinesAndConfigsNameTheCause) {
             args.insert(args.begin(), {"--config", file.string()});
         }
         // Defaults first: the strict parser keeps the last value, so the case's own options win.
-        args.insert(args.begin(), {"--data-dir", (dir.path / "data").string(), "--listen", "127.0.0.1:0"});
-        Daemon d(args, dir.path / ("bad" + std::to_string(n++) + ".log"));
-        const auto code = d.wait_exit(10s);
+        args.insert(args.begin(), {"--data-dir", (dir.path / ("data" + std::to_string(n))).string(), "--listen",
+                                   "127.0.0.1:0"});
+        daemons.push_back(std::make_unique<Daemon>(args, dir.path / ("bad" + std::to_string(n) + ".log")));
+    }
+    for (std::size_t n = 0; n < cases.size(); ++n) {
+        const auto& bad = cases[n];
+        Daemon& d = *daemons[n];
+        const auto code = d.wait_exit(20s);
         ASSERT_TRUE(code) << bad.must_mention << " did not exit\n" << d.log();
         EXPECT_EQ(*code, bad.exit_code) << d.log();
         EXPECT_NE(d.log().find(bad.must_mention), std::string::npos) << d.log();
@@ -185,7 +192,10 @@ TEST(DaemonProcess, BadCommandLinesAndConfigsNameTheCause) {
 TEST(DaemonProcess, RunsOnDefaultsAndTheSimulatorWithoutAConfig) {
     TempDir dir("defaults");
     Daemon d({"--data-dir", (dir.path / "data").string(), "--listen", "127.0.0.1:0"}, dir.path / "run.log");
-    ASSERT_TRUE(wait_for([&] { return d.port().has_value(); }, 20s)) << d.log();
+    // The URL line comes once start() has returned, a little after the port is bound.
+    ASSERT_TRUE(wait_for([&] { return d.port().has_value() && d.log().find("event=open_in_browser") != std::string::npos; },
+                         20s))
+        << d.log();
     const std::string log = d.log();
     EXPECT_NE(log.find("event=camera_simulated"), std::string::npos);
     EXPECT_NE(log.find("event=open_in_browser url=http://127.0.0.1:"), std::string::npos);

@@ -51,15 +51,17 @@ inline UtcTime test_sunrise() {
     return *t;
 }
 
-// The simulator at 600 x 400 px and modern timings, starting `lead` before civil dawn, 600x.
+// The simulator at 300 x 200 px (small frames keep each probe's CPU, and so the suite, short:
+// what these tests prove does not depend on the frame size) and modern timings, starting `lead`
+// before civil dawn, 600x.
 inline DaemonConfig simulator_config(const fs::path& data_dir, std::chrono::seconds lead = std::chrono::seconds(120),
                                      double speed = 600.0) {
     DaemonConfig c;
     c.site.site = test_site();
     c.site.time_zone = "Europe/Zurich";
     c.camera.backend = "sim";
-    c.camera.simulator.width_px = 600;
-    c.camera.simulator.height_px = 400;
+    c.camera.simulator.width_px = 300;
+    c.camera.simulator.height_px = 200;
     c.camera.simulator.timing = "modern";
     c.camera.simulator.scene = "scattered";
     c.schedule.interval_s = 60.0;

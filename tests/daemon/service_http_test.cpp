@@ -55,7 +55,7 @@ protected:
                 stable = n;
                 return same && service_->status().state == ServiceState::paused;
             },
-            20s, 500ms);
+            20s, 250ms);
         ASSERT_TRUE(quiet);
     }
     static json body(const httplib::Result& r) { return json::parse(r->body); }
