@@ -4,7 +4,7 @@
 # the bench's own metrics (`skyprobe bench --score`), one Markdown table of time and error.
 #
 #   bench/peers.sh [--build DIR] [--out DIR] [--size WxH] [--scenes "a b ..."] [--strategy NAME]
-#                  [--threads N] [--repeat R]
+#                  [--threads N] [--cpus LIST] [--repeat R] [--tools "skyprobe pfshdrcalibrate hdrmerge"]
 #
 # Relative-unit outputs (pfshdrcalibrate, HDRMerge) get one global scale fit and the lens's f/4
 # vignetting divided out (a user would flat-field); skyprobe's probe is scored as written (cd/m²),
@@ -12,11 +12,15 @@
 #
 # Times: wall and CPU (user + sys) seconds of each tool from the DNGs on disk to its output file,
 # the median of R runs. Every tool, and the baseline, runs pinned to the same N CPUs with
-# OMP_NUM_THREADS=N, so no tool gets more cores than another. The baseline, measured in the same
+# OMP_NUM_THREADS=N (CPUs 0..N-1, or --cpus LIST, a taskset list of N CPUs), so no tool gets more
+# cores than another. The baseline, measured in the same
 # run on the same CPUs, is sha256sum over the scene's DNGs; the "cpu x base" column divides each
 # tool's CPU time by it, which stays comparable when other work loads the machine.
 # skyprobe is timed twice: as the whole `skyprobe merge` process (decode, merge, develop, write:
-# what the peers' times cover) and as its merge stage alone (cpu_ms.merge from its JSON).
+# what the peers' times cover) and as its merge stage alone (cpu_ms.merge from its JSON: the
+# stage's elapsed time inside the process, so it includes any wait for the CPU under load).
+# "start cpu s" is the CPU time of the tool's `--help` (process start: loading and relocating its
+# shared libraries), measured the same way; pfshdrcalibrate is a pipeline of processes and has none.
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -26,7 +30,9 @@ size="5616x3744"
 scenes="clear_high_sun clear_low_sun overcast twilight sun_behind_cloud"
 strategy="paper"
 threads=1
+cpus=""
 repeat=3
+tools="skyprobe pfshdrcalibrate hdrmerge"
 while [ $# -gt 0 ]; do
   case "$1" in
     --build) build=$2; shift 2 ;;
@@ -35,15 +41,20 @@ while [ $# -gt 0 ]; do
     --scenes) scenes=$2; shift 2 ;;
     --strategy) strategy=$2; shift 2 ;;
     --threads) threads=$2; shift 2 ;;
+    --cpus) cpus=$2; shift 2 ;;
     --repeat) repeat=$2; shift 2 ;;
+    --tools) tools=$2; shift 2 ;;
     *) echo "peers.sh: unknown option $1 (see the header of $0)" >&2; exit 2 ;;
   esac
 done
 case "$threads" in '' | *[!0-9]* | 0) echo "peers.sh: --threads must be a positive integer" >&2; exit 2 ;; esac
+for t in $tools; do
+  case "$t" in skyprobe | pfshdrcalibrate | hdrmerge) ;; *) echo "peers.sh: unknown tool $t" >&2; exit 2 ;; esac
+done
 case "$repeat" in '' | *[!0-9]* | 0) echo "peers.sh: --repeat must be a positive integer" >&2; exit 2 ;; esac
 [ "$threads" -le "$(nproc)" ] || { echo "peers.sh: --threads $threads exceeds the $(nproc) CPUs here" >&2; exit 2; }
 # The script pins itself: every tool it starts inherits the same CPUs.
-taskset -cp "0-$((threads - 1))" $$ >/dev/null
+taskset -cp "${cpus:-0-$((threads - 1))}" $$ >/dev/null
 export OMP_NUM_THREADS=$threads
 skyprobe="$build/daemon/skyprobe"
 [ -x "$skyprobe" ] || { echo "peers.sh: $skyprobe not built (cmake --build $build --target skyprobe)" >&2; exit 2; }
@@ -100,11 +111,14 @@ hdrmerge_merge() {  # DIR
     hdrmerge -o "$1/hdrmerge.dng" -b 32 --no-align --no-crop -p none "$1"/frames/*.dng
 }
 
+ours_start() { "$skyprobe" merge --help; }
+hdrmerge_start() { QT_QPA_PLATFORM=offscreen XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-/tmp} hdrmerge --help; }
+
 ours_merge() {  # DIR (stdout: skyprobe's JSON, with cpu_ms per stage)
   "$skyprobe" merge "$1"/frames/*.dng --calibration "$1/calibration.json" --out "$1/skyprobe.exr"
 }
 
-merge_stage_s() {  # DIR: the merge stage's CPU seconds from the last `skyprobe merge` run's JSON
+merge_stage_s() {  # DIR: the merge stage's elapsed seconds from the last `skyprobe merge` run's JSON
   python3 - "$1/skyprobe.seconds.out" <<'PY'
 import json, sys
 line = [l for l in open(sys.argv[1]) if l.startswith("{")][-1]
@@ -114,13 +128,20 @@ PY
 
 score() {  # DIR TOOL FILE [extra score options]
   local dir=$1 tool=$2 file=$3; shift 3
-  local wall cpu base_wall base_cpu stage=None
+  local wall cpu base_wall base_cpu stage=None start=None start_wall
   read -r wall cpu <"$dir/$tool.seconds"
   read -r base_wall base_cpu <"$dir/baseline.seconds"
   [ "$tool" != skyprobe ] || stage=$(merge_stage_s "$dir")
+  [ ! -f "$dir/$tool.start.seconds" ] || read -r start_wall start <"$dir/$tool.start.seconds"
+  if [ ! -f "$file" ]; then
+    # HDRMerge exits 0 and writes nothing when given a single frame: a row that says so, not a crash.
+    echo "peers.sh: $tool wrote no $file" >&2
+    python3 -c "import json; print(json.dumps(dict(scene='$(basename "$dir")', strategy='$tool', failed='exited 0 without writing its output', wall_s=$wall, cpu_s=$cpu, baseline_cpu_s=$base_cpu)))" >>"$out/peers.jsonl"
+    return 0
+  fi
   "$skyprobe" bench --score "$file" --truth "$dir/truth.exr" --calibration "$dir/calibration.json" \
     --scene-json "$dir/scene.json" --tool "$tool" --seconds "$wall" "$@" |
-    python3 -c "import json,sys; r=json.loads(sys.stdin.read()); r.update(wall_s=$wall, cpu_s=$cpu, baseline_wall_s=$base_wall, baseline_cpu_s=$base_cpu, merge_stage_s=$stage); print(json.dumps(r))" \
+    python3 -c "import json,sys; r=json.loads(sys.stdin.read()); r.update(wall_s=$wall, cpu_s=$cpu, baseline_wall_s=$base_wall, baseline_cpu_s=$base_cpu, merge_stage_s=$stage, start_cpu_s=$start); print(json.dumps(r))" \
       >>"$out/peers.jsonl"
 }
 
@@ -132,12 +153,21 @@ for scene in $scenes; do
   rm -rf "$dir"
   "$skyprobe" bench --frames-out "$dir" --scene "$scene" --strategy "$strategy" --size "$size" >/dev/null
   timed "$dir/baseline.seconds" baseline "$dir"
-  timed "$dir/skyprobe.seconds" ours_merge "$dir"
-  score "$dir" skyprobe "$dir/skyprobe.exr"
-  timed "$dir/pfshdrcalibrate.seconds" pfs_merge "$dir"
-  score "$dir" pfshdrcalibrate "$dir/pfshdrcalibrate.exr" --fit-scale --flat-field-f-number 4
-  timed "$dir/hdrmerge.seconds" hdrmerge_merge "$dir"
-  score "$dir" hdrmerge "$dir/hdrmerge.dng" --fit-scale --flat-field-f-number 4
+  for tool in $tools; do
+    case "$tool" in
+      skyprobe)
+        timed "$dir/skyprobe.start.seconds" ours_start
+        timed "$dir/skyprobe.seconds" ours_merge "$dir"
+        score "$dir" skyprobe "$dir/skyprobe.exr" ;;
+      pfshdrcalibrate)
+        timed "$dir/pfshdrcalibrate.seconds" pfs_merge "$dir"
+        score "$dir" pfshdrcalibrate "$dir/pfshdrcalibrate.exr" --fit-scale --flat-field-f-number 4 ;;
+      hdrmerge)
+        timed "$dir/hdrmerge.start.seconds" hdrmerge_start
+        timed "$dir/hdrmerge.seconds" hdrmerge_merge "$dir"
+        score "$dir" hdrmerge "$dir/hdrmerge.dng" --fit-scale --flat-field-f-number 4 ;;
+    esac
+  done
   rm -f "$dir"/frames/*.ppm
   echo "peers.sh: $scene done" >&2
 done
@@ -150,19 +180,25 @@ size, strategy, threads, repeat, load_start, load_end = sys.argv[2:8]
 print(f"Frames {size}, taken by the `{strategy}` strategy; each tool merges the same DNGs from disk, "
       f"pinned to {threads} CPU(s) with OMP_NUM_THREADS={threads}, median of {repeat} runs. "
       f"Load average (1, 5, 15 min) at the start: {load_start}; at the end: {load_end}.\n")
-print("| scene | tool | frames | wall s | cpu s | cpu x base | merge stage cpu s | scale fit "
+print("| scene | tool | frames | wall s | cpu s | cpu x base | start cpu s | merge stage s | scale fit "
       "| sky rel RMS % | sky rel p99 % | sun energy err % | GHI err % | no-sample % |")
-print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 pct = lambda v: "n/a" if v is None else f"{100 * v:.3f}"
 ratio = lambda a, b: f"{a / b:.1f}" if b else "n/a"
 for r in rows:
-    stage = r.get("merge_stage_s")
+    if "failed" in r:
+        print(f"| {r['scene']} | {r['strategy']} | | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | | | | | "
+              f"no output: {r['failed']} | | | | |")
+        continue
+    stage, start = r.get("merge_stage_s"), r.get("start_cpu_s")
     print(f"| {r['scene']} | {r['strategy']} | {r['frames']} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | "
-          f"{ratio(r['cpu_s'], r['baseline_cpu_s'])} | {'' if stage is None else f'{stage:.2f}'} | "
+          f"{ratio(r['cpu_s'], r['baseline_cpu_s'])} | {'' if start is None else f'{start:.2f}'} | "
+          f"{'' if stage is None else f'{stage:.2f}'} | "
           f"{r['scale_applied']:.4g} | {pct(r['sky_rel_rms'])} | {pct(r['sky_rel_p99'])} | "
           f"{pct(r['sun_energy_err'])} | {pct(r['ghi_err'])} | {100 * r.get('no_sample_fraction', 0):.4f} |")
 print()
 print("Baseline (sha256sum of the same DNGs on the same CPUs), cpu s: " +
-      ", ".join(f"{r['scene']} {r['baseline_cpu_s']:.3f}" for r in rows if r['strategy'] == 'skyprobe') + ".")
+      ", ".join(f"{r['scene']} {r['baseline_cpu_s']:.3f}" for r in rows if r['strategy'] == rows[0]['strategy']) +
+      ".")
 PY
 cat "$out/peers.md"
