@@ -73,8 +73,8 @@ CameraFactory plugged_factory(Plug& plug) {
         RecoveryPolicy policy;
         policy.initial_backoff_s = 30.0;  // clock seconds: 50 ms real at 600x
         policy.max_backoff_s = 60.0;
-        auto camera = std::make_unique<RecoveringCamera>(std::make_unique<PluggedConnector>(std::move(sim), plug),
-                                                         clock, policy);
+        auto camera =
+            std::make_unique<RecoveringCamera>(std::make_unique<PluggedConnector>(std::move(sim), plug), clock, policy);
         return CameraSetup(std::move(camera), std::move(calibration));
     };
 }

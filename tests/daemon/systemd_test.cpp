@@ -29,7 +29,8 @@ public:
         if (fd_ < 0) throw std::system_error(errno, std::generic_category(), "socket");
         sockaddr_un addr{};
         addr.sun_family = AF_UNIX;
-        if (path.string().size() >= sizeof addr.sun_path) throw std::runtime_error("socket path too long: " + path.string());
+        if (path.string().size() >= sizeof addr.sun_path)
+            throw std::runtime_error("socket path too long: " + path.string());
         std::strncpy(addr.sun_path, path.c_str(), sizeof addr.sun_path - 1);
         if (::bind(fd_, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) != 0) {
             throw std::system_error(errno, std::generic_category(), "bind " + path.string());
@@ -185,9 +186,8 @@ TEST(Install, CmakeInstallPutsEverythingWhereTheReadmeSays) {
         GTEST_SKIP() << "systemd-analyze is not installed";
     }
     const fs::path verify = dir.path / "verify.txt";
-    const int rc = std::system(("systemd-analyze verify --man=no '" + unit.string() + "' > '" + verify.string() +
-                                "' 2>&1")
-                                   .c_str());
+    const int rc = std::system(
+        ("systemd-analyze verify --man=no '" + unit.string() + "' > '" + verify.string() + "' 2>&1").c_str());
     const std::string output = read_text(verify);
     if (rc != 0 && (output.find("Failed to initialize manager") != std::string::npos ||
                     output.find("Failed to setup working directory") != std::string::npos ||
