@@ -118,7 +118,8 @@ Imf::Header make_header(const Probe& p) {
                                   {"low_dn_per_exposure", m.planning->low_dn_per_exposure},
                                   {"high_dn_per_exposure", m.planning->high_dn_per_exposure},
                                   {"peak_dn_per_exposure", m.planning->peak_dn_per_exposure},
-                                  {"peak_is_lower_bound", m.planning->peak_is_lower_bound}}
+                                  {"peak_is_lower_bound", m.planning->peak_is_lower_bound},
+                                  {"white_level_dn", m.planning->white_level_dn}}
                        .dump());
     }
     h.insert("skyprobe:frameCount", Imf::IntAttribute(static_cast<int>(m.frames.size())));
@@ -196,6 +197,8 @@ ProbeMetadata metadata_from_header(const Imf::Header& h) {
         p.high_dn_per_exposure = j.at("high_dn_per_exposure").get<double>();
         p.peak_dn_per_exposure = j.at("peak_dn_per_exposure").get<double>();
         p.peak_is_lower_bound = j.at("peak_is_lower_bound").get<bool>();
+        // Absent in probes written before it was recorded: 0 means unknown to the planner.
+        p.white_level_dn = j.value("white_level_dn", 0);
         m.planning = p;
     }
     const std::string frames = get_string(h, "skyprobe:frames");

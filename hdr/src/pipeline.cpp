@@ -87,8 +87,11 @@ void add_merge_flags(const MergedMosaic& mosaic, const Calibration& calibration,
                      const ExposureThresholds& thresholds, std::vector<std::string>& flags) {
     const SaturationSplit split = split_saturated(mosaic, calibration, sun);
     if (split.near_sun > 0) add_flag(flags, "sun_clipped");
-    if (split.elsewhere > thresholds.tolerance_pixels) add_flag(flags, "sky_saturated");
-    if (mosaic.underexposed_all_pixels > thresholds.tolerance_pixels) add_flag(flags, "shadows_underexposed");
+    // The same area-scaled tolerance the strategies judged each frame by.
+    const std::uint64_t tolerance_px = thresholds.tolerance_for(static_cast<std::uint64_t>(mosaic.width_px) *
+                                                                static_cast<std::uint64_t>(mosaic.height_px));
+    if (split.elsewhere > tolerance_px) add_flag(flags, "sky_saturated");
+    if (mosaic.underexposed_all_pixels > tolerance_px) add_flag(flags, "shadows_underexposed");
     if (mosaic.numeric_fallback_pixels > 0) add_flag(flags, "numeric_fallback");
 }
 
@@ -104,8 +107,8 @@ std::string fmt_flags(const std::vector<std::string>& flags) {
 class ProbeAssembler {
 public:
     ProbeAssembler(const Calibration& calibration, int width_px, int height_px, const PipelineOptions& options,
-                   std::string strategy_name, StageTimings& cpu)
-        : calibration_(calibration), options_(options), cpu_(cpu) {
+                   std::string strategy_name, bool site_known, StageTimings& cpu)
+        : calibration_(calibration), options_(options), site_known_(site_known), cpu_(cpu) {
         {
             StageTimer t(cpu_.analysis_ms);
             mask_.emplace(calibration, width_px, height_px);
@@ -121,7 +124,13 @@ public:
 
     FrameAnalysis analyze(const RawFrame& frame) {
         StageTimer t(cpu_.analysis_ms);
-        return analyze_frame(frame, *mask_, options_.limits.thresholds.scaled_to(frame.white_level_dn));
+        // The ephemeris tells which saturated pixels are the sun, so a sun of one or two pixels
+        // (small frames) is never mistaken for tolerable defects. No site, no sun region.
+        const std::optional<SunRegion> sun =
+            site_known_ ? sun_region(calibration_, options_.site, midpoint(frame.exposure_start, frame.exposure_end),
+                                     frame.width_px, frame.height_px)
+                        : std::nullopt;
+        return analyze_frame(frame, *mask_, options_.limits.thresholds.scaled_to(frame.white_level_dn), sun);
     }
 
     void add(const RawFrame& frame, const FrameAnalysis& analysis, const std::string& reason) {
@@ -130,6 +139,7 @@ public:
             merger_->add(frame);
         }
         if (meta_.frames.empty()) meta_.camera = frame.camera;
+        white_level_dn_ = frame.white_level_dn;
         meta_.frames.push_back({frame.settings, frame.exposure_start, frame.exposure_end,
                                 analysis.saturated_sky_fraction, analysis.underexposed_sky_fraction, reason});
         spdlog::debug("event=frame strategy={} reason={} f_number={} shutter_s={} iso={} sat_frac={} under_frac={}",
@@ -139,7 +149,7 @@ public:
 
     ProbeMetadata& metadata() { return meta_; }
 
-    PipelineResult finish(std::vector<std::string> strategy_flags, bool site_known) {
+    PipelineResult finish(std::vector<std::string> strategy_flags) {
         if (meta_.frames.empty()) throw std::invalid_argument("no frames to merge (" + meta_.strategy + ")");
         PipelineResult result;
         MergedMosaic mosaic;
@@ -155,7 +165,7 @@ public:
         }
         const UtcTime mid = midpoint(meta_.capture_start, meta_.capture_end);
         meta_.flags = std::move(strategy_flags);
-        if (site_known) {
+        if (site_known_) {
             meta_.sun = sun_position(options_.site, mid);
             add_merge_flags(mosaic, calibration_, meta_.sun, options_.limits.thresholds, meta_.flags);
         } else {
@@ -169,6 +179,7 @@ public:
         {
             StageTimer t(cpu_.merge_ms);  // the summary reads the merged mosaic
             result.summary = summarize_for_planning(mosaic, calibration_, mid);
+            result.summary.white_level_dn = white_level_dn_;
         }
         meta_.planning = result.summary;
         {
@@ -187,7 +198,9 @@ public:
 private:
     const Calibration& calibration_;
     const PipelineOptions& options_;
+    bool site_known_;
     StageTimings& cpu_;
+    int white_level_dn_ = 0;
     std::optional<SkyMask> mask_;
     std::optional<StreamingMerger> merger_;
     ProbeMetadata meta_;
@@ -201,7 +214,7 @@ PipelineResult capture_probe(Camera& camera, const Calibration& calibration, con
     check_geometry(caps, calibration);
     auto strategy = make_strategy(options.strategy, caps, options.limits, options.previous, clock.now());
     StageTimings cpu;
-    ProbeAssembler assembler(calibration, caps.width_px, caps.height_px, options, strategy->name(), cpu);
+    ProbeAssembler assembler(calibration, caps.width_px, caps.height_px, options, strategy->name(), true, cpu);
     assembler.metadata().camera = camera.identity();
     while (auto planned = strategy->next()) {
         RawFrame frame = camera.capture(planned->request);  // CameraError propagates: the probe is abandoned
@@ -210,7 +223,7 @@ PipelineResult capture_probe(Camera& camera, const Calibration& calibration, con
         assembler.add(frame, analysis, planned->reason);
     }
     const CameraIdentity identity = camera.identity();
-    PipelineResult result = assembler.finish(strategy->flags(), true);
+    PipelineResult result = assembler.finish(strategy->flags());
     result.probe.metadata.camera = identity;
     return result;
 }
@@ -221,7 +234,7 @@ PipelineResult merge_probe(const FrameSource& next_frame, const Calibration& cal
     std::optional<ProbeAssembler> assembler;
     int index = 0;
     while (auto frame = next_frame()) {
-        if (!assembler) assembler.emplace(calibration, frame->width_px, frame->height_px, options, "merge", cpu);
+        if (!assembler) assembler.emplace(calibration, frame->width_px, frame->height_px, options, "merge", site_known, cpu);
         try {
             const FrameAnalysis analysis = assembler->analyze(*frame);
             assembler->add(*frame, analysis, "file");
@@ -231,7 +244,7 @@ PipelineResult merge_probe(const FrameSource& next_frame, const Calibration& cal
         ++index;
     }
     if (!assembler) throw std::invalid_argument("merge_probe: no frames");
-    return assembler->finish({}, site_known);
+    return assembler->finish({});
 }
 
 }  // namespace skyprobe

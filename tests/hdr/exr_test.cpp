@@ -157,6 +157,29 @@ TEST_F(ExrTest, Float32RoundTripOfAnExtremeProbeIsExactWithAllMetadata) {
     EXPECT_EQ(h.findTypedAttribute<Imf::DoubleAttribute>("skyprobe:frame.2.f_number")->value(), 16.0);
 }
 
+// The next probe's predictive plan is read from this header, white level included.
+TEST_F(ExrTest, ThePlanningSummaryRoundTripsWithTheCamerasWhiteLevel) {
+    Probe p = extreme_probe(32, 32, 1e-2, 1e6);
+    SkyRadianceSummary plan;
+    plan.captured_at = p.metadata.capture_start;
+    plan.low_dn_per_exposure = 12.5;
+    plan.high_dn_per_exposure = 3.25e6;
+    plan.peak_dn_per_exposure = 7.5e9;
+    plan.peak_is_lower_bound = true;
+    plan.white_level_dn = 4095;
+    p.metadata.planning = plan;
+    const fs::path file = dir_ / "planned.exr";
+    write_probe_exr(p, file);
+    const auto q = read_probe_metadata(file).planning;
+    ASSERT_TRUE(q.has_value());
+    EXPECT_EQ(q->captured_at, plan.captured_at);
+    EXPECT_EQ(q->low_dn_per_exposure, plan.low_dn_per_exposure);
+    EXPECT_EQ(q->high_dn_per_exposure, plan.high_dn_per_exposure);
+    EXPECT_EQ(q->peak_dn_per_exposure, plan.peak_dn_per_exposure);
+    EXPECT_TRUE(q->peak_is_lower_bound);
+    EXPECT_EQ(q->white_level_dn, 4095);
+}
+
 TEST_F(ExrTest, HalfWithinRangeRoundTripsWithinATenthOfAPercent) {
     const Probe p = extreme_probe(64, 48, 1e-3, 6e4);
     const fs::path file = dir_ / "half.exr";

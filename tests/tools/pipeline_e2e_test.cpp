@@ -384,6 +384,7 @@ TEST(EndToEnd, MetadataDescribesTheCapture) {
     EXPECT_FALSE(m.software_version.empty());
     ASSERT_TRUE(m.planning.has_value());
     EXPECT_TRUE(m.planning->valid());
+    EXPECT_EQ(m.planning->white_level_dn, SimRigConfig{}.sensor.white_level_dn);  // plans for this camera's range
     EXPECT_NEAR(run.result.capture_seconds, duration_to_seconds(m.capture_end - m.capture_start), 1e-9);
     // Seven frames on the paper's rig: about 50 s (lag + exposure + transfer each; the last transfer is not counted).
     EXPECT_GT(run.result.capture_seconds, 40.0);
