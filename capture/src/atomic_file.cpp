@@ -29,8 +29,8 @@ TemporaryFile create_temporary_beside(const std::filesystem::path& path) {
         fail(path, "not a file name", EINVAL);
     }
     const std::string extension = path.extension().string();
-    std::string name = (path.parent_path() / ("." + path.filename().string() + kTempMarker + ".XXXXXX" + extension))
-                           .string();
+    std::string name =
+        (path.parent_path() / ("." + path.filename().string() + kTempMarker + ".XXXXXX" + extension)).string();
     const int fd = ::mkostemps(name.data(), static_cast<int>(extension.size()), O_CLOEXEC);
     if (fd < 0) {
         fail(path, "create temporary file", errno);
@@ -77,7 +77,8 @@ void rename_into_place(const std::filesystem::path& temporary, const std::filesy
 void fsync_directory(const std::filesystem::path& directory) {
     const int fd = ::open(directory.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     if (fd < 0) {
-        throw std::system_error(errno, std::generic_category(), "cannot open directory '" + directory.string() + "' to sync it");
+        throw std::system_error(errno, std::generic_category(),
+                                "cannot open directory '" + directory.string() + "' to sync it");
     }
     const int rc = ::fsync(fd);
     const int error = errno;

@@ -2,6 +2,7 @@
 // compressed, with the capture's metadata in the header. Every OpenEXR/Iex exception is caught here
 // and rethrown as ProbeFileError naming the file.
 
+#include <Imath/half.h>
 #include <OpenEXR/ImfChannelList.h>
 #include <OpenEXR/ImfChromaticitiesAttribute.h>
 #include <OpenEXR/ImfDoubleAttribute.h>
@@ -13,7 +14,6 @@
 #include <OpenEXR/ImfOutputFile.h>
 #include <OpenEXR/ImfStandardAttributes.h>
 #include <OpenEXR/ImfStringAttribute.h>
-#include <Imath/half.h>
 
 #include <algorithm>
 #include <chrono>
@@ -24,8 +24,8 @@
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include "skyprobe/capture/atomic_file.hpp"
 #include "skyprobe/hdr/probe.hpp"
@@ -56,9 +56,7 @@ std::string cap_date(UtcTime t) {
 void put_string(Imf::Header& h, const std::string& name, const std::string& value) {
     h.insert(name, Imf::StringAttribute(value));
 }
-void put_double(Imf::Header& h, const std::string& name, double value) {
-    h.insert(name, Imf::DoubleAttribute(value));
-}
+void put_double(Imf::Header& h, const std::string& name, double value) { h.insert(name, Imf::DoubleAttribute(value)); }
 
 nlohmann::json frames_json(const std::vector<FrameRecord>& frames) {
     nlohmann::json list = nlohmann::json::array();
@@ -263,8 +261,7 @@ double half_scale_for(const Probe& p, const std::filesystem::path& path, bool al
 
 }  // namespace
 
-void write_probe_exr(const Probe& probe, const std::filesystem::path& path, ExrPixelType type,
-                     bool allow_scaled_half) {
+void write_probe_exr(const Probe& probe, const std::filesystem::path& path, ExrPixelType type, bool allow_scaled_half) {
     const std::size_t n = static_cast<std::size_t>(probe.width_px) * static_cast<std::size_t>(probe.height_px);
     if (probe.width_px <= 0 || probe.height_px <= 0 || probe.rgb_cd_m2.size() != 3 * n || probe.validity.size() != n) {
         throw ProbeFileError("write_probe_exr: " + path.string() + ": the probe is empty or its buffers disagree");
@@ -318,7 +315,8 @@ void write_probe_exr(const Probe& probe, const std::filesystem::path& path, ExrP
     } catch (const std::exception& e) {
         throw ProbeFileError("write_probe_exr: " + path.string() + ": " + e.what());
     }
-    spdlog::debug("event=probe_written path={} type={} half_scale={}", path.string(), use_half ? "half" : "float32", scale);
+    spdlog::debug("event=probe_written path={} type={} half_scale={}", path.string(), use_half ? "half" : "float32",
+                  scale);
 }
 
 Probe read_probe_exr(const std::filesystem::path& path) {
@@ -345,7 +343,8 @@ Probe read_probe_exr(const std::filesystem::path& path) {
         const std::ptrdiff_t ys = xs * p.width_px;
         // OpenEXR addresses the buffer with absolute data-window coordinates.
         char* origin = reinterpret_cast<char*>(p.rgb_cd_m2.data()) - dw.min.x * xs - dw.min.y * ys;
-        char* vorigin = reinterpret_cast<char*>(validity.data()) - dw.min.x * static_cast<std::ptrdiff_t>(sizeof(float)) -
+        char* vorigin = reinterpret_cast<char*>(validity.data()) -
+                        dw.min.x * static_cast<std::ptrdiff_t>(sizeof(float)) -
                         dw.min.y * static_cast<std::ptrdiff_t>(sizeof(float)) * p.width_px;
         Imf::FrameBuffer fb;
         fb.insert("R", Imf::Slice(Imf::FLOAT, origin, xs, ys));

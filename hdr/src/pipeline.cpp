@@ -188,10 +188,11 @@ public:
         }
         result.capture_seconds = duration_to_seconds(meta_.capture_end - meta_.capture_start);
         result.cpu = cpu_;
-        spdlog::info("event=probe_assembled strategy={} frames={} capture_s={:.3f} analysis_ms={:.2f} merge_ms={:.2f} "
-                     "demosaic_ms={:.2f} flags={}",
-                     meta_.strategy, meta_.frames.size(), result.capture_seconds, cpu_.analysis_ms, cpu_.merge_ms,
-                     cpu_.demosaic_ms, fmt_flags(meta_.flags));
+        spdlog::info(
+            "event=probe_assembled strategy={} frames={} capture_s={:.3f} analysis_ms={:.2f} merge_ms={:.2f} "
+            "demosaic_ms={:.2f} flags={}",
+            meta_.strategy, meta_.frames.size(), result.capture_seconds, cpu_.analysis_ms, cpu_.merge_ms,
+            cpu_.demosaic_ms, fmt_flags(meta_.flags));
         return result;
     }
 
@@ -234,7 +235,8 @@ PipelineResult merge_probe(const FrameSource& next_frame, const Calibration& cal
     std::optional<ProbeAssembler> assembler;
     int index = 0;
     while (auto frame = next_frame()) {
-        if (!assembler) assembler.emplace(calibration, frame->width_px, frame->height_px, options, "merge", site_known, cpu);
+        if (!assembler)
+            assembler.emplace(calibration, frame->width_px, frame->height_px, options, "merge", site_known, cpu);
         try {
             const FrameAnalysis analysis = assembler->analyze(*frame);
             assembler->add(*frame, analysis, "file");

@@ -103,7 +103,8 @@ Archive::Archive(ArchiveOptions options) : options_(std::move(options)) {
     const fs::path lock_path = options_.data_dir / kLockFileName;
     lock_fd_ = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
     if (lock_fd_ < 0)
-        throw StorageError("archive: cannot open " + lock_path.string() + ": " + std::generic_category().message(errno));
+        throw StorageError("archive: cannot open " + lock_path.string() + ": " +
+                           std::generic_category().message(errno));
     if (::flock(lock_fd_, LOCK_EX | LOCK_NB) != 0) {
         const int err = errno;
         ::close(lock_fd_);
@@ -197,7 +198,8 @@ void Archive::open_catalog(RecoveryReport& report) {
         }
     }
     report.corrupt_catalog_moved_to = aside;
-    spdlog::error("event=catalog_corrupt path={} moved_to={} problem=\"{}\"", db_path.string(), aside.string(), problem);
+    spdlog::error("event=catalog_corrupt path={} moved_to={} problem=\"{}\"", db_path.string(), aside.string(),
+                  problem);
     catalog_ = std::make_unique<Catalog>(db_path);
 }
 
@@ -216,8 +218,8 @@ void Archive::index_existing_file(const std::string& exr_relative, RecoveryRepor
             // (the next recovery tries again).
             try {
                 const Probe probe = read_probe_exr(exr);
-                options_.io->write_file_atomic(jpeg, encode_preview_jpeg(probe, options_.preview_width_px,
-                                                                         options_.preview_jpeg_quality));
+                options_.io->write_file_atomic(
+                    jpeg, encode_preview_jpeg(probe, options_.preview_width_px, options_.preview_jpeg_quality));
                 ++report.previews_regenerated;
             } catch (const std::exception& e) {
                 spdlog::error("event=preview_regeneration_failed path={} error=\"{}\"", jpeg_relative, e.what());
@@ -280,10 +282,10 @@ void Archive::reconcile(RecoveryReport& report) {
         }
         if (exists && !row.jpeg_path.empty() && !fs::exists(root / row.jpeg_path)) {
             try {
-                options_.io->write_file_atomic(root / row.jpeg_path,
-                                               encode_preview_jpeg(read_probe_exr(root / row.exr_path),
-                                                                   options_.preview_width_px,
-                                                                   options_.preview_jpeg_quality));
+                options_.io->write_file_atomic(
+                    root / row.jpeg_path,
+                    encode_preview_jpeg(read_probe_exr(root / row.exr_path), options_.preview_width_px,
+                                        options_.preview_jpeg_quality));
                 ++report.previews_regenerated;
             } catch (const std::exception& e) {
                 spdlog::error("event=preview_regeneration_failed path={} error=\"{}\"", row.jpeg_path, e.what());
@@ -403,12 +405,13 @@ ProbeRow Archive::store_locked(const Probe& probe, const std::vector<RawFrame>* 
                 if (is_temp_name(name) && name.find(p.stem().string()) != std::string::npos) remove_quietly(it->path());
             }
         bool full = dynamic_cast<const StorageFullError*>(&e) != nullptr;
-        if (const auto* se = dynamic_cast<const std::system_error*>(&e)) full = full || is_disk_full_errno(se->code().value());
+        if (const auto* se = dynamic_cast<const std::system_error*>(&e))
+            full = full || is_disk_full_errno(se->code().value());
         if (!full) {
             // Writers such as the EXR library do not always keep errno: judge by the free space,
             // with room for an uncompressed float probe.
-            const std::uint64_t needed = static_cast<std::uint64_t>(probe.width_px) *
-                                         static_cast<std::uint64_t>(probe.height_px) * 16U;
+            const std::uint64_t needed =
+                static_cast<std::uint64_t>(probe.width_px) * static_cast<std::uint64_t>(probe.height_px) * 16U;
             try {
                 full = free_bytes() < needed;
             } catch (const std::exception&) {

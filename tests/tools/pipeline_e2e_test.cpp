@@ -129,8 +129,10 @@ Probe developed_truth(const ProbeRun& run) {
     for (int y = 0; y < cal.height_px; ++y) {
         for (int x = 0; x < cal.width_px; ++x) {
             if (!cal.direction_of_pixel(x, y)) continue;
-            const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(cal.width_px) + static_cast<std::size_t>(x);
-            perfect.value[i] = static_cast<float>(multiply(to_camera, run.truth.at(x, y))[static_cast<std::size_t>(perfect.cfa.color(x, y))]);
+            const std::size_t i =
+                static_cast<std::size_t>(y) * static_cast<std::size_t>(cal.width_px) + static_cast<std::size_t>(x);
+            perfect.value[i] = static_cast<float>(
+                multiply(to_camera, run.truth.at(x, y))[static_cast<std::size_t>(perfect.cfa.color(x, y))]);
             perfect.validity[i] = static_cast<std::uint8_t>(Validity::valid);
         }
     }
@@ -175,7 +177,8 @@ Comparison compare_with_truth(const ProbeRun& run, double tolerance) {
     };
     for (int j = 0; j < p.height_px; ++j) {
         for (int i = 0; i < p.width_px; ++i) {
-            const auto idx = static_cast<std::size_t>(j) * static_cast<std::size_t>(p.width_px) + static_cast<std::size_t>(i);
+            const auto idx =
+                static_cast<std::size_t>(j) * static_cast<std::size_t>(p.width_px) + static_cast<std::size_t>(i);
             if (p.validity[idx] == static_cast<std::uint8_t>(Validity::outside_image)) continue;
             ++c.sky;
             if (p.validity[idx] != static_cast<std::uint8_t>(Validity::valid)) continue;
@@ -220,8 +223,9 @@ TEST(Simulator, NoiseFreeFrameIsTheTruthWithinHalfAQuantisationStep) {
             if (!d || (x % 7 && y % 7)) continue;  // a sparse sample is plenty
             const double rho = std::hypot(x + 0.5 - cal.fisheye.center_x_px, y + 0.5 - cal.fisheye.center_y_px) /
                                cal.fisheye.radius_px;
-            const double want_dn = multiply(to_camera, truth.at(x, y))[static_cast<std::size_t>(frame.cfa.color(x, y))] *
-                                   exposure_factor(settings) * cal.vignetting_at(settings.f_number, rho);
+            const double want_dn =
+                multiply(to_camera, truth.at(x, y))[static_cast<std::size_t>(frame.cfa.color(x, y))] *
+                exposure_factor(settings) * cal.vignetting_at(settings.f_number, rho);
             const int raw = frame.cfa_dn[static_cast<std::size_t>(y) * kWidth + static_cast<std::size_t>(x)];
             const double got_dn = raw - frame.black_level_dn;
             if (want_dn < 500.0 || raw > rig.sensor.linear_limit_dn - 100) continue;  // the linear range only
@@ -270,7 +274,7 @@ TEST(EndToEnd, NoiseFreeProbeMatchesTruthOnEveryValidSkyPixel) {
     const Comparison c = compare_with_truth(run, 1e-3);
     EXPECT_GE(c.valid, c.sky * 99 / 100) << "nearly every sky pixel has a valid sample";
     EXPECT_EQ(c.outside_tolerance, 0u) << "worst relative error " << c.worst_relative << " over " << c.valid
-                                        << " valid pixels, scene " << stops << " stops";
+                                       << " valid pixels, scene " << stops << " stops";
     EXPECT_FALSE(has_flag(run.result.probe.metadata, "sun_clipped"));
 }
 

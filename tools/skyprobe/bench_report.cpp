@@ -3,8 +3,8 @@
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 #include <span>
+#include <sstream>
 #include <stdexcept>
 
 #include "skyprobe/capture/atomic_file.hpp"
@@ -96,8 +96,8 @@ std::string csv(const std::vector<BenchRow>& rows) {
             << optional_csv(sky_p99(r.metrics)) << ',' << optional_csv(r.metrics.sun_energy_err) << ','
             << fmt("%.9g", r.metrics.ghi_err) << ',' << fmt("%.9g", r.metrics.no_sample_fraction) << ','
             << optional_csv(no_sample_rms(r.metrics)) << ',' << r.metrics.sky_pixels << ','
-            << r.metrics.saturated_pixels << ',' << r.metrics.underexposed_pixels << ','
-            << r.metrics.non_finite_pixels << ',' << join(r.flags, ";") << '\n';
+            << r.metrics.saturated_pixels << ',' << r.metrics.underexposed_pixels << ',' << r.metrics.non_finite_pixels
+            << ',' << join(r.flags, ";") << '\n';
     }
     return out.str();
 }
@@ -145,8 +145,8 @@ nlohmann::json to_json(const DaySummary& day) {
                         {"probes", r.probes},
                         {"total_frames", r.total_frames},
                         {"total_capture_seconds", r.total_capture_seconds},
-                        {"mean_sky_rel_rms", r.probes > r.probes_without_valid_sky ? nlohmann::json(r.mean_sky_rel_rms)
-                                                                                   : nlohmann::json()},
+                        {"mean_sky_rel_rms",
+                         r.probes > r.probes_without_valid_sky ? nlohmann::json(r.mean_sky_rel_rms) : nlohmann::json()},
                         {"probes_without_valid_sky", r.probes_without_valid_sky},
                         {"mean_no_sample_fraction", r.mean_no_sample_fraction},
                         {"mean_sun_energy_err", optional_json(r.mean_sun_energy_err)},

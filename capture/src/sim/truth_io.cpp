@@ -10,8 +10,8 @@
 #include <spdlog/spdlog.h>
 
 #include "parallel_rows.hpp"
-#include "skyprobe/capture/atomic_file.hpp"
 #include "sky_model.hpp"
+#include "skyprobe/capture/atomic_file.hpp"
 
 namespace skyprobe {
 
@@ -60,7 +60,8 @@ std::shared_ptr<const sim::EnvMapData> load_environment_map(const EnvironmentMap
             const std::size_t src = channels >= 3 ? c : 0;
             const double v = static_cast<double>(raw[i * static_cast<std::size_t>(channels) + src]) * source.scale;
             if (!std::isfinite(v) || v < 0.0 || v > 3.0e38) {
-                throw std::invalid_argument("env map '" + name + "' has a non-finite, negative or overflowing value at pixel (" +
+                throw std::invalid_argument("env map '" + name +
+                                            "' has a non-finite, negative or overflowing value at pixel (" +
                                             std::to_string(i % static_cast<std::size_t>(spec.width)) + ", " +
                                             std::to_string(i / static_cast<std::size_t>(spec.width)) + ")");
             }
@@ -73,7 +74,8 @@ std::shared_ptr<const sim::EnvMapData> load_environment_map(const EnvironmentMap
 }
 
 Rgb TruthImage::at(int x, int y) const {
-    const std::size_t i = (static_cast<std::size_t>(y) * static_cast<std::size_t>(width_px) + static_cast<std::size_t>(x)) * 3;
+    const std::size_t i =
+        (static_cast<std::size_t>(y) * static_cast<std::size_t>(width_px) + static_cast<std::size_t>(x)) * 3;
     return {rgb[i], rgb[i + 1], rgb[i + 2]};
 }
 
