@@ -99,10 +99,10 @@ struct RunningService {
         c.storage.data_dir = dir / "data";
         c.storage.min_free_bytes = 1;
         c.http.listen = "127.0.0.1:0";
+        c.http.worker_nice = setup.http_worker_nice;
+        c.http.download_bytes_per_s = setup.download_bytes_per_s;
         ServiceOptions o;
         o.config = c;
-        o.http_worker_nice = setup.http_worker_nice;
-        o.http_download_bytes_per_s = setup.download_bytes_per_s;
         service = std::make_unique<Service>(std::move(o));
         service->start();
         while (service->catalog().totals().probes < 1) std::this_thread::sleep_for(std::chrono::milliseconds(20));
@@ -178,9 +178,10 @@ void BM_ScheduleJitter(benchmark::State& state) {
         for (auto& t : threads) t.join();
         const double real_per_clock = running.service->clock().real_seconds_per_clock_second();
         const double n = static_cast<double>(after.count - before.count);
-        const double mean_clock_s =
-            n > 0 ? (after.mean_s * static_cast<double>(after.count) - before.mean_s * static_cast<double>(before.count)) / n
-                  : 0.0;
+        const double mean_clock_s = n > 0 ? (after.mean_s * static_cast<double>(after.count) -
+                                             before.mean_s * static_cast<double>(before.count)) /
+                                                n
+                                          : 0.0;
         state.counters["slots"] = n;
         state.counters["lateness_mean_real_ms"] = mean_clock_s * real_per_clock * 1e3;
         state.counters["lateness_max_real_ms"] = after.max_s * real_per_clock * 1e3;

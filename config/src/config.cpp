@@ -301,6 +301,8 @@ void read_document(const json& j, DaemonConfig& c, std::vector<ConfigProblem>& p
         ObjectReader h = root.child("http");
         h.string("listen", c.http.listen);
         h.optional_string("control_token", c.http.control_token);
+        h.integer("worker_nice", c.http.worker_nice);
+        h.integer("download_bytes_per_s", c.http.download_bytes_per_s);
         h.finish();
     }
     {
@@ -348,8 +350,9 @@ std::vector<ConfigProblem> find_duplicate_keys(const std::string& text) {
         switch (event) {
             case json::parse_event_t::object_start:
             case json::parse_event_t::array_start: {
-                std::string path = stack.empty() ? std::string() : stack.back().is_object ? child_path(last_key)
-                                                                                           : stack.back().path + "[]";
+                std::string path = stack.empty()            ? std::string()
+                                   : stack.back().is_object ? child_path(last_key)
+                                                            : stack.back().path + "[]";
                 stack.push_back({{}, path, {}, event == json::parse_event_t::object_start});
                 break;
             }
@@ -383,8 +386,8 @@ ConfigError::ConfigError(std::string source, std::vector<ConfigProblem> problems
           std::string message;
           for (const auto& p : problems) {
               if (!message.empty()) message += "\n";
-              message += source + ": " + (p.key_path.empty() ? std::string("(document)") : p.key_path) + ": " +
-                         p.message;
+              message +=
+                  source + ": " + (p.key_path.empty() ? std::string("(document)") : p.key_path) + ": " + p.message;
           }
           return message;
       }()),
@@ -433,8 +436,9 @@ int parse_port_number(const std::string& text, const std::string& whole, bool al
 
 bool valid_host(const std::string& host) {
     if (host.empty() || host.size() > 253) return false;
-    return std::all_of(host.begin(), host.end(),
-                       [](char ch) { return std::isalnum(static_cast<unsigned char>(ch)) || ch == '.' || ch == '-' || ch == ':'; });
+    return std::all_of(host.begin(), host.end(), [](char ch) {
+        return std::isalnum(static_cast<unsigned char>(ch)) || ch == '.' || ch == '-' || ch == ':';
+    });
 }
 
 // Splits "HOST:REST" or "[V6]:REST"; returns host and the text after the first ':' following it.
@@ -473,7 +477,8 @@ CameraPort parse_camera_port(const std::string& text) {
     }
     if (text.rfind("ptpip:", 0) == 0) {
         auto [host, rest] = split_host(text.substr(6), text);
-        if (!valid_host(host)) throw std::invalid_argument("\"" + text + "\": bad PTP/IP host \"" + host + "\"" + forms);
+        if (!valid_host(host))
+            throw std::invalid_argument("\"" + text + "\": bad PTP/IP host \"" + host + "\"" + forms);
         p.kind = CameraPort::Kind::ptpip;
         p.host = host;
         if (!rest.empty()) {
@@ -489,8 +494,9 @@ CameraPort parse_camera_port(const std::string& text) {
 ListenAddress parse_listen_address(const std::string& text) {
     auto [host, port] = split_host(text, text);
     if (host.empty() || !valid_host(host))
-        throw std::invalid_argument("\"" + text + "\" is not HOST:PORT (e.g. \"127.0.0.1:8080\", \"0.0.0.0:8080\", "
-                                                  "\"[::1]:8080\")");
+        throw std::invalid_argument("\"" + text +
+                                    "\" is not HOST:PORT (e.g. \"127.0.0.1:8080\", \"0.0.0.0:8080\", "
+                                    "\"[::1]:8080\")");
     if (port.empty()) throw std::invalid_argument("\"" + text + "\": missing \":PORT\" (e.g. \"127.0.0.1:8080\")");
     return {host, parse_port_number(port, text, true)};
 }
@@ -573,11 +579,15 @@ std::vector<ConfigProblem> validate_config(const DaemonConfig& c) {
     } catch (const std::invalid_argument& e) {
         check.add("http.listen", e.what());
     }
+    check.range_int("http.worker_nice", c.http.worker_nice, 0, 19);
+    // Below 64 KiB/s a single probe download would take an hour: surely a typo for a larger value.
+    if (c.http.download_bytes_per_s != 0 && c.http.download_bytes_per_s < 65536) {
+        check.add("http.download_bytes_per_s", "must be 0 (no cap) or at least 65536 bytes per second, got " +
+                                                   std::to_string(c.http.download_bytes_per_s));
+    }
     if (c.http.control_token) {
         const std::string& token = *c.http.control_token;
-        const bool printable = std::all_of(token.begin(), token.end(), [](char ch) {
-            return ch > ' ' && ch < 127;
-        });
+        const bool printable = std::all_of(token.begin(), token.end(), [](char ch) { return ch > ' ' && ch < 127; });
         if (token.size() < kMinTokenLength || !printable)
             check.add("http.control_token", "must be null (control disabled) or at least " +
                                                 std::to_string(kMinTokenLength) +
@@ -675,7 +685,11 @@ nlohmann::json to_json(const DaemonConfig& c) {
           {"min_free_bytes", c.storage.min_free_bytes},
           {"max_age_days", c.storage.max_age_days ? json(*c.storage.max_age_days) : json(nullptr)},
           {"keep_raw_days", c.storage.keep_raw_days}}},
-        {"http", {{"listen", c.http.listen}, {"control_token", optional_string(c.http.control_token)}}},
+        {"http",
+         {{"listen", c.http.listen},
+          {"control_token", optional_string(c.http.control_token)},
+          {"worker_nice", c.http.worker_nice},
+          {"download_bytes_per_s", c.http.download_bytes_per_s}}},
         {"logging", {{"level", c.logging.level}, {"format", c.logging.format}}},
     };
     return j;

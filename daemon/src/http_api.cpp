@@ -49,11 +49,13 @@ std::string http_date(std::int64_t unix_seconds) {
 
 bool lower_current_thread_priority(int increment) {
     if (increment <= 0) return true;
-    const auto tid = static_cast<id_t>(::gettid());
+    // Relative to the main thread (the process's own nice, e.g. systemd's Nice=), not to this
+    // thread's: threads inherit their creator's nice, and httplib starts its workers from the
+    // already lowered accept thread, so a relative step would compound (10 + 10 -> 19).
     errno = 0;
-    const int current = ::getpriority(PRIO_PROCESS, tid);
-    if (current == -1 && errno != 0) return false;
-    return ::setpriority(PRIO_PROCESS, tid, std::min(19, current + increment)) == 0;
+    const int base = ::getpriority(PRIO_PROCESS, static_cast<id_t>(::getpid()));
+    if (base == -1 && errno != 0) return false;
+    return ::setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), std::min(19, base + increment)) == 0;
 }
 
 // All downloads together at most `bytes_per_s`: each chunk books its send time on one shared

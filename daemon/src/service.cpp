@@ -12,12 +12,18 @@ namespace skyprobe::daemon {
 
 const char* to_string(ServiceState s) {
     switch (s) {
-        case ServiceState::starting: return "starting";
-        case ServiceState::capturing: return "capturing";
-        case ServiceState::sleeping: return "sleeping";
-        case ServiceState::paused: return "paused";
-        case ServiceState::degraded: return "degraded";
-        case ServiceState::stopping: return "stopping";
+        case ServiceState::starting:
+            return "starting";
+        case ServiceState::capturing:
+            return "capturing";
+        case ServiceState::sleeping:
+            return "sleeping";
+        case ServiceState::paused:
+            return "paused";
+        case ServiceState::degraded:
+            return "degraded";
+        case ServiceState::stopping:
+            return "stopping";
     }
     return "unknown";
 }
@@ -129,8 +135,9 @@ void Service::start() {
                  config_.storage.data_dir.string(), config_.camera.backend, config_.camera.strategy,
                  config_.schedule.interval_s, config_.schedule.min_sun_elevation_deg);
     if (config_.camera.simulated()) {
-        spdlog::warn("event=camera_simulated note=\"no camera configured: running on the simulated sky camera; "
-                     "probes are marked simulated in the status, EXR headers and catalog\"");
+        spdlog::warn(
+            "event=camera_simulated note=\"no camera configured: running on the simulated sky camera; "
+            "probes are marked simulated in the status, EXR headers and catalog\"");
     }
     if (clock_->real_seconds_per_clock_second() != 1.0) {
         spdlog::info("event=clock_accelerated now={} real_seconds_per_clock_second={}",
@@ -152,8 +159,8 @@ void Service::start() {
         HttpOptions http;
         http.host = address.host;
         http.port = address.port;
-        http.worker_nice = options_.http_worker_nice;
-        http.download_bytes_per_s = options_.http_download_bytes_per_s;
+        http.worker_nice = config_.http.worker_nice;
+        http.download_bytes_per_s = config_.http.download_bytes_per_s;
         http_ = std::make_unique<HttpApi>(*this, http);
         http_->start();
         spdlog::info("event=http_listening url={}/api/v1/status", base_url());
@@ -221,8 +228,8 @@ bool Service::apply_config(const DaemonConfig& incoming) {
     scheduler_ = Scheduler(schedule_options(next, *clock_));
     if (last) scheduler_.mark_done(*last);
     config_ = next;
-    spdlog::info("event=config_reloaded interval_s={} min_sun_elevation_deg={} strategy={}", config_.schedule.interval_s,
-                 config_.schedule.min_sun_elevation_deg, config_.camera.strategy);
+    spdlog::info("event=config_reloaded interval_s={} min_sun_elevation_deg={} strategy={}",
+                 config_.schedule.interval_s, config_.schedule.min_sun_elevation_deg, config_.camera.strategy);
     if (!probing_) clock_->interrupt();  // re-plan with the new schedule now
     return true;
 }
@@ -291,12 +298,13 @@ ServiceStatus Service::status() const {
         s.storage = storage_health_;
         s.last_error = last_error_;
         s.consecutive_failures = consecutive_failures_;
-        if (storage_health_.degraded) s.degraded_reasons.push_back(storage_health_.reason.empty() ? "disk_full"
-                                                                                                  : storage_health_.reason);
+        if (storage_health_.degraded)
+            s.degraded_reasons.push_back(storage_health_.reason.empty() ? "disk_full" : storage_health_.reason);
         if (storage_error_) s.degraded_reasons.push_back("storage_error");
         if (!camera_connected_ && state_ != ServiceState::starting) s.degraded_reasons.push_back("camera_unavailable");
         s.state = state_;
-        if (paused_ && state_ != ServiceState::stopping) s.state = ServiceState::paused;
+        if (paused_ && state_ != ServiceState::stopping)
+            s.state = ServiceState::paused;
         else if (!s.degraded_reasons.empty() && state_ != ServiceState::stopping && state_ != ServiceState::starting)
             s.state = ServiceState::degraded;
     }
@@ -432,10 +440,11 @@ bool Service::ensure_camera() {
             camera_health_source_ = std::move(health);
             camera_recovery_ = CameraRecoveryStatus{};
             camera_recovery_.ladder = static_cast<bool>(camera_health_source_);
-            spdlog::info("event=camera_open backend={} make=\"{}\" model=\"{}\" simulated={} calibration={} "
-                         "recovery_ladder={}",
-                         identity.backend, identity.make, identity.model, identity.simulated, calibration_->id,
-                         camera_recovery_.ladder);
+            spdlog::info(
+                "event=camera_open backend={} make=\"{}\" model=\"{}\" simulated={} calibration={} "
+                "recovery_ladder={}",
+                identity.backend, identity.make, identity.model, identity.simulated, calibration_->id,
+                camera_recovery_.ladder);
         }
         sample_camera_health();
         return true;
@@ -667,11 +676,11 @@ void Service::capture_once(std::optional<UtcTime> slot) {
                 consecutive_failures_ = 0;
                 storage_error_ = false;
             }
-            spdlog::info("event=probe_stored id={} path={} frames={} flags={} camera_s={:.2f} store_ms={:.1f} "
-                         "simulated={}",
-                         outcome.row->id, outcome.row->exr_path, outcome.row->frame_count,
-                         join_flags(outcome.row->flags), result.capture_seconds, store_real_s * 1e3,
-                         outcome.row->simulated);
+            spdlog::info(
+                "event=probe_stored id={} path={} frames={} flags={} camera_s={:.2f} store_ms={:.1f} "
+                "simulated={}",
+                outcome.row->id, outcome.row->exr_path, outcome.row->frame_count, join_flags(outcome.row->flags),
+                result.capture_seconds, store_real_s * 1e3, outcome.row->simulated);
             break;
         }
         case StoreStatus::disk_full:

@@ -2,10 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
-#include <unistd.h>
 
 namespace skyprobe {
 namespace {
@@ -30,9 +30,11 @@ std::vector<ConfigProblem> problems_of(const json& j) {
 // The one problem at `key_path`, whose message must contain every word in `expect`.
 void expect_problem(const json& j, const std::string& key_path, const std::vector<std::string>& expect) {
     const auto problems = problems_of(j);
-    auto it = std::find_if(problems.begin(), problems.end(), [&](const ConfigProblem& p) { return p.key_path == key_path; });
+    auto it =
+        std::find_if(problems.begin(), problems.end(), [&](const ConfigProblem& p) { return p.key_path == key_path; });
     ASSERT_NE(it, problems.end()) << "no problem at " << key_path << " for " << j.dump();
-    for (const auto& word : expect) EXPECT_NE(it->message.find(word), std::string::npos) << it->message << " lacks " << word;
+    for (const auto& word : expect)
+        EXPECT_NE(it->message.find(word), std::string::npos) << it->message << " lacks " << word;
 }
 
 class TempDir {
@@ -116,6 +118,7 @@ TEST(Config, RoundTripThroughEffectiveJson) {
     j["clock"] = {{"speed", 600}, {"start", "2026-06-21T03:30:00Z"}};
     j["storage"] = {{"data_dir", "/tmp/x"}, {"max_age_days", 30}, {"keep_raw_days", 2}, {"min_free_bytes", 123}};
     j["http"]["control_token"] = "0123456789abcdef-token";
+    j["http"]["download_bytes_per_s"] = 1 << 20;
     const DaemonConfig c = config_from_json(j);
     const DaemonConfig again = config_from_json(to_json(c));
     EXPECT_TRUE(c == again);
@@ -296,6 +299,25 @@ TEST(Config, ShortControlTokensAreRefused) {
     EXPECT_FALSE(config_from_json(n).http.control_token);
 }
 
+TEST(Config, HttpPriorityAndDownloadCapAreCheckedAndReachTheConfig) {
+    json j = minimal();
+    j["http"]["worker_nice"] = 19;
+    j["http"]["download_bytes_per_s"] = 4000000;
+    const DaemonConfig c = config_from_json(j);
+    EXPECT_EQ(c.http.worker_nice, 19);
+    EXPECT_EQ(c.http.download_bytes_per_s, 4000000U);
+    EXPECT_EQ(config_from_json(minimal()).http.worker_nice, 10);  // nicer than capture by default
+    json nasty = minimal();
+    nasty["http"]["worker_nice"] = -5;  // would make HTTP outrank the capture loop
+    expect_problem(nasty, "http.worker_nice", {"between 0 and 19"});
+    json tiny = minimal();
+    tiny["http"]["download_bytes_per_s"] = 100;
+    expect_problem(tiny, "http.download_bytes_per_s", {"65536"});
+    json text = minimal();
+    text["http"]["download_bytes_per_s"] = "1M";
+    expect_problem(text, "http.download_bytes_per_s", {"integer"});
+}
+
 TEST(Config, SyntaxErrorsNameTheFileLineAndColumn) {
     TempDir dir;
     const auto file = dir.write("broken.json", "{\n  \"site\": {\n    \"latitude_deg\": 4x\n  }\n}\n");
@@ -323,7 +345,8 @@ TEST(Config, MissingFileNamesTheFile) {
 TEST(Config, DuplicateKeysAreErrors) {
     TempDir dir;
     const auto file = dir.write(
-        "dup.json", R"({"site": {"latitude_deg": 1, "longitude_deg": 2}, "schedule": {"interval_s": 60, "interval_s": 30}})");
+        "dup.json",
+        R"({"site": {"latitude_deg": 1, "longitude_deg": 2}, "schedule": {"interval_s": 60, "interval_s": 30}})");
     try {
         (void)load_config(file);
         FAIL();

@@ -3,6 +3,9 @@
 // (EXR read back with OpenImageIO, ETag, Range), control with a bearer token, bad requests.
 #include <httplib.h>
 
+#include <algorithm>
+#include <iterator>
+
 #include <OpenImageIO/imageio.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -19,6 +22,25 @@ using nlohmann::json;
 using namespace std::chrono_literals;
 
 constexpr const char* kToken = "s3cret-token-for-the-tests";
+constexpr int kHttpNice = 7;
+
+// The nice value of each of this process's threads (Linux: nice is per thread), from
+// /proc/self/task/TID/stat field 19 (counted after the parenthesised command name).
+std::vector<int> thread_nice_values() {
+    std::vector<int> values;
+    for (const auto& task : fs::directory_iterator("/proc/self/task")) {
+        std::ifstream in(task.path() / "stat");
+        std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        const auto close = stat.rfind(')');
+        if (close == std::string::npos) continue;
+        std::istringstream fields(stat.substr(close + 1));
+        std::string field;
+        for (int k = 3; k <= 19 && fields >> field; ++k) {
+            if (k == 19) values.push_back(std::stoi(field));
+        }
+    }
+    return values;
+}
 
 class ServiceHttp : public ::testing::Test {
 protected:
@@ -26,6 +48,7 @@ protected:
         dir_ = new TempDir("http");
         DaemonConfig config = simulator_config(dir_->path / "data");
         config.http.control_token = kToken;
+        config.http.worker_nice = kHttpNice;  // not the default, to see that the config reaches the threads
         ServiceOptions options;
         options.config = config;
         service_ = new Service(std::move(options));
@@ -110,6 +133,15 @@ TEST_F(ServiceHttp, CapturesOnlyAfterSunriseAndSaysItIsSimulated) {
     EXPECT_EQ(s["time_zone"], "Europe/Zurich");
     EXPECT_NEAR(s["clock"]["speed"].get<double>(), 600.0, 1e-6);
     EXPECT_TRUE(s["disk"]["free_bytes"].get<std::uint64_t>() > 0);
+}
+
+TEST_F(ServiceHttp, HttpThreadsRunAtTheConfiguredNiceAndCaptureDoesNot) {
+    auto c = client();
+    ASSERT_TRUE(c.Get("/api/v1/status"));  // a worker has served a request
+    const std::vector<int> nice = thread_nice_values();
+    // The accept loop and at least the worker that answered.
+    EXPECT_GE(std::count(nice.begin(), nice.end(), kHttpNice), 2) << "HTTP threads not at nice " << kHttpNice;
+    EXPECT_GE(std::count(nice.begin(), nice.end(), 0), 2) << "the test and capture threads keep nice 0";
 }
 
 TEST_F(ServiceHttp, LatestExrReadsBackWithOpenImageIO) {
@@ -197,8 +229,8 @@ TEST_F(ServiceHttp, DayListMatchesTheCatalogAndPages) {
     EXPECT_EQ(std::adjacent_find(ids.begin(), ids.end()), ids.end());
 
     // from/to with the same window agrees.
-    auto ft = c.Get("/api/v1/probes?from=" + format_iso8601_utc(begin) + "&to=" + format_iso8601_utc(end) +
-                    "&limit=1000");
+    auto ft =
+        c.Get("/api/v1/probes?from=" + format_iso8601_utc(begin) + "&to=" + format_iso8601_utc(end) + "&limit=1000");
     ASSERT_TRUE(ft);
     ASSERT_EQ(ft->status, 200) << ft->body;
     EXPECT_EQ(body(ft)["count"].get<std::int64_t>(), expected);
@@ -257,8 +289,7 @@ TEST_F(ServiceHttp, DownloadsHonourETagAndRange) {
 TEST_F(ServiceHttp, ControlNeedsTheBearerToken) {
     auto c = client();
     expect_error(c.Post("/api/v1/capture", "", "text/plain"), 401, "unauthorized");
-    expect_error(c.Post("/api/v1/capture", {{"Authorization", "Bearer wrong"}}, "", "text/plain"), 401,
-                 "unauthorized");
+    expect_error(c.Post("/api/v1/capture", {{"Authorization", "Bearer wrong"}}, "", "text/plain"), 401, "unauthorized");
     expect_error(c.Post("/api/v1/pause", {{"Authorization", std::string("Basic ") + kToken}}, "", "text/plain"), 401,
                  "unauthorized");
     const httplib::Headers auth{{"Authorization", std::string("Bearer ") + kToken}};
@@ -337,11 +368,12 @@ TEST_F(ServiceHttp, HealthAndPrometheusMetrics) {
     auto m = c.Get("/metrics");
     ASSERT_EQ(m->status, 200);
     EXPECT_NE(m->get_header_value("Content-Type").find("text/plain"), std::string::npos);
-    for (const char* name : {"skyprobe_probes_total ", "skyprobe_frames_total ", "skyprobe_failures_total{kind=\"camera\"}",
-                             "skyprobe_probe_duration_seconds_sum", "skyprobe_disk_free_bytes ",
-                             "skyprobe_camera_available 1", "skyprobe_camera_simulated 1", "# TYPE skyprobe_probes_total counter",
-                             "skyprobe_camera_recovery_ladder 0", "skyprobe_camera_recovery_steps_total{step=\"reopen\"} 0",
-                             "# TYPE skyprobe_camera_recovery_steps_total counter"}) {
+    for (const char* name :
+         {"skyprobe_probes_total ", "skyprobe_frames_total ", "skyprobe_failures_total{kind=\"camera\"}",
+          "skyprobe_probe_duration_seconds_sum", "skyprobe_disk_free_bytes ", "skyprobe_camera_available 1",
+          "skyprobe_camera_simulated 1", "# TYPE skyprobe_probes_total counter", "skyprobe_camera_recovery_ladder 0",
+          "skyprobe_camera_recovery_steps_total{step=\"reopen\"} 0",
+          "# TYPE skyprobe_camera_recovery_steps_total counter"}) {
         EXPECT_NE(m->body.find(name), std::string::npos) << name;
     }
 }

@@ -20,14 +20,14 @@
 namespace skyprobe {
 
 struct SiteConfig {
-    Site site;                        // latitude_deg, longitude_deg (required), elevation_m
-    std::string time_zone = "UTC";    // IANA name, e.g. "Europe/Zurich"; days in the API are in this zone
+    Site site;                      // latitude_deg, longitude_deg (required), elevation_m
+    std::string time_zone = "UTC";  // IANA name, e.g. "Europe/Zurich"; days in the API are in this zone
 };
 
 struct SimulatorConfig {
     std::string scene = "clear";  // clear | hazy | scattered | broken | overcast
     std::uint64_t seed = 1;
-    int width_px = 1200;          // frame size of the simulated sensor
+    int width_px = 1200;  // frame size of the simulated sensor
     int height_px = 800;
     std::string timing = "paper";  // paper (seven frames in about 50 s) | modern (fast transfers)
 };
@@ -39,18 +39,18 @@ struct CameraPort {
     int usb_bus = 0;
     int usb_device = 0;
     std::string host;
-    int port = 15740;        // PTP/IP command/data connection
-    int event_port = 15740;  // PTP/IP event connection
+    int port = 15740;               // PTP/IP command/data connection
+    int event_port = 15740;         // PTP/IP event connection
     std::string to_string() const;  // canonical form; parses back to the same value
 };
 // Throws std::invalid_argument naming the text and the accepted forms.
 CameraPort parse_camera_port(const std::string& text);
 
 struct CameraConfig {
-    std::string backend = "sim";  // sim | gphoto2 (an empty string in the file means sim)
-    std::string port = "auto";    // validated with parse_camera_port; only meaningful for gphoto2
-    std::string model;            // optional: the model to pick when several cameras are attached
-    ExposureThresholds thresholds;  // underexposed_dn, saturated_dn, reference_white_level_dn, tolerance_pixels
+    std::string backend = "sim";          // sim | gphoto2 (an empty string in the file means sim)
+    std::string port = "auto";            // validated with parse_camera_port; only meaningful for gphoto2
+    std::string model;                    // optional: the model to pick when several cameras are attached
+    ExposureThresholds thresholds;        // underexposed_dn, saturated_dn, reference_white_level_dn, tolerance_pixels
     std::string strategy = "predictive";  // fixed | paper | predictive
     double max_exposure_s = 2.0;
     int iso = 100;
@@ -59,13 +59,13 @@ struct CameraConfig {
 };
 
 struct ScheduleConfig {
-    double interval_s = 60.0;              // one probe per interval, aligned to the wall clock
-    double min_sun_elevation_deg = -6.0;   // capture only while the sun is above this
+    double interval_s = 60.0;             // one probe per interval, aligned to the wall clock
+    double min_sun_elevation_deg = -6.0;  // capture only while the sun is above this
 };
 
 struct ClockConfig {
-    double speed = 1.0;               // >1 only with the simulator
-    std::optional<UtcTime> start;     // only with the simulator; empty = now
+    double speed = 1.0;            // >1 only with the simulator
+    std::optional<UtcTime> start;  // only with the simulator; empty = now
 };
 
 struct StorageConfig {
@@ -76,12 +76,17 @@ struct StorageConfig {
 };
 
 struct HttpConfig {
-    std::string listen = "127.0.0.1:8080";  // HOST:PORT, [IPv6]:PORT; port 0 picks a free port
+    std::string listen = "127.0.0.1:8080";     // HOST:PORT, [IPv6]:PORT; port 0 picks a free port
     std::optional<std::string> control_token;  // bearer token for POST control; empty = control refused
+    // HTTP worker threads run this much nicer than the capture loop, so serving downloads never
+    // takes CPU the capture needs (0..19; 0 = same priority).
+    int worker_nice = 10;
+    // Cap on each EXR/JPEG download, bytes per second; 0 = no cap.
+    std::uint64_t download_bytes_per_s = 0;
 };
 
 struct LoggingConfig {
-    std::string level = "info";  // trace | debug | info | warn | error | critical | off
+    std::string level = "info";   // trace | debug | info | warn | error | critical | off
     std::string format = "text";  // text | json
 };
 

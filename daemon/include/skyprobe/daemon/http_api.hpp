@@ -52,8 +52,9 @@ private:
     int port_ = 0;
 };
 
-// Raises the calling thread's nice value by `increment` (Linux: nice is per thread). Returns
-// false, with errno set, when the system refuses.
+// Sets the calling thread's nice value to the process's (the main thread's) plus `increment`
+// (Linux: nice is per thread), so calling it again or from a thread started by a lowered thread
+// does not compound. Returns false, with errno set, when the system refuses.
 bool lower_current_thread_priority(int increment);
 
 // Constant-time comparison of a bearer token (no early exit on the first differing byte).

@@ -58,10 +58,7 @@ struct ServiceOptions {
     CameraFactory camera_factory;                      // null: make_configured_camera
     std::shared_ptr<StorageIo> storage_io;             // null: the real file system
     std::shared_ptr<FreeSpaceProbe> free_space;        // null: statvfs
-    bool serve_http = true;
-    // The HTTP threads' nice increment and the downloads' bandwidth cap (HttpOptions).
-    int http_worker_nice = HttpOptions{}.worker_nice;
-    std::uint64_t http_download_bytes_per_s = HttpOptions{}.download_bytes_per_s;
+    bool serve_http = true;  // the HTTP threads' priority and download cap come from config.http
 };
 
 struct LastError {
@@ -87,7 +84,7 @@ struct CameraRecoveryStatus {
 
 struct ServiceStatus {
     ServiceState state = ServiceState::starting;
-    std::optional<UtcTime> sleeping_until;  // set while sleeping (night / polar night)
+    std::optional<UtcTime> sleeping_until;      // set while sleeping (night / polar night)
     std::vector<std::string> degraded_reasons;  // disk_full, camera_unavailable, storage_error
     bool paused = false;
     CameraIdentity camera;
