@@ -16,7 +16,7 @@
 
 namespace skyprobe {
 
-// Per-pixel validity, stored as its own EXR channel ("validity", float with these integer codes).
+// Per-pixel validity, stored as its own EXR channel ("validity", half floats holding these integer codes).
 enum class Validity : std::uint8_t {
     valid = 0,               // at least one sample inside [underexposed, saturated]
     saturated_all = 1,       // saturated in every frame: the value is a lower bound (shortest frame)
