@@ -6,7 +6,8 @@
 //   sum_e  Σ eᵢ                        (hat: Σ wᵢ)
 //   sum_x  Σ dᵢ/eᵢ                     (the read-noise correction term)
 //   nflags bits 0-5: accepted samples n; bit 6: saturated in some frame; bit 7: underexposed in some frame
-//   keep   index of the accepted frame nearest the reference time (motion decisions)
+//   keep   index of the accepted frame that wins motion decisions: nearest the reference time, or
+//          inside the sun's region the one with the smallest exposure factor
 //   fb_x, fb_f  the longest underexposed frame's estimate and its exposure_factor (no-sample fallback)
 // The AVX2 kernel and the scalar kernel perform the same IEEE operations in the same order (this
 // file is compiled without floating-point contraction), so they agree bit for bit; the tests check.
@@ -47,13 +48,20 @@ struct FrameParams {
     int underexposed_dn = 0;
     int saturated_dn = 0;
     std::uint8_t index = 0;
-    float dt_s = 0.0f;  // |frame middle - reference time|
+};
+
+// Which side of a motion disagreement survives: the frame of lower rank (ties: the earlier frame).
+// `table` holds every merged frame's rank by index: |middle - reference time| in seconds outside the
+// sun's region, the exposure factor inside it (only the shortest frame can see the disc).
+struct KeepRank {
+    float rank = 0.0f;  // this frame's
+    const float* table = nullptr;
 };
 
 struct NoiseParams {
-    float inv_gain = 1.0f;   // 1/g, DN per electron
-    float read_var = 0.0f;   // r², DN²
-    float k2 = 16.0f;        // k_sigma²
+    float inv_gain = 1.0f;  // 1/g, DN per electron
+    float read_var = 0.0f;  // r², DN²
+    float k2 = 16.0f;       // k_sigma²
     bool motion = true;
     bool hat = false;
 };
@@ -87,13 +95,13 @@ inline float lut_value(const float* lut, float rho) {
     return l0 + frac * (l1 - l0);
 }
 
-// A valid sample that disagrees with the running estimate: keep whichever side has the frame nearest
-// the reference time. Returns the number of samples dropped.
+// A valid sample that disagrees with the running estimate: keep whichever side has the frame of lower
+// rank. Returns the number of samples dropped.
 inline std::uint64_t resolve_conflict(const Accumulators& a, std::size_t i, float d, float e, float xi,
-                                      const FrameParams& fp, const float* dt_table) {
+                                      const FrameParams& fp, const KeepRank& kr) {
     const std::uint8_t nf = a.nflags[i];
     const std::uint8_t n = nf & kCountMask;
-    if (fp.dt_s < dt_table[a.keep[i] & kCountMask]) {
+    if (kr.rank < kr.table[a.keep[i] & kCountMask]) {
         a.sum_d[i] = d;
         a.sum_e[i] = e;
         a.sum_x[i] = xi;
@@ -106,7 +114,7 @@ inline std::uint64_t resolve_conflict(const Accumulators& a, std::size_t i, floa
 
 // One pixel, scalar. Returns the number of samples dropped by the motion test.
 inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw, float e, const FrameParams& fp,
-                                const NoiseParams& np, const float* dt_table) {
+                                const NoiseParams& np, const KeepRank& kr) {
     const float d = static_cast<float>(y_raw - fp.black_dn);
     const float xi = d / e;
     std::uint8_t nf = a.nflags[i];
@@ -153,13 +161,13 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
         const float var_est = (xh * se * np.inv_gain + static_cast<float>(n) * np.read_var) / (se * se);
         const float diff = xi - xh;
         if (diff * diff > np.k2 * (var_i + var_est)) {
-            return resolve_conflict(a, i, d, e, xi, fp, dt_table);
+            return resolve_conflict(a, i, d, e, xi, fp, kr);
         }
     }
     a.sum_d[i] = sd + d;
     a.sum_e[i] = se + e;
     a.sum_x[i] = a.sum_x[i] + xi;
-    if (fp.dt_s < dt_table[a.keep[i] & kCountMask]) {
+    if (kr.rank < kr.table[a.keep[i] & kCountMask]) {
         a.keep[i] = fp.index;
     }
     a.nflags[i] = static_cast<std::uint8_t>(nf + 1);
@@ -169,12 +177,12 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
 // Accumulator index of pixel x on a row: acc_shift + x (only in-circle pixels have accumulators).
 std::uint64_t scalar_row(const Accumulators& a, const std::uint16_t* raw_row, std::ptrdiff_t acc_shift, int x_begin,
                          int x_end, float dy2, const RowGeometry& g, const FrameParams& fp, const NoiseParams& np,
-                         const float* dt_table) {
+                         const KeepRank& kr) {
     std::uint64_t dropped = 0;
     for (int x = x_begin; x < x_end; ++x) {
         const float v = lut_value(fp.lut, rho_of(x, dy2, g));
         const float e = fp.factor * v;
-        dropped += step_pixel(a, static_cast<std::size_t>(acc_shift + x), raw_row[x], e, fp, np, dt_table);
+        dropped += step_pixel(a, static_cast<std::size_t>(acc_shift + x), raw_row[x], e, fp, np, kr);
     }
     return dropped;
 }
@@ -193,9 +201,9 @@ __attribute__((target("avx2"))) inline __m256i load_bytes8(const std::uint8_t* i
 }
 
 __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, const std::uint16_t* raw_row,
-                                                      std::ptrdiff_t acc_shift, int x_begin, int x_end, float dy2,
-                                                      const RowGeometry& g, const FrameParams& fp,
-                                                      const NoiseParams& np, const float* dt_table) {
+                                                       std::ptrdiff_t acc_shift, int x_begin, int x_end, float dy2,
+                                                       const RowGeometry& g, const FrameParams& fp,
+                                                       const NoiseParams& np, const KeepRank& kr) {
     std::uint64_t dropped = 0;
     const __m256 iota = _mm256_setr_ps(0, 1, 2, 3, 4, 5, 6, 7);
     const __m256 v_half_minus_cx = _mm256_set1_ps(g.half_minus_cx);
@@ -209,7 +217,7 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
     const __m256 v_inv_gain = _mm256_set1_ps(np.inv_gain);
     const __m256 v_read_var = _mm256_set1_ps(np.read_var);
     const __m256 v_k2 = _mm256_set1_ps(np.k2);
-    const __m256 v_dt = _mm256_set1_ps(fp.dt_s);
+    const __m256 v_rank = _mm256_set1_ps(kr.rank);
     const __m256i v_index = _mm256_set1_epi32(fp.index);
     const __m256i v_count_mask = _mm256_set1_epi32(kCountMask);
     const __m256i v_one = _mm256_set1_epi32(1);
@@ -222,8 +230,8 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
         const std::size_t i = static_cast<std::size_t>(acc_shift + x);
         const __m256i y = _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(raw_row + x)));
         const __m256 d = _mm256_cvtepi32_ps(_mm256_sub_epi32(y, v_black));
-        const __m256i under = _mm256_cmpgt_epi32(v_lo, y);  // y < lo
-        const __m256i not_sat = _mm256_cmpgt_epi32(v_hi, y);   // y < hi
+        const __m256i under = _mm256_cmpgt_epi32(v_lo, y);    // y < lo
+        const __m256i not_sat = _mm256_cmpgt_epi32(v_hi, y);  // y < hi
         const __m256i valid = _mm256_andnot_si256(under, not_sat);
         const __m256i sat = _mm256_xor_si256(not_sat, _mm256_set1_epi32(-1));
 
@@ -255,14 +263,12 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
                 const __m256 xh = _mm256_div_ps(sd, se);
                 const __m256 var_i = _mm256_div_ps(
                     _mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(xh, e), v_inv_gain), v_read_var), _mm256_mul_ps(e, e));
-                const __m256 var_est =
-                    _mm256_div_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(xh, se), v_inv_gain),
-                                                _mm256_mul_ps(_mm256_cvtepi32_ps(n), v_read_var)),
-                                  _mm256_mul_ps(se, se));
+                const __m256 var_est = _mm256_div_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(xh, se), v_inv_gain),
+                                                                   _mm256_mul_ps(_mm256_cvtepi32_ps(n), v_read_var)),
+                                                     _mm256_mul_ps(se, se));
                 const __m256 diff = _mm256_sub_ps(xi, xh);
-                const __m256 far =
-                    _mm256_cmp_ps(_mm256_mul_ps(diff, diff), _mm256_mul_ps(v_k2, _mm256_add_ps(var_i, var_est)),
-                                  _CMP_GT_OQ);
+                const __m256 far = _mm256_cmp_ps(_mm256_mul_ps(diff, diff),
+                                                 _mm256_mul_ps(v_k2, _mm256_add_ps(var_i, var_est)), _CMP_GT_OQ);
                 const __m256i conflict = _mm256_and_si256(_mm256_and_si256(valid, has), _mm256_castps_si256(far));
                 accept = _mm256_andnot_si256(conflict, valid);
                 conflict_bits = static_cast<std::uint32_t>(_mm256_movemask_ps(_mm256_castsi256_ps(conflict)));
@@ -278,10 +284,10 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
             nf_new = _mm256_add_epi32(nf_new, _mm256_and_si256(accept, v_one));
 
             const __m256i keep = _mm256_and_si256(load_bytes8(a.keep + i), v_count_mask);
-            const __m256 keep_dt = _mm256_i32gather_ps(dt_table, keep, 4);
-            const __m256i nearer = _mm256_castps_si256(_mm256_cmp_ps(v_dt, keep_dt, _CMP_LT_OQ));
-            const __m256i take = _mm256_and_si256(accept, _mm256_or_si256(_mm256_xor_si256(has, _mm256_set1_epi32(-1)),
-                                                                         nearer));
+            const __m256 keep_rank = _mm256_i32gather_ps(kr.table, keep, 4);
+            const __m256i nearer = _mm256_castps_si256(_mm256_cmp_ps(v_rank, keep_rank, _CMP_LT_OQ));
+            const __m256i take =
+                _mm256_and_si256(accept, _mm256_or_si256(_mm256_xor_si256(has, _mm256_set1_epi32(-1)), nearer));
             if (!_mm256_testz_si256(take, take)) {
                 store_bytes8(a.keep + i, _mm256_blendv_epi8(keep, v_index, take));
             }
@@ -308,11 +314,10 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
             _mm256_store_ps(d_l, d);
             _mm256_store_ps(e_l, e);
             _mm256_store_ps(x_l, xi);
-            dropped += resolve_conflict(a, i + static_cast<std::size_t>(lane), d_l[lane], e_l[lane], x_l[lane], fp,
-                                        dt_table);
+            dropped += resolve_conflict(a, i + static_cast<std::size_t>(lane), d_l[lane], e_l[lane], x_l[lane], fp, kr);
         }
     }
-    dropped += scalar_row(a, raw_row, acc_shift, x, x_end, dy2, g, fp, np, dt_table);
+    dropped += scalar_row(a, raw_row, acc_shift, x, x_end, dy2, g, fp, np, kr);
     return dropped;
 }
 
@@ -409,7 +414,11 @@ struct StreamingMerger::State {
     Buffer<float> sum_d, sum_e, sum_x, fb_x, fb_f;
     Buffer<std::uint8_t> nflags, keep;
     std::map<double, std::vector<float>> luts;  // per f-number
-    std::array<float, 64> dt_table{};
+    std::array<float, 64> dt_table{};           // per frame index: |middle - reference time|, seconds
+    std::array<float, 64> factor_table{};       // per frame index: exposure factor (the sun's region)
+    // The sun's region, per row: [sun_begin, sun_end) within the circle's span, empty when none.
+    std::vector<int> sun_begin;
+    std::vector<int> sun_end;
     std::vector<FrameRecordInternal> frames;
     std::optional<CfaPattern> cfa;
     std::optional<UtcTime> reference_time;
@@ -434,13 +443,13 @@ struct StreamingMerger::State {
             try {
                 v = calibration.vignetting_at(f_number, rho);
             } catch (const std::exception& ex) {
-                throw std::invalid_argument("merge: no vignetting for f/" + std::to_string(f_number) + " in calibration '" +
-                                            calibration.id + "': " + ex.what());
+                throw std::invalid_argument("merge: no vignetting for f/" + std::to_string(f_number) +
+                                            " in calibration '" + calibration.id + "': " + ex.what());
             }
             if (!(v > 1e-6) || !std::isfinite(v)) {
-                throw std::invalid_argument("merge: vignetting of calibration '" + calibration.id + "' at f/" +
-                                            std::to_string(f_number) + " is not positive at rho=" +
-                                            std::to_string(rho) + " (" + std::to_string(v) + ")");
+                throw std::invalid_argument(
+                    "merge: vignetting of calibration '" + calibration.id + "' at f/" + std::to_string(f_number) +
+                    " is not positive at rho=" + std::to_string(rho) + " (" + std::to_string(v) + ")");
             }
             lut[static_cast<std::size_t>(k)] = static_cast<float>(v);
         }
@@ -448,6 +457,45 @@ struct StreamingMerger::State {
         return luts.emplace(f_number, std::move(lut)).first->second;
     }
 };
+
+namespace {
+
+// The region's pixels (SunRegion::contains) as one span per row, clipped to the circle's span
+// [x_begin, x_end); only the rows of its bounding box are scanned.
+struct RowSpans {
+    std::vector<int> begin;
+    std::vector<int> end;
+};
+
+RowSpans sun_spans(const SunRegion& region, int width, int height, const std::vector<int>& x_begin,
+                   const std::vector<int>& x_end) {
+    RowSpans spans;
+    spans.begin.assign(static_cast<std::size_t>(height), 0);
+    spans.end.assign(static_cast<std::size_t>(height), 0);
+    auto clamp_to = [](double v, int hi) { return static_cast<int>(std::clamp(v, 0.0, static_cast<double>(hi))); };
+    const int y0 = clamp_to(std::floor(region.y_px - region.radius_px - 1.0), height);
+    const int y1 = clamp_to(std::ceil(region.y_px + region.radius_px + 1.0), height);
+    const int left = clamp_to(std::floor(region.x_px - region.radius_px - 1.0), width);
+    const int right = clamp_to(std::ceil(region.x_px + region.radius_px + 1.0), width);
+    for (int y = y0; y < y1; ++y) {
+        const auto row = static_cast<std::size_t>(y);
+        int begin = x_end[row];
+        int end = x_begin[row];
+        for (int x = std::max(left, x_begin[row]); x < std::min(right, x_end[row]); ++x) {
+            if (region.contains(x, y)) {
+                begin = std::min(begin, x);
+                end = x + 1;
+            }
+        }
+        if (end > begin) {
+            spans.begin[row] = begin;
+            spans.end[row] = end;
+        }
+    }
+    return spans;
+}
+
+}  // namespace
 
 StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, int height_px, MergeOptions options)
     : state_(std::make_unique<State>()) {
@@ -483,6 +531,14 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
         throw std::invalid_argument("merge: thresholds need 1 <= underexposed_dn < saturated_dn, got " +
                                     std::to_string(th.underexposed_dn) + " and " + std::to_string(th.saturated_dn));
     }
+    if (options.sun_region) {
+        const SunRegion& r = *options.sun_region;
+        if (!std::isfinite(r.x_px) || !std::isfinite(r.y_px) || !std::isfinite(r.radius_px) || !(r.radius_px >= 0.0)) {
+            throw std::invalid_argument("merge: sun_region needs finite x_px, y_px and radius_px >= 0, got (" +
+                                        std::to_string(r.x_px) + ", " + std::to_string(r.y_px) + ") radius " +
+                                        std::to_string(r.radius_px));
+        }
+    }
     if (options.kernel == MergeKernel::avx2 && !cpu_has_avx2()) {
         throw std::invalid_argument("merge: the AVX2 kernel was requested but this CPU has no AVX2");
     }
@@ -497,8 +553,8 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
     s.noise.k2 = static_cast<float>(options.motion_k_sigma * options.motion_k_sigma);
     s.noise.hat = options.weighting == MergeWeighting::hat;
     s.noise.motion = options.motion_rejection && !s.noise.hat;
-    s.use_avx2 = !s.noise.hat && (options.kernel == MergeKernel::avx2 ||
-                                  (options.kernel == MergeKernel::automatic && cpu_has_avx2()));
+    s.use_avx2 = !s.noise.hat &&
+                 (options.kernel == MergeKernel::avx2 || (options.kernel == MergeKernel::automatic && cpu_has_avx2()));
 
     s.geometry.half_minus_cx = static_cast<float>(0.5 - calibration.fisheye.center_x_px);
     s.geometry.inv_radius = static_cast<float>(1.0 / calibration.fisheye.radius_px);
@@ -531,8 +587,8 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
     // Bands of equal work (pixels inside the circle), not equal rows.
     s.band_rows.push_back(0);
     for (int b = 1; b < options.threads; ++b) {
-        const std::uint64_t target = cumulative.back() * static_cast<std::uint64_t>(b) /
-                                     static_cast<std::uint64_t>(options.threads);
+        const std::uint64_t target =
+            cumulative.back() * static_cast<std::uint64_t>(b) / static_cast<std::uint64_t>(options.threads);
         const auto it = std::lower_bound(cumulative.begin(), cumulative.end(), target);
         s.band_rows.push_back(std::max(s.band_rows.back(), static_cast<int>(it - cumulative.begin())));
     }
@@ -553,6 +609,12 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
     s.nflags = uninitialised<std::uint8_t>(slots);
     std::memset(s.nflags.get(), 0, slots);
     s.dt_table.fill(std::numeric_limits<float>::max());
+    s.factor_table.fill(std::numeric_limits<float>::max());
+    if (options.sun_region) {
+        RowSpans spans = sun_spans(*options.sun_region, width_px, height_px, s.x_begin, s.x_end);
+        s.sun_begin = std::move(spans.begin);
+        s.sun_end = std::move(spans.end);
+    }
 }
 
 StreamingMerger::~StreamingMerger() = default;
@@ -654,8 +716,12 @@ void StreamingMerger::add(const RawFrame& frame) {
     fp.lo_raw = frame.black_level_dn + th.underexposed_dn;
     fp.hi_raw = frame.black_level_dn + th.saturated_dn;
     fp.index = static_cast<std::uint8_t>(s.frames.size());
-    fp.dt_s = static_cast<float>(std::abs(duration_to_seconds(frame_middle(frame) - *s.reference_time)));
-    s.dt_table[fp.index] = fp.dt_s;
+    const KeepRank by_time{static_cast<float>(std::abs(duration_to_seconds(frame_middle(frame) - *s.reference_time))),
+                           s.dt_table.data()};
+    const KeepRank by_factor{fp.factor, s.factor_table.data()};
+    s.dt_table[fp.index] = by_time.rank;
+    s.factor_table[fp.index] = by_factor.rank;
+    const bool has_sun = !s.sun_begin.empty();
     s.frames.push_back({frame.settings, exposure_factor(frame.settings), th.underexposed_dn, th.saturated_dn});
 
     const Accumulators acc = s.accumulators();
@@ -670,8 +736,22 @@ void StreamingMerger::add(const RawFrame& frame) {
             const int xe = s.x_end[static_cast<std::size_t>(y)];
             const float dy2 = s.dy2[static_cast<std::size_t>(y)];
             const auto shift = static_cast<std::ptrdiff_t>(s.row_start[static_cast<std::size_t>(y)]) - xb;
-            local += avx2 ? avx2_row(acc, raw_row, shift, xb, xe, dy2, s.geometry, fp, s.noise, s.dt_table.data())
-                          : scalar_row(acc, raw_row, shift, xb, xe, dy2, s.geometry, fp, s.noise, s.dt_table.data());
+            auto span = [&](int begin, int end) {
+                if (end <= begin) return std::uint64_t{0};
+                return avx2 ? avx2_row(acc, raw_row, shift, begin, end, dy2, s.geometry, fp, s.noise, by_time)
+                            : scalar_row(acc, raw_row, shift, begin, end, dy2, s.geometry, fp, s.noise, by_time);
+            };
+            const int sb = has_sun ? s.sun_begin[static_cast<std::size_t>(y)] : 0;
+            const int se = has_sun ? s.sun_end[static_cast<std::size_t>(y)] : 0;
+            if (se > sb) {
+                // The sun's few pixels go through the scalar kernel (the same operations, so both
+                // kernels still agree bit for bit); the rest of the row keeps the fast path.
+                local += span(xb, sb);
+                local += scalar_row(acc, raw_row, shift, sb, se, dy2, s.geometry, fp, s.noise, by_factor);
+                local += span(se, xe);
+            } else {
+                local += span(xb, xe);
+            }
         }
         dropped[band] = local;
     });
@@ -708,8 +788,8 @@ MergedMosaic StreamingMerger::finish() {
     const FrameRecordInternal& short_frame = s.frames[shortest];
     const float* short_lut = s.lut_for(short_frame.settings.f_number).data();
     const float short_factor = static_cast<float>(short_frame.factor);
-    const double read_coefficient =
-        s.calibration.noise.read_noise_dn * s.calibration.noise.read_noise_dn * s.calibration.noise.gain_electrons_per_dn;
+    const double read_coefficient = s.calibration.noise.read_noise_dn * s.calibration.noise.read_noise_dn *
+                                    s.calibration.noise.gain_electrons_per_dn;
     const bool hat = s.noise.hat;
 
     MergedMosaic m;

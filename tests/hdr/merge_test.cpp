@@ -237,6 +237,10 @@ TEST(Merge, PropertyRandomStacksMatchTheDoubleReference) {
         }
         MergeOptions options;
         options.reference_time = UtcTime{} + seconds_to_duration(static_cast<double>(rng() % 10));
+        if (trial % 2 == 1) {  // a sun region somewhere, partly outside the circle in some trials
+            options.sun_region = SunRegion{static_cast<double>(rng() % 96), static_cast<double>(rng() % 64),
+                                           4.0 + static_cast<double>(rng() % 30)};
+        }
         const MergedMosaic m = test::merge_all(cal, frames, options);
         std::uint64_t ref_dropped = 0;
         const auto ref = test::reference_merge(cal, frames, options, &ref_dropped);
@@ -284,8 +288,8 @@ TEST(Merge, ScalarAndAvx2KernelsAgreeBitForBit) {
     for (std::size_t i = 0; i < field.size(); i += 7) {
         field[i] *= 4.0;
     }
-    frames.push_back(test::render_frame(c, field, {4.0, 1.0 / 32.0, 100}, &rng, 512, 16383,
-                                        UtcTime{} + std::chrono::seconds(30)));
+    frames.push_back(
+        test::render_frame(c, field, {4.0, 1.0 / 32.0, 100}, &rng, 512, 16383, UtcTime{} + std::chrono::seconds(30)));
     MergeOptions scalar_options;
     scalar_options.kernel = MergeKernel::scalar;
     MergeOptions avx2_options;
@@ -301,11 +305,93 @@ TEST(Merge, ScalarAndAvx2KernelsAgreeBitForBit) {
         if (a.value[i] != b.value[i] && differ++ < 3) {
             std::string samples;
             for (const auto& f : frames) samples += std::to_string(f.cfa_dn[i]) + " ";
-            ADD_FAILURE() << "pixel " << i << " x=" << i % c.width_px << " scalar " << a.value[i] << " avx2 " << b.value[i]
-                          << " validity " << int(a.validity[i]) << "/" << int(b.validity[i]) << " raw " << samples;
+            ADD_FAILURE() << "pixel " << i << " x=" << i % c.width_px << " scalar " << a.value[i] << " avx2 "
+                          << b.value[i] << " validity " << int(a.validity[i]) << "/" << int(b.validity[i]) << " raw "
+                          << samples;
         }
     }
     EXPECT_EQ(differ, 0u);
+
+    // With a sun region over part of the moving pixels (its rows split into fast path, scalar
+    // region, fast path): still bit for bit, and its conflicts resolved by the other rule.
+    scalar_options.sun_region = avx2_options.sun_region = SunRegion{151.5, 80.0, 37.0};
+    const auto a_sun = test::merge_all(c, frames, scalar_options);
+    const auto b_sun = test::merge_all(c, frames, avx2_options);
+    EXPECT_EQ(a_sun.motion_dropped_samples, b_sun.motion_dropped_samples);
+    EXPECT_EQ(a_sun.validity, b_sun.validity);
+    EXPECT_EQ(a_sun.value, b_sun.value);
+    EXPECT_NE(a_sun.value, a.value);
+}
+
+// The paper's bracket on its 2004 timing: the f/16 1/8192 s frame, the only one in which the disc is
+// unsaturated, comes last, tens of seconds after the long frames. Where the disc has moved onto
+// pixels that were sky in the long frames, the nearest-reference rule kept the sky and lost the
+// disc; inside the sun's region the shortest frame wins instead.
+TEST(Merge, SunRegionKeepsTheShortestFramesDiscWhereItMovedAfterTheLongFrames) {
+    const auto c = test::synthetic_calibration(128, 128, 2.0, 8.0);
+    const Field sky(128 * 128, 1e5);  // valid only at 1/4 s f/4, underexposed in the shortest frame
+    auto with_disc = [&](double cx, double cy) {
+        Field f = sky;
+        for (int y = 0; y < 128; ++y) {
+            for (int x = 0; x < 128; ++x) {
+                if (std::hypot(x + 0.5 - cx, y + 0.5 - cy) <= 3.0) f[index_of(c, x, y)] = 1e10;
+            }
+        }
+        return f;
+    };
+    const Field early = with_disc(60.0, 64.0), late = with_disc(64.0, 64.0);
+    // A cloud edge outside the region moves too: there the reference frame's sky must still win.
+    Field late_cloud = late;
+    for (int y = 20; y < 30; ++y) {
+        for (int x = 20; x < 30; ++x) late_cloud[index_of(c, x, y)] = 3e5;
+    }
+    const auto settings = test::seven_frame_bracket();
+    std::vector<RawFrame> frames;
+    UtcTime t{};
+    for (std::size_t k = 0; k < settings.size(); ++k) {
+        frames.push_back(
+            test::render_frame(c, k + 1 < settings.size() ? early : late_cloud, settings[k], nullptr, 512, 16383, t));
+        t += std::chrono::seconds(6);
+    }
+    auto disc_sum = [&](const MergedMosaic& m) {
+        double sum = 0.0;
+        for (int y = 56; y < 72; ++y) {
+            for (int x = 52; x < 72; ++x) {
+                if (m.validity_at(x, y) == Validity::valid && m.value_at(x, y) > 1e8) sum += m.value_at(x, y);
+            }
+        }
+        return sum;
+    };
+    double truth = 0.0;
+    for (std::size_t i = 0; i < late.size(); ++i) truth += late[i] > 1e8 ? late[i] : 0.0;
+
+    MergeOptions old_rule;
+    const MergedMosaic before = test::merge_all(c, frames, old_rule);
+    MergeOptions sun_rule;
+    sun_rule.sun_region = SunRegion{62.0, 64.0, 9.0};
+    const MergedMosaic after = test::merge_all(c, frames, sun_rule);
+
+    // The old rule keeps only the disc's overlap of its early and late positions.
+    EXPECT_LT(disc_sum(before), 0.6 * truth);
+    EXPECT_NEAR(disc_sum(after) / truth, 1.0, 1e-3);
+    for (int y = 0; y < 128; ++y) {
+        for (int x = 0; x < 128; ++x) {
+            if (sun_rule.sun_region->contains(x, y)) continue;
+            ASSERT_EQ(after.value_at(x, y), before.value_at(x, y)) << "outside the region at " << x << "," << y;
+            ASSERT_EQ(after.validity_at(x, y), before.validity_at(x, y));
+        }
+    }
+    EXPECT_NEAR(after.value_at(25, 25) / 1e5, 1.0, 1e-3);  // the cloud came after the reference frame
+    EXPECT_LT(after.motion_dropped_samples, before.motion_dropped_samples + 64);
+    std::uint64_t ref_dropped = 0;
+    const auto ref = test::reference_merge(c, frames, sun_rule, &ref_dropped);
+    EXPECT_EQ(after.motion_dropped_samples, ref_dropped);
+    for (std::size_t i = 0; i < ref.size(); ++i) {
+        ASSERT_EQ(after.validity[i], static_cast<std::uint8_t>(ref[i].validity)) << "pixel " << i;
+        if (ref[i].validity == Validity::valid) {
+            ASSERT_NEAR(after.value[i] / ref[i].value, 1.0, 1e-5) << "pixel " << i;
+        }
+    }
 }
 
 TEST(Merge, RejectsBadFramesWithMessagesThatNameTheCause) {
@@ -366,6 +452,11 @@ TEST(Merge, RejectsBadFramesWithMessagesThatNameTheCause) {
     EXPECT_THROW(m2.add(good), std::invalid_argument);
     StreamingMerger m3(c, 64, 48);
     EXPECT_THROW(m3.finish(), std::logic_error);
+    MergeOptions bad_sun;
+    bad_sun.sun_region = SunRegion{std::nan(""), 10.0, 5.0};
+    EXPECT_THROW(StreamingMerger(c, 64, 48, bad_sun), std::invalid_argument);
+    bad_sun.sun_region = SunRegion{10.0, 10.0, -1.0};
+    EXPECT_THROW(StreamingMerger(c, 64, 48, bad_sun), std::invalid_argument);
 }
 
 }  // namespace

@@ -64,8 +64,8 @@ inline RawFrame render_frame(const Calibration& c, const Field& field, const Exp
     const double factor = exposure_factor(s);
     for (int y = 0; y < c.height_px; ++y) {
         for (int x = 0; x < c.width_px; ++x) {
-            const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) +
-                                  static_cast<std::size_t>(x);
+            const std::size_t i =
+                static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) + static_cast<std::size_t>(x);
             const double rho = std::min(rho_of_pixel(c, x, y), 1.0);
             double mean_dn = field[i] * factor * c.vignetting_at(s.f_number, rho);
             mean_dn = std::min(mean_dn, 1e9);
@@ -82,7 +82,7 @@ inline RawFrame render_frame(const Calibration& c, const Field& field, const Exp
 
 // The paper-like 7-frame bracket, 3 stops apart, f/4 then f/16 (exposure factors 1/8 ... 1/2^21).
 inline std::vector<ExposureSettings> seven_frame_bracket() {
-    return {{4.0, 2.0, 100},         {4.0, 0.25, 100},         {4.0, 1.0 / 32.0, 100},  {16.0, 1.0 / 16.0, 100},
+    return {{4.0, 2.0, 100},          {4.0, 0.25, 100},          {4.0, 1.0 / 32.0, 100},   {16.0, 1.0 / 16.0, 100},
             {16.0, 1.0 / 128.0, 100}, {16.0, 1.0 / 1024.0, 100}, {16.0, 1.0 / 8192.0, 100}};
 }
 
@@ -98,8 +98,9 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                                                    const MergeOptions& o, std::uint64_t* dropped = nullptr) {
     const std::size_t n_px = static_cast<std::size_t>(c.width_px) * static_cast<std::size_t>(c.height_px);
     std::vector<ReferencePixel> out(n_px);
-    const UtcTime ref = o.reference_time ? *o.reference_time
-                                         : frames[0].exposure_start + (frames[0].exposure_end - frames[0].exposure_start) / 2;
+    const UtcTime ref = o.reference_time
+                            ? *o.reference_time
+                            : frames[0].exposure_start + (frames[0].exposure_end - frames[0].exposure_start) / 2;
     std::vector<double> dt(frames.size());
     std::size_t shortest = 0;
     for (std::size_t k = 0; k < frames.size(); ++k) {
@@ -115,12 +116,16 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
     std::uint64_t total_dropped = 0;
     for (int y = 0; y < c.height_px; ++y) {
         for (int x = 0; x < c.width_px; ++x) {
-            const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) +
-                                  static_cast<std::size_t>(x);
+            const std::size_t i =
+                static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) + static_cast<std::size_t>(x);
             const double rho = rho_of_pixel(c, x, y);
             if (rho > 1.0) {
                 continue;
             }
+            // Which frame wins a disagreement: nearest the reference time, or in the sun's region the
+            // smallest exposure factor (ties: the earlier frame, as the comparisons are strict).
+            const bool in_sun = o.sun_region && o.sun_region->contains(x, y);
+            auto rank = [&](std::size_t k) { return in_sun ? exposure_factor(frames[k].settings) : dt[k]; };
             struct Sample {
                 double d, e;
                 std::size_t frame;
@@ -156,7 +161,7 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                 for (const auto& s : kept) {
                     sd += s.d;
                     se += s.e;
-                    if (dt[s.frame] < dt[nearest]) {
+                    if (rank(s.frame) < rank(nearest)) {
                         nearest = s.frame;
                     }
                 }
@@ -167,7 +172,7 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                     out[i].borderline_motion = true;
                 }
                 if (stat > 1.0) {
-                    if (dt[k] < dt[nearest]) {
+                    if (rank(k) < rank(nearest)) {
                         total_dropped += kept.size();
                         kept.assign(1, {d, e, k, double(th.underexposed_dn), double(th.saturated_dn)});
                     } else {
@@ -189,9 +194,8 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                 const double u = std::min(r2 * g / pilot, 0.5 * se / static_cast<double>(kept.size()));
                 double num = 0, den = 0;
                 for (const auto& s : kept) {
-                    const double w = o.weighting == MergeWeighting::hat
-                                         ? std::min(s.d - s.lo, s.hi - 1.0 - s.d) + 1.0
-                                         : s.e - u;
+                    const double w =
+                        o.weighting == MergeWeighting::hat ? std::min(s.d - s.lo, s.hi - 1.0 - s.d) + 1.0 : s.e - u;
                     num += w * s.d / s.e;
                     den += w;
                 }

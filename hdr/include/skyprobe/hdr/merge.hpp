@@ -32,7 +32,7 @@ namespace skyprobe {
 
 enum class MergeWeighting {
     inverse_variance,  // production
-    hat,               // Debevec-style hat over [underexposed, saturated]; for comparisons only (scalar, no motion test)
+    hat,  // Debevec-style hat over [underexposed, saturated]; for comparisons only (scalar, no motion test)
 };
 
 enum class MergeKernel { automatic, scalar, avx2 };
@@ -49,7 +49,13 @@ struct MergeOptions {
     // On a disagreement the samples of the frame nearest this time are kept. Empty: the middle of the
     // first frame added.
     std::optional<UtcTime> reference_time;
-    int threads = 2;  // row bands
+    // Where the sun's disc can be during the bracket, in mosaic pixel coordinates. Inside it a
+    // disagreement keeps the samples of the frame with the smallest exposure factor instead (ties: the
+    // earlier frame): only that frame can see the disc unsaturated, so a longer frame's sky, taken
+    // before the disc moved onto the pixel, must not displace it. The merged sun region is then as
+    // seen by that frame, the rest of the sky as at reference_time. Empty: no such region.
+    std::optional<SunRegion> sun_region;
+    int threads = 2;                              // row bands
     MergeKernel kernel = MergeKernel::automatic;  // automatic: AVX2 when the CPU has it
 };
 inline constexpr double kMinMotionKSigma = 3.0;
@@ -71,12 +77,12 @@ struct MergedMosaic {
     // estimate is used instead and the count reported).
     std::uint64_t numeric_fallback_pixels = 0;
     int frame_count = 0;
-    ExposureSettings shortest;  // smallest exposure_factor merged
-    ExposureSettings longest;   // largest exposure_factor merged
+    ExposureSettings shortest;      // smallest exposure_factor merged
+    ExposureSettings longest;       // largest exposure_factor merged
     std::vector<double> f_numbers;  // distinct apertures merged, ascending
     Validity validity_at(int x, int y) const {
-        return static_cast<Validity>(validity[static_cast<std::size_t>(y) * static_cast<std::size_t>(width_px) +
-                                              static_cast<std::size_t>(x)]);
+        return static_cast<Validity>(
+            validity[static_cast<std::size_t>(y) * static_cast<std::size_t>(width_px) + static_cast<std::size_t>(x)]);
     }
     float value_at(int x, int y) const {
         return value[static_cast<std::size_t>(y) * static_cast<std::size_t>(width_px) + static_cast<std::size_t>(x)];
