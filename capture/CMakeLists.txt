@@ -1,6 +1,6 @@
 skyprobe_library(capture)
 target_link_libraries(skyprobe_capture PUBLIC nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads
-  PRIVATE PkgConfig::ERFA PkgConfig::LIBRAW TIFF::TIFF PkgConfig::OIIO PkgConfig::GPHOTO2 PkgConfig::LIBUSB)
+  PRIVATE PkgConfig::ERFA PkgConfig::LIBRAW TIFF::TIFF PkgConfig::OPENEXR PkgConfig::GPHOTO2 PkgConfig::LIBUSB)
 # At -O3, GCC 12.2 gives wrong saturated/underexposed counts in the frame-analysis loops (a
 # multiple of 65535 a pixel: AnalyzeFrame.FastPathAgreesWithTheReference and
 # AnalyzeFrame.LoneDefects... fail in Release only; -O2 and the sanitizer build agree with the

@@ -1,13 +1,11 @@
 #include "skyprobe/bench_score.hpp"
 
-#include <OpenImageIO/imagebuf.h>
-#include <OpenImageIO/imageio.h>
-
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
 #include "skyprobe/bench_float_dng.hpp"
+#include "skyprobe/capture/exr_rgb.hpp"
 #include "skyprobe/hdr/develop.hpp"
 #include "skyprobe/hdr/probe.hpp"
 
@@ -21,38 +19,25 @@ FisheyeGeometry scaled_geometry(const Calibration& cal, int width_px) {
 }
 
 LinearImage read_linear_image(const std::filesystem::path& path, const Calibration& cal) {
-    auto in = OIIO::ImageInput::open(path.string());
-    if (!in) throw std::runtime_error("cannot read image " + path.string() + ": " + OIIO::geterror());
-    const OIIO::ImageSpec spec = in->spec();
-    if (spec.nchannels < 3) {
-        throw std::runtime_error(path.string() + ": needs at least 3 channels (RGB), has " +
-                                 std::to_string(spec.nchannels));
-    }
-    if (std::abs(static_cast<double>(spec.width) * cal.height_px - static_cast<double>(spec.height) * cal.width_px) >
-        static_cast<double>(cal.width_px)) {
-        throw std::runtime_error(path.string() + ": " + std::to_string(spec.width) + "x" +
-                                 std::to_string(spec.height) + " does not have the calibration's aspect (" +
+    if (!is_openexr_file(path))
+        throw std::runtime_error("cannot read image " + path.string() + ": not an OpenEXR file");
+    ExrRgbImage exr = read_exr_rgb(path);
+    if (std::abs(static_cast<double>(exr.width_px) * cal.height_px -
+                 static_cast<double>(exr.height_px) * cal.width_px) > static_cast<double>(cal.width_px)) {
+        throw std::runtime_error(path.string() + ": " + std::to_string(exr.width_px) + "x" +
+                                 std::to_string(exr.height_px) + " does not have the calibration's aspect (" +
                                  std::to_string(cal.width_px) + "x" + std::to_string(cal.height_px) + ")");
     }
     LinearImage img;
-    img.width_px = spec.width;
-    img.height_px = spec.height;
-    img.rgb.resize(static_cast<std::size_t>(spec.width) * static_cast<std::size_t>(spec.height) * 3);
-    if (!in->read_image(0, 0, 0, 3, OIIO::TypeDesc::FLOAT, img.rgb.data())) {
-        throw std::runtime_error("cannot read pixels of " + path.string() + ": " + in->geterror());
-    }
-    img.fisheye = scaled_geometry(cal, spec.width);
+    img.width_px = exr.width_px;
+    img.height_px = exr.height_px;
+    img.rgb = std::move(exr.rgb);
+    img.fisheye = scaled_geometry(cal, img.width_px);
     return img;
 }
 
 void write_linear_image_exr(const LinearImage& image, const std::filesystem::path& path) {
-    OIIO::ImageSpec spec(image.width_px, image.height_px, 3, OIIO::TypeDesc::FLOAT);
-    spec.attribute("compression", "zip");
-    auto out = OIIO::ImageOutput::create(path.string());
-    if (!out || !out->open(path.string(), spec) || !out->write_image(OIIO::TypeDesc::FLOAT, image.rgb.data()) ||
-        !out->close()) {
-        throw std::runtime_error("cannot write " + path.string() + ": " + OIIO::geterror());
-    }
+    write_exr_rgb(path, image.width_px, image.height_px, image.rgb);
 }
 
 namespace {
@@ -89,8 +74,8 @@ LinearImage develop_float_dng(const std::filesystem::path& path, const Calibrati
     mosaic.validity.assign(raw.value.size(), static_cast<std::uint8_t>(Validity::valid));
     for (int y = 0; y < raw.height_px; ++y) {
         for (int x = 0; x < raw.width_px; ++x) {
-            const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(raw.width_px) +
-                                  static_cast<std::size_t>(x);
+            const std::size_t i =
+                static_cast<std::size_t>(y) * static_cast<std::size_t>(raw.width_px) + static_cast<std::size_t>(x);
             const double v = f_number > 0.0 ? vignetting_of_pixel(cal, cal.fisheye, x, y, f_number) : 1.0;
             mosaic.value[i] = static_cast<float>(std::max(0.0, raw.value[i] - raw.black_level) / v);
         }
@@ -117,9 +102,8 @@ bool is_dng(const std::filesystem::path& path) {
 
 // A skyprobe probe (an EXR with the validity channel) rather than another tool's plain image.
 bool is_probe_exr(const std::filesystem::path& path) {
-    auto in = OIIO::ImageInput::open(path.string());
-    if (!in) return false;
-    const auto& names = in->spec().channelnames;
+    if (!is_openexr_file(path)) return false;
+    const auto names = exr_channel_names(path);
     return std::find(names.begin(), names.end(), "validity") != names.end();
 }
 
@@ -136,8 +120,7 @@ SkyMetrics score_file(const std::filesystem::path& file, const std::filesystem::
         const auto truth_lum =
             luminance_on_grid(truth, cal.luminance_weights, probe.fisheye, probe.width_px, probe.height_px);
         return score_luminance(probe_luminance(probe), &probe.validity, truth_lum,
-                               calibration_for_geometry(cal, probe.fisheye, probe.width_px, probe.height_px), sun,
-                               so);
+                               calibration_for_geometry(cal, probe.fisheye, probe.width_px, probe.height_px), sun, so);
     }
     LinearImage image;
     if (is_dng(file)) {

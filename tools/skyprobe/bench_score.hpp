@@ -11,8 +11,9 @@
 
 namespace skyprobe::bench {
 
-// Reads any linear RGB image OpenImageIO can read (EXR, TIFF, ...). Its fisheye geometry is the
-// calibration's scaled to the image's width (a half-size probe or a full-size render).
+// Reads a linear RGB OpenEXR image (what the truth, our probe and pfstools' pfsout write; HDRMerge's
+// float DNG has its own reader). Its fisheye geometry is the calibration's scaled to the image's
+// width (a half-size probe or a full-size render).
 // Throws std::runtime_error naming the file.
 LinearImage read_linear_image(const std::filesystem::path& path, const Calibration& sensor_calibration);
 void write_linear_image_exr(const LinearImage& image, const std::filesystem::path& path);

@@ -6,12 +6,12 @@
 #include <string>
 #include <system_error>
 
-#include <OpenImageIO/imageio.h>
 #include <spdlog/spdlog.h>
 
 #include "parallel_rows.hpp"
 #include "sky_model.hpp"
 #include "skyprobe/capture/atomic_file.hpp"
+#include "skyprobe/capture/exr_rgb.hpp"
 
 namespace skyprobe {
 
@@ -24,52 +24,37 @@ std::shared_ptr<const sim::EnvMapData> load_environment_map(const EnvironmentMap
         throw std::invalid_argument("env map '" + name + "': scale must be a positive finite number");
     if (!std::isfinite(source.rotate_deg))
         throw std::invalid_argument("env map '" + name + "': rotation must be finite degrees");
-    auto in = OIIO::ImageInput::open(name);
-    if (!in) {
-        const std::string err = OIIO::geterror();
-        throw std::invalid_argument("env map '" + name + "' cannot be read as an image: " + err);
+    if (!is_openexr_file(source.path)) throw std::invalid_argument("env map '" + name + "' is not an OpenEXR file");
+    ExrRgbImage map;
+    try {
+        map = read_exr_rgb(source.path);
+    } catch (const std::runtime_error& e) {
+        throw std::invalid_argument(std::string("env map: ") + e.what());
     }
-    const std::string format = in->format_name();
-    if (format != "openexr") {
-        in->close();
-        throw std::invalid_argument("env map '" + name + "' is not an OpenEXR file (it is " + format + ")");
+    if (map.width_px != 2 * map.height_px || map.height_px < 2) {
+        throw std::invalid_argument("env map '" + name + "' is " + std::to_string(map.width_px) + "x" +
+                                    std::to_string(map.height_px) + "; an equirectangular map must be 2:1");
     }
-    const OIIO::ImageSpec& spec = in->spec();
-    if (spec.width != 2 * spec.height || spec.height < 2) {
-        in->close();
-        throw std::invalid_argument("env map '" + name + "' is " + std::to_string(spec.width) + "x" +
-                                    std::to_string(spec.height) + "; an equirectangular map must be 2:1");
-    }
-    const int channels = spec.nchannels;
-    std::vector<float> raw(static_cast<std::size_t>(spec.width) * static_cast<std::size_t>(spec.height) *
-                           static_cast<std::size_t>(channels));
-    if (!in->read_image(0, 0, 0, channels, OIIO::TypeDesc::FLOAT, raw.data())) {
-        const std::string err = in->geterror();
-        in->close();
-        throw std::invalid_argument("env map '" + name + "' cannot be decoded: " + err);
-    }
-    in->close();
     auto env = std::make_shared<sim::EnvMapData>();
-    env->width = spec.width;
-    env->height = spec.height;
+    env->width = map.width_px;
+    env->height = map.height_px;
     env->rotate_deg = static_cast<float>(source.rotate_deg);
-    const std::size_t n = static_cast<std::size_t>(spec.width) * static_cast<std::size_t>(spec.height);
+    const std::size_t n = static_cast<std::size_t>(map.width_px) * static_cast<std::size_t>(map.height_px);
     env->rgb.resize(n * 3);
     for (std::size_t i = 0; i < n; ++i) {
         for (std::size_t c = 0; c < 3; ++c) {
-            const std::size_t src = channels >= 3 ? c : 0;
-            const double v = static_cast<double>(raw[i * static_cast<std::size_t>(channels) + src]) * source.scale;
+            const double v = static_cast<double>(map.rgb[i * 3 + c]) * source.scale;
             if (!std::isfinite(v) || v < 0.0 || v > 3.0e38) {
                 throw std::invalid_argument("env map '" + name +
                                             "' has a non-finite, negative or overflowing value at pixel (" +
-                                            std::to_string(i % static_cast<std::size_t>(spec.width)) + ", " +
-                                            std::to_string(i / static_cast<std::size_t>(spec.width)) + ")");
+                                            std::to_string(i % static_cast<std::size_t>(map.width_px)) + ", " +
+                                            std::to_string(i / static_cast<std::size_t>(map.width_px)) + ")");
             }
             env->rgb[i * 3 + c] = static_cast<float>(v);
         }
     }
-    spdlog::info("event=sim_env_map_loaded path={} width={} height={} rotate_deg={} scale={}", name, spec.width,
-                 spec.height, source.rotate_deg, source.scale);
+    spdlog::info("event=sim_env_map_loaded path={} width={} height={} rotate_deg={} scale={}", name, map.width_px,
+                 map.height_px, source.rotate_deg, source.scale);
     return env;
 }
 
@@ -85,17 +70,12 @@ void write_truth_exr(const TruthImage& image, const std::filesystem::path& path)
         image.rgb.size() != static_cast<std::size_t>(image.width_px) * static_cast<std::size_t>(image.height_px) * 3)
         throw std::runtime_error("truth image for '" + name + "' has inconsistent dimensions");
     replace_file_atomically(path, [&](const std::filesystem::path& temporary) {
-        auto out = OIIO::ImageOutput::create(temporary.string());
-        if (!out) throw std::runtime_error("cannot create OpenEXR writer for '" + name + "': " + OIIO::geterror());
-        OIIO::ImageSpec spec(image.width_px, image.height_px, 3, OIIO::TypeDesc::FLOAT);
-        spec.channelnames = {"R", "G", "B"};
-        spec.attribute("compression", "zip");
-        spec.attribute("skyprobe:units", "linear Rec.709 RGB, luminance in cd/m2");
-        if (!out->open(temporary.string(), spec))
-            throw std::runtime_error("cannot open '" + name + "' for writing: " + out->geterror());
-        if (!out->write_image(OIIO::TypeDesc::FLOAT, image.rgb.data()))
-            throw std::runtime_error("cannot write '" + name + "': " + out->geterror());
-        if (!out->close()) throw std::runtime_error("cannot finish '" + name + "': " + out->geterror());
+        try {
+            write_exr_rgb(temporary, image.width_px, image.height_px, image.rgb,
+                          {{"skyprobe:units", "linear Rec.709 RGB, luminance in cd/m2"}});
+        } catch (const std::runtime_error& e) {
+            throw std::runtime_error("cannot write truth image '" + name + "': " + e.what());
+        }
     });
 }
 
