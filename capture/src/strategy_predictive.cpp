@@ -7,7 +7,17 @@
 // underexposed_dn, each with predictive_margin_stops of headroom (the sky moves between probes);
 // slack left over by rounding to whole 3-stop steps is split between the two ends.
 //
-// Frames are shot shortest first and checked as they arrive, with the `paper` rules:
+// Order: the first frame is the planned one whose usable window is centred nearest the sky's bulk
+// (the geometric mean of the summary's low and high percentiles), then the shorter frames toward
+// the sun, then the longer ones. Why: clouds move during a bracket, the merge keeps on a motion
+// disagreement the sample of the frame nearest the first frame, and the probe stands for that
+// moment. A first frame that holds most of the sky (as `paper`'s metering frame does) keeps the sky
+// from one instant; a shortest-first order left most of it to frames 10-40 s later, and a moving
+// cloud then counted as error (bench at 1200x800, sky RMS shortest-first → this order: scattered
+// clouds 29.7% → 2.2%, fast clouds 69.8% → 3.8%, against paper's 1.6% and 5.3%).
+//
+// Frames are checked as they arrive, with the `paper` rules:
+//  * a frame not saturated → the shorter frames planned after it are not needed;
 //  * the shortest frame still saturated → extend shorter at the narrow aperture in ÷8 steps;
 //  * a frame no longer underexposed → the longer frames planned after it are not needed;
 //  * the longest frame still underexposed → extend longer in ×8 steps.
@@ -36,8 +46,7 @@ std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, con
     // The shortest frame may be no longer than `shortest`, the longest no shorter than `longest`;
     // neither can leave the camera's range (the verification flags what that costs). A peak that
     // saturated every frame is only a lower bound: plan the shortest frame the camera has.
-    const double shortest =
-        summary.peak_is_lower_bound ? min_f : std::clamp(sat_dn / margin / brightest, min_f, max_f);
+    const double shortest = summary.peak_is_lower_bound ? min_f : std::clamp(sat_dn / margin / brightest, min_f, max_f);
     const double longest = std::clamp(under_dn * margin / low, min_f, max_f);
     if (longest <= shortest) return {std::sqrt(shortest * longest)};  // one frame, centred in its window
     const double span_stops = std::log2(longest / shortest);
@@ -48,6 +57,27 @@ std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, con
     std::vector<double> factors;
     for (int k = 0; k <= steps; ++k) factors.push_back(std::min(max_f, first * std::exp2(3.0 * k)));
     return factors;
+}
+
+std::size_t first_frame_index(const SkyRadianceSummary& summary, const std::vector<double>& factors,
+                              const ExposureThresholds& thresholds) {
+    // A frame at factor E holds radiance in [under/E, sat/E]: its window is centred (in stops) at
+    // sqrt(under·sat)/E. The sky's bulk sits between the low and high percentiles.
+    const double window_centre_dn =
+        std::sqrt(static_cast<double>(thresholds.underexposed_dn) * thresholds.saturated_dn);
+    const double bulk = std::sqrt(std::max(summary.low_dn_per_exposure, 1e-300) *
+                                  std::max(summary.high_dn_per_exposure, summary.low_dn_per_exposure));
+    std::size_t best = 0;
+    double best_stops = INFINITY;
+    for (std::size_t i = 0; i < factors.size(); ++i) {
+        const double off_stops = std::abs(std::log2(window_centre_dn / factors[i] / bulk));
+        // Strictly nearer only: on a tie the shorter frame, which keeps more of the bright sky.
+        if (off_stops < best_stops - 1e-9) {
+            best = i;
+            best_stops = off_stops;
+        }
+    }
+    return best;
 }
 
 PredictiveStrategy::PredictiveStrategy(const CameraCapabilities& caps, const StrategyLimits& limits,
@@ -69,24 +99,39 @@ PredictiveStrategy::PredictiveStrategy(const CameraCapabilities& caps, const Str
     summary_ = *previous;
     planned_white_level_dn_ =
         previous->white_level_dn > 0 ? previous->white_level_dn : limits_.thresholds.reference_white_level_dn;
-    planned_ = plan_exposure_factors(*previous, ladder_, limits_, planned_white_level_dn_);
-    spdlog::debug("event=strategy_plan strategy=predictive frames={} shortest_factor={} longest_factor={}",
-                  planned_.size(), planned_.front(), planned_.back());
+    const std::vector<double> plan = plan_exposure_factors(*previous, ladder_, limits_, planned_white_level_dn_);
+    const std::size_t first = first_frame_index(*previous, plan, limits_.thresholds.scaled_to(planned_white_level_dn_));
+    first_factor_ = plan[first];
+    shorter_.assign(plan.rbegin() + static_cast<std::ptrdiff_t>(plan.size() - first), plan.rend());
+    longer_.assign(plan.begin() + static_cast<std::ptrdiff_t>(first) + 1, plan.end());
+    spdlog::debug(
+        "event=strategy_plan strategy=predictive frames={} shortest_factor={} longest_factor={} "
+        "first_factor={}",
+        plan.size(), plan.front(), plan.back(), first_factor_);
+}
+
+PlannedFrame PredictiveStrategy::planned_frame(double ideal_factor, Pending kind) {
+    pending_ = kind;
+    pending_ideal_factor_ = ideal_factor;
+    return PlannedFrame{ladder_.at(ladder_.aperture_for(ideal_factor), ideal_factor).request, "plan"};
 }
 
 std::optional<PlannedFrame> PredictiveStrategy::next() {
     if (fallback_) return fallback_->next();
     if (done_) return std::nullopt;
-    const bool wants_more = extending_short_ || next_planned_ < planned_.size() || extending_long_;
-    if (wants_more && record_.frames() >= limits_.max_frames) {
+    const bool sun_side_open = extending_short_ || !shorter_.empty();
+    const bool shadow_side_open = extending_long_ || !longer_.empty();
+    if ((!first_taken_ || sun_side_open || shadow_side_open) && record_.frames() >= limits_.max_frames) {
         add_flag(flags_, "frame_limit_reached");
-        if (extending_short_ || (record_.frames() > 0 && record_.shortest_saturated())) add_flag(flags_, "sun_clipped");
-        if (extending_long_ || next_planned_ < planned_.size()) {
-            if (record_.frames() > 0 && record_.longest_underexposed()) add_flag(flags_, "shadows_underexposed");
+        if (record_.frames() > 0 && sun_side_open && record_.shortest_saturated()) add_flag(flags_, "sun_clipped");
+        if (record_.frames() > 0 && shadow_side_open && record_.longest_underexposed()) {
+            add_flag(flags_, "shadows_underexposed");
         }
         done_ = true;
         return std::nullopt;
     }
+    if (!first_taken_) return planned_frame(first_factor_, Pending::first);
+    if (!shorter_.empty()) return planned_frame(shorter_.front(), Pending::shorter);
     if (extending_short_) {
         const auto step = ladder_.at(ladder_.narrow_f_number(), short_ideal_factor_);
         if (record_.stops_below_shortest(step.exposure_factor) >= kMinUsefulExtensionStops) {
@@ -96,11 +141,7 @@ std::optional<PlannedFrame> PredictiveStrategy::next() {
         add_flag(flags_, "sun_clipped");
         extending_short_ = false;
     }
-    if (next_planned_ < planned_.size()) {
-        const double f = planned_[next_planned_];
-        pending_ = Pending::planned;
-        return PlannedFrame{ladder_.at(ladder_.aperture_for(f), f).request, "plan"};
-    }
+    if (!longer_.empty()) return planned_frame(longer_.front(), Pending::longer);
     if (extending_long_) {
         const auto step = ladder_.at(ladder_.wide_f_number(), long_ideal_factor_);
         if (record_.stops_beyond_longest(step.exposure_factor) >= kMinUsefulExtensionStops) {
@@ -115,21 +156,60 @@ std::optional<PlannedFrame> PredictiveStrategy::next() {
 }
 
 void PredictiveStrategy::replan_for_white_level(int white_level_dn) {
-    // The plan was made for another white level: plan again, and keep of the new plan only the
-    // frames longer than any taken so far (the frame just taken stays the current entry; a
-    // shorter end is the extension rules' business, as for any surprise).
+    // The plan was made for another white level: plan again for the range the new thresholds
+    // need, and reach it from the frames taken so far in 3-stop steps, in the same order (shorter
+    // toward the sun first). A step clamped at the camera's range is kept only while it still
+    // extends the range by kMinUsefulExtensionStops, as for any extension.
     const std::vector<double> replanned = plan_exposure_factors(*summary_, ladder_, limits_, white_level_dn);
     spdlog::info("event=strategy_replan strategy=predictive reason=white_level planned_for={} camera={}",
                  planned_white_level_dn_, white_level_dn);
     planned_white_level_dn_ = white_level_dn;
-    std::vector<double> remaining(planned_.begin(), planned_.begin() + static_cast<std::ptrdiff_t>(next_planned_) + 1);
-    for (double f : replanned) {
-        if (record_.stops_beyond_longest(ladder_.at(ladder_.aperture_for(f), f).exposure_factor) >=
-            kMinUsefulExtensionStops) {
-            remaining.push_back(f);
-        }
+    shorter_.clear();
+    longer_.clear();
+    const double tolerance = std::exp2(1e-6);
+    for (double f = record_.shortest_factor(), covered = f; f > replanned.front() * tolerance;) {
+        f = std::max(f / 8.0, ladder_.min_exposure_factor());
+        const double snapped = ladder_.at(ladder_.aperture_for(f), f).exposure_factor;
+        if (std::log2(covered / snapped) < kMinUsefulExtensionStops) break;
+        shorter_.push_back(f);
+        covered = snapped;
     }
-    planned_ = std::move(remaining);
+    for (double f = record_.longest_factor(), covered = f; f < replanned.back() / tolerance;) {
+        f = std::min(f * 8.0, ladder_.max_exposure_factor());
+        const double snapped = ladder_.at(ladder_.aperture_for(f), f).exposure_factor;
+        if (std::log2(snapped / covered) < kMinUsefulExtensionStops) break;
+        longer_.push_back(f);
+        covered = snapped;
+    }
+}
+
+void PredictiveStrategy::close_sun_side(bool saturated, double ideal_factor) {
+    if (!saturated) {
+        // No sky saturates here (the sun's region is never tolerated): shorter frames add nothing.
+        if (!shorter_.empty()) {
+            spdlog::debug("event=strategy_prune strategy=predictive side=short skipped={}", shorter_.size());
+        }
+        shorter_.clear();
+    } else if (shorter_.empty()) {
+        // The plan expected this, its shortest frame, to hold the brightest sky: brighter than planned.
+        extending_short_ = true;
+        short_ideal_factor_ = ideal_factor / 8.0;
+        add_flag(flags_, "plan_extended");
+    }
+}
+
+void PredictiveStrategy::close_shadow_side(bool underexposed, double ideal_factor) {
+    if (!underexposed) {
+        // All sky is already above the underexposure threshold: longer frames add nothing.
+        if (!longer_.empty()) {
+            spdlog::debug("event=strategy_prune strategy=predictive side=long skipped={}", longer_.size());
+        }
+        longer_.clear();
+    } else if (longer_.empty()) {
+        extending_long_ = true;
+        long_ideal_factor_ = ideal_factor * 8.0;
+        add_flag(flags_, "plan_extended");
+    }
 }
 
 void PredictiveStrategy::observe(const RawFrame& frame, const FrameAnalysis& analysis) {
@@ -138,35 +218,29 @@ void PredictiveStrategy::observe(const RawFrame& frame, const FrameAnalysis& ana
         return;
     }
     record_.add(frame, analysis);
+    const bool planned = pending_ == Pending::first || pending_ == Pending::shorter || pending_ == Pending::longer;
+    if (pending_ == Pending::shorter) shorter_.pop_front();
+    if (pending_ == Pending::longer) longer_.pop_front();
     // A white level within 1% of the planned one moves the thresholds by less than a camera's
     // snapping does (16383 against the reference 16380, say): not worth a new plan.
-    if (pending_ == Pending::planned && frame.white_level_dn > 0 &&
+    if (planned && frame.white_level_dn > 0 &&
         std::abs(std::log2(static_cast<double>(frame.white_level_dn) / planned_white_level_dn_)) > 0.0144) {
         replan_for_white_level(frame.white_level_dn);
     }
     switch (pending_) {
-        case Pending::planned: {
-            const double ideal = planned_[next_planned_];
-            const bool first = next_planned_ == 0;
-            const bool last = next_planned_ + 1 == planned_.size();
-            ++next_planned_;
-            if (first && analysis.saturated) {
-                // The plan expected this frame to hold the brightest sky: brighter than planned.
-                extending_short_ = true;
-                short_ideal_factor_ = ideal / 8.0;
-                add_flag(flags_, "plan_extended");
-            }
-            if (!analysis.underexposed && !last) {
-                // All sky is already above the underexposure threshold: longer frames add nothing.
-                spdlog::debug("event=strategy_prune strategy=predictive skipped={}", planned_.size() - next_planned_);
-                next_planned_ = planned_.size();
-            } else if (last && analysis.underexposed) {
-                extending_long_ = true;
-                long_ideal_factor_ = ideal * 8.0;
-                add_flag(flags_, "plan_extended");
-            }
+        case Pending::first:
+            first_taken_ = true;
+            close_sun_side(analysis.saturated, pending_ideal_factor_);
+            close_shadow_side(analysis.underexposed, pending_ideal_factor_);
             break;
-        }
+        case Pending::shorter:
+            // Toward the sun only: this frame's underexposure is the longer frames' business.
+            close_sun_side(analysis.saturated, pending_ideal_factor_);
+            break;
+        case Pending::longer:
+            // Away from the sun only: its saturation (the sun, bright clouds) the shorter frames hold.
+            close_shadow_side(analysis.underexposed, pending_ideal_factor_);
+            break;
         case Pending::short_extension:
             short_ideal_factor_ /= 8.0;
             extending_short_ = analysis.saturated;

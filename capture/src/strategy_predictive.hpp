@@ -1,5 +1,6 @@
 #pragma once
 
+#include <deque>
 #include <memory>
 #include <optional>
 #include <string>
@@ -15,6 +16,12 @@ namespace skyprobe::strategy_detail {
 std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
                                           const StrategyLimits& limits, int white_level_dn);
 
+// The index into `factors` (a plan, ascending) of the frame shot first: the one whose usable
+// window [underexposed_dn/E, saturated_dn/E] is centred, in stops, nearest the geometric mean of
+// the summary's low and high percentiles (on a tie the shorter). `thresholds` already scaled.
+std::size_t first_frame_index(const SkyRadianceSummary& summary, const std::vector<double>& factors,
+                              const ExposureThresholds& thresholds);
+
 class PredictiveStrategy final : public ExposureStrategy {
 public:
     PredictiveStrategy(const CameraCapabilities& caps, const StrategyLimits& limits,
@@ -25,21 +32,28 @@ public:
     std::vector<std::string> flags() const override;
 
 private:
-    enum class Pending { none, planned, short_extension, long_extension };
+    enum class Pending { none, first, shorter, longer, short_extension, long_extension };
 
     StrategyLimits limits_;
     ExposureLadder ladder_;
     std::unique_ptr<PaperStrategy> fallback_;  // no usable previous summary
     void replan_for_white_level(int white_level_dn);
+    PlannedFrame planned_frame(double ideal_factor, Pending kind);
+    // After a frame at `ideal_factor`: what it says about the frames still planned on its side.
+    void close_sun_side(bool saturated, double ideal_factor);
+    void close_shadow_side(bool underexposed, double ideal_factor);
 
     std::optional<SkyRadianceSummary> summary_;
     int planned_white_level_dn_ = 0;  // the white level the plan's thresholds were scaled to
-    std::vector<double> planned_;
-    std::size_t next_planned_ = 0;
+    double first_factor_ = 0.0;       // the plan's frame nearest the sky's bulk, shot first
+    std::deque<double> shorter_;      // planned frames still to shoot toward the sun, descending
+    std::deque<double> longer_;       // planned frames still to shoot toward the shadows, ascending
+    bool first_taken_ = false;
     bool extending_short_ = false;
     bool extending_long_ = false;
     double short_ideal_factor_ = 0.0;
     double long_ideal_factor_ = 0.0;
+    double pending_ideal_factor_ = 0.0;  // the planned frame awaiting observe()
     Pending pending_ = Pending::none;
     bool done_ = false;
     SequenceRecord record_;

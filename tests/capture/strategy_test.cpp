@@ -5,8 +5,8 @@
 
 #include <algorithm>
 #include <array>
-#include <optional>
 #include <cmath>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
@@ -32,8 +32,8 @@ CameraCapabilities standard_camera(bool av = true) {
 
 // Sky radiance range of a scripted scene, DN above black per unit exposure factor.
 struct Scene {
-    double low;   // the dimmest sky pixel
-    double high;  // the brightest (sun included)
+    double low;                           // the dimmest sky pixel
+    double high;                          // the brightest (sun included)
     double metered_shutter_s = 1.0 / 60;  // what the camera's Av meter answers at f/4
 };
 
@@ -169,10 +169,9 @@ TEST(PaperStrategy, MaxExposureEndsTheDarkLoopAndFlagsShadows) {
     // Nothing reaches 500 DN: after 1 s the ideal 8.5 s is clamped to max_exposure_s = 2 s, one
     // stop more (taken); the next clamp adds nothing, so the loop ends.
     const auto taken = run(*s, {10.0, 1.0e5}, caps);
-    expect_sequence(taken, {{4, 1.0 / 60, "meter"},
-                            {4, 1.0 / 8, "underexposed"},
-                            {4, 1.0, "underexposed"},
-                            {4, 2.0, "underexposed"}});
+    expect_sequence(
+        taken,
+        {{4, 1.0 / 60, "meter"}, {4, 1.0 / 8, "underexposed"}, {4, 1.0, "underexposed"}, {4, 2.0, "underexposed"}});
     EXPECT_TRUE(has_flag(*s, "shadows_underexposed"));
     EXPECT_FALSE(has_flag(*s, "sun_clipped"));
 }
@@ -338,6 +337,21 @@ std::unique_ptr<ExposureStrategy> predictive(const std::optional<SkyRadianceSumm
     return make_strategy("predictive", standard_camera(), limits, previous, kNow);
 }
 
+// The frames of a sequence with the shortest and the longest exposure.
+const Taken& shortest_of(const std::vector<Taken>& taken) {
+    return *std::min_element(taken.begin(), taken.end(), [](const Taken& a, const Taken& b) {
+        return exposure_factor(a.settings) < exposure_factor(b.settings);
+    });
+}
+const Taken& longest_of(const std::vector<Taken>& taken) {
+    return *std::max_element(taken.begin(), taken.end(), [](const Taken& a, const Taken& b) {
+        return exposure_factor(a.settings) < exposure_factor(b.settings);
+    });
+}
+double stops_between(const Taken& from, const Taken& to) {
+    return std::log2(exposure_factor(to.settings) / exposure_factor(from.settings));
+}
+
 TEST(PredictiveStrategy, PlansTheFewestFramesThreeStopsApartFromTheSummary) {
     const auto caps = standard_camera();
     // Sky from 4e5 to 2e6, sun 1.5e10: with a quarter stop of margin the shortest frame should keep
@@ -349,16 +363,67 @@ TEST(PredictiveStrategy, PlansTheFewestFramesThreeStopsApartFromTheSummary) {
     ASSERT_EQ(taken.size(), 5u);
     for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
     for (const auto& t : taken) EXPECT_FALSE(t.metered);
-    for (std::size_t i = 1; i < taken.size(); ++i) {
-        const double step = std::log2(exposure_factor(taken[i].settings) / exposure_factor(taken[i - 1].settings));
-        EXPECT_NEAR(step, 3.0, 0.5) << i;
-    }
-    EXPECT_FALSE(judge(scene, taken.front().settings, {}).saturated);
-    EXPECT_FALSE(judge(scene, taken.back().settings, {}).underexposed);
+    // The longest frame (factor 2e-3, f/16 1/2 s) holds the whole sky, 4e5 to 2e6: it goes first,
+    // then each frame 3 stops shorter, toward the sun.
+    EXPECT_DOUBLE_EQ(exposure_factor(taken.front().settings), exposure_factor(longest_of(taken).settings));
+    for (std::size_t i = 1; i < taken.size(); ++i) EXPECT_NEAR(stops_between(taken[i - 1], taken[i]), -3.0, 0.5) << i;
+    EXPECT_FALSE(judge(scene, shortest_of(taken).settings, {}).saturated);
+    EXPECT_FALSE(judge(scene, longest_of(taken).settings, {}).underexposed);
     EXPECT_TRUE(s->flags().empty());
     // `paper` needs a metering frame on top: Av, one dark frame, four f/16 frames.
     auto reference = paper(caps);
     EXPECT_EQ(run(*reference, scene, caps).size(), 6u);
+}
+
+// Sky from 2e4 to 2e6 (the bulk at their geometric mean, 2e5), sun 1.5e10. Planned: factors
+// 4.88e-7·8^k for k = 0..5 and the longest allowed, f/4 2 s (0.125). The window of a frame at E
+// is centred at sqrt(500·9000)/E = 2121/E: nearest 2e5 is k = 5 (f/4 1/4 s, 0.56 stops off).
+const SkyRadianceSummary kWideSky = summary_of({2.0e4, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1));
+
+TEST(PredictiveStrategy, ShootsFirstTheFrameThatHoldsTheSkysBulkThenTowardTheSunThenTheShadows) {
+    const auto caps = standard_camera();
+    auto s = predictive(kWideSky);
+    const auto taken = run(*s, {2.0e4, 1.5e10}, caps);
+    expect_sequence(taken, {{4, 1.0 / 4, "plan"},
+                            {16, 1.0 / 2, "plan"},
+                            {16, 1.0 / 15, "plan"},
+                            {16, 1.0 / 125, "plan"},
+                            {16, 1.0 / 1000, "plan"},
+                            {16, 1.0 / 8000, "plan"},
+                            {4, 2.0, "plan"}});
+    // The first frame holds the bulk of the sky: 2e5 lands inside [500, 9000] DN.
+    const Scene bulk{2.0e5, 2.0e5};
+    EXPECT_FALSE(judge(bulk, taken[0].settings, {}).saturated);
+    EXPECT_FALSE(judge(bulk, taken[0].settings, {}).underexposed);
+    EXPECT_TRUE(s->flags().empty());
+}
+
+TEST(PredictiveStrategy, FrameLimitSaysWhichEndIsMissing) {
+    const auto caps = standard_camera();
+    StrategyLimits limits;
+    limits.max_frames = 4;
+    auto s = predictive(kWideSky, limits);
+    const auto taken = run(*s, {2.0e4, 1.5e10}, caps);
+    // The bulk, then toward the sun until the limit: the sun still saturates 1/125 s and the low
+    // sky is still underexposed at 1/4 s, the longest taken.
+    expect_sequence(taken,
+                    {{4, 1.0 / 4, "plan"}, {16, 1.0 / 2, "plan"}, {16, 1.0 / 15, "plan"}, {16, 1.0 / 125, "plan"}});
+    EXPECT_TRUE(has_flag(*s, "frame_limit_reached"));
+    EXPECT_TRUE(has_flag(*s, "sun_clipped"));
+    EXPECT_TRUE(has_flag(*s, "shadows_underexposed"));
+}
+
+TEST(PredictiveStrategy, SkipsTheShorterFramesWhenTheSunIsHidden) {
+    const auto caps = standard_camera();
+    // Planned for a visible sun; now a cloud hides it and the sky spans only 4e5 to 2e6. The first
+    // frame (the longest) is neither saturated nor underexposed: nothing else is needed.
+    const Scene now{4.0e5, 2.0e6};
+    auto s = predictive(summary_of({4.0e5, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1)));
+    const auto taken = run(*s, now, caps);
+    ASSERT_EQ(taken.size(), 1u);
+    EXPECT_FALSE(judge(now, taken[0].settings, {}).saturated);
+    EXPECT_FALSE(judge(now, taken[0].settings, {}).underexposed);
+    EXPECT_TRUE(s->flags().empty());
 }
 
 TEST(PredictiveStrategy, OvercastNeedsOneFrameAndNoMeter) {
@@ -384,7 +449,7 @@ TEST(PredictiveStrategy, ExtendsShorterWhenTheSunComesOut) {
     for (std::size_t i = 1; i < taken.size(); ++i) EXPECT_EQ(taken[i].reason, "saturated") << i;
     EXPECT_FALSE(judge(now, taken.back().settings, {}).saturated);
     for (std::size_t i = 2; i < taken.size(); ++i) {
-        const double step = std::log2(exposure_factor(taken[i - 1].settings) / exposure_factor(taken[i].settings));
+        const double step = -stops_between(taken[i - 1], taken[i]);
         EXPECT_GE(step, 0.3) << i;  // the last may be a clamp to 1/8000 s
         EXPECT_LE(step, 3.5) << i;
     }
@@ -403,6 +468,19 @@ TEST(PredictiveStrategy, ExtendsLongerWhenTheSkyDarkens) {
     EXPECT_TRUE(has_flag(*s, "plan_extended"));
 }
 
+TEST(PredictiveStrategy, ExtendsLongerAfterTheSunSideWhenTheLongestPlannedFrameIsStillDark) {
+    const auto caps = standard_camera();
+    // kWideSky's plan, but the low sky has dimmed to 1e3: f/4 2 s (the longest allowed) leaves it
+    // at 125 DN, and no longer frame is possible, so the probe says so.
+    auto s = predictive(kWideSky);
+    const auto taken = run(*s, {1.0e3, 1.5e10}, caps);
+    ASSERT_EQ(taken.size(), 7u);
+    EXPECT_DOUBLE_EQ(taken.back().settings.shutter_s, 2.0);
+    EXPECT_TRUE(has_flag(*s, "plan_extended"));
+    EXPECT_TRUE(has_flag(*s, "shadows_underexposed"));
+    EXPECT_FALSE(has_flag(*s, "sun_clipped"));
+}
+
 TEST(PredictiveStrategy, SkipsPlannedFramesTheSkyNoLongerNeeds) {
     const auto caps = standard_camera();
     // Planned for a sky down to 2e3; the dim part has brightened to 2e5.
@@ -413,7 +491,8 @@ TEST(PredictiveStrategy, SkipsPlannedFramesTheSkyNoLongerNeeds) {
     auto s = predictive(previous);
     const auto taken = run(*s, now, caps);
     EXPECT_LT(taken.size(), full.size());
-    EXPECT_FALSE(judge(now, taken.back().settings, {}).underexposed);
+    EXPECT_FALSE(judge(now, longest_of(taken).settings, {}).underexposed);
+    EXPECT_FALSE(judge(now, shortest_of(taken).settings, {}).saturated);
     EXPECT_FALSE(has_flag(*s, "plan_extended"));
 }
 
@@ -423,8 +502,8 @@ TEST(PredictiveStrategy, SunClippedWhenEvenTheShortestPlannedFrameSaturates) {
     previous.peak_is_lower_bound = true;
     auto s = predictive(previous);
     const auto taken = run(*s, {2.0e5, 1.0e12}, caps);
-    EXPECT_DOUBLE_EQ(taken.front().settings.shutter_s, 1.0 / 8000);
-    EXPECT_DOUBLE_EQ(taken.front().settings.f_number, 16.0);
+    EXPECT_DOUBLE_EQ(shortest_of(taken).settings.shutter_s, 1.0 / 8000);
+    EXPECT_DOUBLE_EQ(shortest_of(taken).settings.f_number, 16.0);
     EXPECT_TRUE(has_flag(*s, "sun_clipped"));
 }
 
@@ -472,32 +551,40 @@ TEST(PredictiveStrategy, PlansWithThresholdsScaledToTheCamerasWhiteLevel) {
     const auto taken = run(*s, kTwelveBitScene, caps, scaled, 4095);
     ASSERT_EQ(taken.size(), 5u);
     for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
-    EXPECT_FALSE(judge(kTwelveBitScene, taken.front().settings, scaled).saturated);
-    EXPECT_FALSE(judge(kTwelveBitScene, taken.back().settings, scaled).underexposed);
-    EXPECT_FALSE(has_flag(*s, "plan_extended"));  // unscaled, the first frame would saturate at 2250 DN
+    EXPECT_FALSE(judge(kTwelveBitScene, shortest_of(taken).settings, scaled).saturated);
+    EXPECT_FALSE(judge(kTwelveBitScene, longest_of(taken).settings, scaled).underexposed);
+    EXPECT_FALSE(has_flag(*s, "plan_extended"));  // unscaled, the shortest frame would saturate at 2250 DN
 }
 
 TEST(PredictiveStrategy, ReplansWhenTheFirstFrameRevealsAnotherWhiteLevel) {
     const auto caps = standard_camera();
-    // The summary does not say which camera: the plan assumes the reference 16380 and its first
-    // frame saturates the 12-bit camera; the frames after it follow the 12-bit plan.
+    // The summary does not say which camera: the plan assumes the reference 16380, whose bulk frame
+    // is f/4 1/8 s. The 12-bit camera then needs a shortest frame of about f/16 1/8000 s: the frames
+    // after the first reach it in 3-stop steps from the first (the last a clamp at the camera's
+    // shortest shutter), all planned, none an extension.
     const auto unknown = summary_of({1.0e5, 5.0e5}, 3.75e9, kNow - std::chrono::minutes(1));
     ASSERT_EQ(unknown.white_level_dn, 0);
     auto s = predictive(unknown);
     const ExposureThresholds scaled = ExposureThresholds{}.scaled_to(4095);
     const auto taken = run(*s, kTwelveBitScene, caps, scaled, 4095);
-    ASSERT_GE(taken.size(), 3u);
+    expect_sequence(taken, {{4, 1.0 / 8, "plan"},
+                            {16, 1.0 / 4, "plan"},
+                            {16, 1.0 / 30, "plan"},
+                            {16, 1.0 / 250, "plan"},
+                            {16, 1.0 / 2000, "plan"},
+                            {16, 1.0 / 8000, "plan"}});
     EXPECT_TRUE(judge(kTwelveBitScene, taken.front().settings, scaled).saturated);
-    EXPECT_EQ(taken[1].reason, "saturated");
-    EXPECT_FALSE(judge(kTwelveBitScene, taken[1].settings, scaled).saturated);
+    EXPECT_FALSE(judge(kTwelveBitScene, taken.front().settings, scaled).underexposed);
+    EXPECT_FALSE(judge(kTwelveBitScene, taken.back().settings, scaled).saturated);
     EXPECT_FALSE(has_flag(*s, "sun_clipped"));
+    EXPECT_FALSE(has_flag(*s, "plan_extended"));
 
+    // Planned for 12 bits from the start, the shortest frame is the same.
     auto known = summary_of({1.0e5, 5.0e5}, 3.75e9, kNow - std::chrono::minutes(1));
     known.white_level_dn = 4095;
     auto reference = predictive(known);
     const auto planned_for_twelve_bits = run(*reference, kTwelveBitScene, caps, scaled, 4095);
-    EXPECT_EQ(taken.back().settings, planned_for_twelve_bits.back().settings);
-    EXPECT_FALSE(judge(kTwelveBitScene, taken.back().settings, scaled).underexposed);
+    EXPECT_EQ(shortest_of(taken).settings, shortest_of(planned_for_twelve_bits).settings);
 }
 
 TEST(PredictiveStrategy, FourteenBitCameraWithThresholdsConfiguredForTwelveBits) {
@@ -515,8 +602,8 @@ TEST(PredictiveStrategy, FourteenBitCameraWithThresholdsConfiguredForTwelveBits)
     const Scene scene{4.0e5, 1.5e10};
     const auto taken = run(*s, scene, caps, scaled, 16383);
     ASSERT_EQ(taken.size(), 5u);  // as for the reference camera: the same sky in 14-bit DN
-    EXPECT_FALSE(judge(scene, taken.front().settings, scaled).saturated);
-    EXPECT_FALSE(judge(scene, taken.back().settings, scaled).underexposed);
+    EXPECT_FALSE(judge(scene, shortest_of(taken).settings, scaled).saturated);
+    EXPECT_FALSE(judge(scene, longest_of(taken).settings, scaled).underexposed);
     EXPECT_FALSE(has_flag(*s, "plan_extended"));
 }
 
@@ -542,10 +629,10 @@ TEST(ExposureThresholds, ToleranceScalesWithFrameAreaWithAFloor) {
     EXPECT_EQ(t.tolerance_for(4ULL * 5616ULL * 3744ULL), 64u);
     EXPECT_EQ(t.tolerance_for(5616ULL * 3744ULL / 2), 8u);
     EXPECT_EQ(t.tolerance_for(5616ULL * 3744ULL / 2 + 1), 9u);  // rounded up
-    EXPECT_EQ(t.tolerance_for(600 * 400), 4u);                   // the floor, not 0.18
+    EXPECT_EQ(t.tolerance_for(600 * 400), 4u);                  // the floor, not 0.18
     EXPECT_EQ(t.tolerance_for(0), 0u);
-    EXPECT_EQ(t.scaled_to(4095).tolerance_for(600 * 400), 4u);   // a pixel count: the white level leaves it
-    t.tolerance_reference_frame_px = 0;  // unscaled
+    EXPECT_EQ(t.scaled_to(4095).tolerance_for(600 * 400), 4u);  // a pixel count: the white level leaves it
+    t.tolerance_reference_frame_px = 0;                         // unscaled
     EXPECT_EQ(t.tolerance_for(600 * 400), 16u);
     t = {};
     t.tolerance_pixels = 2;  // the floor never exceeds the tolerance itself
@@ -593,9 +680,7 @@ TEST(SkyMask, HorizonObstructionSplitsRows) {
     EXPECT_GT(masked.spans().size(), plain.spans().size());  // the obstruction breaks rows in two
 }
 
-TEST(SkyMask, CanBeBuiltForAnotherResolution) {
-    expect_mask_matches_is_sky(test_calibration(160, 120), 80, 60);
-}
+TEST(SkyMask, CanBeBuiltForAnotherResolution) { expect_mask_matches_is_sky(test_calibration(160, 120), 80, 60); }
 
 TEST(SkyMask, RejectsDegenerateInput) {
     EXPECT_THROW(SkyMask(test_calibration(16, 16), 0, 16), std::invalid_argument);
