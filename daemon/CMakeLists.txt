@@ -13,16 +13,30 @@ if(SKYPROBE_DAEMON_SOURCES)
   install(TARGETS skyprobed RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})
 endif()
 
-# The command-line tool.
+# The command-line tool. It does not link OpenImageIO: on Debian that library pulls in ~220 more
+# shared libraries and ~0.4 s of CPU at every start. --as-needed drops libraries the static
+# libraries name but the CLI never calls (skyprobe_hdr lists OpenImageIO without using it).
 file(GLOB SKYPROBE_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tools/skyprobe/*.cpp)
 add_executable(skyprobe ${SKYPROBE_CLI_SOURCES})
 target_include_directories(skyprobe PRIVATE ${PROJECT_SOURCE_DIR}/tools)
 target_link_libraries(skyprobe PRIVATE skyprobe_hdr skyprobe_capture skyprobe_config skyprobe_ptpip_emulator
-  skyprobe_warnings PkgConfig::OIIO)
-if(TARGET skyprobe_daemon_core)
-  target_link_libraries(skyprobe PRIVATE skyprobe_daemon_core)
-endif()
+  skyprobe_warnings ${CMAKE_DL_LIBS})
+target_link_options(skyprobe PRIVATE LINKER:--as-needed)
 install(TARGETS skyprobe RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+# `skyprobe bench --out` draws its plot with OpenImageIO in a module it dlopens only then
+# (tools/skyprobe/plot/plot_module.h). Built next to the executable; installed in
+# <libdir>/skyprobe, which the CLI finds relative to its own location (a relocatable install).
+add_library(skyprobe_plot MODULE ${PROJECT_SOURCE_DIR}/tools/skyprobe/plot/time_error_plot.cpp)
+target_link_libraries(skyprobe_plot PRIVATE PkgConfig::OIIO skyprobe_warnings)
+set_target_properties(skyprobe_plot PROPERTIES PREFIX "lib" OUTPUT_NAME skyprobe_plot
+  LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} CXX_VISIBILITY_PRESET hidden)
+add_dependencies(skyprobe skyprobe_plot)
+install(TARGETS skyprobe_plot LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/skyprobe)
+file(RELATIVE_PATH SKYPROBE_PLOT_MODULE_INSTALL_RELDIR ${CMAKE_INSTALL_FULL_BINDIR}
+  ${CMAKE_INSTALL_FULL_LIBDIR}/skyprobe)
+set_source_files_properties(${PROJECT_SOURCE_DIR}/tools/skyprobe/bench_plot.cpp PROPERTIES COMPILE_DEFINITIONS
+  "SKYPROBE_PLOT_MODULE_INSTALL_RELDIR=\"${SKYPROBE_PLOT_MODULE_INSTALL_RELDIR}\"")
 
 # `skyprobe bench` prints the build it ran on (the git revision is the one at configure time).
 execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} describe --always --dirty

@@ -163,7 +163,10 @@ int cmd_bench(const Args& args) {
     if (o.has("--frames-out")) return run_frames_out(o, settings, setup);
 
     const fs::path out_dir = o.get_or("--out", "");
-    if (!out_dir.empty()) fs::create_directories(out_dir);
+    if (!out_dir.empty()) {
+        fs::create_directories(out_dir);
+        if (!day_mode) require_plot_module();  // fail now, not after the whole matrix has run
+    }
     const fs::path scratch = out_dir.empty() ? fs::temp_directory_path() : out_dir;
     settings.scratch_dir = settings.keep_probes ? scratch / "probes" : scratch;
     fs::create_directories(settings.scratch_dir);
