@@ -361,7 +361,9 @@ int uniform_black_level(LibRaw& raw) {
     return static_cast<int>(std::lround(sum / count));
 }
 
-RawFrame decode_with(LibRaw& raw, const std::string& name) {
+// Everything a file's tags say, checked as read_raw checks it, from a LibRaw that has opened the
+// file but not unpacked its pixels.
+RawFileInfo info_from_tags(LibRaw& raw, const std::string& name) {
     const libraw_data_t& d = raw.imgdata;
     if (d.idata.filters == 0) {
         raw_error(name, "has no colour filter array (not a Bayer raw)");
@@ -378,6 +380,62 @@ RawFrame decode_with(LibRaw& raw, const std::string& name) {
         raw_error(name, "is missing exposure tags (ExposureTime " + std::to_string(d.other.shutter) + ", FNumber " +
                             std::to_string(d.other.aperture) + ", ISO " + std::to_string(d.other.iso_speed) + ")");
     }
+
+    RawFileInfo info;
+    const auto& s = d.sizes;
+    info.width_px = s.width;
+    info.height_px = s.height;
+    if (info.width_px < 2 || info.height_px < 2 || s.left_margin + s.width > s.raw_width ||
+        s.top_margin + s.height > s.raw_height) {
+        raw_error(name, "has an inconsistent raw geometry");
+    }
+    for (int y = 0; y < 2; ++y) {
+        for (int x = 0; x < 2; ++x) {
+            info.cfa.at[static_cast<std::size_t>(y * 2 + x)] = cfa_color_of(raw.COLOR(y, x), name);
+        }
+    }
+    // The 2x2 tile must repeat: LibRaw's filter code can describe longer (8x2) patterns.
+    for (int y = 0; y < 8; ++y) {
+        for (int x = 0; x < 8; ++x) {
+            if (cfa_color_of(raw.COLOR(y, x), name) != info.cfa.color(x, y)) {
+                raw_error(name, "has a CFA pattern that does not repeat every 2x2 pixels");
+            }
+        }
+    }
+
+    info.settings.shutter_s = nominal_or_read(d.other.shutter, standard_shutter_speeds_s(1.0 / 8000, 30.0));
+    info.settings.f_number = nominal_or_read(d.other.aperture, standard_f_numbers(1.0, 64.0));
+    info.settings.iso = static_cast<int>(std::lround(d.other.iso_speed));
+
+    info.camera.make = d.idata.make;
+    info.camera.model = d.idata.model;
+    info.camera.serial = d.shootinginfo.BodySerial;
+    info.camera.backend = "file";
+
+    const auto ours = parse_description(d.other.desc);
+    if (!ours.empty()) {
+        try {
+            info.exposure_start = UtcTime{Duration{std::stoll(ours.at("exposure_start_ns"))}};
+            info.exposure_end = UtcTime{Duration{std::stoll(ours.at("exposure_end_ns"))}};
+            info.camera.backend = ours.at("backend");
+            info.camera.serial = ours.at("serial");
+            info.camera.simulated = ours.at("simulated") == "1";
+        } catch (const std::exception& e) {
+            raw_error(name, std::string("has a malformed skyprobe description: ") + e.what());
+        }
+    } else {
+        if (d.other.timestamp == 0) {
+            raw_error(name, "has no DateTimeOriginal");
+        }
+        info.exposure_start = timestamp_as_utc(d.other.timestamp);
+        info.exposure_end = info.exposure_start + seconds_to_duration(info.settings.shutter_s);
+    }
+    return info;
+}
+
+RawFrame decode_with(LibRaw& raw, const std::string& name) {
+    const RawFileInfo info = info_from_tags(raw, name);
+    const libraw_data_t& d = raw.imgdata;
     const int status = raw.unpack();
     if (status != LIBRAW_SUCCESS) {
         raw_error(name, std::string("LibRaw cannot unpack it: ") + libraw_strerror(status));
@@ -387,78 +445,38 @@ RawFrame decode_with(LibRaw& raw, const std::string& name) {
     }
 
     RawFrame frame;
+    frame.width_px = info.width_px;
+    frame.height_px = info.height_px;
     const auto& s = d.sizes;
-    frame.width_px = s.width;
-    frame.height_px = s.height;
-    if (frame.width_px < 2 || frame.height_px < 2 || s.left_margin + s.width > s.raw_width ||
-        s.top_margin + s.height > s.raw_height) {
-        raw_error(name, "has an inconsistent raw geometry");
-    }
     const std::size_t pitch = s.raw_pitch / sizeof(std::uint16_t);
-    frame.cfa_dn.resize(static_cast<std::size_t>(frame.width_px) * static_cast<std::size_t>(frame.height_px));
+    // Appended row by row rather than resized then overwritten: no zero-fill of a frame-sized buffer.
+    frame.cfa_dn.reserve(static_cast<std::size_t>(frame.width_px) * static_cast<std::size_t>(frame.height_px));
     for (int y = 0; y < frame.height_px; ++y) {
         const std::uint16_t* src =
             d.rawdata.raw_image + (static_cast<std::size_t>(y) + s.top_margin) * pitch + s.left_margin;
-        std::copy(src, src + frame.width_px, frame.cfa_dn.begin() + static_cast<std::ptrdiff_t>(y) * frame.width_px);
+        frame.cfa_dn.insert(frame.cfa_dn.end(), src, src + frame.width_px);
     }
+    frame.cfa = info.cfa;
 
-    for (int y = 0; y < 2; ++y) {
-        for (int x = 0; x < 2; ++x) {
-            frame.cfa.at[static_cast<std::size_t>(y * 2 + x)] = cfa_color_of(raw.COLOR(y, x), name);
-        }
-    }
-    // The 2x2 tile must repeat: LibRaw's filter code can describe longer (8x2) patterns.
-    for (int y = 0; y < 8; ++y) {
-        for (int x = 0; x < 8; ++x) {
-            if (cfa_color_of(raw.COLOR(y, x), name) != frame.cfa.color(x, y)) {
-                raw_error(name, "has a CFA pattern that does not repeat every 2x2 pixels");
-            }
-        }
-    }
-
+    // Black and white levels after unpack: LibRaw may refine them from the pixel data.
     frame.black_level_dn = uniform_black_level(raw);
     frame.white_level_dn = static_cast<int>(d.color.maximum);
     if (frame.white_level_dn <= frame.black_level_dn) {
         raw_error(name, "has a white level (" + std::to_string(frame.white_level_dn) + ") not above its black level (" +
                             std::to_string(frame.black_level_dn) + ")");
     }
-
-    frame.settings.shutter_s = nominal_or_read(d.other.shutter, standard_shutter_speeds_s(1.0 / 8000, 30.0));
-    frame.settings.f_number = nominal_or_read(d.other.aperture, standard_f_numbers(1.0, 64.0));
-    frame.settings.iso = static_cast<int>(std::lround(d.other.iso_speed));
-
-    frame.camera.make = d.idata.make;
-    frame.camera.model = d.idata.model;
-    frame.camera.serial = d.shootinginfo.BodySerial;
-    frame.camera.backend = "file";
-
-    const auto ours = parse_description(d.other.desc);
-    if (!ours.empty()) {
-        try {
-            frame.exposure_start = UtcTime{Duration{std::stoll(ours.at("exposure_start_ns"))}};
-            frame.exposure_end = UtcTime{Duration{std::stoll(ours.at("exposure_end_ns"))}};
-            frame.camera.backend = ours.at("backend");
-            frame.camera.serial = ours.at("serial");
-            frame.camera.simulated = ours.at("simulated") == "1";
-        } catch (const std::exception& e) {
-            raw_error(name, std::string("has a malformed skyprobe description: ") + e.what());
-        }
-    } else {
-        if (d.other.timestamp == 0) {
-            raw_error(name, "has no DateTimeOriginal");
-        }
-        frame.exposure_start = timestamp_as_utc(d.other.timestamp);
-        frame.exposure_end = frame.exposure_start + seconds_to_duration(frame.settings.shutter_s);
-    }
+    frame.settings = info.settings;
+    frame.camera = info.camera;
+    frame.exposure_start = info.exposure_start;
+    frame.exposure_end = info.exposure_end;
     return frame;
 }
 
 // LibRaw's state is large (hundreds of kB): keep it off the stack.
 std::unique_ptr<LibRaw> make_processor() { return std::make_unique<LibRaw>(LIBRAW_OPTIONS_NONE); }
 
-}  // namespace
-
-RawFrame read_raw(const std::filesystem::path& path) {
+// open_file reads the tags (and, for a DNG, where the pixels are) but decodes no pixels.
+std::unique_ptr<LibRaw> open_raw_file(const std::filesystem::path& path) {
     const std::string name = path.string();
     std::error_code ec;
     if (!std::filesystem::is_regular_file(path, ec)) {
@@ -469,7 +487,15 @@ RawFrame read_raw(const std::filesystem::path& path) {
     if (status != LIBRAW_SUCCESS) {
         raw_error(name, std::string("LibRaw cannot open it: ") + libraw_strerror(status));
     }
-    return decode_with(*raw, name);
+    return raw;
+}
+
+}  // namespace
+
+RawFrame read_raw(const std::filesystem::path& path) { return decode_with(*open_raw_file(path), path.string()); }
+
+RawFileInfo read_raw_info(const std::filesystem::path& path) {
+    return info_from_tags(*open_raw_file(path), path.string());
 }
 
 RawFrame decode_raw(const std::vector<unsigned char>& bytes, const std::string& name_for_errors) {

@@ -155,6 +155,52 @@ TEST(RawIo, RoundTripsOtherPatternsLevelsAndSettings) {
     }
 }
 
+// The tags-only read says what the full read says about everything but the pixels and levels.
+TEST(RawIo, InfoFromTagsAloneMatchesTheFullRead) {
+    const auto dir = temp_dir();
+    for (const char* name : {"RGGB", "GBRG"}) {
+        auto f = test_frame(96, 64, CfaPattern::from_name(name), 5);
+        f.settings = {5.6, 1.0 / 250, 200};
+        f.exposure_end = f.exposure_start + 4ms;
+        const auto path = dir / (std::string(name) + ".dng");
+        write_dng(f, path);
+        const RawFileInfo info = read_raw_info(path);
+        const RawFrame back = read_raw(path);
+        EXPECT_EQ(info.width_px, back.width_px);
+        EXPECT_EQ(info.height_px, back.height_px);
+        EXPECT_EQ(info.cfa.name(), name);
+        EXPECT_EQ(info.settings.f_number, f.settings.f_number);
+        EXPECT_EQ(info.settings.shutter_s, f.settings.shutter_s);
+        EXPECT_EQ(info.settings.iso, f.settings.iso);
+        EXPECT_EQ(info.exposure_start, f.exposure_start);
+        EXPECT_EQ(info.exposure_end, f.exposure_end);
+        EXPECT_EQ(info.camera.make, f.camera.make);
+        EXPECT_EQ(info.camera.model, f.camera.model);
+        EXPECT_EQ(info.camera.serial, f.camera.serial);
+        EXPECT_EQ(info.camera.backend, f.camera.backend);
+        EXPECT_EQ(info.camera.simulated, f.camera.simulated);
+    }
+    std::filesystem::remove_all(dir);
+}
+
+TEST(RawIo, InfoErrorsNameTheFileLikeTheFullRead) {
+    const auto dir = temp_dir();
+    const auto missing = dir / "missing.dng";
+    EXPECT_NE(error_of([&] { read_raw_info(missing); }).find(missing.string()), std::string::npos);
+    const auto text = dir / "notes.txt";
+    std::ofstream(text) << "this is not a raw file\n";
+    EXPECT_NE(error_of([&] { read_raw_info(text); }).find(text.string()), std::string::npos);
+    const auto linear = dir / "linear.dng";
+    write_tiff(linear, 34892, 3, true);  // no CFA
+    EXPECT_NE(error_of([&] { read_raw_info(linear); }).find(linear.string()), std::string::npos);
+    const auto no_exif = dir / "no_exposure.dng";
+    write_tiff(no_exif, 32803, 1, false);
+    const std::string e = error_of([&] { read_raw_info(no_exif); });
+    EXPECT_NE(e.find(no_exif.string()), std::string::npos) << e;
+    EXPECT_NE(e.find("exposure"), std::string::npos) << e;
+    std::filesystem::remove_all(dir);
+}
+
 TEST(RawIo, DcrawReadsTheSameDn) {
     if (std::system("command -v dcraw > /dev/null 2>&1") != 0) {
         GTEST_SKIP() << "dcraw is not installed";

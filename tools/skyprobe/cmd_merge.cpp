@@ -1,7 +1,7 @@
 // `skyprobe merge FRAME.dng… --calibration FILE --out probe.exr`: merges raw files from disk (the
 // simulator's DNGs or a real camera's raws) into a probe, reading each frame's exposure from its
-// tags. Frames are read and merged one at a time. Every input is checked before anything is
-// written, and the probe is written atomically, so a bad input never leaves a file behind.
+// tags. Every input's tags are checked first; then each frame is decoded once and merged, one at
+// a time. The probe is written atomically, so a bad input never leaves a file behind.
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -11,9 +11,9 @@
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/raw_io.hpp"
@@ -38,21 +38,44 @@ constexpr const char* kUsage =
     throw std::invalid_argument(file.string() + ": " + what);
 }
 
-RawFrame read_checked(const std::filesystem::path& path) {
-    RawFrame f;
-    try {
-        f = read_raw(path);
-    } catch (const RawFileError& e) {
-        throw std::invalid_argument(e.what());  // names the file already
-    }
-    const auto& s = f.settings;
+// An input's own fault, already naming the file: passed on as is (exit 2).
+class InputError : public std::invalid_argument {
+public:
+    using std::invalid_argument::invalid_argument;
+};
+
+void check_exposure(const std::filesystem::path& path, const ExposureSettings& s) {
     if (!(s.shutter_s > 0.0) || !std::isfinite(s.shutter_s)) bad_input(path, "no usable exposure time in its tags");
     if (!(s.f_number > 0.0) || !std::isfinite(s.f_number)) bad_input(path, "no usable f-number in its tags");
     if (s.iso <= 0) bad_input(path, "no usable ISO in its tags");
-    return f;
 }
 
-void check_matches(const std::filesystem::path& path, const RawFrame& f, const RawFrame& first,
+// From the tags alone: no pixel is decoded until every input has passed.
+RawFileInfo check_tags(const std::filesystem::path& path) {
+    RawFileInfo info;
+    try {
+        info = read_raw_info(path);
+    } catch (const RawFileError& e) {
+        throw std::invalid_argument(e.what());  // names the file already
+    }
+    check_exposure(path, info.settings);
+    return info;
+}
+
+// The merge's one decode of each file.
+RawFrame decode_checked(const std::filesystem::path& path) {
+    try {
+        RawFrame f = read_raw(path);
+        check_exposure(path, f.settings);
+        return f;
+    } catch (const RawFileError& e) {
+        throw InputError(e.what());  // names the file already
+    } catch (const std::invalid_argument& e) {
+        throw InputError(e.what());
+    }
+}
+
+void check_matches(const std::filesystem::path& path, const RawFileInfo& f, const RawFileInfo& first,
                    const std::filesystem::path& first_path, const Calibration& calibration,
                    const std::filesystem::path& calibration_path) {
     if (f.width_px != first.width_px || f.height_px != first.height_px) {
@@ -60,7 +83,8 @@ void check_matches(const std::filesystem::path& path, const RawFrame& f, const R
                             first_path.string() + " is " + std::to_string(first.width_px) + "x" +
                             std::to_string(first.height_px) + " (mixed-size raws)");
     }
-    if (f.cfa != first.cfa) bad_input(path, "has CFA " + f.cfa.name() + ", " + first_path.string() + " " + first.cfa.name());
+    if (f.cfa != first.cfa)
+        bad_input(path, "has CFA " + f.cfa.name() + ", " + first_path.string() + " " + first.cfa.name());
     if (f.width_px != calibration.width_px || f.height_px != calibration.height_px) {
         bad_input(path, "is " + std::to_string(f.width_px) + "x" + std::to_string(f.height_px) + " but calibration " +
                             calibration_path.string() + " ('" + calibration.id + "') is for " +
@@ -73,16 +97,17 @@ void check_matches(const std::filesystem::path& path, const RawFrame& f, const R
 int cmd_merge(const Args& args) {
     // stdout carries exactly one JSON object: logs go to stderr.
     spdlog::set_default_logger(spdlog::stderr_color_mt("skyprobe-merge"));
-    const Options o(args, {"--calibration", "--out", "--lat", "--lon", "--elevation", "--demosaic"}, {"--help"});
-    if (o.flag("--help")) {
-        std::cout << kUsage;
-        return 0;
-    }
+    const auto parsed =
+        parse_command_line(args, {"--calibration", "--out", "--lat", "--lon", "--elevation", "--demosaic"}, {}, kUsage,
+                           PositionalArguments::allowed);
+    if (!parsed) return 0;
+    const Options& o = *parsed;
     std::vector<std::filesystem::path> files(o.positional().begin(), o.positional().end());
     if (files.empty()) throw UsageError("no raw files given");
     const std::filesystem::path calibration_path = o.require("--calibration");
     const std::filesystem::path out = o.require("--out");
-    if (std::filesystem::is_directory(out)) throw UsageError("--out " + out.string() + " is a directory; name the .exr");
+    if (std::filesystem::is_directory(out))
+        throw UsageError("--out " + out.string() + " is a directory; name the .exr");
     if (out.has_parent_path() && !std::filesystem::is_directory(out.parent_path())) {
         throw UsageError("--out: directory " + out.parent_path().string() + " does not exist");
     }
@@ -93,7 +118,8 @@ int cmd_merge(const Args& args) {
 
     PipelineOptions options;
     const std::string demosaic = o.get_or("--demosaic", "half");
-    if (demosaic != "half" && demosaic != "full") throw UsageError("--demosaic '" + demosaic + "' is not one of: half, full");
+    if (demosaic != "half" && demosaic != "full")
+        throw UsageError("--demosaic '" + demosaic + "' is not one of: half, full");
     options.demosaic = demosaic == "half" ? DemosaicMode::half_size : DemosaicMode::full_size;
     const std::optional<Site> site = site_options(o);
     const bool site_known = site.has_value();
@@ -106,31 +132,25 @@ int cmd_merge(const Args& args) {
         throw std::invalid_argument(e.what());  // load_calibration names the file
     }
 
-    // Every file is checked before the merge starts: a bad one late in the list must not cost a
-    // whole merge, and nothing is written unless all are good. The check reads each file once;
-    // the merge reads it again, so memory never holds more than one frame.
-    RawFrame first = read_checked(files.front());
+    // Every file is checked from its tags before the merge starts: a bad one late in the list must
+    // not cost a whole merge, and nothing is written unless all are good. Then each file is
+    // decoded once, as the merge takes it, so memory never holds more than one frame.
+    const RawFileInfo first = check_tags(files.front());
     check_matches(files.front(), first, first, files.front(), calibration, calibration_path);
     for (std::size_t i = 1; i < files.size(); ++i) {
-        const RawFrame f = read_checked(files[i]);
-        check_matches(files[i], f, first, files.front(), calibration, calibration_path);
+        check_matches(files[i], check_tags(files[i]), first, files.front(), calibration, calibration_path);
     }
 
     std::size_t next = 0;
-    std::optional<RawFrame> pending = std::move(first);
     const FrameSource source = [&]() -> std::optional<RawFrame> {
         if (next >= files.size()) return std::nullopt;
-        const auto& path = files[next++];
-        if (pending) {
-            auto f = std::move(pending);
-            pending.reset();
-            return f;
-        }
-        return read_checked(path);
+        return decode_checked(files[next++]);
     };
     PipelineResult result;
     try {
         result = merge_probe(source, calibration, options, site_known);
+    } catch (const InputError&) {
+        throw;
     } catch (const std::invalid_argument& e) {
         const std::size_t failed = next == 0 ? 0 : next - 1;
         bad_input(files[failed], e.what());

@@ -22,6 +22,21 @@ std::vector<unsigned char> encode_dng(const RawFrame& frame);
 
 // Throws RawFileError naming the file: unreadable, not a raw, no CFA, or missing exposure tags.
 RawFrame read_raw(const std::filesystem::path& path);
+
+// A raw file's geometry, CFA and exposure from its tags alone: LibRaw opens it without decoding
+// its pixels, so checking a set of files costs a fraction of reading them. Throws the same
+// RawFileError as read_raw for everything that needs no pixels (read_raw may still fail later on
+// corrupt pixel data or black/white levels).
+struct RawFileInfo {
+    int width_px = 0;
+    int height_px = 0;
+    CfaPattern cfa;
+    ExposureSettings settings;
+    UtcTime exposure_start{};
+    UtcTime exposure_end{};
+    CameraIdentity camera;
+};
+RawFileInfo read_raw_info(const std::filesystem::path& path);
 RawFrame decode_raw(const std::vector<unsigned char>& bytes, const std::string& name_for_errors);
 
 }  // namespace skyprobe
