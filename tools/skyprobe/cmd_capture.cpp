@@ -15,9 +15,9 @@
 #include <system_error>
 #include <vector>
 
-#include <nlohmann/json.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/gphoto2_camera.hpp"
@@ -197,17 +197,13 @@ int cmd_capture(const Args& args) {
     // stdout carries exactly one JSON object: logs go to stderr.
     spdlog::set_default_logger(spdlog::stderr_color_mt("skyprobe-capture"));
     auto valued = scene_valued_options();
-    valued.insert({"--camera", "--strategy", "--previous", "--out", "--demosaic", "--max-exposure",
-                   "--tolerance-pixels"});
+    valued.insert(
+        {"--camera", "--strategy", "--previous", "--out", "--demosaic", "--max-exposure", "--tolerance-pixels"});
     valued.insert(kGphoto2Only.begin(), kGphoto2Only.end());
-    auto flags = scene_flag_options();
-    flags.insert("--help");
-    const Options o(args, valued, flags);
-    if (o.flag("--help")) {
-        std::cout << kUsage << scene_options_usage();
-        return 0;
-    }
-    if (!o.positional().empty()) throw UsageError("unexpected argument '" + o.positional().front() + "'");
+    const auto parsed =
+        parse_command_line(args, valued, scene_flag_options(), std::string(kUsage) + scene_options_usage());
+    if (!parsed) return 0;
+    const Options& o = *parsed;
     const std::string camera_name = o.require("--camera");
     const std::filesystem::path out = o.require("--out");
     if (camera_name == "sim") return capture_simulated(o, out);

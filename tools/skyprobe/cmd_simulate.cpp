@@ -6,8 +6,8 @@
 #include <iostream>
 #include <limits>
 #include <set>
-#include <string>
 #include <sstream>
+#include <string>
 
 #include <nlohmann/json.hpp>
 
@@ -33,7 +33,8 @@ constexpr const char* kUsage =
 std::optional<int> max_raw_in_sun_disc(const RawFrame& f, const Calibration& cal, const std::array<double, 2>& p) {
     const double radius_px = 0.265 / 90.0 * cal.fisheye.radius_px * 1.6 + 1.5;
     std::optional<int> best;
-    for (int y = static_cast<int>(std::floor(p[1] - radius_px)); y <= static_cast<int>(std::ceil(p[1] + radius_px)); ++y) {
+    for (int y = static_cast<int>(std::floor(p[1] - radius_px)); y <= static_cast<int>(std::ceil(p[1] + radius_px));
+         ++y) {
         for (int x = static_cast<int>(std::floor(p[0] - radius_px)); x <= static_cast<int>(std::ceil(p[0] + radius_px));
              ++x) {
             if (x < 0 || y < 0 || x >= f.width_px || y >= f.height_px) continue;
@@ -50,14 +51,10 @@ std::optional<int> max_raw_in_sun_disc(const RawFrame& f, const Calibration& cal
 int cmd_simulate(const Args& args) {
     std::set<std::string> valued = scene_valued_options();
     valued.insert({"--aperture", "--shutter", "--iso", "--out"});
-    std::set<std::string> flags = scene_flag_options();
-    flags.insert("--help");
-    const Options o(args, valued, flags);
-    if (o.flag("--help")) {
-        std::cout << kUsage << scene_options_usage();
-        return 0;
-    }
-    if (!o.positional().empty()) throw UsageError("unexpected argument '" + o.positional().front() + "'");
+    const auto parsed_options =
+        parse_command_line(args, valued, scene_flag_options(), std::string(kUsage) + scene_options_usage());
+    if (!parsed_options) return 0;
+    const Options& o = *parsed_options;
 
     const SceneOptions parsed = parse_scene_options(o);
     const SceneConfig& scene = parsed.scene;

@@ -2,6 +2,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <iostream>
 
 namespace skyprobe::cli {
 
@@ -79,6 +80,20 @@ long long Options::integer(const std::string& key, long long fallback) const {
         throw UsageError(key + ": '" + *v + "' is not a whole number");
     }
     return out;
+}
+
+std::optional<Options> parse_command_line(const std::vector<std::string>& args, std::set<std::string> valued,
+                                          std::set<std::string> flags, const std::string& usage,
+                                          PositionalArguments positional) {
+    flags.insert("--help");
+    Options o(args, std::move(valued), std::move(flags));
+    if (o.flag("--help")) {
+        std::cout << usage;
+        return std::nullopt;
+    }
+    if (positional == PositionalArguments::refused && !o.positional().empty())
+        throw UsageError("unexpected argument '" + o.positional().front() + "'");
+    return o;
 }
 
 }  // namespace skyprobe::cli

@@ -40,4 +40,13 @@ private:
 
 double parse_number(const std::string& text, const std::string& what);  // throws UsageError
 
+enum class PositionalArguments { refused, allowed };
+
+// A subcommand's prologue: parses `args` with `--help` added to `flags`. With --help, prints
+// `usage` to stdout and returns nothing (the command exits 0); otherwise refuses positional
+// arguments unless they are allowed (UsageError naming the first one) and returns the options.
+std::optional<Options> parse_command_line(const std::vector<std::string>& args, std::set<std::string> valued,
+                                          std::set<std::string> flags, const std::string& usage,
+                                          PositionalArguments positional = PositionalArguments::refused);
+
 }  // namespace skyprobe::cli
