@@ -96,6 +96,11 @@ Imf::Header make_header(const Probe& p) {
     put_string(h, "skyprobe:captureEnd", format_iso8601_utc(m.capture_end));
     put_string(h, "skyprobe:captureStartNs", ns_string(m.capture_start));
     put_string(h, "skyprobe:captureEndNs", ns_string(m.capture_end));
+    // The merge's motion references (probe.hpp): the sky as at the first, the sun as at the shortest frame.
+    put_string(h, "skyprobe:skyReferenceTime", format_iso8601_utc(m.sky_reference_time));
+    put_string(h, "skyprobe:sunReferenceTime", format_iso8601_utc(m.sun_reference_time));
+    put_string(h, "skyprobe:skyReferenceTimeNs", ns_string(m.sky_reference_time));
+    put_string(h, "skyprobe:sunReferenceTimeNs", ns_string(m.sun_reference_time));
     put_double(h, "skyprobe:site.latitude_deg", m.site.latitude_deg);
     put_double(h, "skyprobe:site.longitude_deg", m.site.longitude_deg);
     put_double(h, "skyprobe:site.elevation_m", m.site.elevation_m);
@@ -170,6 +175,15 @@ ProbeMetadata metadata_from_header(const Imf::Header& h) {
     }
     m.capture_start = from_ns_string(get_string(h, "skyprobe:captureStartNs", true));
     m.capture_end = from_ns_string(get_string(h, "skyprobe:captureEndNs", true));
+    // Exact from the nanosecond form, else the ISO form; probes written before these existed carry
+    // neither and were scored at one instant: the capture's mid-point.
+    auto reference_time = [&](const std::string& name) {
+        if (const std::string ns = get_string(h, name + "Ns"); !ns.empty()) return from_ns_string(ns);
+        if (const std::string iso = get_string(h, name); !iso.empty()) return parse_iso8601(iso);
+        return m.capture_start + (m.capture_end - m.capture_start) / 2;
+    };
+    m.sky_reference_time = reference_time("skyprobe:skyReferenceTime");
+    m.sun_reference_time = reference_time("skyprobe:sunReferenceTime");
     m.site.latitude_deg = get_double(h, "skyprobe:site.latitude_deg");
     m.site.longitude_deg = get_double(h, "skyprobe:site.longitude_deg");
     m.site.elevation_m = get_double(h, "skyprobe:site.elevation_m");
@@ -308,9 +322,8 @@ void write_probe_exr(const Probe& probe, const std::filesystem::path& path, ExrP
         fb.insert("R", Imf::Slice(pt, const_cast<char*>(base), xs, ys));
         fb.insert("G", Imf::Slice(pt, const_cast<char*>(base + component), xs, ys));
         fb.insert("B", Imf::Slice(pt, const_cast<char*>(base + 2 * component), xs, ys));
-        fb.insert("validity",
-                  Imf::Slice(Imf::HALF, reinterpret_cast<char*>(validity.data()), sizeof(Imath::half),
-                             sizeof(Imath::half) * static_cast<std::size_t>(probe.width_px)));
+        fb.insert("validity", Imf::Slice(Imf::HALF, reinterpret_cast<char*>(validity.data()), sizeof(Imath::half),
+                                         sizeof(Imath::half) * static_cast<std::size_t>(probe.width_px)));
         replace_file_atomically(path, [&](const std::filesystem::path& temporary) {
             Imf::OutputFile out(temporary.c_str(), header);
             out.setFrameBuffer(fb);

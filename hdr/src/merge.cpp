@@ -187,6 +187,94 @@ std::uint64_t scalar_row(const Accumulators& a, const std::uint16_t* raw_row, st
     return dropped;
 }
 
+// The sun's region. The shortest frame seen so far at a pixel is its authority: only it can see the
+// disc, so what it saw outranks a longer frame's valid sample even when it saw no valid sample itself.
+// A valid estimate that predicts, in the authority's exposure, a value clearly (k·σ) above its
+// underexposure threshold when it read underexposed, or clearly below saturation when it saturated,
+// is the disc (or sky) of another moment: dropped. Without this the pixels the disc crossed between
+// the two shortest frames keep the earlier frame's disc (both frames see it unsaturated), and the
+// merged disc is the union of two positions.
+constexpr std::uint8_t kNoFrame = 0xff;
+enum class SampleClass : std::uint8_t { valid, underexposed, saturated };
+
+struct SunState {
+    std::uint8_t* frame = nullptr;  // the authority's frame index, kNoFrame before any
+    SampleClass* seen = nullptr;    // what the authority saw
+    float* e = nullptr;             // its exposure at this pixel (factor · vignetting)
+};
+
+struct FrameTables {  // per frame index
+    const float* factor = nullptr;
+    const float* underexposed_dn = nullptr;
+    const float* saturated_dn = nullptr;
+};
+
+// Whether a sample the authority read as `seen` (out of range at `limit_dn`) contradicts a predicted
+// mean of predicted_dn with variance var_dn2 in that frame.
+inline bool contradicts(SampleClass seen, float predicted_dn, float var_dn2, float limit_dn, float k2) {
+    const float gap = predicted_dn - limit_dn;
+    const bool beyond = seen == SampleClass::underexposed ? gap > 0.0f : gap < 0.0f;
+    return beyond && gap * gap > k2 * var_dn2;
+}
+
+// A new authority that read out of range: drops the accumulated samples it contradicts. Returns
+// how many were dropped.
+inline std::uint64_t drop_contradicted(const Accumulators& a, std::size_t i, float e, SampleClass seen,
+                                       const FrameParams& fp, const NoiseParams& np) {
+    const std::uint8_t nf = a.nflags[i];
+    const std::uint8_t n = nf & kCountMask;
+    if (n == 0) return 0;
+    const float sd = a.sum_d[i];
+    const float se = a.sum_e[i];
+    const float xh = sd / se;
+    const float predicted = xh * e;
+    const float var_est = (xh * se * np.inv_gain + static_cast<float>(n) * np.read_var) / (se * se);
+    const float var = predicted * np.inv_gain + np.read_var + e * e * var_est;
+    const float limit = seen == SampleClass::underexposed ? static_cast<float>(fp.underexposed_dn)
+                                                          : static_cast<float>(fp.saturated_dn);
+    if (!contradicts(seen, predicted, var, limit, np.k2)) return 0;
+    a.nflags[i] = static_cast<std::uint8_t>(nf & ~kCountMask);
+    return n;
+}
+
+// The sun region's span of a row (scalar only: a few hundred pixels per frame). `j0`: the side
+// state's index of pixel x_begin.
+std::uint64_t sun_row(const Accumulators& a, const SunState& ss, std::size_t j0, const std::uint16_t* raw_row,
+                      std::ptrdiff_t acc_shift, int x_begin, int x_end, float dy2, const RowGeometry& g,
+                      const FrameParams& fp, const NoiseParams& np, const KeepRank& kr, const FrameTables& ft) {
+    std::uint64_t dropped = 0;
+    for (int x = x_begin; x < x_end; ++x) {
+        const float e = fp.factor * lut_value(fp.lut, rho_of(x, dy2, g));
+        const auto i = static_cast<std::size_t>(acc_shift + x);
+        const std::size_t j = j0 + static_cast<std::size_t>(x - x_begin);
+        const int y_raw = raw_row[x];
+        const SampleClass seen = y_raw < fp.lo_raw    ? SampleClass::underexposed
+                                 : y_raw >= fp.hi_raw ? SampleClass::saturated
+                                                      : SampleClass::valid;
+        const std::uint8_t authority = ss.frame[j];
+        if (authority == kNoFrame || fp.factor < ft.factor[authority]) {
+            if (seen != SampleClass::valid && np.motion) dropped += drop_contradicted(a, i, e, seen, fp, np);
+            ss.frame[j] = fp.index;
+            ss.seen[j] = seen;
+            ss.e[j] = e;
+        } else if (seen == SampleClass::valid && ss.seen[j] != SampleClass::valid && np.motion) {
+            const float d = static_cast<float>(y_raw - fp.black_dn);
+            const float e_auth = ss.e[j];
+            const float predicted = d / e * e_auth;
+            const float ratio = e_auth / e;
+            const float var = predicted * np.inv_gain + np.read_var + ratio * ratio * (d * np.inv_gain + np.read_var);
+            const float limit =
+                ss.seen[j] == SampleClass::underexposed ? ft.underexposed_dn[authority] : ft.saturated_dn[authority];
+            if (contradicts(ss.seen[j], predicted, var, limit, np.k2)) {
+                ++dropped;
+                continue;
+            }
+        }
+        dropped += step_pixel(a, i, y_raw, e, fp, np, kr);
+    }
+    return dropped;
+}
+
 __attribute__((target("avx2"))) inline void store_bytes8(std::uint8_t* out, __m256i v) {
     const __m256i p16 = _mm256_packus_epi32(v, v);
     const __m256i p8 = _mm256_packus_epi16(p16, p16);
@@ -419,6 +507,12 @@ struct StreamingMerger::State {
     // The sun's region, per row: [sun_begin, sun_end) within the circle's span, empty when none.
     std::vector<int> sun_begin;
     std::vector<int> sun_end;
+    std::vector<std::size_t> sun_row_start;  // side-state index of each row's first region pixel
+    std::vector<std::uint8_t> sun_frame;     // SunState, per region pixel
+    std::vector<SampleClass> sun_seen;
+    std::vector<float> sun_e;
+    std::array<float, 64> underexposed_table{};  // per frame index, DN above black
+    std::array<float, 64> saturated_table{};
     std::vector<FrameRecordInternal> frames;
     std::optional<CfaPattern> cfa;
     std::optional<UtcTime> reference_time;
@@ -614,6 +708,15 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
         RowSpans spans = sun_spans(*options.sun_region, width_px, height_px, s.x_begin, s.x_end);
         s.sun_begin = std::move(spans.begin);
         s.sun_end = std::move(spans.end);
+        s.sun_row_start.assign(static_cast<std::size_t>(height_px), 0);
+        std::size_t region_pixels = 0;
+        for (std::size_t y = 0; y < s.sun_begin.size(); ++y) {
+            s.sun_row_start[y] = region_pixels;
+            region_pixels += static_cast<std::size_t>(s.sun_end[y] - s.sun_begin[y]);
+        }
+        s.sun_frame.assign(region_pixels, kNoFrame);
+        s.sun_seen.assign(region_pixels, SampleClass::valid);
+        s.sun_e.assign(region_pixels, 0.0f);
     }
 }
 
@@ -721,6 +824,10 @@ void StreamingMerger::add(const RawFrame& frame) {
     const KeepRank by_factor{fp.factor, s.factor_table.data()};
     s.dt_table[fp.index] = by_time.rank;
     s.factor_table[fp.index] = by_factor.rank;
+    s.underexposed_table[fp.index] = static_cast<float>(fp.underexposed_dn);
+    s.saturated_table[fp.index] = static_cast<float>(fp.saturated_dn);
+    const SunState sun_state{s.sun_frame.data(), s.sun_seen.data(), s.sun_e.data()};
+    const FrameTables tables{s.factor_table.data(), s.underexposed_table.data(), s.saturated_table.data()};
     const bool has_sun = !s.sun_begin.empty();
     s.frames.push_back({frame.settings, exposure_factor(frame.settings), th.underexposed_dn, th.saturated_dn});
 
@@ -747,7 +854,8 @@ void StreamingMerger::add(const RawFrame& frame) {
                 // The sun's few pixels go through the scalar kernel (the same operations, so both
                 // kernels still agree bit for bit); the rest of the row keeps the fast path.
                 local += span(xb, sb);
-                local += scalar_row(acc, raw_row, shift, sb, se, dy2, s.geometry, fp, s.noise, by_factor);
+                local += sun_row(acc, sun_state, s.sun_row_start[static_cast<std::size_t>(y)], raw_row, shift, sb, se,
+                                 dy2, s.geometry, fp, s.noise, by_factor, tables);
                 local += span(se, xe);
             } else {
                 local += span(xb, xe);

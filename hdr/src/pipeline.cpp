@@ -97,6 +97,35 @@ void add_merge_flags(const MergedMosaic& mosaic, const Calibration& calibration,
 
 UtcTime midpoint(UtcTime a, UtcTime b) { return a + (b - a) / 2; }
 
+UtcTime frame_middle(const FrameRecord& f) { return midpoint(f.exposure_start, f.exposure_end); }
+
+// The sun's fastest apparent motion across the sky (15.04 deg/h at the celestial equator).
+constexpr double kSunMaxRateDegPerS = 15.05 / 3600.0;
+// The bracket's duration the merge's sun region allows for: the paper's 2004 timing takes ~50 s for
+// seven frames; twice that adds 0.42 deg to the region. A longer bracket only loses the sun rule at
+// the far end of the disc's path (there the older nearest-reference rule applies).
+constexpr double kSunRegionBracketAllowanceS = 100.0;
+
+// Where the merge lets the shortest frame win motion disagreements: the disc's whole path during the
+// bracket, from where the ephemeris puts it at `start` (at most a frame before the first exposure's
+// middle). Empty below the horizon (sun_region's rule).
+std::optional<SunRegion> merge_sun_region(const Calibration& calibration, const Site& site, UtcTime start, int width_px,
+                                          int height_px) {
+    return sun_region(calibration, site, start, width_px, height_px,
+                      kSunRegionMarginDeg + kSunMaxRateDegPerS * kSunRegionBracketAllowanceS);
+}
+
+// The merge's motion references (merge.hpp): the sky is as in the first frame, the sun's region as
+// in the frame with the smallest exposure factor (the earliest of equals, as the merge breaks ties).
+void set_reference_times(ProbeMetadata& m) {
+    std::size_t shortest = 0;
+    for (std::size_t k = 1; k < m.frames.size(); ++k) {
+        if (exposure_factor(m.frames[k].settings) < exposure_factor(m.frames[shortest].settings)) shortest = k;
+    }
+    m.sky_reference_time = frame_middle(m.frames.front());
+    m.sun_reference_time = frame_middle(m.frames[shortest]);
+}
+
 std::string fmt_flags(const std::vector<std::string>& flags) {
     std::string out;
     for (const auto& f : flags) out += (out.empty() ? "" : ",") + f;
@@ -106,8 +135,9 @@ std::string fmt_flags(const std::vector<std::string>& flags) {
 // Merges frames as they arrive and turns them into a probe: shared by capture_probe and merge_probe.
 class ProbeAssembler {
 public:
+    // `start`: no later than the first frame's middle; the merge's sun region starts from the sun there.
     ProbeAssembler(const Calibration& calibration, int width_px, int height_px, const PipelineOptions& options,
-                   std::string strategy_name, bool site_known, StageTimings& cpu)
+                   std::string strategy_name, bool site_known, UtcTime start, StageTimings& cpu)
         : calibration_(calibration), options_(options), site_known_(site_known), cpu_(cpu) {
         {
             StageTimer t(cpu_.analysis_ms);
@@ -115,6 +145,10 @@ public:
         }
         MergeOptions merge_options;
         merge_options.thresholds = options.limits.thresholds;
+        // No site, no ephemeris: then the whole probe keeps the nearest-reference rule.
+        if (site_known_) {
+            merge_options.sun_region = merge_sun_region(calibration, options.site, start, width_px, height_px);
+        }
         merger_.emplace(calibration, width_px, height_px, merge_options);
         meta_.site = options.site;
         meta_.strategy = std::move(strategy_name);
@@ -164,9 +198,11 @@ public:
             meta_.capture_end = std::max(meta_.capture_end, f.exposure_end);
         }
         const UtcTime mid = midpoint(meta_.capture_start, meta_.capture_end);
+        set_reference_times(meta_);
         meta_.flags = std::move(strategy_flags);
         if (site_known_) {
-            meta_.sun = sun_position(options_.site, mid);
+            // Where the disc is in the image: as the shortest frame saw it.
+            meta_.sun = sun_position(options_.site, meta_.sun_reference_time);
             add_merge_flags(mosaic, calibration_, meta_.sun, options_.limits.thresholds, meta_.flags);
         } else {
             // No site, no ephemeris: the sun's position stays unknown rather than made up.
@@ -215,7 +251,8 @@ PipelineResult capture_probe(Camera& camera, const Calibration& calibration, con
     check_geometry(caps, calibration);
     auto strategy = make_strategy(options.strategy, caps, options.limits, options.previous, clock.now());
     StageTimings cpu;
-    ProbeAssembler assembler(calibration, caps.width_px, caps.height_px, options, strategy->name(), true, cpu);
+    ProbeAssembler assembler(calibration, caps.width_px, caps.height_px, options, strategy->name(), true, clock.now(),
+                             cpu);
     assembler.metadata().camera = camera.identity();
     while (auto planned = strategy->next()) {
         RawFrame frame = camera.capture(planned->request);  // CameraError propagates: the probe is abandoned
@@ -236,7 +273,8 @@ PipelineResult merge_probe(const FrameSource& next_frame, const Calibration& cal
     int index = 0;
     while (auto frame = next_frame()) {
         if (!assembler)
-            assembler.emplace(calibration, frame->width_px, frame->height_px, options, "merge", site_known, cpu);
+            assembler.emplace(calibration, frame->width_px, frame->height_px, options, "merge", site_known,
+                              midpoint(frame->exposure_start, frame->exposure_end), cpu);
         try {
             const FrameAnalysis analysis = assembler->analyze(*frame);
             assembler->add(*frame, analysis, "file");

@@ -2,6 +2,7 @@
 
 #include <OpenEXR/ImfDoubleAttribute.h>
 #include <OpenEXR/ImfInputFile.h>
+#include <OpenEXR/ImfOutputFile.h>
 #include <OpenEXR/ImfStandardAttributes.h>
 #include <unistd.h>
 
@@ -48,6 +49,9 @@ ProbeMetadata sample_metadata() {
         f.reason = k == 0 ? "meter" : "saturated";
         m.frames.push_back(f);
     }
+    m.sky_reference_time = m.frames.front().exposure_start + std::chrono::milliseconds(250);
+    m.sun_reference_time =
+        m.frames.back().exposure_start + std::chrono::microseconds(62500) + std::chrono::nanoseconds(7);
     m.sun = {151.25, 18.5, 18.55, 0.9842};
     m.flags = {"sun_clipped", "fell_back_to_paper"};
     m.motion_dropped_samples = 12345678901ull;
@@ -89,6 +93,8 @@ Probe extreme_probe(int w, int h, double lo, double hi, std::uint32_t seed = 1) 
 void expect_metadata_equal(const ProbeMetadata& a, const ProbeMetadata& b) {
     EXPECT_EQ(a.capture_start, b.capture_start);
     EXPECT_EQ(a.capture_end, b.capture_end);
+    EXPECT_EQ(a.sky_reference_time, b.sky_reference_time);
+    EXPECT_EQ(a.sun_reference_time, b.sun_reference_time);
     EXPECT_EQ(a.site.latitude_deg, b.site.latitude_deg);
     EXPECT_EQ(a.site.longitude_deg, b.site.longitude_deg);
     EXPECT_EQ(a.site.elevation_m, b.site.elevation_m);
@@ -221,6 +227,47 @@ TEST_F(ExrTest, HalfBeyondRangeIsRefusedOrScaled) {
         }
     }
     EXPECT_FALSE(fs::exists(dir_ / "extreme.exr"));
+}
+
+// A copy of `from` with the named header attributes removed, pixels untouched.
+void copy_without(const fs::path& from, const fs::path& to, const std::vector<std::string>& names) {
+    Imf::InputFile in(from.c_str());
+    Imf::Header header = in.header();
+    for (const auto& n : names) header.erase(n);
+    Imf::OutputFile out(to.c_str(), header);
+    out.copyPixels(in);
+}
+
+TEST_F(ExrTest, ReferenceTimesAreInTheHeaderAndOlderFilesReadAsTheCaptureMidpoint) {
+    const Probe p = extreme_probe(64, 48, 1.0, 1e5);
+    const fs::path file = dir_ / "probe.exr";
+    write_probe_exr(p, file);
+    {
+        Imf::InputFile in(file.c_str());
+        const auto* sun = in.header().findTypedAttribute<Imf::StringAttribute>("skyprobe:sunReferenceTime");
+        ASSERT_NE(sun, nullptr);
+        EXPECT_EQ(sun->value(), format_iso8601_utc(p.metadata.sun_reference_time));
+        const auto* sky = in.header().findTypedAttribute<Imf::StringAttribute>("skyprobe:skyReferenceTime");
+        ASSERT_NE(sky, nullptr);
+        EXPECT_EQ(sky->value(), format_iso8601_utc(p.metadata.sky_reference_time));
+    }
+    // Without the nanosecond form the ISO form is read.
+    const fs::path iso_only = dir_ / "iso_only.exr";
+    copy_without(file, iso_only, {"skyprobe:skyReferenceTimeNs", "skyprobe:sunReferenceTimeNs"});
+    const ProbeMetadata a = read_probe_metadata(iso_only);
+    EXPECT_EQ(a.sun_reference_time, parse_iso8601(format_iso8601_utc(p.metadata.sun_reference_time)));
+    EXPECT_EQ(a.sky_reference_time, parse_iso8601(format_iso8601_utc(p.metadata.sky_reference_time)));
+    EXPECT_LT(std::abs(duration_to_seconds(a.sun_reference_time - p.metadata.sun_reference_time)), 1e-3);
+    // A probe written before the attributes existed: both at the capture's mid-point.
+    const fs::path old = dir_ / "old.exr";
+    copy_without(file, old,
+                 {"skyprobe:skyReferenceTime", "skyprobe:sunReferenceTime", "skyprobe:skyReferenceTimeNs",
+                  "skyprobe:sunReferenceTimeNs"});
+    const Probe q = read_probe_exr(old);
+    const UtcTime mid = p.metadata.capture_start + (p.metadata.capture_end - p.metadata.capture_start) / 2;
+    EXPECT_EQ(q.metadata.sky_reference_time, mid);
+    EXPECT_EQ(q.metadata.sun_reference_time, mid);
+    EXPECT_EQ(q.rgb_cd_m2, p.rgb_cd_m2);
 }
 
 TEST_F(ExrTest, CorruptTruncatedAndMissingFilesRaiseProbeFileErrorNamingTheFile) {

@@ -341,16 +341,22 @@ TEST(Merge, SunRegionKeepsTheShortestFramesDiscWhereItMovedAfterTheLongFrames) {
     };
     const Field early = with_disc(60.0, 64.0), late = with_disc(64.0, 64.0);
     // A cloud edge outside the region moves too: there the reference frame's sky must still win.
-    Field late_cloud = late;
-    for (int y = 20; y < 30; ++y) {
-        for (int x = 20; x < 30; ++x) late_cloud[index_of(c, x, y)] = 3e5;
-    }
-    const auto settings = test::seven_frame_bracket();
+    auto with_cloud = [&](Field f) {
+        for (int y = 20; y < 30; ++y) {
+            for (int x = 20; x < 30; ++x) f[index_of(c, x, y)] = 3e5;
+        }
+        return f;
+    };
+    // The last two frames both see the disc unsaturated (1/6400 and 1/8192 s at f/16), at two
+    // positions: the earlier one must not survive where the later one reads underexposed sky.
+    auto settings = test::seven_frame_bracket();
+    settings[5] = {16.0, 1.0 / 6400.0, 100};
+    const std::vector<Field> scene = {early,           early, early, early, early, with_cloud(with_disc(62.0, 64.0)),
+                                      with_cloud(late)};
     std::vector<RawFrame> frames;
     UtcTime t{};
     for (std::size_t k = 0; k < settings.size(); ++k) {
-        frames.push_back(
-            test::render_frame(c, k + 1 < settings.size() ? early : late_cloud, settings[k], nullptr, 512, 16383, t));
+        frames.push_back(test::render_frame(c, scene[k], settings[k], nullptr, 512, 16383, t));
         t += std::chrono::seconds(6);
     }
     auto disc_sum = [&](const MergedMosaic& m) {
@@ -371,9 +377,16 @@ TEST(Merge, SunRegionKeepsTheShortestFramesDiscWhereItMovedAfterTheLongFrames) {
     sun_rule.sun_region = SunRegion{62.0, 64.0, 9.0};
     const MergedMosaic after = test::merge_all(c, frames, sun_rule);
 
-    // The old rule keeps only the disc's overlap of its early and late positions.
-    EXPECT_LT(disc_sum(before), 0.6 * truth);
+    // The old rule keeps the disc where the early and late positions overlap, and the middle frame's.
+    EXPECT_GT(std::abs(disc_sum(before) / truth - 1.0), 0.2);
     EXPECT_NEAR(disc_sum(after) / truth, 1.0, 1e-3);
+    for (int y = 0; y < 128; ++y) {
+        for (int x = 0; x < 128; ++x) {
+            if (late[index_of(c, x, y)] < 1e8) {
+                ASSERT_LT(after.value_at(x, y), 1e8) << "a disc of another moment at " << x << "," << y;
+            }
+        }
+    }
     for (int y = 0; y < 128; ++y) {
         for (int x = 0; x < 128; ++x) {
             if (sun_rule.sun_region->contains(x, y)) continue;

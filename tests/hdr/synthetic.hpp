@@ -134,6 +134,19 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
             std::vector<Sample> kept;
             bool under_seen = false;
             double fb_x = 0.0, fb_f = 0.0;
+            // The sun's region: the shortest frame so far is the authority (merge.cpp, sun_row).
+            enum class Seen { valid, under, saturated };
+            std::optional<std::size_t> authority;
+            Seen authority_seen = Seen::valid;
+            double authority_e = 0.0, authority_limit = 0.0;
+            // (predicted - limit)² against k²·var, beyond the limit on the contradicting side.
+            auto contradicts = [&](Seen seen, double predicted, double var, double limit) {
+                const double gap = predicted - limit;
+                const bool beyond = seen == Seen::under ? gap > 0.0 : gap < 0.0;
+                const double stat = gap * gap / (k2 * var);
+                if (beyond && std::abs(stat - 1.0) < 1e-3) out[i].borderline_motion = true;
+                return beyond && stat > 1.0;
+            };
             for (std::size_t k = 0; k < frames.size(); ++k) {
                 const auto& f = frames[k];
                 const auto th = o.thresholds.scaled_to(f.white_level_dn);
@@ -141,6 +154,41 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                 const double d = yraw - f.black_level_dn;
                 const double factor = exposure_factor(f.settings);
                 const double e = factor * c.vignetting_at(f.settings.f_number, rho);
+                const Seen seen = d < th.underexposed_dn ? Seen::under
+                                  : d >= th.saturated_dn ? Seen::saturated
+                                                         : Seen::valid;
+                if (in_sun && o.motion_rejection && o.weighting != MergeWeighting::hat) {
+                    if (!authority || factor < exposure_factor(frames[*authority].settings)) {
+                        if (seen != Seen::valid && !kept.empty()) {
+                            double sd = 0, se = 0;
+                            for (const auto& s : kept) {
+                                sd += s.d;
+                                se += s.e;
+                            }
+                            const double xh = sd / se;
+                            const double predicted = xh * e;
+                            const double var =
+                                predicted / g + r2 + e * e * (xh * se / g + kept.size() * r2) / (se * se);
+                            const double limit = seen == Seen::under ? th.underexposed_dn : th.saturated_dn;
+                            if (contradicts(seen, predicted, var, limit)) {
+                                total_dropped += kept.size();
+                                kept.clear();
+                            }
+                        }
+                        authority = k;
+                        authority_seen = seen;
+                        authority_e = e;
+                        authority_limit = seen == Seen::under ? th.underexposed_dn : th.saturated_dn;
+                    } else if (seen == Seen::valid && authority_seen != Seen::valid) {
+                        const double predicted = d / e * authority_e;
+                        const double ratio = authority_e / e;
+                        const double var = predicted / g + r2 + ratio * ratio * (d / g + r2);
+                        if (contradicts(authority_seen, predicted, var, authority_limit)) {
+                            total_dropped += 1;
+                            continue;
+                        }
+                    }
+                }
                 if (d < th.underexposed_dn) {
                     if (!under_seen || factor > fb_f) {
                         fb_x = d / e;

@@ -18,10 +18,10 @@ namespace skyprobe {
 
 // Per-pixel validity, stored as its own EXR channel ("validity", half floats holding these integer codes).
 enum class Validity : std::uint8_t {
-    valid = 0,               // at least one sample inside [underexposed, saturated]
-    saturated_all = 1,       // saturated in every frame: the value is a lower bound (shortest frame)
-    underexposed_all = 2,    // underexposed in every frame: the longest frame's (noisy) estimate
-    outside_image = 3,       // outside the fisheye image circle / below the horizon mask: zero
+    valid = 0,             // at least one sample inside [underexposed, saturated]
+    saturated_all = 1,     // saturated in every frame: the value is a lower bound (shortest frame)
+    underexposed_all = 2,  // underexposed in every frame: the longest frame's (noisy) estimate
+    outside_image = 3,     // outside the fisheye image circle / below the horizon mask: zero
 };
 
 struct FrameRecord {
@@ -41,7 +41,15 @@ struct ProbeMetadata {
     std::string calibration_id;
     CameraIdentity camera;
     std::vector<FrameRecord> frames;
-    SunPosition sun;  // ephemeris at the mid-point of the capture
+    // The merge's motion references. The sun's region is as seen at sun_reference_time, the rest of
+    // the sky as at sky_reference_time: on a motion disagreement the merge keeps the first frame's
+    // samples (sky_reference_time is its middle), except within the disc's path, where it keeps the
+    // frame with the smallest exposure factor, the only one that sees the disc unsaturated
+    // (sun_reference_time is its middle). On a slow camera these are tens of seconds apart. A file
+    // without them reads back with both at the capture's mid-point.
+    UtcTime sky_reference_time{};
+    UtcTime sun_reference_time{};
+    SunPosition sun;                 // ephemeris at sun_reference_time, so it matches the disc in the image
     std::vector<std::string> flags;  // "sun_clipped", "shadows_underexposed", ...
     std::uint64_t motion_dropped_samples = 0;
     std::string software_version;
@@ -72,8 +80,8 @@ enum class ExrPixelType { float32, half };
 // Writes atomically (temporary file, fsync, rename, fsync dir). ZIP compression. Half output that
 // would overflow or flush to zero is refused (ProbeFileError) unless a scale is stored
 // (allow_scaled_half): then the header carries skyprobe:halfScale and readers multiply back.
-void write_probe_exr(const Probe& probe, const std::filesystem::path& path,
-                     ExrPixelType type = ExrPixelType::float32, bool allow_scaled_half = false);
+void write_probe_exr(const Probe& probe, const std::filesystem::path& path, ExrPixelType type = ExrPixelType::float32,
+                     bool allow_scaled_half = false);
 // Reads pixels and metadata back. Throws ProbeFileError naming the file.
 Probe read_probe_exr(const std::filesystem::path& path);
 // Header only (fast): used to re-index files without catalog rows.
