@@ -2,6 +2,8 @@
 // simulator's DNGs or a real camera's raws) into a probe, reading each frame's exposure from its
 // tags. Every input's tags are checked first; then each frame is decoded once and merged, one at
 // a time. The probe is written atomically, so a bad input never leaves a file behind.
+#include <malloc.h>
+
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -43,6 +45,18 @@ class InputError : public std::invalid_argument {
 public:
     using std::invalid_argument::invalid_argument;
 };
+
+// Each input's frame-sized buffers (LibRaw's decode and our copy of it) are freed just before the
+// next file asks for the same sizes again. By default glibc gives such blocks back to the kernel
+// (mmap above 128 kB, trimming the heap top) and the next frame gets fresh pages, one page fault per
+// 4 kB: at 1200x800, 9,000 faults, more CPU than the merge itself (the faults are expensive under
+// virtualisation). Keeping freed blocks up to 64 MiB (a 21 MP raw is 42 MB) in the heap lets every
+// frame reuse the last one's pages. A hint only: a glibc that refuses 64 MiB gets its maximum, 32 MiB.
+void keep_frame_buffers_for_reuse() {
+    constexpr int kMiB = 1 << 20;
+    if (mallopt(M_MMAP_THRESHOLD, 64 * kMiB) == 0) mallopt(M_MMAP_THRESHOLD, 32 * kMiB);
+    mallopt(M_TRIM_THRESHOLD, 512 * kMiB);
+}
 
 void check_exposure(const std::filesystem::path& path, const ExposureSettings& s) {
     if (!(s.shutter_s > 0.0) || !std::isfinite(s.shutter_s)) bad_input(path, "no usable exposure time in its tags");
@@ -146,6 +160,7 @@ int cmd_merge(const Args& args) {
         if (next >= files.size()) return std::nullopt;
         return decode_checked(files[next++]);
     };
+    keep_frame_buffers_for_reuse();
     PipelineResult result;
     try {
         result = merge_probe(source, calibration, options, site_known);
