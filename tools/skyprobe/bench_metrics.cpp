@@ -48,8 +48,8 @@ void check_sizes(std::size_t probe, std::size_t truth, const std::vector<std::ui
     if (probe != n || truth != n || (validity && validity->size() != n)) {
         throw std::invalid_argument("score: probe (" + std::to_string(probe) + "), truth (" + std::to_string(truth) +
                                     ") and validity (" + std::to_string(validity ? validity->size() : n) +
-                                    ") pixel counts must all equal the grid's " + std::to_string(cal.width_px) +
-                                    "x" + std::to_string(cal.height_px));
+                                    ") pixel counts must all equal the grid's " + std::to_string(cal.width_px) + "x" +
+                                    std::to_string(cal.height_px));
     }
 }
 
@@ -105,8 +105,8 @@ std::vector<double> luminance_on_grid(const LinearImage& image, const Rgb& w, co
             if (ix < 0 || ix >= grid_width_px) continue;
             const std::size_t s = 3 * (static_cast<std::size_t>(y) * static_cast<std::size_t>(image.width_px) +
                                        static_cast<std::size_t>(x));
-            const std::size_t g = static_cast<std::size_t>(iy) * static_cast<std::size_t>(grid_width_px) +
-                                  static_cast<std::size_t>(ix);
+            const std::size_t g =
+                static_cast<std::size_t>(iy) * static_cast<std::size_t>(grid_width_px) + static_cast<std::size_t>(ix);
             sum[g] += w[0] * image.rgb[s] + w[1] * image.rgb[s + 1] + w[2] * image.rgb[s + 2];
             ++count[g];
         }
@@ -126,6 +126,37 @@ std::vector<double> probe_luminance(const Probe& probe) {
     return lum;
 }
 
+std::vector<std::uint8_t> sun_cone_mask(const Calibration& cal, const SkyDirection& sun, double cone_deg) {
+    const auto sun_unit = to_unit_vector(sun);
+    const double cos_cone = std::cos(cone_deg * std::numbers::pi / 180.0);
+    std::vector<std::uint8_t> mask(static_cast<std::size_t>(cal.width_px) * static_cast<std::size_t>(cal.height_px), 0);
+    for (int y = 0; y < cal.height_px; ++y) {
+        for (int x = 0; x < cal.width_px; ++x) {
+            const auto d = cal.direction_of_pixel(x, y);
+            if (d && dot(to_unit_vector(*d), sun_unit) > cos_cone) {
+                mask[static_cast<std::size_t>(y) * static_cast<std::size_t>(cal.width_px) +
+                     static_cast<std::size_t>(x)] = 1;
+            }
+        }
+    }
+    return mask;
+}
+
+std::vector<double> compose_truth(const std::vector<double>& sky_truth, const std::vector<double>& sun_truth,
+                                  const Calibration& cal, const SkyDirection& sun, double cone_deg) {
+    check_sizes(sky_truth.size(), sun_truth.size(), nullptr, cal);
+    const std::vector<std::uint8_t> mask = sun_cone_mask(cal, sun, cone_deg);
+    std::vector<double> out = sky_truth;
+    for (std::size_t i = 0; i < out.size(); ++i) {
+        if (mask[i]) out[i] = sun_truth[i];
+    }
+    return out;
+}
+
+double composition_cone_deg(const ScoreOptions& options) {
+    return std::max(options.sun_exclusion_deg, options.circumsolar_deg);
+}
+
 double fit_relative_scale(const std::vector<double>& probe, const std::vector<std::uint8_t>* validity,
                           const std::vector<double>& truth, const Calibration& cal, const SkyDirection& sun,
                           double exclusion_deg) {
@@ -135,8 +166,8 @@ double fit_relative_scale(const std::vector<double>& probe, const std::vector<st
     NeumaierSum ratio, ratio2;
     for (int y = 0; y < cal.height_px; ++y) {
         for (int x = 0; x < cal.width_px; ++x) {
-            const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(cal.width_px) +
-                                  static_cast<std::size_t>(x);
+            const std::size_t i =
+                static_cast<std::size_t>(y) * static_cast<std::size_t>(cal.width_px) + static_cast<std::size_t>(x);
             if (validity && (*validity)[i] != code(Validity::valid)) continue;
             if (!(truth[i] > 0.0) || !(probe[i] > 0.0) || !std::isfinite(probe[i])) continue;
             const PixelGeometry g = pixel_geometry(cal, x, y);
@@ -146,7 +177,8 @@ double fit_relative_scale(const std::vector<double>& probe, const std::vector<st
             ratio2.add(r * r);
         }
     }
-    if (!(ratio2.value() > 0.0)) throw std::invalid_argument("scale fit: no sky pixel where probe and truth are positive");
+    if (!(ratio2.value() > 0.0))
+        throw std::invalid_argument("scale fit: no sky pixel where probe and truth are positive");
     return ratio.value() / ratio2.value();
 }
 
@@ -169,8 +201,8 @@ SkyMetrics score_luminance(const std::vector<double>& probe_in, const std::vecto
     std::vector<double> abs_err;
     for (int y = 0; y < cal.height_px; ++y) {
         for (int x = 0; x < cal.width_px; ++x) {
-            const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(cal.width_px) +
-                                  static_cast<std::size_t>(x);
+            const std::size_t i =
+                static_cast<std::size_t>(y) * static_cast<std::size_t>(cal.width_px) + static_cast<std::size_t>(x);
             const std::uint8_t v = validity ? (*validity)[i] : code(Validity::valid);
             if (v == code(Validity::outside_image)) continue;
             const PixelGeometry g = pixel_geometry(cal, x, y);
@@ -223,7 +255,8 @@ SkyMetrics score_luminance(const std::vector<double>& probe_in, const std::vecto
     m.sun_energy_truth_lux = sun_energy(truth_grid, cal, sun, options.circumsolar_deg).luminance_lx;
     m.sun_energy_lower_bound = sun_p.lower_bound;
     // Below the horizon (twilight) the cone holds no truth energy: the error is undefined, not zero.
-    if (m.sun_energy_truth_lux > 0.0) m.sun_energy_err = relative_difference(m.sun_energy_probe_lux, m.sun_energy_truth_lux);
+    if (m.sun_energy_truth_lux > 0.0)
+        m.sun_energy_err = relative_difference(m.sun_energy_probe_lux, m.sun_energy_truth_lux);
     return m;
 }
 

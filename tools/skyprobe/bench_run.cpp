@@ -1,11 +1,13 @@
 #include "skyprobe/bench_run.hpp"
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
 #include "skyprobe/bench_machine.hpp"
+#include "skyprobe/bench_score.hpp"
 #include "skyprobe/capture/raw_io.hpp"
 #include "skyprobe/hdr/develop.hpp"
 #include "skyprobe/hdr/merge.hpp"
@@ -55,6 +57,38 @@ void add_score_flags(BenchRow& row) {
     if (row.metrics.sun_energy_lower_bound) row.flags.emplace_back("sun_energy_lower_bound");
 }
 
+// The full-size truth for the peers, composed like score_against_truth's on the half-size grid
+// score_file scores them on: a sensor pixel takes the sun-time truth when the grid pixel it falls in
+// (luminance_on_grid's mapping) is in the sun's cone, so both see the same composition.
+TruthImage composed_sensor_truth(const SimulatedCamera& camera, const Calibration& cal, UtcTime sky_time,
+                                 UtcTime sun_time, const SkyDirection& sun) {
+    TruthImage truth = camera.render_truth(sky_time);
+    if (sun_time == sky_time) return truth;
+    const TruthImage at_sun = camera.render_truth(sun_time);
+    const int w = cal.width_px / 2, h = cal.height_px / 2;
+    const FisheyeGeometry grid = scaled_geometry(cal, w);
+    const std::vector<std::uint8_t> cone =
+        sun_cone_mask(calibration_for_geometry(cal, grid, w, h), sun, composition_cone_deg({}));
+    const double scale = grid.radius_px / cal.fisheye.radius_px;
+    for (int y = 0; y < truth.height_px; ++y) {
+        const auto iy = static_cast<long>(std::floor(grid.center_y_px + (y + 0.5 - cal.fisheye.center_y_px) * scale));
+        if (iy < 0 || iy >= h) continue;
+        for (int x = 0; x < truth.width_px; ++x) {
+            const auto ix =
+                static_cast<long>(std::floor(grid.center_x_px + (x + 0.5 - cal.fisheye.center_x_px) * scale));
+            if (ix < 0 || ix >= w ||
+                !cone[static_cast<std::size_t>(iy) * static_cast<std::size_t>(w) + static_cast<std::size_t>(ix)]) {
+                continue;
+            }
+            const std::size_t s = 3 * (static_cast<std::size_t>(y) * static_cast<std::size_t>(truth.width_px) +
+                                       static_cast<std::size_t>(x));
+            for (int c = 0; c < 3; ++c)
+                truth.rgb[s + static_cast<std::size_t>(c)] = at_sun.rgb[s + static_cast<std::size_t>(c)];
+        }
+    }
+    return truth;
+}
+
 }  // namespace
 
 SimRigConfig rig_for(const RunSettings& settings) {
@@ -63,22 +97,30 @@ SimRigConfig rig_for(const RunSettings& settings) {
     return rig;
 }
 
-UtcTime probe_reference_time(const Probe& probe) {
-    if (probe.metadata.frames.empty()) throw std::invalid_argument("probe has no frames: no reference time");
-    const auto& f = probe.metadata.frames.front();
+UtcTime shortest_frame_middle(const std::vector<FrameRecord>& frames) {
+    if (frames.empty()) throw std::invalid_argument("no frames: no sun reference time");
+    std::size_t shortest = 0;
+    for (std::size_t k = 1; k < frames.size(); ++k) {
+        if (exposure_factor(frames[k].settings) < exposure_factor(frames[shortest].settings)) shortest = k;
+    }
+    const auto& f = frames[shortest];
     return f.exposure_start + (f.exposure_end - f.exposure_start) / 2;
 }
 
 SkyMetrics score_against_truth(const Probe& probe, const SimulatedCamera& camera) {
-    const UtcTime t = probe_reference_time(probe);
+    const ProbeMetadata& m = probe.metadata;
+    if (m.frames.empty()) throw std::invalid_argument("probe has no frames: no reference time");
     const Calibration cal = camera.true_calibration();
-    std::vector<double> truth;
-    {
+    auto truth_at = [&](UtcTime t) {
         const LinearImage image = as_linear_image(camera.render_truth(t), cal);
-        truth = luminance_on_grid(image, cal.luminance_weights, probe.fisheye, probe.width_px, probe.height_px);
-    }
+        return luminance_on_grid(image, cal.luminance_weights, probe.fisheye, probe.width_px, probe.height_px);
+    };
     const Calibration grid = calibration_for_geometry(cal, probe.fisheye, probe.width_px, probe.height_px);
-    const SkyDirection sun = camera.scene().at(t).sun().direction();
+    const SkyDirection sun = camera.scene().at(m.sun_reference_time).sun().direction();
+    std::vector<double> truth = truth_at(m.sky_reference_time);
+    if (m.sun_reference_time != m.sky_reference_time) {
+        truth = compose_truth(truth, truth_at(m.sun_reference_time), grid, sun, composition_cone_deg({}));
+    }
     return score_luminance(probe_luminance(probe), &probe.validity, truth, grid, sun);
 }
 
@@ -114,8 +156,8 @@ BenchRow run_production_row(const BenchScene& scene, const std::string& strategy
     return row;
 }
 
-DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibration,
-                             ExposureStrategy& strategy, const StrategyLimits& limits,
+DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibration, ExposureStrategy& strategy,
+                             const StrategyLimits& limits,
                              const std::function<void(const RawFrame&, const FrameAnalysis&)>& on_frame) {
     const CameraCapabilities caps = camera.capabilities();
     const SkyMask mask(calibration, caps.width_px, caps.height_px);
@@ -130,8 +172,8 @@ DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibra
         const FrameAnalysis analysis = analyze_frame(frame, mask, limits.thresholds.scaled_to(frame.white_level_dn));
         strategy.observe(frame, analysis);
         out.analysis_ms += w.ms();
-        out.frames.push_back({frame.settings, frame.exposure_start, frame.exposure_end,
-                              analysis.saturated_sky_fraction, analysis.underexposed_sky_fraction, plan->reason});
+        out.frames.push_back({frame.settings, frame.exposure_start, frame.exposure_end, analysis.saturated_sky_fraction,
+                              analysis.underexposed_sky_fraction, plan->reason});
         on_frame(frame, analysis);
     }
     out.flags = strategy.flags();
@@ -163,13 +205,20 @@ int dump_frames(const BenchScene& scene, const std::string& strategy_name, const
         });
     if (capture.frames.empty()) throw std::runtime_error("strategy " + strategy_name + " took no frames");
     const auto& first = capture.frames.front();
-    const UtcTime reference = first.exposure_start + (first.exposure_end - first.exposure_start) / 2;
-    write_truth_exr(camera.render_truth(reference), dir / "truth.exr");
+    const UtcTime sky_time = first.exposure_start + (first.exposure_end - first.exposure_start) / 2;
+    const UtcTime sun_time = shortest_frame_middle(capture.frames);
+    const SunPosition sun = camera.scene().at(sun_time).sun();
+    write_truth_exr(composed_sensor_truth(camera, cal, sky_time, sun_time, {sun.azimuth_deg, sun.elevation_deg}),
+                    dir / "truth.exr");
     save_calibration(cal, dir / "calibration.json");
-    const SunPosition sun = camera.scene().at(reference).sun();
     const nlohmann::json scene_json{{"scene", scene.name},
                                     {"strategy", strategy_name},
-                                    {"reference_time", format_iso8601_utc(reference)},
+                                    {"reference_time", format_iso8601_utc(sky_time)},
+                                    {"sky_reference_time", format_iso8601_utc(sky_time)},
+                                    {"sun_reference_time", format_iso8601_utc(sun_time)},
+                                    {"truth",
+                                     "sun cone (5 deg, half-size grid) at sun_reference_time, "
+                                     "the rest at sky_reference_time"},
                                     {"sun_azimuth_deg", sun.azimuth_deg},
                                     {"sun_elevation_deg", sun.elevation_deg},
                                     {"width_px", settings.width_px},
@@ -197,12 +246,12 @@ BenchRow run_hat_row(const BenchScene& scene, const RunSettings& settings) {
         merge_options.thresholds = settings.limits.thresholds;
         merge_options.weighting = MergeWeighting::hat;
         StreamingMerger merger(cal, settings.width_px, settings.height_px, merge_options);
-        const DrivenCapture capture = drive_strategy(camera, cal, *strategy, settings.limits,
-                                                     [&](const RawFrame& frame, const FrameAnalysis&) {
-                                                         const Stopwatch w;
-                                                         merger.add(frame);
-                                                         row.cpu_ms.merge += w.ms();
-                                                     });
+        const DrivenCapture capture =
+            drive_strategy(camera, cal, *strategy, settings.limits, [&](const RawFrame& frame, const FrameAnalysis&) {
+                const Stopwatch w;
+                merger.add(frame);
+                row.cpu_ms.merge += w.ms();
+            });
         if (capture.frames.empty()) throw std::runtime_error("bracket1 took no frames on scene " + scene.name);
         const Stopwatch finish;
         const MergedMosaic mosaic = merger.finish();
@@ -216,8 +265,11 @@ BenchRow run_hat_row(const BenchScene& scene, const RunSettings& settings) {
         metadata.camera = camera.identity();
         metadata.frames = capture.frames;
         metadata.flags = capture.flags;
-        metadata.sun = sun_position(scene.config.site,
-                                    metadata.capture_start + (metadata.capture_end - metadata.capture_start) / 2);
+        // No motion test in the hat merge: the disc still comes from the shortest frame only.
+        const auto& first = capture.frames.front();
+        metadata.sky_reference_time = first.exposure_start + (first.exposure_end - first.exposure_start) / 2;
+        metadata.sun_reference_time = shortest_frame_middle(capture.frames);
+        metadata.sun = sun_position(scene.config.site, metadata.sun_reference_time);
         const Stopwatch develop_time;
         probe = develop(mosaic, cal, DemosaicMode::half_size, metadata);
         row.cpu_ms.demosaic = develop_time.ms();

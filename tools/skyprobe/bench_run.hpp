@@ -27,12 +27,15 @@ struct RunSettings {
 
 SimRigConfig rig_for(const RunSettings& settings);
 
-// The instant a probe represents: the middle of its first frame, which is also the merge's
-// motion reference (merge.hpp: MergeOptions::reference_time's default).
-UtcTime probe_reference_time(const Probe& probe);
-
-// The probe against the camera's truth at the probe's reference time, on the probe's grid.
+// The probe against the camera's truth on the probe's grid, at the probe's two motion references
+// (probe.hpp): the sun's cone (the disc + 5 deg, where the sun is at sun_reference_time) against the
+// truth at sun_reference_time, the rest of the sky against the truth at sky_reference_time, GHI
+// against the two composed the same way (compose_truth).
 SkyMetrics score_against_truth(const Probe& probe, const SimulatedCamera& camera);
+
+// The middle of the frame with the smallest exposure factor (the earliest of equals): what the
+// merge's sun region shows.
+UtcTime shortest_frame_middle(const std::vector<FrameRecord>& frames);
 
 // Production rows: capture_probe() with the strategy (predictive gets a `paper` probe taken
 // previous_probe_lead_s earlier to plan from), merged with inverse-variance weights.
@@ -51,13 +54,17 @@ struct DrivenCapture {
     double analysis_ms = 0.0;
     double capture_seconds = 0.0;
 };
-DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibration,
-                             ExposureStrategy& strategy, const StrategyLimits& limits,
+DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibration, ExposureStrategy& strategy,
+                             const StrategyLimits& limits,
                              const std::function<void(const RawFrame&, const FrameAnalysis&)>& on_frame);
 
-// Writes the frames `strategy` takes on `scene` as DNGs with the truth (truth.exr at the first
-// frame's middle), calibration.json and scene.json (sun direction, frame list) into `dir`, for
-// the peer tools (bench/peers.sh). Returns the number of frames.
+// Writes the frames `strategy` takes on `scene` as DNGs with the truth, calibration.json and
+// scene.json (sun direction, reference times, frame list) into `dir`, for the peer tools
+// (bench/peers.sh). truth.exr is composed as score_against_truth composes it, so `bench --score`
+// scores every tool the same way: the sun's cone (as the half-size grid score_file uses sees it)
+// from the scene at sun_reference_time (the shortest frame's middle), the rest at
+// sky_reference_time (the first frame's middle); scene.json's sun is where it is at
+// sun_reference_time. Returns the number of frames.
 int dump_frames(const BenchScene& scene, const std::string& strategy, const RunSettings& settings,
                 const std::filesystem::path& dir);
 
