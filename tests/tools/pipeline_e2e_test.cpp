@@ -54,7 +54,8 @@ struct CaptureSetup {
 struct ProbeRun {
     PipelineResult result;
     Calibration calibration;
-    TruthImage truth;  // at the capture's mid-point
+    TruthImage truth;      // at the capture's mid-point
+    TruthImage sun_truth;  // at the probe's sun_reference_time: what its sun's region shows
 };
 
 SimRigConfig rig_for(const SceneConfig& scene, const SceneSpec& spec, const CaptureSetup& setup) {
@@ -97,6 +98,7 @@ ProbeRun capture(const SceneSpec& spec, const CaptureSetup& setup) {
     run.result = capture_probe(camera, run.calibration, options, clock);
     const auto& m = run.result.probe.metadata;
     run.truth = camera.render_truth(m.capture_start + (m.capture_end - m.capture_start) / 2);
+    run.sun_truth = setup.freeze_scene ? run.truth : camera.render_truth(m.sun_reference_time);
     return run;
 }
 
@@ -278,11 +280,11 @@ TEST(EndToEnd, NoiseFreeProbeMatchesTruthOnEveryValidSkyPixel) {
     EXPECT_FALSE(has_flag(run.result.probe.metadata, "sun_clipped"));
 }
 
-Probe truth_probe(const ProbeRun& run) {
+Probe truth_probe(const ProbeRun& run, const TruthImage& truth) {
     Probe p;
-    p.width_px = run.truth.width_px;
-    p.height_px = run.truth.height_px;
-    p.rgb_cd_m2 = run.truth.rgb;
+    p.width_px = truth.width_px;
+    p.height_px = truth.height_px;
+    p.rgb_cd_m2 = truth.rgb;
     p.fisheye = run.calibration.fisheye;
     p.luminance_weights = run.calibration.luminance_weights;
     p.validity.assign(static_cast<std::size_t>(p.width_px) * static_cast<std::size_t>(p.height_px),
@@ -304,7 +306,7 @@ TEST(EndToEnd, SunEnergyWithinOnePercentWhenTheShortestFrameHoldsIt) {
     ASSERT_GT(m.sun.elevation_deg, 60.0);
     ASSERT_FALSE(has_flag(m, "sun_clipped")) << "the shortest frame should hold the high sun";
     const auto got = sun_energy(run.result.probe, run.calibration, apparent_sun(m), 5.0);
-    const auto want = sun_energy(truth_probe(run), run.calibration, apparent_sun(m), 5.0);
+    const auto want = sun_energy(truth_probe(run, run.truth), run.calibration, apparent_sun(m), 5.0);
     ASSERT_GT(want.luminance_lx, 0.0);
     EXPECT_FALSE(got.lower_bound);
     EXPECT_NEAR(got.luminance_lx / want.luminance_lx, 1.0, 0.01)
@@ -313,9 +315,7 @@ TEST(EndToEnd, SunEnergyWithinOnePercentWhenTheShortestFrameHoldsIt) {
 
 TEST(EndToEnd, SunEnergyWithinOnePercentWithTheSunMovingOnAModernBody) {
     // The real motion, on a current body (0.6 s transfer): the bracket lasts a few seconds and the
-    // sun moves a fraction of a pixel. (On the paper's 2004 rig the bracket takes ~40 s, the disc
-    // moves a third of its diameter at full resolution and the merge keeps the first frame's sky
-    // where the frames disagree: the probe is then ~20% low -- a property of that rig's timing.)
+    // sun moves a fraction of a pixel. The truth is the scene at the probe's sun reference time.
     CaptureSetup setup;
     setup.strategy = "paper";
     setup.sun_crop_px = 256;
@@ -324,9 +324,35 @@ TEST(EndToEnd, SunEnergyWithinOnePercentWithTheSunMovingOnAModernBody) {
     const auto& m = run.result.probe.metadata;
     ASSERT_FALSE(has_flag(m, "sun_clipped"));
     const auto got = sun_energy(run.result.probe, run.calibration, apparent_sun(m), 5.0);
-    const auto want = sun_energy(truth_probe(run), run.calibration, apparent_sun(m), 5.0);
+    const auto want = sun_energy(truth_probe(run, run.sun_truth), run.calibration, apparent_sun(m), 5.0);
     ASSERT_GT(want.luminance_lx, 0.0);
     EXPECT_NEAR(got.luminance_lx / want.luminance_lx, 1.0, 0.01)
+        << "probe " << got.luminance_lx << " lx, truth " << want.luminance_lx << " lx";
+}
+
+TEST(EndToEnd, SunEnergyWithTheSunMovingOnThePaperRigMatchesTheSunReferenceTime) {
+    // The paper's 2004 timing: the bracket takes ~42 s and its shortest frame, the only one that holds
+    // the disc, comes last; at full resolution (a crop around the sun, disc ~11 px) the disc moves a
+    // third of its diameter in that time. Inside the merge's sun region that frame wins the motion
+    // disagreements, so the probe's sun is the disc as it was then (sun_reference_time), whole.
+    // Measured: probe/truth 1.0043 with the sun region; 0.7988 with the nearest-reference rule alone.
+    CaptureSetup setup;
+    setup.strategy = "paper";
+    setup.sun_crop_px = 256;
+    const ProbeRun run = capture({"2026-06-21T19:50:00Z"}, setup);
+    const auto& m = run.result.probe.metadata;
+    ASSERT_FALSE(has_flag(m, "sun_clipped"));
+    ASSERT_GE(m.frames.size(), 3u);
+    EXPECT_EQ(m.sky_reference_time,
+              m.frames.front().exposure_start + (m.frames.front().exposure_end - m.frames.front().exposure_start) / 2);
+    EXPECT_GT(duration_to_seconds(m.sun_reference_time - m.sky_reference_time), 20.0);
+    const SunPosition at_sun_time = sun_position(m.site, m.sun_reference_time);
+    EXPECT_EQ(m.sun.azimuth_deg, at_sun_time.azimuth_deg);  // the header's sun is the disc in the image
+    const auto got = sun_energy(run.result.probe, run.calibration, apparent_sun(m), 5.0);
+    const auto want = sun_energy(truth_probe(run, run.sun_truth), run.calibration, apparent_sun(m), 5.0);
+    ASSERT_GT(want.luminance_lx, 0.0);
+    EXPECT_FALSE(got.lower_bound);
+    EXPECT_NEAR(got.luminance_lx / want.luminance_lx, 1.0, 0.02)
         << "probe " << got.luminance_lx << " lx, truth " << want.luminance_lx << " lx";
 }
 
