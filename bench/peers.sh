@@ -15,7 +15,8 @@
 # OMP_NUM_THREADS=N (CPUs 0..N-1, or --cpus LIST, a taskset list of N CPUs), so no tool gets more
 # cores than another. The baseline, measured in the same
 # run on the same CPUs, is sha256sum over the scene's DNGs; the "cpu x base" column divides each
-# tool's CPU time by it, which stays comparable when other work loads the machine.
+# tool's CPU time by it, which stays comparable when other work loads the machine; "cpu x HDRMerge"
+# divides it by HDRMerge's on the same scene.
 # skyprobe is timed twice: as the whole `skyprobe merge` process (decode, merge, develop, write:
 # what the peers' times cover) and as its merge stage alone (cpu_ms.merge from its JSON: the
 # stage's elapsed time inside the process, so it includes any wait for the CPU under load).
@@ -180,19 +181,25 @@ size, strategy, threads, repeat, load_start, load_end = sys.argv[2:8]
 print(f"Frames {size}, taken by the `{strategy}` strategy; each tool merges the same DNGs from disk, "
       f"pinned to {threads} CPU(s) with OMP_NUM_THREADS={threads}, median of {repeat} runs. "
       f"Load average (1, 5, 15 min) at the start: {load_start}; at the end: {load_end}.\n")
-print("| scene | tool | frames | wall s | cpu s | cpu x base | start cpu s | merge stage s | scale fit "
-      "| sky rel RMS % | sky rel p99 % | sun energy err % | GHI err % | no-sample % |")
-print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+print("| scene | tool | frames | wall s | cpu s | cpu x base | cpu x HDRMerge | start cpu s | merge stage s "
+      "| scale fit | sky rel RMS % | sky rel p99 % | sun energy err % | GHI err % | no-sample % |")
+print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 pct = lambda v: "n/a" if v is None else f"{100 * v:.3f}"
 ratio = lambda a, b: f"{a / b:.1f}" if b else "n/a"
+# The claim "faster than each peer": CPU against HDRMerge's on the same scene in the same run
+# (n/a where HDRMerge did not run or wrote nothing).
+hdrmerge_cpu = {r["scene"]: r["cpu_s"] for r in rows if r["strategy"] == "hdrmerge" and "failed" not in r}
 for r in rows:
     if "failed" in r:
-        print(f"| {r['scene']} | {r['strategy']} | | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | | | | | "
+        print(f"| {r['scene']} | {r['strategy']} | | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | | | | | | "
               f"no output: {r['failed']} | | | | |")
         continue
     stage, start = r.get("merge_stage_s"), r.get("start_cpu_s")
+    hdrmerge_s = hdrmerge_cpu.get(r["scene"])
+    vs_hdrmerge = "n/a" if hdrmerge_s is None else f"{r['cpu_s'] / hdrmerge_s:.2f}"
     print(f"| {r['scene']} | {r['strategy']} | {r['frames']} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | "
-          f"{ratio(r['cpu_s'], r['baseline_cpu_s'])} | {'' if start is None else f'{start:.2f}'} | "
+          f"{ratio(r['cpu_s'], r['baseline_cpu_s'])} | {vs_hdrmerge} | "
+          f"{'' if start is None else f'{start:.2f}'} | "
           f"{'' if stage is None else f'{stage:.2f}'} | "
           f"{r['scale_applied']:.4g} | {pct(r['sky_rel_rms'])} | {pct(r['sky_rel_p99'])} | "
           f"{pct(r['sun_energy_err'])} | {pct(r['ghi_err'])} | {100 * r.get('no_sample_fraction', 0):.4f} |")
