@@ -1,6 +1,8 @@
 // The service's costs against what they must not disturb:
 //  * per-probe overhead of archiving (EXR, JPEG preview, fsyncs, checksum, catalog row) vs the
 //    capture cycle (the camera-bound time of a probe, and the 60 s interval) — target < 2%;
+//  * the capture loop's own share of it now that a writer thread archives: the hand-off, against
+//    the synchronous store it replaced, both measured in the same run on the same probe;
 //  * /api/v1/status requests per second on loopback while the daemon captures — target >= 1000/s;
 //  * the capture schedule's lateness (jitter) with and without concurrent EXR downloads.
 #include <httplib.h>
@@ -14,6 +16,7 @@
 #include <spdlog/spdlog.h>
 
 #include "skyprobe/capture/simulator.hpp"
+#include "skyprobe/daemon/archive_writer.hpp"
 #include "skyprobe/daemon/service.hpp"
 #include "skyprobe/hdr/pipeline.hpp"
 #include "skyprobe/storage/archive.hpp"
@@ -74,6 +77,75 @@ void BM_ServiceOverheadPerProbe(benchmark::State& state) {
 BENCHMARK(BM_ServiceOverheadPerProbe)->Arg(1200)->Arg(2808)->Unit(benchmark::kMillisecond)->Iterations(8);
 // The full 5616 x 3744 (21 MP) frame of the reference body: fewer iterations, each is ~10^8 bytes.
 BENCHMARK(BM_ServiceOverheadPerProbe)->Arg(5616)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+// The capture loop's archiving cost before (store_probe on the loop) and after (the hand-off to
+// the ArchiveWriter), same run, same probe, alternating in every iteration; and the writer's own
+// time. The writer is left to finish before the next iteration, as it has a whole interval to.
+void BM_ArchiveOnVersusOffTheLoop(benchmark::State& state) {
+    spdlog::set_level(spdlog::level::warn);
+    const int width = static_cast<int>(state.range(0));
+    const int height = width * 2 / 3;
+    ManualClock clock(parse_iso8601("2026-06-21T10:00:00Z"));
+    SceneConfig scene;
+    scene.site = kSite;
+    scene.weather = WeatherPreset::scattered;
+    SimulatedCamera camera(scene, SimRigConfig::with_size(width, height), clock);
+    PipelineOptions options;
+    options.site = kSite;
+    options.strategy = "paper";
+    const PipelineResult result = capture_probe(camera, camera.true_calibration(), options, clock);
+    const fs::path dir = bench_dir("handoff");
+    ArchiveOptions archive_options;
+    archive_options.data_dir = dir;
+    archive_options.min_free_bytes = 1;
+    Archive archive(archive_options);
+    double writer_s = 0.0;
+    std::uint64_t stored = 0;
+    ArchiveWriter writer([&archive](const Probe& p) { return archive.try_store_probe(p); },
+                         [&](const ArchiveJob&, const StoreOutcome& o, double s) {
+                             writer_s += s;  // the writer thread only; read after wait_until_idle
+                             if (o.status == StoreStatus::stored) ++stored;
+                         },
+                         clock, 1);
+    Probe probe = result.probe;
+    double on_loop_s = 0.0;
+    double handoff_s = 0.0;
+    for (auto _ : state) {
+        probe.metadata.capture_start += std::chrono::minutes(1);
+        probe.metadata.capture_end += std::chrono::minutes(1);
+        auto t0 = std::chrono::steady_clock::now();
+        benchmark::DoNotOptimize(archive.store_probe(probe));  // before: the loop stores it itself
+        on_loop_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+        probe.metadata.capture_start += std::chrono::minutes(1);
+        probe.metadata.capture_end += std::chrono::minutes(1);
+        state.PauseTiming();
+        ArchiveJob job{probe, probe.metadata.capture_start, result.capture_seconds};  // the loop's own probe
+        state.ResumeTiming();
+        t0 = std::chrono::steady_clock::now();
+        benchmark::DoNotOptimize(writer.submit(std::move(job)));  // after: only the hand-off
+        handoff_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        state.PauseTiming();
+        writer.wait_until_idle(std::chrono::minutes(10));
+        state.ResumeTiming();
+    }
+    writer.close(std::chrono::minutes(10));
+    const double n = static_cast<double>(state.iterations());
+    const double before = on_loop_s / n;
+    const double after = handoff_s / n;
+    state.counters["loop_before_store_ms"] = before * 1e3;
+    state.counters["loop_after_handoff_us"] = after * 1e6;
+    state.counters["writer_ms"] = writer_s / n * 1e3;
+    state.counters["after_over_before"] = after / before;
+    state.counters["before_pct_of_camera_cycle"] = 100.0 * before / result.capture_seconds;
+    state.counters["after_pct_of_camera_cycle"] = 100.0 * after / result.capture_seconds;
+    state.counters["writer_pct_of_interval"] = 100.0 * writer_s / n / 60.0;
+    state.counters["camera_cycle_s"] = result.capture_seconds;
+    state.counters["stored"] = static_cast<double>(stored);
+    fs::remove_all(dir);
+}
+BENCHMARK(BM_ArchiveOnVersusOffTheLoop)->Arg(1200)->Unit(benchmark::kMillisecond)->Iterations(8);
+BENCHMARK(BM_ArchiveOnVersusOffTheLoop)->Arg(5616)->Unit(benchmark::kMillisecond)->Iterations(3);
 
 // A running daemon on the simulator, in daylight: it captures every interval.
 struct RunningService {

@@ -57,6 +57,7 @@ public:
     CameraCapabilities capabilities() const override { return camera_->capabilities(); }
     RawFrame capture(const CaptureRequest& request) override { return camera_->capture(request); }
     CameraHealth health() const { return camera_->health(); }
+    bool poll_recovery() { return camera_->poll_recovery(); }
 
 private:
     std::unique_ptr<Gphoto2Context> context_;
@@ -73,9 +74,11 @@ CameraSetup make_gphoto2_camera(const DaemonConfig& config, Clock& clock) {
     auto rig = std::make_unique<Gphoto2Rig>(config, calibration, clock);
     spdlog::info("event=gphoto2_camera port={} model=\"{}\" calibration={}", config.camera.port, config.camera.model,
                  calibration.id);
-    // The ladder's state for status and /metrics; the rig lives as long as the setup's camera.
-    const Gphoto2Rig* ladder = rig.get();
-    return {std::move(rig), std::move(calibration), [ladder] { return ladder->health(); }};
+    // The ladder's state for status and /metrics, and its reconnect for the loop to call when a
+    // backoff ends; the rig lives as long as the setup's camera.
+    Gphoto2Rig* ladder = rig.get();
+    return {std::move(rig), std::move(calibration), [ladder] { return ladder->health(); },
+            [ladder] { return ladder->poll_recovery(); }};
 }
 
 }  // namespace

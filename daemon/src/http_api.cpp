@@ -17,8 +17,8 @@
 #include <set>
 
 #include <httplib.h>
-#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include "skyprobe/daemon/service.hpp"
 #include "skyprobe/storage/paths.hpp"
@@ -87,10 +87,17 @@ private:
 namespace {
 
 // httplib's fixed pool, with every worker lowered below the capture loop's priority before it
-// takes its first connection, so a CPU-bound burst of downloads yields to a probe.
-class LowPriorityPool final : public httplib::TaskQueue {
+// takes its first connection, so a CPU-bound burst of downloads yields to a probe; and with a
+// bound on the accepted connections waiting for a worker. httplib 0.11.4's enqueue() cannot
+// refuse a connection (it returns void and owns the socket), so a connection beyond the bound is
+// served at once on the accept thread, where the pre-routing handler answers it with a quick 503
+// "overloaded" (Retry-After, Connection: close) without touching the service. While it does, the
+// accept thread takes no new connections: the kernel's listen backlog then holds them (and
+// refuses beyond it), so memory and threads stay bounded whatever clients do.
+class BoundedPool final : public httplib::TaskQueue {
 public:
-    LowPriorityPool(std::size_t threads, int nice_increment) {
+    BoundedPool(std::size_t threads, int nice_increment, std::shared_ptr<ConnectionQueue> queue)
+        : queue_(std::move(queue)) {
         for (std::size_t i = 0; i < threads; ++i) {
             threads_.emplace_back([this, nice_increment] {
                 if (!lower_current_thread_priority(nice_increment)) {
@@ -100,13 +107,23 @@ public:
             });
         }
     }
-    ~LowPriorityPool() override = default;
+    ~BoundedPool() override = default;
     void enqueue(std::function<void()> fn) override {
         {
             std::lock_guard lock(mutex_);
-            jobs_.push_back(std::move(fn));
+            if (jobs_.size() < queue_->max_queued) {
+                jobs_.push_back(std::move(fn));
+                queue_->queued = jobs_.size();
+                cond_.notify_one();
+                return;
+            }
         }
-        cond_.notify_one();
+        const std::uint64_t shed = ++queue_->shed;
+        spdlog::warn("event=http_overloaded max_queued={} busy={} shed_total={} answer=503", queue_->max_queued,
+                     queue_->busy.load(), shed);
+        queue_->shedding_thread = std::this_thread::get_id();
+        fn();  // the pre-routing handler sees shedding_thread and answers 503 at once
+        queue_->shedding_thread = std::thread::id();
     }
     void shutdown() override {
         {
@@ -127,10 +144,14 @@ private:
                 if (shutdown_ && jobs_.empty()) return;
                 fn = std::move(jobs_.front());
                 jobs_.pop_front();
+                queue_->queued = jobs_.size();
             }
+            ++queue_->busy;
             fn();
+            --queue_->busy;
         }
     }
+    std::shared_ptr<ConnectionQueue> queue_;
     std::vector<std::thread> threads_;
     std::deque<std::function<void()>> jobs_;
     bool shutdown_ = false;
@@ -264,6 +285,17 @@ json status_json(const ServiceStatus& s, const Service& service) {
              {"min_free_bytes", s.storage.min_free_bytes},
              {"archive_bytes", s.archive_bytes},
              {"degraded", s.storage.degraded}}},
+           {"archive",
+            {{"closing", s.archive_queue.closing},
+             {"writing", s.archive_queue.writing},
+             {"writing_since", optional_time(s.archive_queue.writing_since)},
+             {"waiting", s.archive_queue.waiting},
+             {"max_waiting", s.archive_queue.max_waiting},
+             {"handed_off", s.archive_queue.handed_off},
+             {"written", s.archive_queue.written},
+             {"backlog_waits", s.archive_queue.backlog_waits},
+             {"abandoned", s.archive_queue.abandoned},
+             {"last_write_s", s.archive_queue.last_write_s}}},
            {"clock", {{"now", iso(s.clock_now)}, {"speed", s.clock_speed}}},
            {"uptime_s", s.uptime_s},
            {"consecutive_failures", s.consecutive_failures},
@@ -288,8 +320,8 @@ UtcTime parse_time_param(const std::string& name, const std::string& text) {
     try {
         return parse_iso8601(text);
     } catch (const std::exception& e) {
-        throw ApiError{400, "bad_parameter", name + ": '" + text + "' is not an ISO-8601 time with a zone (" +
-                                                 e.what() + ")"};
+        throw ApiError{400, "bad_parameter",
+                       name + ": '" + text + "' is not an ISO-8601 time with a zone (" + e.what() + ")"};
     }
 }
 
@@ -299,12 +331,12 @@ void check_params(const httplib::Request& req, const std::set<std::string>& allo
             std::string list;
             for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
             throw ApiError{400, "unknown_parameter",
-                           "unknown query parameter '" + key.substr(0, 40) + "' (allowed: " +
-                               (list.empty() ? "none" : list) + ")"};
+                           "unknown query parameter '" + key.substr(0, 40) +
+                               "' (allowed: " + (list.empty() ? "none" : list) + ")"};
         }
         if (value.size() > kMaxParamBytes) {
-            throw ApiError{400, "parameter_too_long", "query parameter '" + key + "' is longer than " +
-                                                          std::to_string(kMaxParamBytes) + " bytes"};
+            throw ApiError{400, "parameter_too_long",
+                           "query parameter '" + key + "' is longer than " + std::to_string(kMaxParamBytes) + " bytes"};
         }
         if (req.get_param_value_count(key) > 1) {
             throw ApiError{400, "repeated_parameter", "query parameter '" + key + "' given more than once"};
@@ -385,7 +417,8 @@ void serve_file(const httplib::Request& req, httplib::Response& res, const Archi
     res.set_content_provider(static_cast<std::size_t>(file->size), content_type,
                              [file, throttle](std::size_t offset, std::size_t length, httplib::DataSink& sink) {
                                  std::vector<char> buf(std::min(length, kStreamChunkBytes));
-                                 const ssize_t n = ::pread(file->fd, buf.data(), buf.size(), static_cast<off_t>(offset));
+                                 const ssize_t n =
+                                     ::pread(file->fd, buf.data(), buf.size(), static_cast<off_t>(offset));
                                  if (n <= 0) return false;
                                  throttle->acquire(static_cast<std::size_t>(n));
                                  return sink.write(buf.data(), static_cast<std::size_t>(n));
@@ -419,8 +452,19 @@ HttpApi::HttpApi(Service& service, HttpOptions options)
     : service_(service),
       options_(std::move(options)),
       throttle_(std::make_shared<DownloadThrottle>(options_.download_bytes_per_s)),
+      queue_(std::make_shared<ConnectionQueue>()),
       server_(std::make_unique<httplib::Server>()) {
     install_routes();
+}
+
+ConnectionQueueStats HttpApi::connection_stats() const {
+    ConnectionQueueStats s;
+    s.workers = queue_->workers;
+    s.max_queued = queue_->max_queued;
+    s.busy = queue_->busy;
+    s.queued = queue_->queued;
+    s.shed = queue_->shed;
+    return s;
 }
 
 HttpApi::~HttpApi() { stop(); }
@@ -428,13 +472,16 @@ HttpApi::~HttpApi() { stop(); }
 void HttpApi::start() {
     const auto threads = static_cast<std::size_t>(std::max(1, options_.threads));
     const int nice = options_.worker_nice;
-    server_->new_task_queue = [threads, nice] { return new LowPriorityPool(threads, nice); };
+    queue_->max_queued = std::max<std::size_t>(1, options_.max_queued_connections);
+    queue_->workers = threads;
+    const auto queue = queue_;
+    server_->new_task_queue = [threads, nice, queue] { return new BoundedPool(threads, nice, queue); };
     server_->set_read_timeout(options_.read_timeout_s, 0);
     server_->set_write_timeout(options_.write_timeout_s, 0);
     server_->set_idle_interval(0, 100000);
     server_->set_payload_max_length(options_.max_payload_bytes);
     server_->set_keep_alive_max_count(1000);
-    server_->set_keep_alive_timeout(5);
+    server_->set_keep_alive_timeout(options_.keep_alive_timeout_s);
     // Small JSON answers must not wait for Nagle + delayed ACK (~40 ms per request otherwise).
     server_->set_tcp_nodelay(true);
     if (options_.port == 0) {
@@ -483,7 +530,16 @@ void HttpApi::install_routes() {
         };
     };
 
-    s.set_pre_routing_handler([](const httplib::Request& req, httplib::Response& res) {
+    const std::shared_ptr<ConnectionQueue> queue = queue_;
+    s.set_pre_routing_handler([queue](const httplib::Request& req, httplib::Response& res) {
+        if (queue->shedding_thread.load() == std::this_thread::get_id()) {
+            res.set_header("Retry-After", "1");
+            res.set_header("Connection", "close");
+            send_error(res, {503, "overloaded",
+                             "too many connections are waiting for the HTTP workers (" +
+                                 std::to_string(queue->max_queued) + " queued); retry shortly"});
+            return httplib::Server::HandlerResponse::Handled;
+        }
         // The decoded path may not climb: "..", encoded dots and NULs are refused before routing.
         std::string lower = req.target;
         std::transform(lower.begin(), lower.end(), lower.begin(), [](unsigned char c) { return std::tolower(c); });
@@ -498,13 +554,24 @@ void HttpApi::install_routes() {
     s.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
         if (!res.body.empty() || res.status == 304) return;
         switch (res.status) {
-            case 404: send_error(res, {404, "not_found", "no such endpoint: " + req.path.substr(0, 100)}); break;
-            case 405: send_error(res, {405, "method_not_allowed", "method not allowed here"}); break;
-            case 413: send_error(res, {413, "payload_too_large", "request body too large"}); break;
-            case 414: send_error(res, {414, "uri_too_long", "request URI too long"}); break;
-            case 416: send_error(res, {416, "range_not_satisfiable", "malformed Range header"}); break;
+            case 404:
+                send_error(res, {404, "not_found", "no such endpoint: " + req.path.substr(0, 100)});
+                break;
+            case 405:
+                send_error(res, {405, "method_not_allowed", "method not allowed here"});
+                break;
+            case 413:
+                send_error(res, {413, "payload_too_large", "request body too large"});
+                break;
+            case 414:
+                send_error(res, {414, "uri_too_long", "request URI too long"});
+                break;
+            case 416:
+                send_error(res, {416, "range_not_satisfiable", "malformed Range header"});
+                break;
             default:
-                if (res.status >= 400) send_error(res, {res.status, "http_" + std::to_string(res.status), "request failed"});
+                if (res.status >= 400)
+                    send_error(res, {res.status, "http_" + std::to_string(res.status), "request failed"});
         }
     });
     s.set_logger([&svc](const httplib::Request& req, const httplib::Response& res) {
@@ -513,109 +580,114 @@ void HttpApi::install_routes() {
     });
 
     s.Get("/healthz", guarded([&svc](const httplib::Request& req, httplib::Response& res) {
-        check_params(req, {});
-        const auto st = svc.status();
-        const bool ok = st.loop_alive;
-        send_json(res, ok ? 200 : 503, {{"status", ok ? "ok" : "capture loop not running"}, {"state", to_string(st.state)}});
-    }));
+              check_params(req, {});
+              const auto st = svc.status();
+              const bool ok = st.loop_alive;
+              send_json(res, ok ? 200 : 503,
+                        {{"status", ok ? "ok" : "capture loop not running"}, {"state", to_string(st.state)}});
+          }));
     s.Get("/metrics", guarded([&svc](const httplib::Request& req, httplib::Response& res) {
-        check_params(req, {});
-        res.set_content(svc.metrics().render_prometheus(svc.gauges()), "text/plain; version=0.0.4; charset=utf-8");
-    }));
+              check_params(req, {});
+              res.set_content(svc.metrics().render_prometheus(svc.gauges()),
+                              "text/plain; version=0.0.4; charset=utf-8");
+          }));
     s.Get("/api/v1/status", guarded([&svc](const httplib::Request& req, httplib::Response& res) {
-        check_params(req, {});
-        send_json(res, 200, status_json(svc.status(), svc));
-    }));
+              check_params(req, {});
+              send_json(res, 200, status_json(svc.status(), svc));
+          }));
     s.Get("/api/v1/probes", guarded([&svc](const httplib::Request& req, httplib::Response& res) {
-        check_params(req, {"date", "from", "to", "limit", "cursor"});
-        ProbeQuery q;
-        json window;
-        if (req.has_param("date")) {
-            if (req.has_param("from") || req.has_param("to")) {
-                throw ApiError{400, "bad_parameter", "use either date or from/to, not both"};
-            }
-            const std::string text = req.get_param_value("date");
-            std::chrono::year_month_day day;
-            try {
-                day = parse_date(text);
-            } catch (const std::invalid_argument& e) {
-                throw ApiError{400, "bad_date", e.what()};
-            }
-            const auto [begin, end] = svc.time_zone().local_day_utc(day);
-            q.from = begin;
-            q.to = end;
-            window = {{"date", text}, {"time_zone", svc.time_zone().name()}};
-        }
-        if (req.has_param("from")) q.from = parse_time_param("from", req.get_param_value("from"));
-        if (req.has_param("to")) q.to = parse_time_param("to", req.get_param_value("to"));
-        if (q.from && q.to && *q.to < *q.from) throw ApiError{400, "bad_parameter", "to is before from"};
-        if (req.has_param("limit")) {
-            const std::string text = req.get_param_value("limit");
-            int limit = 0;
-            const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), limit);
-            if (ec != std::errc{} || ptr != text.data() + text.size() || limit < 1 || limit > kMaxPageLimit) {
-                throw ApiError{400, "bad_limit", "limit must be an integer in [1, " + std::to_string(kMaxPageLimit) +
-                                                     "], not '" + text.substr(0, 40) + "'"};
-            }
-            q.limit = limit;
-        }
-        if (req.has_param("cursor")) q.cursor = req.get_param_value("cursor");
-        const ProbePage page = svc.catalog().list(q);
-        json probes = json::array();
-        for (const auto& p : page.probes) probes.push_back(probe_json(p, false));
-        window["from"] = q.from ? json(iso(*q.from)) : json(nullptr);
-        window["to"] = q.to ? json(iso(*q.to)) : json(nullptr);
-        json body{{"probes", std::move(probes)},
-                  {"count", page.probes.size()},
-                  {"window", window},
-                  {"next_cursor", page.next_cursor ? json(*page.next_cursor) : json(nullptr)}};
-        if (page.next_cursor) {
-            std::string next = "/api/v1/probes?limit=" + std::to_string(q.limit) + "&cursor=" +
-                               url_encode(*page.next_cursor);
-            if (req.has_param("date")) next += "&date=" + req.get_param_value("date");
-            if (req.has_param("from")) next += "&from=" + url_encode(req.get_param_value("from"));
-            if (req.has_param("to")) next += "&to=" + url_encode(req.get_param_value("to"));
-            body["next"] = next;
-        }
-        send_json(res, 200, body);
-    }));
+              check_params(req, {"date", "from", "to", "limit", "cursor"});
+              ProbeQuery q;
+              json window;
+              if (req.has_param("date")) {
+                  if (req.has_param("from") || req.has_param("to")) {
+                      throw ApiError{400, "bad_parameter", "use either date or from/to, not both"};
+                  }
+                  const std::string text = req.get_param_value("date");
+                  std::chrono::year_month_day day;
+                  try {
+                      day = parse_date(text);
+                  } catch (const std::invalid_argument& e) {
+                      throw ApiError{400, "bad_date", e.what()};
+                  }
+                  const auto [begin, end] = svc.time_zone().local_day_utc(day);
+                  q.from = begin;
+                  q.to = end;
+                  window = {{"date", text}, {"time_zone", svc.time_zone().name()}};
+              }
+              if (req.has_param("from")) q.from = parse_time_param("from", req.get_param_value("from"));
+              if (req.has_param("to")) q.to = parse_time_param("to", req.get_param_value("to"));
+              if (q.from && q.to && *q.to < *q.from) throw ApiError{400, "bad_parameter", "to is before from"};
+              if (req.has_param("limit")) {
+                  const std::string text = req.get_param_value("limit");
+                  int limit = 0;
+                  const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), limit);
+                  if (ec != std::errc{} || ptr != text.data() + text.size() || limit < 1 || limit > kMaxPageLimit) {
+                      throw ApiError{400, "bad_limit",
+                                     "limit must be an integer in [1, " + std::to_string(kMaxPageLimit) + "], not '" +
+                                         text.substr(0, 40) + "'"};
+                  }
+                  q.limit = limit;
+              }
+              if (req.has_param("cursor")) q.cursor = req.get_param_value("cursor");
+              const ProbePage page = svc.catalog().list(q);
+              json probes = json::array();
+              for (const auto& p : page.probes) probes.push_back(probe_json(p, false));
+              window["from"] = q.from ? json(iso(*q.from)) : json(nullptr);
+              window["to"] = q.to ? json(iso(*q.to)) : json(nullptr);
+              json body{{"probes", std::move(probes)},
+                        {"count", page.probes.size()},
+                        {"window", window},
+                        {"next_cursor", page.next_cursor ? json(*page.next_cursor) : json(nullptr)}};
+              if (page.next_cursor) {
+                  std::string next =
+                      "/api/v1/probes?limit=" + std::to_string(q.limit) + "&cursor=" + url_encode(*page.next_cursor);
+                  if (req.has_param("date")) next += "&date=" + req.get_param_value("date");
+                  if (req.has_param("from")) next += "&from=" + url_encode(req.get_param_value("from"));
+                  if (req.has_param("to")) next += "&to=" + url_encode(req.get_param_value("to"));
+                  body["next"] = next;
+              }
+              send_json(res, 200, body);
+          }));
     s.Get(R"(/api/v1/probes/([^/]+))", guarded([&svc, throttle](const httplib::Request& req, httplib::Response& res) {
-        check_params(req, {});
-        std::string name = req.matches[1];
-        std::string ext;
-        for (const char* e : {".exr", ".jpg"}) {
-            if (name.size() > 4 && name.compare(name.size() - 4, 4, e) == 0) {
-                ext = e;
-                name.resize(name.size() - 4);
-            }
-        }
-        std::optional<ProbeRow> row;
-        if (name == "latest") {
-            row = svc.catalog().latest();
-            if (!row) throw ApiError{404, "no_probes", "the archive has no probes yet"};
-        } else {
-            const std::int64_t id = parse_id(name);
-            row = svc.catalog().by_id(id);
-            if (!row) throw ApiError{404, "unknown_probe", "no probe with id " + std::to_string(id)};
-        }
-        if (ext.empty()) {
-            if (name == "latest") row = svc.catalog().by_id(row->id);  // with frames
-            send_json(res, 200, probe_json(*row, true));
-            return;
-        }
-        if (row->status == ProbeStatus::missing) {
-            throw ApiError{410, "file_missing", "probe " + std::to_string(row->id) + "'s file is missing from the archive"};
-        }
-        if (ext == ".exr") {
-            serve_file(req, res, svc.archive(), row->exr_path, "image/x-exr", download_base(*row) + ".exr",
-                       row->exr_sha256.empty() ? "exr-" + std::to_string(row->id) : row->exr_sha256, throttle);
-        } else {
-            if (row->jpeg_path.empty()) throw ApiError{404, "no_preview", "this probe has no JPEG preview"};
-            serve_file(req, res, svc.archive(), row->jpeg_path, "image/jpeg", "",
-                       "jpg-" + (row->exr_sha256.empty() ? std::to_string(row->id) : row->exr_sha256.substr(0, 32)),
-                       throttle);
-        }
-    }));
+              check_params(req, {});
+              std::string name = req.matches[1];
+              std::string ext;
+              for (const char* e : {".exr", ".jpg"}) {
+                  if (name.size() > 4 && name.compare(name.size() - 4, 4, e) == 0) {
+                      ext = e;
+                      name.resize(name.size() - 4);
+                  }
+              }
+              std::optional<ProbeRow> row;
+              if (name == "latest") {
+                  row = svc.catalog().latest();
+                  if (!row) throw ApiError{404, "no_probes", "the archive has no probes yet"};
+              } else {
+                  const std::int64_t id = parse_id(name);
+                  row = svc.catalog().by_id(id);
+                  if (!row) throw ApiError{404, "unknown_probe", "no probe with id " + std::to_string(id)};
+              }
+              if (ext.empty()) {
+                  if (name == "latest") row = svc.catalog().by_id(row->id);  // with frames
+                  send_json(res, 200, probe_json(*row, true));
+                  return;
+              }
+              if (row->status == ProbeStatus::missing) {
+                  throw ApiError{410, "file_missing",
+                                 "probe " + std::to_string(row->id) + "'s file is missing from the archive"};
+              }
+              if (ext == ".exr") {
+                  serve_file(req, res, svc.archive(), row->exr_path, "image/x-exr", download_base(*row) + ".exr",
+                             row->exr_sha256.empty() ? "exr-" + std::to_string(row->id) : row->exr_sha256, throttle);
+              } else {
+                  if (row->jpeg_path.empty()) throw ApiError{404, "no_preview", "this probe has no JPEG preview"};
+                  serve_file(
+                      req, res, svc.archive(), row->jpeg_path, "image/jpeg", "",
+                      "jpg-" + (row->exr_sha256.empty() ? std::to_string(row->id) : row->exr_sha256.substr(0, 32)),
+                      throttle);
+              }
+          }));
 
     // Control: a bearer token from the config; refused outright when none is configured.
     auto control = [&svc, guarded](auto action) {
@@ -636,17 +708,23 @@ void HttpApi::install_routes() {
         });
     };
     s.Post("/api/v1/capture", control([](Service& service, httplib::Response& res) {
-        service.request_capture();
-        send_json(res, 202, {{"accepted", true}, {"message", "a probe will be captured now"}});
-    }));
+               service.request_capture();
+               // Accepted, not done: the loop starts the probe as soon as it is between probes (a probe in
+               // progress finishes first), hands it to the archive writer, and it shows in
+               // /api/v1/probes/latest once its catalog row is committed.
+               send_json(
+                   res, 202,
+                   {{"accepted", true},
+                    {"message", "a probe will be captured now; it appears in /api/v1/probes/latest once archived"}});
+           }));
     s.Post("/api/v1/pause", control([](Service& service, httplib::Response& res) {
-        service.pause();
-        send_json(res, 200, {{"paused", true}});
-    }));
+               service.pause();
+               send_json(res, 200, {{"paused", true}});
+           }));
     s.Post("/api/v1/resume", control([](Service& service, httplib::Response& res) {
-        service.resume();
-        send_json(res, 200, {{"paused", false}});
-    }));
+               service.resume();
+               send_json(res, 200, {{"paused", false}});
+           }));
 }
 
 }  // namespace skyprobe::daemon

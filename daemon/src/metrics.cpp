@@ -7,11 +7,16 @@ namespace skyprobe::daemon {
 
 const char* to_string(FailureKind kind) {
     switch (kind) {
-        case FailureKind::camera: return "camera";
-        case FailureKind::storage_full: return "storage_full";
-        case FailureKind::storage: return "storage";
-        case FailureKind::pipeline: return "pipeline";
-        case FailureKind::count_: break;
+        case FailureKind::camera:
+            return "camera";
+        case FailureKind::storage_full:
+            return "storage_full";
+        case FailureKind::storage:
+            return "storage";
+        case FailureKind::pipeline:
+            return "pipeline";
+        case FailureKind::count_:
+            break;
     }
     return "unknown";
 }
@@ -23,12 +28,17 @@ std::uint64_t to_us(double seconds) {
 }
 }  // namespace
 
-void Metrics::record_probe(int frames, double probe_seconds, double camera_seconds, double service_overhead_seconds) {
+void Metrics::record_probe(int frames, double probe_seconds, double camera_seconds, double archive_write_seconds) {
     ++probes_;
     frames_ += static_cast<std::uint64_t>(frames > 0 ? frames : 0);
     probe_us_sum_ += to_us(probe_seconds);
     camera_us_sum_ += to_us(camera_seconds);
-    overhead_us_sum_ += to_us(service_overhead_seconds);
+    write_us_sum_ += to_us(archive_write_seconds);
+}
+
+void Metrics::record_archive_handoff(double seconds) {
+    ++handoffs_;
+    handoff_us_sum_ += to_us(seconds);
 }
 
 void Metrics::record_schedule_lateness(double seconds) {
@@ -57,10 +67,14 @@ std::uint64_t Metrics::failures_total() const {
 }
 
 void Metrics::record_http(int status) {
-    if (status < 300) ++http_2xx_;
-    else if (status < 400) ++http_3xx_;
-    else if (status < 500) ++http_4xx_;
-    else ++http_5xx_;
+    if (status < 300)
+        ++http_2xx_;
+    else if (status < 400)
+        ++http_3xx_;
+    else if (status < 500)
+        ++http_4xx_;
+    else
+        ++http_5xx_;
 }
 
 std::string Metrics::render_prometheus(const Gauges& g) const {
@@ -80,15 +94,32 @@ std::string Metrics::render_prometheus(const Gauges& g) const {
     metric("skyprobe_skipped_slots_total", "counter", "Schedule slots skipped because a probe overran.");
     out << "skyprobe_skipped_slots_total " << skipped_slots_ << '\n';
     const double n = static_cast<double>(probes_.load());
-    metric("skyprobe_probe_duration_seconds", "summary", "Wall time of a probe, capture to catalog row (clock seconds).");
+    metric("skyprobe_probe_duration_seconds", "summary",
+           "Wall time of a probe, capture to catalog row (clock seconds).");
     out << "skyprobe_probe_duration_seconds_sum " << static_cast<double>(probe_us_sum_) / 1e6 << '\n'
         << "skyprobe_probe_duration_seconds_count " << n << '\n';
     metric("skyprobe_camera_duration_seconds", "summary", "Camera-bound part of a probe (camera clock seconds).");
     out << "skyprobe_camera_duration_seconds_sum " << static_cast<double>(camera_us_sum_) / 1e6 << '\n'
         << "skyprobe_camera_duration_seconds_count " << n << '\n';
-    metric("skyprobe_service_overhead_seconds", "summary", "Archiving cost per probe: files, preview, catalog (real s).");
-    out << "skyprobe_service_overhead_seconds_sum " << static_cast<double>(overhead_us_sum_) / 1e6 << '\n'
-        << "skyprobe_service_overhead_seconds_count " << n << '\n';
+    metric("skyprobe_archive_write_seconds", "summary",
+           "Archive writer thread's time per stored probe: files, preview, fsyncs, checksum, catalog row (real s).");
+    out << "skyprobe_archive_write_seconds_sum " << static_cast<double>(write_us_sum_) / 1e6 << '\n'
+        << "skyprobe_archive_write_seconds_count " << n << '\n';
+    metric("skyprobe_service_overhead_seconds", "summary",
+           "The capture loop's archiving cost per probe: the hand-off to the writer, waits at its bound included (real "
+           "s).");
+    out << "skyprobe_service_overhead_seconds_sum " << static_cast<double>(handoff_us_sum_) / 1e6 << '\n'
+        << "skyprobe_service_overhead_seconds_count " << handoffs_ << '\n';
+    metric("skyprobe_archive_backlog_total", "counter",
+           "Probes the capture loop had to wait to hand over because the archive queue was full.");
+    out << "skyprobe_archive_backlog_total " << g.archive_backlog_waits << '\n';
+    metric("skyprobe_archive_abandoned_total", "counter",
+           "Complete probes never archived because the daemon stopped first (nothing recorded for them).");
+    out << "skyprobe_archive_abandoned_total " << g.archive_abandoned << '\n';
+    metric("skyprobe_archive_queue_waiting", "gauge", "Probes waiting for the archive writer.");
+    out << "skyprobe_archive_queue_waiting " << g.archive_waiting << '\n';
+    metric("skyprobe_archive_writing", "gauge", "1 while the archive writer stores a probe.");
+    out << "skyprobe_archive_writing " << (g.archive_writing ? 1 : 0) << '\n';
     metric("skyprobe_schedule_lateness_seconds", "summary", "How late scheduled probes started after their slot.");
     out << "skyprobe_schedule_lateness_seconds_sum " << static_cast<double>(lateness_us_sum_) / 1e6 << '\n'
         << "skyprobe_schedule_lateness_seconds_count " << lateness_count_ << '\n';
@@ -97,6 +128,13 @@ std::string Metrics::render_prometheus(const Gauges& g) const {
         << "skyprobe_http_responses_total{class=\"3xx\"} " << http_3xx_ << '\n'
         << "skyprobe_http_responses_total{class=\"4xx\"} " << http_4xx_ << '\n'
         << "skyprobe_http_responses_total{class=\"5xx\"} " << http_5xx_ << '\n';
+    metric("skyprobe_http_connections_shed_total", "counter",
+           "Connections answered 503 overloaded because the accepted-connection queue was full.");
+    out << "skyprobe_http_connections_shed_total " << g.http_connections_shed << '\n';
+    metric("skyprobe_http_connections_queued", "gauge", "Accepted connections waiting for an HTTP worker.");
+    out << "skyprobe_http_connections_queued " << g.http_connections_queued << '\n';
+    metric("skyprobe_http_workers_busy", "gauge", "HTTP workers serving a connection.");
+    out << "skyprobe_http_workers_busy " << g.http_workers_busy << '\n';
     metric("skyprobe_uptime_seconds", "gauge", "Seconds since the daemon started (real time).");
     out << "skyprobe_uptime_seconds " << g.uptime_s << '\n';
     metric("skyprobe_disk_free_bytes", "gauge", "Free bytes on the data directory's file system.");
@@ -105,7 +143,8 @@ std::string Metrics::render_prometheus(const Gauges& g) const {
     out << "skyprobe_archive_bytes " << g.archive_bytes << '\n';
     metric("skyprobe_catalog_probes", "gauge", "Probe rows in the catalog.");
     out << "skyprobe_catalog_probes " << g.catalog_probes << '\n';
-    metric("skyprobe_camera_available", "gauge", "1 when the camera is connected (the recovery ladder's state, or the last probe's).");
+    metric("skyprobe_camera_available", "gauge",
+           "1 when the camera is connected (the recovery ladder's state, or the last probe's).");
     out << "skyprobe_camera_available " << (g.camera_available ? 1 : 0) << '\n';
     metric("skyprobe_camera_recovery_ladder", "gauge", "1 when the camera runs behind the recovery ladder.");
     out << "skyprobe_camera_recovery_ladder " << (g.camera_ladder ? 1 : 0) << '\n';

@@ -34,6 +34,11 @@ namespace {
 // floor check try_store_probe makes before every probe.
 constexpr auto kRetentionPeriod = std::chrono::minutes(15);
 
+// Probes waiting for the archive writer while it writes another. One: a kill -9 loses at most two
+// complete probes (the one being written and the one waiting), and a writer slower than the
+// interval makes the loop wait (event=archive_backlog) instead of growing a queue of ~250 MB probes.
+constexpr std::size_t kArchiveMaxWaiting = 1;
+
 ScheduleOptions schedule_options(const DaemonConfig& c, const Clock& clock) {
     ScheduleOptions o;
     o.site = c.site.site;
@@ -144,6 +149,10 @@ void Service::start() {
                      format_iso8601_utc(clock_->now()), clock_->real_seconds_per_clock_second());
     }
     archive_ = std::make_unique<Archive>(archive_options(options_));
+    writer_ = std::make_unique<ArchiveWriter>([this](const Probe& probe) { return archive_->try_store_probe(probe); },
+                                              [this](const ArchiveJob& job, const StoreOutcome& outcome,
+                                                     double write_s) { on_probe_archived(job, outcome, write_s); },
+                                              *clock_, kArchiveMaxWaiting);
     const auto& report = archive_->recovery_report();
     spdlog::info("event=archive_open quick_check=\"{}\" reindexed={} marked_missing={} restored={} temp_removed={}",
                  report.quick_check, report.reindexed, report.marked_missing, report.restored,
@@ -180,6 +189,9 @@ void Service::stop() {
     }
     notifier_.stopping();
     clock_->interrupt();
+    // Before joining the loop: a loop waiting for room in the archive queue is released (its
+    // probe is abandoned), the probe being archived is finished, a waiting one within the budget.
+    if (writer_) writer_->close(options_.archive_drain_budget);
     if (thread_.joinable()) thread_.join();
     if (http_) {
         http_->stop();
@@ -282,15 +294,16 @@ ServiceStatus Service::status() const {
         s.camera_connected = camera_connected_;
         s.camera_recovery = camera_recovery_;
         if (camera_recovery_.ladder && !camera_recovery_.health.available) {
-            // The ladder reconnects only when a frame is asked for: at the first probe slot at or
-            // after its backoff.
+            // The loop wakes at the backoff's end to reconnect (when it can: the ladder has a
+            // reconnect and the day's next slot is later); otherwise the next probe slot tries.
             const auto backoff = camera_recovery_.health.next_attempt;
+            const bool wakes_for_it = camera_reconnect_ && !paused_ && backoff;
             if (!next_probe_at_ || paused_) {
                 s.camera_recovery.next_retry_at = backoff;
-            } else if (!backoff || *next_probe_at_ >= *backoff) {
+            } else if (!backoff || *next_probe_at_ <= *backoff) {
                 s.camera_recovery.next_retry_at = next_probe_at_;
             } else {
-                s.camera_recovery.next_retry_at = scheduler_.align_up(*backoff);
+                s.camera_recovery.next_retry_at = wakes_for_it ? *backoff : scheduler_.align_up(*backoff);
             }
         }
         s.last_probe = last_probe_;
@@ -314,6 +327,7 @@ ServiceStatus Service::status() const {
     s.uptime_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_real_).count();
     s.started_at = clock_->now() - seconds_to_duration(s.uptime_s / (real_per_clock > 0.0 ? real_per_clock : 1.0));
     s.loop_alive = loop_alive_;
+    if (writer_) s.archive_queue = writer_->stats();
     if (archive_) {
         const auto [begin, end] = time_zone_.local_day_utc(time_zone_.local_date(s.clock_now));
         s.probes_today = archive_->catalog().count(begin, end);
@@ -335,6 +349,16 @@ Metrics::Gauges Service::gauges() const {
     g.camera_ladder = s.camera_recovery.ladder;
     g.camera_health = s.camera_recovery.health;
     if (archive_) g.catalog_probes = archive_->catalog().totals().probes;
+    g.archive_writing = s.archive_queue.writing;
+    g.archive_waiting = s.archive_queue.waiting;
+    g.archive_abandoned = s.archive_queue.abandoned;
+    g.archive_backlog_waits = s.archive_queue.backlog_waits;
+    if (http_) {
+        const auto http = http_->connection_stats();
+        g.http_connections_queued = http.queued;
+        g.http_workers_busy = http.busy;
+        g.http_connections_shed = http.shed;
+    }
     return g;
 }
 
@@ -394,10 +418,17 @@ void Service::maybe_enforce_retention(UtcTime now) {
     {
         std::lock_guard lock(mutex_);
         if (last_retention_ && now - *last_retention_ < kRetentionPeriod && now >= *last_retention_) return;
-        last_retention_ = now;
     }
     try {
-        const auto report = archive_->enforce_retention(now);
+        // Never wait for the writer: while it stores a probe, retention is tried again on the next
+        // pass (and the writer itself makes room before each store when below the floor).
+        const auto pass = archive_->try_enforce_retention(now);
+        if (!pass) return;
+        {
+            std::lock_guard lock(mutex_);
+            last_retention_ = now;
+        }
+        const RetentionReport& report = *pass;
         if (report.raws_deleted || report.probes_deleted) {
             spdlog::info("event=retention raws_deleted={} probes_deleted={} bytes_freed={}", report.raws_deleted,
                          report.probes_deleted, report.bytes_freed);
@@ -426,10 +457,10 @@ bool Service::ensure_camera() {
             connected = false;
         }
         std::function<CameraHealth()> health = std::move(setup.health);
-        if (!health) {
-            if (auto* ladder = dynamic_cast<RecoveringCamera*>(setup.camera.get())) {
-                health = [ladder] { return ladder->health(); };
-            }
+        std::function<bool()> reconnect = std::move(setup.reconnect);
+        if (auto* ladder = dynamic_cast<RecoveringCamera*>(setup.camera.get())) {
+            if (!health) health = [ladder] { return ladder->health(); };
+            if (!reconnect) reconnect = [ladder] { return ladder->poll_recovery(); };
         }
         {
             std::lock_guard lock(mutex_);
@@ -438,6 +469,7 @@ bool Service::ensure_camera() {
             calibration_ = std::move(setup.calibration);
             camera_ = std::move(setup.camera);
             camera_health_source_ = std::move(health);
+            camera_reconnect_ = std::move(reconnect);
             camera_recovery_ = CameraRecoveryStatus{};
             camera_recovery_.ladder = static_cast<bool>(camera_health_source_);
             spdlog::info(
@@ -512,6 +544,42 @@ void Service::sample_camera_health() {
     camera_connected_ = health.available;
 }
 
+std::optional<UtcTime> Service::reconnect_due_before(UtcTime plan_at) const {
+    std::lock_guard lock(mutex_);
+    if (!camera_reconnect_ || !camera_recovery_.ladder || camera_recovery_.health.available) return std::nullopt;
+    const auto backoff = camera_recovery_.health.next_attempt;
+    if (!backoff || *backoff >= plan_at) return std::nullopt;
+    return backoff;
+}
+
+void Service::attempt_reconnect() {
+    std::function<bool()> reconnect;
+    {
+        std::lock_guard lock(mutex_);
+        reconnect = camera_reconnect_;
+        ++camera_recovery_.reconnect_attempts;
+    }
+    if (!reconnect) return;
+    bool available = false;
+    try {
+        available = reconnect();  // outside mutex_: opening a camera can take seconds
+    } catch (const std::exception& e) {
+        spdlog::error("event=camera_reconnect_failed reason=\"{}\"", e.what());
+    }
+    spdlog::log(available ? spdlog::level::info : spdlog::level::warn, "event=camera_reconnect_attempt result={} at={}",
+                available ? "available" : "unavailable", format_iso8601_utc(clock_->now()));
+    sample_camera_health();
+    if (available) {
+        const CameraIdentity identity = [this] {
+            std::lock_guard lock(mutex_);
+            return camera_ ? camera_->identity() : camera_identity_;
+        }();
+        std::lock_guard lock(mutex_);
+        camera_identity_ = identity;
+    }
+    notify_status();
+}
+
 bool Service::sleep_until_interruptible(UtcTime t) {
     // Sleep in slices so the watchdog keeps being pinged from this (living) loop, even through a
     // whole night; each slice is at most half the watchdog period in real time.
@@ -583,6 +651,12 @@ void Service::loop() {
         set_state(night ? ServiceState::sleeping : ServiceState::capturing,
                   night ? std::optional<UtcTime>(plan.at) : std::nullopt);
         if (night) notify_status();
+        // A camera waiting out its backoff is retried when the backoff ends, not at the next slot,
+        // so `connected` follows the cable within the backoff. Nights keep their single wake-up.
+        if (const auto reconnect_at = night ? std::nullopt : reconnect_due_before(plan.at)) {
+            if (sleep_until_interruptible(*reconnect_at)) attempt_reconnect();
+            continue;  // re-plan: the slot is unchanged unless a stop, control or reload came in
+        }
         if (!sleep_until_interruptible(plan.at)) continue;  // woken: stop, control or reload
         check_wake_up(plan.at);  // right after the sleep: a probe's own duration is no clock jump
         if (plan.kind == Plan::Kind::recheck) continue;
@@ -660,27 +734,43 @@ void Service::capture_once(std::optional<UtcTime> slot) {
         if (!camera_health_source_) camera_connected_ = true;
         camera_identity_ = identity;
     }
-    // The probe is complete: archive it even when a stop is pending ("finished, never half-recorded").
-    const auto store_begin = std::chrono::steady_clock::now();
-    StoreOutcome outcome = archive_->try_store_probe(result.probe);
-    const double store_real_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - store_begin).count();
-    const UtcTime finished = clock_->now();
+    {
+        std::lock_guard lock(mutex_);
+        // The next plan depends on the sky this probe measured, not on whether it is archived yet.
+        previous_summary_ = result.summary;
+    }
+    // The probe is complete: hand it to the archive writer even when a stop is pending (the drain
+    // finishes or abandons it, never half-records it). The loop waits only when the queue is full.
+    const auto handoff_begin = std::chrono::steady_clock::now();
+    const UtcTime capture_start = result.probe.metadata.capture_start;
+    const int frames = static_cast<int>(result.probe.metadata.frames.size());
+    const Handoff handoff = writer_->submit(ArchiveJob{std::move(result.probe), started, result.capture_seconds});
+    const double handoff_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - handoff_begin).count();
+    metrics_.record_archive_handoff(handoff_s);
+    spdlog::info("event=probe_handed_off capture_start={} frames={} camera_s={:.2f} handoff={} handoff_ms={:.3f}",
+                 format_iso8601_utc(capture_start), frames, result.capture_seconds, to_string(handoff),
+                 handoff_s * 1e3);
+    notify_status();
+}
+
+void Service::on_probe_archived(const ArchiveJob& job, const StoreOutcome& outcome, double write_real_s) {
+    const UtcTime committed = clock_->now();
     switch (outcome.status) {
         case StoreStatus::stored: {
-            metrics_.record_probe(static_cast<int>(result.probe.metadata.frames.size()),
-                                  duration_to_seconds(finished - started), result.capture_seconds, store_real_s);
+            metrics_.record_probe(static_cast<int>(job.probe.metadata.frames.size()),
+                                  duration_to_seconds(committed - job.capture_started), job.camera_seconds,
+                                  write_real_s);
             {
                 std::lock_guard lock(mutex_);
-                previous_summary_ = result.summary;
                 last_probe_ = outcome.row;
                 consecutive_failures_ = 0;
                 storage_error_ = false;
             }
             spdlog::info(
-                "event=probe_stored id={} path={} frames={} flags={} camera_s={:.2f} store_ms={:.1f} "
+                "event=probe_archived id={} path={} frames={} flags={} camera_s={:.2f} write_ms={:.1f} "
                 "simulated={}",
                 outcome.row->id, outcome.row->exr_path, outcome.row->frame_count, join_flags(outcome.row->flags),
-                result.capture_seconds, store_real_s * 1e3, outcome.row->simulated);
+                job.camera_seconds, write_real_s * 1e3, outcome.row->simulated);
             break;
         }
         case StoreStatus::disk_full:

@@ -456,7 +456,8 @@ StoreOutcome Archive::try_store_probe(const Probe& probe, const std::vector<RawF
 
 void Archive::record_failure(UtcTime time, const std::string& reason) noexcept {
     try {
-        std::lock_guard lock(write_mutex_);
+        // The catalog serialises its own statements, and catalog_ is only ever set in the
+        // constructor: no need to queue behind a store that is writing files.
         catalog_->record_failure(time, reason);
     } catch (const std::exception& e) {
         spdlog::error("event=record_failure_failed reason=\"{}\" error=\"{}\"", reason, e.what());
@@ -489,6 +490,12 @@ void Archive::delete_probe_files(const ProbeRow& row, std::uint64_t& bytes_freed
 
 RetentionReport Archive::enforce_retention(UtcTime now) {
     std::lock_guard lock(write_mutex_);
+    return retention_locked(now);
+}
+
+std::optional<RetentionReport> Archive::try_enforce_retention(UtcTime now) {
+    std::unique_lock lock(write_mutex_, std::try_to_lock);
+    if (!lock.owns_lock()) return std::nullopt;
     return retention_locked(now);
 }
 

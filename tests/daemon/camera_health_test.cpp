@@ -5,6 +5,8 @@
 #include <httplib.h>
 
 #include <atomic>
+#include <condition_variable>
+#include <mutex>
 #include <sstream>
 
 #include <gtest/gtest.h>
@@ -61,8 +63,8 @@ private:
     Plug& plug_;
 };
 
-CameraFactory plugged_factory(Plug& plug) {
-    return [&plug](const DaemonConfig& config, Clock& clock) {
+CameraFactory plugged_factory(Plug& plug, double initial_backoff_s = 30.0) {
+    return [&plug, initial_backoff_s](const DaemonConfig& config, Clock& clock) {
         SceneConfig scene;
         scene.site = config.site.site;
         scene.weather = weather_preset_from_name(config.camera.simulator.scene);
@@ -71,7 +73,7 @@ CameraFactory plugged_factory(Plug& plug) {
         auto sim = std::make_unique<SimulatedCamera>(scene, rig, clock);
         Calibration calibration = sim->true_calibration();
         RecoveryPolicy policy;
-        policy.initial_backoff_s = 30.0;  // clock seconds: 50 ms real at 600x
+        policy.initial_backoff_s = initial_backoff_s;  // clock seconds: 30 s is 50 ms real at 600x
         policy.max_backoff_s = 60.0;
         auto camera =
             std::make_unique<RecoveringCamera>(std::make_unique<PluggedConnector>(std::move(sim), plug), clock, policy);
@@ -184,6 +186,124 @@ TEST(CameraHealth, TheRecoveryLadderShowsInStatusAndMetrics) {
     EXPECT_EQ(metric_value(m, "skyprobe_camera_available"), 1.0) << m;
     EXPECT_GE(metric_value(m, "skyprobe_camera_recoveries_total"), 1.0) << m;
     EXPECT_EQ(metric_value(m, "skyprobe_camera_consecutive_failures"), 0.0) << m;
+    service.stop();
+}
+
+// A clock that moves only as far as the test lets it: a sleep to a time within the gate returns at
+// once (time jumps there, as on a ManualClock); a sleep beyond it waits until the gate moves or
+// interrupt(). What the loop is waiting for is visible, so a test can tell when it would wake.
+class GatedClock final : public Clock {
+public:
+    GatedClock(UtcTime start, UtcTime gate) : now_(start), gate_(gate) {}
+    UtcTime now() const override {
+        std::lock_guard lock(mutex_);
+        return now_;
+    }
+    bool sleep_until(UtcTime t) override {
+        std::unique_lock lock(mutex_);
+        while (!interrupted_ && t > gate_) {
+            blocked_until_ = t;
+            cond_.notify_all();
+            cond_.wait(lock);
+        }
+        blocked_until_.reset();
+        if (interrupted_) return false;
+        if (t > now_) now_ = t;
+        return true;
+    }
+    void interrupt() override {
+        std::lock_guard lock(mutex_);
+        interrupted_ = true;
+        cond_.notify_all();
+    }
+    void reset_interrupt() override {
+        std::lock_guard lock(mutex_);
+        interrupted_ = false;
+    }
+    double real_seconds_per_clock_second() const override { return 0.0; }
+    void open_until(UtcTime gate) {
+        std::lock_guard lock(mutex_);
+        gate_ = gate;
+        cond_.notify_all();
+    }
+    // The time a sleeper is blocked waiting for, if one is.
+    std::optional<UtcTime> blocked_until() const {
+        std::lock_guard lock(mutex_);
+        return blocked_until_;
+    }
+
+private:
+    mutable std::mutex mutex_;
+    std::condition_variable cond_;
+    UtcTime now_;
+    UtcTime gate_;
+    bool interrupted_ = false;
+    std::optional<UtcTime> blocked_until_;
+};
+
+// The ladder reconnects when its backoff ends, not at the next probe slot: the loop sleeps until
+// the backoff's end, reconnects, and `connected` is true before the next slot, with no frame taken.
+TEST(CameraHealth, TheLoopReconnectsWhenTheBackoffEndsNotAtTheNextSlot) {
+    TempDir dir("reconnect");
+    Plug plug;
+    const UtcTime t0 = parse_iso8601("2026-06-21T10:00:05Z");  // high sun at the test site
+    auto clock_owned = std::make_unique<GatedClock>(t0, parse_iso8601("2026-06-21T10:01:50Z"));
+    GatedClock& clock = *clock_owned;
+    ServiceOptions options;
+    options.config = simulator_config(dir.path / "data", 10s);
+    options.config.clock.speed = 1.0;
+    options.config.clock.start.reset();
+    options.config.schedule.interval_s = 60.0;
+    options.clock = std::move(clock_owned);
+    options.camera_factory = plugged_factory(plug, 30.0);
+    options.serve_http = false;
+    Service service(std::move(options));
+    service.start();
+    const UtcTime slot2 = parse_iso8601("2026-06-21T10:02:00Z");
+    const UtcTime slot3 = parse_iso8601("2026-06-21T10:03:00Z");
+
+    // The 10:01 probe is archived; the loop then waits for the 10:02 slot, beyond the gate.
+    ASSERT_TRUE(
+        wait_for([&] { return service.catalog().totals().probes == 1 && clock.blocked_until() == slot2; }, 30s));
+
+    // Cable pulled: the 10:02 probe fails through the ladder, which waits out a 30 s backoff.
+    plug.pulled = true;
+    clock.open_until(slot2 + 10s);
+    ASSERT_TRUE(wait_for(
+        [&] {
+            const auto b = clock.blocked_until();
+            return b && *b > slot2 + 10s && !service.status().camera_connected;
+        },
+        30s));
+    ServiceStatus s = service.status();
+    ASSERT_TRUE(s.camera_recovery.health.next_attempt.has_value());
+    const UtcTime backoff_end = *s.camera_recovery.health.next_attempt;
+    ASSERT_LT(backoff_end, slot3);
+    // The loop sleeps until the backoff ends (before this change: until the 10:03 slot).
+    EXPECT_EQ(clock.blocked_until(), backoff_end);
+    ASSERT_TRUE(s.camera_recovery.next_retry_at.has_value());
+    EXPECT_EQ(*s.camera_recovery.next_retry_at, backoff_end);
+    EXPECT_EQ(s.camera_recovery.step, "unavailable");
+    const std::uint64_t frames_ok_before = s.camera_recovery.health.frames_ok;
+
+    // Plugged back in; time may run to just past the backoff, still before the 10:03 slot.
+    plug.pulled = false;
+    clock.open_until(backoff_end + 5s);
+    ASSERT_TRUE(wait_for([&] { return service.status().camera_connected; }, 30s))
+        << "still disconnected at " << format_iso8601_utc(clock.now());
+    s = service.status();
+    EXPECT_LT(s.clock_now, slot3);
+    EXPECT_TRUE(s.camera_recovery.health.available);
+    EXPECT_GE(s.camera_recovery.reconnect_attempts, 1u);
+    EXPECT_EQ(s.camera_recovery.health.frames_ok, frames_ok_before);  // reconnected without a frame
+    EXPECT_EQ(service.catalog().totals().probes, 1);
+    EXPECT_TRUE(s.camera_recovery.next_retry_at == std::nullopt);
+    EXPECT_TRUE(std::find(s.degraded_reasons.begin(), s.degraded_reasons.end(), "camera_unavailable") ==
+                s.degraded_reasons.end());
+
+    // And the 10:03 probe is taken and archived on the reconnected camera.
+    clock.open_until(slot3 + 50s);
+    ASSERT_TRUE(wait_for([&] { return service.catalog().totals().probes == 2; }, 30s));
     service.stop();
 }
 

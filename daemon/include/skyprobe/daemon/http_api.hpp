@@ -3,6 +3,7 @@
 // limit keep clients from stalling capture; files are streamed from the archive, never loaded whole.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -28,6 +29,30 @@ struct HttpOptions {
     // privilege), and downloads together are capped at this rate (0: no cap).
     int worker_nice = 10;
     std::uint64_t download_bytes_per_s = 0;
+    // Accepted connections waiting for a free worker. Beyond this a connection gets a quick 503
+    // "overloaded" on the accept thread, and while it does the kernel's listen backlog holds the rest.
+    std::size_t max_queued_connections = 32;
+    // How long an idle (kept-alive or not yet talking) connection may hold a worker.
+    int keep_alive_timeout_s = 5;
+};
+
+// The accepted-connection queue, shared by HttpApi and httplib's task queue (which httplib owns).
+struct ConnectionQueue {
+    std::size_t max_queued = 32;
+    std::size_t workers = 0;
+    std::atomic<std::size_t> queued{0};
+    std::atomic<std::size_t> busy{0};
+    std::atomic<std::uint64_t> shed{0};
+    // The accept thread while it answers a connection beyond the bound with a 503.
+    std::atomic<std::thread::id> shedding_thread{};
+};
+
+struct ConnectionQueueStats {
+    std::size_t workers = 0;
+    std::size_t max_queued = 0;
+    std::size_t busy = 0;    // workers serving a connection
+    std::size_t queued = 0;  // accepted connections waiting for a worker
+    std::uint64_t shed = 0;  // connections answered 503 because the queue was full
 };
 
 class DownloadThrottle;
@@ -41,12 +66,14 @@ public:
     void stop();
     int port() const { return port_; }
     const std::string& host() const { return options_.host; }
+    ConnectionQueueStats connection_stats() const;
 
 private:
     void install_routes();
     Service& service_;
     HttpOptions options_;
     std::shared_ptr<DownloadThrottle> throttle_;
+    std::shared_ptr<ConnectionQueue> queue_;
     std::unique_ptr<httplib::Server> server_;
     std::thread thread_;
     int port_ = 0;

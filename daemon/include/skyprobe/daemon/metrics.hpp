@@ -16,7 +16,12 @@ const char* to_string(FailureKind kind);
 
 class Metrics {
 public:
-    void record_probe(int frames, double probe_seconds, double camera_seconds, double service_overhead_seconds);
+    // A probe whose catalog row is committed: `probe_seconds` from capture start to the commit
+    // (clock), `archive_write_seconds` the writer thread's time for files and row (real).
+    void record_probe(int frames, double probe_seconds, double camera_seconds, double archive_write_seconds);
+    // The capture loop's own archiving cost: handing a probe to the writer (real seconds, including
+    // any wait at the queue's bound).
+    void record_archive_handoff(double seconds);
     void record_failure(FailureKind kind);
     void record_skipped_slots(std::uint64_t n) { skipped_slots_ += n; }
     void record_http(int status);
@@ -28,6 +33,8 @@ public:
     std::uint64_t failures(FailureKind kind) const { return failures_[static_cast<int>(kind)]; }
     std::uint64_t failures_total() const;
     std::uint64_t skipped_slots() const { return skipped_slots_; }
+    std::uint64_t archive_handoffs() const { return handoffs_; }
+    double archive_handoff_seconds_sum() const { return static_cast<double>(handoff_us_sum_) / 1e6; }
     struct Lateness {
         std::uint64_t count = 0;
         double mean_s = 0.0;
@@ -47,6 +54,13 @@ public:
         std::int64_t catalog_probes = 0;
         bool camera_ladder = false;  // behind the recovery ladder: camera_health is its last sample
         CameraHealth camera_health;
+        bool archive_writing = false;  // the writer thread is storing a probe
+        std::uint64_t archive_waiting = 0;
+        std::uint64_t archive_abandoned = 0;
+        std::uint64_t archive_backlog_waits = 0;  // counted when the wait begins, not when it ends
+        std::uint64_t http_connections_queued = 0;
+        std::uint64_t http_workers_busy = 0;
+        std::uint64_t http_connections_shed = 0;
     };
     std::string render_prometheus(const Gauges& gauges) const;
 
@@ -58,7 +72,9 @@ private:
     // Durations as integer microseconds so they can be atomics; sums stay exact far past decades.
     std::atomic<std::uint64_t> probe_us_sum_{0};
     std::atomic<std::uint64_t> camera_us_sum_{0};
-    std::atomic<std::uint64_t> overhead_us_sum_{0};
+    std::atomic<std::uint64_t> write_us_sum_{0};
+    std::atomic<std::uint64_t> handoffs_{0};
+    std::atomic<std::uint64_t> handoff_us_sum_{0};
     std::atomic<std::uint64_t> lateness_count_{0};
     std::atomic<std::uint64_t> lateness_us_sum_{0};
     std::atomic<std::uint64_t> lateness_us_max_{0};

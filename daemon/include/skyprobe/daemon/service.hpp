@@ -20,6 +20,7 @@
 #include "skyprobe/capture/recovery.hpp"
 #include "skyprobe/capture/strategy.hpp"
 #include "skyprobe/config/config.hpp"
+#include "skyprobe/daemon/archive_writer.hpp"
 #include "skyprobe/daemon/http_api.hpp"
 #include "skyprobe/daemon/metrics.hpp"
 #include "skyprobe/daemon/scheduler.hpp"
@@ -35,8 +36,11 @@ const char* to_string(ServiceState s);
 struct CameraSetup {
     CameraSetup() = default;
     CameraSetup(std::unique_ptr<Camera> camera_in, Calibration calibration_in,
-                std::function<CameraHealth()> health_in = {})
-        : camera(std::move(camera_in)), calibration(std::move(calibration_in)), health(std::move(health_in)) {}
+                std::function<CameraHealth()> health_in = {}, std::function<bool()> reconnect_in = {})
+        : camera(std::move(camera_in)),
+          calibration(std::move(calibration_in)),
+          health(std::move(health_in)),
+          reconnect(std::move(reconnect_in)) {}
     std::unique_ptr<Camera> camera;
     Calibration calibration;
     // The recovery ladder's state for a camera behind one (RecoveringCamera::health()). The
@@ -44,6 +48,11 @@ struct CameraSetup {
     // HTTP handlers see the loop's last sample. Empty: the camera's own health() when it is a
     // RecoveringCamera, else the camera has no ladder and counts as always connected (the simulator).
     std::function<CameraHealth()> health;
+    // One reconnect attempt when the ladder's backoff has run out (RecoveringCamera::poll_recovery());
+    // returns whether the camera is available. The loop calls it at the backoff's end rather than
+    // waiting for the next probe slot. Empty: the camera's own poll_recovery() when it is a
+    // RecoveringCamera, else none.
+    std::function<bool()> reconnect;
 };
 // Builds the configured camera (simulated for backend "sim"). May throw: the service retries later.
 using CameraFactory = std::function<CameraSetup(const DaemonConfig&, Clock&)>;
@@ -59,6 +68,9 @@ struct ServiceOptions {
     std::shared_ptr<StorageIo> storage_io;             // null: the real file system
     std::shared_ptr<FreeSpaceProbe> free_space;        // null: statvfs
     bool serve_http = true;  // the HTTP threads' priority and download cap come from config.http
+    // At stop(): the probe being archived is always finished; a probe waiting behind it is
+    // written only if this much real time is left, else abandoned (logged, nothing recorded).
+    std::chrono::milliseconds archive_drain_budget{2000};
 };
 
 struct LastError {
@@ -80,6 +92,8 @@ struct CameraRecoveryStatus {
     // While unavailable: the first probe attempt at or after the ladder's backoff, when the
     // reconnect will actually be tried (the ladder only tries when a frame is asked for).
     std::optional<UtcTime> next_retry_at;
+    // While unavailable: the loop wakes at the backoff's end to try to reconnect.
+    std::uint64_t reconnect_attempts = 0;  // made by the loop between probes
 };
 
 struct ServiceStatus {
@@ -102,7 +116,8 @@ struct ServiceStatus {
     std::optional<LastError> last_error;
     std::uint64_t consecutive_failures = 0;
     bool loop_alive = false;
-    std::string summary() const;  // one line for sd_notify STATUS= and the log
+    ArchiveQueueStats archive_queue;  // the writer thread's queue
+    std::string summary() const;      // one line for sd_notify STATUS= and the log
 };
 
 class Service {
@@ -142,6 +157,12 @@ public:
 private:
     void loop();
     void capture_once(std::optional<UtcTime> slot);
+    // On the writer thread once a handed-off probe's outcome is known.
+    void on_probe_archived(const ArchiveJob& job, const StoreOutcome& outcome, double write_real_s);
+    // While the ladder waits out a backoff that ends before `plan_at`: when it ends (empty: no
+    // reconnect is due before then).
+    std::optional<UtcTime> reconnect_due_before(UtcTime plan_at) const;
+    void attempt_reconnect();
     bool sleep_until_interruptible(UtcTime t);
     // After a sleep to `expected`: logs a clock jump when the wake-up is far off.
     void check_wake_up(UtcTime expected);
@@ -160,6 +181,7 @@ private:
     std::unique_ptr<Clock> clock_;
     CameraFactory camera_factory_;
     std::unique_ptr<Archive> archive_;
+    std::unique_ptr<ArchiveWriter> writer_;  // after archive_: it is closed before the archive goes
     std::unique_ptr<HttpApi> http_;
     SystemdNotifier notifier_;
     Metrics metrics_;
@@ -174,6 +196,7 @@ private:
     CameraIdentity camera_identity_;
     bool camera_connected_ = false;
     std::function<CameraHealth()> camera_health_source_;  // set with camera_, called by the loop only
+    std::function<bool()> camera_reconnect_;              // set with camera_, called by the loop only
     CameraRecoveryStatus camera_recovery_;
     std::optional<SkyRadianceSummary> previous_summary_;
     ServiceState state_ = ServiceState::starting;

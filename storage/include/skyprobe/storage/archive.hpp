@@ -29,8 +29,8 @@ struct ArchiveOptions {
     int keep_raw_days = 0;            // 0: raw frames are not written
     int preview_width_px = 512;
     int preview_jpeg_quality = 85;
-    std::shared_ptr<StorageIo> io;                // null: the real file system
-    std::shared_ptr<FreeSpaceProbe> free_space;   // null: statvfs on data_dir
+    std::shared_ptr<StorageIo> io;               // null: the real file system
+    std::shared_ptr<FreeSpaceProbe> free_space;  // null: statvfs on data_dir
 };
 
 // What start-up recovery found and repaired.
@@ -38,14 +38,14 @@ struct RecoveryReport {
     bool catalog_was_corrupt = false;
     std::string quick_check;  // SQLite's answer ("ok" or its complaint)
     std::optional<std::filesystem::path> corrupt_catalog_moved_to;
-    int reindexed = 0;            // EXR files without rows, added from their headers
-    int reindex_failed = 0;       // unreadable EXR files (left in place, logged)
-    int marked_missing = 0;       // rows whose EXR is gone
-    int restored = 0;             // rows marked missing whose file is back
-    int temp_files_removed = 0;   // stray temporary files from interrupted writes
-    int previews_regenerated = 0; // missing JPEG previews rebuilt from the EXR
-    int raws_forgotten = 0;       // raw paths in rows whose file is gone
-    int orphan_raws_removed = 0;  // raw files no row refers to
+    int reindexed = 0;             // EXR files without rows, added from their headers
+    int reindex_failed = 0;        // unreadable EXR files (left in place, logged)
+    int marked_missing = 0;        // rows whose EXR is gone
+    int restored = 0;              // rows marked missing whose file is back
+    int temp_files_removed = 0;    // stray temporary files from interrupted writes
+    int previews_regenerated = 0;  // missing JPEG previews rebuilt from the EXR
+    int raws_forgotten = 0;        // raw paths in rows whose file is gone
+    int orphan_raws_removed = 0;   // raw files no row refers to
     bool repaired_anything() const {
         return catalog_was_corrupt || reindexed || marked_missing || restored || temp_files_removed ||
                previews_regenerated || raws_forgotten || orphan_raws_removed;
@@ -103,13 +103,17 @@ public:
     // For the capture loop: never throws. Makes room first when below the floor, retries once
     // after a full disk (running retention in between), and reports the outcome.
     StoreOutcome try_store_probe(const Probe& probe, const std::vector<RawFrame>* raws = nullptr) noexcept;
-    // Records a failed capture attempt in the catalog (never throws; a failure is logged).
+    // Records a failed capture attempt in the catalog (never throws; a failure is logged). Takes
+    // only the catalog's own lock, never waits for a probe being stored.
     void record_failure(UtcTime time, const std::string& reason) noexcept;
 
     // Deletes raws older than keep_raw_days and probes older than max_age_days, then, while free
     // space is below the floor, the oldest raws first and then the oldest probes (files, then rows).
     // `now` comes from the daemon's Clock.
     RetentionReport enforce_retention(UtcTime now);
+    // The same, unless a store, retention or recovery holds the archive: then nothing is done and
+    // the result is empty. For the capture loop, which must not wait for the archive writer.
+    std::optional<RetentionReport> try_enforce_retention(UtcTime now);
     StorageHealth health() const;  // fresh free-space reading; degraded when below the floor
 
     std::filesystem::path absolute_path(const std::string& relative_path) const;
