@@ -153,10 +153,6 @@ std::vector<double> compose_truth(const std::vector<double>& sky_truth, const st
     return out;
 }
 
-double composition_cone_deg(const ScoreOptions& options) {
-    return std::max(options.sun_exclusion_deg, options.circumsolar_deg);
-}
-
 double fit_relative_scale(const std::vector<double>& probe, const std::vector<std::uint8_t>* validity,
                           const std::vector<double>& truth, const Calibration& cal, const SkyDirection& sun,
                           double exclusion_deg) {

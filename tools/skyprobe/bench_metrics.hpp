@@ -87,13 +87,10 @@ std::vector<std::uint8_t> sun_cone_mask(const Calibration& grid_calibration, con
 
 // The truth for a probe with two motion references (probe.hpp: the sun's region as at
 // sun_reference_time, the rest of the sky as at sky_reference_time): the pixels within cone_deg of
-// `sun` (where the sun is at sun_reference_time) from sun_truth, the others from sky_truth. So the sky
-// error (outside the sun's cone) is against the sky-time truth, the sun energy (inside it) against the
-// sun-time truth, and GHI against both, each where the probe shows that moment.
+// `sun` (where the sun is at sun_reference_time) from sun_truth, the others from sky_truth, so each
+// part is scored at the moment the probe shows it.
 std::vector<double> compose_truth(const std::vector<double>& sky_truth_cd_m2,
                                   const std::vector<double>& sun_truth_cd_m2, const Calibration& grid_calibration,
                                   const SkyDirection& sun, double cone_deg);
-// The cone compose_truth takes for `options`: the larger of the sky exclusion and the circumsolar cone.
-double composition_cone_deg(const ScoreOptions& options);
 
 }  // namespace skyprobe::bench

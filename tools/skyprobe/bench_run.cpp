@@ -68,7 +68,7 @@ TruthImage composed_sensor_truth(const SimulatedCamera& camera, const Calibratio
     const int w = cal.width_px / 2, h = cal.height_px / 2;
     const FisheyeGeometry grid = scaled_geometry(cal, w);
     const std::vector<std::uint8_t> cone =
-        sun_cone_mask(calibration_for_geometry(cal, grid, w, h), sun, composition_cone_deg({}));
+        sun_cone_mask(calibration_for_geometry(cal, grid, w, h), sun, kProbeSunRegionDeg);
     const double scale = grid.radius_px / cal.fisheye.radius_px;
     for (int y = 0; y < truth.height_px; ++y) {
         const auto iy = static_cast<long>(std::floor(grid.center_y_px + (y + 0.5 - cal.fisheye.center_y_px) * scale));
@@ -119,7 +119,7 @@ SkyMetrics score_against_truth(const Probe& probe, const SimulatedCamera& camera
     const SkyDirection sun = camera.scene().at(m.sun_reference_time).sun().direction();
     std::vector<double> truth = truth_at(m.sky_reference_time);
     if (m.sun_reference_time != m.sky_reference_time) {
-        truth = compose_truth(truth, truth_at(m.sun_reference_time), grid, sun, composition_cone_deg({}));
+        truth = compose_truth(truth, truth_at(m.sun_reference_time), grid, sun, kProbeSunRegionDeg);
     }
     return score_luminance(probe_luminance(probe), &probe.validity, truth, grid, sun);
 }
@@ -217,8 +217,9 @@ int dump_frames(const BenchScene& scene, const std::string& strategy_name, const
                                     {"sky_reference_time", format_iso8601_utc(sky_time)},
                                     {"sun_reference_time", format_iso8601_utc(sun_time)},
                                     {"truth",
-                                     "sun cone (5 deg, half-size grid) at sun_reference_time, "
-                                     "the rest at sky_reference_time"},
+                                     "within truth_sun_cone_deg of the sun (half-size grid) at "
+                                     "sun_reference_time, the rest at sky_reference_time"},
+                                    {"truth_sun_cone_deg", kProbeSunRegionDeg},
                                     {"sun_azimuth_deg", sun.azimuth_deg},
                                     {"sun_elevation_deg", sun.elevation_deg},
                                     {"width_px", settings.width_px},

@@ -28,9 +28,9 @@ struct RunSettings {
 SimRigConfig rig_for(const RunSettings& settings);
 
 // The probe against the camera's truth on the probe's grid, at the probe's two motion references
-// (probe.hpp): the sun's cone (the disc + 5 deg, where the sun is at sun_reference_time) against the
-// truth at sun_reference_time, the rest of the sky against the truth at sky_reference_time, GHI
-// against the two composed the same way (compose_truth).
+// (probe.hpp): within kProbeSunRegionDeg of the sun at sun_reference_time the truth at that time, the
+// rest at sky_reference_time (compose_truth), so the disc, the sky and GHI are each scored at the
+// moment the probe shows them. (The sun energy's 5 deg cone holds both: its outer ring is sky.)
 SkyMetrics score_against_truth(const Probe& probe, const SimulatedCamera& camera);
 
 // The middle of the frame with the smallest exposure factor (the earliest of equals): what the
@@ -61,8 +61,8 @@ DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibra
 // Writes the frames `strategy` takes on `scene` as DNGs with the truth, calibration.json and
 // scene.json (sun direction, reference times, frame list) into `dir`, for the peer tools
 // (bench/peers.sh). truth.exr is composed as score_against_truth composes it, so `bench --score`
-// scores every tool the same way: the sun's cone (as the half-size grid score_file uses sees it)
-// from the scene at sun_reference_time (the shortest frame's middle), the rest at
+// scores every tool the same way: kProbeSunRegionDeg around the sun (as the half-size grid
+// score_file uses sees it) from the scene at sun_reference_time (the shortest frame's middle), the rest at
 // sky_reference_time (the first frame's middle); scene.json's sun is where it is at
 // sun_reference_time. Returns the number of frames.
 int dump_frames(const BenchScene& scene, const std::string& strategy, const RunSettings& settings,

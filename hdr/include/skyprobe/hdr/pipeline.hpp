@@ -28,6 +28,11 @@ struct PipelineOptions {
     std::optional<SkyRadianceSummary> previous;
 };
 
+// Within this angle of the sun at the probe's sun_reference_time (probe.hpp) the probe shows that
+// moment: the disc and the 2 deg margin of the region the merge lets the shortest frame win (the
+// region itself also covers the disc's motion during the bracket). Beyond it, the sky_reference_time.
+inline constexpr double kProbeSunRegionDeg = 0.265 + kSunRegionMarginDeg;
+
 struct StageTimings {
     double analysis_ms = 0.0;
     double merge_ms = 0.0;
