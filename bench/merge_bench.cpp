@@ -46,7 +46,7 @@ const Stack& stack() {
         Stack st;
         const auto& c = st.calibration;
         const std::vector<ExposureSettings> settings = {
-            {4.0, 2.0, 100},         {4.0, 0.25, 100},         {4.0, 1.0 / 32.0, 100},  {16.0, 1.0 / 16.0, 100},
+            {4.0, 2.0, 100},          {4.0, 0.25, 100},          {4.0, 1.0 / 32.0, 100},   {16.0, 1.0 / 16.0, 100},
             {16.0, 1.0 / 128.0, 100}, {16.0, 1.0 / 1024.0, 100}, {16.0, 1.0 / 8192.0, 100}};
         std::vector<float> radiance(static_cast<std::size_t>(kWidth) * kHeight);
         std::vector<float> v4(radiance.size()), v16(radiance.size());
@@ -82,9 +82,17 @@ const Stack& stack() {
     return s;
 }
 
-MergedMosaic merge(const Stack& s, MergeKernel kernel) {
+// Where the pipeline's sun region would be around the stack's disc: half the disc plus the 2 deg
+// margin and 100 s of the sun's motion (pipeline.cpp), 2.69 deg at this radius's 20.7 px/deg.
+SunRegion bench_sun_region(const Stack& s) {
+    const auto& g = s.calibration.fisheye;
+    return {g.center_x_px + 600.0, g.center_y_px - 400.0, g.radius_px * 2.69 / 90.0};
+}
+
+MergedMosaic merge(const Stack& s, MergeKernel kernel, std::optional<SunRegion> sun = std::nullopt) {
     MergeOptions o;
     o.kernel = kernel;
+    o.sun_region = sun;
     StreamingMerger m(s.calibration, kWidth, kHeight, o);
     for (const auto& f : s.frames) {
         m.add(f);
@@ -92,9 +100,7 @@ MergedMosaic merge(const Stack& s, MergeKernel kernel) {
     return m.finish();
 }
 
-std::int64_t raw_bytes(const Stack& s) {
-    return static_cast<std::int64_t>(s.frames.size()) * kWidth * kHeight * 2;
-}
+std::int64_t raw_bytes(const Stack& s) { return static_cast<std::int64_t>(s.frames.size()) * kWidth * kHeight * 2; }
 
 // The bandwidth baseline: read all 294 MB once, two threads (what the merge must at least do).
 void BM_MemoryBandwidthSum294MB(benchmark::State& state) {
@@ -131,6 +137,20 @@ void BM_Merge7Frames(benchmark::State& state) {
     state.SetLabel(state.range(0) == 0 ? "scalar" : (merge_avx2_available() ? "avx2" : "scalar(no avx2)"));
 }
 
+// The same with the sun's region (its pixels go through the scalar sun pass): the ratio to
+// BM_Merge7Frames/1 in the same run is the region's cost.
+void BM_Merge7FramesSunRegion(benchmark::State& state) {
+    const Stack& s = stack();
+    const SunRegion sun = bench_sun_region(s);
+    for (auto _ : state) {
+        MergedMosaic m = merge(s, MergeKernel::automatic, sun);
+        benchmark::DoNotOptimize(m.value.data());
+    }
+    state.SetBytesProcessed(state.iterations() * raw_bytes(s));
+    state.SetLabel(std::string(merge_avx2_available() ? "avx2" : "scalar(no avx2)") +
+                   " + sun region r=" + std::to_string(static_cast<int>(sun.radius_px)) + " px");
+}
+
 void BM_MergeDevelop(benchmark::State& state) {
     const Stack& s = stack();
     const auto mode = state.range(0) == 0 ? DemosaicMode::half_size : DemosaicMode::full_size;
@@ -156,6 +176,7 @@ void BM_MergeDevelopWriteExr(benchmark::State& state) {
 
 BENCHMARK(BM_MemoryBandwidthSum294MB)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 BENCHMARK(BM_Merge7Frames)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+BENCHMARK(BM_Merge7FramesSunRegion)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK(BM_MergeDevelop)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK(BM_MergeDevelopWriteExr)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 

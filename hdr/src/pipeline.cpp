@@ -99,20 +99,12 @@ UtcTime midpoint(UtcTime a, UtcTime b) { return a + (b - a) / 2; }
 
 UtcTime frame_middle(const FrameRecord& f) { return midpoint(f.exposure_start, f.exposure_end); }
 
-// The sun's fastest apparent motion across the sky (15.04 deg/h at the celestial equator).
-constexpr double kSunMaxRateDegPerS = 15.05 / 3600.0;
-// The bracket's duration the merge's sun region allows for: the paper's 2004 timing takes ~50 s for
-// seven frames; twice that adds 0.42 deg to the region. A longer bracket only loses the sun rule at
-// the far end of the disc's path (there the older nearest-reference rule applies).
-constexpr double kSunRegionBracketAllowanceS = 100.0;
-
 // Where the merge lets the shortest frame win motion disagreements: the disc's whole path during the
 // bracket, from where the ephemeris puts it at `start` (at most a frame before the first exposure's
 // middle). Empty below the horizon (sun_region's rule).
 std::optional<SunRegion> merge_sun_region(const Calibration& calibration, const Site& site, UtcTime start, int width_px,
                                           int height_px) {
-    return sun_region(calibration, site, start, width_px, height_px,
-                      kSunRegionMarginDeg + kSunMaxRateDegPerS * kSunRegionBracketAllowanceS);
+    return sun_region(calibration, site, start, width_px, height_px, kMergeSunRegionMarginDeg);
 }
 
 // The merge's motion references (merge.hpp): the sky is as in the first frame, the sun's region as

@@ -59,16 +59,17 @@ void add_score_flags(BenchRow& row) {
 
 // The full-size truth for the peers, composed like score_against_truth's on the half-size grid
 // score_file scores them on: a sensor pixel takes the sun-time truth when the grid pixel it falls in
-// (luminance_on_grid's mapping) is in the sun's cone, so both see the same composition.
+// (luminance_on_grid's mapping) is in the merge's sun region (kProbeSunRegionDeg around `region`, the
+// sun at the capture's start), so both see the same composition.
 TruthImage composed_sensor_truth(const SimulatedCamera& camera, const Calibration& cal, UtcTime sky_time,
-                                 UtcTime sun_time, const SkyDirection& sun) {
+                                 UtcTime sun_time, const SkyDirection& region) {
     TruthImage truth = camera.render_truth(sky_time);
     if (sun_time == sky_time) return truth;
     const TruthImage at_sun = camera.render_truth(sun_time);
     const int w = cal.width_px / 2, h = cal.height_px / 2;
     const FisheyeGeometry grid = scaled_geometry(cal, w);
     const std::vector<std::uint8_t> cone =
-        sun_cone_mask(calibration_for_geometry(cal, grid, w, h), sun, kProbeSunRegionDeg);
+        sun_cone_mask(calibration_for_geometry(cal, grid, w, h), region, kProbeSunRegionDeg);
     const double scale = grid.radius_px / cal.fisheye.radius_px;
     for (int y = 0; y < truth.height_px; ++y) {
         const auto iy = static_cast<long>(std::floor(grid.center_y_px + (y + 0.5 - cal.fisheye.center_y_px) * scale));
@@ -119,7 +120,9 @@ SkyMetrics score_against_truth(const Probe& probe, const SimulatedCamera& camera
     const SkyDirection sun = camera.scene().at(m.sun_reference_time).sun().direction();
     std::vector<double> truth = truth_at(m.sky_reference_time);
     if (m.sun_reference_time != m.sky_reference_time) {
-        truth = compose_truth(truth, truth_at(m.sun_reference_time), grid, sun, kProbeSunRegionDeg);
+        // The merge's sun region is centred on the sun at the capture's start (pipeline.hpp).
+        const SkyDirection region = camera.scene().at(m.capture_start).sun().direction();
+        truth = compose_truth(truth, truth_at(m.sun_reference_time), grid, region, kProbeSunRegionDeg);
     }
     return score_luminance(probe_luminance(probe), &probe.validity, truth, grid, sun);
 }
@@ -208,7 +211,8 @@ int dump_frames(const BenchScene& scene, const std::string& strategy_name, const
     const UtcTime sky_time = first.exposure_start + (first.exposure_end - first.exposure_start) / 2;
     const UtcTime sun_time = shortest_frame_middle(capture.frames);
     const SunPosition sun = camera.scene().at(sun_time).sun();
-    write_truth_exr(composed_sensor_truth(camera, cal, sky_time, sun_time, {sun.azimuth_deg, sun.elevation_deg}),
+    write_truth_exr(composed_sensor_truth(camera, cal, sky_time, sun_time,
+                                          camera.scene().at(first.exposure_start).sun().direction()),
                     dir / "truth.exr");
     save_calibration(cal, dir / "calibration.json");
     const nlohmann::json scene_json{{"scene", scene.name},

@@ -28,9 +28,9 @@ struct RunSettings {
 SimRigConfig rig_for(const RunSettings& settings);
 
 // The probe against the camera's truth on the probe's grid, at the probe's two motion references
-// (probe.hpp): within kProbeSunRegionDeg of the sun at sun_reference_time the truth at that time, the
-// rest at sky_reference_time (compose_truth), so the disc, the sky and GHI are each scored at the
-// moment the probe shows them. (The sun energy's 5 deg cone holds both: its outer ring is sky.)
+// (probe.hpp): within the merge's sun region (kProbeSunRegionDeg around the sun at capture_start) the truth at
+// sun_reference_time, the rest at sky_reference_time (compose_truth), so the disc, the sky and GHI are each scored at
+// the moment the probe shows them. (The sun energy's 5 deg cone holds both: its outer ring is sky.)
 SkyMetrics score_against_truth(const Probe& probe, const SimulatedCamera& camera);
 
 // The middle of the frame with the smallest exposure factor (the earliest of equals): what the

@@ -28,10 +28,15 @@ struct PipelineOptions {
     std::optional<SkyRadianceSummary> previous;
 };
 
-// Within this angle of the sun at the probe's sun_reference_time (probe.hpp) the probe shows that
-// moment: the disc and the 2 deg margin of the region the merge lets the shortest frame win (the
-// region itself also covers the disc's motion during the bracket). Beyond it, the sky_reference_time.
-inline constexpr double kProbeSunRegionDeg = 0.265 + kSunRegionMarginDeg;
+// The merge's sun region (merge.hpp MergeOptions::sun_region), where the shortest frame wins motion
+// disagreements: the disc's whole path during the bracket, centred on the sun at the capture's start,
+// with half the disc, kSunRegionMarginDeg and the sun's fastest motion (15.05 deg/h) over
+// kSunRegionBracketAllowanceS (the paper's 2004 timing takes ~50 s for seven frames). Within it a
+// probe shows sun_reference_time (probe.hpp), beyond it sky_reference_time. A longer bracket only
+// loses the sun rule at the far end of the disc's path.
+inline constexpr double kSunRegionBracketAllowanceS = 100.0;
+inline constexpr double kMergeSunRegionMarginDeg = kSunRegionMarginDeg + 15.05 / 3600.0 * kSunRegionBracketAllowanceS;
+inline constexpr double kProbeSunRegionDeg = 0.265 + kMergeSunRegionMarginDeg;
 
 struct StageTimings {
     double analysis_ms = 0.0;

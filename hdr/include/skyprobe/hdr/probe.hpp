@@ -41,8 +41,9 @@ struct ProbeMetadata {
     std::string calibration_id;
     CameraIdentity camera;
     std::vector<FrameRecord> frames;
-    // The merge's motion references. The sun's region is as seen at sun_reference_time, the rest of
-    // the sky as at sky_reference_time: on a motion disagreement the merge keeps the first frame's
+    // The merge's motion references. The sun's region (pipeline.hpp kProbeSunRegionDeg around the sun
+    // at capture_start) is as seen at sun_reference_time, the rest of the sky as at
+    // sky_reference_time: on a motion disagreement the merge keeps the first frame's
     // samples (sky_reference_time is its middle), except within the disc's path, where it keeps the
     // frame with the smallest exposure factor, the only one that sees the disc unsaturated
     // (sun_reference_time is its middle). On a slow camera these are tens of seconds apart. A file
