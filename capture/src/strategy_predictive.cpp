@@ -8,19 +8,23 @@
 // slack left over by rounding to whole 3-stop steps is split between the two ends.
 //
 // Order: the first frame is the planned one whose usable window is centred nearest the sky's bulk
-// (the geometric mean of the summary's low and high percentiles), then the shorter frames toward
-// the sun, then the longer ones. Why: clouds move during a bracket, the merge keeps on a motion
-// disagreement the sample of the frame nearest the first frame, and the probe stands for that
-// moment. A first frame that holds most of the sky (as `paper`'s metering frame does) keeps the sky
-// from one instant; a shortest-first order left most of it to frames 10-40 s later, and a moving
-// cloud then counted as error (bench at 1200x800, sky RMS shortest-first → this order: scattered
-// clouds 29.7% → 2.2%, fast clouds 69.8% → 3.8%, against paper's 1.6% and 5.3%).
+// (the geometric mean of the summary's low and high percentiles), then the longer frames toward
+// the shadows, then the shorter ones toward the sun, as `paper` goes (meter, darker loop, brighter
+// loop). Why: clouds move during a bracket, the merge keeps on a motion disagreement the sample of
+// the frame nearest the first frame, and the probe's sky stands for that moment. A first frame
+// that holds most of the sky (as `paper`'s metering frame does) keeps the sky from one instant,
+// and the dim sky comes from the frames right after it; the sun's frames hold almost no sky and
+// come last (the merge's sun region takes the disc from the shortest frame whenever it comes).
+// Measured with the bench at 1200x800, sky RMS: shortest first → bulk, shorter, longer → bulk,
+// longer, shorter (this order), against paper: scattered clouds 29.7% → 2.24% → 1.62% (1.56%),
+// fast clouds 69.8% → 3.85% → 3.85% (5.26%), clear low sun 2.58% → 0.944% → 0.944% (0.945%).
+// On a clear day the shorter-first order left the dim sky to a 2 s frame 43 s after the first.
 //
 // Frames are checked as they arrive, with the `paper` rules:
-//  * a frame not saturated → the shorter frames planned after it are not needed;
-//  * the shortest frame still saturated → extend shorter at the narrow aperture in ÷8 steps;
 //  * a frame no longer underexposed → the longer frames planned after it are not needed;
-//  * the longest frame still underexposed → extend longer in ×8 steps.
+//  * the longest frame still underexposed → extend longer in ×8 steps;
+//  * a frame not saturated → the shorter frames planned after it are not needed;
+//  * the shortest frame still saturated → extend shorter at the narrow aperture in ÷8 steps.
 // Limits (camera range, max_exposure_s, max_frames) end an extension with the same flags as `paper`.
 //
 // The thresholds are scaled to the camera's white level (ExposureThresholds::scaled_to), taken
@@ -131,16 +135,6 @@ std::optional<PlannedFrame> PredictiveStrategy::next() {
         return std::nullopt;
     }
     if (!first_taken_) return planned_frame(first_factor_, Pending::first);
-    if (!shorter_.empty()) return planned_frame(shorter_.front(), Pending::shorter);
-    if (extending_short_) {
-        const auto step = ladder_.at(ladder_.narrow_f_number(), short_ideal_factor_);
-        if (record_.stops_below_shortest(step.exposure_factor) >= kMinUsefulExtensionStops) {
-            pending_ = Pending::short_extension;
-            return PlannedFrame{step.request, "saturated"};
-        }
-        add_flag(flags_, "sun_clipped");
-        extending_short_ = false;
-    }
     if (!longer_.empty()) return planned_frame(longer_.front(), Pending::longer);
     if (extending_long_) {
         const auto step = ladder_.at(ladder_.wide_f_number(), long_ideal_factor_);
@@ -151,14 +145,24 @@ std::optional<PlannedFrame> PredictiveStrategy::next() {
         add_flag(flags_, "shadows_underexposed");
         extending_long_ = false;
     }
+    if (!shorter_.empty()) return planned_frame(shorter_.front(), Pending::shorter);
+    if (extending_short_) {
+        const auto step = ladder_.at(ladder_.narrow_f_number(), short_ideal_factor_);
+        if (record_.stops_below_shortest(step.exposure_factor) >= kMinUsefulExtensionStops) {
+            pending_ = Pending::short_extension;
+            return PlannedFrame{step.request, "saturated"};
+        }
+        add_flag(flags_, "sun_clipped");
+        extending_short_ = false;
+    }
     done_ = true;
     return std::nullopt;
 }
 
 void PredictiveStrategy::replan_for_white_level(int white_level_dn) {
     // The plan was made for another white level: plan again for the range the new thresholds
-    // need, and reach it from the frames taken so far in 3-stop steps, in the same order (shorter
-    // toward the sun first). A step clamped at the camera's range is kept only while it still
+    // need, and reach it from the frames taken so far in 3-stop steps, shot in the same order as
+    // a plan's (longer first, then shorter). A step clamped at the camera's range is kept only while it still
     // extends the range by kMinUsefulExtensionStops, as for any extension.
     const std::vector<double> replanned = plan_exposure_factors(*summary_, ladder_, limits_, white_level_dn);
     spdlog::info("event=strategy_replan strategy=predictive reason=white_level planned_for={} camera={}",

@@ -380,17 +380,17 @@ TEST(PredictiveStrategy, PlansTheFewestFramesThreeStopsApartFromTheSummary) {
 // is centred at sqrt(500·9000)/E = 2121/E: nearest 2e5 is k = 5 (f/4 1/4 s, 0.56 stops off).
 const SkyRadianceSummary kWideSky = summary_of({2.0e4, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1));
 
-TEST(PredictiveStrategy, ShootsFirstTheFrameThatHoldsTheSkysBulkThenTowardTheSunThenTheShadows) {
+TEST(PredictiveStrategy, ShootsFirstTheFrameThatHoldsTheSkysBulkThenTowardTheShadowsThenTheSun) {
     const auto caps = standard_camera();
     auto s = predictive(kWideSky);
     const auto taken = run(*s, {2.0e4, 1.5e10}, caps);
     expect_sequence(taken, {{4, 1.0 / 4, "plan"},
+                            {4, 2.0, "plan"},
                             {16, 1.0 / 2, "plan"},
                             {16, 1.0 / 15, "plan"},
                             {16, 1.0 / 125, "plan"},
                             {16, 1.0 / 1000, "plan"},
-                            {16, 1.0 / 8000, "plan"},
-                            {4, 2.0, "plan"}});
+                            {16, 1.0 / 8000, "plan"}});
     // The first frame holds the bulk of the sky: 2e5 lands inside [500, 9000] DN.
     const Scene bulk{2.0e5, 2.0e5};
     EXPECT_FALSE(judge(bulk, taken[0].settings, {}).saturated);
@@ -403,12 +403,25 @@ TEST(PredictiveStrategy, FrameLimitSaysWhichEndIsMissing) {
     StrategyLimits limits;
     limits.max_frames = 4;
     auto s = predictive(kWideSky, limits);
-    const auto taken = run(*s, {2.0e4, 1.5e10}, caps);
-    // The bulk, then toward the sun until the limit: the sun still saturates 1/125 s and the low
-    // sky is still underexposed at 1/4 s, the longest taken.
-    expect_sequence(taken,
-                    {{4, 1.0 / 4, "plan"}, {16, 1.0 / 2, "plan"}, {16, 1.0 / 15, "plan"}, {16, 1.0 / 125, "plan"}});
+    auto taken = run(*s, {2.0e4, 1.5e10}, caps);
+    // The bulk, the shadows (done at 2 s), then toward the sun until the limit: the sun still
+    // saturates 1/15 s, the shortest taken.
+    expect_sequence(taken, {{4, 1.0 / 4, "plan"}, {4, 2.0, "plan"}, {16, 1.0 / 2, "plan"}, {16, 1.0 / 15, "plan"}});
     EXPECT_TRUE(has_flag(*s, "frame_limit_reached"));
+    EXPECT_TRUE(has_flag(*s, "sun_clipped"));
+    EXPECT_FALSE(has_flag(*s, "shadows_underexposed"));
+    // Two frames: the bulk and the shadows' frame, which lifts the low sky; the sun is missing.
+    limits.max_frames = 2;
+    s = predictive(kWideSky, limits);
+    taken = run(*s, {2.0e4, 1.5e10}, caps);
+    expect_sequence(taken, {{4, 1.0 / 4, "plan"}, {4, 2.0, "plan"}});
+    EXPECT_TRUE(has_flag(*s, "sun_clipped"));
+    EXPECT_FALSE(has_flag(*s, "shadows_underexposed"));
+    // One frame: both ends are missing.
+    limits.max_frames = 1;
+    s = predictive(kWideSky, limits);
+    taken = run(*s, {2.0e4, 1.5e10}, caps);
+    expect_sequence(taken, {{4, 1.0 / 4, "plan"}});
     EXPECT_TRUE(has_flag(*s, "sun_clipped"));
     EXPECT_TRUE(has_flag(*s, "shadows_underexposed"));
 }
@@ -468,14 +481,15 @@ TEST(PredictiveStrategy, ExtendsLongerWhenTheSkyDarkens) {
     EXPECT_TRUE(has_flag(*s, "plan_extended"));
 }
 
-TEST(PredictiveStrategy, ExtendsLongerAfterTheSunSideWhenTheLongestPlannedFrameIsStillDark) {
+TEST(PredictiveStrategy, ShadowsUnderexposedWhenEvenTheLongestAllowedFrameIsDarkThenTheSunSide) {
     const auto caps = standard_camera();
     // kWideSky's plan, but the low sky has dimmed to 1e3: f/4 2 s (the longest allowed) leaves it
-    // at 125 DN, and no longer frame is possible, so the probe says so.
+    // at 125 DN, and no longer frame is possible, so the probe says so; the sun's side follows.
     auto s = predictive(kWideSky);
     const auto taken = run(*s, {1.0e3, 1.5e10}, caps);
     ASSERT_EQ(taken.size(), 7u);
-    EXPECT_DOUBLE_EQ(taken.back().settings.shutter_s, 2.0);
+    EXPECT_DOUBLE_EQ(taken[1].settings.shutter_s, 2.0);
+    EXPECT_DOUBLE_EQ(taken.back().settings.shutter_s, 1.0 / 8000);
     EXPECT_TRUE(has_flag(*s, "plan_extended"));
     EXPECT_TRUE(has_flag(*s, "shadows_underexposed"));
     EXPECT_FALSE(has_flag(*s, "sun_clipped"));
