@@ -297,13 +297,18 @@ ServiceStatus Service::status() const {
             // The loop wakes at the backoff's end to reconnect (when it can: the ladder has a
             // reconnect and the day's next slot is later); otherwise the next probe slot tries.
             const auto backoff = camera_recovery_.health.next_attempt;
-            const bool wakes_for_it = camera_reconnect_ && !paused_ && backoff;
+            // The loop wakes at the backoff's end unless it sleeps through the night.
+            const bool loop_wakes = camera_reconnect_ && !paused_ && backoff && state_ != ServiceState::sleeping;
             if (!next_probe_at_ || paused_) {
                 s.camera_recovery.next_retry_at = backoff;
-            } else if (!backoff || *next_probe_at_ <= *backoff) {
+            } else if (!backoff) {
+                s.camera_recovery.next_retry_at = next_probe_at_;
+            } else if (loop_wakes) {
+                s.camera_recovery.next_retry_at = backoff;
+            } else if (*next_probe_at_ >= *backoff) {
                 s.camera_recovery.next_retry_at = next_probe_at_;
             } else {
-                s.camera_recovery.next_retry_at = wakes_for_it ? *backoff : scheduler_.align_up(*backoff);
+                s.camera_recovery.next_retry_at = scheduler_.align_up(*backoff);
             }
         }
         s.last_probe = last_probe_;
@@ -497,6 +502,9 @@ namespace {
 // The highest rung whose count grew between two samples of the ladder's health.
 std::optional<RecoveryStep> highest_rung_climbed(const CameraHealth& before, const CameraHealth& after) {
     if (after.unavailable_episodes > before.unavailable_episodes) return RecoveryStep::unavailable;
+    // A reconnect attempt while unavailable (reopen, autodetect) that failed ends where it began.
+    if (!after.available && (after.reopens > before.reopens || after.autodetects > before.autodetects))
+        return RecoveryStep::unavailable;
     if (after.autodetects > before.autodetects) return RecoveryStep::autodetect;
     if (after.usb_resets > before.usb_resets) return RecoveryStep::usb_reset;
     if (after.reopens > before.reopens) return RecoveryStep::reopen;

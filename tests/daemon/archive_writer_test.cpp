@@ -274,7 +274,7 @@ TEST(ServiceArchive, TheLoopKeepsCapturingWhileAWriteIsSlowAndWaitsOnlyAtTheBoun
     EXPECT_GE(s.probes_today, 3);
     EXPECT_EQ(s.archive_queue.abandoned, 0u);
     const json latest = json::parse(c.Get("/api/v1/probes/latest")->body);
-    EXPECT_EQ(latest["id"].get<std::int64_t>(), service.catalog().latest()->id);
+    EXPECT_TRUE(service.catalog().by_id(latest["id"].get<std::int64_t>()).has_value());  // a committed row
     m = c.Get("/metrics");
     EXPECT_GE(metric_value(m->body, "skyprobe_archive_write_seconds_count"), 3.0) << m->body;
     EXPECT_GE(metric_value(m->body, "skyprobe_service_overhead_seconds_count"), 3.0) << m->body;

@@ -78,10 +78,19 @@ TEST(HttpBound, ConnectionsBeyondTheQueueGetAQuick503AndServiceResumes) {
     ASSERT_TRUE(wait_for([&] { return api.connection_stats().busy == 0; }, 10s));
 
     std::vector<std::unique_ptr<SilentClient>> silent;
-    for (int i = 0; i < 2; ++i) silent.push_back(std::make_unique<SilentClient>(api.port()));
-    ASSERT_TRUE(wait_for([&] { return api.connection_stats().busy == 2; }, 10s));
+    auto describe = [&] {
+        const auto st = api.connection_stats();
+        return "busy " + std::to_string(st.busy) + " queued " + std::to_string(st.queued) + " shed " +
+               std::to_string(st.shed);
+    };
+    // One at a time: a connection accepted before a worker has taken the previous one would find
+    // the one-slot queue full (that is the bound working, but not what this step sets up).
+    for (std::size_t i = 1; i <= 2; ++i) {
+        silent.push_back(std::make_unique<SilentClient>(api.port()));
+        ASSERT_TRUE(wait_for([&] { return api.connection_stats().busy == i; }, 10s)) << describe();
+    }
     silent.push_back(std::make_unique<SilentClient>(api.port()));
-    ASSERT_TRUE(wait_for([&] { return api.connection_stats().queued == 1; }, 10s));
+    ASSERT_TRUE(wait_for([&] { return api.connection_stats().queued == 1; }, 10s)) << describe();
     EXPECT_EQ(api.connection_stats().shed, 0u);
 
     // Both workers busy, the queue full: the next request is answered at once with a 503.
