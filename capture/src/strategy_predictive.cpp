@@ -5,7 +5,7 @@
 // apart whose shortest keeps the brightest radiance (the sun's peak when it was measured, else the
 // high percentile) below saturated_dn and whose longest lifts the low percentile above
 // underexposed_dn, each with predictive_margin_stops of headroom (the sky moves between probes);
-// slack left over by rounding to whole 3-stop steps is split between the two ends.
+// slack left over by rounding to whole 3-stop steps goes to the long end (see plan_exposure_factors).
 //
 // Order: the first frame is the planned one whose usable window is centred nearest the sky's bulk
 // (the geometric mean of the summary's low and high percentiles), then the longer frames toward
@@ -52,14 +52,14 @@ std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, con
     // saturated every frame is only a lower bound: plan the shortest frame the camera has.
     const double shortest = summary.peak_is_lower_bound ? min_f : std::clamp(sat_dn / margin / brightest, min_f, max_f);
     const double longest = std::clamp(under_dn * margin / low, min_f, max_f);
-    if (longest <= shortest) return {std::sqrt(shortest * longest)};  // one frame, centred in its window
+    // The sky's error is shot-noise limited, so every frame gets as much light as its window allows:
+    // one frame at the longest factor that keeps the brightest below saturation, and the slack left
+    // by rounding to whole 3-stop steps all at the long end (the dim sky), none at the short end.
+    if (longest <= shortest) return {shortest};
     const double span_stops = std::log2(longest / shortest);
     const int steps = static_cast<int>(std::ceil(span_stops / 3.0 - 1e-9));
-    // Rounding up to whole 3-stop steps leaves slack: split it between the two ends.
-    const double slack_stops = 3.0 * steps - span_stops;
-    const double first = std::max(min_f, shortest * std::exp2(-slack_stops / 2.0));
     std::vector<double> factors;
-    for (int k = 0; k <= steps; ++k) factors.push_back(std::min(max_f, first * std::exp2(3.0 * k)));
+    for (int k = 0; k <= steps; ++k) factors.push_back(std::min(max_f, shortest * std::exp2(3.0 * k)));
     return factors;
 }
 

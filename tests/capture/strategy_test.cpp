@@ -451,6 +451,31 @@ TEST(PredictiveStrategy, OvercastNeedsOneFrameAndNoMeter) {
     EXPECT_FALSE(a.underexposed);
 }
 
+// The sky's error is shot-noise limited, so a plan gives every frame as much light as its window
+// allows: the rounding slack goes to the long end, never to the sun's frame, and a single frame
+// sits just under saturation for the brightest sky rather than midway in its window.
+TEST(PredictiveStrategy, GivesEveryFrameAsMuchLightAsItsWindowAllows) {
+    const auto caps = standard_camera();
+    const double margin = std::exp2(StrategyLimits{}.predictive_margin_stops);
+    const double saturation_limit_dn = 9000.0 / margin;
+    const double snap_stops = 1.0 / 3.0 + 0.01;  // the ladder's shutter steps
+    // Sky 7.7e4–2e6, sun 1e9: 10 stops from the sun's limit to the sky's, planned as 12 (2 of slack).
+    const Scene sunny{7.7e4, 1.0e9};
+    auto s = predictive(summary_of({7.7e4, 2.0e6}, 1.0e9, kNow - std::chrono::minutes(1)));
+    const auto taken = run(*s, sunny, caps);
+    const double sun_dn = sunny.high * exposure_factor(shortest_of(taken).settings);
+    EXPECT_LT(sun_dn, 9000.0);
+    EXPECT_GT(sun_dn, saturation_limit_dn * std::exp2(-snap_stops)) << "the slack went to the sun's frame";
+    // Overcast, one frame: the brightest sky just under the limit (was the window's middle, 0.7 stop lower).
+    const Scene overcast{4.0e4, 2.0e5};
+    auto o = predictive(summary_of(overcast, 2.0e5, kNow - std::chrono::minutes(1)));
+    const auto one = run(*o, overcast, caps);
+    ASSERT_EQ(one.size(), 1u);
+    const double bright_dn = overcast.high * exposure_factor(one[0].settings);
+    EXPECT_LT(bright_dn, 9000.0);
+    EXPECT_GT(bright_dn, saturation_limit_dn * std::exp2(-snap_stops));
+}
+
 TEST(PredictiveStrategy, ExtendsShorterWhenTheSunComesOut) {
     const auto caps = standard_camera();
     // Planned for an overcast sky; now the sun is out at 1.5e10.
