@@ -352,7 +352,7 @@ TEST(EndToEnd, SunEnergyWithTheSunMovingOnThePaperRigMatchesTheSunReferenceTime)
     const auto want = sun_energy(truth_probe(run, run.sun_truth), run.calibration, apparent_sun(m), 5.0);
     ASSERT_GT(want.luminance_lx, 0.0);
     EXPECT_FALSE(got.lower_bound);
-    EXPECT_NEAR(got.luminance_lx / want.luminance_lx, 1.0, 0.02)
+    EXPECT_NEAR(got.luminance_lx / want.luminance_lx, 1.0, 0.01)  // issue 3: within 1% when unsaturated
         << "probe " << got.luminance_lx << " lx, truth " << want.luminance_lx << " lx";
 }
 
