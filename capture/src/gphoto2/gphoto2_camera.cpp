@@ -1,10 +1,10 @@
 #include "skyprobe/capture/gphoto2_camera.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
 #include <algorithm>
 #include <cctype>
 #include <cmath>
-#include <fcntl.h>
-#include <unistd.h>
 
 #include <cerrno>
 #include <cstdlib>
@@ -13,12 +13,22 @@
 #include <spdlog/spdlog.h>
 
 #include "gphoto2_internal.hpp"
-#include "skyprobe/capture/recovery.hpp"
 #include "skyprobe/capture/raw_io.hpp"
+#include "skyprobe/capture/recovery.hpp"
 
 namespace skyprobe {
 
 namespace {
+
+// LibRaw hands the raw's EXIF ExposureTime and FNumber over as float, so 1/30 s (PTP's 0.0333 s)
+// comes back as 0.033300001. The camera's listed value is what it used: restore it where the two
+// agree to float precision, so a frame's settings are exactly one of the camera's choices.
+double listed_value(const std::vector<double>& listed, double decoded) {
+    for (const double v : listed) {
+        if (std::abs(v - decoded) <= 1e-6 * v) return v;
+    }
+    return decoded;
+}
 
 std::string lower(std::string s) {
     for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -43,8 +53,8 @@ WidgetMap widgets_for(Gphoto2Family family) {
         case Gphoto2Family::canon_eos:
             return {"aperture", "shutterspeed", "iso", "autoexposuremode", "", "capturetarget", "imageformat"};
         case Gphoto2Family::nikon:
-            return {"f-number", "shutterspeed", "iso", "expprogram", "exposuremetermode", "capturetarget",
-                    "imagequality"};
+            return {"f-number",          "shutterspeed",  "iso",         "expprogram",
+                    "exposuremetermode", "capturetarget", "imagequality"};
         case Gphoto2Family::generic_ptp:
             break;
     }
@@ -262,7 +272,7 @@ struct Gphoto2Camera::Impl {
         if (shutters.empty() || apertures.empty() || isos.empty()) {
             throw CameraError(CameraError::Kind::unsupported,
                               "camera '" + model + "' at " + port + " lists no usable " +
-                                  (shutters.empty() ? "shutter speeds (widget " + widgets.shutter + ")"
+                                  (shutters.empty()    ? "shutter speeds (widget " + widgets.shutter + ")"
                                    : apertures.empty() ? "apertures (widget " + widgets.aperture + ")"
                                                        : "ISO values (widget " + widgets.iso + ")") +
                                   "; is a lens attached and the camera in manual mode?");
@@ -312,7 +322,8 @@ struct Gphoto2Camera::Impl {
                         set_widget(name, c);
                         spdlog::info("event=camera_setup widget={} value=\"{}\"", name, c);
                     } catch (const CameraError& e) {
-                        spdlog::warn("event=camera_setup_failed widget={} value=\"{}\" error=\"{}\"", name, c, e.what());
+                        spdlog::warn("event=camera_setup_failed widget={} value=\"{}\" error=\"{}\"", name, c,
+                                     e.what());
                     }
                     break;
                 }
@@ -321,7 +332,8 @@ struct Gphoto2Camera::Impl {
         };
         pick(widgets.capture_target, [](const std::string& c) { return c.find("ram") != std::string::npos; });
         pick(widgets.image_format, [](const std::string& c) {
-            return c == "raw" || c == "nef (raw)" || (c.find("raw") != std::string::npos && c.find('+') == std::string::npos);
+            return c == "raw" || c == "nef (raw)" ||
+                   (c.find("raw") != std::string::npos && c.find('+') == std::string::npos);
         });
     }
 
@@ -339,8 +351,8 @@ struct Gphoto2Camera::Impl {
             kind == CameraError::Kind::busy) {
             throw_gphoto2_error(rc, "setting " + name + "=" + value);
         }
-        throw CameraError(CameraError::Kind::setting_rejected, "camera at " + port + " refused " + name + "=\"" +
-                                                                   value + "\": " + gp_result_as_string(rc));
+        throw CameraError(CameraError::Kind::setting_rejected,
+                          "camera at " + port + " refused " + name + "=\"" + value + "\": " + gp_result_as_string(rc));
     }
 
     template <typename T>
@@ -353,9 +365,7 @@ struct Gphoto2Camera::Impl {
 
     // --- capture ------------------------------------------------------------------------------
 
-    double clock_seconds(double real_seconds) const {
-        return real_seconds / clock.real_seconds_per_clock_second();
-    }
+    double clock_seconds(double real_seconds) const { return real_seconds / clock.real_seconds_per_clock_second(); }
     double real_seconds_since(UtcTime t0) const {
         return duration_to_seconds(clock.now() - t0) * clock.real_seconds_per_clock_second();
     }
@@ -426,8 +436,8 @@ struct Gphoto2Camera::Impl {
         try {
             out.frame = decode_raw(bytes, port + out.file);
         } catch (const std::exception& e) {
-            throw CameraError(CameraError::Kind::decode, std::string("cannot decode ") + out.file + " from " + port +
-                                                             ": " + e.what());
+            throw CameraError(CameraError::Kind::decode,
+                              std::string("cannot decode ") + out.file + " from " + port + ": " + e.what());
         }
         timing.decode_s = real_seconds_since(step);
         out.frame.exposure_start = start;
@@ -520,11 +530,13 @@ struct Gphoto2Camera::Impl {
             c = trigger_at(f_number, shutter_s, iso);
             verify(c.frame, c.file, f_number, shutter_s, iso);
         }
+        c.frame.settings.shutter_s = listed_value(caps.shutter_speeds_s, c.frame.settings.shutter_s);
+        c.frame.settings.f_number = listed_value(caps.f_numbers, c.frame.settings.f_number);
         if (caps.width_px > 0 && (c.frame.width_px != caps.width_px || c.frame.height_px != caps.height_px)) {
             throw CameraError(CameraError::Kind::protocol,
                               "camera at " + port + " delivered a " + std::to_string(c.frame.width_px) + "x" +
-                                  std::to_string(c.frame.height_px) + " frame, " + std::to_string(caps.width_px) +
-                                  "x" + std::to_string(caps.height_px) +
+                                  std::to_string(c.frame.height_px) + " frame, " + std::to_string(caps.width_px) + "x" +
+                                  std::to_string(caps.height_px) +
                                   " expected (check the raw quality setting against the calibration)");
         }
         caps.width_px = c.frame.width_px;
