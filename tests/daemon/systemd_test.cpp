@@ -154,6 +154,8 @@ TEST(Install, CmakeInstallPutsEverythingWhereTheReadmeSays) {
     const fs::path live = prefix / "etc" / "skyprobe" / "skyprobed.json";
     const fs::path doc = prefix / "share" / "doc" / "skyprobe" / "skyprobed.example.json";
     for (const auto& p : {unit, sysusers, udev, example, live, doc}) EXPECT_TRUE(fs::is_regular_file(p)) << p;
+    // `skyprobe bench` loads its plot module from here (tools/skyprobe/bench_plot.cpp).
+    EXPECT_TRUE(fs::is_regular_file(prefix / "lib" / "skyprobe" / "libskyprobe_plot.so")) << read_text(out);
 
     // The unit names this prefix's binary and config, with no template markers left.
     const std::string text = read_text(unit);

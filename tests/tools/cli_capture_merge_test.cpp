@@ -90,8 +90,8 @@ bool drop_exif_tag(const fs::path& file, std::uint16_t tag) {
     const std::uint16_t renamed = static_cast<std::uint16_t>(tag - 1);
     b[entry] = static_cast<unsigned char>(little ? renamed & 0xff : renamed >> 8);
     b[entry + 1] = static_cast<unsigned char>(little ? renamed >> 8 : renamed & 0xff);
-    std::ofstream(file, std::ios::binary | std::ios::trunc).write(reinterpret_cast<const char*>(b.data()),
-                                                                   static_cast<std::streamsize>(b.size()));
+    std::ofstream(file, std::ios::binary | std::ios::trunc)
+        .write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
     return true;
 }
 
@@ -109,8 +109,7 @@ protected:
         return std::string("--lat 34.02 --lon -118.29 --time ") + time + " --width " + std::to_string(width) +
                " --height " + std::to_string(height) + " --noise-free";
     }
-    Result simulate(const std::string& name, const std::string& aperture, const std::string& shutter,
-                    int width = 600) {
+    Result simulate(const std::string& name, const std::string& aperture, const std::string& shutter, int width = 600) {
         // `simulate` takes no --noise-free: drop it.
         std::string opts = scene(width);
         opts.erase(opts.find(" --noise-free"));
@@ -123,9 +122,9 @@ protected:
 
 TEST_F(CliTest, CaptureWritesTheProbeTruthAndCalibrationAndPrintsOneJsonObject) {
     const fs::path out = dir_ / "probe1";
-    const Result r =
-        skyprobe("capture --camera sim " + scene() + " --strategy paper --tolerance-pixels 0 --out " + quote(out.string()),
-                 dir_);
+    const Result r = skyprobe(
+        "capture --camera sim " + scene() + " --strategy paper --tolerance-pixels 0 --out " + quote(out.string()),
+        dir_);
     ASSERT_EQ(r.exit_code, 0) << r.err;
     EXPECT_TRUE(fs::exists(out / "probe.exr"));
     EXPECT_TRUE(fs::exists(out / "truth.exr"));
@@ -148,15 +147,20 @@ TEST_F(CliTest, CaptureWritesTheProbeTruthAndCalibrationAndPrintsOneJsonObject) 
     const ProbeMetadata m = read_probe_metadata(out / "probe.exr");
     EXPECT_EQ(m.strategy, "paper");
     EXPECT_EQ(m.frames.size(), j.at("frames").size());
+    // The probe's two moments, as its header says (the sun's region at the sun's).
+    EXPECT_EQ(j.at("sky_reference_time"), format_iso8601_utc(m.sky_reference_time));
+    EXPECT_EQ(j.at("sun_reference_time"), format_iso8601_utc(m.sun_reference_time));
+    EXPECT_LE(j.at("sky_reference_time").get<std::string>(), j.at("sun_reference_time").get<std::string>());
     ASSERT_TRUE(m.planning.has_value());
 
     // The next probe plans from this one's file.
     const fs::path out2 = dir_ / "probe2";
-    const Result r2 = skyprobe("capture --camera sim --lat 34.02 --lon -118.29 --time 2026-06-21T19:51:00Z "
-                               "--width 600 --height 400 --noise-free --strategy predictive --tolerance-pixels 0 "
-                               "--previous " +
-                                   quote((out / "probe.exr").string()) + " --out " + quote(out2.string()),
-                               dir_);
+    const Result r2 = skyprobe(
+        "capture --camera sim --lat 34.02 --lon -118.29 --time 2026-06-21T19:51:00Z "
+        "--width 600 --height 400 --noise-free --strategy predictive --tolerance-pixels 0 "
+        "--previous " +
+            quote((out / "probe.exr").string()) + " --out " + quote(out2.string()),
+        dir_);
     ASSERT_EQ(r2.exit_code, 0) << r2.err;
     const auto j2 = nlohmann::json::parse(r2.out);
     for (const auto& flag : j2.at("flags")) EXPECT_NE(flag, "fell_back_to_paper");
@@ -189,13 +193,15 @@ TEST_F(CliTest, CaptureRejectsBadOptionsAndWritesNothing) {
                  dir_);
     EXPECT_EQ(r.exit_code, 2);
     EXPECT_NE(r.err.find("--port"), std::string::npos) << r.err;
-    r = skyprobe("capture --camera gphoto2 --port serial:/dev/ttyS0 --lat 34 --lon -118 --calibration x.json "
-                 "--strategy paper --out " +
-                     quote(out.string()),
-                 dir_);
+    r = skyprobe(
+        "capture --camera gphoto2 --port serial:/dev/ttyS0 --lat 34 --lon -118 --calibration x.json "
+        "--strategy paper --out " +
+            quote(out.string()),
+        dir_);
     EXPECT_EQ(r.exit_code, 2);
     EXPECT_NE(r.err.find("ptpip:"), std::string::npos) << r.err;
-    r = skyprobe("capture --camera sim " + scene() + " --port auto --strategy paper --out " + quote(out.string()), dir_);
+    r = skyprobe("capture --camera sim " + scene() + " --port auto --strategy paper --out " + quote(out.string()),
+                 dir_);
     EXPECT_EQ(r.exit_code, 2);
     EXPECT_NE(r.err.find("--camera gphoto2"), std::string::npos) << r.err;
     EXPECT_FALSE(fs::exists(out));
@@ -212,7 +218,8 @@ protected:
         simulator_ = std::make_unique<SimulatedCamera>(scene_, SimRigConfig::with_size(360, 240), *clock_);
         emulator::EmulatorOptions options;
         options.real_seconds_per_exposure_second = 0.0;  // no waiting for the shutter
-        emulator_ = std::make_unique<emulator::PtpIpEmulator>(options, emulator::simulator_source(*simulator_, *clock_));
+        emulator_ =
+            std::make_unique<emulator::PtpIpEmulator>(options, emulator::simulator_source(*simulator_, *clock_));
         emulator_->start();
         save_calibration(simulator_->true_calibration(), dir_ / "rig.json");
         // libgphoto2 keeps settings under $HOME: the CLI gets a fresh one.
@@ -308,12 +315,12 @@ TEST_F(CliTest, MergeCombinesRawFilesReadingTheirExposureTags) {
     ASSERT_EQ(simulate("b", "16", "1/125").exit_code, 0);
     ASSERT_EQ(simulate("c", "16", "1/8000").exit_code, 0);
     const fs::path out = dir_ / "merged.exr";
-    const Result r = skyprobe("merge " + quote((dir_ / "a" / "frame.dng").string()) + " " +
-                                  quote((dir_ / "b" / "frame.dng").string()) + " " +
-                                  quote((dir_ / "c" / "frame.dng").string()) + " --calibration " +
-                                  quote((dir_ / "a" / "calibration.json").string()) + " --lat 34.02 --lon -118.29" +
-                                  " --out " + quote(out.string()),
-                              dir_);
+    const Result r =
+        skyprobe("merge " + quote((dir_ / "a" / "frame.dng").string()) + " " +
+                     quote((dir_ / "b" / "frame.dng").string()) + " " + quote((dir_ / "c" / "frame.dng").string()) +
+                     " --calibration " + quote((dir_ / "a" / "calibration.json").string()) +
+                     " --lat 34.02 --lon -118.29" + " --out " + quote(out.string()),
+                 dir_);
     ASSERT_EQ(r.exit_code, 0) << r.err;
     const auto j = nlohmann::json::parse(r.out);
     ASSERT_EQ(j.at("frames").size(), 3u);

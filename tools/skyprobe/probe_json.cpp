@@ -23,6 +23,9 @@ nlohmann::json probe_result_json(const PipelineResult& result) {
         {"capture_seconds", result.capture_seconds},
         {"capture_start", format_iso8601_utc(m.capture_start)},
         {"capture_end", format_iso8601_utc(m.capture_end)},
+        // The sun's region is as seen at sun_reference_time, the rest of the sky at sky_reference_time.
+        {"sky_reference_time", format_iso8601_utc(m.sky_reference_time)},
+        {"sun_reference_time", format_iso8601_utc(m.sun_reference_time)},
         {"cpu_ms",
          {{"analysis", c.analysis_ms},
           {"merge", c.merge_ms},
