@@ -36,26 +36,35 @@ fs::path bench_dir(const std::string& tag) {
 
 const Site kSite{47.3769, 8.5417, 408.0};
 
-// Archiving one probe from a real pipeline run (simulator, the daemon's default 1200 x 800 frames
-// and the paper's camera timings), compared with that probe's camera time.
-void BM_ServiceOverheadPerProbe(benchmark::State& state) {
+// One probe from a real pipeline run: the simulator's scattered sky, `width_px` wide (3:2), the
+// paper's strategy and camera timings.
+PipelineResult scattered_probe(int width_px) {
     spdlog::set_level(spdlog::level::warn);
-    const int width = static_cast<int>(state.range(0));
-    const int height = width * 2 / 3;
     ManualClock clock(parse_iso8601("2026-06-21T10:00:00Z"));
     SceneConfig scene;
     scene.site = kSite;
     scene.weather = WeatherPreset::scattered;
-    SimulatedCamera camera(scene, SimRigConfig::with_size(width, height), clock);
+    SimulatedCamera camera(scene, SimRigConfig::with_size(width_px, width_px * 2 / 3), clock);
     PipelineOptions options;
     options.site = kSite;
     options.strategy = "paper";
-    const PipelineResult result = capture_probe(camera, camera.true_calibration(), options, clock);
-    const fs::path dir = bench_dir("overhead");
+    return capture_probe(camera, camera.true_calibration(), options, clock);
+}
+
+// An archive in `dir` that never refuses for free space (the bench measures the writes).
+ArchiveOptions bench_archive_options(const fs::path& dir) {
     ArchiveOptions archive_options;
     archive_options.data_dir = dir;
     archive_options.min_free_bytes = 1;
-    Archive archive(archive_options);
+    return archive_options;
+}
+
+// Archiving one probe from a real pipeline run (simulator, the daemon's default 1200 x 800 frames
+// and the paper's camera timings), compared with that probe's camera time.
+void BM_ServiceOverheadPerProbe(benchmark::State& state) {
+    const PipelineResult result = scattered_probe(static_cast<int>(state.range(0)));
+    const fs::path dir = bench_dir("overhead");
+    Archive archive(bench_archive_options(dir));
     Probe probe = result.probe;
     double store_s = 0.0;
     for (auto _ : state) {
@@ -82,23 +91,10 @@ BENCHMARK(BM_ServiceOverheadPerProbe)->Arg(5616)->Unit(benchmark::kMillisecond)-
 // the ArchiveWriter), same run, same probe, alternating in every iteration; and the writer's own
 // time. The writer is left to finish before the next iteration, as it has a whole interval to.
 void BM_ArchiveOnVersusOffTheLoop(benchmark::State& state) {
-    spdlog::set_level(spdlog::level::warn);
-    const int width = static_cast<int>(state.range(0));
-    const int height = width * 2 / 3;
+    const PipelineResult result = scattered_probe(static_cast<int>(state.range(0)));
     ManualClock clock(parse_iso8601("2026-06-21T10:00:00Z"));
-    SceneConfig scene;
-    scene.site = kSite;
-    scene.weather = WeatherPreset::scattered;
-    SimulatedCamera camera(scene, SimRigConfig::with_size(width, height), clock);
-    PipelineOptions options;
-    options.site = kSite;
-    options.strategy = "paper";
-    const PipelineResult result = capture_probe(camera, camera.true_calibration(), options, clock);
     const fs::path dir = bench_dir("handoff");
-    ArchiveOptions archive_options;
-    archive_options.data_dir = dir;
-    archive_options.min_free_bytes = 1;
-    Archive archive(archive_options);
+    Archive archive(bench_archive_options(dir));
     double writer_s = 0.0;
     std::uint64_t stored = 0;
     ArchiveWriter writer([&archive](const Probe& p) { return archive.try_store_probe(p); },
