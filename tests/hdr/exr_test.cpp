@@ -6,6 +6,7 @@
 #include <OpenEXR/ImfStandardAttributes.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -230,10 +231,17 @@ TEST_F(ExrTest, HalfBeyondRangeIsRefusedOrScaled) {
 }
 
 // A copy of `from` with the named header attributes removed, pixels untouched.
+// A fresh header with every attribute but `names` (OpenEXR 3.1's Header::erase leaks the attribute it
+// removes, which the sanitizer build reports).
 void copy_without(const fs::path& from, const fs::path& to, const std::vector<std::string>& names) {
     Imf::InputFile in(from.c_str());
-    Imf::Header header = in.header();
-    for (const auto& n : names) header.erase(n);
+    const Imf::Header& source = in.header();
+    Imf::Header header(source.displayWindow(), source.dataWindow(), source.pixelAspectRatio(),
+                       source.screenWindowCenter(), source.screenWindowWidth(), source.lineOrder(),
+                       source.compression());
+    for (auto it = source.begin(); it != source.end(); ++it) {
+        if (std::find(names.begin(), names.end(), it.name()) == names.end()) header.insert(it.name(), it.attribute());
+    }
     Imf::OutputFile out(to.c_str(), header);
     out.copyPixels(in);
 }
