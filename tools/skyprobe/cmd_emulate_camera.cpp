@@ -54,15 +54,13 @@ void inject_faults(emulator::PtpIpEmulator& emu, const std::string& spec) {
 }  // namespace
 
 int cmd_emulate_camera(const Args& args) {
-    const Options options(args,
-                          {"--port", "--fault", "--exposure-scale", "--transfer-seconds", "--stall-seconds", "--width",
-                           "--height", "--weather", "--latitude", "--longitude"},
-                          {"--help", "--no-aperture-priority", "--test-pattern"});
-    if (options.flag("--help")) {
-        std::cout << kUsage;
-        return 0;
-    }
-    if (!options.positional().empty()) throw UsageError("unexpected argument '" + options.positional().front() + "'");
+    const auto parsed =
+        parse_command_line(args,
+                           {"--port", "--fault", "--exposure-scale", "--transfer-seconds", "--stall-seconds", "--width",
+                            "--height", "--weather", "--latitude", "--longitude"},
+                           {"--no-aperture-priority", "--test-pattern"}, kUsage);
+    if (!parsed) return 0;
+    const Options& options = *parsed;
     const long long port = options.integer("--port", 15740);
     if (port < 0 || port > 65535) throw UsageError("--port must be 0..65535, got " + std::to_string(port));
     emulator::EmulatorOptions emu_options;
