@@ -128,6 +128,13 @@ double parse_positive_number(const std::string& whole, std::string_view part) {
 
 }  // namespace
 
+double RawFrame::mean_dn_above_black() const {
+    if (cfa_dn.empty()) return 0.0;
+    double sum = 0.0;
+    for (const auto v : cfa_dn) sum += std::max(0, static_cast<int>(v) - black_level_dn);
+    return sum / static_cast<double>(cfa_dn.size());
+}
+
 std::string CfaPattern::name() const {
     std::string out;
     for (const CfaColor c : at) {

@@ -1,9 +1,9 @@
 #include "ptpip_emulator.hpp"
 
 #include <arpa/inet.h>
+#include <fcntl.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
-#include <fcntl.h>
 #include <poll.h>
 #include <sys/eventfd.h>
 #include <sys/socket.h>
@@ -51,9 +51,12 @@ struct FaultName {
     const char* name;
 };
 constexpr FaultName kFaultNames[] = {
-    {Fault::drop_mid_transfer, "drop_mid_transfer"}, {Fault::no_capture_complete, "no_capture_complete"},
-    {Fault::device_busy, "device_busy"},             {Fault::stall_transfer, "stall_transfer"},
-    {Fault::refuse_property, "refuse_property"},     {Fault::ignore_property, "ignore_property"},
+    {Fault::drop_mid_transfer, "drop_mid_transfer"},
+    {Fault::no_capture_complete, "no_capture_complete"},
+    {Fault::device_busy, "device_busy"},
+    {Fault::stall_transfer, "stall_transfer"},
+    {Fault::refuse_property, "refuse_property"},
+    {Fault::ignore_property, "ignore_property"},
 };
 
 bool write_all(int fd, const Bytes& data) {
@@ -167,13 +170,6 @@ std::string ptp_datetime(UtcTime t) {
     std::string s = format_compact_utc(t);
     if (!s.empty() && s.back() == 'Z') s.pop_back();
     return s;
-}
-
-double mean_dn_above_black(const RawFrame& frame) {
-    if (frame.cfa_dn.empty()) return 0.0;
-    double sum = 0.0;
-    for (const auto v : frame.cfa_dn) sum += std::max(0, static_cast<int>(v) - frame.black_level_dn);
-    return sum / static_cast<double>(frame.cfa_dn.size());
 }
 
 double nearest_in_log(const std::vector<double>& values, double wanted) {
@@ -624,8 +620,8 @@ struct PtpIpEmulator::Impl {
             }
             const std::size_t chunk = std::min(kChunkBytes, data.size() - offset);
             // Faulting transfers cut at half, so the first piece ends there.
-            const std::size_t piece = (drop || stall) && !faulted && offset < half ? std::min(chunk, half - offset)
-                                                                                    : chunk;
+            const std::size_t piece =
+                (drop || stall) && !faulted && offset < half ? std::min(chunk, half - offset) : chunk;
             const bool last = offset + piece >= data.size();
             ptp::Writer w;
             w.u32(transaction);
@@ -719,7 +715,8 @@ struct PtpIpEmulator::Impl {
     }
 
     Reply object_handles(std::uint32_t storage) const {
-        if (storage != 0xFFFFFFFF && storage != 0 && storage != ptp::kStorageId) return Reply{ptp::kInvalidStorageId, {}, {}};
+        if (storage != 0xFFFFFFFF && storage != 0 && storage != ptp::kStorageId)
+            return Reply{ptp::kInvalidStorageId, {}, {}};
         std::vector<std::uint32_t> handles;
         {
             std::lock_guard lock(mutex);
@@ -824,7 +821,7 @@ struct PtpIpEmulator::Impl {
     // the frame's mean at mid-grey.
     ExposureSettings meter(ExposureSettings s) {
         const RawFrame test = source(s);
-        const double mean = mean_dn_above_black(test);
+        const double mean = test.mean_dn_above_black();
         const double target = kMeteringTargetFraction * (test.white_level_dn - test.black_level_dn);
         std::lock_guard lock(mutex);
         const auto shutters = shutter_list_locked();
@@ -920,8 +917,9 @@ void PtpIpEmulator::turn_dials(const ExposureSettings& settings) {
     std::lock_guard lock(impl_->mutex);
     const auto set = [&](std::uint16_t code, std::uint32_t value, const char* what) {
         Property& p = impl_->properties.at(code);
-        if (!p.allows(value)) throw std::invalid_argument(std::string("the emulator lists no ") + what + " " +
-                                                          std::to_string(value) + " (PTP units)");
+        if (!p.allows(value))
+            throw std::invalid_argument(std::string("the emulator lists no ") + what + " " + std::to_string(value) +
+                                        " (PTP units)");
         p.current = value;
     };
     set(ptp::kExposureTime, exposure_units(settings.shutter_s), "ExposureTime");

@@ -138,13 +138,6 @@ std::string list_values(const std::vector<Choice<T>>& choices) {
     return s;
 }
 
-double mean_dn_above_black(const RawFrame& frame) {
-    if (frame.cfa_dn.empty()) return 0.0;
-    double sum = 0.0;
-    for (const auto v : frame.cfa_dn) sum += std::max(0, static_cast<int>(v) - frame.black_level_dn);
-    return sum / static_cast<double>(frame.cfa_dn.size());
-}
-
 }  // namespace
 
 struct Gphoto2Camera::Impl {
@@ -563,7 +556,7 @@ struct Gphoto2Camera::Impl {
 
     bool at_least_metering_target(const RawFrame& frame) const {
         const double range = frame.white_level_dn - frame.black_level_dn;
-        return mean_dn_above_black(frame) >= options.metering_target_fraction * range;
+        return frame.mean_dn_above_black() >= options.metering_target_fraction * range;
     }
 
     // Aperture priority with a longest shutter; see the header for the policy.
@@ -596,7 +589,7 @@ struct Gphoto2Camera::Impl {
         for (int n = 0; n < std::max(1, options.metering_max_test_frames); ++n) {
             frame = capture_at(f_number, shutter, iso);
             const double range = frame.white_level_dn - frame.black_level_dn;
-            const double mean = mean_dn_above_black(frame);
+            const double mean = frame.mean_dn_above_black();
             // A black frame says nothing about how much longer to go: try 16x (4 stops).
             const double ratio = mean > 0.0 ? options.metering_target_fraction * range / mean : 16.0;
             const double next = std::min(snap_shutter(caps, shutter * ratio).value, longest);

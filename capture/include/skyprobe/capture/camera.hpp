@@ -20,7 +20,7 @@ struct CfaPattern {
     std::array<CfaColor, 4> at{CfaColor::red, CfaColor::green, CfaColor::green, CfaColor::blue};
     static CfaPattern rggb() { return {}; }
     CfaColor color(int x, int y) const { return at[static_cast<std::size_t>((y & 1) * 2 + (x & 1))]; }
-    std::string name() const;  // "RGGB", "BGGR", ...
+    std::string name() const;                              // "RGGB", "BGGR", ...
     static CfaPattern from_name(const std::string& name);  // throws std::invalid_argument
     bool operator==(const CfaPattern&) const = default;
 };
@@ -79,6 +79,8 @@ struct RawFrame {
     std::uint16_t at(int x, int y) const {
         return cfa_dn[static_cast<std::size_t>(y) * static_cast<std::size_t>(width_px) + static_cast<std::size_t>(x)];
     }
+    // The mean signal over the whole frame (what a camera's averaging meter sees); 0 for no pixels.
+    double mean_dn_above_black() const;
 };
 
 // Errors a camera can raise; the kind decides the recovery step (retry, reopen, reset, ...).
