@@ -82,6 +82,95 @@ TEST(BenchMetrics, SunConeIsExcludedFromSkyErrorButCountsInSunEnergy) {
     EXPECT_GT(m.ghi_err, 0.1);
 }
 
+TEST(BenchMetrics, IntegralsAreScoredAgainstTheSampledTruthWithTheSamplingApart) {
+    const auto cal = grid(240, 160, 76.0);
+    const auto truth = sky(cal, kSun);
+    // A sampled truth 5% below the scene's, and a probe that is a perfect merge of it.
+    std::vector<double> sampled = truth;
+    for (auto& v : sampled) v *= 0.95;
+    const auto m = score_luminance(sampled, nullptr, truth, sampled, cal, kSun);
+    ASSERT_TRUE(m.sun_energy_err.has_value());
+    ASSERT_TRUE(m.sun_sampling_err.has_value());
+    EXPECT_NEAR(*m.sun_energy_err, 0.0, 1e-6) << "the merge costs nothing";
+    EXPECT_NEAR(*m.sun_sampling_err, -0.05, 1e-6) << "signed: the sampled sun holds less";
+    EXPECT_NEAR(m.sun_energy_sampled_lux, 0.95 * m.sun_energy_truth_lux, 1e-6 * m.sun_energy_truth_lux);
+    EXPECT_NEAR(m.ghi_sampled_lux, 0.95 * m.ghi_truth_lux, 1e-6 * m.ghi_truth_lux);
+    // GHI holds the sun, so it is scored the same way; the per-pixel sky error stays against the scene.
+    EXPECT_NEAR(m.ghi_err, 0.0, 1e-6);
+    ASSERT_TRUE(m.ghi_sampling_err.has_value());
+    EXPECT_NEAR(*m.ghi_sampling_err, -0.05, 1e-6);
+    EXPECT_NEAR(m.sky_rel_rms, 0.05, 1e-12);
+    // The scene's truth itself, scored as a probe: the sampled truth's deficit is now its error.
+    const auto t = score_luminance(truth, nullptr, truth, sampled, cal, kSun);
+    EXPECT_NEAR(*t.sun_energy_err, 1.0 / 0.95 - 1.0, 1e-6);
+    // Without a sampled truth the sun is scored against the scene's, and there is no sampling column.
+    const auto plain = score_luminance(sampled, nullptr, truth, cal, kSun);
+    EXPECT_NEAR(*plain.sun_energy_err, 0.05, 1e-6);
+    EXPECT_FALSE(plain.sun_sampling_err.has_value());
+    EXPECT_NEAR(plain.ghi_err, 0.05, 1e-6);
+    EXPECT_FALSE(plain.ghi_sampling_err.has_value());
+    EXPECT_EQ(plain.sun_energy_sampled_lux, 0.0);
+}
+
+TEST(BenchMetrics, NoSunNoSamplingError) {
+    const auto cal = grid(240, 160, 76.0);
+    std::vector<double> lum(static_cast<std::size_t>(cal.width_px) * cal.height_px, 1000.0);
+    const auto m = score_luminance(lum, nullptr, lum, lum, cal, SkyDirection{0.0, -30.0});
+    EXPECT_FALSE(m.sun_energy_err.has_value());
+    EXPECT_FALSE(m.sun_sampling_err.has_value());
+    ASSERT_TRUE(m.ghi_sampling_err.has_value()) << "the sky still lights the ground";
+    EXPECT_NEAR(*m.ghi_sampling_err, 0.0, 1e-9);
+}
+
+// Sensor-size calibration with identity colour matrices: camera RGB is Rec.709 RGB, so what the CFA
+// sampling does to a feature can be written down.
+Calibration sensor(int w, int h, double radius) {
+    Calibration c = grid(w, h, radius);
+    c.luminance_weights = {0.2126, 0.7152, 0.0722};
+    return c;
+}
+
+double block_luminance(const Probe& p, int i, int j) {
+    const std::size_t o =
+        3 * (static_cast<std::size_t>(j) * static_cast<std::size_t>(p.width_px) + static_cast<std::size_t>(i));
+    return p.luminance_weights[0] * p.rgb_cd_m2[o] + p.luminance_weights[1] * p.rgb_cd_m2[o + 1] +
+           p.luminance_weights[2] * p.rgb_cd_m2[o + 2];
+}
+
+TEST(DevelopedTruth, AGreySkyIsKeptAndAOnePixelDiscIsWhatItsCfaSiteSees) {
+    const auto cal = sensor(64, 48, 30.0);
+    std::vector<float> rgb(3 * 64 * 48, 1000.0f);
+    auto set_white = [&](int x, int y, float v) {
+        for (int c = 0; c < 3; ++c) rgb[3 * (static_cast<std::size_t>(y) * 64 + x) + c] = v;
+    };
+    constexpr float kDisc = 1.0e6f;
+    set_white(33, 25, kDisc);  // RGGB: a blue site (odd column, odd row), in block (16, 12)
+    set_white(34, 25, kDisc);  // a green site, in block (17, 12)
+    const Probe p = developed_truth(rgb, cal, CfaPattern::rggb(), DemosaicMode::half_size);
+    ASSERT_EQ(p.width_px, 32);
+    ASSERT_EQ(p.height_px, 24);
+    // A uniform grey is sampled exactly (every colour sees the same value).
+    EXPECT_NEAR(block_luminance(p, 10, 10), 1000.0, 1e-3);
+    EXPECT_EQ(p.validity[10 * 32 + 10], static_cast<std::uint8_t>(Validity::valid));
+    // The truth's block holds a quarter of the disc's excess over the sky; the probe's block sees it
+    // only in its site's colour: blue keeps 0.0722 of the white's luminance, one of two greens 0.7152 / 2.
+    const double truth_excess = (kDisc - 1000.0) / 4.0;
+    EXPECT_NEAR((block_luminance(p, 16, 12) - 1000.0) / truth_excess, 0.0722 / 0.25, 1e-6);
+    EXPECT_NEAR((block_luminance(p, 17, 12) - 1000.0) / truth_excess, 0.7152 / 2.0 / 0.25, 1e-6);
+    // Outside the image circle: no sample.
+    EXPECT_EQ(p.validity[0], static_cast<std::uint8_t>(Validity::outside_image));
+    // Full size keeps the grid of the sensor.
+    const Probe full = developed_truth(rgb, cal, CfaPattern::rggb(), DemosaicMode::full_size);
+    EXPECT_EQ(full.width_px, 64);
+    EXPECT_NEAR(block_luminance(full, 20, 20), 1000.0, 1e-3);
+}
+
+TEST(DevelopedTruth, ATruthOfTheWrongSizeIsRejected) {
+    const auto cal = sensor(64, 48, 30.0);
+    const std::vector<float> rgb(3 * 64 * 47, 1.0f);
+    EXPECT_THROW(developed_truth(rgb, cal, CfaPattern::rggb(), DemosaicMode::half_size), std::invalid_argument);
+}
+
 TEST(BenchMetrics, UniformSkyIlluminanceIsPiTimesLuminance) {
     const auto cal = grid(1200, 800, 390.0);
     std::vector<double> lum(static_cast<std::size_t>(cal.width_px) * cal.height_px, 1000.0);

@@ -5,6 +5,7 @@
 #include <OpenImageIO/imageio.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -130,6 +131,39 @@ TEST_F(BenchQuick, CsvMatchesJson) {
     }
 }
 
+TEST_F(BenchQuick, SunAndGhiAreScoredAgainstTheSampledTruthWithTheSamplingInItsOwnColumns) {
+    ASSERT_EQ(run_->exit_code, 0) << run_->output;
+    EXPECT_NE(run_->output.find("| sun energy err % | sun sampling err % | GHI err % | GHI sampling err % |"),
+              std::string::npos)
+        << run_->output;
+    const auto header = read_csv(*dir_ / "bench.csv").front();
+    EXPECT_NE(std::find(header.begin(), header.end(), "sun_sampling_err"), header.end());
+    EXPECT_NE(std::find(header.begin(), header.end(), "ghi_sampling_err"), header.end());
+    int with_sun = 0;
+    const auto j = report();
+    for (const auto& row : j["rows"]) {
+        SCOPED_TRACE(row.dump());
+        if (row["sun_energy_err"].is_null()) {
+            EXPECT_TRUE(row["sun_sampling_err"].is_null());
+            continue;
+        }
+        ++with_sun;
+        const double probe = row["sun_energy_probe_lux"].get<double>();
+        const double sampled = row["sun_energy_sampled_lux"].get<double>();
+        const double truth = row["sun_energy_truth_lux"].get<double>();
+        ASSERT_GT(sampled, 0.0);
+        EXPECT_NEAR(row["sun_energy_err"].get<double>(), std::abs(probe - sampled) / sampled, 1e-12);
+        EXPECT_NEAR(row["sun_sampling_err"].get<double>(), (sampled - truth) / truth, 1e-12);
+        const double ghi_probe = row["ghi_probe_lux"].get<double>();
+        const double ghi_sampled = row["ghi_sampled_lux"].get<double>();
+        const double ghi_truth = row["ghi_truth_lux"].get<double>();
+        ASSERT_GT(ghi_sampled, 0.0);
+        EXPECT_NEAR(row["ghi_err"].get<double>(), std::abs(ghi_probe - ghi_sampled) / ghi_sampled, 1e-12);
+        EXPECT_NEAR(row["ghi_sampling_err"].get<double>(), (ghi_sampled - ghi_truth) / ghi_truth, 1e-12);
+    }
+    EXPECT_GE(with_sun, 4);
+}
+
 TEST_F(BenchQuick, PlotIsAReadablePng) {
     ASSERT_EQ(run_->exit_code, 0) << run_->output;
     auto in = OIIO::ImageInput::open((*dir_ / "time_vs_error.png").string());
@@ -237,6 +271,73 @@ TEST(BenchEnvMap, AMapThatIsNotTwoToOneIsRejectedByName) {
     EXPECT_NE(run.output.find("square.exr"), std::string::npos) << run.output;
     EXPECT_NE(run.output.find("2:1"), std::string::npos) << run.output;
     fs::remove_all(dir);
+}
+
+nlohmann::json last_json_line(const std::string& output) {
+    std::stringstream ss(output);
+    std::string line, last;
+    while (std::getline(ss, line)) {
+        if (!line.empty() && line.front() == '{') last = line;
+    }
+    return nlohmann::json::parse(last);
+}
+
+TEST(BenchFramesOut, EveryToolsSunIsScoredAgainstTheSampledTruthWrittenNextToTheTruth) {
+    const fs::path dir = fs::temp_directory_path() / ("skyprobe-bench-frames-" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    const fs::path out = dir / "clear_high_sun";
+    const CliRun dump =
+        run_skyprobe("bench --frames-out " + out.string() + " --scene clear_high_sun --strategy paper --size 600x400",
+                     dir.string() + ".log");
+    ASSERT_EQ(dump.exit_code, 0) << dump.output;
+    ASSERT_TRUE(fs::exists(out / "truth_sampled.exr"));
+    {
+        auto in = OIIO::ImageInput::open((out / "truth_sampled.exr").string());
+        ASSERT_TRUE(in) << OIIO::geterror();
+        EXPECT_EQ(in->spec().width, 300) << "developed half size, the scoring grid";
+        EXPECT_EQ(in->spec().height, 200);
+    }
+    const std::string common = " --truth " + (out / "truth.exr").string() + " --calibration " +
+                               (out / "calibration.json").string() + " --scene-json " + (out / "scene.json").string();
+    // The scene's truth scored as a tool's output: its sun differs from the sampled truth by exactly
+    // the sampling, and its sky is perfect.
+    const CliRun as_truth =
+        run_skyprobe("bench --score " + (out / "truth.exr").string() + common, dir.string() + ".log");
+    ASSERT_EQ(as_truth.exit_code, 0) << as_truth.output;
+    const auto t = last_json_line(as_truth.output);
+    const double sampling = t["sun_sampling_err"].get<double>();
+    EXPECT_GT(std::abs(sampling), 0.01) << "a one-pixel disc at 600x400";
+    EXPECT_NEAR(t["sun_energy_err"].get<double>(), std::abs(sampling) / (1.0 + sampling), 1e-6);
+    const double ghi_sampling = t["ghi_sampling_err"].get<double>();
+    EXPECT_NEAR(t["ghi_err"].get<double>(), std::abs(ghi_sampling) / (1.0 + ghi_sampling), 1e-6);
+    EXPECT_LT(t["sky_rel_rms"].get<double>(), 1e-6);
+    // The sampled truth scored as a tool's output: a perfect merge.
+    const CliRun as_sampled =
+        run_skyprobe("bench --score " + (out / "truth_sampled.exr").string() + common, dir.string() + ".log");
+    ASSERT_EQ(as_sampled.exit_code, 0) << as_sampled.output;
+    EXPECT_LT(last_json_line(as_sampled.output)["sun_energy_err"].get<double>(), 1e-6);
+    EXPECT_LT(last_json_line(as_sampled.output)["ghi_err"].get<double>(), 1e-6);
+    // Our probe (its own grid, with its validity): the same sampled truth, so the same sampling figure.
+    std::string frames;
+    for (const auto& f : fs::directory_iterator(out / "frames")) frames += " " + f.path().string();
+    const CliRun merge = run_skyprobe("merge" + frames + " --calibration " + (out / "calibration.json").string() +
+                                          " --out " + (out / "skyprobe.exr").string(),
+                                      dir.string() + ".log");
+    ASSERT_EQ(merge.exit_code, 0) << merge.output;
+    const CliRun as_probe =
+        run_skyprobe("bench --score " + (out / "skyprobe.exr").string() + common, dir.string() + ".log");
+    ASSERT_EQ(as_probe.exit_code, 0) << as_probe.output;
+    const auto p = last_json_line(as_probe.output);
+    EXPECT_NEAR(p["sun_sampling_err"].get<double>(), sampling, 1e-9);
+    EXPECT_TRUE(std::isfinite(p["sun_energy_err"].get<double>()));
+    // Without the sampled truth the score refuses, naming the file it looked for.
+    fs::remove(out / "truth_sampled.exr");
+    const CliRun missing =
+        run_skyprobe("bench --score " + (out / "truth.exr").string() + common, dir.string() + ".log");
+    EXPECT_NE(missing.exit_code, 0);
+    EXPECT_NE(missing.output.find("truth_sampled.exr"), std::string::npos) << missing.output;
+    fs::remove_all(dir);
+    fs::remove(dir.string() + ".log");
 }
 
 TEST(BenchCli, RejectsUnknownOptionsAndBadSizes) {

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "skyprobe/bench_metrics.hpp"
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
@@ -54,6 +55,7 @@ struct CaptureSetup {
 struct ProbeRun {
     PipelineResult result;
     Calibration calibration;
+    CfaPattern cfa;        // the sensor's
     TruthImage truth;      // at the capture's mid-point
     TruthImage sun_truth;  // at the probe's sun_reference_time: what its sun's region shows
 };
@@ -95,6 +97,7 @@ ProbeRun capture(const SceneSpec& spec, const CaptureSetup& setup) {
     options.limits.thresholds.tolerance_pixels = 0;
     ProbeRun run;
     run.calibration = camera.true_calibration();
+    run.cfa = camera.rig().sensor.cfa;
     run.result = capture_probe(camera, run.calibration, options, clock);
     const auto& m = run.result.probe.metadata;
     run.truth = camera.render_truth(m.capture_start + (m.capture_end - m.capture_start) / 2);
@@ -115,30 +118,11 @@ bool has_flag(const ProbeMetadata& m, const std::string& flag) {
     return std::find(m.flags.begin(), m.flags.end(), flag) != m.flags.end();
 }
 
-// What a perfect merge would give: the truth turned into the camera's raw RGB behind the ND and
-// sampled on the CFA exactly as the sensor samples it (one colour per pixel), developed by the same
-// develop() as the probe. What remains between the two is the merge's error alone; the demosaic's
-// own colour aliasing at sharp edges (the sun's disc on one CFA colour of a block) is common to both.
+// What a perfect merge would give (bench::developed_truth, shared with the bench's sun scoring): the
+// truth sampled on the CFA as the sensor samples it and developed by the same develop() as the
+// probe. What remains between the two is the merge's error alone.
 Probe developed_truth(const ProbeRun& run) {
-    const Calibration& cal = run.calibration;
-    const Matrix3 to_camera = invert(multiply(cal.camera_to_rgb_cd_m2, cal.nd_correction));
-    MergedMosaic perfect;
-    perfect.width_px = cal.width_px;
-    perfect.height_px = cal.height_px;
-    const std::size_t n = static_cast<std::size_t>(cal.width_px) * static_cast<std::size_t>(cal.height_px);
-    perfect.value.assign(n, 0.0f);
-    perfect.validity.assign(n, static_cast<std::uint8_t>(Validity::outside_image));
-    for (int y = 0; y < cal.height_px; ++y) {
-        for (int x = 0; x < cal.width_px; ++x) {
-            if (!cal.direction_of_pixel(x, y)) continue;
-            const std::size_t i =
-                static_cast<std::size_t>(y) * static_cast<std::size_t>(cal.width_px) + static_cast<std::size_t>(x);
-            perfect.value[i] = static_cast<float>(
-                multiply(to_camera, run.truth.at(x, y))[static_cast<std::size_t>(perfect.cfa.color(x, y))]);
-            perfect.validity[i] = static_cast<std::uint8_t>(Validity::valid);
-        }
-    }
-    return develop(perfect, cal, DemosaicMode::half_size, {});
+    return bench::developed_truth(run.truth.rgb, run.calibration, run.cfa, DemosaicMode::half_size);
 }
 
 double sky_range_stops(const ProbeRun& run) {
@@ -354,6 +338,33 @@ TEST(EndToEnd, SunEnergyWithTheSunMovingOnThePaperRigMatchesTheSunReferenceTime)
     EXPECT_FALSE(got.lower_bound);
     EXPECT_NEAR(got.luminance_lx / want.luminance_lx, 1.0, 0.01)  // issue 3: within 1% when unsaturated
         << "probe " << got.luminance_lx << " lx, truth " << want.luminance_lx << " lx";
+}
+
+TEST(EndToEnd, NoiseFreeProbeHasTheSampledTruthsSunAndTheSamplingDeficitIsApart) {
+    // At 600x400 the disc is about one pixel: against the scene's truth the probe's sun energy is off
+    // by what sampling that pixel on one CFA colour costs, whatever the merge does. Against the truth
+    // sampled and developed like the probe (the bench's reference) only the merge's error is left.
+    CaptureSetup setup;
+    setup.freeze_scene = true;
+    const ProbeRun run = capture({"2026-06-21T19:50:00Z"}, setup);
+    const Probe& p = run.result.probe;
+    ASSERT_FALSE(has_flag(p.metadata, "sun_clipped"));
+    const bench::LinearImage image{run.truth.width_px, run.truth.height_px, run.truth.rgb, run.calibration.fisheye};
+    const auto scene =
+        bench::luminance_on_grid(image, run.calibration.luminance_weights, p.fisheye, p.width_px, p.height_px);
+    const auto sampled = bench::probe_luminance(developed_truth(run));
+    const Calibration grid = bench::calibration_for_geometry(run.calibration, p.fisheye, p.width_px, p.height_px);
+    const auto m =
+        bench::score_luminance(bench::probe_luminance(p), &p.validity, scene, sampled, grid, apparent_sun(p.metadata));
+    ASSERT_TRUE(m.sun_energy_err.has_value());
+    ASSERT_TRUE(m.sun_sampling_err.has_value());
+    EXPECT_FALSE(m.sun_energy_lower_bound);
+    EXPECT_LT(*m.sun_energy_err, 0.005) << "the merge's own error";
+    EXPECT_GT(std::abs(*m.sun_sampling_err), 0.01) << "a one-pixel disc on a Bayer sensor";
+    // The scene-truth figure the bench used to report is the two combined.
+    const double against_scene = m.sun_energy_probe_lux / m.sun_energy_truth_lux - 1.0;
+    EXPECT_GT(std::abs(against_scene), 0.01);
+    EXPECT_NEAR(against_scene, *m.sun_sampling_err, 0.005);
 }
 
 TEST(EndToEnd, SunTooBrightForTheShortestFrameIsFlagged) {

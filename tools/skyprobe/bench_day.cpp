@@ -1,7 +1,8 @@
 #include "skyprobe/bench_day.hpp"
 
-#include <memory>
 #include <spdlog/spdlog.h>
+#include <cmath>
+#include <memory>
 #include <stdexcept>
 #include <string>
 
@@ -16,8 +17,9 @@ struct StrategyDay {
     std::unique_ptr<SimulatedCamera> camera;
     std::optional<SkyRadianceSummary> previous;
     DayRow row;
-    double sum_rms = 0.0, sum_ghi = 0.0, sum_sun = 0.0, sum_no_sample = 0.0;
-    int sun_probes = 0;
+    double sum_rms = 0.0, sum_ghi = 0.0, sum_sun = 0.0, sum_sampling = 0.0, sum_ghi_sampling = 0.0;
+    double sum_no_sample = 0.0;
+    int sun_probes = 0, sampling_probes = 0, ghi_sampling_probes = 0;
 };
 
 }  // namespace
@@ -73,6 +75,14 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
                 run.sum_sun += *m.sun_energy_err;
                 ++run.sun_probes;
             }
+            if (m.sun_sampling_err) {
+                run.sum_sampling += std::abs(*m.sun_sampling_err);
+                ++run.sampling_probes;
+            }
+            if (m.ghi_sampling_err) {
+                run.sum_ghi_sampling += std::abs(*m.ghi_sampling_err);
+                ++run.ghi_sampling_probes;
+            }
         }
         if (summary.slots % 60 == 0) {
             spdlog::info("event=bench_day_progress date={} slot={} of={}", day.date, summary.slots,
@@ -87,13 +97,19 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
             run.row.mean_no_sample_fraction = run.sum_no_sample / run.row.probes;
         }
         if (run.sun_probes > 0) run.row.mean_sun_energy_err = run.sum_sun / run.sun_probes;
-        spdlog::info("event=bench_day_strategy strategy={} probes={} frames={} capture_s={:.1f} mean_sky_rel_rms={:.6f} "
-                     "probes_without_valid_sky={} mean_no_sample_fraction={:.6f} mean_sun_energy_err={} "
-                     "mean_ghi_err={:.6f}",
-                     run.row.strategy, run.row.probes, run.row.total_frames, run.row.total_capture_seconds,
-                     run.row.mean_sky_rel_rms, run.row.probes_without_valid_sky, run.row.mean_no_sample_fraction,
-                     run.row.mean_sun_energy_err ? std::to_string(*run.row.mean_sun_energy_err) : "n/a",
-                     run.row.mean_ghi_err);
+        if (run.sampling_probes > 0) run.row.mean_sun_sampling_abs_err = run.sum_sampling / run.sampling_probes;
+        if (run.ghi_sampling_probes > 0)
+            run.row.mean_ghi_sampling_abs_err = run.sum_ghi_sampling / run.ghi_sampling_probes;
+        spdlog::info(
+            "event=bench_day_strategy strategy={} probes={} frames={} capture_s={:.1f} mean_sky_rel_rms={:.6f} "
+            "probes_without_valid_sky={} mean_no_sample_fraction={:.6f} mean_sun_energy_err={} "
+            "mean_sun_sampling_abs_err={} mean_ghi_err={:.6f} mean_ghi_sampling_abs_err={}",
+            run.row.strategy, run.row.probes, run.row.total_frames, run.row.total_capture_seconds,
+            run.row.mean_sky_rel_rms, run.row.probes_without_valid_sky, run.row.mean_no_sample_fraction,
+            run.row.mean_sun_energy_err ? std::to_string(*run.row.mean_sun_energy_err) : "n/a",
+            run.row.mean_sun_sampling_abs_err ? std::to_string(*run.row.mean_sun_sampling_abs_err) : "n/a",
+            run.row.mean_ghi_err,
+            run.row.mean_ghi_sampling_abs_err ? std::to_string(*run.row.mean_ghi_sampling_abs_err) : "n/a");
         summary.rows.push_back(run.row);
     }
     return summary;

@@ -6,7 +6,9 @@
 #include <stdexcept>
 #include <string>
 
+#include "skyprobe/hdr/develop.hpp"
 #include "skyprobe/hdr/integrals.hpp"
+#include "skyprobe/hdr/merge.hpp"
 
 namespace skyprobe::bench {
 namespace {
@@ -178,10 +180,13 @@ double fit_relative_scale(const std::vector<double>& probe, const std::vector<st
     return ratio.value() / ratio2.value();
 }
 
-SkyMetrics score_luminance(const std::vector<double>& probe_in, const std::vector<std::uint8_t>* validity,
-                           const std::vector<double>& truth, const Calibration& cal, const SkyDirection& sun,
-                           const ScoreOptions& options) {
+namespace {
+
+SkyMetrics score(const std::vector<double>& probe_in, const std::vector<std::uint8_t>* validity,
+                 const std::vector<double>& truth, const std::vector<double>* sampled, const Calibration& cal,
+                 const SkyDirection& sun, const ScoreOptions& options) {
     check_sizes(probe_in.size(), truth.size(), validity, cal);
+    if (sampled) check_sizes(probe_in.size(), sampled->size(), validity, cal);
     SkyMetrics m;
     m.scale_applied = options.fit_global_scale
                           ? fit_relative_scale(probe_in, validity, truth, cal, sun, options.sun_exclusion_deg)
@@ -246,14 +251,72 @@ SkyMetrics score_luminance(const std::vector<double>& probe_in, const std::vecto
     m.ghi_probe_lux = ghi_p.luminance_lx;
     m.ghi_truth_lux = global_horizontal_illuminance(truth_grid, cal).luminance_lx;
     m.ghi_lower_bound = ghi_p.lower_bound;
-    m.ghi_err = m.ghi_truth_lux > 0.0 ? relative_difference(m.ghi_probe_lux, m.ghi_truth_lux) : 0.0;
     m.sun_energy_probe_lux = sun_p.luminance_lx;
     m.sun_energy_truth_lux = sun_energy(truth_grid, cal, sun, options.circumsolar_deg).luminance_lx;
     m.sun_energy_lower_bound = sun_p.lower_bound;
+    // The reference the probe is scored against for the integrals: the sampled truth when there is one
+    // (a perfect merge's), else the scene's. Its difference from the scene's is reported apart.
+    double ghi_reference_lux = m.ghi_truth_lux, sun_reference_lux = m.sun_energy_truth_lux;
+    if (sampled) {
+        const Probe sampled_grid = as_probe(*sampled, truth_codes, cal);
+        m.ghi_sampled_lux = global_horizontal_illuminance(sampled_grid, cal).luminance_lx;
+        m.sun_energy_sampled_lux = sun_energy(sampled_grid, cal, sun, options.circumsolar_deg).luminance_lx;
+        ghi_reference_lux = m.ghi_sampled_lux;
+        sun_reference_lux = m.sun_energy_sampled_lux;
+        if (m.ghi_truth_lux > 0.0) m.ghi_sampling_err = (m.ghi_sampled_lux - m.ghi_truth_lux) / m.ghi_truth_lux;
+        if (m.sun_energy_truth_lux > 0.0)
+            m.sun_sampling_err = (m.sun_energy_sampled_lux - m.sun_energy_truth_lux) / m.sun_energy_truth_lux;
+    }
+    m.ghi_err = ghi_reference_lux > 0.0 ? relative_difference(m.ghi_probe_lux, ghi_reference_lux) : 0.0;
     // Below the horizon (twilight) the cone holds no truth energy: the error is undefined, not zero.
-    if (m.sun_energy_truth_lux > 0.0)
-        m.sun_energy_err = relative_difference(m.sun_energy_probe_lux, m.sun_energy_truth_lux);
+    if (m.sun_energy_truth_lux > 0.0 && sun_reference_lux > 0.0)
+        m.sun_energy_err = relative_difference(m.sun_energy_probe_lux, sun_reference_lux);
     return m;
+}
+
+}  // namespace
+
+SkyMetrics score_luminance(const std::vector<double>& probe, const std::vector<std::uint8_t>* validity,
+                           const std::vector<double>& truth, const Calibration& cal, const SkyDirection& sun,
+                           const ScoreOptions& options) {
+    return score(probe, validity, truth, nullptr, cal, sun, options);
+}
+
+SkyMetrics score_luminance(const std::vector<double>& probe, const std::vector<std::uint8_t>* validity,
+                           const std::vector<double>& truth, const std::vector<double>& sampled_truth,
+                           const Calibration& cal, const SkyDirection& sun, const ScoreOptions& options) {
+    return score(probe, validity, truth, &sampled_truth, cal, sun, options);
+}
+
+Probe developed_truth(const std::vector<float>& truth_rgb, const Calibration& cal, const CfaPattern& cfa,
+                      DemosaicMode mode) {
+    const auto n = static_cast<std::size_t>(cal.width_px) * static_cast<std::size_t>(cal.height_px);
+    if (cal.width_px <= 0 || cal.height_px <= 0 || truth_rgb.size() != 3 * n) {
+        throw std::invalid_argument("developed_truth: the truth has " + std::to_string(truth_rgb.size()) +
+                                    " values, not 3 x " + std::to_string(cal.width_px) + " x " +
+                                    std::to_string(cal.height_px) + " of calibration '" + cal.id + "'");
+    }
+    const Matrix3 to_camera = invert(multiply(cal.camera_to_rgb_cd_m2, cal.nd_correction));
+    MergedMosaic perfect;
+    perfect.width_px = cal.width_px;
+    perfect.height_px = cal.height_px;
+    perfect.cfa = cfa;
+    perfect.frame_count = 1;
+    perfect.value.assign(n, 0.0f);
+    perfect.validity.assign(n, code(Validity::outside_image));
+    for (int y = 0; y < cal.height_px; ++y) {
+        for (int x = 0; x < cal.width_px; ++x) {
+            if (!cal.direction_of_pixel(x, y)) continue;
+            const std::size_t i =
+                static_cast<std::size_t>(y) * static_cast<std::size_t>(cal.width_px) + static_cast<std::size_t>(x);
+            const Rgb rgb{truth_rgb[3 * i], truth_rgb[3 * i + 1], truth_rgb[3 * i + 2]};
+            perfect.value[i] = static_cast<float>(multiply(to_camera, rgb)[static_cast<std::size_t>(cfa.color(x, y))]);
+            perfect.validity[i] = code(Validity::valid);
+            ++perfect.valid_pixels;
+        }
+    }
+    perfect.outside_pixels = n - perfect.valid_pixels;
+    return develop(perfect, cal, mode, {});
 }
 
 }  // namespace skyprobe::bench

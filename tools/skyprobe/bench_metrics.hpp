@@ -7,6 +7,8 @@
 #include <vector>
 
 #include "skyprobe/capture/calibration.hpp"
+#include "skyprobe/capture/camera.hpp"
+#include "skyprobe/hdr/pipeline.hpp"
 #include "skyprobe/hdr/probe.hpp"
 
 namespace skyprobe::bench {
@@ -24,9 +26,20 @@ struct SkyMetrics {
     double sky_rel_rms = 0.0;  // RMS of (probe - truth) / truth
     double sky_rel_p99 = 0.0;  // 99th percentile of |probe - truth| / truth
     // Integrals (hdr/integrals.hpp) over every scored sky pixel, flagged ones included:
-    std::optional<double> sun_energy_err;  // |E_probe - E_truth| / E_truth, disc + 5 deg; empty: no sun
-    double ghi_err = 0.0;                  // |GHI_probe - GHI_truth| / GHI_truth
-    bool ghi_lower_bound = false;          // a pixel in it was saturated in every frame
+    // |E_probe - E_sampled| / E_sampled over the disc + 5 deg, against the CFA-sampled truth
+    // (developed_truth) when the score has one, else against the scene's truth: what the merge and the
+    // strategy cost. Empty: no sun above the horizon.
+    std::optional<double> sun_energy_err;
+    // (E_sampled - E_truth) / E_truth, signed: what a disc this small costs on a Bayer sensor at this
+    // size, common to every strategy and tool (negative: the sampled disc holds less than the scene's).
+    // Empty: no sampled truth, or no sun.
+    std::optional<double> sun_sampling_err;
+    // |GHI_probe - GHI_ref| / GHI_ref, the reference being the CFA-sampled truth when the score has one
+    // (the sun is a large part of GHI, and its disc's sampling with it), else the scene's truth.
+    double ghi_err = 0.0;
+    // (GHI_sampled - GHI_truth) / GHI_truth, signed, as sun_sampling_err. Empty: no sampled truth.
+    std::optional<double> ghi_sampling_err;
+    bool ghi_lower_bound = false;  // a pixel in it was saturated in every frame
     bool sun_energy_lower_bound = false;
     // Sky pixels without any valid sample (saturated or underexposed in every frame, or non-finite),
     // as a fraction of sky_pixels; they are counted here and left out of the sky error.
@@ -43,9 +56,11 @@ struct SkyMetrics {
     bool sky_error_defined() const { return scored_pixels > 0; }
     double ghi_probe_lux = 0.0;
     double ghi_truth_lux = 0.0;
-    double sun_energy_probe_lux = 0.0;  // hdr::sun_energy: the cone's illuminance at normal incidence
-    double sun_energy_truth_lux = 0.0;
-    double scale_applied = 1.0;  // the global scale fitted for relative-unit inputs, 1 otherwise
+    double sun_energy_probe_lux = 0.0;    // hdr::sun_energy: the cone's illuminance at normal incidence
+    double sun_energy_truth_lux = 0.0;    // the scene's full-RGB truth
+    double sun_energy_sampled_lux = 0.0;  // the CFA-sampled truth (0 when the score has none)
+    double ghi_sampled_lux = 0.0;         // the CFA-sampled truth's GHI (0 when the score has none)
+    double scale_applied = 1.0;           // the global scale fitted for relative-unit inputs, 1 otherwise
 };
 
 struct ScoreOptions {
@@ -72,6 +87,26 @@ std::vector<double> luminance_on_grid(const LinearImage& image, const Rgb& lumin
 SkyMetrics score_luminance(const std::vector<double>& probe_cd_m2, const std::vector<std::uint8_t>* validity,
                            const std::vector<double>& truth_cd_m2, const Calibration& grid_calibration,
                            const SkyDirection& sun, const ScoreOptions& options = {});
+
+// As above, with the integrals scored against `sampled_truth_cd_m2` (developed_truth's luminance on
+// the same grid, composed like the truth): sun_energy_err and ghi_err are the probe against it,
+// sun_sampling_err and ghi_sampling_err it against the scene's truth. The per-pixel sky error stays
+// against the scene's truth (outside the sun's 5 deg the sampled truth differs from it only at sharp
+// cloud edges, by far less than any probe's sky error).
+SkyMetrics score_luminance(const std::vector<double>& probe_cd_m2, const std::vector<std::uint8_t>* validity,
+                           const std::vector<double>& truth_cd_m2, const std::vector<double>& sampled_truth_cd_m2,
+                           const Calibration& grid_calibration, const SkyDirection& sun,
+                           const ScoreOptions& options = {});
+
+// What a perfect merge would give: the truth (linear Rec.709 cd/m², interleaved RGB at the sensor
+// calibration's size) turned into the camera's raw RGB behind the ND and sampled on `cfa` exactly as
+// the sensor samples it (one colour per pixel), then developed by the production develop() in `mode`.
+// Between a probe and this only the merge's (and the strategy's) error remains; what it differs from
+// the truth by is the Bayer sampling and the demosaic, common to every merge -- a solar disc of a few
+// pixels whose edge falls on a blue site loses several percent of its luminance here.
+// Throws std::invalid_argument when the truth is not 3 x width x height of the calibration.
+Probe developed_truth(const std::vector<float>& truth_rgb_cd_m2, const Calibration& sensor_calibration,
+                      const CfaPattern& cfa, DemosaicMode mode);
 
 // Least-squares scale s minimising sum((s*p - t)/t)^2 over the sky pixels outside the sun's cone
 // where both are positive and the probe has a valid sample (relative-error metric, so dim and

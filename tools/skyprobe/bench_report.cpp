@@ -46,9 +46,10 @@ std::string optional_csv(const std::optional<double>& v) { return v ? fmt("%.9g"
 std::string markdown_table(const std::vector<BenchRow>& rows) {
     std::ostringstream out;
     out << "| scene | strategy | merge | frames | capture s | analysis ms | merge ms | demosaic ms | write ms | cpu ms "
-           "| peak MiB | sky rel RMS % | sky rel p99 % | sun energy err % | GHI err % | no-sample % "
+           "| peak MiB | sky rel RMS % | sky rel p99 % | sun energy err % | sun sampling err % | GHI err % "
+           "| GHI sampling err % | no-sample % "
            "| no-sample RMS % | flags |\n"
-        << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
+        << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
     for (const auto& r : rows) {
         out << "| " << r.scene << " | " << r.strategy << " | " << r.merge << " | " << r.frames << " | "
             << fmt("%.2f", r.capture_seconds) << " | " << fmt("%.1f", r.cpu_ms.analysis) << " | "
@@ -56,7 +57,8 @@ std::string markdown_table(const std::vector<BenchRow>& rows) {
             << fmt("%.1f", r.cpu_ms.write) << " | " << fmt("%.1f", r.cpu_ms.total()) << " | "
             << fmt("%.0f", r.peak_memory_mib) << " | " << optional_pct(sky_rms(r.metrics)) << " | "
             << optional_pct(sky_p99(r.metrics)) << " | " << optional_pct(r.metrics.sun_energy_err) << " | "
-            << fmt("%.3f", 100.0 * r.metrics.ghi_err) << " | " << fmt("%.4f", 100.0 * r.metrics.no_sample_fraction)
+            << optional_pct(r.metrics.sun_sampling_err) << " | " << fmt("%.3f", 100.0 * r.metrics.ghi_err) << " | "
+            << optional_pct(r.metrics.ghi_sampling_err) << " | " << fmt("%.4f", 100.0 * r.metrics.no_sample_fraction)
             << " | " << optional_pct(no_sample_rms(r.metrics)) << " | " << join(r.flags, " ") << " |\n";
     }
     return out.str();
@@ -68,15 +70,17 @@ std::string markdown_table(const DaySummary& day) {
         << ", every " << fmt("%.0f", day.interval_s) << " s: " << day.slots << " slots, " << day.night_skipped
         << " skipped at night (sun below -6 deg).\n\n"
         << "| strategy | probes | total frames | total capture s | mean sky rel RMS % | probes without a valid "
-           "sky sample | mean no-sample % | mean sun energy err % | mean GHI err % | total cpu s |\n"
-        << "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+           "sky sample | mean no-sample % | mean sun energy err % | mean abs sun sampling err % | mean GHI err % "
+           "| mean abs GHI sampling err % | total cpu s |\n"
+        << "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
     for (const auto& r : day.rows) {
         const bool rms_defined = r.probes > r.probes_without_valid_sky;
         out << "| " << r.strategy << " | " << r.probes << " | " << r.total_frames << " | "
             << fmt("%.1f", r.total_capture_seconds) << " | "
             << (rms_defined ? fmt("%.3f", 100.0 * r.mean_sky_rel_rms) : std::string("n/a")) << " | "
             << r.probes_without_valid_sky << " | " << fmt("%.3f", 100.0 * r.mean_no_sample_fraction) << " | "
-            << optional_pct(r.mean_sun_energy_err) << " | " << fmt("%.3f", 100.0 * r.mean_ghi_err) << " | "
+            << optional_pct(r.mean_sun_energy_err) << " | " << optional_pct(r.mean_sun_sampling_abs_err) << " | "
+            << fmt("%.3f", 100.0 * r.mean_ghi_err) << " | " << optional_pct(r.mean_ghi_sampling_abs_err) << " | "
             << fmt("%.1f", r.total_cpu_ms / 1000.0) << " |\n";
     }
     return out.str();
@@ -85,7 +89,8 @@ std::string markdown_table(const DaySummary& day) {
 std::string csv(const std::vector<BenchRow>& rows) {
     std::ostringstream out;
     out << "scene,strategy,merge,frames,capture_seconds,cpu_ms_analysis,cpu_ms_merge,cpu_ms_demosaic,cpu_ms_write,"
-           "cpu_ms_total,peak_memory_mib,sky_rel_rms,sky_rel_p99,sun_energy_err,ghi_err,no_sample_fraction,"
+           "cpu_ms_total,peak_memory_mib,sky_rel_rms,sky_rel_p99,sun_energy_err,sun_sampling_err,ghi_err,"
+           "ghi_sampling_err,no_sample_fraction,"
            "no_sample_rel_rms,sky_pixels,saturated_pixels,underexposed_pixels,non_finite_pixels,flags\n";
     for (const auto& r : rows) {
         out << r.scene << ',' << r.strategy << ',' << r.merge << ',' << r.frames << ','
@@ -94,7 +99,8 @@ std::string csv(const std::vector<BenchRow>& rows) {
             << fmt("%.6g", r.cpu_ms.write) << ',' << fmt("%.6g", r.cpu_ms.total()) << ','
             << fmt("%.6g", r.peak_memory_mib) << ',' << optional_csv(sky_rms(r.metrics)) << ','
             << optional_csv(sky_p99(r.metrics)) << ',' << optional_csv(r.metrics.sun_energy_err) << ','
-            << fmt("%.9g", r.metrics.ghi_err) << ',' << fmt("%.9g", r.metrics.no_sample_fraction) << ','
+            << optional_csv(r.metrics.sun_sampling_err) << ',' << fmt("%.9g", r.metrics.ghi_err) << ','
+            << optional_csv(r.metrics.ghi_sampling_err) << ',' << fmt("%.9g", r.metrics.no_sample_fraction) << ','
             << optional_csv(no_sample_rms(r.metrics)) << ',' << r.metrics.sky_pixels << ','
             << r.metrics.saturated_pixels << ',' << r.metrics.underexposed_pixels << ',' << r.metrics.non_finite_pixels
             << ',' << join(r.flags, ";") << '\n';
@@ -119,8 +125,10 @@ nlohmann::json to_json(const BenchRow& r) {
             {"sky_rel_rms", optional_json(sky_rms(m))},
             {"sky_rel_p99", optional_json(sky_p99(m))},
             {"sun_energy_err", optional_json(m.sun_energy_err)},
+            {"sun_sampling_err", optional_json(m.sun_sampling_err)},
             {"sun_energy_lower_bound", m.sun_energy_lower_bound},
             {"ghi_err", m.ghi_err},
+            {"ghi_sampling_err", optional_json(m.ghi_sampling_err)},
             {"ghi_lower_bound", m.ghi_lower_bound},
             {"no_sample_fraction", m.no_sample_fraction},
             {"no_sample_rel_rms", optional_json(no_sample_rms(m))},
@@ -134,6 +142,8 @@ nlohmann::json to_json(const BenchRow& r) {
             {"ghi_truth_lux", m.ghi_truth_lux},
             {"sun_energy_probe_lux", m.sun_energy_probe_lux},
             {"sun_energy_truth_lux", m.sun_energy_truth_lux},
+            {"sun_energy_sampled_lux", m.sun_energy_sampled_lux},
+            {"ghi_sampled_lux", m.ghi_sampled_lux},
             {"scale_applied", m.scale_applied},
             {"flags", r.flags}};
 }
@@ -150,7 +160,9 @@ nlohmann::json to_json(const DaySummary& day) {
                         {"probes_without_valid_sky", r.probes_without_valid_sky},
                         {"mean_no_sample_fraction", r.mean_no_sample_fraction},
                         {"mean_sun_energy_err", optional_json(r.mean_sun_energy_err)},
+                        {"mean_sun_sampling_abs_err", optional_json(r.mean_sun_sampling_abs_err)},
                         {"mean_ghi_err", r.mean_ghi_err},
+                        {"mean_ghi_sampling_abs_err", optional_json(r.mean_ghi_sampling_abs_err)},
                         {"total_cpu_ms", r.total_cpu_ms}});
     }
     return {{"date", day.date},

@@ -39,11 +39,14 @@ struct DayRow {
     int probes = 0;
     int total_frames = 0;
     double total_capture_seconds = 0.0;
-    double mean_sky_rel_rms = 0.0;  // over the probes with a valid sky sample (sky_error_defined)
+    double mean_sky_rel_rms = 0.0;     // over the probes with a valid sky sample (sky_error_defined)
     int probes_without_valid_sky = 0;  // every sky pixel flagged (e.g. twilight through the ND filter)
     double mean_no_sample_fraction = 0.0;
     std::optional<double> mean_sun_energy_err;  // over probes where the sun's energy is defined
-    double mean_ghi_err = 0.0;
+    // Mean |sun_sampling_err| over the probes that have one: the Bayer sampling's share, apart.
+    std::optional<double> mean_sun_sampling_abs_err;
+    double mean_ghi_err = 0.0;                        // against the sampled truth (SkyMetrics::ghi_err)
+    std::optional<double> mean_ghi_sampling_abs_err;  // mean |ghi_sampling_err|
     double total_cpu_ms = 0.0;
 };
 

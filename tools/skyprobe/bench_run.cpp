@@ -8,6 +8,7 @@
 
 #include "skyprobe/bench_machine.hpp"
 #include "skyprobe/bench_score.hpp"
+#include "skyprobe/capture/exr_rgb.hpp"
 #include "skyprobe/capture/raw_io.hpp"
 #include "skyprobe/hdr/develop.hpp"
 #include "skyprobe/hdr/merge.hpp"
@@ -108,23 +109,49 @@ UtcTime shortest_frame_middle(const std::vector<FrameRecord>& frames) {
     return f.exposure_start + (f.exposure_end - f.exposure_start) / 2;
 }
 
+namespace {
+
+DemosaicMode develop_mode_of(const Probe& probe, const Calibration& sensor_calibration) {
+    if (probe.width_px == sensor_calibration.width_px && probe.height_px == sensor_calibration.height_px)
+        return DemosaicMode::full_size;
+    if (probe.width_px == sensor_calibration.width_px / 2 && probe.height_px == sensor_calibration.height_px / 2)
+        return DemosaicMode::half_size;
+    throw std::invalid_argument("probe " + std::to_string(probe.width_px) + "x" + std::to_string(probe.height_px) +
+                                " is neither the full nor the half size of the camera's " +
+                                std::to_string(sensor_calibration.width_px) + "x" +
+                                std::to_string(sensor_calibration.height_px));
+}
+
+}  // namespace
+
 SkyMetrics score_against_truth(const Probe& probe, const SimulatedCamera& camera) {
     const ProbeMetadata& m = probe.metadata;
     if (m.frames.empty()) throw std::invalid_argument("probe has no frames: no reference time");
     const Calibration cal = camera.true_calibration();
+    const DemosaicMode mode = develop_mode_of(probe, cal);
+    // The scene's truth and its CFA-sampled, developed copy, both on the probe's grid, at one moment.
+    struct Truths {
+        std::vector<double> scene, sampled;
+    };
     auto truth_at = [&](UtcTime t) {
-        const LinearImage image = as_linear_image(camera.render_truth(t), cal);
-        return luminance_on_grid(image, cal.luminance_weights, probe.fisheye, probe.width_px, probe.height_px);
+        TruthImage render = camera.render_truth(t);
+        Truths out;
+        out.sampled = probe_luminance(developed_truth(render.rgb, cal, camera.rig().sensor.cfa, mode));
+        const LinearImage image = as_linear_image(std::move(render), cal);
+        out.scene = luminance_on_grid(image, cal.luminance_weights, probe.fisheye, probe.width_px, probe.height_px);
+        return out;
     };
     const Calibration grid = calibration_for_geometry(cal, probe.fisheye, probe.width_px, probe.height_px);
     const SkyDirection sun = camera.scene().at(m.sun_reference_time).sun().direction();
-    std::vector<double> truth = truth_at(m.sky_reference_time);
+    Truths truth = truth_at(m.sky_reference_time);
     if (m.sun_reference_time != m.sky_reference_time) {
         // The merge's sun region is centred on the sun at the capture's start (pipeline.hpp).
         const SkyDirection region = camera.scene().at(m.capture_start).sun().direction();
-        truth = compose_truth(truth, truth_at(m.sun_reference_time), grid, region, kProbeSunRegionDeg);
+        const Truths at_sun = truth_at(m.sun_reference_time);
+        truth.scene = compose_truth(truth.scene, at_sun.scene, grid, region, kProbeSunRegionDeg);
+        truth.sampled = compose_truth(truth.sampled, at_sun.sampled, grid, region, kProbeSunRegionDeg);
     }
-    return score_luminance(probe_luminance(probe), &probe.validity, truth, grid, sun);
+    return score_luminance(probe_luminance(probe), &probe.validity, truth.scene, truth.sampled, grid, sun);
 }
 
 BenchRow run_production_row(const BenchScene& scene, const std::string& strategy, const RunSettings& settings) {
@@ -211,9 +238,11 @@ int dump_frames(const BenchScene& scene, const std::string& strategy_name, const
     const UtcTime sky_time = first.exposure_start + (first.exposure_end - first.exposure_start) / 2;
     const UtcTime sun_time = shortest_frame_middle(capture.frames);
     const SunPosition sun = camera.scene().at(sun_time).sun();
-    write_truth_exr(composed_sensor_truth(camera, cal, sky_time, sun_time,
-                                          camera.scene().at(first.exposure_start).sun().direction()),
-                    dir / "truth.exr");
+    const TruthImage truth = composed_sensor_truth(camera, cal, sky_time, sun_time,
+                                                   camera.scene().at(first.exposure_start).sun().direction());
+    write_truth_exr(truth, dir / "truth.exr");
+    const Probe sampled = developed_truth(truth.rgb, cal, camera.rig().sensor.cfa, DemosaicMode::half_size);
+    write_exr_rgb(dir / "truth_sampled.exr", sampled.width_px, sampled.height_px, sampled.rgb_cd_m2);
     save_calibration(cal, dir / "calibration.json");
     const nlohmann::json scene_json{{"scene", scene.name},
                                     {"strategy", strategy_name},
@@ -224,6 +253,9 @@ int dump_frames(const BenchScene& scene, const std::string& strategy_name, const
                                      "within truth_sun_cone_deg of the sun (half-size grid) at "
                                      "sun_reference_time, the rest at sky_reference_time"},
                                     {"truth_sun_cone_deg", kProbeSunRegionDeg},
+                                    {"truth_sampled",
+                                     "truth.exr sampled on the sensor's CFA and developed half size like a probe "
+                                     "(what a perfect merge gives): the sun's energy is scored against it"},
                                     {"sun_azimuth_deg", sun.azimuth_deg},
                                     {"sun_elevation_deg", sun.elevation_deg},
                                     {"width_px", settings.width_px},

@@ -31,6 +31,9 @@ SimRigConfig rig_for(const RunSettings& settings);
 // (probe.hpp): within the merge's sun region (kProbeSunRegionDeg around the sun at capture_start) the truth at
 // sun_reference_time, the rest at sky_reference_time (compose_truth), so the disc, the sky and GHI are each scored at
 // the moment the probe shows them. (The sun energy's 5 deg cone holds both: its outer ring is sky.)
+// The sun's energy is scored against the truth sampled on the camera's CFA and developed in the
+// probe's mode (developed_truth, composed the same way): sun_energy_err is what the merge and the
+// strategy cost, sun_sampling_err what the Bayer sampling of the disc costs at this size.
 SkyMetrics score_against_truth(const Probe& probe, const SimulatedCamera& camera);
 
 // The middle of the frame with the smallest exposure factor (the earliest of equals): what the
@@ -64,7 +67,8 @@ DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibra
 // scores every tool the same way: kProbeSunRegionDeg around the sun (as the half-size grid
 // score_file uses sees it) from the scene at sun_reference_time (the shortest frame's middle), the rest at
 // sky_reference_time (the first frame's middle); scene.json's sun is where it is at
-// sun_reference_time. Returns the number of frames.
+// sun_reference_time. truth_sampled.exr is truth.exr sampled on the camera's CFA and developed half
+// size (developed_truth), the sun energy's reference for every tool. Returns the number of frames.
 int dump_frames(const BenchScene& scene, const std::string& strategy, const RunSettings& settings,
                 const std::filesystem::path& dir);
 

@@ -109,8 +109,31 @@ bool is_probe_exr(const std::filesystem::path& path) {
 
 }  // namespace
 
+namespace {
+
+// The sampled truth's luminance on the scoring grid; it must already be that grid's size (a
+// sampled truth is developed in one mode: resampling it would change what it measures).
+std::vector<double> sampled_luminance_on(const std::filesystem::path& path, const Calibration& cal,
+                                         const FisheyeGeometry& grid, int width_px, int height_px) {
+    const LinearImage sampled = read_linear_image(path, cal);
+    if (sampled.width_px != width_px || sampled.height_px != height_px) {
+        throw std::runtime_error(path.string() + ": the sampled truth is " + std::to_string(sampled.width_px) + "x" +
+                                 std::to_string(sampled.height_px) + ", the scoring grid " + std::to_string(width_px) +
+                                 "x" + std::to_string(height_px) +
+                                 " (it is developed half size, like the probes bench/peers.sh scores)");
+    }
+    return luminance_on_grid(sampled, cal.luminance_weights, grid, width_px, height_px);
+}
+
+}  // namespace
+
+std::filesystem::path sampled_truth_next_to(const std::filesystem::path& truth) {
+    return truth.parent_path() / "truth_sampled.exr";
+}
+
 SkyMetrics score_file(const std::filesystem::path& file, const std::filesystem::path& truth_path,
-                      const Calibration& cal, const SkyDirection& sun, const ScoreFileOptions& options) {
+                      const std::filesystem::path& sampled_path, const Calibration& cal, const SkyDirection& sun,
+                      const ScoreFileOptions& options) {
     const LinearImage truth = read_linear_image(truth_path, cal);
     ScoreOptions so;
     so.fit_global_scale = options.fit_global_scale;
@@ -119,7 +142,9 @@ SkyMetrics score_file(const std::filesystem::path& file, const std::filesystem::
         const Probe probe = read_probe_exr(file);
         const auto truth_lum =
             luminance_on_grid(truth, cal.luminance_weights, probe.fisheye, probe.width_px, probe.height_px);
-        return score_luminance(probe_luminance(probe), &probe.validity, truth_lum,
+        const auto sampled_lum =
+            sampled_luminance_on(sampled_path, cal, probe.fisheye, probe.width_px, probe.height_px);
+        return score_luminance(probe_luminance(probe), &probe.validity, truth_lum, sampled_lum,
                                calibration_for_geometry(cal, probe.fisheye, probe.width_px, probe.height_px), sun, so);
     }
     LinearImage image;
@@ -135,7 +160,9 @@ SkyMetrics score_file(const std::filesystem::path& file, const std::filesystem::
     const FisheyeGeometry grid = scaled_geometry(cal, w);
     const auto probe_lum = luminance_on_grid(image, cal.luminance_weights, grid, w, h);
     const auto truth_lum = luminance_on_grid(truth, cal.luminance_weights, grid, w, h);
-    return score_luminance(probe_lum, nullptr, truth_lum, calibration_for_geometry(cal, grid, w, h), sun, so);
+    const auto sampled_lum = sampled_luminance_on(sampled_path, cal, grid, w, h);
+    return score_luminance(probe_lum, nullptr, truth_lum, sampled_lum, calibration_for_geometry(cal, grid, w, h), sun,
+                           so);
 }
 
 }  // namespace skyprobe::bench

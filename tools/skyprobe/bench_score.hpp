@@ -29,8 +29,17 @@ struct ScoreFileOptions {
 };
 
 // Scores `file` against `truth` (a linear cd/m² render at sensor size), on the grid of the
-// half-size probe geometry, with the sun where `scene` (the bench's scene.json) says.
+// half-size probe geometry (our probe: on its own grid), with the sun where the bench's scene.json
+// says. The sun's energy is scored against `sampled_truth` (truth_sampled.exr from `bench
+// --frames-out`: the truth sampled on the CFA and developed like a probe, on the scoring grid), as
+// the in-process bench does, so every tool's sun_energy_err is the merge's and sun_sampling_err the
+// Bayer sampling's. Throws std::runtime_error naming a file that cannot be read or whose size is not
+// the scoring grid's.
 SkyMetrics score_file(const std::filesystem::path& file, const std::filesystem::path& truth,
-                      const Calibration& sensor_calibration, const SkyDirection& sun, const ScoreFileOptions& options);
+                      const std::filesystem::path& sampled_truth, const Calibration& sensor_calibration,
+                      const SkyDirection& sun, const ScoreFileOptions& options);
+
+// Where `bench --frames-out` puts the sampled truth: truth_sampled.exr next to `truth`.
+std::filesystem::path sampled_truth_next_to(const std::filesystem::path& truth);
 
 }  // namespace skyprobe::bench

@@ -31,13 +31,18 @@ const char* kUsage = R"(usage: skyprobe bench [--quick] [--out DIR] [--size WxH]
                       [--day YYYY-MM-DD [--interval S] [--lat DEG] [--lon DEG] [--weather PRESET]]
        skyprobe bench --frames-out DIR [--scene NAME] [--strategy NAME] [--size WxH]
        skyprobe bench --score FILE --truth truth.exr --calibration calibration.json --scene-json scene.json
-                      [--fit-scale] [--flat-field-f-number N] [--tool NAME] [--seconds S]
+                      [--sampled-truth FILE] [--fit-scale] [--flat-field-f-number N] [--tool NAME] [--seconds S]
 
 Runs every scene with every strategy (fixed, paper, predictive, bracket1) merged with the
 production inverse-variance weights, plus a hat-weighted (Debevec-style) reference row on the
-bracket1 frames. Capture time comes from a simulated clock (nothing is waited). --quick: 600x400
-frames and four scenes (CI smoke). The full run uses 5616x3744 frames. --day runs one probe per
-strategy every --interval seconds while the sun is above -6 degrees, at 600x400 unless --size.
+bracket1 frames. The sun's energy (disc + 5 deg) is scored against the truth sampled on the CFA and
+developed like the probe (sun_energy_err: the merge's and the strategy's error); sun_sampling_err is
+that sampled truth against the scene's (what the Bayer sampling of a small disc costs, common to
+every strategy and tool). --score takes it from --sampled-truth, by default truth_sampled.exr next
+to --truth (bench --frames-out writes both). Capture time comes from a simulated clock (nothing is
+waited). --quick: 600x400 frames and four scenes (CI smoke). The full run uses 5616x3744 frames.
+--day runs one probe per strategy every --interval seconds while the sun is above -6 degrees, at
+600x400 unless --size.
 scenes: clear_high_sun clear_low_sun hazy scattered_sun_out sun_behind_cloud overcast twilight
         fast_clouds sun_too_bright env_map (only with --env-map)
 )";
@@ -97,7 +102,14 @@ int run_score(const Options& o) {
     ScoreFileOptions so;
     so.fit_global_scale = o.flag("--fit-scale");
     so.flat_field_f_number = o.number("--flat-field-f-number", 0.0);
-    const SkyMetrics m = score_file(o.require("--score"), o.require("--truth"), cal, sun, so);
+    const fs::path truth = o.require("--truth");
+    const fs::path sampled =
+        o.has("--sampled-truth") ? fs::path(o.require("--sampled-truth")) : sampled_truth_next_to(truth);
+    if (!fs::exists(sampled)) {
+        throw UsageError("--sampled-truth: " + sampled.string() +
+                         " does not exist (bench --frames-out writes it next to truth.exr)");
+    }
+    const SkyMetrics m = score_file(o.require("--score"), truth, sampled, cal, sun, so);
     BenchRow row;
     row.scene = scene.value("scene", std::string("file"));
     row.strategy = o.get_or("--tool", "file");
@@ -134,8 +146,8 @@ int cmd_bench(const Args& args) {
     const Options o(args,
                     {"--out", "--size", "--scenes", "--strategies", "--timing", "--env-map", "--env-rotate",
                      "--env-scale", "--day", "--interval", "--lat", "--lon", "--weather", "--seed", "--frames-out",
-                     "--scene", "--strategy", "--score", "--truth", "--calibration", "--scene-json",
-                     "--flat-field-f-number", "--tool", "--seconds"},
+                     "--scene", "--strategy", "--score", "--truth", "--sampled-truth", "--calibration",
+                     "--scene-json", "--flat-field-f-number", "--tool", "--seconds"},
                     {"--quick", "--no-hat", "--keep-probes", "--fit-scale", "--help"});
     if (o.flag("--help")) {
         std::cout << kUsage;
