@@ -8,7 +8,9 @@
 //   nflags bits 0-5: accepted samples n; bit 6: saturated in some frame; bit 7: underexposed in some frame
 //   keep   index of the accepted frame that wins motion decisions: nearest the reference time, or
 //          inside the sun's region the one with the smallest exposure factor
-//   fb_x, fb_f  the longest underexposed frame's estimate and its exposure_factor (no-sample fallback)
+//   fb_x, fb_f  no-sample fallback: the longest underexposed frame's estimate and its exposure_factor;
+//          for a pixel never underexposed, fb_x is instead the largest (y − black)/e over the frames
+//          in which it saturated (its lower bound; fb_f unused). Only one of the two is ever read.
 // The AVX2 kernel and the scalar kernel perform the same IEEE operations in the same order (this
 // file is compiled without floating-point contraction), so they agree bit for bit; the tests check.
 #include "skyprobe/hdr/merge.hpp"
@@ -127,6 +129,12 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
         return 0;
     }
     if (y_raw >= fp.hi_raw) {
+        // A clipped reading is a lower bound of the radiance (the response is linear or compressive
+        // up to the clip); the largest over the saturated frames is the tightest. It shares fb_x with
+        // the underexposed fallback, which takes precedence once the pixel has been underexposed.
+        if (!(nf & kUnderexposedSeen) && (!(nf & kSaturatedSeen) || xi > a.fb_x[i])) {
+            a.fb_x[i] = xi;
+        }
         a.nflags[i] = nf | kSaturatedSeen;
         return 0;
     }
@@ -380,14 +388,26 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
                 store_bytes8(a.keep + i, _mm256_blendv_epi8(keep, v_index, take));
             }
         }
+        const __m256i not_under_seen = _mm256_cmpeq_epi32(_mm256_and_si256(nf, v_under_bit), v_zero);
         if (!_mm256_testz_si256(under, under)) {
             const __m256 fbf = _mm256_loadu_ps(a.fb_f + i);
             const __m256 fbx = _mm256_loadu_ps(a.fb_x + i);
-            const __m256i first = _mm256_cmpeq_epi32(_mm256_and_si256(nf, v_under_bit), v_zero);
             const __m256i longer = _mm256_castps_si256(_mm256_cmp_ps(v_factor, fbf, _CMP_GT_OQ));
-            const __m256 upd = _mm256_castsi256_ps(_mm256_and_si256(under, _mm256_or_si256(first, longer)));
+            const __m256 upd = _mm256_castsi256_ps(_mm256_and_si256(under, _mm256_or_si256(not_under_seen, longer)));
             _mm256_storeu_ps(a.fb_x + i, _mm256_blendv_ps(fbx, xi, upd));
             _mm256_storeu_ps(a.fb_f + i, _mm256_blendv_ps(fbf, v_factor, upd));
+        }
+        // Saturated lanes: the largest clipped reading / e as the lower bound (scalar: step_pixel).
+        // The lanes are disjoint from the underexposed ones above, so the order of the two is free.
+        const __m256i sat_bound = _mm256_and_si256(sat, not_under_seen);
+        if (!_mm256_testz_si256(sat_bound, sat_bound)) {
+            const __m256 fbx = _mm256_loadu_ps(a.fb_x + i);
+            const __m256i first = _mm256_cmpeq_epi32(_mm256_and_si256(nf, v_sat_bit), v_zero);
+            const __m256i larger = _mm256_castps_si256(_mm256_cmp_ps(xi, fbx, _CMP_GT_OQ));
+            const __m256i upd = _mm256_and_si256(sat_bound, _mm256_or_si256(first, larger));
+            if (!_mm256_testz_si256(upd, upd)) {
+                _mm256_storeu_ps(a.fb_x + i, _mm256_blendv_ps(fbx, xi, _mm256_castsi256_ps(upd)));
+            }
         }
         const __m256i changed = _mm256_xor_si256(nf_new, nf);
         if (!_mm256_testz_si256(changed, changed)) {
@@ -894,8 +914,6 @@ MergedMosaic StreamingMerger::finish() {
         }
     }
     const FrameRecordInternal& short_frame = s.frames[shortest];
-    const float* short_lut = s.lut_for(short_frame.settings.f_number).data();
-    const float short_factor = static_cast<float>(short_frame.factor);
     const double read_coefficient = s.calibration.noise.read_noise_dn * s.calibration.noise.read_noise_dn *
                                     s.calibration.noise.gain_electrons_per_dn;
     const bool hat = s.noise.hat;
@@ -925,7 +943,6 @@ MergedMosaic StreamingMerger::finish() {
         Counts c;
         for (int y = row_begin; y < row_end; ++y) {
             const std::size_t offset = static_cast<std::size_t>(y) * static_cast<std::size_t>(s.width);
-            const float dy2 = s.dy2[static_cast<std::size_t>(y)];
             const int xb = s.x_begin[static_cast<std::size_t>(y)];
             const std::size_t acc_row = s.row_start[static_cast<std::size_t>(y)];
             for (int x = xb; x < s.x_end[static_cast<std::size_t>(y)]; ++x) {
@@ -957,8 +974,9 @@ MergedMosaic StreamingMerger::finish() {
                     code = Validity::underexposed_all;
                     ++c.under;
                 } else {
-                    const float e = short_factor * lut_value(short_lut, rho_of(x, dy2, s.geometry));
-                    value = static_cast<double>(short_frame.saturated_dn) / static_cast<double>(e);
+                    // The largest clipped reading over e (normally the shortest frame's), at least
+                    // the saturation threshold over the shortest frame's e.
+                    value = s.fb_x[i];
                     code = Validity::saturated_all;
                     ++c.saturated;
                 }

@@ -136,11 +136,12 @@ TEST(Merge, PixelsWithoutAValidSampleAreFlaggedWithDefinedValues) {
     EXPECT_EQ(m.validity_at(dark_x, dark_y), Validity::underexposed_all);
     EXPECT_EQ(m.saturated_all_pixels, 1u);
     EXPECT_EQ(m.underexposed_all_pixels, 1u);
-    // Lower bound: the saturation threshold in the shortest frame.
+    // Lower bound: the shortest frame's clipped reading (the white level), above its saturation threshold.
     const double rho_b = test::rho_of_pixel(c, bright_x, bright_y);
     const double e_short = exposure_factor(settings.back()) * c.vignetting_at(16.0, rho_b);
-    const double bound = ExposureThresholds{}.scaled_to(16383).saturated_dn / e_short;
-    EXPECT_NEAR(m.value_at(bright_x, bright_y) / bound, 1.0, 1e-5);
+    const double threshold_bound = ExposureThresholds{}.scaled_to(16383).saturated_dn / e_short;
+    EXPECT_NEAR(m.value_at(bright_x, bright_y) / ((16383 - 512) / e_short), 1.0, 1e-5);
+    EXPECT_GT(m.value_at(bright_x, bright_y), 1.7 * threshold_bound);
     EXPECT_LT(m.value_at(bright_x, bright_y), 1e13);
     // The longest frame's estimate: 100 * 0.125 * V = ~12 DN, quantised.
     const double rho_d = test::rho_of_pixel(c, dark_x, dark_y);
@@ -150,6 +151,162 @@ TEST(Merge, PixelsWithoutAValidSampleAreFlaggedWithDefinedValues) {
     EXPECT_EQ(m.validity_at(0, 0), Validity::outside_image);
     EXPECT_EQ(m.value_at(0, 0), 0.0f);
     EXPECT_GT(m.outside_pixels, 0u);
+}
+
+// A pixel saturated in every frame: its clipped readings are lower bounds of its radiance (a sensor's
+// response is linear or compressive up to the clip), so the tightest is the largest (y - black)/e over
+// the frames, normally the shortest frame's reading, up to 1.82x above the saturation threshold.
+// The blacks differ per frame, and the shortest exposure is taken twice: where both clip, the
+// second, with the lower black (more headroom below the white level), gives the tighter bound.
+TEST(Merge, SaturatedEverywhereIsTheLargestClippedReadingOverItsExposure) {
+    const auto c = test::synthetic_calibration(96, 64, 2.0, 8.0);
+    const ExposureSettings shortest{16.0, 1.0 / 8192.0, 100};
+    const double short_factor = exposure_factor(shortest);
+    // Shortest-frame readings from 0.95x its saturation threshold (some pixels valid) to 4x the white level.
+    Field field = test::log_uniform_field(96, 64, 0.95 * 9002.0 / short_factor, 4.0 * 16383.0 / short_factor, 11);
+    auto settings = test::seven_frame_bracket();  // longest first, the shortest last
+    settings.push_back(shortest);
+    std::vector<RawFrame> frames;
+    UtcTime t{};
+    for (std::size_t k = 0; k < settings.size(); ++k) {
+        const int black = k + 1 < settings.size() ? 512 + 64 * static_cast<int>(k) : 512;
+        frames.push_back(test::render_frame(c, field, settings[k], nullptr, black, 16383, t));
+        t += std::chrono::seconds(3);
+    }
+    const RawFrame& first_shortest = frames[frames.size() - 2];  // what the old rule took the bound from
+    ASSERT_EQ(exposure_factor(first_shortest.settings), short_factor);
+
+    // The expected bound, and the old rule's (the threshold over the shortest frame's exposure).
+    auto expected_bound = [&](const std::vector<RawFrame>& stack, std::size_t i, int x, int y) {
+        double best = 0.0;
+        for (const auto& f : stack) {
+            const double d = f.cfa_dn[i] - f.black_level_dn;
+            const double e =
+                exposure_factor(f.settings) * c.vignetting_at(f.settings.f_number, test::rho_of_pixel(c, x, y));
+            if (d >= ExposureThresholds{}.scaled_to(f.white_level_dn).saturated_dn) best = std::max(best, d / e);
+        }
+        return best;
+    };
+    MergeOptions options;
+    options.sun_region = SunRegion{30.0, 30.0, 12.0};  // part of them through the sun region's scalar path
+    const MergedMosaic m = test::merge_all(c, frames, options);
+    int saturated = 0, tighter = 0, another_frame_wins = 0;
+    for (int y = 0; y < c.height_px; ++y) {
+        for (int x = 0; x < c.width_px; ++x) {
+            if (m.validity_at(x, y) != Validity::saturated_all) continue;
+            ++saturated;
+            const auto i = index_of(c, x, y);
+            const double e_short = short_factor * c.vignetting_at(16.0, test::rho_of_pixel(c, x, y));
+            const double old_bound = ExposureThresholds{}.scaled_to(16383).saturated_dn / e_short;
+            const double bound = expected_bound(frames, i, x, y);
+            ASSERT_NEAR(m.value_at(x, y) / bound, 1.0, 1e-5) << x << "," << y;
+            ASSERT_GE(m.value_at(x, y), old_bound * (1.0 - 1e-5)) << x << "," << y;
+            // Noise free: the reading is the truth rounded to a DN, or clipped below it.
+            ASSERT_LE(m.value_at(x, y), field[i] * (1.0 + 1e-4)) << x << "," << y;
+            tighter += m.value_at(x, y) > 1.5 * old_bound ? 1 : 0;
+            const double first_d = first_shortest.cfa_dn[i] - first_shortest.black_level_dn;
+            another_frame_wins += bound > first_d / e_short * (1.0 + 1e-3) ? 1 : 0;
+        }
+    }
+    EXPECT_GT(saturated, 1500);
+    EXPECT_GT(tighter, saturated / 2);  // fails with the old rule
+    EXPECT_GT(another_frame_wins, saturated / 4);
+    EXPECT_EQ(m.saturated_all_pixels, static_cast<std::uint64_t>(saturated));
+
+    // The double reference implements the same rule.
+    const auto ref = test::reference_merge(c, frames, options);
+    for (std::size_t i = 0; i < ref.size(); ++i) {
+        ASSERT_EQ(m.validity[i], static_cast<std::uint8_t>(ref[i].validity)) << "pixel " << i;
+        if (ref[i].validity == Validity::saturated_all) {
+            ASSERT_NEAR(m.value[i] / ref[i].value, 1.0, 1e-5) << "pixel " << i;
+        }
+    }
+    // A maximum: the order of the frames does not change it, to the bit.
+    std::vector<RawFrame> reversed(frames.rbegin(), frames.rend());
+    const MergedMosaic r = test::merge_all(c, reversed, options);
+    for (std::size_t i = 0; i < m.value.size(); ++i) {
+        if (m.validity[i] != static_cast<std::uint8_t>(Validity::saturated_all)) continue;
+        ASSERT_EQ(r.validity[i], m.validity[i]) << "pixel " << i;
+        ASSERT_EQ(r.value[i], m.value[i]) << "pixel " << i;
+    }
+    // Both kernels, both orders, with and without the sun region: bit for bit.
+    if (merge_avx2_available()) {
+        for (const auto* stack : {&frames, &reversed}) {
+            for (const bool sun : {false, true}) {
+                MergeOptions scalar_options, avx2_options;
+                scalar_options.kernel = MergeKernel::scalar;
+                avx2_options.kernel = MergeKernel::avx2;
+                if (sun) scalar_options.sun_region = avx2_options.sun_region = options.sun_region;
+                const MergedMosaic a = test::merge_all(c, *stack, scalar_options);
+                const MergedMosaic b = test::merge_all(c, *stack, avx2_options);
+                EXPECT_EQ(a.validity, b.validity);
+                EXPECT_EQ(a.value, b.value);
+            }
+        }
+    }
+
+    // A compressive response above a knee (the clip comes later than a linear sensor's): still below the truth.
+    auto compressed = frames;
+    for (auto& f : compressed) {
+        for (auto& v : f.cfa_dn) {
+            const int d = v - f.black_level_dn;
+            if (d > 6000) v = static_cast<std::uint16_t>(std::min(f.black_level_dn + 6000 + (d - 6000) / 2, 16383));
+        }
+    }
+    const MergedMosaic k = test::merge_all(c, compressed, options);
+    int compressed_saturated = 0;
+    for (int y = 0; y < c.height_px; ++y) {
+        for (int x = 0; x < c.width_px; ++x) {
+            if (k.validity_at(x, y) != Validity::saturated_all) continue;
+            ++compressed_saturated;
+            ASSERT_LE(k.value_at(x, y), field[index_of(c, x, y)] * (1.0 + 1e-4)) << x << "," << y;
+            ASSERT_NEAR(k.value_at(x, y) / expected_bound(compressed, index_of(c, x, y), x, y), 1.0, 1e-5);
+        }
+    }
+    EXPECT_GT(compressed_saturated, 1000);
+}
+
+// The saturated bound shares its slot with the underexposed fallback. A pixel saturated in some frames and
+// underexposed in the others, with no valid sample, stays underexposed_all with the longest underexposed
+// frame's estimate whichever frame comes first: that estimate is a (noisy) measurement, the bound only says
+// "brighter than". Two ways to get there: something moved between the frames, or a static pixel in a gap
+// of the bracket wider than the valid range (saturated at 1/32 s f/4, underexposed at 1/8192 s f/16).
+TEST(Merge, SaturatedInSomeFramesAndUnderexposedInOthersKeepsTheUnderexposedEstimate) {
+    const auto c = test::synthetic_calibration(64, 64, 2.0, 8.0);
+    Field bright(64 * 64, 1e6), dark(64 * 64, 1e6), gap(64 * 64, 1e6);
+    std::vector<std::pair<int, int>> pixels;
+    for (int x = 20; x < 30; ++x) {
+        pixels.emplace_back(x, 30);
+        bright[index_of(c, x, 30)] = 1e13;  // saturated in both frames below
+        dark[index_of(c, x, 30)] = 2e3;     // underexposed in both (~4 DN at 1/32 s f/4)
+        gap[index_of(c, x, 30)] = 2e8;      // saturated at 1/32 s f/4, ~90 DN at 1/8192 s f/16
+    }
+    const ExposureSettings long_s{4.0, 1.0 / 32.0, 100}, short_s{16.0, 1.0 / 8192.0, 100};
+    const RawFrame short_bright = test::render_frame(c, bright, short_s, nullptr);
+    const RawFrame long_dark = test::render_frame(c, dark, long_s, nullptr);
+    const RawFrame long_gap = test::render_frame(c, gap, long_s, nullptr);
+    const RawFrame short_gap = test::render_frame(c, gap, short_s, nullptr);
+    const std::vector<std::vector<RawFrame>> stacks = {
+        {short_bright, long_dark}, {long_dark, short_bright}, {long_gap, short_gap}, {short_gap, long_gap}};
+    for (std::size_t s = 0; s < stacks.size(); ++s) {
+        const RawFrame& under = s < 2 ? long_dark : short_gap;
+        for (const auto kernel : {MergeKernel::scalar, MergeKernel::automatic}) {
+            MergeOptions o;
+            o.kernel = kernel;
+            const MergedMosaic m = test::merge_all(c, stacks[s], o);
+            const auto ref = test::reference_merge(c, stacks[s], o);
+            for (const auto& [x, y] : pixels) {
+                SCOPED_TRACE("stack " + std::to_string(s) + " at " + std::to_string(x));
+                ASSERT_EQ(m.validity_at(x, y), Validity::underexposed_all);
+                const double e = exposure_factor(under.settings) *
+                                 c.vignetting_at(under.settings.f_number, test::rho_of_pixel(c, x, y));
+                const double estimate = (under.cfa_dn[index_of(c, x, y)] - under.black_level_dn) / e;
+                ASSERT_GT(estimate, 0.0);
+                EXPECT_NEAR(m.value_at(x, y) / estimate, 1.0, 1e-5);
+                EXPECT_NEAR(m.value_at(x, y) / ref[index_of(c, x, y)].value, 1.0, 1e-5);
+            }
+        }
+    }
 }
 
 TEST(Merge, MotionDropsAMovingBlobAndAlmostNothingOnAStaticNoisyScene) {

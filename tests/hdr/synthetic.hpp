@@ -102,13 +102,9 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                             ? *o.reference_time
                             : frames[0].exposure_start + (frames[0].exposure_end - frames[0].exposure_start) / 2;
     std::vector<double> dt(frames.size());
-    std::size_t shortest = 0;
     for (std::size_t k = 0; k < frames.size(); ++k) {
         const auto& f = frames[k];
         dt[k] = std::abs(duration_to_seconds(f.exposure_start + (f.exposure_end - f.exposure_start) / 2 - ref));
-        if (exposure_factor(f.settings) < exposure_factor(frames[shortest].settings)) {
-            shortest = k;
-        }
     }
     const double g = c.noise.gain_electrons_per_dn;
     const double r2 = c.noise.read_noise_dn * c.noise.read_noise_dn;
@@ -134,6 +130,7 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
             std::vector<Sample> kept;
             bool under_seen = false;
             double fb_x = 0.0, fb_f = 0.0;
+            double saturated_bound = 0.0;  // the largest (y - black)/e over the saturated frames
             // The sun's region: the shortest frame so far is the authority (merge.cpp, sun_row).
             enum class Seen { valid, under, saturated };
             std::optional<std::size_t> authority;
@@ -198,6 +195,7 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                     continue;
                 }
                 if (d >= th.saturated_dn) {
+                    saturated_bound = std::max(saturated_bound, d / e);
                     continue;
                 }
                 if (kept.empty() || !o.motion_rejection) {
@@ -253,9 +251,7 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                 px.value = fb_x;
                 px.validity = Validity::underexposed_all;
             } else {
-                const auto& f = frames[shortest];
-                px.value = o.thresholds.scaled_to(f.white_level_dn).saturated_dn /
-                           (exposure_factor(f.settings) * c.vignetting_at(f.settings.f_number, rho));
+                px.value = saturated_bound;
                 px.validity = Validity::saturated_all;
             }
         }

@@ -19,7 +19,8 @@ namespace skyprobe {
 // Per-pixel validity, stored as its own EXR channel ("validity", half floats holding these integer codes).
 enum class Validity : std::uint8_t {
     valid = 0,             // at least one sample inside [underexposed, saturated]
-    saturated_all = 1,     // saturated in every frame: the value is a lower bound (shortest frame)
+    saturated_all = 1,     // saturated in every frame: the value is a lower bound, the largest
+                           // (raw − black)/exposure over the frames (normally the shortest frame's)
     underexposed_all = 2,  // underexposed in every frame: the longest frame's (noisy) estimate
     outside_image = 3,     // outside the fisheye image circle / below the horizon mask: zero
 };
