@@ -100,6 +100,8 @@ TEST(BenchMetrics, IntegralsAreScoredAgainstTheSampledTruthWithTheSamplingApart)
     ASSERT_TRUE(m.ghi_sampling_err.has_value());
     EXPECT_NEAR(*m.ghi_sampling_err, -0.05, 1e-6);
     EXPECT_NEAR(m.sky_rel_rms, 0.05, 1e-12);
+    ASSERT_TRUE(m.sky_sampling_rel_rms.has_value()) << "the floor a perfect merge reaches";
+    EXPECT_NEAR(*m.sky_sampling_rel_rms, 0.05, 1e-12);
     // The scene's truth itself, scored as a probe: the sampled truth's deficit is now its error.
     const auto t = score_luminance(truth, nullptr, truth, sampled, cal, kSun);
     EXPECT_NEAR(*t.sun_energy_err, 1.0 / 0.95 - 1.0, 1e-6);
@@ -109,6 +111,7 @@ TEST(BenchMetrics, IntegralsAreScoredAgainstTheSampledTruthWithTheSamplingApart)
     EXPECT_FALSE(plain.sun_sampling_err.has_value());
     EXPECT_NEAR(plain.ghi_err, 0.05, 1e-6);
     EXPECT_FALSE(plain.ghi_sampling_err.has_value());
+    EXPECT_FALSE(plain.sky_sampling_rel_rms.has_value());
     EXPECT_EQ(plain.sun_energy_sampled_lux, 0.0);
 }
 

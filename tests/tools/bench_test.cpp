@@ -139,6 +139,8 @@ TEST_F(BenchQuick, SunAndGhiAreScoredAgainstTheSampledTruthWithTheSamplingInItsO
     const auto header = read_csv(*dir_ / "bench.csv").front();
     EXPECT_NE(std::find(header.begin(), header.end(), "sun_sampling_err"), header.end());
     EXPECT_NE(std::find(header.begin(), header.end(), "ghi_sampling_err"), header.end());
+    EXPECT_NE(std::find(header.begin(), header.end(), "sky_sampling_rel_rms"), header.end());
+    EXPECT_NE(run_->output.find("| sky rel RMS % | sky sampling RMS % |"), std::string::npos);
     int with_sun = 0;
     const auto j = report();
     for (const auto& row : j["rows"]) {
@@ -160,6 +162,10 @@ TEST_F(BenchQuick, SunAndGhiAreScoredAgainstTheSampledTruthWithTheSamplingInItsO
         ASSERT_GT(ghi_sampled, 0.0);
         EXPECT_NEAR(row["ghi_err"].get<double>(), std::abs(ghi_probe - ghi_sampled) / ghi_sampled, 1e-12);
         EXPECT_NEAR(row["ghi_sampling_err"].get<double>(), (ghi_sampled - ghi_truth) / ghi_truth, 1e-12);
+        if (row["scored_pixels"].get<long long>() > 0) {
+            ASSERT_TRUE(row["sky_sampling_rel_rms"].is_number());
+            EXPECT_GE(row["sky_sampling_rel_rms"].get<double>(), 0.0);
+        }
     }
     EXPECT_GE(with_sun, 4);
 }

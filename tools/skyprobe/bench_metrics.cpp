@@ -198,7 +198,7 @@ SkyMetrics score(const std::vector<double>& probe_in, const std::vector<std::uin
     // its integrals lower bounds), the truth is valid wherever the probe is scored.
     std::vector<double> probe_lum(probe_in.size(), 0.0);
     std::vector<std::uint8_t> probe_codes = outside, truth_codes = outside;
-    NeumaierSum sq, no_sample_sq;
+    NeumaierSum sq, no_sample_sq, sampling_sq;
     std::vector<double> abs_err;
     for (int y = 0; y < cal.height_px; ++y) {
         for (int x = 0; x < cal.width_px; ++x) {
@@ -224,6 +224,10 @@ SkyMetrics score(const std::vector<double>& probe_in, const std::vector<std::uin
             const double e = relative_difference(p, truth[i]);
             if (v == code(Validity::valid)) {
                 sq.add(e * e);
+                if (sampled) {
+                    const double es = relative_difference((*sampled)[i], truth[i]);
+                    sampling_sq.add(es * es);
+                }
                 abs_err.push_back(e);
             } else {
                 no_sample_sq.add(e * e);
@@ -234,6 +238,7 @@ SkyMetrics score(const std::vector<double>& probe_in, const std::vector<std::uin
     m.scored_pixels = abs_err.size();
     if (!abs_err.empty()) {
         m.sky_rel_rms = std::sqrt(sq.value() / static_cast<double>(abs_err.size()));
+        if (sampled) m.sky_sampling_rel_rms = std::sqrt(sampling_sq.value() / static_cast<double>(abs_err.size()));
         const auto k = static_cast<std::size_t>(std::floor(0.99 * static_cast<double>(abs_err.size() - 1)));
         std::nth_element(abs_err.begin(), abs_err.begin() + static_cast<std::ptrdiff_t>(k), abs_err.end());
         m.sky_rel_p99 = abs_err[k];

@@ -25,6 +25,11 @@ struct SkyMetrics {
     // Over the sky pixels with a valid sample (validity == valid, finite), the sun's 5 degrees excluded:
     double sky_rel_rms = 0.0;  // RMS of (probe - truth) / truth
     double sky_rel_p99 = 0.0;  // 99th percentile of |probe - truth| / truth
+    // The same RMS for the CFA-sampled truth over the same pixels: the floor a perfect merge reaches at
+    // this size (the demosaic's colour aliasing at sharp cloud edges). The sky error itself stays
+    // against the scene's truth, so tools with their own demosaic are scored alike. Empty: no sampled
+    // truth, or no valid sky sample.
+    std::optional<double> sky_sampling_rel_rms;
     // Integrals (hdr/integrals.hpp) over every scored sky pixel, flagged ones included:
     // |E_probe - E_sampled| / E_sampled over the disc + 5 deg, against the CFA-sampled truth
     // (developed_truth) when the score has one, else against the scene's truth: what the merge and the

@@ -46,20 +46,22 @@ std::string optional_csv(const std::optional<double>& v) { return v ? fmt("%.9g"
 std::string markdown_table(const std::vector<BenchRow>& rows) {
     std::ostringstream out;
     out << "| scene | strategy | merge | frames | capture s | analysis ms | merge ms | demosaic ms | write ms | cpu ms "
-           "| peak MiB | sky rel RMS % | sky rel p99 % | sun energy err % | sun sampling err % | GHI err % "
+           "| peak MiB | sky rel RMS % | sky sampling RMS % | sky rel p99 % | sun energy err % | sun sampling err % | "
+           "GHI err % "
            "| GHI sampling err % | no-sample % "
            "| no-sample RMS % | flags |\n"
-        << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
+        << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
     for (const auto& r : rows) {
         out << "| " << r.scene << " | " << r.strategy << " | " << r.merge << " | " << r.frames << " | "
             << fmt("%.2f", r.capture_seconds) << " | " << fmt("%.1f", r.cpu_ms.analysis) << " | "
             << fmt("%.1f", r.cpu_ms.merge) << " | " << fmt("%.1f", r.cpu_ms.demosaic) << " | "
             << fmt("%.1f", r.cpu_ms.write) << " | " << fmt("%.1f", r.cpu_ms.total()) << " | "
             << fmt("%.0f", r.peak_memory_mib) << " | " << optional_pct(sky_rms(r.metrics)) << " | "
-            << optional_pct(sky_p99(r.metrics)) << " | " << optional_pct(r.metrics.sun_energy_err) << " | "
-            << optional_pct(r.metrics.sun_sampling_err) << " | " << fmt("%.3f", 100.0 * r.metrics.ghi_err) << " | "
-            << optional_pct(r.metrics.ghi_sampling_err) << " | " << fmt("%.4f", 100.0 * r.metrics.no_sample_fraction)
-            << " | " << optional_pct(no_sample_rms(r.metrics)) << " | " << join(r.flags, " ") << " |\n";
+            << optional_pct(r.metrics.sky_sampling_rel_rms) << " | " << optional_pct(sky_p99(r.metrics)) << " | "
+            << optional_pct(r.metrics.sun_energy_err) << " | " << optional_pct(r.metrics.sun_sampling_err) << " | "
+            << fmt("%.3f", 100.0 * r.metrics.ghi_err) << " | " << optional_pct(r.metrics.ghi_sampling_err) << " | "
+            << fmt("%.4f", 100.0 * r.metrics.no_sample_fraction) << " | " << optional_pct(no_sample_rms(r.metrics))
+            << " | " << join(r.flags, " ") << " |\n";
     }
     return out.str();
 }
@@ -89,7 +91,8 @@ std::string markdown_table(const DaySummary& day) {
 std::string csv(const std::vector<BenchRow>& rows) {
     std::ostringstream out;
     out << "scene,strategy,merge,frames,capture_seconds,cpu_ms_analysis,cpu_ms_merge,cpu_ms_demosaic,cpu_ms_write,"
-           "cpu_ms_total,peak_memory_mib,sky_rel_rms,sky_rel_p99,sun_energy_err,sun_sampling_err,ghi_err,"
+           "cpu_ms_total,peak_memory_mib,sky_rel_rms,sky_sampling_rel_rms,sky_rel_p99,sun_energy_err,sun_sampling_err,"
+           "ghi_err,"
            "ghi_sampling_err,no_sample_fraction,"
            "no_sample_rel_rms,sky_pixels,saturated_pixels,underexposed_pixels,non_finite_pixels,flags\n";
     for (const auto& r : rows) {
@@ -98,12 +101,12 @@ std::string csv(const std::vector<BenchRow>& rows) {
             << fmt("%.6g", r.cpu_ms.merge) << ',' << fmt("%.6g", r.cpu_ms.demosaic) << ','
             << fmt("%.6g", r.cpu_ms.write) << ',' << fmt("%.6g", r.cpu_ms.total()) << ','
             << fmt("%.6g", r.peak_memory_mib) << ',' << optional_csv(sky_rms(r.metrics)) << ','
-            << optional_csv(sky_p99(r.metrics)) << ',' << optional_csv(r.metrics.sun_energy_err) << ','
-            << optional_csv(r.metrics.sun_sampling_err) << ',' << fmt("%.9g", r.metrics.ghi_err) << ','
-            << optional_csv(r.metrics.ghi_sampling_err) << ',' << fmt("%.9g", r.metrics.no_sample_fraction) << ','
-            << optional_csv(no_sample_rms(r.metrics)) << ',' << r.metrics.sky_pixels << ','
-            << r.metrics.saturated_pixels << ',' << r.metrics.underexposed_pixels << ',' << r.metrics.non_finite_pixels
-            << ',' << join(r.flags, ";") << '\n';
+            << optional_csv(r.metrics.sky_sampling_rel_rms) << ',' << optional_csv(sky_p99(r.metrics)) << ','
+            << optional_csv(r.metrics.sun_energy_err) << ',' << optional_csv(r.metrics.sun_sampling_err) << ','
+            << fmt("%.9g", r.metrics.ghi_err) << ',' << optional_csv(r.metrics.ghi_sampling_err) << ','
+            << fmt("%.9g", r.metrics.no_sample_fraction) << ',' << optional_csv(no_sample_rms(r.metrics)) << ','
+            << r.metrics.sky_pixels << ',' << r.metrics.saturated_pixels << ',' << r.metrics.underexposed_pixels << ','
+            << r.metrics.non_finite_pixels << ',' << join(r.flags, ";") << '\n';
     }
     return out.str();
 }
@@ -123,6 +126,7 @@ nlohmann::json to_json(const BenchRow& r) {
               {"total", r.cpu_ms.total()}}},
             {"peak_memory_mib", r.peak_memory_mib},
             {"sky_rel_rms", optional_json(sky_rms(m))},
+            {"sky_sampling_rel_rms", optional_json(m.sky_sampling_rel_rms)},
             {"sky_rel_p99", optional_json(sky_p99(m))},
             {"sun_energy_err", optional_json(m.sun_energy_err)},
             {"sun_sampling_err", optional_json(m.sun_sampling_err)},
