@@ -3,12 +3,25 @@
 # pfshdrcalibrate and by HDRMerge (Debian packages), each scored against the simulator's truth with
 # the bench's own metrics (`skyprobe bench --score`), one Markdown table of time and error.
 #
-#   bench/peers.sh [--build DIR] [--out DIR] [--size WxH] [--scenes "a b ..."] [--strategy NAME]
-#                  [--threads N] [--cpus LIST] [--repeat R] [--tools "skyprobe pfshdrcalibrate hdrmerge"]
+#   bench/peers.sh [--build DIR] [--merge-build DIR] [--out DIR] [--size WxH] [--scenes "a b ..."] [--strategy NAME]
+#                  [--threads N] [--cpus LIST] [--repeat R]
+#                  [--tools "skyprobe skyprobe-full pfshdrcalibrate hdrmerge"]
+#
+# --build's skyprobe simulates the frames and scores every output; --merge-build's (default the same)
+# runs `skyprobe merge`: a merge change is then compared before/after on the same frames and scorer.
 #
 # Relative-unit outputs (pfshdrcalibrate, HDRMerge) get one global scale fit and the lens's f/4
 # vignetting divided out (a user would flat-field); skyprobe's probe is scored as written (cd/m²),
 # with its validity channel (pixels without a valid sample are counted, not scored).
+#
+# Footprint: everything is scored on the production probe's half-size grid. The probe (and HDRMerge's
+# DNG, developed by the production demosaic) has one 2x2 CFA quad per pixel. pfshdrcalibrate's image
+# is demosaiced at full size by dcraw_emu (AHD), and the scorer box-averages each 2x2 of it onto the
+# grid: a scored pixel then also mixes samples interpolated from the neighbouring quads, a low-pass
+# that lowers the noise on a smooth sky (overcast, 1 frame, 1200x800: 0.738% sky RMS, against 0.943%
+# with dcraw_emu's own half-size output), so a noise-bound row compares demosaics, not merges.
+# `skyprobe-full` gives ours the same footprint: `skyprobe merge --demosaic full`, its RGB scored
+# exactly as pfshdrcalibrate's is (box-averaged, no validity channel, no scale fit), timed like the rest.
 #
 # Times: wall and CPU (user + sys) seconds of each tool from the DNGs on disk to its output file,
 # the median of R runs. Every tool, and the baseline, runs pinned to the same N CPUs with
@@ -26,6 +39,7 @@ set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build="$here/build"
+merge_build=""
 out="$here/out/peers"
 size="5616x3744"
 scenes="clear_high_sun clear_low_sun overcast twilight sun_behind_cloud"
@@ -33,10 +47,11 @@ strategy="paper"
 threads=1
 cpus=""
 repeat=3
-tools="skyprobe pfshdrcalibrate hdrmerge"
+tools="skyprobe skyprobe-full pfshdrcalibrate hdrmerge"
 while [ $# -gt 0 ]; do
   case "$1" in
     --build) build=$2; shift 2 ;;
+    --merge-build) merge_build=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
     --size) size=$2; shift 2 ;;
     --scenes) scenes=$2; shift 2 ;;
@@ -50,7 +65,9 @@ while [ $# -gt 0 ]; do
 done
 case "$threads" in '' | *[!0-9]* | 0) echo "peers.sh: --threads must be a positive integer" >&2; exit 2 ;; esac
 for t in $tools; do
-  case "$t" in skyprobe | pfshdrcalibrate | hdrmerge) ;; *) echo "peers.sh: unknown tool $t" >&2; exit 2 ;; esac
+  case "$t" in skyprobe | skyprobe-full | pfshdrcalibrate | hdrmerge) ;;
+    *) echo "peers.sh: unknown tool $t" >&2; exit 2 ;;
+  esac
 done
 case "$repeat" in '' | *[!0-9]* | 0) echo "peers.sh: --repeat must be a positive integer" >&2; exit 2 ;; esac
 [ "$threads" -le "$(nproc)" ] || { echo "peers.sh: --threads $threads exceeds the $(nproc) CPUs here" >&2; exit 2; }
@@ -58,12 +75,15 @@ case "$repeat" in '' | *[!0-9]* | 0) echo "peers.sh: --repeat must be a positive
 taskset -cp "${cpus:-0-$((threads - 1))}" $$ >/dev/null
 export OMP_NUM_THREADS=$threads
 skyprobe="$build/daemon/skyprobe"
-[ -x "$skyprobe" ] || { echo "peers.sh: $skyprobe not built (cmake --build $build --target skyprobe)" >&2; exit 2; }
+merger="${merge_build:-$build}/daemon/skyprobe"
+for b in "$skyprobe" "$merger"; do
+  [ -x "$b" ] || { echo "peers.sh: $b not built (cmake --build $(dirname "$(dirname "$b")") --target skyprobe)" >&2; exit 2; }
+done
 
 # The peers come from Debian: pfstools (pfshdrcalibrate), libraw-bin (dcraw_emu, which pfstools'
-# own raw reader calls), hdrmerge.
+# own raw reader calls), hdrmerge; openimageio-tools (oiiotool) strips the full-size probe's validity.
 missing=()
-for p in pfstools libraw-bin hdrmerge python3; do
+for p in pfstools libraw-bin hdrmerge python3 openimageio-tools; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 if [ ${#missing[@]} -gt 0 ]; then
@@ -112,11 +132,15 @@ hdrmerge_merge() {  # DIR
     hdrmerge -o "$1/hdrmerge.dng" -b 32 --no-align --no-crop -p none "$1"/frames/*.dng
 }
 
-ours_start() { "$skyprobe" merge --help; }
+ours_start() { "$merger" merge --help; }
 hdrmerge_start() { QT_QPA_PLATFORM=offscreen XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-/tmp} hdrmerge --help; }
 
 ours_merge() {  # DIR (stdout: skyprobe's JSON, with cpu_ms per stage)
-  "$skyprobe" merge "$1"/frames/*.dng --calibration "$1/calibration.json" --out "$1/skyprobe.exr"
+  "$merger" merge "$1"/frames/*.dng --calibration "$1/calibration.json" --out "$1/skyprobe.exr"
+}
+
+ours_full_merge() {  # DIR: the full-size probe (scored like the peers' full-size images)
+  "$merger" merge "$1"/frames/*.dng --calibration "$1/calibration.json" --out "$1/skyprobe-full.exr" --demosaic full
 }
 
 merge_stage_s() {  # DIR: the merge stage's elapsed seconds from the last `skyprobe merge` run's JSON
@@ -160,6 +184,11 @@ for scene in $scenes; do
         timed "$dir/skyprobe.start.seconds" ours_start
         timed "$dir/skyprobe.seconds" ours_merge "$dir"
         score "$dir" skyprobe "$dir/skyprobe.exr" ;;
+      skyprobe-full)
+        timed "$dir/skyprobe-full.seconds" ours_full_merge "$dir"
+        # Its RGB alone, so that the scorer treats it as it treats the peers' images (not timed).
+        oiiotool "$dir/skyprobe-full.exr" --ch R,G,B -o "$dir/skyprobe-full-rgb.exr"
+        score "$dir" skyprobe-full "$dir/skyprobe-full-rgb.exr" ;;
       pfshdrcalibrate)
         timed "$dir/pfshdrcalibrate.seconds" pfs_merge "$dir"
         score "$dir" pfshdrcalibrate "$dir/pfshdrcalibrate.exr" --fit-scale --flat-field-f-number 4 ;;
