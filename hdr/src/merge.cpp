@@ -399,7 +399,11 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
         }
         // Saturated lanes: the largest clipped reading / e as the lower bound (scalar: step_pixel).
         // The lanes are disjoint from the underexposed ones above, so the order of the two is free.
-        const __m256i sat_bound = _mm256_and_si256(sat, not_under_seen);
+        // Lanes with an accepted sample are skipped: outside the sun's region (the only pixels this
+        // kernel sees) a count never returns to zero, so their bound is never read, and long frames
+        // shot after the sky's bulk saturate mostly such pixels.
+        const __m256i no_sample = _mm256_cmpeq_epi32(_mm256_and_si256(nf, v_count_mask), v_zero);
+        const __m256i sat_bound = _mm256_and_si256(_mm256_and_si256(sat, not_under_seen), no_sample);
         if (!_mm256_testz_si256(sat_bound, sat_bound)) {
             const __m256 fbx = _mm256_loadu_ps(a.fb_x + i);
             const __m256i first = _mm256_cmpeq_epi32(_mm256_and_si256(nf, v_sat_bit), v_zero);
