@@ -54,6 +54,12 @@ void StrategyLimits::validate() const {
     if (!(predictive_margin_stops >= 0.0) || predictive_margin_stops > 3.0) {
         fail("predictive_margin_stops must be in [0, 3]");
     }
+    if (!(predictive_shadow_target_stops_below_saturation > 0.0) ||
+        predictive_shadow_target_stops_below_saturation > 16.0) {
+        // 0 would plan the dim sky at saturation (no valid sample); beyond 16 stops it lies below any
+        // raw threshold of a 16-bit camera.
+        fail("predictive_shadow_target_stops_below_saturation must be in (0, 16]");
+    }
     if (predictive_max_gap.count() <= 0) fail("predictive_max_gap must be positive");
     if (!(shortest_wide_shutter_s > 0.0)) fail("shortest_wide_shutter_s must be positive");
 }

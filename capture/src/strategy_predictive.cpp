@@ -3,9 +3,19 @@
 // A frame at exposure factor E records radiance L (DN per unit exposure factor) as L·E DN, and is
 // usable between the underexposure and saturation thresholds. The plan is the fewest frames 3 stops
 // apart whose shortest keeps the brightest radiance (the sun's peak when it was measured, else the
-// high percentile) below saturated_dn and whose longest lifts the low percentile above
-// underexposed_dn, each with predictive_margin_stops of headroom (the sky moves between probes);
-// slack left over by rounding to whole 3-stop steps goes to the long end (see plan_exposure_factors).
+// high percentile) below saturated_dn/2^predictive_margin_stops (the sky moves between probes) and
+// whose longest lifts the low percentile to the shadow end: above underexposed_dn·2^margin, and up
+// to the noise target saturated_dn/2^predictive_shadow_target_stops_below_saturation (saturated_dn/8
+// by default, the best sample 3-stop spacing guarantees every pixel between two frames), within
+// max_exposure_s. Slack left over by rounding to whole 3-stop steps goes to the long end (see
+// plan_exposure_factors).
+//
+// The noise target, measured with `skyprobe bench --day 2026-06-21 --interval 600` (600x400, clear,
+// 92 probes each; one build, predictive ÷ paper): without it frames 0.957, capture time 0.920, sky
+// RMS 1.206, sun energy error 0.813; with it 1.019, 1.018, 0.880, 0.993. The sky's noise is
+// matched and beaten, at the cost of the frame the plan saved by not metering: at midday and in
+// the afternoon both take 7 frames, around sunrise and sunset predictive takes more (02 and 13 UTC:
+// 39 and 40 against 35).
 //
 // Order: the first frame is the planned one whose usable window is centred nearest the sky's bulk
 // (the geometric mean of the summary's low and high percentiles), then the longer frames toward
@@ -21,7 +31,10 @@
 // On a clear day the shorter-first order left the dim sky to a 2 s frame 43 s after the first.
 //
 // Frames are checked as they arrive, with the `paper` rules:
-//  * a frame no longer underexposed → the longer frames planned after it are not needed;
+//  * a frame no longer underexposed where the summary expected underexposure → the sky is brighter
+//    than planned and the longer frames planned after it are not needed (a frame that came out as
+//    expected keeps them: they are there for the noise target, which the frame's analysis does
+//    not measure);
 //  * the longest frame still underexposed → extend longer in ×8 steps;
 //  * a frame not saturated → the shorter frames planned after it are not needed;
 //  * the shortest frame still saturated → extend shorter at the narrow aperture in ÷8 steps.
@@ -39,19 +52,35 @@
 
 namespace skyprobe::strategy_detail {
 
+double shadow_end_dn(const StrategyLimits& limits, const ExposureThresholds& scaled) {
+    // The underexposure rule keeps its margin: missing it costs an extension frame. The noise target
+    // does not: a sky a quarter stop dimmer than planned lands a quarter stop below it, no frame is
+    // added, and the noise rises by an eighth of a stop.
+    const double under_with_margin_dn = scaled.underexposed_dn * std::exp2(limits.predictive_margin_stops);
+    const double noise_target_dn =
+        scaled.saturated_dn * std::exp2(-limits.predictive_shadow_target_stops_below_saturation);
+    return std::max(under_with_margin_dn, noise_target_dn);
+}
+
+double longest_needed_factor(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
+                             const StrategyLimits& limits, int white_level_dn) {
+    const double low = std::max(summary.low_dn_per_exposure, 1e-300);
+    const double shadow_dn = shadow_end_dn(limits, limits.thresholds.scaled_to(white_level_dn));
+    return std::clamp(shadow_dn / low, ladder.min_exposure_factor(), ladder.max_exposure_factor());
+}
+
 std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
                                           const StrategyLimits& limits, int white_level_dn) {
     const double margin = std::exp2(limits.predictive_margin_stops);
     const ExposureThresholds thresholds = limits.thresholds.scaled_to(white_level_dn);
-    const double sat_dn = thresholds.saturated_dn, under_dn = thresholds.underexposed_dn;
-    const double low = std::max(summary.low_dn_per_exposure, 1e-300);
+    const double sat_dn = thresholds.saturated_dn;
     const double brightest = std::max(summary.high_dn_per_exposure, summary.peak_dn_per_exposure);
     const double min_f = ladder.min_exposure_factor(), max_f = ladder.max_exposure_factor();
     // The shortest frame may be no longer than `shortest`, the longest no shorter than `longest`;
     // neither can leave the camera's range (the verification flags what that costs). A peak that
     // saturated every frame is only a lower bound: plan the shortest frame the camera has.
     const double shortest = summary.peak_is_lower_bound ? min_f : std::clamp(sat_dn / margin / brightest, min_f, max_f);
-    const double longest = std::clamp(under_dn * margin / low, min_f, max_f);
+    const double longest = longest_needed_factor(summary, ladder, limits, white_level_dn);
     // The sky's error is shot-noise limited, so every frame gets as much light as its window allows:
     // one frame at the longest factor that keeps the brightest below saturation, and the slack left
     // by rounding to whole 3-stop steps all at the long end (the dim sky), none at the short end.
@@ -165,6 +194,9 @@ void PredictiveStrategy::replan_for_white_level(int white_level_dn) {
     // a plan's (longer first, then shorter). A step clamped at the camera's range is kept only while it still
     // extends the range by kMinUsefulExtensionStops, as for any extension.
     const std::vector<double> replanned = plan_exposure_factors(*summary_, ladder_, limits_, white_level_dn);
+    // The long side aims at what the dim sky needs, not at the plan's longest: that one carries the
+    // rounding slack of a plan anchored at the sun, and these steps start from the first frame.
+    const double longest_needed = longest_needed_factor(*summary_, ladder_, limits_, white_level_dn);
     spdlog::info("event=strategy_replan strategy=predictive reason=white_level planned_for={} camera={}",
                  planned_white_level_dn_, white_level_dn);
     planned_white_level_dn_ = white_level_dn;
@@ -178,7 +210,7 @@ void PredictiveStrategy::replan_for_white_level(int white_level_dn) {
         shorter_.push_back(f);
         covered = snapped;
     }
-    for (double f = record_.longest_factor(), covered = f; f < replanned.back() / tolerance;) {
+    for (double f = record_.longest_factor(), covered = f; f < longest_needed / tolerance;) {
         f = std::min(f * 8.0, ladder_.max_exposure_factor());
         const double snapped = ladder_.at(ladder_.aperture_for(f), f).exposure_factor;
         if (std::log2(snapped / covered) < kMinUsefulExtensionStops) break;
@@ -202,13 +234,26 @@ void PredictiveStrategy::close_sun_side(bool saturated, double ideal_factor) {
     }
 }
 
-void PredictiveStrategy::close_shadow_side(bool underexposed, double ideal_factor) {
+bool PredictiveStrategy::plan_expected_underexposed(double exposure_factor) const {
+    // Against the threshold itself, not with the plan's headroom: a frame whose dim sky the summary
+    // puts just above underexposed_dn (592 DN at a clear noon, f/4 1/2 s) is expected to come out
+    // as it does, and the noise target's longer frame after it must not be dropped.
+    const ExposureThresholds scaled = limits_.thresholds.scaled_to(planned_white_level_dn_);
+    return summary_->low_dn_per_exposure * exposure_factor < scaled.underexposed_dn;
+}
+
+void PredictiveStrategy::close_shadow_side(bool underexposed, double ideal_factor, bool expected_underexposed) {
     if (!underexposed) {
-        // All sky is already above the underexposure threshold: longer frames add nothing.
-        if (!longer_.empty()) {
-            spdlog::debug("event=strategy_prune strategy=predictive side=long skipped={}", longer_.size());
+        // No sky underexposed. When the plan expected some, the sky is brighter than the summary said
+        // and the longer frames were sized for a darker sky: they are dropped. When the plan expected
+        // none, the longer frames are there for the noise target (the frame's analysis cannot tell
+        // whether the dim sky already reaches it): the plan goes on.
+        if (expected_underexposed) {
+            if (!longer_.empty()) {
+                spdlog::debug("event=strategy_prune strategy=predictive side=long skipped={}", longer_.size());
+            }
+            longer_.clear();
         }
-        longer_.clear();
     } else if (longer_.empty()) {
         extending_long_ = true;
         long_ideal_factor_ = ideal_factor * 8.0;
@@ -235,7 +280,8 @@ void PredictiveStrategy::observe(const RawFrame& frame, const FrameAnalysis& ana
         case Pending::first:
             first_taken_ = true;
             close_sun_side(analysis.saturated, pending_ideal_factor_);
-            close_shadow_side(analysis.underexposed, pending_ideal_factor_);
+            close_shadow_side(analysis.underexposed, pending_ideal_factor_,
+                              plan_expected_underexposed(exposure_factor(frame.settings)));
             break;
         case Pending::shorter:
             // Toward the sun only: this frame's underexposure is the longer frames' business.
@@ -243,7 +289,8 @@ void PredictiveStrategy::observe(const RawFrame& frame, const FrameAnalysis& ana
             break;
         case Pending::longer:
             // Away from the sun only: its saturation (the sun, bright clouds) the shorter frames hold.
-            close_shadow_side(analysis.underexposed, pending_ideal_factor_);
+            close_shadow_side(analysis.underexposed, pending_ideal_factor_,
+                              plan_expected_underexposed(exposure_factor(frame.settings)));
             break;
         case Pending::short_extension:
             short_ideal_factor_ /= 8.0;

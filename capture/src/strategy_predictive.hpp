@@ -11,6 +11,16 @@
 
 namespace skyprobe::strategy_detail {
 
+// The DN the plan's longest frame lifts the summary's low percentile to: the larger of
+// underexposed_dn·2^predictive_margin_stops and the noise target, saturated_dn shifted down by
+// predictive_shadow_target_stops_below_saturation. `scaled` are the thresholds at the camera's white level.
+double shadow_end_dn(const StrategyLimits& limits, const ExposureThresholds& scaled);
+
+// The exposure factor that lifts the summary's low percentile to shadow_end_dn, within the camera's
+// range and max_exposure_s.
+double longest_needed_factor(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
+                             const StrategyLimits& limits, int white_level_dn);
+
 // The planned exposure factors, ascending (see strategy_predictive.cpp for the rule), for a
 // camera with `white_level_dn`: the thresholds are limits.thresholds.scaled_to(white_level_dn).
 std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
@@ -41,7 +51,9 @@ private:
     PlannedFrame planned_frame(double ideal_factor, Pending kind);
     // After a frame at `ideal_factor`: what it says about the frames still planned on its side.
     void close_sun_side(bool saturated, double ideal_factor);
-    void close_shadow_side(bool underexposed, double ideal_factor);
+    // `expected_underexposed`: the summary's low percentile falls below underexposed_dn at that frame.
+    void close_shadow_side(bool underexposed, double ideal_factor, bool expected_underexposed);
+    bool plan_expected_underexposed(double exposure_factor) const;
 
     std::optional<SkyRadianceSummary> summary_;
     int planned_white_level_dn_ = 0;  // the white level the plan's thresholds were scaled to

@@ -356,23 +356,34 @@ TEST(PredictiveStrategy, PlansTheFewestFramesThreeStopsApartFromTheSummary) {
     const auto caps = standard_camera();
     // Sky from 4e5 to 2e6, sun 1.5e10: with a quarter stop of margin the shortest frame should keep
     // the sun under 9000/2^0.25 (factor ≤ 5.0e-7; the camera's shortest, f/16 1/8000 s, is 4.88e-7)
-    // and the longest lift 4e5 above 500·2^0.25 (factor ≥ 1.49e-3): 11.6 stops → 4 steps, 5 frames.
+    // and the longest lift 4e5 to the noise target 9000/8 = 1125 DN (factor ≥ 2.81e-3): 12.5 stops
+    // → 5 steps, 6 frames.
     const Scene scene{4.0e5, 1.5e10};
     auto s = predictive(summary_of({4.0e5, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1)));
     const auto taken = run(*s, scene, caps);
-    ASSERT_EQ(taken.size(), 5u);
+    ASSERT_EQ(taken.size(), 6u);
     for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
     for (const auto& t : taken) EXPECT_FALSE(t.metered);
-    // The longest frame (factor 2e-3, f/16 1/2 s) holds the whole sky, 4e5 to 2e6: it goes first,
-    // then each frame 3 stops shorter, toward the sun.
-    EXPECT_DOUBLE_EQ(exposure_factor(taken.front().settings), exposure_factor(longest_of(taken).settings));
-    for (std::size_t i = 1; i < taken.size(); ++i) EXPECT_NEAR(stops_between(taken[i - 1], taken[i]), -3.0, 0.5) << i;
+    // The frame at factor 2e-3 (f/16 1/2 s) holds the whole sky, 4e5 to 2e6: it goes first, then
+    // the one 3 stops longer (the noise target's), then each frame 3 stops shorter, toward the sun.
+    EXPECT_FALSE(judge(scene, taken.front().settings, {}).underexposed);
+    EXPECT_FALSE(judge({4.0e5, 2.0e6}, taken.front().settings, {}).saturated);
+    EXPECT_NEAR(stops_between(taken[0], taken[1]), 3.0, 0.5);
+    EXPECT_DOUBLE_EQ(exposure_factor(taken[1].settings), exposure_factor(longest_of(taken).settings));
+    EXPECT_NEAR(stops_between(taken[0], taken[2]), -3.0, 0.5);
+    for (std::size_t i = 3; i < taken.size(); ++i) EXPECT_NEAR(stops_between(taken[i - 1], taken[i]), -3.0, 0.5) << i;
     EXPECT_FALSE(judge(scene, shortest_of(taken).settings, {}).saturated);
-    EXPECT_FALSE(judge(scene, longest_of(taken).settings, {}).underexposed);
+    EXPECT_GE(scene.low * exposure_factor(longest_of(taken).settings), 9000.0 / 8.0);
     EXPECT_TRUE(s->flags().empty());
-    // `paper` needs a metering frame on top: Av, one dark frame, four f/16 frames.
+    // `paper` takes as many: its metering frame, one dark frame, four f/16 frames.
     auto reference = paper(caps);
     EXPECT_EQ(run(*reference, scene, caps).size(), 6u);
+    // With the underexposure rule alone (a target 4 stops below saturation is under it) the longest
+    // frame only lifts 4e5 above 500·2^0.25 (factor ≥ 1.49e-3): 11.6 stops → 4 steps, 5 frames.
+    StrategyLimits underexposure_only;
+    underexposure_only.predictive_shadow_target_stops_below_saturation = 4.0;
+    auto fewer = predictive(summary_of({4.0e5, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1)), underexposure_only);
+    EXPECT_EQ(run(*fewer, scene, caps).size(), 5u);
 }
 
 // Sky from 2e4 to 2e6 (the bulk at their geometric mean, 2e5), sun 1.5e10. Planned: factors
@@ -429,13 +440,15 @@ TEST(PredictiveStrategy, FrameLimitSaysWhichEndIsMissing) {
 TEST(PredictiveStrategy, SkipsTheShorterFramesWhenTheSunIsHidden) {
     const auto caps = standard_camera();
     // Planned for a visible sun; now a cloud hides it and the sky spans only 4e5 to 2e6. The first
-    // frame (the longest) is neither saturated nor underexposed: nothing else is needed.
+    // frame is neither saturated nor underexposed: after it only the noise target's longer frame,
+    // none of the four shorter ones.
     const Scene now{4.0e5, 2.0e6};
     auto s = predictive(summary_of({4.0e5, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1)));
     const auto taken = run(*s, now, caps);
-    ASSERT_EQ(taken.size(), 1u);
+    ASSERT_EQ(taken.size(), 2u);
     EXPECT_FALSE(judge(now, taken[0].settings, {}).saturated);
     EXPECT_FALSE(judge(now, taken[0].settings, {}).underexposed);
+    EXPECT_NEAR(stops_between(taken[0], taken[1]), 3.0, 0.5);
     EXPECT_TRUE(s->flags().empty());
 }
 
@@ -476,6 +489,101 @@ TEST(PredictiveStrategy, GivesEveryFrameAsMuchLightAsItsWindowAllows) {
     EXPECT_GT(bright_dn, saturation_limit_dn * std::exp2(-snap_stops));
 }
 
+// Sky 2e4–2e5 (3.3 stops), no sun. One frame keeps 2e5 under 9000/2^0.25 (factor 0.0378, f/4
+// 0.6 s) and lifts 2e4 to 757 DN: above the underexposure rule's 500·2^0.25 = 595, but below
+// 9000/8 = 1125, the best sample every pixel between two frames 3 stops apart gets. The noise
+// target adds the frame that lifts the dim sky to it: f/4 2 s (3 stops longer, capped at 2 s).
+const SkyRadianceSummary kThreeStopSky = summary_of({2.0e4, 2.0e5}, 2.0e5, kNow - std::chrono::minutes(1));
+constexpr double kNoiseTargetDn = 9000.0 / 8.0;
+
+TEST(PredictiveStrategy, LiftsTheDimSkyToTheNoiseTargetNotJustAboveUnderexposure) {
+    const auto caps = standard_camera();
+    const Scene scene{2.0e4, 2.0e5};
+    auto s = predictive(kThreeStopSky);
+    const auto taken = run(*s, scene, caps);
+    expect_sequence(taken, {{4, 0.6, "plan"}, {4, 2.0, "plan"}});
+    EXPECT_GE(scene.low * exposure_factor(longest_of(taken).settings), kNoiseTargetDn);
+    EXPECT_FALSE(judge(scene, shortest_of(taken).settings, {}).saturated);
+    EXPECT_TRUE(s->flags().empty());
+    // Without the target (at 4 stops below saturation it is under the underexposure rule's 595 DN)
+    // the plan is the one frame, which leaves the dim sky at 757 DN.
+    StrategyLimits without;
+    without.predictive_shadow_target_stops_below_saturation = 4.0;
+    auto old = predictive(kThreeStopSky, without);
+    const auto one = run(*old, scene, caps);
+    expect_sequence(one, {{4, 0.6, "plan"}});
+    EXPECT_LT(scene.low * exposure_factor(one[0].settings), kNoiseTargetDn);
+    EXPECT_FALSE(judge(scene, one[0].settings, {}).underexposed);
+}
+
+TEST(PredictiveStrategy, KeepsTheNoiseFrameWhenTheFirstFrameComesOutAsThePlanExpected) {
+    const auto caps = standard_camera();
+    // Sky 1.4e4–2e5: the first frame (f/4 0.6 s) puts 1.4e4 at 525 DN, above underexposed_dn (so the
+    // summary expects no underexposure) but under its margin (595) and the target (1125). The frame
+    // comes out just so: as expected, so the noise target's 2 s frame is still taken. Had the summary
+    // expected underexposure there, a frame without any would mean a brighter sky than planned.
+    const Scene scene{1.4e4, 2.0e5};
+    auto s = predictive(summary_of(scene, 2.0e5, kNow - std::chrono::minutes(1)));
+    const auto taken = run(*s, scene, caps);
+    expect_sequence(taken, {{4, 0.6, "plan"}, {4, 2.0, "plan"}});
+    EXPECT_FALSE(judge(scene, taken[0].settings, {}).underexposed);
+    EXPECT_TRUE(s->flags().empty());
+}
+
+TEST(PredictiveStrategy, TheNoiseTargetScalesWithTheThresholds) {
+    const auto caps = standard_camera();
+    const Scene scene{2.0e4, 2.0e5};
+    // Saturation at 4500 DN: the same sky in one frame (f/4 0.3 s, factor 0.01875 under 4500/2^0.25)
+    // leaves 2e4 at 375 DN, above 250·2^0.25 = 297 but below 4500/8 = 562.5: a second frame again.
+    StrategyLimits limits;
+    limits.thresholds.underexposed_dn = 250;
+    limits.thresholds.saturated_dn = 4500;
+    auto s = predictive(kThreeStopSky, limits);
+    const auto taken = run(*s, scene, caps, limits.thresholds);
+    ASSERT_EQ(taken.size(), 2u);
+    EXPECT_GE(scene.low * exposure_factor(longest_of(taken).settings), 4500.0 / 8.0);
+    EXPECT_FALSE(judge(scene, shortest_of(taken).settings, limits.thresholds).saturated);
+    // Two stops below saturation instead of three: the dim sky planned at 1125 DN, not 562.5.
+    limits.predictive_shadow_target_stops_below_saturation = 2.0;
+    auto higher = predictive(kThreeStopSky, limits);
+    const auto longer = run(*higher, scene, caps, limits.thresholds);
+    ASSERT_EQ(longer.size(), 2u);
+    EXPECT_GE(scene.low * exposure_factor(longest_of(longer).settings), 4500.0 / 4.0);
+}
+
+TEST(PredictiveStrategy, TheNoiseTargetStopsAtMaxExposureWithoutAFlag) {
+    const auto caps = standard_camera();
+    const Scene scene{2.0e4, 2.0e5};
+    // The target wants f/4 0.9 s (factor 0.05625); max_exposure_s allows 0.8 s. The dim sky is
+    // short of the target (1000 DN) but not underexposed: the plan stops at the cap, and a noise
+    // target missed is no `shadows_underexposed`.
+    StrategyLimits limits;
+    limits.max_exposure_s = 0.8;
+    auto s = predictive(kThreeStopSky, limits);
+    const auto taken = run(*s, scene, caps);
+    expect_sequence(taken, {{4, 0.6, "plan"}, {4, 0.8, "plan"}});
+    EXPECT_LT(scene.low * exposure_factor(longest_of(taken).settings), kNoiseTargetDn);
+    EXPECT_TRUE(s->flags().empty());
+}
+
+TEST(StrategyLimits, ValidationNamesTheNoiseTargetField) {
+    for (const double bad : {0.0, -1.0, 16.5, std::nan("")}) {
+        StrategyLimits limits;
+        limits.predictive_shadow_target_stops_below_saturation = bad;
+        try {
+            limits.validate();
+            FAIL() << "accepted " << bad;
+        } catch (const std::invalid_argument& e) {
+            EXPECT_NE(std::string(e.what()).find("predictive_shadow_target_stops_below_saturation"), std::string::npos)
+                << e.what();
+        }
+        EXPECT_THROW(predictive(kThreeStopSky, limits), std::invalid_argument);
+    }
+    StrategyLimits edge;
+    edge.predictive_shadow_target_stops_below_saturation = 16.0;
+    EXPECT_NO_THROW(edge.validate());
+}
+
 TEST(PredictiveStrategy, ExtendsShorterWhenTheSunComesOut) {
     const auto caps = standard_camera();
     // Planned for an overcast sky; now the sun is out at 1.5e10.
@@ -497,8 +605,9 @@ TEST(PredictiveStrategy, ExtendsShorterWhenTheSunComesOut) {
 
 TEST(PredictiveStrategy, ExtendsLongerWhenTheSkyDarkens) {
     const auto caps = standard_camera();
-    const Scene now{6.0e3, 6.0e4};  // three times darker than planned
-    auto s = predictive(summary_of({2.0e4, 2.0e5}, 2.0e5, kNow - std::chrono::minutes(1)));
+    // Planned as one frame (2.3 stops of sky: its low end sits above the noise target too).
+    const Scene now{1.3e4, 6.5e4};  // three times darker than planned
+    auto s = predictive(summary_of({4.0e4, 2.0e5}, 2.0e5, kNow - std::chrono::minutes(1)));
     const auto taken = run(*s, now, caps);
     ASSERT_GE(taken.size(), 2u);
     EXPECT_EQ(taken.back().reason, "underexposed");
@@ -588,7 +697,7 @@ TEST(PredictiveStrategy, PlansWithThresholdsScaledToTheCamerasWhiteLevel) {
     auto s = predictive(previous);
     const ExposureThresholds scaled = ExposureThresholds{}.scaled_to(4095);
     const auto taken = run(*s, kTwelveBitScene, caps, scaled, 4095);
-    ASSERT_EQ(taken.size(), 5u);
+    ASSERT_EQ(taken.size(), 6u);  // the noise target scales too: 2250/8 DN
     for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
     EXPECT_FALSE(judge(kTwelveBitScene, shortest_of(taken).settings, scaled).saturated);
     EXPECT_FALSE(judge(kTwelveBitScene, longest_of(taken).settings, scaled).underexposed);
@@ -640,7 +749,7 @@ TEST(PredictiveStrategy, FourteenBitCameraWithThresholdsConfiguredForTwelveBits)
     auto s = predictive(previous, limits);
     const Scene scene{4.0e5, 1.5e10};
     const auto taken = run(*s, scene, caps, scaled, 16383);
-    ASSERT_EQ(taken.size(), 5u);  // as for the reference camera: the same sky in 14-bit DN
+    ASSERT_EQ(taken.size(), 6u);  // as for the reference camera: the same sky in 14-bit DN
     EXPECT_FALSE(judge(scene, shortest_of(taken).settings, scaled).saturated);
     EXPECT_FALSE(judge(scene, longest_of(taken).settings, scaled).underexposed);
     EXPECT_FALSE(has_flag(*s, "plan_extended"));
