@@ -11,6 +11,7 @@
 //   fb_x, fb_f  no-sample fallback: the longest underexposed frame's estimate and its exposure_factor;
 //          for a pixel never underexposed, fb_x is instead the largest (y − black)/e over the frames
 //          in which it saturated (its lower bound; fb_f unused). Only one of the two is ever read.
+//          Inside the sun's region an underexposed authority's own reading replaces it (finish()).
 // The AVX2 kernel and the scalar kernel perform the same IEEE operations in the same order (this
 // file is compiled without floating-point contraction), so they agree bit for bit; the tests check.
 #include "skyprobe/hdr/merge.hpp"
@@ -197,11 +198,14 @@ std::uint64_t scalar_row(const Accumulators& a, const std::uint16_t* raw_row, st
 
 // The sun's region. The shortest frame seen so far at a pixel is its authority: only it can see the
 // disc, so what it saw outranks a longer frame's valid sample even when it saw no valid sample itself.
-// A valid estimate that predicts, in the authority's exposure, a value clearly (k·σ) above its
-// underexposure threshold when it read underexposed, or clearly below saturation when it saturated,
-// is the disc (or sky) of another moment: dropped. Without this the pixels the disc crossed between
-// the two shortest frames keep the earlier frame's disc (both frames see it unsaturated), and the
-// merged disc is the union of two positions.
+// A valid estimate is the disc (or sky) of another moment, and dropped, when in the authority's
+// exposure it predicts a mean k·σ away from what the authority read: from its actual reading when
+// that was underexposed (either side: below the floor the reading is noisy but still a measurement
+// of the sun's moment), clearly below saturation when it saturated (a clipped reading is only a
+// lower bound). Without this the pixels the disc crossed between the two shortest frames keep the
+// earlier frame's disc (both frames see it unsaturated), and the merged disc is the union of two
+// positions; and where a cloud dims the region before the shortest frame, the longer frames' valid
+// samples of the brighter moment would stand in for the sun's.
 constexpr std::uint8_t kNoFrame = 0xff;
 enum class SampleClass : std::uint8_t { valid, underexposed, saturated };
 
@@ -209,26 +213,40 @@ struct SunState {
     std::uint8_t* frame = nullptr;  // the authority's frame index, kNoFrame before any
     SampleClass* seen = nullptr;    // what the authority saw
     float* e = nullptr;             // its exposure at this pixel (factor · vignetting)
+    float* d = nullptr;             // its reading, DN above black (read when it was underexposed)
 };
 
 struct FrameTables {  // per frame index
     const float* factor = nullptr;
-    const float* underexposed_dn = nullptr;
     const float* saturated_dn = nullptr;
 };
 
-// Whether a sample the authority read as `seen` (out of range at `limit_dn`) contradicts a predicted
-// mean of predicted_dn with variance var_dn2 in that frame.
-inline bool contradicts(SampleClass seen, float predicted_dn, float var_dn2, float limit_dn, float k2) {
-    const float gap = predicted_dn - limit_dn;
-    const bool beyond = seen == SampleClass::underexposed ? gap > 0.0f : gap < 0.0f;
-    return beyond && gap * gap > k2 * var_dn2;
+// What the authority read, as the contradiction test needs it.
+struct AuthorityReading {
+    SampleClass seen = SampleClass::valid;
+    float d = 0.0f;             // DN above black
+    float saturated_dn = 0.0f;  // its saturation threshold
+};
+
+// Whether the authority's out-of-range reading contradicts a predicted mean of predicted_dn (in its
+// exposure) whose own variance is est_var_dn2. Underexposed: |predicted - d| > k·σ with σ² the
+// reading's noise plus the prediction's. The reading's shot noise is taken at the larger of the
+// prediction and the reading (never below zero), so neither a low reading nor a low prediction
+// makes noise look like motion. Saturated: the prediction clearly (k·σ) below the threshold.
+inline bool contradicts(const AuthorityReading& r, float predicted_dn, float est_var_dn2, const NoiseParams& np) {
+    if (r.seen == SampleClass::underexposed) {
+        const float gap = predicted_dn - r.d;
+        const float shot_dn = std::max(std::max(predicted_dn, r.d), 0.0f);
+        return gap * gap > np.k2 * (shot_dn * np.inv_gain + np.read_var + est_var_dn2);
+    }
+    const float gap = predicted_dn - r.saturated_dn;
+    return gap < 0.0f && gap * gap > np.k2 * (predicted_dn * np.inv_gain + np.read_var + est_var_dn2);
 }
 
 // A new authority that read out of range: drops the accumulated samples it contradicts. Returns
 // how many were dropped.
-inline std::uint64_t drop_contradicted(const Accumulators& a, std::size_t i, float e, SampleClass seen,
-                                       const FrameParams& fp, const NoiseParams& np) {
+inline std::uint64_t drop_contradicted(const Accumulators& a, std::size_t i, float e, const AuthorityReading& r,
+                                       const NoiseParams& np) {
     const std::uint8_t nf = a.nflags[i];
     const std::uint8_t n = nf & kCountMask;
     if (n == 0) return 0;
@@ -237,10 +255,7 @@ inline std::uint64_t drop_contradicted(const Accumulators& a, std::size_t i, flo
     const float xh = sd / se;
     const float predicted = xh * e;
     const float var_est = (xh * se * np.inv_gain + static_cast<float>(n) * np.read_var) / (se * se);
-    const float var = predicted * np.inv_gain + np.read_var + e * e * var_est;
-    const float limit = seen == SampleClass::underexposed ? static_cast<float>(fp.underexposed_dn)
-                                                          : static_cast<float>(fp.saturated_dn);
-    if (!contradicts(seen, predicted, var, limit, np.k2)) return 0;
+    if (!contradicts(r, predicted, e * e * var_est, np)) return 0;
     a.nflags[i] = static_cast<std::uint8_t>(nf & ~kCountMask);
     return n;
 }
@@ -256,24 +271,25 @@ std::uint64_t sun_row(const Accumulators& a, const SunState& ss, std::size_t j0,
         const auto i = static_cast<std::size_t>(acc_shift + x);
         const std::size_t j = j0 + static_cast<std::size_t>(x - x_begin);
         const int y_raw = raw_row[x];
+        const float d = static_cast<float>(y_raw - fp.black_dn);
         const SampleClass seen = y_raw < fp.lo_raw    ? SampleClass::underexposed
                                  : y_raw >= fp.hi_raw ? SampleClass::saturated
                                                       : SampleClass::valid;
         const std::uint8_t authority = ss.frame[j];
         if (authority == kNoFrame || fp.factor < ft.factor[authority]) {
-            if (seen != SampleClass::valid && np.motion) dropped += drop_contradicted(a, i, e, seen, fp, np);
+            if (seen != SampleClass::valid && np.motion) {
+                dropped += drop_contradicted(a, i, e, {seen, d, static_cast<float>(fp.saturated_dn)}, np);
+            }
             ss.frame[j] = fp.index;
             ss.seen[j] = seen;
             ss.e[j] = e;
+            ss.d[j] = d;
         } else if (seen == SampleClass::valid && ss.seen[j] != SampleClass::valid && np.motion) {
-            const float d = static_cast<float>(y_raw - fp.black_dn);
             const float e_auth = ss.e[j];
             const float predicted = d / e * e_auth;
             const float ratio = e_auth / e;
-            const float var = predicted * np.inv_gain + np.read_var + ratio * ratio * (d * np.inv_gain + np.read_var);
-            const float limit =
-                ss.seen[j] == SampleClass::underexposed ? ft.underexposed_dn[authority] : ft.saturated_dn[authority];
-            if (contradicts(ss.seen[j], predicted, var, limit, np.k2)) {
+            const AuthorityReading r{ss.seen[j], ss.d[j], ft.saturated_dn[authority]};
+            if (contradicts(r, predicted, ratio * ratio * (d * np.inv_gain + np.read_var), np)) {
                 ++dropped;
                 continue;
             }
@@ -535,8 +551,8 @@ struct StreamingMerger::State {
     std::vector<std::uint8_t> sun_frame;     // SunState, per region pixel
     std::vector<SampleClass> sun_seen;
     std::vector<float> sun_e;
-    std::array<float, 64> underexposed_table{};  // per frame index, DN above black
-    std::array<float, 64> saturated_table{};
+    std::vector<float> sun_d;
+    std::array<float, 64> saturated_table{};  // per frame index, DN above black
     std::vector<FrameRecordInternal> frames;
     std::optional<CfaPattern> cfa;
     std::optional<UtcTime> reference_time;
@@ -741,6 +757,7 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
         s.sun_frame.assign(region_pixels, kNoFrame);
         s.sun_seen.assign(region_pixels, SampleClass::valid);
         s.sun_e.assign(region_pixels, 0.0f);
+        s.sun_d.assign(region_pixels, 0.0f);
     }
 }
 
@@ -848,10 +865,9 @@ void StreamingMerger::add(const RawFrame& frame) {
     const KeepRank by_factor{fp.factor, s.factor_table.data()};
     s.dt_table[fp.index] = by_time.rank;
     s.factor_table[fp.index] = by_factor.rank;
-    s.underexposed_table[fp.index] = static_cast<float>(fp.underexposed_dn);
     s.saturated_table[fp.index] = static_cast<float>(fp.saturated_dn);
-    const SunState sun_state{s.sun_frame.data(), s.sun_seen.data(), s.sun_e.data()};
-    const FrameTables tables{s.factor_table.data(), s.underexposed_table.data(), s.saturated_table.data()};
+    const SunState sun_state{s.sun_frame.data(), s.sun_seen.data(), s.sun_e.data(), s.sun_d.data()};
+    const FrameTables tables{s.factor_table.data(), s.saturated_table.data()};
     const bool has_sun = !s.sun_begin.empty();
     s.frames.push_back({frame.settings, exposure_factor(frame.settings), th.underexposed_dn, th.saturated_dn});
 
@@ -995,6 +1011,24 @@ MergedMosaic StreamingMerger::finish() {
         }
         counts[band] = c;
     });
+    // In the sun's region a pixel left without a valid sample whose authority read underexposed takes
+    // the authority's own reading over its exposure: the only sample of the sun's moment. (Elsewhere
+    // the longest underexposed frame's estimate is the least noisy view of one static sky; in the
+    // region the longer frames saw other moments, which is why their samples were dropped.)
+    if (s.noise.motion) {
+        for (std::size_t y = 0; y < s.sun_begin.size(); ++y) {
+            for (int x = s.sun_begin[y]; x < s.sun_end[y]; ++x) {
+                const std::size_t j = s.sun_row_start[y] + static_cast<std::size_t>(x - s.sun_begin[y]);
+                const std::size_t i = s.row_start[y] + static_cast<std::size_t>(x - s.x_begin[y]);
+                const std::uint8_t nf = s.nflags[i];
+                if ((nf & kCountMask) == 0 && (nf & kUnderexposedSeen) && s.sun_frame[j] != kNoFrame &&
+                    s.sun_seen[j] == SampleClass::underexposed) {
+                    m.value[y * static_cast<std::size_t>(s.width) + static_cast<std::size_t>(x)] =
+                        s.sun_d[j] / s.sun_e[j];
+                }
+            }
+        }
+    }
     std::uint64_t inside = 0;
     for (const auto& c : counts) {
         m.valid_pixels += c.valid;

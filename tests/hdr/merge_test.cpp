@@ -564,6 +564,85 @@ TEST(Merge, SunRegionKeepsTheShortestFramesDiscWhereItMovedAfterTheLongFrames) {
     }
 }
 
+// A cloud dims the sun's region between the long frames and the shortest one (the paper's bracket
+// ends on the f/16 1/8192 s frame). Where that frame reads below its floor, a longer frame's valid
+// sample of the brighter moment used to stand in for the sun's moment unchallenged (the test compared
+// its prediction with the floor, not with the reading): +150% here. Against the reading it is
+// dropped, and the pixel keeps the authority's own reading over its exposure. A patch of the region
+// that did not change keeps its valid sample: the two-sided test does not trigger on noise.
+TEST(Merge, SunRegionDropsALongerFramesBrighterMomentWhereTheShortestReadsBelowItsFloor) {
+    const auto c = test::synthetic_calibration(128, 128, 2.0, 8.0);
+    const double bright = 1e9, dim = 4e8;  // f/16: 3815 DN at 1/1024 s; 477 and 191 DN at 1/8192 s
+    auto patch = [&](int x, int y, double cx) { return std::hypot(x + 0.5 - cx, y + 0.5 - 64.0) <= 6.0; };
+    auto scene = [&](double dimming_patch) {
+        Field f(128 * 128, 1e5);  // sky: valid at 1/4 s f/4, underexposed in the two shortest frames
+        for (int y = 0; y < 128; ++y) {
+            for (int x = 0; x < 128; ++x) {
+                if (patch(x, y, 52.0)) f[index_of(c, x, y)] = dimming_patch;
+                if (patch(x, y, 76.0)) f[index_of(c, x, y)] = bright;  // static
+            }
+        }
+        return f;
+    };
+    const Field early = scene(bright), late = scene(dim);
+    const auto settings = test::seven_frame_bracket();
+    std::mt19937_64 rng(11);
+    std::vector<RawFrame> frames;
+    UtcTime t{};
+    for (std::size_t k = 0; k < settings.size(); ++k) {
+        frames.push_back(
+            test::render_frame(c, k + 1 < settings.size() ? early : late, settings[k], &rng, 512, 16383, t));
+        t += std::chrono::seconds(6);
+    }
+    MergeOptions options;
+    options.sun_region = SunRegion{64.0, 64.0, 20.0};
+    for (const bool reversed : {false, true}) {  // the authority last (drop_contradicted) or first (sun_row)
+        SCOPED_TRACE(reversed ? "shortest frame first" : "shortest frame last");
+        const std::vector<RawFrame> stack = reversed ? std::vector<RawFrame>(frames.rbegin(), frames.rend()) : frames;
+        const MergedMosaic m = test::merge_all(c, stack, options);
+        double dimmed_sum = 0.0, static_sum = 0.0;
+        int dimmed_px = 0, static_px = 0;
+        for (int y = 0; y < 128; ++y) {
+            for (int x = 0; x < 128; ++x) {
+                if (patch(x, y, 52.0)) {
+                    ASSERT_EQ(m.validity_at(x, y), Validity::underexposed_all) << x << "," << y;
+                    dimmed_sum += m.value_at(x, y);
+                    ++dimmed_px;
+                } else if (patch(x, y, 76.0)) {
+                    ASSERT_EQ(m.validity_at(x, y), Validity::valid) << x << "," << y;
+                    static_sum += m.value_at(x, y);
+                    ++static_px;
+                }
+            }
+        }
+        ASSERT_GT(dimmed_px, 100);
+        // The truth at the shortest frame's moment, within its readings' noise (~7% per pixel).
+        EXPECT_NEAR(dimmed_sum / (dim * dimmed_px), 1.0, 0.02);
+        EXPECT_NEAR(static_sum / (bright * static_px), 1.0, 0.01);
+        EXPECT_GE(m.motion_dropped_samples, static_cast<std::uint64_t>(dimmed_px));
+        std::uint64_t ref_dropped = 0;
+        const auto ref = test::reference_merge(c, stack, options, &ref_dropped);
+        EXPECT_EQ(m.motion_dropped_samples, ref_dropped);
+        for (std::size_t i = 0; i < ref.size(); ++i) {
+            ASSERT_FALSE(ref[i].borderline_motion) << "pixel " << i;
+            ASSERT_EQ(m.validity[i], static_cast<std::uint8_t>(ref[i].validity)) << "pixel " << i;
+            if (ref[i].validity != Validity::outside_image) {
+                ASSERT_NEAR(m.value[i] / ref[i].value, 1.0, 1e-5) << "pixel " << i;
+            }
+        }
+        if (merge_avx2_available()) {
+            MergeOptions scalar = options, avx2 = options;
+            scalar.kernel = MergeKernel::scalar;
+            avx2.kernel = MergeKernel::avx2;
+            const MergedMosaic a = test::merge_all(c, stack, scalar);
+            const MergedMosaic b = test::merge_all(c, stack, avx2);
+            EXPECT_EQ(a.value, b.value);
+            EXPECT_EQ(a.validity, b.validity);
+            EXPECT_EQ(a.motion_dropped_samples, b.motion_dropped_samples);
+        }
+    }
+}
+
 TEST(Merge, RejectsBadFramesWithMessagesThatNameTheCause) {
     const auto c = test::synthetic_calibration(64, 48);
     const Field field(64 * 48, 1e5);

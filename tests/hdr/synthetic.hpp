@@ -1,6 +1,7 @@
 // Synthetic raw stacks from a known radiance field, for the hdr tests: exact ground truth, no simulator.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -135,11 +136,20 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
             enum class Seen { valid, under, saturated };
             std::optional<std::size_t> authority;
             Seen authority_seen = Seen::valid;
-            double authority_e = 0.0, authority_limit = 0.0;
-            // (predicted - limit)² against k²·var, beyond the limit on the contradicting side.
-            auto contradicts = [&](Seen seen, double predicted, double var, double limit) {
-                const double gap = predicted - limit;
-                const bool beyond = seen == Seen::under ? gap > 0.0 : gap < 0.0;
+            double authority_e = 0.0, authority_d = 0.0, authority_saturated = 0.0;
+            // Underexposed: |predicted - reading| against k·σ, the reading's shot noise at the larger
+            // of the two (at least 0). Saturated: predicted clearly below the threshold.
+            auto contradicts = [&](Seen seen, double reading, double saturated_dn, double predicted, double est_var) {
+                double gap = 0.0, var = 0.0;
+                bool beyond = true;
+                if (seen == Seen::under) {
+                    gap = predicted - reading;
+                    var = std::max({predicted, reading, 0.0}) / g + r2 + est_var;
+                } else {
+                    gap = predicted - saturated_dn;
+                    var = predicted / g + r2 + est_var;
+                    beyond = gap < 0.0;
+                }
                 const double stat = gap * gap / (k2 * var);
                 if (beyond && std::abs(stat - 1.0) < 1e-3) out[i].borderline_motion = true;
                 return beyond && stat > 1.0;
@@ -164,10 +174,8 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                             }
                             const double xh = sd / se;
                             const double predicted = xh * e;
-                            const double var =
-                                predicted / g + r2 + e * e * (xh * se / g + kept.size() * r2) / (se * se);
-                            const double limit = seen == Seen::under ? th.underexposed_dn : th.saturated_dn;
-                            if (contradicts(seen, predicted, var, limit)) {
+                            const double est_var = e * e * (xh * se / g + kept.size() * r2) / (se * se);
+                            if (contradicts(seen, d, th.saturated_dn, predicted, est_var)) {
                                 total_dropped += kept.size();
                                 kept.clear();
                             }
@@ -175,12 +183,13 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                         authority = k;
                         authority_seen = seen;
                         authority_e = e;
-                        authority_limit = seen == Seen::under ? th.underexposed_dn : th.saturated_dn;
+                        authority_d = d;
+                        authority_saturated = th.saturated_dn;
                     } else if (seen == Seen::valid && authority_seen != Seen::valid) {
                         const double predicted = d / e * authority_e;
                         const double ratio = authority_e / e;
-                        const double var = predicted / g + r2 + ratio * ratio * (d / g + r2);
-                        if (contradicts(authority_seen, predicted, var, authority_limit)) {
+                        const double est_var = ratio * ratio * (d / g + r2);
+                        if (contradicts(authority_seen, authority_d, authority_saturated, predicted, est_var)) {
                             total_dropped += 1;
                             continue;
                         }
@@ -248,7 +257,10 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                 px.value = num / den;
                 px.validity = Validity::valid;
             } else if (under_seen) {
-                px.value = fb_x;
+                // In the sun's region an underexposed authority's reading is the sun's moment's only sample.
+                const bool sun_moment = in_sun && o.motion_rejection && o.weighting != MergeWeighting::hat &&
+                                        authority && authority_seen == Seen::under;
+                px.value = sun_moment ? authority_d / authority_e : fb_x;
                 px.validity = Validity::underexposed_all;
             } else {
                 px.value = saturated_bound;

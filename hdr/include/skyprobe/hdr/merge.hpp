@@ -53,7 +53,10 @@ struct MergeOptions {
     // disagreement keeps the samples of the frame with the smallest exposure factor instead (ties: the
     // earlier frame): only that frame can see the disc unsaturated, so a longer frame's sky, taken
     // before the disc moved onto the pixel, must not displace it. The merged sun region is then as
-    // seen by that frame, the rest of the sky as at reference_time. Empty: no such region.
+    // seen by that frame, the rest of the sky as at reference_time. Where that frame read below its
+    // floor, a longer frame's valid sample k·σ from its actual reading (noise model of both) is another
+    // moment's and dropped; a pixel so left without a valid sample is underexposed_all with that
+    // frame's own reading over its exposure as its value. Empty: no such region.
     std::optional<SunRegion> sun_region;
     int threads = 2;                              // row bands
     MergeKernel kernel = MergeKernel::automatic;  // automatic: AVX2 when the CPU has it
