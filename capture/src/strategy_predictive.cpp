@@ -10,12 +10,14 @@
 // max_exposure_s. Slack left over by rounding to whole 3-stop steps goes to the long end (see
 // plan_exposure_factors).
 //
-// The noise target, measured with `skyprobe bench --day 2026-06-21 --interval 600` (600x400, clear,
-// 92 probes each; one build, predictive ÷ paper): without it frames 0.957, capture time 0.920, sky
-// RMS 1.206, sun energy error 0.813; with it 1.019, 1.018, 0.880, 0.993. The sky's noise is
-// matched and beaten, at the cost of the frame the plan saved by not metering: at midday and in
-// the afternoon both take 7 frames, around sunrise and sunset predictive takes more (02 and 13 UTC:
-// 39 and 40 against 35).
+// The noise target, measured with `skyprobe bench --day 2026-06-21` (600x400, clear; one build,
+// predictive ÷ paper). At 600 s steps (92 probes each): without it frames 0.957, capture time
+// 0.920, sky RMS 1.206, sun energy error 0.813; with it 1.019, 1.018, 0.880, 0.993. At 60 s steps
+// (924 probes each): without it 0.962, 0.925, 1.200, 0.944; with it 1.017, 1.016, 0.887, 0.990.
+// The sky's noise is beaten in every hour, at the cost of the frame the plan saved by not
+// metering: from 14 to 01 UTC both take 7 frames a probe; around sunrise and sunset (01–03 and
+// 12–13 UTC) predictive takes more, half of them already without the target (a shortest frame
+// 1–2 stops shorter than paper's unsaturated one).
 //
 // Order: the first frame is the planned one whose usable window is centred nearest the sky's bulk
 // (the geometric mean of the summary's low and high percentiles), then the longer frames toward
