@@ -1,13 +1,13 @@
 // `skyprobe bench`: scenes x strategies on the simulator with ground truth, printed as a Markdown
 // table and written as CSV, JSON and a run-time-against-error plot; `--day` a whole simulated day;
 // `--frames-out` a scene's raw frames for the peer tools; `--score` one file against a truth.
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
-#include <spdlog/sinks/stdout_color_sinks.h>
-#include <spdlog/spdlog.h>
 #include <sstream>
 
 #include "skyprobe/bench_day.hpp"
@@ -143,17 +143,35 @@ std::vector<PlotPoint> plot_points(const std::vector<BenchRow>& rows) {
 }  // namespace
 
 int cmd_bench(const Args& args) {
-    const Options o(args,
-                    {"--out", "--size", "--scenes", "--strategies", "--timing", "--env-map", "--env-rotate",
-                     "--env-scale", "--day", "--interval", "--lat", "--lon", "--weather", "--seed", "--frames-out",
-                     "--scene", "--strategy", "--score", "--truth", "--sampled-truth", "--calibration",
-                     "--scene-json", "--flat-field-f-number", "--tool", "--seconds"},
-                    {"--quick", "--no-hat", "--keep-probes", "--fit-scale", "--help"});
-    if (o.flag("--help")) {
-        std::cout << kUsage;
-        return 0;
-    }
-    if (!o.positional().empty()) throw UsageError("unexpected argument '" + o.positional().front() + "'");
+    const auto parsed = parse_command_line(args,
+                                           {"--out",
+                                            "--size",
+                                            "--scenes",
+                                            "--strategies",
+                                            "--timing",
+                                            "--env-map",
+                                            "--env-rotate",
+                                            "--env-scale",
+                                            "--day",
+                                            "--interval",
+                                            "--lat",
+                                            "--lon",
+                                            "--weather",
+                                            "--seed",
+                                            "--frames-out",
+                                            "--scene",
+                                            "--strategy",
+                                            "--score",
+                                            "--truth",
+                                            "--sampled-truth",
+                                            "--calibration",
+                                            "--scene-json",
+                                            "--flat-field-f-number",
+                                            "--tool",
+                                            "--seconds"},
+                                           {"--quick", "--no-hat", "--keep-probes", "--fit-scale"}, kUsage);
+    if (!parsed) return 0;
+    const Options& o = *parsed;
     log_to_stderr();
     if (o.has("--score")) return run_score(o);
 
@@ -169,8 +187,8 @@ int cmd_bench(const Args& args) {
     setup.site.latitude_deg = o.number("--lat", setup.site.latitude_deg);
     setup.site.longitude_deg = o.number("--lon", setup.site.longitude_deg);
     if (o.has("--env-map")) {
-        setup.env_map = EnvironmentMapSource{o.require("--env-map"), o.number("--env-rotate", 0.0),
-                                             o.number("--env-scale", 1.0)};
+        setup.env_map =
+            EnvironmentMapSource{o.require("--env-map"), o.number("--env-rotate", 0.0), o.number("--env-scale", 1.0)};
     }
     if (o.has("--frames-out")) return run_frames_out(o, settings, setup);
 
@@ -192,8 +210,9 @@ int cmd_bench(const Args& args) {
                           {"timing_profile", settings.timing.name},
                           {"memory_method", PeakMemory().method()}};
     std::ostringstream md;
-    md << "# skyprobe bench\n\n" << describe(machine, build) << "\n\nFrames " << settings.width_px << "x"
-       << settings.height_px << ", camera timing profile `" << settings.timing.name << "`.\n\n";
+    md << "# skyprobe bench\n\n"
+       << describe(machine, build) << "\n\nFrames " << settings.width_px << "x" << settings.height_px
+       << ", camera timing profile `" << settings.timing.name << "`.\n\n";
 
     if (day_mode) {
         DaySettings day;
@@ -207,18 +226,17 @@ int cmd_bench(const Args& args) {
         report["day"] = to_json(summary);
     } else {
         std::vector<std::string> names = o.has("--scenes") ? split_list(o.require("--scenes"))
-                                         : quick             ? quick_scene_names()
-                                                             : all_scene_names();
+                                         : quick           ? quick_scene_names()
+                                                           : all_scene_names();
         if (!o.has("--scenes") && !setup.env_map) std::erase(names, std::string("env_map"));
-        std::vector<std::string> strategies =
-            split_list(o.get_or("--strategies", "fixed,paper,predictive,bracket1"));
+        std::vector<std::string> strategies = split_list(o.get_or("--strategies", "fixed,paper,predictive,bracket1"));
         validate_strategies(strategies);
         std::vector<BenchRow> rows;
         for (const auto& scene : make_scenes(names, setup)) {
             for (const auto& strategy : strategies) {
                 rows.push_back(run_production_row(scene, strategy, settings));
-                spdlog::info("event=bench_row scene={} strategy={} frames={} sky_rel_rms={:.5f}", scene.name,
-                             strategy, rows.back().frames, rows.back().metrics.sky_rel_rms);
+                spdlog::info("event=bench_row scene={} strategy={} frames={} sky_rel_rms={:.5f}", scene.name, strategy,
+                             rows.back().frames, rows.back().metrics.sky_rel_rms);
             }
             if (!o.flag("--no-hat")) {
                 rows.push_back(run_hat_row(scene, settings));
@@ -232,10 +250,11 @@ int cmd_bench(const Args& args) {
         report["rows"] = json_rows;
         if (!out_dir.empty()) {
             const auto points = plot_points(rows);
-            const bool text_ok = write_time_error_plot(
-                points, {"skyprobe bench: run time against error (one point per scene and strategy)",
-                         "capture s + cpu s per probe (log)", "sky rel RMS (log)"},
-                out_dir / "time_vs_error.png");
+            const bool text_ok =
+                write_time_error_plot(points,
+                                      {"skyprobe bench: run time against error (one point per scene and strategy)",
+                                       "capture s + cpu s per probe (log)", "sky rel RMS (log)"},
+                                      out_dir / "time_vs_error.png");
             report["plot_legend"] = series_colour_names(points);
             report["plot_text_rendered"] = text_ok;
             write_text_file(out_dir / "bench.csv", csv(rows));
