@@ -211,8 +211,9 @@ print(f"Frames {size}, taken by the `{strategy}` strategy; each tool merges the 
       f"pinned to {threads} CPU(s) with OMP_NUM_THREADS={threads}, median of {repeat} runs. "
       f"Load average (1, 5, 15 min) at the start: {load_start}; at the end: {load_end}.\n")
 print("| scene | tool | frames | wall s | cpu s | cpu x base | cpu x HDRMerge | start cpu s | merge stage s "
-      "| scale fit | sky rel RMS % | sky rel p99 % | sun energy err % | GHI err % | no-sample % |")
-print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+      "| scale fit | sky rel RMS % | sky rel p99 % | sun energy err % | GHI err % | no-sample % "
+      "| sun sampling err % | GHI sampling err % |")
+print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 pct = lambda v: "n/a" if v is None else f"{100 * v:.3f}"
 ratio = lambda a, b: f"{a / b:.1f}" if b else "n/a"
 # The claim "faster than each peer": CPU against HDRMerge's on the same scene in the same run
@@ -221,7 +222,7 @@ hdrmerge_cpu = {r["scene"]: r["cpu_s"] for r in rows if r["strategy"] == "hdrmer
 for r in rows:
     if "failed" in r:
         print(f"| {r['scene']} | {r['strategy']} | | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | | | | | | "
-              f"no output: {r['failed']} | | | | |")
+              f"no output: {r['failed']} | | | | | | |")
         continue
     stage, start = r.get("merge_stage_s"), r.get("start_cpu_s")
     hdrmerge_s = hdrmerge_cpu.get(r["scene"])
@@ -231,7 +232,8 @@ for r in rows:
           f"{'' if start is None else f'{start:.2f}'} | "
           f"{'' if stage is None else f'{stage:.2f}'} | "
           f"{r['scale_applied']:.4g} | {pct(r['sky_rel_rms'])} | {pct(r['sky_rel_p99'])} | "
-          f"{pct(r['sun_energy_err'])} | {pct(r['ghi_err'])} | {100 * r.get('no_sample_fraction', 0):.4f} |")
+          f"{pct(r['sun_energy_err'])} | {pct(r['ghi_err'])} | {100 * r.get('no_sample_fraction', 0):.4f} | "
+          f"{pct(r.get('sun_sampling_err'))} | {pct(r.get('ghi_sampling_err'))} |")
 print()
 print("Baseline (sha256sum of the same DNGs on the same CPUs), cpu s: " +
       ", ".join(f"{r['scene']} {r['baseline_cpu_s']:.3f}" for r in rows if r['strategy'] == rows[0]['strategy']) +
