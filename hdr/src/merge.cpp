@@ -1015,19 +1015,37 @@ MergedMosaic StreamingMerger::finish() {
     // the authority's own reading over its exposure: the only sample of the sun's moment. (Elsewhere
     // the longest underexposed frame's estimate is the least noisy view of one static sky; in the
     // region the longer frames saw other moments, which is why their samples were dropped.)
-    if (s.noise.motion) {
-        for (std::size_t y = 0; y < s.sun_begin.size(); ++y) {
-            for (int x = s.sun_begin[y]; x < s.sun_end[y]; ++x) {
-                const std::size_t j = s.sun_row_start[y] + static_cast<std::size_t>(x - s.sun_begin[y]);
-                const std::size_t i = s.row_start[y] + static_cast<std::size_t>(x - s.x_begin[y]);
-                const std::uint8_t nf = s.nflags[i];
-                if ((nf & kCountMask) == 0 && (nf & kUnderexposedSeen) && s.sun_frame[j] != kNoFrame &&
-                    s.sun_seen[j] == SampleClass::underexposed) {
-                    m.value[y * static_cast<std::size_t>(s.width) + static_cast<std::size_t>(x)] =
-                        s.sun_d[j] / s.sun_e[j];
-                }
+    // The region's share resting on the shortest frame's valid samples: every region pixel sees every
+    // frame, so its final authority is the shortest frame, and a valid authority sample is always in
+    // the accumulators (a later, longer frame that disagrees loses to it; only a shorter one could
+    // displace it). Its part of a pixel's estimate is its linearised weight e - u times d/e.
+    double region_value = 0.0;
+    double region_shortest = 0.0;
+    for (std::size_t y = 0; y < s.sun_begin.size(); ++y) {
+        for (int x = s.sun_begin[y]; x < s.sun_end[y]; ++x) {
+            const std::size_t j = s.sun_row_start[y] + static_cast<std::size_t>(x - s.sun_begin[y]);
+            const std::size_t i = s.row_start[y] + static_cast<std::size_t>(x - s.x_begin[y]);
+            const std::size_t out_i = y * static_cast<std::size_t>(s.width) + static_cast<std::size_t>(x);
+            const std::uint8_t nf = s.nflags[i];
+            const int n = nf & kCountMask;
+            if (s.sun_frame[j] == kNoFrame) continue;
+            if (s.noise.motion && n == 0 && (nf & kUnderexposedSeen) && s.sun_seen[j] == SampleClass::underexposed) {
+                m.value[out_i] = s.sun_d[j] / s.sun_e[j];
+            }
+            region_value += static_cast<double>(m.value[out_i]);
+            if (n > 0 && s.sun_seen[j] == SampleClass::valid) {
+                const double sd = s.sum_d[i];
+                const double se = s.sum_e[i];
+                const double ea = s.sun_e[j];
+                const double u = std::min(read_coefficient / (sd / se), 0.5 * se / n);
+                double part = (ea - u) * (static_cast<double>(s.sun_d[j]) / ea) / (se - u * n);
+                if (!std::isfinite(part)) part = s.sun_d[j] / se;  // the shot-noise weights, as the value's fallback
+                region_shortest += part;
             }
         }
+    }
+    if (!hat && region_value > 0.0) {
+        m.sun_region_shortest_share = region_shortest / region_value;
     }
     std::uint64_t inside = 0;
     for (const auto& c : counts) {

@@ -82,6 +82,10 @@ SaturationSplit split_saturated(const MergedMosaic& mosaic, const Calibration& c
     return split;
 }
 
+// Below this share of the sun region's merged value resting on the shortest frame's valid samples,
+// the region is mostly other moments' samples (or that frame's readings below its floor).
+constexpr double kSunMomentMixedBelowShare = 0.5;
+
 // Flags the merged data itself supports, beyond what the strategy concluded from its counts.
 void add_merge_flags(const MergedMosaic& mosaic, const Calibration& calibration, const SunPosition& sun,
                      const ExposureThresholds& thresholds, std::vector<std::string>& flags) {
@@ -93,6 +97,9 @@ void add_merge_flags(const MergedMosaic& mosaic, const Calibration& calibration,
     if (split.elsewhere > tolerance_px) add_flag(flags, "sky_saturated");
     if (mosaic.underexposed_all_pixels > tolerance_px) add_flag(flags, "shadows_underexposed");
     if (mosaic.numeric_fallback_pixels > 0) add_flag(flags, "numeric_fallback");
+    if (mosaic.sun_region_shortest_share && *mosaic.sun_region_shortest_share < kSunMomentMixedBelowShare) {
+        add_flag(flags, "sun_moment_mixed");
+    }
 }
 
 UtcTime midpoint(UtcTime a, UtcTime b) { return a + (b - a) / 2; }

@@ -537,6 +537,11 @@ TEST(Merge, SunRegionKeepsTheShortestFramesDiscWhereItMovedAfterTheLongFrames) {
     // The old rule keeps the disc where the early and late positions overlap, and the middle frame's.
     EXPECT_GT(std::abs(disc_sum(before) / truth - 1.0), 0.2);
     EXPECT_NEAR(disc_sum(after) / truth, 1.0, 1e-3);
+    // The disc is nearly all of the region's value; the 1/6400 s frame shares it where both saw it.
+    ASSERT_TRUE(after.sun_region_shortest_share.has_value());
+    EXPECT_GT(*after.sun_region_shortest_share, 0.5);
+    EXPECT_LT(*after.sun_region_shortest_share, 1.0);
+    EXPECT_FALSE(before.sun_region_shortest_share.has_value());  // no region
     for (int y = 0; y < 128; ++y) {
         for (int x = 0; x < 128; ++x) {
             if (late[index_of(c, x, y)] < 1e8) {
@@ -620,6 +625,9 @@ TEST(Merge, SunRegionDropsALongerFramesBrighterMomentWhereTheShortestReadsBelowI
         EXPECT_NEAR(dimmed_sum / (dim * dimmed_px), 1.0, 0.02);
         EXPECT_NEAR(static_sum / (bright * static_px), 1.0, 0.01);
         EXPECT_GE(m.motion_dropped_samples, static_cast<std::uint64_t>(dimmed_px));
+        // The dimmed patch rests on readings below the floor, the static one on 1/1024 s: mixed moments.
+        ASSERT_TRUE(m.sun_region_shortest_share.has_value());
+        EXPECT_LT(*m.sun_region_shortest_share, 0.01);
         std::uint64_t ref_dropped = 0;
         const auto ref = test::reference_merge(c, stack, options, &ref_dropped);
         EXPECT_EQ(m.motion_dropped_samples, ref_dropped);
@@ -641,6 +649,40 @@ TEST(Merge, SunRegionDropsALongerFramesBrighterMomentWhereTheShortestReadsBelowI
             EXPECT_EQ(a.motion_dropped_samples, b.motion_dropped_samples);
         }
     }
+}
+
+// Where the shortest frame and an 8x longer one are both valid, the shortest frame's part of each
+// estimate is its inverse-variance weight, about 1/9: the region's value then mostly rests on the
+// longer frame (another moment). Alone, the shortest frame carries all of it.
+TEST(Merge, SunRegionShortestShareIsTheShortestFramesPartOfTheEstimate) {
+    const auto c = test::synthetic_calibration(64, 64, 2.0, 8.0);
+    const Field field(64 * 64, 2e9);  // f/16: ~954 DN at 1/8192 s, ~7630 DN at 1/1024 s, both valid
+    const RawFrame longer = test::render_frame(c, field, {16.0, 1.0 / 1024.0, 100}, nullptr);
+    const RawFrame shortest = test::render_frame(c, field, {16.0, 1.0 / 8192.0, 100}, nullptr);
+    MergeOptions options;
+    options.sun_region = SunRegion{32.0, 32.0, 10.0};
+    const MergedMosaic both = test::merge_all(c, {longer, shortest}, options);
+    ASSERT_TRUE(both.sun_region_shortest_share.has_value());
+    // Weights e - u with u = r²g/x: (e_s - u) / (e_s + e_l - 2u), e_l = 8 e_s.
+    double expected_num = 0.0, expected_den = 0.0;
+    for (int y = 0; y < 64; ++y) {
+        for (int x = 0; x < 64; ++x) {
+            if (!options.sun_region->contains(x, y) || test::rho_of_pixel(c, x, y) > 1.0) continue;
+            const double e_s = exposure_factor(shortest.settings) * c.vignetting_at(16.0, test::rho_of_pixel(c, x, y));
+            const double u = 64.0 * 2.0 / 2e9;
+            expected_num += 2e9 * (e_s - u) / (9.0 * e_s - 2.0 * u);
+            expected_den += 2e9;
+        }
+    }
+    EXPECT_NEAR(*both.sun_region_shortest_share, expected_num / expected_den, 2e-3);
+    EXPECT_LT(*both.sun_region_shortest_share, 1.0 / 9.0);  // read noise weighs the short frame down
+    EXPECT_GT(*both.sun_region_shortest_share, 0.09);
+    const MergedMosaic alone = test::merge_all(c, {shortest}, options);
+    EXPECT_NEAR(*alone.sun_region_shortest_share, 1.0, 1e-6);
+    MergeOptions hat = options;
+    hat.weighting = MergeWeighting::hat;
+    EXPECT_FALSE(test::merge_all(c, {longer, shortest}, hat).sun_region_shortest_share.has_value());
+    EXPECT_FALSE(test::merge_all(c, {longer, shortest}).sun_region_shortest_share.has_value());
 }
 
 TEST(Merge, RejectsBadFramesWithMessagesThatNameTheCause) {

@@ -79,6 +79,11 @@ struct MergedMosaic {
     // Pixels whose accumulators could not give a finite estimate (never expected; the shot-noise
     // estimate is used instead and the count reported).
     std::uint64_t numeric_fallback_pixels = 0;
+    // The sun's region: the share of its merged value (summed over its pixels) that rests on the
+    // shortest frame's own valid samples (their part of each pixel's weighted estimate). Below one
+    // half the region mixes moments: no single time describes it. Empty without a sun region, with
+    // hat weights, or when the region's value is not positive.
+    std::optional<double> sun_region_shortest_share;
     int frame_count = 0;
     ExposureSettings shortest;      // smallest exposure_factor merged
     ExposureSettings longest;       // largest exposure_factor merged

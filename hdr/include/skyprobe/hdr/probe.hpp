@@ -51,8 +51,11 @@ struct ProbeMetadata {
     // without them reads back with both at the capture's mid-point.
     UtcTime sky_reference_time{};
     UtcTime sun_reference_time{};
-    SunPosition sun;                 // ephemeris at sun_reference_time, so it matches the disc in the image
-    std::vector<std::string> flags;  // "sun_clipped", "shadows_underexposed", ...
+    SunPosition sun;  // ephemeris at sun_reference_time, so it matches the disc in the image
+    // "sun_clipped", "shadows_underexposed", ...; "sun_moment_mixed": less than half of the sun
+    // region's merged value rests on the shortest frame's valid samples (MergedMosaic::
+    // sun_region_shortest_share), so no single time, sun_reference_time included, describes it.
+    std::vector<std::string> flags;
     std::uint64_t motion_dropped_samples = 0;
     std::string software_version;
     // What the next probe's predictive plan needs (header attribute skyprobe:planning, JSON), so a
