@@ -232,10 +232,16 @@ struct AuthorityReading {
 // exposure) whose own variance is est_var_dn2. Underexposed: |predicted - d| > k·σ with σ² the
 // reading's noise plus the prediction's. The reading's shot noise is taken at the larger of the
 // prediction and the reading (never below zero), so neither a low reading nor a low prediction
-// makes noise look like motion. Saturated: the prediction clearly (k·σ) below the threshold.
+// makes noise look like motion. A reading above the prediction counts only when it stands 2·k·σ_read
+// clear of black itself: a reading of a few DN then passes k·σ by read noise alone often enough,
+// over hundreds of region pixels and every shorter frame, to replace valid sky by reading/e of a
+// 1/8000 s frame (simulated day at 600 s steps, fixed bracket: mean sun error 23.7% with the bare
+// test, 4.96% with this one; paper 0.670% -> 0.661%, predictive 0.672% -> 0.669%).
+// Saturated: the prediction clearly (k·σ) below the threshold.
 inline bool contradicts(const AuthorityReading& r, float predicted_dn, float est_var_dn2, const NoiseParams& np) {
     if (r.seen == SampleClass::underexposed) {
         const float gap = predicted_dn - r.d;
+        if (gap < 0.0f && r.d * r.d < 4.0f * np.k2 * np.read_var) return false;
         const float shot_dn = std::max(std::max(predicted_dn, r.d), 0.0f);
         return gap * gap > np.k2 * (shot_dn * np.inv_gain + np.read_var + est_var_dn2);
     }
@@ -1030,7 +1036,8 @@ MergedMosaic StreamingMerger::finish() {
             const int n = nf & kCountMask;
             if (s.sun_frame[j] == kNoFrame) continue;
             if (s.noise.motion && n == 0 && (nf & kUnderexposedSeen) && s.sun_seen[j] == SampleClass::underexposed) {
-                m.value[out_i] = s.sun_d[j] / s.sun_e[j];
+                // A reading below black (read noise) is no negative radiance: 0, flagged underexposed.
+                m.value[out_i] = std::max(s.sun_d[j], 0.0f) / s.sun_e[j];
             }
             region_value += static_cast<double>(m.value[out_i]);
             if (n > 0 && s.sun_seen[j] == SampleClass::valid) {

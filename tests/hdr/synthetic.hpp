@@ -143,7 +143,9 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                 double gap = 0.0, var = 0.0;
                 bool beyond = true;
                 if (seen == Seen::under) {
+                    // Above the prediction only 2·k·σ_read clear of black (merge.cpp says why).
                     gap = predicted - reading;
+                    beyond = gap >= 0.0 || reading * reading >= 4.0 * k2 * r2;
                     var = std::max({predicted, reading, 0.0}) / g + r2 + est_var;
                 } else {
                     gap = predicted - saturated_dn;
@@ -260,7 +262,7 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                 // In the sun's region an underexposed authority's reading is the sun's moment's only sample.
                 const bool sun_moment = in_sun && o.motion_rejection && o.weighting != MergeWeighting::hat &&
                                         authority && authority_seen == Seen::under;
-                px.value = sun_moment ? authority_d / authority_e : fb_x;
+                px.value = sun_moment ? std::max(authority_d, 0.0) / authority_e : fb_x;
                 px.validity = Validity::underexposed_all;
             } else {
                 px.value = saturated_bound;
