@@ -17,24 +17,27 @@
 // The sky's noise is beaten in every hour, at the cost of the frame the plan saved by not
 // metering: from 14 to 01 UTC both take 7 frames a probe; around sunrise and sunset (01–03 and
 // 12–13 UTC) predictive takes more, half of them already without the target (a shortest frame
-// 1–2 stops shorter than paper's unsaturated one). Shot before the sun's frames, the target's frame
-// used the budget a brighter-than-planned sun needed: 210 of 924 probes clipped the sun at the
-// 7-frame limit. Now the target's frames come last and only while the budget lasts (600 s steps,
-// 92 probes: sun clipped in 1; frames 1.019, capture time 1.007, sky RMS 1.003, sun error 1.003).
-// Why the sun is brighter than planned so often at 600x400: the summary's peak is one CFA site,
-// and a disc ~1 px across lands on the grid differently every minute (0.71 stops of jitter).
+// 1–2 stops shorter than paper's unsaturated one).
+//
+// The target never takes a sun frame's place: a plan that would fill the frame budget leaves its
+// noise-only frames out (those after one that already lifts the dim sky above underexposure), so a
+// sun brighter than planned still has a frame to extend into. With them in, 210 of 924 probes of
+// the 60 s day reached the 7-frame limit and clipped the sun. Nor are they deferred to the end of the
+// bracket: shot ~40 s after the first frame they outweigh it (8x the light) where the sky moves
+// with the sun, and clear_low_sun's sky RMS at 1200x800 went from 0.695% to 1.838%.
 //
 // Order: the first frame is the planned one whose usable window is centred nearest the sky's bulk
 // (the geometric mean of the summary's low and high percentiles), then the longer frames toward
 // the shadows, then the shorter ones toward the sun, as `paper` goes (meter, darker loop, brighter
-// loop), and last the longer frames that are there for the noise target only. Why: clouds move during a bracket, the
-// merge keeps on a motion disagreement the sample of the frame nearest the first frame, and the probe's sky stands for
-// that moment. A first frame that holds most of the sky (as `paper`'s metering frame does) keeps the sky from one
-// instant, and the dim sky comes from the frames right after it; the sun's frames hold almost no sky and come last (the
-// merge's sun region takes the disc from the shortest frame whenever it comes). Measured with the bench at 1200x800,
-// sky RMS: shortest first → bulk, shorter, longer → bulk, longer, shorter (this order), against paper: scattered
-// clouds 29.7% → 2.24% → 1.62% (1.56%), fast clouds 69.8% → 3.85% → 3.85% (5.26%), clear low sun 2.58% → 0.944% →
-// 0.944% (0.945%). On a clear day the shorter-first order left the dim sky to a 2 s frame 43 s after the first.
+// loop). Why: clouds move during a bracket, the merge keeps on a motion disagreement the sample of
+// the frame nearest the first frame, and the probe's sky stands for that moment. A first frame
+// that holds most of the sky (as `paper`'s metering frame does) keeps the sky from one instant,
+// and the dim sky comes from the frames right after it; the sun's frames hold almost no sky and
+// come last (the merge's sun region takes the disc from the shortest frame whenever it comes).
+// Measured with the bench at 1200x800, sky RMS: shortest first → bulk, shorter, longer → bulk,
+// longer, shorter (this order), against paper: scattered clouds 29.7% → 2.24% → 1.62% (1.56%),
+// fast clouds 69.8% → 3.85% → 3.85% (5.26%), clear low sun 2.58% → 0.944% → 0.944% (0.945%).
+// On a clear day the shorter-first order left the dim sky to a 2 s frame 43 s after the first.
 //
 // Frames are checked as they arrive, with the `paper` rules:
 //  * a frame no longer underexposed where the summary expected underexposure → the sky is brighter
@@ -142,35 +145,27 @@ PredictiveStrategy::PredictiveStrategy(const CameraCapabilities& caps, const Str
     const std::size_t first = first_frame_index(*previous, plan, limits_.thresholds.scaled_to(planned_white_level_dn_));
     first_factor_ = plan[first];
     shorter_.assign(plan.rbegin() + static_cast<std::ptrdiff_t>(plan.size() - first), plan.rend());
-    assign_longer(std::vector<double>(plan.begin() + static_cast<std::ptrdiff_t>(first) + 1, plan.end()),
-                  first_factor_);
+    longer_.assign(plan.begin() + static_cast<std::ptrdiff_t>(first) + 1, plan.end());
+    if (static_cast<int>(plan.size()) >= limits_.max_frames) drop_noise_only_frames(first_factor_);
     spdlog::debug(
         "event=strategy_plan strategy=predictive frames={} shortest_factor={} longest_factor={} "
         "first_factor={}",
         plan.size(), plan.front(), plan.back(), first_factor_);
 }
 
-double PredictiveStrategy::coverage_factor() const {
+void PredictiveStrategy::drop_noise_only_frames(double from_factor) {
     const ExposureThresholds scaled = limits_.thresholds.scaled_to(planned_white_level_dn_);
     const double low = std::max(summary_->low_dn_per_exposure, 1e-300);
-    return std::clamp(scaled.underexposed_dn * std::exp2(limits_.predictive_margin_stops) / low,
-                      ladder_.min_exposure_factor(), ladder_.max_exposure_factor());
-}
-
-void PredictiveStrategy::assign_longer(const std::vector<double>& factors, double from_factor) {
-    // A longer frame after one that already lifts the dim sky above underexposure is there for the
-    // noise target only. Such frames come after the sun's and only while the frame budget lasts: a
-    // sky a little noisier is a smaller loss than a clipped sun (measured over the 60 s day with
-    // the noise frames shot before the sun's: 210 of 924 probes reached the 7-frame limit on a
-    // brighter-than-planned sun and clipped it). Shot last they cost the sky nothing on motion: the
-    // pixels they serve have a valid sample in an earlier frame, which the merge keeps on a disagreement.
-    longer_.clear();
-    noise_.clear();
-    const double coverage = coverage_factor() / std::exp2(1e-6);
+    const double coverage = std::clamp(scaled.underexposed_dn * std::exp2(limits_.predictive_margin_stops) / low,
+                                       ladder_.min_exposure_factor(), ladder_.max_exposure_factor()) /
+                            std::exp2(1e-6);
     double previous = from_factor;
-    for (const double f : factors) {
-        (previous >= coverage ? noise_ : longer_).push_back(f);
-        previous = f;
+    for (auto it = longer_.begin(); it != longer_.end(); previous = *it++) {
+        if (previous >= coverage) {
+            spdlog::debug("event=strategy_prune strategy=predictive side=noise skipped={}", longer_.end() - it);
+            longer_.erase(it, longer_.end());
+            return;
+        }
     }
 }
 
@@ -215,8 +210,6 @@ std::optional<PlannedFrame> PredictiveStrategy::next() {
         add_flag(flags_, "sun_clipped");
         extending_short_ = false;
     }
-    // The noise target's frames: optional, so the frame limit ends them without a flag.
-    if (!noise_.empty() && record_.frames() < limits_.max_frames) return planned_frame(noise_.front(), Pending::noise);
     done_ = true;
     return std::nullopt;
 }
@@ -234,6 +227,7 @@ void PredictiveStrategy::replan_for_white_level(int white_level_dn) {
                  planned_white_level_dn_, white_level_dn);
     planned_white_level_dn_ = white_level_dn;
     shorter_.clear();
+    longer_.clear();
     const double tolerance = std::exp2(1e-6);
     for (double f = record_.shortest_factor(), covered = f; f > replanned.front() * tolerance;) {
         f = std::max(f / 8.0, ladder_.min_exposure_factor());
@@ -242,15 +236,16 @@ void PredictiveStrategy::replan_for_white_level(int white_level_dn) {
         shorter_.push_back(f);
         covered = snapped;
     }
-    std::vector<double> longer;
     for (double f = record_.longest_factor(), covered = f; f < longest_needed / tolerance;) {
         f = std::min(f * 8.0, ladder_.max_exposure_factor());
         const double snapped = ladder_.at(ladder_.aperture_for(f), f).exposure_factor;
         if (std::log2(snapped / covered) < kMinUsefulExtensionStops) break;
-        longer.push_back(f);
+        longer_.push_back(f);
         covered = snapped;
     }
-    assign_longer(longer, record_.longest_factor());
+    if (record_.frames() + static_cast<int>(shorter_.size() + longer_.size()) >= limits_.max_frames) {
+        drop_noise_only_frames(record_.longest_factor());
+    }
 }
 
 void PredictiveStrategy::close_sun_side(bool saturated, double ideal_factor) {
@@ -283,17 +278,11 @@ void PredictiveStrategy::close_shadow_side(bool underexposed, double ideal_facto
         // none, the longer frames are there for the noise target (the frame's analysis cannot tell
         // whether the dim sky already reaches it): the plan goes on.
         if (expected_underexposed) {
-            if (!longer_.empty() || !noise_.empty()) {
-                spdlog::debug("event=strategy_prune strategy=predictive side=long skipped={}",
-                              longer_.size() + noise_.size());
+            if (!longer_.empty()) {
+                spdlog::debug("event=strategy_prune strategy=predictive side=long skipped={}", longer_.size());
             }
             longer_.clear();
-            noise_.clear();
         }
-    } else if (longer_.empty() && !noise_.empty()) {
-        // Darker than planned: the noise target's next frame is now needed to cover the dim sky.
-        longer_.push_back(noise_.front());
-        noise_.pop_front();
     } else if (longer_.empty()) {
         extending_long_ = true;
         long_ideal_factor_ = ideal_factor * 8.0;
@@ -307,11 +296,9 @@ void PredictiveStrategy::observe(const RawFrame& frame, const FrameAnalysis& ana
         return;
     }
     record_.add(frame, analysis);
-    const bool planned = pending_ == Pending::first || pending_ == Pending::shorter || pending_ == Pending::longer ||
-                         pending_ == Pending::noise;
+    const bool planned = pending_ == Pending::first || pending_ == Pending::shorter || pending_ == Pending::longer;
     if (pending_ == Pending::shorter) shorter_.pop_front();
     if (pending_ == Pending::longer) longer_.pop_front();
-    if (pending_ == Pending::noise) noise_.pop_front();
     // A white level within 1% of the planned one moves the thresholds by less than a camera's
     // snapping does (16383 against the reference 16380, say): not worth a new plan.
     if (planned && frame.white_level_dn > 0 &&
@@ -330,7 +317,6 @@ void PredictiveStrategy::observe(const RawFrame& frame, const FrameAnalysis& ana
             close_sun_side(analysis.saturated, pending_ideal_factor_);
             break;
         case Pending::longer:
-        case Pending::noise:
             // Away from the sun only: its saturation (the sun, bright clouds) the shorter frames hold.
             close_shadow_side(analysis.underexposed, pending_ideal_factor_,
                               plan_expected_underexposed(exposure_factor(frame.settings)));

@@ -42,7 +42,7 @@ public:
     std::vector<std::string> flags() const override;
 
 private:
-    enum class Pending { none, first, shorter, longer, noise, short_extension, long_extension };
+    enum class Pending { none, first, shorter, longer, short_extension, long_extension };
 
     StrategyLimits limits_;
     ExposureLadder ladder_;
@@ -54,17 +54,15 @@ private:
     // `expected_underexposed`: the summary's low percentile falls below underexposed_dn at that frame.
     void close_shadow_side(bool underexposed, double ideal_factor, bool expected_underexposed);
     bool plan_expected_underexposed(double exposure_factor) const;
-    // Splits planned longer factors (ascending, after a frame at `from_factor`) into the frames the
-    // dim sky needs to be above underexposed_dn (longer_) and those only for the noise target (noise_).
-    void assign_longer(const std::vector<double>& factors, double from_factor);
-    double coverage_factor() const;
+    // Leaves out the planned longer frames that come after one (from `from_factor` on) that already
+    // lifts the dim sky above underexposure: they serve the noise target only.
+    void drop_noise_only_frames(double from_factor);
 
     std::optional<SkyRadianceSummary> summary_;
     int planned_white_level_dn_ = 0;  // the white level the plan's thresholds were scaled to
     double first_factor_ = 0.0;       // the plan's frame nearest the sky's bulk, shot first
     std::deque<double> shorter_;      // planned frames still to shoot toward the sun, descending
     std::deque<double> longer_;       // planned frames still to shoot toward the shadows, ascending
-    std::deque<double> noise_;        // planned frames only for the noise target, ascending: shot last
     bool first_taken_ = false;
     bool extending_short_ = false;
     bool extending_long_ = false;

@@ -365,15 +365,13 @@ TEST(PredictiveStrategy, PlansTheFewestFramesThreeStopsApartFromTheSummary) {
     for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
     for (const auto& t : taken) EXPECT_FALSE(t.metered);
     // The frame at factor 2e-3 (f/16 1/2 s) holds the whole sky, 4e5 to 2e6: it goes first, then
-    // each frame 3 stops shorter, toward the sun, and last the one 3 stops longer than the first
-    // (the noise target's: the sky is covered without it, so it waits for the sun's frames).
+    // the one 3 stops longer (the noise target's), then each frame 3 stops shorter, toward the sun.
     EXPECT_FALSE(judge(scene, taken.front().settings, {}).underexposed);
     EXPECT_FALSE(judge({4.0e5, 2.0e6}, taken.front().settings, {}).saturated);
-    for (std::size_t i = 1; i + 1 < taken.size(); ++i) {
-        EXPECT_NEAR(stops_between(taken[i - 1], taken[i]), -3.0, 0.5) << i;
-    }
-    EXPECT_NEAR(stops_between(taken[0], taken.back()), 3.0, 0.5);
-    EXPECT_DOUBLE_EQ(exposure_factor(taken.back().settings), exposure_factor(longest_of(taken).settings));
+    EXPECT_NEAR(stops_between(taken[0], taken[1]), 3.0, 0.5);
+    EXPECT_DOUBLE_EQ(exposure_factor(taken[1].settings), exposure_factor(longest_of(taken).settings));
+    EXPECT_NEAR(stops_between(taken[0], taken[2]), -3.0, 0.5);
+    for (std::size_t i = 3; i < taken.size(); ++i) EXPECT_NEAR(stops_between(taken[i - 1], taken[i]), -3.0, 0.5) << i;
     EXPECT_FALSE(judge(scene, shortest_of(taken).settings, {}).saturated);
     EXPECT_GE(scene.low * exposure_factor(longest_of(taken).settings), 9000.0 / 8.0);
     EXPECT_TRUE(s->flags().empty());
@@ -586,18 +584,18 @@ TEST(StrategyLimits, ValidationNamesTheNoiseTargetField) {
     EXPECT_NO_THROW(edge.validate());
 }
 
-TEST(PredictiveStrategy, TheSunsFramesComeBeforeTheNoiseTargetsWhenTheFrameBudgetIsShort) {
+TEST(PredictiveStrategy, TheNoiseTargetNeverTakesTheFrameABrighterSunNeeds) {
     const auto caps = standard_camera();
-    // Planned for a sun of 1.5e9 over a sky of 4e5 to 2e6: the bulk frame, three shorter ones, and
-    // one longer frame for the noise target only (the bulk frame already lifts 4e5 above 500 DN).
-    // The sun is now 1e10, so the shortest planned frame saturates and one more is needed.
+    // Planned for a sun of 1.5e9 over a sky of 4e5 to 2e6: the bulk frame, one longer frame for the
+    // noise target only (the bulk frame already lifts 4e5 above 500 DN), three shorter ones. The sun
+    // is now 1e10, so the shortest planned frame saturates and one more is needed.
     const Scene now{4.0e5, 1.0e10};
     const auto summary = summary_of({4.0e5, 2.0e6}, 1.5e9, kNow - std::chrono::minutes(1));
     StrategyLimits limits;
     limits.max_frames = 5;
     auto s = predictive(summary, limits);
     auto taken = run(*s, now, caps);
-    // The budget goes to the sun: the noise frame is left out, and that needs no flag.
+    // The plan fills the budget: the noise frame is left out, and the sun gets its extension.
     ASSERT_EQ(taken.size(), 5u);
     EXPECT_EQ(taken.back().reason, "saturated");
     EXPECT_FALSE(judge(now, shortest_of(taken).settings, {}).saturated);
@@ -605,14 +603,13 @@ TEST(PredictiveStrategy, TheSunsFramesComeBeforeTheNoiseTargetsWhenTheFrameBudge
     EXPECT_FALSE(has_flag(*s, "sun_clipped"));
     EXPECT_FALSE(has_flag(*s, "frame_limit_reached"));
     EXPECT_TRUE(has_flag(*s, "plan_extended"));
-    // With room for it, the noise frame comes last, 3 stops longer than the bulk frame.
+    // With room for it, the noise frame comes right after the bulk frame, 3 stops longer.
     limits.max_frames = 7;
     s = predictive(summary, limits);
     taken = run(*s, now, caps);
     ASSERT_EQ(taken.size(), 6u);
-    EXPECT_EQ(taken.back().reason, "plan");
-    EXPECT_NEAR(stops_between(taken.front(), taken.back()), 3.0, 0.5);
-    EXPECT_GE(now.low * exposure_factor(taken.back().settings), 9000.0 / 8.0);
+    EXPECT_NEAR(stops_between(taken[0], taken[1]), 3.0, 0.5);
+    EXPECT_GE(now.low * exposure_factor(taken[1].settings), 9000.0 / 8.0);
     EXPECT_FALSE(has_flag(*s, "sun_clipped"));
 }
 
