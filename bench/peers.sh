@@ -42,7 +42,7 @@ build="$here/build"
 merge_build=""
 out="$here/out/peers"
 size="5616x3744"
-scenes="clear_high_sun clear_low_sun overcast twilight sun_behind_cloud"
+scenes="clear_high_sun clear_low_sun hazy scattered_sun_out sun_behind_cloud overcast twilight fast_clouds sun_too_bright"
 strategy="paper"
 threads=1
 cpus=""
@@ -135,12 +135,21 @@ hdrmerge_merge() {  # DIR
 ours_start() { "$merger" merge --help; }
 hdrmerge_start() { QT_QPA_PLATFORM=offscreen XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-/tmp} hdrmerge --help; }
 
+# The scene's site as `skyprobe merge` options: with it the merge knows where the sun is (its sun
+# region keeps the disc from the shortest frame, as the daemon's merge does); without it the sun's
+# motion during the bracket is treated like a cloud's.
+site_options() {  # DIR (read once per scene, before any timing)
+  python3 -c "import json,sys; s=json.load(open(sys.argv[1]))['site']; print('--lat', s['latitude_deg'], '--lon', s['longitude_deg'], '--elevation', s['elevation_m'])" "$1/scene.json"
+}
+
 ours_merge() {  # DIR (stdout: skyprobe's JSON, with cpu_ms per stage)
-  "$merger" merge "$1"/frames/*.dng --calibration "$1/calibration.json" --out "$1/skyprobe.exr"
+  # shellcheck disable=SC2086 # $site is several words
+  "$merger" merge "$1"/frames/*.dng --calibration "$1/calibration.json" --out "$1/skyprobe.exr" $site
 }
 
 ours_full_merge() {  # DIR: the full-size probe (scored like the peers' full-size images)
-  "$merger" merge "$1"/frames/*.dng --calibration "$1/calibration.json" --out "$1/skyprobe-full.exr" --demosaic full
+  # shellcheck disable=SC2086
+  "$merger" merge "$1"/frames/*.dng --calibration "$1/calibration.json" --out "$1/skyprobe-full.exr" --demosaic full $site
 }
 
 merge_stage_s() {  # DIR: the merge stage's elapsed seconds from the last `skyprobe merge` run's JSON
@@ -177,6 +186,7 @@ for scene in $scenes; do
   dir="$out/$scene"
   rm -rf "$dir"
   "$skyprobe" bench --frames-out "$dir" --scene "$scene" --strategy "$strategy" --size "$size" >/dev/null
+  site=$(site_options "$dir")
   timed "$dir/baseline.seconds" baseline "$dir"
   for tool in $tools; do
     case "$tool" in

@@ -244,25 +244,31 @@ int dump_frames(const BenchScene& scene, const std::string& strategy_name, const
     const Probe sampled = developed_truth(truth.rgb, cal, camera.rig().sensor.cfa, DemosaicMode::half_size);
     write_exr_rgb(dir / "truth_sampled.exr", sampled.width_px, sampled.height_px, sampled.rgb_cd_m2);
     save_calibration(cal, dir / "calibration.json");
-    const nlohmann::json scene_json{{"scene", scene.name},
-                                    {"strategy", strategy_name},
-                                    {"reference_time", format_iso8601_utc(sky_time)},
-                                    {"sky_reference_time", format_iso8601_utc(sky_time)},
-                                    {"sun_reference_time", format_iso8601_utc(sun_time)},
-                                    {"truth",
-                                     "within truth_sun_cone_deg of the sun (half-size grid) at "
-                                     "sun_reference_time, the rest at sky_reference_time"},
-                                    {"truth_sun_cone_deg", kProbeSunRegionDeg},
-                                    {"truth_sampled",
-                                     "truth.exr sampled on the sensor's CFA and developed half size like a probe "
-                                     "(what a perfect merge gives): the sun's energy is scored against it"},
-                                    {"sun_azimuth_deg", sun.azimuth_deg},
-                                    {"sun_elevation_deg", sun.elevation_deg},
-                                    {"width_px", settings.width_px},
-                                    {"height_px", settings.height_px},
-                                    {"capture_seconds", capture.capture_seconds},
-                                    {"flags", capture.flags},
-                                    {"frames", frames}};
+    const nlohmann::json scene_json{
+        {"scene", scene.name},
+        {"strategy", strategy_name},
+        {"reference_time", format_iso8601_utc(sky_time)},
+        {"sky_reference_time", format_iso8601_utc(sky_time)},
+        {"sun_reference_time", format_iso8601_utc(sun_time)},
+        {"truth",
+         "within truth_sun_cone_deg of the sun (half-size grid) at "
+         "sun_reference_time, the rest at sky_reference_time"},
+        {"truth_sun_cone_deg", kProbeSunRegionDeg},
+        {"truth_sampled",
+         "truth.exr sampled on the sensor's CFA and developed half size like a probe "
+         "(what a perfect merge gives): the sun's energy is scored against it"},
+        // The site, so that `skyprobe merge --lat --lon` can place the sun as the bench does.
+        {"site",
+         {{"latitude_deg", scene.config.site.latitude_deg},
+          {"longitude_deg", scene.config.site.longitude_deg},
+          {"elevation_m", scene.config.site.elevation_m}}},
+        {"sun_azimuth_deg", sun.azimuth_deg},
+        {"sun_elevation_deg", sun.elevation_deg},
+        {"width_px", settings.width_px},
+        {"height_px", settings.height_px},
+        {"capture_seconds", capture.capture_seconds},
+        {"flags", capture.flags},
+        {"frames", frames}};
     write_text_file(dir / "scene.json", scene_json.dump(2) + "\n");
     return static_cast<int>(capture.frames.size());
 }
