@@ -61,21 +61,33 @@
 
 namespace skyprobe::strategy_detail {
 
+namespace {
+
+// The DN the dim sky must clear for the underexposure rule, with the plan's headroom.
+double underexposure_end_dn(const StrategyLimits& limits, const ExposureThresholds& scaled) {
+    return scaled.underexposed_dn * std::exp2(limits.predictive_margin_stops);
+}
+
+// The exposure factor that puts the summary's low percentile at `dn`, within the camera's range.
+double factor_lifting_low_to(const SkyRadianceSummary& summary, const ExposureLadder& ladder, double dn) {
+    return std::clamp(dn / std::max(summary.low_dn_per_exposure, 1e-300), ladder.min_exposure_factor(),
+                      ladder.max_exposure_factor());
+}
+
+}  // namespace
+
 double shadow_end_dn(const StrategyLimits& limits, const ExposureThresholds& scaled) {
     // The underexposure rule keeps its margin: missing it costs an extension frame. The noise target
     // does not: a sky a quarter stop dimmer than planned lands a quarter stop below it, no frame is
     // added, and the noise rises by an eighth of a stop.
-    const double under_with_margin_dn = scaled.underexposed_dn * std::exp2(limits.predictive_margin_stops);
     const double noise_target_dn =
         scaled.saturated_dn * std::exp2(-limits.predictive_shadow_target_stops_below_saturation);
-    return std::max(under_with_margin_dn, noise_target_dn);
+    return std::max(underexposure_end_dn(limits, scaled), noise_target_dn);
 }
 
 double longest_needed_factor(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
                              const StrategyLimits& limits, int white_level_dn) {
-    const double low = std::max(summary.low_dn_per_exposure, 1e-300);
-    const double shadow_dn = shadow_end_dn(limits, limits.thresholds.scaled_to(white_level_dn));
-    return std::clamp(shadow_dn / low, ladder.min_exposure_factor(), ladder.max_exposure_factor());
+    return factor_lifting_low_to(summary, ladder, shadow_end_dn(limits, limits.thresholds.scaled_to(white_level_dn)));
 }
 
 std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
@@ -154,11 +166,8 @@ PredictiveStrategy::PredictiveStrategy(const CameraCapabilities& caps, const Str
 }
 
 void PredictiveStrategy::drop_noise_only_frames(double from_factor) {
-    const ExposureThresholds scaled = limits_.thresholds.scaled_to(planned_white_level_dn_);
-    const double low = std::max(summary_->low_dn_per_exposure, 1e-300);
-    const double coverage = std::clamp(scaled.underexposed_dn * std::exp2(limits_.predictive_margin_stops) / low,
-                                       ladder_.min_exposure_factor(), ladder_.max_exposure_factor()) /
-                            std::exp2(1e-6);
+    const double under_dn = underexposure_end_dn(limits_, limits_.thresholds.scaled_to(planned_white_level_dn_));
+    const double coverage = factor_lifting_low_to(*summary_, ladder_, under_dn) / std::exp2(1e-6);
     double previous = from_factor;
     for (auto it = longer_.begin(); it != longer_.end(); previous = *it++) {
         if (previous >= coverage) {
