@@ -214,8 +214,8 @@ void write_equirect_sky(const fs::path& path, int width_px, int height_px) {
     for (int y = 0; y < height_px; ++y) {
         const double elevation_deg = 90.0 - 180.0 * (y + 0.5) / height_px;
         for (int x = 0; x < width_px; ++x) {
-            const double cd_m2 = elevation_deg < 0.0 ? 500.0
-                                 : (4000.0 + 60.0 * (90.0 - elevation_deg)) * (x < width_px / 2 ? 1.5 : 1.0);
+            const double cd_m2 =
+                elevation_deg < 0.0 ? 500.0 : (4000.0 + 60.0 * (90.0 - elevation_deg)) * (x < width_px / 2 ? 1.5 : 1.0);
             float* p = &rgb[3 * (static_cast<std::size_t>(y) * static_cast<std::size_t>(width_px) +
                                  static_cast<std::size_t>(x))];
             p[0] = static_cast<float>(cd_m2 * 0.9);
@@ -236,10 +236,10 @@ TEST(BenchEnvMap, AnEquirectangularExrIsASceneScoredAgainstItself) {
     fs::remove_all(dir);
     fs::create_directories(dir);
     write_equirect_sky(dir / "sky.exr", 128, 64);
-    const CliRun run = run_skyprobe("bench --scenes env_map --env-map " + (dir / "sky.exr").string() +
-                                        " --env-scale 2 --strategies paper,predictive --size 320x214 --out " +
-                                        (dir / "out").string(),
-                                    dir / "stdout.txt");
+    const CliRun run =
+        run_skyprobe("bench --scenes env_map --env-map " + (dir / "sky.exr").string() +
+                         " --env-scale 2 --strategies paper,predictive --size 320x214 --out " + (dir / "out").string(),
+                     dir / "stdout.txt");
     ASSERT_EQ(run.exit_code, 0) << run.output;
     std::ifstream in(dir / "out" / "bench.json");
     const auto j = nlohmann::json::parse(in);
@@ -356,3 +356,49 @@ TEST(BenchCli, RejectsUnknownOptionsAndBadSizes) {
 }
 
 }  // namespace
+
+// A whole simulated day, coarse (one slot an hour): the summary's counts agree with each other and
+// with the per-probe CSV, which holds every probe of every strategy in slot order.
+TEST(BenchDay, SummaryAndPerProbeCsvAgree) {
+    const fs::path dir = fs::temp_directory_path() / ("skyprobe-bench-day-" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    const CliRun run =
+        run_skyprobe("bench --day 2026-03-20 --interval 3600 --out " + dir.string(), dir.string() + ".log");
+    ASSERT_EQ(run.exit_code, 0) << run.output;
+    std::ifstream in(dir / "bench.json");
+    const nlohmann::json day = nlohmann::json::parse(in).at("day");
+    EXPECT_EQ(day.at("slots").get<int>(), 24);
+    const int night = day.at("night_skipped").get<int>();
+    EXPECT_GT(night, 6);  // an equinox: about half the day is night
+    EXPECT_LT(night, 18);
+    const auto rows = read_csv(dir / "day_probes.csv");
+    ASSERT_FALSE(rows.empty());
+    const std::vector<std::string>& header = rows.front();
+    auto column = [&](const std::string& name) {
+        const auto it = std::find(header.begin(), header.end(), name);
+        EXPECT_NE(it, header.end()) << name;
+        return static_cast<std::size_t>(it - header.begin());
+    };
+    const std::size_t strategy_col = column("strategy"), frames_col = column("frames"),
+                      exposures_col = column("exposures"), slot_col = column("slot_utc");
+    std::map<std::string, int> probes, frames;
+    std::string previous_slot;
+    for (std::size_t i = 1; i < rows.size(); ++i) {
+        ASSERT_EQ(rows[i].size(), header.size()) << "row " << i;
+        EXPECT_GE(rows[i][slot_col], previous_slot) << "row " << i;
+        previous_slot = rows[i][slot_col];
+        ++probes[rows[i][strategy_col]];
+        const int n = std::stoi(rows[i][frames_col]);
+        frames[rows[i][strategy_col]] += n;
+        EXPECT_EQ(std::count(rows[i][exposures_col].begin(), rows[i][exposures_col].end(), ';'), n - 1) << "row " << i;
+    }
+    ASSERT_EQ(day.at("strategies").size(), 3u);
+    for (const auto& s : day.at("strategies")) {
+        const std::string name = s.at("strategy");
+        EXPECT_EQ(s.at("probes").get<int>(), 24 - night) << name;
+        EXPECT_EQ(probes[name], 24 - night) << name;
+        EXPECT_EQ(s.at("total_frames").get<int>(), frames[name]) << name;
+    }
+    fs::remove_all(dir);
+    fs::remove(dir.string() + ".log");
+}

@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 #include <cmath>
+#include <cstdio>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -21,6 +22,38 @@ struct StrategyDay {
     double sum_no_sample = 0.0;
     int sun_probes = 0, sampling_probes = 0, ghi_sampling_probes = 0;
 };
+
+std::string describe_exposures(const std::vector<FrameRecord>& frames) {
+    std::string out;
+    char buf[64];
+    for (const auto& f : frames) {
+        const double t = f.settings.shutter_s;
+        if (t < 1.0) {
+            std::snprintf(buf, sizeof buf, "f/%g 1/%gs", f.settings.f_number, std::round(1.0 / t));
+        } else {
+            std::snprintf(buf, sizeof buf, "f/%g %gs", f.settings.f_number, t);
+        }
+        if (!out.empty()) out += ';';
+        out += buf;
+    }
+    return out;
+}
+
+DayProbe day_probe(const std::string& strategy, UtcTime slot, const Site& site, const PipelineResult& r,
+                   const SkyMetrics& m) {
+    DayProbe p;
+    p.strategy = strategy;
+    p.slot_utc = format_iso8601_utc(slot);
+    p.sun_elevation_deg = sun_position(site, slot).elevation_deg;
+    p.frames = static_cast<int>(r.probe.metadata.frames.size());
+    p.capture_seconds = r.capture_seconds;
+    if (m.sky_error_defined()) p.sky_rel_rms = m.sky_rel_rms;
+    p.sun_energy_err = m.sun_energy_err;
+    p.ghi_err = m.ghi_err;
+    p.exposures = describe_exposures(r.probe.metadata.frames);
+    p.flags = r.probe.metadata.flags;
+    return p;
+}
 
 }  // namespace
 
@@ -59,6 +92,7 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
             const PipelineResult r = capture_probe(*run.camera, cal, options, *run.clock);
             run.previous = r.summary;
             const SkyMetrics m = score_against_truth(r.probe, *run.camera);
+            summary.probes.push_back(day_probe(run.row.strategy, slot, day.scene.site, r, m));
             ++run.row.probes;
             run.row.total_frames += static_cast<int>(r.probe.metadata.frames.size());
             run.row.total_capture_seconds += r.capture_seconds;

@@ -50,6 +50,20 @@ struct DayRow {
     double total_cpu_ms = 0.0;
 };
 
+// One probe of a simulated day, for finding where in the day two strategies part.
+struct DayProbe {
+    std::string strategy;
+    std::string slot_utc;  // ISO 8601, the slot the probe was scheduled at
+    double sun_elevation_deg = 0.0;
+    int frames = 0;
+    double capture_seconds = 0.0;
+    std::optional<double> sky_rel_rms;     // empty: no valid sky sample
+    std::optional<double> sun_energy_err;  // empty: no sun above the horizon
+    double ghi_err = 0.0;
+    std::string exposures;  // each frame "f/N 1/Ts" (or "Ts") in shooting order, ';'-separated
+    std::vector<std::string> flags;
+};
+
 struct DaySummary {
     std::string date;
     double interval_s = 60.0;
@@ -58,11 +72,13 @@ struct DaySummary {
     int slots = 0;          // probe times in the day
     int night_skipped = 0;  // slots with the sun below -6 degrees: no probe
     std::vector<DayRow> rows;
+    std::vector<DayProbe> probes;  // every probe, in slot order, strategies interleaved
 };
 
 std::string markdown_table(const std::vector<BenchRow>& rows);
 std::string markdown_table(const DaySummary& day);
 std::string csv(const std::vector<BenchRow>& rows);
+std::string csv(const std::vector<DayProbe>& probes);
 nlohmann::json to_json(const BenchRow& row);
 nlohmann::json to_json(const DaySummary& day);
 

@@ -224,6 +224,7 @@ int cmd_bench(const Args& args) {
         const DaySummary summary = run_day(day, settings);
         md << "## Simulated day\n\n" << markdown_table(summary) << "\n";
         report["day"] = to_json(summary);
+        if (!out_dir.empty()) write_text_file(out_dir / "day_probes.csv", csv(summary.probes));
     } else {
         std::vector<std::string> names = o.has("--scenes") ? split_list(o.require("--scenes"))
                                          : quick           ? quick_scene_names()
