@@ -94,18 +94,7 @@ public:
 
     template <typename Int>
     void optional_integer(const std::string& key, std::optional<Int>& out) {
-        if (is_null(key)) {
-            out.reset();
-            return;
-        }
-        if (find(key) == nullptr) {
-            allowed_.push_back(key);
-            return;
-        }
-        Int value{};
-        const auto before = problems_.size();
-        integer(key, value);
-        if (problems_.size() == before) out = value;
+        optional_value(key, out, [&](Int& value) { integer(key, value); });
     }
 
     void string(const std::string& key, std::string& out) {
@@ -116,18 +105,7 @@ public:
     }
 
     void optional_string(const std::string& key, std::optional<std::string>& out) {
-        if (is_null(key)) {
-            out.reset();
-            return;
-        }
-        if (find(key) == nullptr) {
-            allowed_.push_back(key);
-            return;
-        }
-        std::string value;
-        const auto before = problems_.size();
-        string(key, value);
-        if (problems_.size() == before) out = value;
+        optional_value(key, out, [&](std::string& value) { string(key, value); });
     }
 
     // Marks `key` as allowed and tells whether it is present with a null value.
@@ -167,6 +145,23 @@ private:
     const json* take(const std::string& key) {
         allowed_.push_back(key);
         return find(key);
+    }
+    // null clears `out`, an absent key leaves it as it is, any other value is read by `read` and
+    // kept only when reading it raised no problem.
+    template <typename T, typename Read>
+    void optional_value(const std::string& key, std::optional<T>& out, Read read) {
+        if (is_null(key)) {
+            out.reset();
+            return;
+        }
+        if (find(key) == nullptr) {
+            allowed_.push_back(key);
+            return;
+        }
+        T value{};
+        const auto before = problems_.size();
+        read(value);
+        if (problems_.size() == before) out = value;
     }
     void wrong_type(const std::string& key, const json& v, const char* expected) {
         problem(key_path(key), std::string("must be ") + expected + ", not " + json_type_name(v));
