@@ -5,8 +5,8 @@
 #include <charconv>
 #include <cstdio>
 
-#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 namespace skyprobe {
 
@@ -125,7 +125,8 @@ public:
     bool is_null(int col) const { return sqlite3_column_type(stmt_, col) == SQLITE_NULL; }
     std::string text(int col) const {
         const auto* p = sqlite3_column_text(stmt_, col);
-        return p ? std::string(reinterpret_cast<const char*>(p), static_cast<std::size_t>(sqlite3_column_bytes(stmt_, col)))
+        return p ? std::string(reinterpret_cast<const char*>(p),
+                               static_cast<std::size_t>(sqlite3_column_bytes(stmt_, col)))
                  : std::string();
     }
 
@@ -201,7 +202,9 @@ ProbeRow read_probe(const Statement& s) {
     return r;
 }
 
-std::string select_probes(const std::string& tail) { return std::string("SELECT ") + kProbeColumns + " FROM probes " + tail; }
+std::string select_probes(const std::string& tail) {
+    return std::string("SELECT ") + kProbeColumns + " FROM probes " + tail;
+}
 
 // The cursor is the (capture_start_ns, id) of the last row of a page, hex-encoded so clients
 // treat it as opaque.
@@ -217,7 +220,9 @@ std::string encode_cursor(std::int64_t start_ns, std::int64_t id) {
 }
 
 std::pair<std::int64_t, std::int64_t> decode_cursor(const std::string& cursor) {
-    auto bad = [&] { return CursorError("invalid cursor \"" + cursor.substr(0, 64) + "\": pass next_cursor from a previous page"); };
+    auto bad = [&] {
+        return CursorError("invalid cursor \"" + cursor.substr(0, 64) + "\": pass next_cursor from a previous page");
+    };
     if (cursor.empty() || cursor.size() % 2 != 0 || cursor.size() > 128) throw bad();
     std::string plain;
     for (std::size_t i = 0; i < cursor.size(); i += 2) {
@@ -274,8 +279,8 @@ constexpr const char* kWindow = "(?1 IS NULL OR capture_start_ns >= ?1) AND (?2 
 const char* to_string(ProbeStatus s) { return s == ProbeStatus::ok ? "ok" : "missing"; }
 
 Catalog::Catalog(const std::filesystem::path& db_path) : path_(db_path) {
-    const int rc = sqlite3_open_v2(path_.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX,
-                                   nullptr);
+    const int rc =
+        sqlite3_open_v2(path_.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, nullptr);
     if (rc != SQLITE_OK) {
         const std::string message = db_ ? sqlite3_errmsg(db_) : "out of memory";
         sqlite3_close(db_);
@@ -427,7 +432,8 @@ void Catalog::record_failure(UtcTime time, const std::string& reason) {
 
 std::optional<ProbeRow> Catalog::latest() const {
     std::lock_guard lock(mutex_);
-    Statement s(db_, select_probes("WHERE status = 'ok' ORDER BY capture_start_ns DESC, id DESC LIMIT 1").c_str(), path_);
+    Statement s(db_, select_probes("WHERE status = 'ok' ORDER BY capture_start_ns DESC, id DESC LIMIT 1").c_str(),
+                path_);
     if (!s.step()) return std::nullopt;
     ProbeRow r = read_probe(s);
     load_frames(db_, path_, r);
