@@ -29,7 +29,8 @@ public:
     void reset_device() override {
         const std::string port = describe();
         if (port.rfind("usb:", 0) != 0) {
-            throw CameraError(CameraError::Kind::unsupported, "port " + port + " is not a USB device: nothing to reset");
+            throw CameraError(CameraError::Kind::unsupported,
+                              "port " + port + " is not a USB device: nothing to reset");
         }
         reset_usb_device(port, *usb_);
     }
@@ -58,8 +59,8 @@ private:
 
 }  // namespace
 
-std::unique_ptr<CameraConnector> make_gphoto2_connector(Gphoto2Context& context, Gphoto2Options options,
-                                                        Clock& clock, std::shared_ptr<UsbResetter> usb) {
+std::unique_ptr<CameraConnector> make_gphoto2_connector(Gphoto2Context& context, Gphoto2Options options, Clock& clock,
+                                                        std::shared_ptr<UsbResetter> usb) {
     return std::make_unique<Gphoto2Connector>(context, std::move(options), clock, std::move(usb));
 }
 
@@ -167,8 +168,8 @@ struct RecoveringCamera::Impl {
         health.available = false;
         backoff_s = backoff_s <= 0.0 ? policy.initial_backoff_s : std::min(policy.max_backoff_s, 2.0 * backoff_s);
         health.next_attempt = now + seconds_to_duration(backoff_s);
-        log_step(RecoveryStep::unavailable, "waiting", health.last_error + "; next attempt in " +
-                                                           std::to_string(backoff_s) + " s");
+        log_step(RecoveryStep::unavailable, "waiting",
+                 health.last_error + "; next attempt in " + std::to_string(backoff_s) + " s");
     }
 
     // While unavailable: one open (then autodetect) attempt when due.
@@ -260,9 +261,8 @@ RecoveringCamera::~RecoveringCamera() = default;
 CameraIdentity RecoveringCamera::identity() const {
     std::lock_guard lock(impl_->mutex);
     if (!impl_->ident) {
-        throw CameraError(CameraError::Kind::disconnected,
-                          "camera at " + impl_->connector->describe() + " has never been opened: " +
-                              impl_->health.last_error);
+        throw CameraError(CameraError::Kind::disconnected, "camera at " + impl_->connector->describe() +
+                                                               " has never been opened: " + impl_->health.last_error);
     }
     return *impl_->ident;
 }
@@ -270,9 +270,8 @@ CameraIdentity RecoveringCamera::identity() const {
 CameraCapabilities RecoveringCamera::capabilities() const {
     std::lock_guard lock(impl_->mutex);
     if (!impl_->caps) {
-        throw CameraError(CameraError::Kind::disconnected,
-                          "camera at " + impl_->connector->describe() + " has never been opened: " +
-                              impl_->health.last_error);
+        throw CameraError(CameraError::Kind::disconnected, "camera at " + impl_->connector->describe() +
+                                                               " has never been opened: " + impl_->health.last_error);
     }
     return *impl_->caps;
 }
