@@ -74,7 +74,8 @@ SensorRows sensor_rows(const SimRigConfig& rig, double exposure) {
 
 std::vector<float> vignetting_lut(const Calibration& cal, double f_number, int n) {
     std::vector<float> lut(static_cast<std::size_t>(n) + 2);
-    for (int i = 0; i <= n; ++i) lut[static_cast<std::size_t>(i)] = static_cast<float>(cal.vignetting_at(f_number, static_cast<double>(i) / n));
+    for (int i = 0; i <= n; ++i)
+        lut[static_cast<std::size_t>(i)] = static_cast<float>(cal.vignetting_at(f_number, static_cast<double>(i) / n));
     lut[static_cast<std::size_t>(n) + 1] = lut[static_cast<std::size_t>(n)];
     return lut;
 }
@@ -83,12 +84,13 @@ inline float lut_at(const std::vector<float>& lut, int n, float rho) {
     const float p = std::clamp(rho, 0.f, 1.f) * static_cast<float>(n);
     const int i = static_cast<int>(p);
     const float f = p - static_cast<float>(i);
-    return lut[static_cast<std::size_t>(i)] + f * (lut[static_cast<std::size_t>(i) + 1] - lut[static_cast<std::size_t>(i)]);
+    return lut[static_cast<std::size_t>(i)] +
+           f * (lut[static_cast<std::size_t>(i) + 1] - lut[static_cast<std::size_t>(i)]);
 }
 
 }  // namespace
 
-TimingProfile TimingProfile::paper() { return {"paper", 0.35, 6.6}; }   // 7 x 6.95 s + 1.35 s ~ 50 s
+TimingProfile TimingProfile::paper() { return {"paper", 0.35, 6.6}; }  // 7 x 6.95 s + 1.35 s ~ 50 s
 TimingProfile TimingProfile::modern() { return {"modern", 0.06, 0.6}; }
 
 SimRigConfig SimRigConfig::with_size(int width_px, int height_px) {
@@ -151,25 +153,24 @@ SimulatedCamera::SimulatedCamera(SceneConfig scene, SimRigConfig rig, Clock& clo
 
 SimulatedCamera::~SimulatedCamera() = default;
 
-CameraIdentity SimulatedCamera::identity() const {
-    return {"sim", "skyprobe", "SimSky 1Ds-class", rig_.serial, true};
-}
+CameraIdentity SimulatedCamera::identity() const { return {"sim", "skyprobe", "SimSky 1Ds-class", rig_.serial, true}; }
 
 CameraCapabilities SimulatedCamera::capabilities() const { return caps_; }
 
 Calibration SimulatedCamera::true_calibration() const { return calibration_; }
 
 void SimulatedCamera::validate(const CaptureRequest& r) const {
-    if (std::none_of(caps_.f_numbers.begin(), caps_.f_numbers.end(), [&](double v) { return matches(r.f_number, v); })) {
+    if (std::none_of(caps_.f_numbers.begin(), caps_.f_numbers.end(),
+                     [&](double v) { return matches(r.f_number, v); })) {
         std::ostringstream s;
         s << "aperture f/" << r.f_number << " is not available (valid: " << list_f_numbers(caps_.f_numbers) << ")";
         throw CameraError(CameraError::Kind::unsupported, s.str());
     }
     if (r.shutter_s && std::none_of(caps_.shutter_speeds_s.begin(), caps_.shutter_speeds_s.end(),
                                     [&](double v) { return matches(*r.shutter_s, v); })) {
-        throw CameraError(CameraError::Kind::unsupported, "shutter " + format_shutter(*r.shutter_s) +
-                                                              " s is not available (valid: " +
-                                                              list_shutters(caps_.shutter_speeds_s) + ")");
+        throw CameraError(CameraError::Kind::unsupported,
+                          "shutter " + format_shutter(*r.shutter_s) +
+                              " s is not available (valid: " + list_shutters(caps_.shutter_speeds_s) + ")");
     }
     if (std::find(caps_.isos.begin(), caps_.isos.end(), r.iso) == caps_.isos.end()) {
         throw CameraError(CameraError::Kind::unsupported,
@@ -208,7 +209,8 @@ RawFrame SimulatedCamera::capture(const CaptureRequest& request) {
     const UtcTime end = start + seconds_to_duration(shutter);
     RawFrame frame = render_frame(settings, start, end);
     if (!clock_.sleep_until(end + seconds_to_duration(timing.transfer_s)))
-        throw CameraError(CameraError::Kind::timeout, "capture interrupted during exposure/transfer (clock interrupted)");
+        throw CameraError(CameraError::Kind::timeout,
+                          "capture interrupted during exposure/transfer (clock interrupted)");
     spdlog::debug("event=sim_capture f_number={} shutter={} iso={} av={} start={}", f_number, format_shutter(shutter),
                   request.iso, !request.shutter_s, format_iso8601_utc(start));
     return frame;
@@ -241,9 +243,12 @@ double SimulatedCamera::meter_shutter_s(double f_number, int iso, UtcTime t) con
             float rho;
             if (!mapper.direction(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f, d, rho)) continue;
             sim::Rgbf c;
-            if (mask.obstructed(d)) c = k.obstruction_rgb;
-            else if (!k.procedural) c = k.env->lookup(d);
-            else c = k.sky(d, mapper.footprint_rad, nullptr);
+            if (mask.obstructed(d))
+                c = k.obstruction_rgb;
+            else if (!k.procedural)
+                c = k.env->lookup(d);
+            else
+                c = k.sky(d, mapper.footprint_rad, nullptr);
             sum_wm += wt * static_cast<double>((g[0] * c.r + g[1] * c.g + g[2] * c.b) * lut_at(vig, n_lut, rho));
         }
     }
@@ -255,8 +260,8 @@ double SimulatedCamera::meter_shutter_s(double f_number, int iso, UtcTime t) con
         const double fp = mapper.footprint_rad;
         const double pixel_sr = fp * fp * (theta > 1e-6 ? std::sin(theta) / theta : 1.0);
         const double disc_sr = 2.0 * kPi * (1.0 - std::cos(kSunRadiusRad));
-        const double disc_dn = (g[0] * k.sun_rgb.r + g[1] * k.sun_rgb.g + g[2] * k.sun_rgb.b) * snap.sun_transmission() *
-                               lut_at(vig, n_lut, static_cast<float>(rho));
+        const double disc_dn = (g[0] * k.sun_rgb.r + g[1] * k.sun_rgb.g + g[2] * k.sun_rgb.b) *
+                               snap.sun_transmission() * lut_at(vig, n_lut, static_cast<float>(rho));
         sum_wm += weight(sun.px, sun.py) * disc_dn * disc_sr / pixel_sr;
     }
     const double mean_dn_per_exposure = sum_wm / sum_w;
@@ -294,9 +299,8 @@ RawFrame SimulatedCamera::render_frame(const ExposureSettings& settings, UtcTime
     const float white = static_cast<float>(sc.white_level_dn);
     const float knee = white - linear;
     const float step = static_cast<float>(sc.quantisation_step_dn);
-    const std::uint64_t key =
-        sim::mix64(scene_.config().seed ^ 0x73656e736f72ULL ^
-                   static_cast<std::uint64_t>(exposure_start.time_since_epoch().count()));
+    const std::uint64_t key = sim::mix64(scene_.config().seed ^ 0x73656e736f72ULL ^
+                                         static_cast<std::uint64_t>(exposure_start.time_since_epoch().count()));
 
     RawFrame f;
     f.width_px = rig_.width_px;
