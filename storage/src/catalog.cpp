@@ -266,6 +266,14 @@ void load_frames(sqlite3* db, const std::filesystem::path& path, ProbeRow& row) 
     }
 }
 
+// The first probe row `s` yields, with its frames (the lookups by key and the newest probe).
+std::optional<ProbeRow> first_probe_with_frames(Statement& s, sqlite3* db, const std::filesystem::path& path) {
+    if (!s.step()) return std::nullopt;
+    ProbeRow r = read_probe(s);
+    load_frames(db, path, r);
+    return r;
+}
+
 // Binds the optional [from, to) window as parameters 1 and 2 (NULL = open end).
 void bind_window(Statement& s, std::optional<UtcTime> from, std::optional<UtcTime> to) {
     s.bind_optional(1, from ? std::optional<std::int64_t>(to_ns(*from)) : std::nullopt);
@@ -434,30 +442,21 @@ std::optional<ProbeRow> Catalog::latest() const {
     std::lock_guard lock(mutex_);
     Statement s(db_, select_probes("WHERE status = 'ok' ORDER BY capture_start_ns DESC, id DESC LIMIT 1").c_str(),
                 path_);
-    if (!s.step()) return std::nullopt;
-    ProbeRow r = read_probe(s);
-    load_frames(db_, path_, r);
-    return r;
+    return first_probe_with_frames(s, db_, path_);
 }
 
 std::optional<ProbeRow> Catalog::by_id(std::int64_t id) const {
     std::lock_guard lock(mutex_);
     Statement s(db_, select_probes("WHERE id = ?").c_str(), path_);
     s.bind(1, id);
-    if (!s.step()) return std::nullopt;
-    ProbeRow r = read_probe(s);
-    load_frames(db_, path_, r);
-    return r;
+    return first_probe_with_frames(s, db_, path_);
 }
 
 std::optional<ProbeRow> Catalog::by_exr_path(const std::string& relative_path) const {
     std::lock_guard lock(mutex_);
     Statement s(db_, select_probes("WHERE exr_path = ?").c_str(), path_);
     s.bind(1, relative_path);
-    if (!s.step()) return std::nullopt;
-    ProbeRow r = read_probe(s);
-    load_frames(db_, path_, r);
-    return r;
+    return first_probe_with_frames(s, db_, path_);
 }
 
 ProbePage Catalog::list(const ProbeQuery& query) const {
