@@ -515,27 +515,25 @@ RetentionReport Archive::retention_locked(UtcTime now) {
         ++report.probes_deleted;
     };
 
-    // Age limits first: raws beyond keep_raw_days (all of them when raws are no longer kept).
-    const UtcTime raw_cutoff = now - std::chrono::days(options_.keep_raw_days);
-    for (bool more = true; more;) {
-        more = false;
-        for (const auto& raw : catalog_->oldest_raws(kBatch)) {
-            if (raw.capture_start >= raw_cutoff) break;
-            delete_raw(raw);
-            more = true;
-        }
-    }
-    if (options_.max_age_days) {
-        const UtcTime cutoff = now - std::chrono::days(*options_.max_age_days);
+    // Deletes, oldest first, what was captured before `cutoff`; `oldest` is asked again after each
+    // batch, since the deletions change what it returns.
+    auto delete_captured_before = [&](UtcTime cutoff, auto oldest, auto delete_one) {
         for (bool more = true; more;) {
             more = false;
-            for (const auto& row : catalog_->oldest_probes(kBatch)) {
-                if (row.capture_start >= cutoff) break;
-                delete_probe(row);
+            for (const auto& item : oldest(kBatch)) {
+                if (item.capture_start >= cutoff) break;
+                delete_one(item);
                 more = true;
             }
         }
-    }
+    };
+    auto oldest_raws = [&](int n) { return catalog_->oldest_raws(n); };
+    auto oldest_probes = [&](int n) { return catalog_->oldest_probes(n); };
+
+    // Age limits first: raws beyond keep_raw_days (all of them when raws are no longer kept).
+    delete_captured_before(now - std::chrono::days(options_.keep_raw_days), oldest_raws, delete_raw);
+    if (options_.max_age_days)
+        delete_captured_before(now - std::chrono::days(*options_.max_age_days), oldest_probes, delete_probe);
 
     // Then the free-space floor: oldest raws, then oldest probes, one at a time.
     std::uint64_t free = 0;
