@@ -346,12 +346,7 @@ RawFrame SimulatedCamera::render_frame(const ExposureSettings& settings, UtcTime
         }
         bad_rows[static_cast<std::size_t>(y)] = bad;
     });
-    std::uint64_t bad = 0;
-    for (auto b : bad_rows) bad += b;
-    if (bad > 0) {
-        spdlog::error("event=sim_nonfinite_signal pixels={}", bad);
-        throw std::runtime_error("simulator produced " + std::to_string(bad) + " non-finite raw values");
-    }
+    sim::throw_if_nonfinite(bad_rows, "sim_nonfinite_signal", "raw");
     return f;
 }
 

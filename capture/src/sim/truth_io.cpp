@@ -107,12 +107,7 @@ TruthImage render_fisheye(const SkySnapshot& snapshot, const Calibration& calibr
         }
         bad_rows[static_cast<std::size_t>(y)] = bad;
     });
-    std::uint64_t bad = 0;
-    for (auto b : bad_rows) bad += b;
-    if (bad > 0) {
-        spdlog::error("event=sim_nonfinite_radiance pixels={}", bad);
-        throw std::runtime_error("simulator produced " + std::to_string(bad) + " non-finite radiance values");
-    }
+    sim::throw_if_nonfinite(bad_rows, "sim_nonfinite_radiance", "radiance");
     return img;
 }
 
