@@ -53,6 +53,12 @@ struct FrameParams {
     std::uint8_t index = 0;
 };
 
+// The linearised read-noise offset of the weights e - u (merge.hpp) for a pixel's accumulators: u = r²g
+// over the shot-noise pilot Σd/Σe, capped at half the mean e so every weight stays positive.
+inline double read_noise_offset(double read_coefficient, double sum_d, double sum_e, int n) {
+    return std::min(read_coefficient / (sum_d / sum_e), 0.5 * sum_e / n);
+}
+
 // Which side of a motion disagreement survives: the frame of lower rank (ties: the earlier frame).
 // `table` holds every merged frame's rank by index: |middle - reference time| in seconds outside the
 // sun's region, the exposure factor inside it (only the shortest frame can see the disc).
@@ -214,6 +220,11 @@ struct SunState {
     SampleClass* seen = nullptr;    // what the authority saw
     float* e = nullptr;             // its exposure at this pixel (factor · vignetting)
     float* d = nullptr;             // its reading, DN above black (read when it was underexposed)
+    // The underexposed readings of the authority's moment, inverse-variance combined: Σ 1/σᵢ² and
+    // Σ xᵢ/σᵢ² over the readings (radiance xᵢ = dᵢ/eᵢ) that agree with the authority's within k·σ.
+    // Double: σᵢ² scales as 1/eᵢ², which for the shortest frames leaves float's range.
+    double* under_w = nullptr;
+    double* under_wx = nullptr;
 };
 
 struct FrameTables {  // per frame index
@@ -266,6 +277,36 @@ inline std::uint64_t drop_contradicted(const Accumulators& a, std::size_t i, flo
     return n;
 }
 
+// An underexposed reading at a region pixel joins the combination of its authority's moment
+// (SunState::under_w). A region pixel whose valid samples all turned out to be other moments is left
+// with these readings as its only view of the sun's moment. The shortest frame's reading alone is
+// hopeless there: at 1/8000 s a circumsolar pixel reads a few DN against 6 DN of read noise, and
+// clamped at zero its mean is biased high by up to 0.4·σ_read over that tiny exposure (fast_clouds
+// at 1200x800: the ring 1.2-2.7 deg from the sun came out at 2.8x its truth, +1.4% of the sun's
+// energy). Longer underexposed frames read the same pixel with a far better ratio of signal to read
+// noise; those that agree with the moment within k·σ join it, as agreeing samples do everywhere in
+// the merge. A new authority whose reading disagrees starts the combination afresh (its moment is
+// the sun's); a longer frame that disagrees saw another moment and is left out. Shot noise is taken
+// at the combination's estimate, not at the reading's own value (which would weigh low readings up).
+inline void fold_underexposed_reading(const SunState& ss, std::size_t j, float d, float e, bool new_authority,
+                                      const NoiseParams& np) {
+    const double x = static_cast<double>(d) / static_cast<double>(e);
+    double& w = ss.under_w[j];
+    double& wx = ss.under_wx[j];
+    const double pilot_dn = std::max(w > 0.0 ? wx / w * e : static_cast<double>(d), 0.0);
+    const double var = (pilot_dn * np.inv_gain + np.read_var) / (static_cast<double>(e) * e);
+    if (w > 0.0 && np.motion) {
+        const double gap = x - wx / w;
+        if (gap * gap > np.k2 * (var + 1.0 / w)) {
+            if (!new_authority) return;
+            w = 0.0;
+            wx = 0.0;
+        }
+    }
+    w += 1.0 / var;
+    wx += x / var;
+}
+
 // The sun region's span of a row (scalar only: a few hundred pixels per frame). `j0`: the side
 // state's index of pixel x_begin.
 std::uint64_t sun_row(const Accumulators& a, const SunState& ss, std::size_t j0, const std::uint16_t* raw_row,
@@ -290,6 +331,14 @@ std::uint64_t sun_row(const Accumulators& a, const SunState& ss, std::size_t j0,
             ss.seen[j] = seen;
             ss.e[j] = e;
             ss.d[j] = d;
+            if (seen == SampleClass::underexposed) {
+                fold_underexposed_reading(ss, j, d, e, true, np);
+            } else {
+                ss.under_w[j] = 0.0;
+                ss.under_wx[j] = 0.0;
+            }
+        } else if (seen == SampleClass::underexposed && ss.seen[j] == SampleClass::underexposed) {
+            fold_underexposed_reading(ss, j, d, e, false, np);
         } else if (seen == SampleClass::valid && ss.seen[j] != SampleClass::valid && np.motion) {
             const float e_auth = ss.e[j];
             const float predicted = d / e * e_auth;
@@ -558,6 +607,8 @@ struct StreamingMerger::State {
     std::vector<SampleClass> sun_seen;
     std::vector<float> sun_e;
     std::vector<float> sun_d;
+    std::vector<double> sun_under_w;
+    std::vector<double> sun_under_wx;
     std::array<float, 64> saturated_table{};  // per frame index, DN above black
     std::vector<FrameRecordInternal> frames;
     std::optional<CfaPattern> cfa;
@@ -764,6 +815,8 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
         s.sun_seen.assign(region_pixels, SampleClass::valid);
         s.sun_e.assign(region_pixels, 0.0f);
         s.sun_d.assign(region_pixels, 0.0f);
+        s.sun_under_w.assign(region_pixels, 0.0);
+        s.sun_under_wx.assign(region_pixels, 0.0);
     }
 }
 
@@ -872,7 +925,8 @@ void StreamingMerger::add(const RawFrame& frame) {
     s.dt_table[fp.index] = by_time.rank;
     s.factor_table[fp.index] = by_factor.rank;
     s.saturated_table[fp.index] = static_cast<float>(fp.saturated_dn);
-    const SunState sun_state{s.sun_frame.data(), s.sun_seen.data(), s.sun_e.data(), s.sun_d.data()};
+    const SunState sun_state{s.sun_frame.data(), s.sun_seen.data(),    s.sun_e.data(),
+                             s.sun_d.data(),     s.sun_under_w.data(), s.sun_under_wx.data()};
     const FrameTables tables{s.factor_table.data(), s.saturated_table.data()};
     const bool has_sun = !s.sun_begin.empty();
     s.frames.push_back({frame.settings, exposure_factor(frame.settings), th.underexposed_dn, th.saturated_dn});
@@ -985,12 +1039,10 @@ MergedMosaic StreamingMerger::finish() {
                     if (hat) {
                         value = sd / se;
                     } else {
-                        const double pilot = sd / se;
-                        // Linearised read-noise weights e - u; u capped at half the mean e keeps them positive.
-                        const double u = std::min(read_coefficient / pilot, 0.5 * se / n);
+                        const double u = read_noise_offset(read_coefficient, sd, se, n);
                         value = (sd - u * static_cast<double>(s.sum_x[i])) / (se - u * n);
                         if (!std::isfinite(value) || !(value > 0.0)) {
-                            value = pilot;
+                            value = sd / se;  // the shot-noise pilot
                             ++c.fallback;
                         }
                     }
@@ -1018,9 +1070,10 @@ MergedMosaic StreamingMerger::finish() {
         counts[band] = c;
     });
     // In the sun's region a pixel left without a valid sample whose authority read underexposed takes
-    // the authority's own reading over its exposure: the only sample of the sun's moment. (Elsewhere
-    // the longest underexposed frame's estimate is the least noisy view of one static sky; in the
-    // region the longer frames saw other moments, which is why their samples were dropped.)
+    // the underexposed readings of the authority's moment, combined (fold_underexposed_reading): the
+    // only samples of the sun's moment. (Elsewhere the longest underexposed frame's estimate is the
+    // least noisy view of one static sky; in the region the longer frames' valid samples saw other
+    // moments, which is why they were dropped.)
     // The region's share resting on the shortest frame's valid samples: every region pixel sees every
     // frame, so its final authority is the shortest frame, and a valid authority sample is always in
     // the accumulators (a later, longer frame that disagrees loses to it; only a shorter one could
@@ -1036,15 +1089,16 @@ MergedMosaic StreamingMerger::finish() {
             const int n = nf & kCountMask;
             if (s.sun_frame[j] == kNoFrame) continue;
             if (s.noise.motion && n == 0 && (nf & kUnderexposedSeen) && s.sun_seen[j] == SampleClass::underexposed) {
-                // A reading below black (read noise) is no negative radiance: 0, flagged underexposed.
-                m.value[out_i] = std::max(s.sun_d[j], 0.0f) / s.sun_e[j];
+                // The moment's combined readings (the authority's always among them). Below black
+                // (read noise) is no negative radiance: 0, flagged underexposed.
+                m.value[out_i] = static_cast<float>(std::max(s.sun_under_wx[j] / s.sun_under_w[j], 0.0));
             }
             region_value += static_cast<double>(m.value[out_i]);
             if (n > 0 && s.sun_seen[j] == SampleClass::valid) {
                 const double sd = s.sum_d[i];
                 const double se = s.sum_e[i];
                 const double ea = s.sun_e[j];
-                const double u = std::min(read_coefficient / (sd / se), 0.5 * se / n);
+                const double u = read_noise_offset(read_coefficient, sd, se, n);
                 double part = (ea - u) * (static_cast<double>(s.sun_d[j]) / ea) / (se - u * n);
                 if (!std::isfinite(part)) part = s.sun_d[j] / se;  // the shot-noise weights, as the value's fallback
                 region_shortest += part;

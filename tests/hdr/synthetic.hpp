@@ -137,6 +137,25 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
             std::optional<std::size_t> authority;
             Seen authority_seen = Seen::valid;
             double authority_e = 0.0, authority_d = 0.0, authority_saturated = 0.0;
+            // The authority's moment's underexposed readings, inverse-variance combined (merge.cpp,
+            // fold_underexposed_reading): Σ 1/σ² and Σ x/σ², shot noise at the combination's estimate.
+            double under_w = 0.0, under_wx = 0.0;
+            auto fold_under = [&](double d, double e, bool new_authority) {
+                const double x = d / e;
+                const double pilot_dn = std::max(under_w > 0.0 ? under_wx / under_w * e : d, 0.0);
+                const double var = (pilot_dn / g + r2) / (e * e);
+                if (under_w > 0.0) {
+                    const double gap = x - under_wx / under_w;
+                    const double stat = gap * gap / (k2 * (var + 1.0 / under_w));
+                    if (std::abs(stat - 1.0) < 1e-3) out[i].borderline_motion = true;
+                    if (stat > 1.0) {
+                        if (!new_authority) return;
+                        under_w = under_wx = 0.0;
+                    }
+                }
+                under_w += 1.0 / var;
+                under_wx += x / var;
+            };
             // Underexposed: |predicted - reading| against k·σ, the reading's shot noise at the larger
             // of the two (at least 0). Saturated: predicted clearly below the threshold.
             auto contradicts = [&](Seen seen, double reading, double saturated_dn, double predicted, double est_var) {
@@ -187,6 +206,13 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                         authority_e = e;
                         authority_d = d;
                         authority_saturated = th.saturated_dn;
+                        if (seen == Seen::under) {
+                            fold_under(d, e, true);
+                        } else {
+                            under_w = under_wx = 0.0;
+                        }
+                    } else if (seen == Seen::under && authority_seen == Seen::under) {
+                        fold_under(d, e, false);
                     } else if (seen == Seen::valid && authority_seen != Seen::valid) {
                         const double predicted = d / e * authority_e;
                         const double ratio = authority_e / e;
@@ -262,7 +288,7 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                 // In the sun's region an underexposed authority's reading is the sun's moment's only sample.
                 const bool sun_moment = in_sun && o.motion_rejection && o.weighting != MergeWeighting::hat &&
                                         authority && authority_seen == Seen::under;
-                px.value = sun_moment ? std::max(authority_d, 0.0) / authority_e : fb_x;
+                px.value = sun_moment ? std::max(under_wx / under_w, 0.0) : fb_x;
                 px.validity = Validity::underexposed_all;
             } else {
                 px.value = saturated_bound;

@@ -55,8 +55,9 @@ struct MergeOptions {
     // before the disc moved onto the pixel, must not displace it. The merged sun region is then as
     // seen by that frame, the rest of the sky as at reference_time. Where that frame read below its
     // floor, a longer frame's valid sample k·σ from its actual reading (noise model of both) is another
-    // moment's and dropped; a pixel so left without a valid sample is underexposed_all with that
-    // frame's own reading over its exposure as its value. Empty: no such region.
+    // moment's and dropped; a pixel so left without a valid sample is underexposed_all, its value the
+    // inverse-variance combination of the underexposed readings that agree with that frame's within
+    // k·σ (its own always among them; at least 0). Empty: no such region.
     std::optional<SunRegion> sun_region;
     int threads = 2;                              // row bands
     MergeKernel kernel = MergeKernel::automatic;  // automatic: AVX2 when the CPU has it

@@ -1,0 +1,96 @@
+// The sun's region when clouds move during the bracket: which readings describe the sun's moment.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "hdr/synthetic.hpp"
+#include "skyprobe/hdr/merge.hpp"
+
+namespace skyprobe {
+namespace {
+
+using test::Field;
+
+std::size_t index_of(const Calibration& c, int x, int y) {
+    return static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) + static_cast<std::size_t>(x);
+}
+
+// fast_clouds' circumsolar ring at 1200x800, in miniature: a patch of the sun's region that a cloud
+// brightens while the longer frames are taken (their one valid frame, 1/16 s f/16, sees 1.5x the
+// sun's moment) and that the three shortest frames, all below their floor, see at the sun's moment.
+// The 1/8192 s frame reads 4 DN there against 8 DN of read noise. Its reading over its exposure,
+// clamped at zero, comes out ~40% high on average; the 1/1024 s and 1/128 s readings of the same
+// moment (32 and 256 DN) agree with it and give the moment's radiance to a few percent per pixel.
+TEST(MergeSunMoment, AValidSampleOfAnotherMomentGivesWayToTheMomentsCombinedReadingsNotTheShortestAlone) {
+    const auto c = test::synthetic_calibration(128, 128, 2.0, 8.0);
+    const double moment = 4.0 * 2097152.0;  // the 1/8192 s f/16 frame (factor 2^-21) reads 4 DN
+    const double other = 1.5 * moment;      // 1/16 s f/16 reads 3072 DN: valid, and another moment
+    auto in_patch = [](int x, int y) { return std::hypot(x + 0.5 - 64.0, y + 0.5 - 64.0) <= 16.0; };
+    Field before(128 * 128, 1e5), after(128 * 128, 1e5);
+    for (int y = 0; y < 128; ++y) {
+        for (int x = 0; x < 128; ++x) {
+            if (!in_patch(x, y)) continue;
+            before[index_of(c, x, y)] = other;
+            after[index_of(c, x, y)] = moment;
+        }
+    }
+    const auto settings = test::seven_frame_bracket();  // exposure factors 2^-3 ... 2^-21
+    std::mt19937_64 rng(23);
+    std::vector<RawFrame> frames;
+    UtcTime t{};
+    for (std::size_t k = 0; k < settings.size(); ++k) {
+        frames.push_back(test::render_frame(c, k < 4 ? before : after, settings[k], &rng, 512, 16383, t));
+        t += std::chrono::seconds(7);
+    }
+    MergeOptions options;
+    options.sun_region = SunRegion{64.0, 64.0, 20.0};
+    const MergedMosaic m = test::merge_all(c, frames, options);
+    double sum = 0.0, shortest_alone = 0.0;
+    int px = 0;
+    const double e_shortest = exposure_factor(settings.back());
+    for (int y = 0; y < 128; ++y) {
+        for (int x = 0; x < 128; ++x) {
+            if (!in_patch(x, y)) continue;
+            const std::size_t i = index_of(c, x, y);
+            ASSERT_EQ(m.validity_at(x, y), Validity::underexposed_all) << x << "," << y;
+            sum += m.value_at(x, y);
+            const double v = c.vignetting_at(16.0, test::rho_of_pixel(c, x, y));
+            shortest_alone += std::max(frames.back().cfa_dn[i] - 512.0, 0.0) / (e_shortest * v);
+            ++px;
+        }
+    }
+    ASSERT_GT(px, 700);
+    // The per-pixel error is ~6% (the 1/128 s frame's 256 DN), so the patch's mean is good to ~0.3%.
+    EXPECT_NEAR(sum / (moment * px), 1.0, 0.02);
+    // What the shortest frame's clamped readings alone give (the rule this replaces): far off.
+    EXPECT_GT(shortest_alone / (moment * px), 1.2);
+    // The same rule in the double reference, in both frame orders, and the kernels bit for bit.
+    for (const bool reversed : {false, true}) {
+        SCOPED_TRACE(reversed ? "shortest frame first" : "shortest frame last");
+        const std::vector<RawFrame> stack = reversed ? std::vector<RawFrame>(frames.rbegin(), frames.rend()) : frames;
+        const MergedMosaic s = test::merge_all(c, stack, options);
+        std::uint64_t ref_dropped = 0;
+        const auto ref = test::reference_merge(c, stack, options, &ref_dropped);
+        EXPECT_EQ(s.motion_dropped_samples, ref_dropped);
+        for (std::size_t i = 0; i < ref.size(); ++i) {
+            ASSERT_FALSE(ref[i].borderline_motion) << "pixel " << i;
+            ASSERT_EQ(s.validity[i], static_cast<std::uint8_t>(ref[i].validity)) << "pixel " << i;
+            if (ref[i].validity != Validity::outside_image && ref[i].value > 0.0) {
+                ASSERT_NEAR(s.value[i] / ref[i].value, 1.0, 1e-5) << "pixel " << i;
+            }
+        }
+        if (merge_avx2_available()) {
+            MergeOptions scalar = options, avx2 = options;
+            scalar.kernel = MergeKernel::scalar;
+            avx2.kernel = MergeKernel::avx2;
+            const MergedMosaic a = test::merge_all(c, stack, scalar);
+            const MergedMosaic b = test::merge_all(c, stack, avx2);
+            EXPECT_EQ(a.value, b.value);
+            EXPECT_EQ(a.validity, b.validity);
+        }
+    }
+}
+
+}  // namespace
+}  // namespace skyprobe
