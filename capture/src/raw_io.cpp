@@ -4,7 +4,6 @@
 #include <tiffio.h>
 
 #include <algorithm>
-#include <cctype>
 #include <cmath>
 #include <cstring>
 #include <ctime>
@@ -14,6 +13,7 @@
 #include <sstream>
 
 #include "skyprobe/capture/atomic_file.hpp"
+#include "skyprobe/capture/percent_encoding.hpp"
 
 namespace skyprobe {
 
@@ -25,34 +25,11 @@ constexpr const char* kDescriptionMagic = "skyprobe-raw/1";
 
 // ---------------------------------------------------------------- description key=value text
 
-std::string percent_encode(const std::string& value) {
-    static constexpr char hex[] = "0123456789ABCDEF";
-    std::string out;
-    for (const unsigned char c : value) {
-        if (c > ' ' && c < 0x7f && c != '%' && c != '=') {
-            out += static_cast<char>(c);
-        } else {
-            out += '%';
-            out += hex[c >> 4];
-            out += hex[c & 15];
-        }
-    }
-    return out;
-}
+// A description word is KEY=VALUE and words are separated by spaces, so a value keeps as itself
+// only the printable ASCII bytes that are neither '=' nor the escape '%'.
+bool plain_in_description(unsigned char c) { return c > ' ' && c < 0x7f && c != '%' && c != '='; }
 
-std::string percent_decode(const std::string& value) {
-    std::string out;
-    for (std::size_t i = 0; i < value.size(); ++i) {
-        if (value[i] == '%' && i + 2 < value.size() && std::isxdigit(static_cast<unsigned char>(value[i + 1])) &&
-            std::isxdigit(static_cast<unsigned char>(value[i + 2]))) {
-            out += static_cast<char>(std::stoi(value.substr(i + 1, 2), nullptr, 16));
-            i += 2;
-        } else {
-            out += value[i];
-        }
-    }
-    return out;
-}
+std::string description_value(const std::string& value) { return percent_encode(value, plain_in_description); }
 
 std::string make_description(const RawFrame& frame) {
     std::string d = kDescriptionMagic;
@@ -61,8 +38,8 @@ std::string make_description(const RawFrame& frame) {
     // The ISO forms are for people; these are exact (EXIF itself stops at SubSecTime).
     d += " exposure_start_ns=" + std::to_string(frame.exposure_start.time_since_epoch().count());
     d += " exposure_end_ns=" + std::to_string(frame.exposure_end.time_since_epoch().count());
-    d += " backend=" + percent_encode(frame.camera.backend);
-    d += " serial=" + percent_encode(frame.camera.serial);
+    d += " backend=" + description_value(frame.camera.backend);
+    d += " serial=" + description_value(frame.camera.serial);
     d += std::string(" simulated=") + (frame.camera.simulated ? "1" : "0");
     // dcraw (and LibRaw) fread() a fixed 512 bytes at the description's offset; libtiff may put
     // it near the end of the file, so pad it to exactly 512 bytes with its NUL.

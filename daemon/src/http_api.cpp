@@ -20,6 +20,7 @@
 #include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
+#include "skyprobe/capture/percent_encoding.hpp"
 #include "skyprobe/daemon/service.hpp"
 #include "skyprobe/storage/paths.hpp"
 
@@ -425,20 +426,10 @@ void serve_file(const httplib::Request& req, httplib::Response& res, const Archi
                              });
 }
 
-std::string url_encode(const std::string& text) {
-    static const char* hex = "0123456789ABCDEF";
-    std::string out;
-    for (unsigned char c : text) {
-        if (std::isalnum(c) || c == '-' || c == '_' || c == '.' || c == '~') {
-            out += static_cast<char>(c);
-        } else {
-            out += '%';
-            out += hex[c >> 4];
-            out += hex[c & 15];
-        }
-    }
-    return out;
-}
+// RFC 3986's unreserved characters: the only ones a query value may carry as themselves.
+bool unreserved_in_url(unsigned char c) { return std::isalnum(c) || c == '-' || c == '_' || c == '.' || c == '~'; }
+
+std::string url_encode(const std::string& text) { return percent_encode(text, unreserved_in_url); }
 
 std::string download_base(const ProbeRow& row) {
     std::string name = row.exr_path.substr(row.exr_path.find_last_of('/') + 1);
