@@ -82,75 +82,72 @@ std::string Metrics::render_prometheus(const Gauges& g) const {
     auto metric = [&](const char* name, const char* type, const char* help) {
         out << "# HELP " << name << ' ' << help << "\n# TYPE " << name << ' ' << type << '\n';
     };
-    metric("skyprobe_probes_total", "counter", "Probes captured and archived by this process.");
-    out << "skyprobe_probes_total " << probes_ << '\n';
-    metric("skyprobe_frames_total", "counter", "Raw frames in the archived probes.");
-    out << "skyprobe_frames_total " << frames_ << '\n';
+    // The many metrics with one unlabelled value: the name is written once, so its HELP, TYPE and
+    // sample lines cannot drift apart.
+    auto sample = [&](const char* name, const char* type, const char* help, const auto& value) {
+        metric(name, type, help);
+        out << name << ' ' << value << '\n';
+    };
+    auto summary = [&](const char* name, const char* help, std::uint64_t sum_us, const auto& count) {
+        metric(name, "summary", help);
+        out << name << "_sum " << static_cast<double>(sum_us) / 1e6 << '\n' << name << "_count " << count << '\n';
+    };
+    sample("skyprobe_probes_total", "counter", "Probes captured and archived by this process.", probes_);
+    sample("skyprobe_frames_total", "counter", "Raw frames in the archived probes.", frames_);
     metric("skyprobe_failures_total", "counter", "Failed probe attempts by kind.");
     for (int k = 0; k < static_cast<int>(FailureKind::count_); ++k) {
         out << "skyprobe_failures_total{kind=\"" << to_string(static_cast<FailureKind>(k)) << "\"} " << failures_[k]
             << '\n';
     }
-    metric("skyprobe_skipped_slots_total", "counter", "Schedule slots skipped because a probe overran.");
-    out << "skyprobe_skipped_slots_total " << skipped_slots_ << '\n';
+    sample("skyprobe_skipped_slots_total", "counter", "Schedule slots skipped because a probe overran.",
+           skipped_slots_);
     const double n = static_cast<double>(probes_.load());
-    metric("skyprobe_probe_duration_seconds", "summary",
-           "Wall time of a probe, capture to catalog row (clock seconds).");
-    out << "skyprobe_probe_duration_seconds_sum " << static_cast<double>(probe_us_sum_) / 1e6 << '\n'
-        << "skyprobe_probe_duration_seconds_count " << n << '\n';
-    metric("skyprobe_camera_duration_seconds", "summary", "Camera-bound part of a probe (camera clock seconds).");
-    out << "skyprobe_camera_duration_seconds_sum " << static_cast<double>(camera_us_sum_) / 1e6 << '\n'
-        << "skyprobe_camera_duration_seconds_count " << n << '\n';
-    metric("skyprobe_archive_write_seconds", "summary",
-           "Archive writer thread's time per stored probe: files, preview, fsyncs, checksum, catalog row (real s).");
-    out << "skyprobe_archive_write_seconds_sum " << static_cast<double>(write_us_sum_) / 1e6 << '\n'
-        << "skyprobe_archive_write_seconds_count " << n << '\n';
-    metric("skyprobe_service_overhead_seconds", "summary",
-           "The capture loop's archiving cost per probe: the hand-off to the writer, waits at its bound included (real "
-           "s).");
-    out << "skyprobe_service_overhead_seconds_sum " << static_cast<double>(handoff_us_sum_) / 1e6 << '\n'
-        << "skyprobe_service_overhead_seconds_count " << handoffs_ << '\n';
-    metric("skyprobe_archive_backlog_total", "counter",
-           "Probes the capture loop had to wait to hand over because the archive queue was full.");
-    out << "skyprobe_archive_backlog_total " << g.archive_backlog_waits << '\n';
-    metric("skyprobe_archive_abandoned_total", "counter",
-           "Complete probes never archived because the daemon stopped first (nothing recorded for them).");
-    out << "skyprobe_archive_abandoned_total " << g.archive_abandoned << '\n';
-    metric("skyprobe_archive_queue_waiting", "gauge", "Probes waiting for the archive writer.");
-    out << "skyprobe_archive_queue_waiting " << g.archive_waiting << '\n';
-    metric("skyprobe_archive_writing", "gauge", "1 while the archive writer stores a probe.");
-    out << "skyprobe_archive_writing " << (g.archive_writing ? 1 : 0) << '\n';
-    metric("skyprobe_schedule_lateness_seconds", "summary", "How late scheduled probes started after their slot.");
-    out << "skyprobe_schedule_lateness_seconds_sum " << static_cast<double>(lateness_us_sum_) / 1e6 << '\n'
-        << "skyprobe_schedule_lateness_seconds_count " << lateness_count_ << '\n';
+    summary("skyprobe_probe_duration_seconds", "Wall time of a probe, capture to catalog row (clock seconds).",
+            probe_us_sum_, n);
+    summary("skyprobe_camera_duration_seconds", "Camera-bound part of a probe (camera clock seconds).", camera_us_sum_,
+            n);
+    summary("skyprobe_archive_write_seconds",
+            "Archive writer thread's time per stored probe: files, preview, fsyncs, checksum, catalog row (real s).",
+            write_us_sum_, n);
+    summary(
+        "skyprobe_service_overhead_seconds",
+        "The capture loop's archiving cost per probe: the hand-off to the writer, waits at its bound included (real "
+        "s).",
+        handoff_us_sum_, handoffs_);
+    sample("skyprobe_archive_backlog_total", "counter",
+           "Probes the capture loop had to wait to hand over because the archive queue was full.",
+           g.archive_backlog_waits);
+    sample("skyprobe_archive_abandoned_total", "counter",
+           "Complete probes never archived because the daemon stopped first (nothing recorded for them).",
+           g.archive_abandoned);
+    sample("skyprobe_archive_queue_waiting", "gauge", "Probes waiting for the archive writer.", g.archive_waiting);
+    sample("skyprobe_archive_writing", "gauge", "1 while the archive writer stores a probe.",
+           g.archive_writing ? 1 : 0);
+    summary("skyprobe_schedule_lateness_seconds", "How late scheduled probes started after their slot.",
+            lateness_us_sum_, lateness_count_);
     metric("skyprobe_http_responses_total", "counter", "HTTP responses by status class.");
     out << "skyprobe_http_responses_total{class=\"2xx\"} " << http_2xx_ << '\n'
         << "skyprobe_http_responses_total{class=\"3xx\"} " << http_3xx_ << '\n'
         << "skyprobe_http_responses_total{class=\"4xx\"} " << http_4xx_ << '\n'
         << "skyprobe_http_responses_total{class=\"5xx\"} " << http_5xx_ << '\n';
-    metric("skyprobe_http_connections_shed_total", "counter",
-           "Connections answered 503 overloaded because the accepted-connection queue was full.");
-    out << "skyprobe_http_connections_shed_total " << g.http_connections_shed << '\n';
-    metric("skyprobe_http_connections_queued", "gauge", "Accepted connections waiting for an HTTP worker.");
-    out << "skyprobe_http_connections_queued " << g.http_connections_queued << '\n';
-    metric("skyprobe_http_workers_busy", "gauge", "HTTP workers serving a connection.");
-    out << "skyprobe_http_workers_busy " << g.http_workers_busy << '\n';
-    metric("skyprobe_uptime_seconds", "gauge", "Seconds since the daemon started (real time).");
-    out << "skyprobe_uptime_seconds " << g.uptime_s << '\n';
-    metric("skyprobe_disk_free_bytes", "gauge", "Free bytes on the data directory's file system.");
-    out << "skyprobe_disk_free_bytes " << g.disk_free_bytes << '\n';
-    metric("skyprobe_archive_bytes", "gauge", "Bytes of probes, previews and raws in the catalog.");
-    out << "skyprobe_archive_bytes " << g.archive_bytes << '\n';
-    metric("skyprobe_catalog_probes", "gauge", "Probe rows in the catalog.");
-    out << "skyprobe_catalog_probes " << g.catalog_probes << '\n';
-    metric("skyprobe_camera_available", "gauge",
-           "1 when the camera is connected (the recovery ladder's state, or the last probe's).");
-    out << "skyprobe_camera_available " << (g.camera_available ? 1 : 0) << '\n';
-    metric("skyprobe_camera_recovery_ladder", "gauge", "1 when the camera runs behind the recovery ladder.");
-    out << "skyprobe_camera_recovery_ladder " << (g.camera_ladder ? 1 : 0) << '\n';
+    sample("skyprobe_http_connections_shed_total", "counter",
+           "Connections answered 503 overloaded because the accepted-connection queue was full.",
+           g.http_connections_shed);
+    sample("skyprobe_http_connections_queued", "gauge", "Accepted connections waiting for an HTTP worker.",
+           g.http_connections_queued);
+    sample("skyprobe_http_workers_busy", "gauge", "HTTP workers serving a connection.", g.http_workers_busy);
+    sample("skyprobe_uptime_seconds", "gauge", "Seconds since the daemon started (real time).", g.uptime_s);
+    sample("skyprobe_disk_free_bytes", "gauge", "Free bytes on the data directory's file system.", g.disk_free_bytes);
+    sample("skyprobe_archive_bytes", "gauge", "Bytes of probes, previews and raws in the catalog.", g.archive_bytes);
+    sample("skyprobe_catalog_probes", "gauge", "Probe rows in the catalog.", g.catalog_probes);
+    sample("skyprobe_camera_available", "gauge",
+           "1 when the camera is connected (the recovery ladder's state, or the last probe's).",
+           g.camera_available ? 1 : 0);
+    sample("skyprobe_camera_recovery_ladder", "gauge", "1 when the camera runs behind the recovery ladder.",
+           g.camera_ladder ? 1 : 0);
     const CameraHealth& h = g.camera_health;
-    metric("skyprobe_camera_consecutive_failures", "gauge", "Camera failures since the last frame that worked.");
-    out << "skyprobe_camera_consecutive_failures " << h.consecutive_failures << '\n';
+    sample("skyprobe_camera_consecutive_failures", "gauge", "Camera failures since the last frame that worked.",
+           h.consecutive_failures);
     metric("skyprobe_camera_recovery_steps_total", "counter",
            "Recovery ladder steps taken, by step (unavailable: episodes of the camera being unavailable).");
     const std::pair<RecoveryStep, std::uint64_t> steps[] = {{RecoveryStep::retry_frame, h.retries},
@@ -161,17 +158,13 @@ std::string Metrics::render_prometheus(const Gauges& g) const {
     for (const auto& [step, count] : steps) {
         out << "skyprobe_camera_recovery_steps_total{step=\"" << to_string(step) << "\"} " << count << '\n';
     }
-    metric("skyprobe_camera_recoveries_total", "counter", "Camera failures the recovery ladder mended.");
-    out << "skyprobe_camera_recoveries_total " << h.recoveries << '\n';
+    sample("skyprobe_camera_recoveries_total", "counter", "Camera failures the recovery ladder mended.", h.recoveries);
     metric("skyprobe_camera_frames_total", "counter", "Frames asked of the camera behind the ladder, by result.");
     out << "skyprobe_camera_frames_total{result=\"ok\"} " << h.frames_ok << '\n'
         << "skyprobe_camera_frames_total{result=\"failed\"} " << h.frames_failed << '\n';
-    metric("skyprobe_camera_simulated", "gauge", "1 when running on the simulated camera.");
-    out << "skyprobe_camera_simulated " << (g.camera_simulated ? 1 : 0) << '\n';
-    metric("skyprobe_degraded", "gauge", "1 while the service is degraded (see /api/v1/status).");
-    out << "skyprobe_degraded " << (g.degraded ? 1 : 0) << '\n';
-    metric("skyprobe_paused", "gauge", "1 while capture is paused.");
-    out << "skyprobe_paused " << (g.paused ? 1 : 0) << '\n';
+    sample("skyprobe_camera_simulated", "gauge", "1 when running on the simulated camera.", g.camera_simulated ? 1 : 0);
+    sample("skyprobe_degraded", "gauge", "1 while the service is degraded (see /api/v1/status).", g.degraded ? 1 : 0);
+    sample("skyprobe_paused", "gauge", "1 while capture is paused.", g.paused ? 1 : 0);
     return out.str();
 }
 
