@@ -117,6 +117,12 @@ struct RecoveringCamera::Impl {
         backoff_s = 0.0;
     }
 
+    // What identity() and capabilities() throw before the first open has succeeded.
+    CameraError never_opened() const {
+        return CameraError(CameraError::Kind::disconnected,
+                           "camera at " + connector->describe() + " has never been opened: " + health.last_error);
+    }
+
     void record(const CameraError& e) {
         health.last_error = e.what();
         health.last_error_kind = e.kind();
@@ -260,19 +266,13 @@ RecoveringCamera::~RecoveringCamera() = default;
 
 CameraIdentity RecoveringCamera::identity() const {
     std::lock_guard lock(impl_->mutex);
-    if (!impl_->ident) {
-        throw CameraError(CameraError::Kind::disconnected, "camera at " + impl_->connector->describe() +
-                                                               " has never been opened: " + impl_->health.last_error);
-    }
+    if (!impl_->ident) throw impl_->never_opened();
     return *impl_->ident;
 }
 
 CameraCapabilities RecoveringCamera::capabilities() const {
     std::lock_guard lock(impl_->mutex);
-    if (!impl_->caps) {
-        throw CameraError(CameraError::Kind::disconnected, "camera at " + impl_->connector->describe() +
-                                                               " has never been opened: " + impl_->health.last_error);
-    }
+    if (!impl_->caps) throw impl_->never_opened();
     return *impl_->caps;
 }
 
