@@ -1,0 +1,271 @@
+// The planning summary's peak: the brightest raw site the next probe's solar disc can give, whatever
+// its sub-pixel position and CFA colour. Discs are rendered here by brute force (32x32 subsamples per
+// pixel through the calibration's own projection and the angular distance to the sun), independently of
+// the estimator's analytic ellipse.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <vector>
+
+#include "hdr/synthetic.hpp"
+#include "skyprobe/hdr/integrals.hpp"
+
+namespace skyprobe {
+namespace {
+
+constexpr double kDiscRadiusDeg = 0.265;
+
+struct DiscScene {
+    double centre_x_px = 0.0;  // continuous coordinates of the disc's centre
+    double centre_y_px = 0.0;
+    std::array<double, 3> disc_mean{};  // mean radiance over the disc per colour (DN per unit exposure)
+    std::array<double, 3> sky{};        // uniform sky per colour
+    double limb_u = kSolarLimbDarkeningU;
+    // Circumsolar aureole of the disc's colour: aureole·(0.5°/γ)² of its mean at angle γ (the
+    // simulator's form; 1.25e-3 is its clear sky's).
+    double aureole = 1.25e-3;
+};
+
+// Limb-darkened weight (mean 1 over the disc) at angular distance gamma_deg from the centre.
+double limb_weight(double gamma_deg, double u) {
+    const double q = gamma_deg / kDiscRadiusDeg;
+    if (q >= 1.0) return 0.0;
+    return (1.0 - u * (1.0 - std::sqrt(1.0 - q * q))) / (1.0 - u / 3.0);
+}
+
+// A merged mosaic of the sky with the disc box-filtered into its pixels.
+MergedMosaic render(const Calibration& c, const DiscScene& scene) {
+    MergedMosaic m;
+    m.width_px = c.width_px;
+    m.height_px = c.height_px;
+    m.f_numbers = {16.0};
+    const std::size_t n = static_cast<std::size_t>(c.width_px) * static_cast<std::size_t>(c.height_px);
+    m.value.assign(n, 0.0f);
+    m.validity.assign(n, static_cast<std::uint8_t>(Validity::outside_image));
+    for (int y = 0; y < c.height_px; ++y) {
+        for (int x = 0; x < c.width_px; ++x) {
+            if (test::rho_of_pixel(c, x, y) > 1.0) continue;
+            const std::size_t i =
+                static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) + static_cast<std::size_t>(x);
+            m.validity[i] = 0;
+            m.value[i] = static_cast<float>(scene.sky[static_cast<std::size_t>(m.cfa.color(x, y))]);
+        }
+    }
+    const auto sun = c.direction_of_pixel(scene.centre_x_px - 0.5, scene.centre_y_px - 0.5);
+    const int aureole_reach_px = 24;
+    for (int y = static_cast<int>(scene.centre_y_px) - aureole_reach_px;
+         y <= static_cast<int>(scene.centre_y_px) + aureole_reach_px; ++y) {
+        for (int x = static_cast<int>(scene.centre_x_px) - aureole_reach_px;
+             x <= static_cast<int>(scene.centre_x_px) + aureole_reach_px; ++x) {
+            const auto d = c.direction_of_pixel(x, y);
+            if (!d) continue;
+            const double q = 0.5 / std::max(angular_distance_deg(*d, *sun), kDiscRadiusDeg);
+            const std::size_t i =
+                static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) + static_cast<std::size_t>(x);
+            m.value[i] += static_cast<float>(scene.aureole * q * q *
+                                             scene.disc_mean[static_cast<std::size_t>(m.cfa.color(x, y))]);
+        }
+    }
+    const double reach_px = kDiscRadiusDeg * c.fisheye.radius_px / 90.0 * 1.6 + 2.0;
+    constexpr int kSub = 32;
+    for (int y = static_cast<int>(scene.centre_y_px - reach_px); y <= static_cast<int>(scene.centre_y_px + reach_px);
+         ++y) {
+        for (int x = static_cast<int>(scene.centre_x_px - reach_px);
+             x <= static_cast<int>(scene.centre_x_px + reach_px); ++x) {
+            double w = 0.0;
+            for (int sy = 0; sy < kSub; ++sy) {
+                for (int sx = 0; sx < kSub; ++sx) {
+                    const auto d = c.direction_of_pixel(x + (sx + 0.5) / kSub - 0.5, y + (sy + 0.5) / kSub - 0.5);
+                    if (d) w += limb_weight(angular_distance_deg(*d, *sun), scene.limb_u);
+                }
+            }
+            const std::size_t i =
+                static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) + static_cast<std::size_t>(x);
+            m.value[i] +=
+                static_cast<float>(scene.disc_mean[static_cast<std::size_t>(m.cfa.color(x, y))] * w / (kSub * kSub));
+        }
+    }
+    return m;
+}
+
+struct BrightSite {
+    int x = 0, y = 0;
+    double value = 0.0;
+};
+
+BrightSite brightest_in(const MergedMosaic& m) {
+    const auto it = std::max_element(m.value.begin(), m.value.end());
+    const auto i = static_cast<std::size_t>(it - m.value.begin());
+    return {static_cast<int>(i % static_cast<std::size_t>(m.width_px)),
+            static_cast<int>(i / static_cast<std::size_t>(m.width_px)), *it};
+}
+
+// The sun at zenith_deg, placed on a whole pixel corner of the calibration's frame.
+std::array<double, 2> corner_at_zenith(const Calibration& c, double zenith_deg) {
+    const double r = c.fisheye.radius_px * zenith_deg / 90.0;
+    return {std::floor(c.fisheye.center_x_px + r * 0.6), std::floor(c.fisheye.center_y_px + r * 0.8)};
+}
+
+struct Sweep {
+    double recorded_min = 1e300, recorded_max = 0.0;
+    double estimate_min = 1e300, estimate_max = 0.0;
+    double stops(double lo, double hi) const { return std::log2(hi / lo); }
+};
+
+const std::array<double, 3> kHighSun{0.87e9, 1e9, 0.6e9};  // the simulator's high sun through the ND, camera RGB
+const std::array<double, 3> kLowSun{1.6e9, 1e9, 0.4e9};    // a low, reddened sun: red is its brightest colour
+
+// The disc at offsets `step` px apart over a whole 2x2 Bayer period from (x, y).
+Sweep sweep(const Calibration& c, std::array<double, 2> at, const std::array<double, 3>& colour, double step) {
+    Sweep s;
+    for (double oy = 0.0; oy < 2.0; oy += step) {
+        for (double ox = 0.0; ox < 2.0; ox += step) {
+            DiscScene scene;
+            scene.centre_x_px = at[0] + ox;
+            scene.centre_y_px = at[1] + oy;
+            scene.disc_mean = colour;
+            scene.sky = {6000.0, 9000.0, 8000.0};
+            const MergedMosaic m = render(c, scene);
+            const BrightSite b = brightest_in(m);
+            const auto e = estimate_disc_peak(m, c, b.x, b.y);
+            EXPECT_TRUE(e.has_value());
+            if (!e) continue;
+            EXPECT_EQ(e->recorded_peak, b.value);
+            s.recorded_min = std::min(s.recorded_min, b.value);
+            s.recorded_max = std::max(s.recorded_max, b.value);
+            s.estimate_min = std::min(s.estimate_min, e->centred_peak);
+            s.estimate_max = std::max(s.estimate_max, e->centred_peak);
+        }
+    }
+    return s;
+}
+
+TEST(PlanningPeak, DiscSharesSumToOneAndTheCentredShareMatchesBruteForce) {
+    for (const auto size : {std::array<int, 2>{600, 400}, std::array<int, 2>{1200, 800}}) {
+        const Calibration c = test::synthetic_calibration(size[0], size[1]);
+        for (const double zenith_deg : {0.0, 30.0, 80.0}) {
+            const auto at = corner_at_zenith(c, zenith_deg);
+            const SolarDiscImage d = solar_disc_image(c, at[0] + 0.3, at[1] + 0.7);
+            double sum = 0.0;
+            for (int y = static_cast<int>(at[1]) - 4; y <= static_cast<int>(at[1]) + 4; ++y) {
+                for (int x = static_cast<int>(at[0]) - 4; x <= static_cast<int>(at[0]) + 4; ++x) {
+                    sum += solar_disc_pixel_share(d, x, y);
+                }
+            }
+            EXPECT_NEAR(sum, 1.0, 1e-9) << size[0] << " zenith " << zenith_deg;
+            // Brute force: a disc of unit mean centred on a pixel, its centre pixel's value is its share
+            // times the disc's area in px² (the sum of every pixel's value).
+            DiscScene scene;
+            scene.centre_x_px = at[0] + 0.5;
+            scene.centre_y_px = at[1] + 0.5;
+            scene.disc_mean = {1.0, 1.0, 1.0};
+            scene.aureole = 0.0;
+            const MergedMosaic m = render(c, scene);
+            double total = 0.0;
+            for (const float v : m.value) total += v;
+            const BrightSite b = brightest_in(m);
+            EXPECT_EQ(b.x, static_cast<int>(at[0]));
+            EXPECT_NEAR(solar_disc_largest_pixel_share(solar_disc_image(c, scene.centre_x_px, scene.centre_y_px)),
+                        b.value / total, 0.01)
+                << size[0] << " zenith " << zenith_deg;
+        }
+    }
+}
+
+// 600x400: the disc (1.15 px) lands on one to four sites; the brightest of them jitters by up to two
+// and a half stops with the offset, the estimate by a third of a stop, and never falls short of what
+// the disc gives centred on its brightest colour (the plan's margin is a quarter stop).
+TEST(PlanningPeak, UnresolvedDiscEstimateIsStableAndBoundsEveryOffsetsRecordedPeak) {
+    const Calibration c = test::synthetic_calibration(600, 400);
+    for (const auto& colour : {kHighSun, kLowSun}) {
+        const Sweep s = sweep(c, corner_at_zenith(c, 30.0), colour, 0.5);
+        EXPECT_GT(s.stops(s.recorded_min, s.recorded_max), 1.5);
+        EXPECT_LT(s.stops(s.estimate_min, s.estimate_max), 0.35);
+        EXPECT_GT(s.estimate_min, s.recorded_max * std::exp2(-0.15));
+        EXPECT_LT(s.estimate_max, s.recorded_max * std::exp2(0.25));
+    }
+    const Sweep low = sweep(c, corner_at_zenith(c, 80.0), kHighSun, 0.5);
+    EXPECT_LT(low.stops(low.estimate_min, low.estimate_max), 0.25);
+    EXPECT_GT(low.estimate_min, low.recorded_max * std::exp2(-0.15));
+}
+
+// 1200x800: the disc (2.3 px) is fitted; its estimate is as good as fixed.
+TEST(PlanningPeak, ResolvedDiscEstimateIsStableAndTight) {
+    const Calibration c = test::synthetic_calibration(1200, 800);
+    for (const double zenith_deg : {30.0, 80.0}) {
+        for (const auto& colour : {kHighSun, kLowSun}) {
+            const Sweep s = sweep(c, corner_at_zenith(c, zenith_deg), colour, 0.5);
+            EXPECT_GT(s.stops(s.recorded_min, s.recorded_max), 0.4);
+            EXPECT_LT(s.stops(s.estimate_min, s.estimate_max), 0.1);
+            EXPECT_GT(s.estimate_min, s.recorded_max * 0.97);
+            EXPECT_LT(s.estimate_max, s.recorded_max * 1.05);
+        }
+    }
+}
+
+// Full size (disc ~11 px): the estimate stays within a third of a stop of the recorded peak. The
+// calibration is the full-size fisheye with its centre off this small mosaic (only the window matters).
+TEST(PlanningPeak, FullSizeDiscEstimateStaysNearTheRecordedPeak) {
+    Calibration c = test::synthetic_calibration(200, 200);
+    c.fisheye.radius_px = 0.49 * 3744.0;
+    const double r = c.fisheye.radius_px * 40.0 / 90.0;
+    c.fisheye.center_x_px = 100.0 - 0.6 * r;
+    c.fisheye.center_y_px = 100.0 - 0.8 * r;
+    for (const auto& colour : {kHighSun, kLowSun}) {
+        const Sweep s = sweep(c, {100.0, 100.0}, colour, 1.0);
+        EXPECT_GT(s.estimate_min, s.recorded_max * 0.97);
+        EXPECT_LT(s.estimate_max, s.recorded_min * std::exp2(0.3));
+    }
+}
+
+// The summary's peak is the estimate: a disc that straddled four sites plans as if centred on one
+// (before, it planned from the straddling disc's brightest site, ~1.9 stops too dim), and the recorded
+// brightest site stays reported beside it.
+TEST(PlanningPeak, SummaryPeakPlansTheCentredDisc) {
+    const Calibration c = test::synthetic_calibration(600, 400);
+    const auto at = corner_at_zenith(c, 30.0);
+    DiscScene centred;
+    centred.centre_x_px = at[0] + 0.5;
+    centred.centre_y_px = at[1] + 0.5;
+    centred.disc_mean = kHighSun;
+    centred.sky = {6000.0, 9000.0, 8000.0};
+    DiscScene straddling = centred;
+    straddling.centre_x_px = at[0] + 1.0;  // the corner between a G, an R, a B and a G site
+    straddling.centre_y_px = at[1] + 1.0;
+    const UtcTime t = UtcTime{} + std::chrono::hours(500000);
+    const SkyRadianceSummary from_centred = summarize_for_planning(render(c, centred), c, t);
+    const SkyRadianceSummary from_straddling = summarize_for_planning(render(c, straddling), c, t);
+    EXPECT_LT(from_straddling.brightest_site_dn_per_exposure, 0.5 * from_centred.brightest_site_dn_per_exposure);
+    EXPECT_GE(from_straddling.peak_dn_per_exposure, from_straddling.brightest_site_dn_per_exposure);
+    EXPECT_GE(from_centred.peak_dn_per_exposure, from_centred.brightest_site_dn_per_exposure);
+    EXPECT_GT(from_straddling.peak_dn_per_exposure, std::exp2(-0.15) * from_centred.brightest_site_dn_per_exposure);
+    EXPECT_LT(from_straddling.peak_dn_per_exposure, std::exp2(0.25) * from_centred.brightest_site_dn_per_exposure);
+    EXPECT_FALSE(from_straddling.peak_is_lower_bound);
+}
+
+// A disc saturated in every frame gives no estimate: its value is only a lower bound, and the summary
+// says so (the strategy then plans the camera's shortest frame).
+TEST(PlanningPeak, SaturatedDiscGivesNoEstimate) {
+    const Calibration c = test::synthetic_calibration(600, 400);
+    const auto at = corner_at_zenith(c, 30.0);
+    DiscScene scene;
+    scene.centre_x_px = at[0] + 1.0;
+    scene.centre_y_px = at[1] + 1.0;
+    scene.disc_mean = kHighSun;
+    scene.sky = {6000.0, 9000.0, 8000.0};
+    MergedMosaic m = render(c, scene);
+    const BrightSite b = brightest_in(m);
+    m.validity[static_cast<std::size_t>(b.y) * 600 + static_cast<std::size_t>(b.x)] =
+        static_cast<std::uint8_t>(Validity::saturated_all);
+    EXPECT_FALSE(estimate_disc_peak(m, c, b.x, b.y).has_value());
+    const SkyRadianceSummary s = summarize_for_planning(m, c, UtcTime{});
+    EXPECT_TRUE(s.peak_is_lower_bound);
+    EXPECT_EQ(s.peak_dn_per_exposure, s.brightest_site_dn_per_exposure);
+    EXPECT_THROW(estimate_disc_peak(m, c, 600, 0), std::invalid_argument);
+}
+
+// namespace skyprobe
+}  // namespace
+}  // namespace skyprobe
