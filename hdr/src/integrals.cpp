@@ -311,11 +311,13 @@ int ring_of(const DiscWindow& win, std::size_t o) {
 // A disc smaller than about two pixels across lands on one to four sites of two or three colours: its
 // position and its three colours' fluxes are not all determined by them (fits of very different colours
 // explain the window equally well). Its colour is taken instead from the circumsolar aureole around it
-// (forward scattering, the sun's own colour): the rings between the core and the border, above the
-// border's level. With the colour known the flux needs no position: every site's share of the disc sums
-// to one, so the flux in a reference colour is the core's excess, each site's divided by its colour's
-// relative strength. Without a measurable aureole (excess not positive in every colour) the colours are
-// taken as equal: each colour's flux is then the core's whole excess, a coverage-weighted mean of them.
+// (forward scattering, the sun's own colour): the five rings between the core and the border, above
+// the border's level. On the simulator's 600x400 day its red/green still jitters between about 0.75
+// and 1.0 from probe to probe (the true disc's is ~0.87 at high sun): the main limit of this estimate. With the colour
+// known the flux needs no position: every site's share of the disc sums to one, so the flux in a reference colour is
+// the core's excess, each site's divided by its colour's relative strength. Without a measurable aureole (excess not
+// positive in every colour) the colours are taken as equal: each colour's flux is then the core's whole excess, a
+// coverage-weighted mean of them.
 std::optional<DiscPeakEstimate> unresolved_disc_peak(const DiscWindow& win, const SolarDiscImage& shape, int core_half,
                                                      double recorded) {
     // The aureole falls off about as 1/γ² and the rings' sites of each colour lie at different distances
@@ -341,7 +343,7 @@ std::optional<DiscPeakEstimate> unresolved_disc_peak(const DiscWindow& win, cons
     std::array<Line, 3> line{};
     for (std::size_t o = 0; o < win.excess.size(); ++o) {
         const int ring = ring_of(win, o);
-        if (ring <= core_half || ring > core_half + 3) continue;
+        if (ring <= core_half || ring > core_half + 5) continue;
         const double r2 = std::pow(static_cast<double>(o % w) - cx, 2) + std::pow(static_cast<double>(o / w) - cy, 2);
         const double profile = 1.0 / std::max(r2, 0.25);
         Line& l = line[win.colour[o]];
@@ -432,9 +434,9 @@ std::optional<DiscPeakEstimate> estimate_disc_peak(const MergedMosaic& m, const 
     // The disc's centre lies within about a semi-axis of its brightest site: the core (Chebyshev distance
     // up to core_half) holds the disc wherever it is. A resolved disc's window reaches a disc diameter
     // and a half beyond its brightest site and its border holds only the sky; an unresolved one's keeps
-    // two rings of aureole between the core and the border.
+    // five rings of aureole between the core and the border.
     const int core_half = std::max(1, static_cast<int>(std::ceil(major + 0.2)));
-    const int half = resolved ? static_cast<int>(std::ceil(2.0 * major + 1.5)) : core_half + 4;
+    const int half = resolved ? static_cast<int>(std::ceil(2.0 * major + 1.5)) : core_half + 6;
     DiscWindow win;
     win.x0 = x_px - half;
     win.y0 = y_px - half;
