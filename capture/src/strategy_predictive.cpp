@@ -1,30 +1,29 @@
 // `predictive`: plan the bracket from the previous probe's radiance summary instead of metering.
 //
 // A frame at exposure factor E records radiance L (DN per unit exposure factor) as L·E DN, and is
-// usable between the underexposure and saturation thresholds. The plan is the fewest frames 3 stops
-// apart whose shortest keeps the brightest radiance (the sun's peak when it was measured, else the
-// high percentile) below saturated_dn/2^predictive_margin_stops (the sky moves between probes) and
-// whose longest lifts the low percentile to the shadow end: above underexposed_dn·2^margin, and up
-// to the noise target saturated_dn/2^predictive_shadow_target_stops_below_saturation (saturated_dn/8
-// by default, the best sample 3-stop spacing guarantees every pixel between two frames), within
-// max_exposure_s. Slack left over by rounding to whole 3-stop steps goes to the long end (see
-// plan_exposure_factors).
+// usable between the underexposure and saturation thresholds. The plan is the fewest frames in two
+// blocks (place_blocks):
+//  * the sky block holds the sky, from the longest factor that keeps the summary's high percentile
+//    under saturated_dn/2^predictive_margin_stops (the sky moves between probes) up to the shadow
+//    end: the low percentile above underexposed_dn·2^margin and up to the noise target
+//    saturated_dn/2^predictive_shadow_target_stops_below_saturation (saturated_dn/8 by default, the
+//    best sample 3-stop spacing guarantees every pixel between two frames), within max_exposure_s.
+//    Its frames are 3 stops apart; rounding slack goes to the long end (the dim sky's noise).
+//  * the sun block goes on down to the factor that keeps the sun's peak (the summary's prediction
+//    of the brightest site the disc can give, hdr::summarize_for_planning) under the same margin.
+//    Between the sky's high percentile and the sun lie only the disc and its aureole, a tiny share
+//    of the sky: there frames need only overlap in their valid windows, so their gaps may reach the
+//    window less the margin at both edges (3.67 stops with the defaults), evenly spread, the last
+//    frame exactly at the sun's limit (the disc's energy is read in that frame alone, and its shot
+//    noise is lowest nearest saturation).
+// Over max_frames the noise target gives way first, down to the underexposure rule.
 //
-// The noise target, measured with `skyprobe bench --day 2026-06-21` (600x400, clear; one build,
-// predictive ÷ paper). At 600 s steps (92 probes each): without it frames 0.957, capture time
-// 0.920, sky RMS 1.206, sun energy error 0.813; with it 1.019, 1.018, 0.880, 0.993. At 60 s steps
-// (924 probes each): without it 0.962, 0.925, 1.200, 0.944; with it 1.017, 1.016, 0.887, 0.990.
-// The sky's noise is beaten in every hour, at the cost of the frame the plan saved by not
-// metering: from 14 to 01 UTC both take 7 frames a probe; around sunrise and sunset (01–03 and
-// 12–13 UTC) predictive takes more, half of them already without the target (a shortest frame
-// 1–2 stops shorter than paper's unsaturated one).
-//
-// The target never takes a sun frame's place: a plan that would fill the frame budget leaves its
-// noise-only frames out (those after one that already lifts the dim sky above underexposure), so a
-// sun brighter than planned still has a frame to extend into. With them in, 210 of 924 probes of
-// the 60 s day reached the 7-frame limit and clipped the sun. Nor are they deferred to the end of the
-// bracket: shot ~40 s after the first frame they outweigh it (8x the light) where the sky moves
-// with the sun, and clear_low_sun's sky RMS at 1200x800 went from 0.695% to 1.838%.
+// Measured with `skyprobe bench --day 2026-06-21` (600x400, clear; one build, predictive ÷ paper),
+// against the earlier plan (one block, 3-stop gaps from the sun up, noise-only frames left out
+// of a plan that filled the budget): at 600 s steps (92 probes each) frames 0.968 → 0.887, capture
+// time 0.934 → 0.866, sky RMS 1.153 → 0.996, sun energy error 1.012 → 0.893, GHI error 0.950 →
+// 0.834. The frames saved are sun-block frames: `paper`, 3 stops apart from its metering frame to
+// the sun, needs one more whenever the sun sits 12–15 stops above the sky's bright end.
 //
 // Order: the first frame is the planned one whose usable window is centred nearest the sky's bulk
 // (the geometric mean of the summary's low and high percentiles), then the longer frames toward
@@ -74,6 +73,53 @@ double factor_lifting_low_to(const SkyRadianceSummary& summary, const ExposureLa
                       ladder.max_exposure_factor());
 }
 
+// Between the sky's bright end (the summary's high percentile) and the sun lie only the solar disc
+// and its aureole, a tiny share of the sky: there frames need only overlap in their valid windows
+// (underexposed_dn to saturated_dn, with the plan's margin at both edges: 3.67 stops with the
+// defaults), not the 3 stops that hold the sky to its noise target.
+double sun_block_max_gap_stops(const StrategyLimits& limits, const ExposureThresholds& scaled) {
+    const double window_stops = std::log2(static_cast<double>(scaled.saturated_dn) / scaled.underexposed_dn);
+    return std::max(kMinUsefulExtensionStops, window_stops - 2.0 * limits.predictive_margin_stops);
+}
+
+int gaps_needed(double hi, double lo, double max_gap_stops) {
+    return hi <= lo ? 0 : static_cast<int>(std::ceil(std::log2(hi / lo) / max_gap_stops - 1e-9));
+}
+
+// A plan is two blocks of frames. The sky block holds the sky from its bright end (sky_end, the
+// longest factor that keeps the high percentile under saturation) to the noise target (noise_end)
+// in gaps of at most 3 stops; the sun block goes on from the sky block's shortest frame down to the
+// sun (sun_end) in even gaps of at most sun_block_max_gap_stops, its last frame exactly at sun_end
+// (the disc's energy is read in that frame alone, and its shot noise is lowest nearest saturation).
+struct Blocks {
+    double sky_shortest = 0.0;
+    int sky_gaps = 0;
+    double sky_gap_stops = 3.0;
+    int sun_gaps = 0;
+    int frames() const { return sky_gaps + 1 + sun_gaps; }
+};
+
+Blocks place_blocks(double sky_end, double sun_end, double noise_end, double max_f, double sun_gap_stops) {
+    Blocks b;
+    b.sky_gaps = gaps_needed(noise_end, sky_end, 3.0);
+    // Where max_f caps the sky block, its frames may sit lower than sky_end (up to `room_below`
+    // stops) and still reach the cap: lower saves a sun frame at times, higher gives the sky more
+    // light. The block goes only as low as the fewest sun frames need.
+    const double room_below = std::max(0.0, 3.0 * b.sky_gaps - std::log2(max_f / sky_end));
+    const double sun_span_stops = std::log2(sky_end / sun_end);
+    b.sun_gaps = gaps_needed(sky_end * std::exp2(-room_below), sun_end, sun_gap_stops);
+    const double shift = std::clamp(sun_span_stops - sun_gap_stops * b.sun_gaps, 0.0, room_below);
+    b.sky_shortest = sky_end * std::exp2(-shift);
+    if (b.sky_gaps > 0) b.sky_gap_stops = std::min(3.0, std::log2(max_f / b.sky_shortest) / b.sky_gaps);
+    if (b.sun_gaps == 1 && std::log2(b.sky_shortest / sun_end) < kMinUsefulExtensionStops) {
+        // The sun needs a hair more than the sky block's shortest frame leaves it: move the block down
+        // (the sky loses under 0.3 stops of light) rather than add a near-duplicate frame.
+        b.sky_shortest = sun_end;
+        b.sun_gaps = 0;
+    }
+    return b;
+}
+
 }  // namespace
 
 double shadow_end_dn(const StrategyLimits& limits, const ExposureThresholds& scaled) {
@@ -95,21 +141,30 @@ std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, con
     const double margin = std::exp2(limits.predictive_margin_stops);
     const ExposureThresholds thresholds = limits.thresholds.scaled_to(white_level_dn);
     const double sat_dn = thresholds.saturated_dn;
-    const double brightest = std::max(summary.high_dn_per_exposure, summary.peak_dn_per_exposure);
     const double min_f = ladder.min_exposure_factor(), max_f = ladder.max_exposure_factor();
-    // The shortest frame may be no longer than `shortest`, the longest no shorter than `longest`;
-    // neither can leave the camera's range (the verification flags what that costs). A peak that
-    // saturated every frame is only a lower bound: plan the shortest frame the camera has.
-    const double shortest = summary.peak_is_lower_bound ? min_f : std::clamp(sat_dn / margin / brightest, min_f, max_f);
-    const double longest = longest_needed_factor(summary, ladder, limits, white_level_dn);
-    // The sky's error is shot-noise limited, so every frame gets as much light as its window allows:
-    // one frame at the longest factor that keeps the brightest below saturation, and the slack left
-    // by rounding to whole 3-stop steps all at the long end (the dim sky), none at the short end.
-    if (longest <= shortest) return {shortest};
-    const double span_stops = std::log2(longest / shortest);
-    const int steps = static_cast<int>(std::ceil(span_stops / 3.0 - 1e-9));
+    const double brightest = std::max(summary.high_dn_per_exposure, summary.peak_dn_per_exposure);
+    const double sun_end = summary.peak_is_lower_bound ? min_f : std::clamp(sat_dn / margin / brightest, min_f, max_f);
+    const double sky_end = std::clamp(sat_dn / margin / std::max(summary.high_dn_per_exposure, 1e-300), sun_end, max_f);
+    double noise_end = longest_needed_factor(summary, ladder, limits, white_level_dn);
+    if (noise_end <= sun_end) return {sun_end};
+    const double sun_gap_stops = sun_block_max_gap_stops(limits, thresholds);
+    Blocks blocks = place_blocks(sky_end, sun_end, noise_end, max_f, sun_gap_stops);
+    if (blocks.frames() > limits.max_frames) {
+        // Over the frame budget the noise target gives way first, down to the underexposure rule.
+        const double cover = factor_lifting_low_to(summary, ladder, underexposure_end_dn(limits, thresholds));
+        const int room = std::max(0, limits.max_frames - 1 - blocks.sun_gaps);
+        noise_end = std::max(std::min(noise_end, sky_end * std::exp2(3.0 * room)), std::min(cover, noise_end));
+        blocks = place_blocks(sky_end, sun_end, noise_end, max_f, sun_gap_stops);
+    }
     std::vector<double> factors;
-    for (int k = 0; k <= steps; ++k) factors.push_back(std::min(max_f, shortest * std::exp2(3.0 * k)));
+    for (int k = 0; k <= blocks.sky_gaps; ++k)
+        factors.push_back(blocks.sky_shortest * std::exp2(blocks.sky_gap_stops * k));
+    const double sun_step_stops =
+        blocks.sun_gaps > 0 ? std::log2(blocks.sky_shortest / sun_end) / blocks.sun_gaps : 0.0;
+    for (int j = 1; j <= blocks.sun_gaps; ++j) {
+        factors.push_back(std::max(min_f, blocks.sky_shortest * std::exp2(-sun_step_stops * j)));
+    }
+    std::sort(factors.begin(), factors.end());
     return factors;
 }
 
@@ -158,7 +213,6 @@ PredictiveStrategy::PredictiveStrategy(const CameraCapabilities& caps, const Str
     first_factor_ = plan[first];
     shorter_.assign(plan.rbegin() + static_cast<std::ptrdiff_t>(plan.size() - first), plan.rend());
     longer_.assign(plan.begin() + static_cast<std::ptrdiff_t>(first) + 1, plan.end());
-    if (static_cast<int>(plan.size()) >= limits_.max_frames) drop_noise_only_frames(first_factor_);
     spdlog::debug(
         "event=strategy_plan strategy=predictive frames={} shortest_factor={} longest_factor={} "
         "first_factor={}",

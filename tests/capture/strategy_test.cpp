@@ -352,55 +352,58 @@ double stops_between(const Taken& from, const Taken& to) {
     return std::log2(exposure_factor(to.settings) / exposure_factor(from.settings));
 }
 
-TEST(PredictiveStrategy, PlansTheFewestFramesThreeStopsApartFromTheSummary) {
+TEST(PredictiveStrategy, PlansTheFewestFramesFromTheSummary) {
     const auto caps = standard_camera();
-    // Sky from 4e5 to 2e6, sun 1.5e10: with a quarter stop of margin the shortest frame should keep
-    // the sun under 9000/2^0.25 (factor ≤ 5.0e-7; the camera's shortest, f/16 1/8000 s, is 4.88e-7)
-    // and the longest lift 4e5 to the noise target 9000/8 = 1125 DN (factor ≥ 2.81e-3): 12.5 stops
-    // → 5 steps, 6 frames.
+    // Sky from 4e5 to 2e6, sun 1.5e10, a quarter stop of margin at both ends. The sky block: one
+    // frame keeps 2e6 under 9000/2^0.25 (factor 3.78e-3, snapped to f/4 1/15 s) and already lifts 4e5
+    // to the noise target 9000/8 = 1125 DN (1667 DN). The sun block: from there to the factor that
+    // keeps the sun under 9000/2^0.25 (5.0e-7) is 12.9 stops, in gaps of at most 3.67 stops (the
+    // 4.17-stop valid window less the margin at both edges): 4 even gaps of 3.2 stops. 5 frames;
+    // with 3-stop gaps all the way (as `paper` goes) it would be 6.
     const Scene scene{4.0e5, 1.5e10};
     auto s = predictive(summary_of({4.0e5, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1)));
     const auto taken = run(*s, scene, caps);
-    ASSERT_EQ(taken.size(), 6u);
-    for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
+    expect_sequence(taken, {{4, 1.0 / 15, "plan"},
+                            {16, 1.0 / 10, "plan"},
+                            {16, 1.0 / 80, "plan"},
+                            {16, 1.0 / 800, "plan"},
+                            {16, 1.0 / 8000, "plan"}});
     for (const auto& t : taken) EXPECT_FALSE(t.metered);
-    // The frame at factor 2e-3 (f/16 1/2 s) holds the whole sky, 4e5 to 2e6: it goes first, then
-    // the one 3 stops longer (the noise target's), then each frame 3 stops shorter, toward the sun.
-    EXPECT_FALSE(judge(scene, taken.front().settings, {}).underexposed);
+    // The first frame holds the whole sky, 4e5 to 2e6, at the noise target.
     EXPECT_FALSE(judge({4.0e5, 2.0e6}, taken.front().settings, {}).saturated);
-    EXPECT_NEAR(stops_between(taken[0], taken[1]), 3.0, 0.5);
-    EXPECT_DOUBLE_EQ(exposure_factor(taken[1].settings), exposure_factor(longest_of(taken).settings));
-    EXPECT_NEAR(stops_between(taken[0], taken[2]), -3.0, 0.5);
-    for (std::size_t i = 3; i < taken.size(); ++i) EXPECT_NEAR(stops_between(taken[i - 1], taken[i]), -3.0, 0.5) << i;
+    EXPECT_GE(scene.low * exposure_factor(taken.front().settings), 9000.0 / 8.0);
+    // Every radiance between the sky and the sun has a valid sample: adjacent windows overlap.
+    const double snap_stops = 1.0 / 3.0 + 0.01;
+    for (std::size_t i = 2; i < taken.size(); ++i) {
+        EXPECT_LE(-stops_between(taken[i - 1], taken[i]), std::log2(9000.0 / 500.0) - 0.5 + snap_stops) << i;
+    }
+    // and the sun block spans more than 3 stops a gap: 13.1 stops in 4.
+    EXPECT_GT(-stops_between(taken.front(), taken.back()), 3.0 * static_cast<double>(taken.size() - 1));
     EXPECT_FALSE(judge(scene, shortest_of(taken).settings, {}).saturated);
-    EXPECT_GE(scene.low * exposure_factor(longest_of(taken).settings), 9000.0 / 8.0);
     EXPECT_TRUE(s->flags().empty());
-    // `paper` takes as many: its metering frame, one dark frame, four f/16 frames.
+    // `paper` takes 6: its metering frame, one dark frame, four f/16 frames.
     auto reference = paper(caps);
     EXPECT_EQ(run(*reference, scene, caps).size(), 6u);
-    // With the underexposure rule alone (a target 4 stops below saturation is under it) the longest
-    // frame only lifts 4e5 above 500·2^0.25 (factor ≥ 1.49e-3): 11.6 stops → 4 steps, 5 frames.
-    StrategyLimits underexposure_only;
-    underexposure_only.predictive_shadow_target_stops_below_saturation = 4.0;
-    auto fewer = predictive(summary_of({4.0e5, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1)), underexposure_only);
-    EXPECT_EQ(run(*fewer, scene, caps).size(), 5u);
 }
 
-// Sky from 2e4 to 2e6 (the bulk at their geometric mean, 2e5), sun 1.5e10. Planned: factors
-// 4.88e-7·8^k for k = 0..5 and the longest allowed, f/4 2 s (0.125). The window of a frame at E
-// is centred at sqrt(500·9000)/E = 2121/E: nearest 2e5 is k = 5 (f/4 1/4 s, 0.56 stops off).
+// Sky from 2e4 to 2e6 (the bulk at their geometric mean, 2e5), sun 1.5e10. Planned: the sky block
+// from 3.78e-3 (2e6 under 9000/2^0.25) to the noise target's 0.056 (2e4 at 1125 DN) needs 2 gaps;
+// 3 stops each would overshoot max_exposure_s, so they narrow to 2.5 stops and the block ends at the
+// longest allowed, f/4 2 s (0.125): f/4 1/15 s, 0.4 s, 2 s. The sun block, 12.9 stops down to 5.0e-7,
+// takes 4 even gaps. The window of a frame at E is centred at sqrt(500·9000)/E = 2121/E: nearest
+// 2e5 is f/4 0.4 s (1.3 stops off).
 const SkyRadianceSummary kWideSky = summary_of({2.0e4, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1));
 
 TEST(PredictiveStrategy, ShootsFirstTheFrameThatHoldsTheSkysBulkThenTowardTheShadowsThenTheSun) {
     const auto caps = standard_camera();
     auto s = predictive(kWideSky);
     const auto taken = run(*s, {2.0e4, 1.5e10}, caps);
-    expect_sequence(taken, {{4, 1.0 / 4, "plan"},
+    expect_sequence(taken, {{4, 0.4, "plan"},
                             {4, 2.0, "plan"},
-                            {16, 1.0 / 2, "plan"},
-                            {16, 1.0 / 15, "plan"},
-                            {16, 1.0 / 125, "plan"},
-                            {16, 1.0 / 1000, "plan"},
+                            {4, 1.0 / 15, "plan"},
+                            {16, 1.0 / 10, "plan"},
+                            {16, 1.0 / 80, "plan"},
+                            {16, 1.0 / 800, "plan"},
                             {16, 1.0 / 8000, "plan"}});
     // The first frame holds the bulk of the sky: 2e5 lands inside [500, 9000] DN.
     const Scene bulk{2.0e5, 2.0e5};
@@ -415,9 +418,10 @@ TEST(PredictiveStrategy, FrameLimitSaysWhichEndIsMissing) {
     limits.max_frames = 4;
     auto s = predictive(kWideSky, limits);
     auto taken = run(*s, {2.0e4, 1.5e10}, caps);
-    // The bulk, the shadows (done at 2 s), then toward the sun until the limit: the sun still
-    // saturates 1/15 s, the shortest taken.
-    expect_sequence(taken, {{4, 1.0 / 4, "plan"}, {4, 2.0, "plan"}, {16, 1.0 / 2, "plan"}, {16, 1.0 / 15, "plan"}});
+    // Seven frames do not fit in four: the noise target gives way to the underexposure rule (2e4 above
+    // 595 DN: f/4 0.5 s), a sky block of two. The bulk (f/4 1/15 s, 1.35 stops off 2e5), the
+    // shadows, then toward the sun until the limit: the sun still saturates f/16 1/80 s.
+    expect_sequence(taken, {{4, 1.0 / 15, "plan"}, {4, 0.5, "plan"}, {16, 1.0 / 10, "plan"}, {16, 1.0 / 80, "plan"}});
     EXPECT_TRUE(has_flag(*s, "frame_limit_reached"));
     EXPECT_TRUE(has_flag(*s, "sun_clipped"));
     EXPECT_FALSE(has_flag(*s, "shadows_underexposed"));
@@ -425,30 +429,29 @@ TEST(PredictiveStrategy, FrameLimitSaysWhichEndIsMissing) {
     limits.max_frames = 2;
     s = predictive(kWideSky, limits);
     taken = run(*s, {2.0e4, 1.5e10}, caps);
-    expect_sequence(taken, {{4, 1.0 / 4, "plan"}, {4, 2.0, "plan"}});
+    expect_sequence(taken, {{4, 1.0 / 15, "plan"}, {4, 0.5, "plan"}});
     EXPECT_TRUE(has_flag(*s, "sun_clipped"));
     EXPECT_FALSE(has_flag(*s, "shadows_underexposed"));
     // One frame: both ends are missing.
     limits.max_frames = 1;
     s = predictive(kWideSky, limits);
     taken = run(*s, {2.0e4, 1.5e10}, caps);
-    expect_sequence(taken, {{4, 1.0 / 4, "plan"}});
+    expect_sequence(taken, {{4, 1.0 / 15, "plan"}});
     EXPECT_TRUE(has_flag(*s, "sun_clipped"));
     EXPECT_TRUE(has_flag(*s, "shadows_underexposed"));
 }
 
 TEST(PredictiveStrategy, SkipsTheShorterFramesWhenTheSunIsHidden) {
     const auto caps = standard_camera();
-    // Planned for a visible sun; now a cloud hides it and the sky spans only 4e5 to 2e6. The first
-    // frame is neither saturated nor underexposed: after it only the noise target's longer frame,
-    // none of the four shorter ones.
+    // Planned for a visible sun (5 frames, PlansTheFewestFramesFromTheSummary); now a cloud hides it
+    // and the sky spans only 4e5 to 2e6. The first frame is neither saturated nor underexposed, and
+    // already holds the sky at the noise target: none of the four shorter frames is taken.
     const Scene now{4.0e5, 2.0e6};
     auto s = predictive(summary_of({4.0e5, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1)));
     const auto taken = run(*s, now, caps);
-    ASSERT_EQ(taken.size(), 2u);
+    ASSERT_EQ(taken.size(), 1u);
     EXPECT_FALSE(judge(now, taken[0].settings, {}).saturated);
-    EXPECT_FALSE(judge(now, taken[0].settings, {}).underexposed);
-    EXPECT_NEAR(stops_between(taken[0], taken[1]), 3.0, 0.5);
+    EXPECT_GE(now.low * exposure_factor(taken[0].settings), 9000.0 / 8.0);
     EXPECT_TRUE(s->flags().empty());
 }
 
@@ -584,33 +587,26 @@ TEST(StrategyLimits, ValidationNamesTheNoiseTargetField) {
     EXPECT_NO_THROW(edge.validate());
 }
 
-TEST(PredictiveStrategy, TheNoiseTargetNeverTakesTheFrameABrighterSunNeeds) {
+TEST(PredictiveStrategy, OverTheFrameBudgetTheNoiseTargetGivesWayFirst) {
     const auto caps = standard_camera();
-    // Planned for a sun of 1.5e9 over a sky of 4e5 to 2e6: the bulk frame, one longer frame for the
-    // noise target only (the bulk frame already lifts 4e5 above 500 DN), three shorter ones. The sun
-    // is now 1e10, so the shortest planned frame saturates and one more is needed.
-    const Scene now{4.0e5, 1.0e10};
-    const auto summary = summary_of({4.0e5, 2.0e6}, 1.5e9, kNow - std::chrono::minutes(1));
+    // kWideSky takes 7 frames: a sky block of 3 (the noise target's f/4 2 s at the top) and a sun
+    // block of 4. In 6, the sky block keeps 2: its top lifts 2e4 above the underexposure rule
+    // (595 DN) but not to the noise target (1125 DN), and the sun keeps every frame it needs.
+    const Scene scene{2.0e4, 1.5e10};
     StrategyLimits limits;
-    limits.max_frames = 5;
-    auto s = predictive(summary, limits);
-    auto taken = run(*s, now, caps);
-    // The plan fills the budget: the noise frame is left out, and the sun gets its extension.
-    ASSERT_EQ(taken.size(), 5u);
-    EXPECT_EQ(taken.back().reason, "saturated");
-    EXPECT_FALSE(judge(now, shortest_of(taken).settings, {}).saturated);
-    EXPECT_DOUBLE_EQ(exposure_factor(longest_of(taken).settings), exposure_factor(taken.front().settings));
-    EXPECT_FALSE(has_flag(*s, "sun_clipped"));
-    EXPECT_FALSE(has_flag(*s, "frame_limit_reached"));
-    EXPECT_TRUE(has_flag(*s, "plan_extended"));
-    // With room for it, the noise frame comes right after the bulk frame, 3 stops longer.
-    limits.max_frames = 7;
-    s = predictive(summary, limits);
-    taken = run(*s, now, caps);
+    limits.max_frames = 6;
+    auto s = predictive(kWideSky, limits);
+    const auto taken = run(*s, scene, caps);
     ASSERT_EQ(taken.size(), 6u);
-    EXPECT_NEAR(stops_between(taken[0], taken[1]), 3.0, 0.5);
-    EXPECT_GE(now.low * exposure_factor(taken[1].settings), 9000.0 / 8.0);
-    EXPECT_FALSE(has_flag(*s, "sun_clipped"));
+    for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
+    const double dim_dn = scene.low * exposure_factor(longest_of(taken).settings);
+    EXPECT_GE(dim_dn, 500.0 * std::exp2(StrategyLimits{}.predictive_margin_stops));
+    EXPECT_LT(dim_dn, 9000.0 / 8.0);
+    EXPECT_FALSE(judge(scene, shortest_of(taken).settings, {}).saturated);
+    EXPECT_TRUE(s->flags().empty());
+    // With its 7, the noise target is met.
+    auto full = predictive(kWideSky);
+    EXPECT_GE(scene.low * exposure_factor(longest_of(run(*full, scene, caps)).settings), 9000.0 / 8.0);
 }
 
 TEST(PredictiveStrategy, ExtendsShorterWhenTheSunComesOut) {
@@ -726,7 +722,7 @@ TEST(PredictiveStrategy, PlansWithThresholdsScaledToTheCamerasWhiteLevel) {
     auto s = predictive(previous);
     const ExposureThresholds scaled = ExposureThresholds{}.scaled_to(4095);
     const auto taken = run(*s, kTwelveBitScene, caps, scaled, 4095);
-    ASSERT_EQ(taken.size(), 6u);  // the noise target scales too: 2250/8 DN
+    ASSERT_EQ(taken.size(), 5u);  // as PlansTheFewestFramesFromTheSummary: the noise target scales too, 2250/8 DN
     for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
     EXPECT_FALSE(judge(kTwelveBitScene, shortest_of(taken).settings, scaled).saturated);
     EXPECT_FALSE(judge(kTwelveBitScene, longest_of(taken).settings, scaled).underexposed);
@@ -736,19 +732,19 @@ TEST(PredictiveStrategy, PlansWithThresholdsScaledToTheCamerasWhiteLevel) {
 TEST(PredictiveStrategy, ReplansWhenTheFirstFrameRevealsAnotherWhiteLevel) {
     const auto caps = standard_camera();
     // The summary does not say which camera: the plan assumes the reference 16380, whose bulk frame
-    // is f/4 1/8 s. The 12-bit camera then needs a shortest frame of about f/16 1/8000 s: the frames
-    // after the first reach it in 3-stop steps from the first (the last a clamp at the camera's
-    // shortest shutter), all planned, none an extension.
+    // is f/4 1/4 s. The 12-bit camera then needs a shortest frame of about f/16 1/8000 s: the frames
+    // after the first reach it in 3-stop steps from the first, as `paper` would (the last a clamp at
+    // the camera's shortest shutter), all planned, none an extension.
     const auto unknown = summary_of({1.0e5, 5.0e5}, 3.75e9, kNow - std::chrono::minutes(1));
     ASSERT_EQ(unknown.white_level_dn, 0);
     auto s = predictive(unknown);
     const ExposureThresholds scaled = ExposureThresholds{}.scaled_to(4095);
     const auto taken = run(*s, kTwelveBitScene, caps, scaled, 4095);
-    expect_sequence(taken, {{4, 1.0 / 8, "plan"},
-                            {16, 1.0 / 4, "plan"},
-                            {16, 1.0 / 30, "plan"},
-                            {16, 1.0 / 250, "plan"},
-                            {16, 1.0 / 2000, "plan"},
+    expect_sequence(taken, {{4, 1.0 / 4, "plan"},
+                            {16, 1.0 / 2, "plan"},
+                            {16, 1.0 / 15, "plan"},
+                            {16, 1.0 / 125, "plan"},
+                            {16, 1.0 / 1000, "plan"},
                             {16, 1.0 / 8000, "plan"}});
     EXPECT_TRUE(judge(kTwelveBitScene, taken.front().settings, scaled).saturated);
     EXPECT_FALSE(judge(kTwelveBitScene, taken.front().settings, scaled).underexposed);
@@ -778,7 +774,7 @@ TEST(PredictiveStrategy, FourteenBitCameraWithThresholdsConfiguredForTwelveBits)
     auto s = predictive(previous, limits);
     const Scene scene{4.0e5, 1.5e10};
     const auto taken = run(*s, scene, caps, scaled, 16383);
-    ASSERT_EQ(taken.size(), 6u);  // as for the reference camera: the same sky in 14-bit DN
+    ASSERT_EQ(taken.size(), 5u);  // as for the reference camera: the same sky in 14-bit DN
     EXPECT_FALSE(judge(scene, shortest_of(taken).settings, scaled).saturated);
     EXPECT_FALSE(judge(scene, longest_of(taken).settings, scaled).underexposed);
     EXPECT_FALSE(has_flag(*s, "plan_extended"));

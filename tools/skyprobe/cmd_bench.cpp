@@ -41,8 +41,8 @@ that sampled truth against the scene's (what the Bayer sampling of a small disc 
 every strategy and tool). --score takes it from --sampled-truth, by default truth_sampled.exr next
 to --truth (bench --frames-out writes both). Capture time comes from a simulated clock (nothing is
 waited). --quick: 600x400 frames and four scenes (CI smoke). The full run uses 5616x3744 frames.
---day runs one probe per strategy every --interval seconds while the sun is above -6 degrees, at
-600x400 unless --size.
+--day runs one probe per strategy (fixed, paper, predictive unless --strategies) every --interval
+seconds while the sun is above -6 degrees, at 600x400 unless --size; --out DIR adds day_probes.csv.
 scenes: clear_high_sun clear_low_sun hazy scattered_sun_out sun_behind_cloud overcast twilight
         fast_clouds sun_too_bright env_map (only with --env-map)
 )";
@@ -221,6 +221,10 @@ int cmd_bench(const Args& args) {
         day.scene.site = setup.site;
         day.scene.weather = weather_preset_from_name(o.get_or("--weather", "clear"));
         day.scene.seed = static_cast<std::uint64_t>(o.integer("--seed", 1));
+        if (o.has("--strategies")) {
+            day.strategies = split_list(o.require("--strategies"));
+            validate_strategies(day.strategies);
+        }
         const DaySummary summary = run_day(day, settings);
         md << "## Simulated day\n\n" << markdown_table(summary) << "\n";
         report["day"] = to_json(summary);
