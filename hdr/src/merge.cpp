@@ -225,7 +225,16 @@ struct SunState {
     // Double: σᵢ² scales as 1/eᵢ², which for the shortest frames leaves float's range.
     double* under_w = nullptr;
     double* under_wx = nullptr;
+    // Set once a sample at this pixel was dropped as another moment's (the region changed here during
+    // the bracket), with that moment's estimate (the latest dropped, radiance).
+    std::uint8_t* moved = nullptr;
+    float* dropped_x = nullptr;
 };
+
+inline void note_dropped(const SunState& ss, std::size_t j, float x) {
+    ss.moved[j] = 1;
+    ss.dropped_x[j] = x;
+}
 
 struct FrameTables {  // per frame index
     const float* factor = nullptr;
@@ -307,6 +316,20 @@ inline void fold_underexposed_reading(const SunState& ss, std::size_t j, float d
     wx += x / var;
 }
 
+// A region pixel whose longer frames disagreed among themselves (samples dropped: x_dropped) and whose
+// value x rests on their survivors while the shortest frame saw no valid sample: how much of the
+// change between moments the shortest frame could not have seen. Underexposed, its reading bounds
+// the sun's moment to within k·σ of it (what it cannot exclude), so the change counts up to that;
+// saturated, it bounds nothing above the clip.
+inline double unmeasured_moment_change(float dropped_x, float x, SampleClass seen, float reading_dn, float e,
+                                       const NoiseParams& np) {
+    const double change = std::abs(static_cast<double>(dropped_x) - static_cast<double>(x));
+    if (seen != SampleClass::underexposed) return change;
+    const double shot_dn = std::max({static_cast<double>(x) * e, static_cast<double>(reading_dn), 0.0});
+    const double unresolved = std::sqrt(np.k2 * (shot_dn * np.inv_gain + np.read_var)) / e;
+    return std::min(change, unresolved);
+}
+
 // The sun region's span of a row (scalar only: a few hundred pixels per frame). `j0`: the side
 // state's index of pixel x_begin.
 std::uint64_t sun_row(const Accumulators& a, const SunState& ss, std::size_t j0, const std::uint16_t* raw_row,
@@ -317,6 +340,8 @@ std::uint64_t sun_row(const Accumulators& a, const SunState& ss, std::size_t j0,
         const float e = fp.factor * lut_value(fp.lut, rho_of(x, dy2, g));
         const auto i = static_cast<std::size_t>(acc_shift + x);
         const std::size_t j = j0 + static_cast<std::size_t>(x - x_begin);
+        const bool had_samples = (a.nflags[i] & kCountMask) != 0;
+        const float prior_x = had_samples ? a.sum_d[i] / a.sum_e[i] : 0.0f;
         const int y_raw = raw_row[x];
         const float d = static_cast<float>(y_raw - fp.black_dn);
         const SampleClass seen = y_raw < fp.lo_raw    ? SampleClass::underexposed
@@ -349,7 +374,13 @@ std::uint64_t sun_row(const Accumulators& a, const SunState& ss, std::size_t j0,
                 continue;
             }
         }
-        dropped += step_pixel(a, i, y_raw, e, fp, np, kr);
+        const std::uint64_t stepped = step_pixel(a, i, y_raw, e, fp, np, kr);
+        dropped += stepped;
+        if (stepped > 0) {
+            // Either the accumulated samples gave way to this one, or this one was dropped.
+            const bool replaced = had_samples && (a.nflags[i] & kCountMask) == 1 && a.keep[i] == fp.index;
+            note_dropped(ss, j, replaced ? prior_x : d / e);
+        }
     }
     return dropped;
 }
@@ -609,6 +640,8 @@ struct StreamingMerger::State {
     std::vector<float> sun_d;
     std::vector<double> sun_under_w;
     std::vector<double> sun_under_wx;
+    std::vector<std::uint8_t> sun_moved;
+    std::vector<float> sun_dropped_x;
     std::array<float, 64> saturated_table{};  // per frame index, DN above black
     std::vector<FrameRecordInternal> frames;
     std::optional<CfaPattern> cfa;
@@ -817,6 +850,8 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
         s.sun_d.assign(region_pixels, 0.0f);
         s.sun_under_w.assign(region_pixels, 0.0);
         s.sun_under_wx.assign(region_pixels, 0.0);
+        s.sun_moved.assign(region_pixels, 0);
+        s.sun_dropped_x.assign(region_pixels, 0.0f);
     }
 }
 
@@ -925,8 +960,8 @@ void StreamingMerger::add(const RawFrame& frame) {
     s.dt_table[fp.index] = by_time.rank;
     s.factor_table[fp.index] = by_factor.rank;
     s.saturated_table[fp.index] = static_cast<float>(fp.saturated_dn);
-    const SunState sun_state{s.sun_frame.data(), s.sun_seen.data(),    s.sun_e.data(),
-                             s.sun_d.data(),     s.sun_under_w.data(), s.sun_under_wx.data()};
+    const SunState sun_state{s.sun_frame.data(),   s.sun_seen.data(),     s.sun_e.data(),     s.sun_d.data(),
+                             s.sun_under_w.data(), s.sun_under_wx.data(), s.sun_moved.data(), s.sun_dropped_x.data()};
     const FrameTables tables{s.factor_table.data(), s.saturated_table.data()};
     const bool has_sun = !s.sun_begin.empty();
     s.frames.push_back({frame.settings, exposure_factor(frame.settings), th.underexposed_dn, th.saturated_dn});
@@ -1074,12 +1109,18 @@ MergedMosaic StreamingMerger::finish() {
     // only samples of the sun's moment. (Elsewhere the longest underexposed frame's estimate is the
     // least noisy view of one static sky; in the region the longer frames' valid samples saw other
     // moments, which is why they were dropped.)
+    // The moment disagreement: at pixels the region's other moments were dropped from and the
+    // shortest frame has no valid sample to measure the sun's moment with, how far the latest dropped
+    // moment's estimate lies from the merged value. Energy-weighted, and measured: a static region
+    // has nothing dropped (noise alone rarely passes k·σ), and where the shortest frame measured the
+    // pixel its valid sample decided which moment stays.
     // The region's share resting on the shortest frame's valid samples: every region pixel sees every
     // frame, so its final authority is the shortest frame, and a valid authority sample is always in
     // the accumulators (a later, longer frame that disagrees loses to it; only a shorter one could
     // displace it). Its part of a pixel's estimate is its linearised weight e - u times d/e.
     double region_value = 0.0;
     double region_shortest = 0.0;
+    double region_disagreement = 0.0;
     for (std::size_t y = 0; y < s.sun_begin.size(); ++y) {
         for (int x = s.sun_begin[y]; x < s.sun_end[y]; ++x) {
             const std::size_t j = s.sun_row_start[y] + static_cast<std::size_t>(x - s.sun_begin[y]);
@@ -1094,7 +1135,12 @@ MergedMosaic StreamingMerger::finish() {
                 m.value[out_i] = static_cast<float>(std::max(s.sun_under_wx[j] / s.sun_under_w[j], 0.0));
             }
             region_value += static_cast<double>(m.value[out_i]);
-            if (n > 0 && s.sun_seen[j] == SampleClass::valid) {
+            const bool moment_measured = n > 0 && s.sun_seen[j] == SampleClass::valid;
+            if (s.sun_moved[j] && n > 0 && !moment_measured) {
+                region_disagreement += unmeasured_moment_change(s.sun_dropped_x[j], m.value[out_i], s.sun_seen[j],
+                                                                s.sun_d[j], s.sun_e[j], s.noise);
+            }
+            if (moment_measured) {
                 const double sd = s.sum_d[i];
                 const double se = s.sum_e[i];
                 const double ea = s.sun_e[j];
@@ -1107,6 +1153,7 @@ MergedMosaic StreamingMerger::finish() {
     }
     if (!hat && region_value > 0.0) {
         m.sun_region_shortest_share = region_shortest / region_value;
+        if (s.noise.motion) m.sun_region_moment_disagreement = region_disagreement / region_value;
     }
     std::uint64_t inside = 0;
     for (const auto& c : counts) {
@@ -1120,9 +1167,11 @@ MergedMosaic StreamingMerger::finish() {
     if (m.numeric_fallback_pixels > 0) {
         spdlog::warn("event=merge_numeric_fallback pixels={}", m.numeric_fallback_pixels);
     }
-    spdlog::debug("event=merge_finish frames={} valid={} saturated_all={} underexposed_all={} motion_dropped={}",
-                  m.frame_count, m.valid_pixels, m.saturated_all_pixels, m.underexposed_all_pixels,
-                  m.motion_dropped_samples);
+    spdlog::debug(
+        "event=merge_finish frames={} valid={} saturated_all={} underexposed_all={} motion_dropped={} "
+        "sun_region_shortest_share={} sun_region_moment_disagreement={}",
+        m.frame_count, m.valid_pixels, m.saturated_all_pixels, m.underexposed_all_pixels, m.motion_dropped_samples,
+        m.sun_region_shortest_share.value_or(-1.0), m.sun_region_moment_disagreement.value_or(-1.0));
     // Release the accumulators now: the mosaic is what lives on.
     s.sum_d.reset();
     s.sum_e.reset();

@@ -82,9 +82,16 @@ SaturationSplit split_saturated(const MergedMosaic& mosaic, const Calibration& c
     return split;
 }
 
-// Below this share of the sun region's merged value resting on the shortest frame's valid samples,
-// the region is mostly other moments' samples (or that frame's readings below its floor).
-constexpr double kSunMomentMixedBelowShare = 0.5;
+// Above this the sun region's value depends on which moment it shows, where the shortest frame
+// could not measure that moment, by more than the sun's energy promise allows (1%): no single
+// moment describes it (MergedMosaic::sun_region_moment_disagreement). Measured at 1200x800, paper
+// and predictive: clear_high_sun, clear_low_sun, hazy, scattered_sun_out and overcast 0 to 2.5e-4;
+// fast_clouds 0.0064-0.0074 (its sun energy within 0.05%); sun_behind_cloud 0.064-0.068. The former
+// criterion, less than half of the region's value resting on the shortest frame's valid samples
+// (sun_region_shortest_share), also fired on a sky standing still wherever the circumsolar sky is
+// valid only in the longer frames (the frozen full-resolution end-to-end probe, overcast through
+// the fixed bracket).
+constexpr double kSunMomentMixedAboveDisagreement = 0.01;
 
 // Flags the merged data itself supports, beyond what the strategy concluded from its counts.
 void add_merge_flags(const MergedMosaic& mosaic, const Calibration& calibration, const SunPosition& sun,
@@ -97,7 +104,8 @@ void add_merge_flags(const MergedMosaic& mosaic, const Calibration& calibration,
     if (split.elsewhere > tolerance_px) add_flag(flags, "sky_saturated");
     if (mosaic.underexposed_all_pixels > tolerance_px) add_flag(flags, "shadows_underexposed");
     if (mosaic.numeric_fallback_pixels > 0) add_flag(flags, "numeric_fallback");
-    if (mosaic.sun_region_shortest_share && *mosaic.sun_region_shortest_share < kSunMomentMixedBelowShare) {
+    if (mosaic.sun_region_moment_disagreement &&
+        *mosaic.sun_region_moment_disagreement > kSunMomentMixedAboveDisagreement) {
         add_flag(flags, "sun_moment_mixed");
     }
 }

@@ -85,6 +85,15 @@ struct MergedMosaic {
     // half the region mixes moments: no single time describes it. Empty without a sun region, with
     // hat weights, or when the region's value is not positive.
     std::optional<double> sun_region_shortest_share;
+    // How much the sun region's value depends on a moment the shortest frame could not measure, over
+    // the region's merged value Σ x: Σ min(|x_dropped − x|, k·σ of the shortest frame's reading over
+    // its exposure) over the region's pixels where the longer frames disagreed among themselves
+    // (samples dropped; x_dropped the latest dropped moment's estimate) and x rests on their
+    // survivors while the shortest frame saw no valid sample (underexposed: its reading bounds the
+    // moment only to k·σ; saturated: not at all, the cap does not apply). Samples dropped on the
+    // shortest frames' own readings do not count: the value then shows their moment. A static
+    // region drops (almost) nothing. Empty as sun_region_shortest_share, and without motion rejection.
+    std::optional<double> sun_region_moment_disagreement;
     int frame_count = 0;
     ExposureSettings shortest;      // smallest exposure_factor merged
     ExposureSettings longest;       // largest exposure_factor merged
