@@ -11,7 +11,8 @@
 //   fb_x, fb_f  no-sample fallback: the longest underexposed frame's estimate and its exposure_factor;
 //          for a pixel never underexposed, fb_x is instead the largest (y − black)/e over the frames
 //          in which it saturated (its lower bound; fb_f unused). Only one of the two is ever read.
-//          Inside the sun's region an underexposed authority's own reading replaces it (finish()).
+//          Inside the sun's region the combined readings of an underexposed authority's moment
+//          replace it (finish()).
 // The AVX2 kernel and the scalar kernel perform the same IEEE operations in the same order (this
 // file is compiled without floating-point contraction), so they agree bit for bit; the tests check.
 #include "skyprobe/hdr/merge.hpp"
