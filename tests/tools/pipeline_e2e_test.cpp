@@ -289,6 +289,7 @@ TEST(EndToEnd, SunEnergyWithinOnePercentWhenTheShortestFrameHoldsIt) {
     const auto& m = run.result.probe.metadata;
     ASSERT_GT(m.sun.elevation_deg, 60.0);
     ASSERT_FALSE(has_flag(m, "sun_clipped")) << "the shortest frame should hold the high sun";
+    EXPECT_FALSE(has_flag(m, "sun_moment_mixed")) << "a clear sky's sun region is one moment";
     const auto got = sun_energy(run.result.probe, run.calibration, apparent_sun(m), 5.0);
     const auto want = sun_energy(truth_probe(run, run.truth), run.calibration, apparent_sun(m), 5.0);
     ASSERT_GT(want.luminance_lx, 0.0);
@@ -307,6 +308,7 @@ TEST(EndToEnd, SunEnergyWithinOnePercentWithTheSunMovingOnAModernBody) {
     const ProbeRun run = capture({"2026-06-21T19:50:00Z"}, setup);
     const auto& m = run.result.probe.metadata;
     ASSERT_FALSE(has_flag(m, "sun_clipped"));
+    EXPECT_FALSE(has_flag(m, "sun_moment_mixed")) << "the 1% holds for an unflagged probe";
     const auto got = sun_energy(run.result.probe, run.calibration, apparent_sun(m), 5.0);
     const auto want = sun_energy(truth_probe(run, run.sun_truth), run.calibration, apparent_sun(m), 5.0);
     ASSERT_GT(want.luminance_lx, 0.0);
@@ -326,6 +328,7 @@ TEST(EndToEnd, SunEnergyWithTheSunMovingOnThePaperRigMatchesTheSunReferenceTime)
     const ProbeRun run = capture({"2026-06-21T19:50:00Z"}, setup);
     const auto& m = run.result.probe.metadata;
     ASSERT_FALSE(has_flag(m, "sun_clipped"));
+    EXPECT_FALSE(has_flag(m, "sun_moment_mixed")) << "the 1% holds for an unflagged probe";
     ASSERT_GE(m.frames.size(), 3u);
     EXPECT_EQ(m.sky_reference_time,
               m.frames.front().exposure_start + (m.frames.front().exposure_end - m.frames.front().exposure_start) / 2);
