@@ -402,3 +402,25 @@ TEST(BenchDay, SummaryAndPerProbeCsvAgree) {
     fs::remove_all(dir);
     fs::remove(dir.string() + ".log");
 }
+
+// The frames written for the peers are the frames the bench row takes: the same analysis as the
+// pipeline, whose sun pixels are never tolerated as defects. fast_clouds at 1200x800 with paper
+// is a case where tolerating them stopped the bright loop a frame early (6 frames, not 7).
+TEST(BenchFramesOut, TakesTheFramesTheBenchRowTakes) {
+    const fs::path dir = fs::temp_directory_path() / ("skyprobe-bench-same-frames-" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    const CliRun row = run_skyprobe(
+        "bench --size 1200x800 --scenes fast_clouds --strategies paper --no-hat --out " + (dir / "row").string(),
+        dir.string() + ".log");
+    ASSERT_EQ(row.exit_code, 0) << row.output;
+    std::ifstream in(dir / "row" / "bench.json");
+    const nlohmann::json rows = nlohmann::json::parse(in).at("rows");
+    ASSERT_EQ(rows.size(), 1u);
+    const CliRun dump = run_skyprobe(
+        "bench --frames-out " + (dir / "frames").string() + " --scene fast_clouds --strategy paper --size 1200x800",
+        dir.string() + ".log");
+    ASSERT_EQ(dump.exit_code, 0) << dump.output;
+    EXPECT_EQ(last_json_line(dump.output).at("frames").get<int>(), rows[0].at("frames").get<int>()) << dump.output;
+    fs::remove_all(dir);
+    fs::remove(dir.string() + ".log");
+}

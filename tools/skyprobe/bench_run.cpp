@@ -186,8 +186,8 @@ BenchRow run_production_row(const BenchScene& scene, const std::string& strategy
     return row;
 }
 
-DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibration, ExposureStrategy& strategy,
-                             const StrategyLimits& limits,
+DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibration, const Site& site,
+                             ExposureStrategy& strategy, const StrategyLimits& limits,
                              const std::function<void(const RawFrame&, const FrameAnalysis&)>& on_frame) {
     const CameraCapabilities caps = camera.capabilities();
     const SkyMask mask(calibration, caps.width_px, caps.height_px);
@@ -199,7 +199,13 @@ DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibra
         }
         const RawFrame frame = camera.capture(plan->request);
         const Stopwatch w;
-        const FrameAnalysis analysis = analyze_frame(frame, mask, limits.thresholds.scaled_to(frame.white_level_dn));
+        // As the pipeline analyses (ProbeAssembler::analyze): the sun's pixels are never tolerated as
+        // defects, so these frames are the ones capture_probe would take.
+        const std::optional<SunRegion> sun =
+            sun_region(calibration, site, frame.exposure_start + (frame.exposure_end - frame.exposure_start) / 2,
+                       frame.width_px, frame.height_px);
+        const FrameAnalysis analysis =
+            analyze_frame(frame, mask, limits.thresholds.scaled_to(frame.white_level_dn), sun);
         strategy.observe(frame, analysis);
         out.analysis_ms += w.ms();
         out.frames.push_back({frame.settings, frame.exposure_start, frame.exposure_end, analysis.saturated_sky_fraction,
@@ -223,16 +229,16 @@ int dump_frames(const BenchScene& scene, const std::string& strategy_name, const
     const Calibration cal = camera.true_calibration();
     auto strategy = make_strategy(strategy_name, camera.capabilities(), settings.limits, std::nullopt, clock.now());
     nlohmann::json frames = nlohmann::json::array();
-    const DrivenCapture capture =
-        drive_strategy(camera, cal, *strategy, settings.limits, [&](const RawFrame& frame, const FrameAnalysis&) {
-            char name[32];
-            std::snprintf(name, sizeof name, "frame_%02zu.dng", frames.size());
-            write_dng(frame, dir / "frames" / name);
-            frames.push_back({{"file", std::string("frames/") + name},
-                              {"f_number", frame.settings.f_number},
-                              {"shutter_s", frame.settings.shutter_s},
-                              {"iso", frame.settings.iso}});
-        });
+    const DrivenCapture capture = drive_strategy(camera, cal, scene.config.site, *strategy, settings.limits,
+                                                 [&](const RawFrame& frame, const FrameAnalysis&) {
+                                                     char name[32];
+                                                     std::snprintf(name, sizeof name, "frame_%02zu.dng", frames.size());
+                                                     write_dng(frame, dir / "frames" / name);
+                                                     frames.push_back({{"file", std::string("frames/") + name},
+                                                                       {"f_number", frame.settings.f_number},
+                                                                       {"shutter_s", frame.settings.shutter_s},
+                                                                       {"iso", frame.settings.iso}});
+                                                 });
     if (capture.frames.empty()) throw std::runtime_error("strategy " + strategy_name + " took no frames");
     const auto& first = capture.frames.front();
     const UtcTime sky_time = first.exposure_start + (first.exposure_end - first.exposure_start) / 2;
@@ -289,12 +295,12 @@ BenchRow run_hat_row(const BenchScene& scene, const RunSettings& settings) {
         merge_options.thresholds = settings.limits.thresholds;
         merge_options.weighting = MergeWeighting::hat;
         StreamingMerger merger(cal, settings.width_px, settings.height_px, merge_options);
-        const DrivenCapture capture =
-            drive_strategy(camera, cal, *strategy, settings.limits, [&](const RawFrame& frame, const FrameAnalysis&) {
-                const Stopwatch w;
-                merger.add(frame);
-                row.cpu_ms.merge += w.ms();
-            });
+        const DrivenCapture capture = drive_strategy(camera, cal, scene.config.site, *strategy, settings.limits,
+                                                     [&](const RawFrame& frame, const FrameAnalysis&) {
+                                                         const Stopwatch w;
+                                                         merger.add(frame);
+                                                         row.cpu_ms.merge += w.ms();
+                                                     });
         if (capture.frames.empty()) throw std::runtime_error("bracket1 took no frames on scene " + scene.name);
         const Stopwatch finish;
         const MergedMosaic mosaic = merger.finish();

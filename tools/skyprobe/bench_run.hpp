@@ -57,8 +57,8 @@ struct DrivenCapture {
     double analysis_ms = 0.0;
     double capture_seconds = 0.0;
 };
-DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibration, ExposureStrategy& strategy,
-                             const StrategyLimits& limits,
+DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibration, const Site& site,
+                             ExposureStrategy& strategy, const StrategyLimits& limits,
                              const std::function<void(const RawFrame&, const FrameAnalysis&)>& on_frame);
 
 // Writes the frames `strategy` takes on `scene` as DNGs with the truth, calibration.json and
