@@ -18,12 +18,16 @@
 //    noise is lowest nearest saturation).
 // Over max_frames the noise target gives way first, down to the underexposure rule.
 //
-// Measured with `skyprobe bench --day 2026-06-21` (600x400, clear; one build, predictive ÷ paper),
-// against the earlier plan (one block, 3-stop gaps from the sun up, noise-only frames left out
-// of a plan that filled the budget): at 600 s steps (92 probes each) frames 0.968 → 0.887, capture
-// time 0.934 → 0.866, sky RMS 1.153 → 0.996, sun energy error 1.012 → 0.893, GHI error 0.950 →
-// 0.834. The frames saved are sun-block frames: `paper`, 3 stops apart from its metering frame to
-// the sun, needs one more whenever the sun sits 12–15 stops above the sky's bright end.
+// Measured with `skyprobe bench --day 2026-06-21` (600x400, clear; predictive ÷ paper, both from
+// one build), against the earlier plan (one block, 3-stop gaps from the sun up, noise-only frames
+// left out of a plan that filled the budget). At 600 s steps (92 probes each): frames 0.968 →
+// 0.884, capture time 0.934 → 0.864, sky RMS 1.153 → 0.958, sun energy error 1.012 → 0.911, GHI
+// error 0.950 → 0.855. At 60 s steps (924 probes each): frames 0.879 (5150/5858), capture time
+// 0.859, sky RMS 0.954 (0.657/0.689%), sun energy error 0.867 (0.684/0.789%), GHI error 0.858; no
+// predictive probe clipped the sun (paper: 1). The frames saved are sun-block frames: `paper`, 3
+// stops apart from its metering frame to the sun, needs one more whenever the sun sits 12–15 stops
+// above the sky's bright end. The sun's prediction (hdr::summarize_for_planning's disc estimate,
+// which bounds every sub-pixel position of the disc) keeps the extensions few: 118 of 924 probes.
 //
 // Order: the first frame is the planned one whose usable window is centred nearest the sky's bulk
 // (the geometric mean of the summary's low and high percentiles), then the longer frames toward
