@@ -178,6 +178,15 @@ Comparison compare_with_truth(const ProbeRun& run, double tolerance) {
             for (std::size_t ch = 0; ch < 3; ++ch) {
                 worst = std::max(worst, std::abs(got_camera[ch] - want_camera[ch]) / std::abs(want_camera[ch]));
             }
+            // And the output colour as a whole (Rec.709 RGB, the vector's length). Not each Rec.709
+            // channel alone: near a low sun the blue channel is a small difference of large camera
+            // channels, and the sensor's 4 DN step alone moves it by up to 0.16%.
+            double diff2 = 0.0, want2 = 0.0;
+            for (std::size_t ch = 0; ch < 3; ++ch) {
+                diff2 += (got[ch] - want[ch]) * (got[ch] - want[ch]);
+                want2 += want[ch] * want[ch];
+            }
+            worst = std::max(worst, std::sqrt(diff2 / want2));
             c.worst_relative = std::max(c.worst_relative, worst);
             if (!(worst <= tolerance)) ++c.outside_tolerance;
         }
