@@ -75,26 +75,7 @@ TEST(MergeSunMoment, AValidSampleOfAnotherMomentGivesWayToTheMomentsCombinedRead
         SCOPED_TRACE(reversed ? "shortest frame first" : "shortest frame last");
         const std::vector<RawFrame> stack = reversed ? std::vector<RawFrame>(frames.rbegin(), frames.rend()) : frames;
         const MergedMosaic s = test::merge_all(c, stack, options);
-        std::uint64_t ref_dropped = 0;
-        const auto ref = test::reference_merge(c, stack, options, &ref_dropped);
-        EXPECT_EQ(s.motion_dropped_samples, ref_dropped);
-        for (std::size_t i = 0; i < ref.size(); ++i) {
-            ASSERT_FALSE(ref[i].borderline_motion) << "pixel " << i;
-            ASSERT_EQ(s.validity[i], static_cast<std::uint8_t>(ref[i].validity)) << "pixel " << i;
-            if (ref[i].validity != Validity::outside_image && ref[i].value > 0.0) {
-                ASSERT_NEAR(s.value[i] / ref[i].value, 1.0, 1e-5) << "pixel " << i;
-            }
-        }
-        if (merge_avx2_available()) {
-            MergeOptions scalar = options, avx2 = options;
-            scalar.kernel = MergeKernel::scalar;
-            avx2.kernel = MergeKernel::avx2;
-            const MergedMosaic a = test::merge_all(c, stack, scalar);
-            const MergedMosaic b = test::merge_all(c, stack, avx2);
-            EXPECT_EQ(a.value, b.value);
-            EXPECT_EQ(a.validity, b.validity);
-            EXPECT_EQ(a.sun_region_moment_disagreement, b.sun_region_moment_disagreement);
-        }
+        test::expect_matches_reference_and_kernels_agree(c, stack, options, s);
     }
 }
 

@@ -628,26 +628,7 @@ TEST(Merge, SunRegionDropsALongerFramesBrighterMomentWhereTheShortestReadsBelowI
         // The dimmed patch rests on readings below the floor, the static one on 1/1024 s: mixed moments.
         ASSERT_TRUE(m.sun_region_shortest_share.has_value());
         EXPECT_LT(*m.sun_region_shortest_share, 0.01);
-        std::uint64_t ref_dropped = 0;
-        const auto ref = test::reference_merge(c, stack, options, &ref_dropped);
-        EXPECT_EQ(m.motion_dropped_samples, ref_dropped);
-        for (std::size_t i = 0; i < ref.size(); ++i) {
-            ASSERT_FALSE(ref[i].borderline_motion) << "pixel " << i;
-            ASSERT_EQ(m.validity[i], static_cast<std::uint8_t>(ref[i].validity)) << "pixel " << i;
-            if (ref[i].validity != Validity::outside_image) {
-                ASSERT_NEAR(m.value[i] / ref[i].value, 1.0, 1e-5) << "pixel " << i;
-            }
-        }
-        if (merge_avx2_available()) {
-            MergeOptions scalar = options, avx2 = options;
-            scalar.kernel = MergeKernel::scalar;
-            avx2.kernel = MergeKernel::avx2;
-            const MergedMosaic a = test::merge_all(c, stack, scalar);
-            const MergedMosaic b = test::merge_all(c, stack, avx2);
-            EXPECT_EQ(a.value, b.value);
-            EXPECT_EQ(a.validity, b.validity);
-            EXPECT_EQ(a.motion_dropped_samples, b.motion_dropped_samples);
-        }
+        test::expect_matches_reference_and_kernels_agree(c, stack, options, m);
     }
 }
 

@@ -220,20 +220,24 @@ TEST(PlanningPeak, FullSizeDiscEstimateStaysNearTheRecordedPeak) {
     }
 }
 
+DiscScene high_sun_over_blue_sky(double centre_x_px, double centre_y_px) {
+    DiscScene scene;
+    scene.centre_x_px = centre_x_px;
+    scene.centre_y_px = centre_y_px;
+    scene.disc_mean = kHighSun;
+    scene.sky = {6000.0, 9000.0, 8000.0};
+    return scene;
+}
+
 // The summary's peak is the estimate: a disc that straddled four sites plans as if centred on one
 // (before, it planned from the straddling disc's brightest site, ~1.9 stops too dim), and the recorded
 // brightest site stays reported beside it.
 TEST(PlanningPeak, SummaryPeakPlansTheCentredDisc) {
     const Calibration c = test::synthetic_calibration(600, 400);
     const auto at = corner_at_zenith(c, 30.0);
-    DiscScene centred;
-    centred.centre_x_px = at[0] + 0.5;
-    centred.centre_y_px = at[1] + 0.5;
-    centred.disc_mean = kHighSun;
-    centred.sky = {6000.0, 9000.0, 8000.0};
-    DiscScene straddling = centred;
-    straddling.centre_x_px = at[0] + 1.0;  // the corner between a G, an R, a B and a G site
-    straddling.centre_y_px = at[1] + 1.0;
+    const DiscScene centred = high_sun_over_blue_sky(at[0] + 0.5, at[1] + 0.5);
+    // The corner between a G, an R, a B and a G site:
+    const DiscScene straddling = high_sun_over_blue_sky(at[0] + 1.0, at[1] + 1.0);
     const UtcTime t = UtcTime{} + std::chrono::hours(500000);
     const SkyRadianceSummary from_centred = summarize_for_planning(render(c, centred), c, t);
     const SkyRadianceSummary from_straddling = summarize_for_planning(render(c, straddling), c, t);
@@ -250,12 +254,7 @@ TEST(PlanningPeak, SummaryPeakPlansTheCentredDisc) {
 TEST(PlanningPeak, SaturatedDiscGivesNoEstimate) {
     const Calibration c = test::synthetic_calibration(600, 400);
     const auto at = corner_at_zenith(c, 30.0);
-    DiscScene scene;
-    scene.centre_x_px = at[0] + 1.0;
-    scene.centre_y_px = at[1] + 1.0;
-    scene.disc_mean = kHighSun;
-    scene.sky = {6000.0, 9000.0, 8000.0};
-    MergedMosaic m = render(c, scene);
+    MergedMosaic m = render(c, high_sun_over_blue_sky(at[0] + 1.0, at[1] + 1.0));
     const BrightSite b = brightest_in(m);
     m.validity[static_cast<std::size_t>(b.y) * 600 + static_cast<std::size_t>(b.x)] =
         static_cast<std::uint8_t>(Validity::saturated_all);

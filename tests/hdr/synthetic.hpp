@@ -9,6 +9,8 @@
 #include <random>
 #include <vector>
 
+#include <gtest/gtest.h>
+
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/camera.hpp"
 #include "skyprobe/hdr/merge.hpp"
@@ -308,6 +310,32 @@ inline MergedMosaic merge_all(const Calibration& c, const std::vector<RawFrame>&
         m.add(f);
     }
     return m.finish();
+}
+
+// `merged` (of `stack` with `options`) against the double-precision reference pixel by pixel, and
+// the scalar kernel against AVX2 bit for bit where the CPU has it. For a gtest body (it asserts).
+inline void expect_matches_reference_and_kernels_agree(const Calibration& c, const std::vector<RawFrame>& stack,
+                                                       const MergeOptions& options, const MergedMosaic& merged) {
+    std::uint64_t ref_dropped = 0;
+    const auto ref = reference_merge(c, stack, options, &ref_dropped);
+    EXPECT_EQ(merged.motion_dropped_samples, ref_dropped);
+    for (std::size_t i = 0; i < ref.size(); ++i) {
+        ASSERT_FALSE(ref[i].borderline_motion) << "pixel " << i;
+        ASSERT_EQ(merged.validity[i], static_cast<std::uint8_t>(ref[i].validity)) << "pixel " << i;
+        if (ref[i].validity != Validity::outside_image && ref[i].value > 0.0) {
+            ASSERT_NEAR(merged.value[i] / ref[i].value, 1.0, 1e-5) << "pixel " << i;
+        }
+    }
+    if (!merge_avx2_available()) return;
+    MergeOptions scalar = options, avx2 = options;
+    scalar.kernel = MergeKernel::scalar;
+    avx2.kernel = MergeKernel::avx2;
+    const MergedMosaic a = merge_all(c, stack, scalar);
+    const MergedMosaic b = merge_all(c, stack, avx2);
+    EXPECT_EQ(a.value, b.value);
+    EXPECT_EQ(a.validity, b.validity);
+    EXPECT_EQ(a.motion_dropped_samples, b.motion_dropped_samples);
+    EXPECT_EQ(a.sun_region_moment_disagreement, b.sun_region_moment_disagreement);
 }
 
 }  // namespace skyprobe::test
