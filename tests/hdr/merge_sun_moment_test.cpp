@@ -17,6 +17,27 @@ std::size_t index_of(const Calibration& c, int x, int y) {
     return static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) + static_cast<std::size_t>(x);
 }
 
+// The seven-frame bracket, longest first, 7 s apart: the first `frames_before` see `before`, the
+// rest `after` (a cloud crossing mid-bracket).
+std::vector<RawFrame> two_moment_bracket(const Calibration& c, const Field& before, const Field& after,
+                                         std::size_t frames_before, std::uint64_t seed) {
+    const auto settings = test::seven_frame_bracket();
+    std::mt19937_64 rng(seed);
+    std::vector<RawFrame> frames;
+    UtcTime t{};
+    for (std::size_t k = 0; k < settings.size(); ++k) {
+        frames.push_back(test::render_frame(c, k < frames_before ? before : after, settings[k], &rng, 512, 16383, t));
+        t += std::chrono::seconds(7);
+    }
+    return frames;
+}
+
+MergeOptions sun_region_options() {
+    MergeOptions options;
+    options.sun_region = SunRegion{64.0, 64.0, 20.0};
+    return options;
+}
+
 // fast_clouds' circumsolar ring at 1200x800, in miniature: a patch of the sun's region that a cloud
 // brightens while the longer frames are taken (their one valid frame, 1/16 s f/16, sees 1.5x the
 // sun's moment) and that the three shortest frames, all below their floor, see at the sun's moment.
@@ -36,20 +57,12 @@ TEST(MergeSunMoment, AValidSampleOfAnotherMomentGivesWayToTheMomentsCombinedRead
             after[index_of(c, x, y)] = moment;
         }
     }
-    const auto settings = test::seven_frame_bracket();  // exposure factors 2^-3 ... 2^-21
-    std::mt19937_64 rng(23);
-    std::vector<RawFrame> frames;
-    UtcTime t{};
-    for (std::size_t k = 0; k < settings.size(); ++k) {
-        frames.push_back(test::render_frame(c, k < 4 ? before : after, settings[k], &rng, 512, 16383, t));
-        t += std::chrono::seconds(7);
-    }
-    MergeOptions options;
-    options.sun_region = SunRegion{64.0, 64.0, 20.0};
+    const std::vector<RawFrame> frames = two_moment_bracket(c, before, after, 4, 23);  // factors 2^-3 ... 2^-21
+    const MergeOptions options = sun_region_options();
     const MergedMosaic m = test::merge_all(c, frames, options);
     double sum = 0.0, shortest_alone = 0.0;
     int px = 0;
-    const double e_shortest = exposure_factor(settings.back());
+    const double e_shortest = exposure_factor(frames.back().settings);
     for (int y = 0; y < 128; ++y) {
         for (int x = 0; x < 128; ++x) {
             if (!in_patch(x, y)) continue;
@@ -96,16 +109,8 @@ TEST(MergeSunMoment, LongerFramesThatDisagreeBelowAnUnderexposedShortestFrameAre
             after[index_of(c, x, y)] = late;
         }
     }
-    const auto settings = test::seven_frame_bracket();
-    std::mt19937_64 rng(31);
-    std::vector<RawFrame> frames;
-    UtcTime t{};
-    for (std::size_t k = 0; k < settings.size(); ++k) {
-        frames.push_back(test::render_frame(c, k < 3 ? before : after, settings[k], &rng, 512, 16383, t));
-        t += std::chrono::seconds(7);
-    }
-    MergeOptions options;
-    options.sun_region = SunRegion{64.0, 64.0, 20.0};
+    const std::vector<RawFrame> frames = two_moment_bracket(c, before, after, 3, 31);
+    const MergeOptions options = sun_region_options();
     const MergedMosaic m = test::merge_all(c, frames, options);
     ASSERT_TRUE(m.sun_region_moment_disagreement.has_value());
     EXPECT_NEAR(*m.sun_region_moment_disagreement, 0.75, 0.05);
@@ -137,8 +142,7 @@ TEST(MergeSunMoment, AStillRegionHasNoMomentDisagreementHoweverLittleTheShortest
         frames.push_back(test::render_frame(c, field, s, &rng, 512, 16383, t));
         t += std::chrono::seconds(7);
     }
-    MergeOptions options;
-    options.sun_region = SunRegion{64.0, 64.0, 20.0};
+    const MergeOptions options = sun_region_options();
     const MergedMosaic m = test::merge_all(c, frames, options);
     ASSERT_TRUE(m.sun_region_shortest_share.has_value());
     EXPECT_LT(*m.sun_region_shortest_share, 0.5);
