@@ -102,8 +102,7 @@ void add_flag(std::vector<std::string>& flags, const std::string& flag) {
     if (std::find(flags.begin(), flags.end(), flag) == flags.end()) flags.push_back(flag);
 }
 
-SoftwareMeter::SoftwareMeter(const ExposureLadder& ladder, int max_trials)
-    : ladder_(ladder), max_trials_(max_trials) {
+SoftwareMeter::SoftwareMeter(const ExposureLadder& ladder, int max_trials) : ladder_(ladder), max_trials_(max_trials) {
     // First guess: 1/60 s at f/4, the order of a daylight sky through a 3.0 ND filter.
     trial_shutter_s_ = ladder_.at(ladder_.wide_f_number(), 1.0 / 60.0 / 16.0).request.shutter_s.value();
 }
@@ -128,8 +127,8 @@ void SoftwareMeter::observe(const RawFrame& frame) {
     const bool too_bright = mean_dn > 0.7 * range_dn;
     const bool too_dark = mean_dn < 0.002 * range_dn;
     if ((too_bright || too_dark) && trials_ < max_trials_) {
-        const double jumped = ladder_.at(n, exposure_factor(frame.settings) * (too_bright ? 1.0 / 64 : 64.0))
-                                  .request.shutter_s.value();
+        const double jumped =
+            ladder_.at(n, exposure_factor(frame.settings) * (too_bright ? 1.0 / 64 : 64.0)).request.shutter_s.value();
         if (jumped != t) {
             trial_shutter_s_ = jumped;
             return;
@@ -143,3 +142,15 @@ void SoftwareMeter::observe(const RawFrame& frame) {
 }
 
 }  // namespace skyprobe::strategy_detail
+
+namespace skyprobe {
+
+FrameAnalysis analyze_frame_at_site(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
+                                    const Calibration& calibration, const std::optional<Site>& site) {
+    const UtcTime middle = frame.exposure_start + (frame.exposure_end - frame.exposure_start) / 2;
+    const std::optional<SunRegion> sun =
+        site ? sun_region(calibration, *site, middle, frame.width_px, frame.height_px) : std::nullopt;
+    return analyze_frame(frame, mask, thresholds.scaled_to(frame.white_level_dn), sun);
+}
+
+}  // namespace skyprobe

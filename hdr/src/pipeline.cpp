@@ -167,11 +167,8 @@ public:
         StageTimer t(cpu_.analysis_ms);
         // The ephemeris tells which saturated pixels are the sun, so a sun of one or two pixels
         // (small frames) is never mistaken for tolerable defects. No site, no sun region.
-        const std::optional<SunRegion> sun =
-            site_known_ ? sun_region(calibration_, options_.site, midpoint(frame.exposure_start, frame.exposure_end),
-                                     frame.width_px, frame.height_px)
-                        : std::nullopt;
-        return analyze_frame(frame, *mask_, options_.limits.thresholds.scaled_to(frame.white_level_dn), sun);
+        return analyze_frame_at_site(frame, *mask_, options_.limits.thresholds, calibration_,
+                                     site_known_ ? std::optional<Site>(options_.site) : std::nullopt);
     }
 
     void add(const RawFrame& frame, const FrameAnalysis& analysis, const std::string& reason) {

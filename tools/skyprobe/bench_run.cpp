@@ -199,13 +199,8 @@ DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibra
         }
         const RawFrame frame = camera.capture(plan->request);
         const Stopwatch w;
-        // As the pipeline analyses (ProbeAssembler::analyze): the sun's pixels are never tolerated as
-        // defects, so these frames are the ones capture_probe would take.
-        const std::optional<SunRegion> sun =
-            sun_region(calibration, site, frame.exposure_start + (frame.exposure_end - frame.exposure_start) / 2,
-                       frame.width_px, frame.height_px);
-        const FrameAnalysis analysis =
-            analyze_frame(frame, mask, limits.thresholds.scaled_to(frame.white_level_dn), sun);
+        // As the pipeline analyses: the frames are the ones capture_probe would take.
+        const FrameAnalysis analysis = analyze_frame_at_site(frame, mask, limits.thresholds, calibration, site);
         strategy.observe(frame, analysis);
         out.analysis_ms += w.ms();
         out.frames.push_back({frame.settings, frame.exposure_start, frame.exposure_end, analysis.saturated_sky_fraction,

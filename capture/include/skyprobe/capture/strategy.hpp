@@ -116,13 +116,13 @@ struct FrameAnalysis {
     std::uint64_t underexposed_pixels = 0;
     double saturated_sky_fraction = 0.0;
     double underexposed_sky_fraction = 0.0;
-    bool saturated = false;     // beyond the tolerance (or at the sun, or clustered)
-    bool underexposed = false;  // beyond the tolerance
-    std::uint16_t max_dn = 0;   // above black
+    bool saturated = false;          // beyond the tolerance (or at the sun, or clustered)
+    bool underexposed = false;       // beyond the tolerance
+    std::uint16_t max_dn = 0;        // above black
     std::uint64_t tolerance_px = 0;  // the tolerance applied to this frame (scaled to its area)
     // Why a frame within the tolerance still counts as saturated (only examined then):
-    bool saturated_at_sun = false;    // a saturated pixel lies in the sun's region
-    bool saturated_cluster = false;   // a saturated pixel has a saturated 8-neighbour
+    bool saturated_at_sun = false;   // a saturated pixel lies in the sun's region
+    bool saturated_cluster = false;  // a saturated pixel has a saturated 8-neighbour
 };
 
 // Counts, over the mask's sky pixels, raw values at or above black + saturated_dn and below
@@ -139,6 +139,11 @@ FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const Ex
                             AnalysisKernel kernel);
 FrameAnalysis analyze_frame(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
                             const std::optional<SunRegion>& sun, AnalysisKernel kernel = AnalysisKernel::automatic);
+// A frame judged as a capture judges it: against the thresholds scaled to the frame's white level,
+// with the sun's region at the frame's middle (from `site`; none without one) never tolerated.
+// The pipeline and the bench's frame driver both call this, so the frames they take are the same.
+FrameAnalysis analyze_frame_at_site(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
+                                    const Calibration& calibration, const std::optional<Site>& site);
 bool analysis_avx2_available();
 // The same counts with a plain per-pixel loop: the reference the fast path is tested against.
 FrameAnalysis analyze_frame_reference(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
@@ -163,7 +168,7 @@ struct SkyRadianceSummary {
     // thing, the brightest colour's disc flux centred on one site (a small disc's brightest recorded
     // site jitters with its sub-pixel position and CFA colour), never below brightest_site.
     double peak_dn_per_exposure = 0.0;
-    bool peak_is_lower_bound = false;   // a sky pixel saturated every frame
+    bool peak_is_lower_bound = false;  // a sky pixel saturated every frame
     // The brightest sky site as this probe recorded it (what peak_dn_per_exposure was before it
     // became a prediction); 0 when unknown.
     double brightest_site_dn_per_exposure = 0.0;
@@ -193,7 +198,6 @@ public:
 // name: fixed | paper | predictive | bracket1. Throws std::invalid_argument for an unknown name.
 std::unique_ptr<ExposureStrategy> make_strategy(const std::string& name, const CameraCapabilities& caps,
                                                 const StrategyLimits& limits,
-                                                const std::optional<SkyRadianceSummary>& previous,
-                                                UtcTime now);
+                                                const std::optional<SkyRadianceSummary>& previous, UtcTime now);
 
 }  // namespace skyprobe
