@@ -101,6 +101,14 @@ struct Blocks {
     double sky_gap_stops = 3.0;
     int sun_gaps = 0;
     int frames() const { return sky_gaps + 1 + sun_gaps; }
+    // Ascending exposure factors: the sun block's gaps spread evenly down to sun_end.
+    std::vector<double> factors(double sun_end, double min_f) const {
+        std::vector<double> f;
+        const double sun_step_stops = sun_gaps > 0 ? std::log2(sky_shortest / sun_end) / sun_gaps : 0.0;
+        for (int j = sun_gaps; j >= 1; --j) f.push_back(std::max(min_f, sky_shortest * std::exp2(-sun_step_stops * j)));
+        for (int k = 0; k <= sky_gaps; ++k) f.push_back(sky_shortest * std::exp2(sky_gap_stops * k));
+        return f;
+    }
 };
 
 Blocks place_blocks(double sky_end, double sun_end, double noise_end, double max_f, double sun_gap_stops) {
@@ -160,16 +168,7 @@ std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, con
         noise_end = std::max(std::min(noise_end, sky_end * std::exp2(3.0 * room)), std::min(cover, noise_end));
         blocks = place_blocks(sky_end, sun_end, noise_end, max_f, sun_gap_stops);
     }
-    std::vector<double> factors;
-    for (int k = 0; k <= blocks.sky_gaps; ++k)
-        factors.push_back(blocks.sky_shortest * std::exp2(blocks.sky_gap_stops * k));
-    const double sun_step_stops =
-        blocks.sun_gaps > 0 ? std::log2(blocks.sky_shortest / sun_end) / blocks.sun_gaps : 0.0;
-    for (int j = 1; j <= blocks.sun_gaps; ++j) {
-        factors.push_back(std::max(min_f, blocks.sky_shortest * std::exp2(-sun_step_stops * j)));
-    }
-    std::sort(factors.begin(), factors.end());
-    return factors;
+    return blocks.factors(sun_end, min_f);
 }
 
 std::size_t first_frame_index(const SkyRadianceSummary& summary, const std::vector<double>& factors,

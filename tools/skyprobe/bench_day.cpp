@@ -25,16 +25,11 @@ struct StrategyDay {
 
 std::string describe_exposures(const std::vector<FrameRecord>& frames) {
     std::string out;
-    char buf[64];
+    char f_number[16];
     for (const auto& f : frames) {
-        const double t = f.settings.shutter_s;
-        if (t < 1.0) {
-            std::snprintf(buf, sizeof buf, "f/%g 1/%gs", f.settings.f_number, std::round(1.0 / t));
-        } else {
-            std::snprintf(buf, sizeof buf, "f/%g %gs", f.settings.f_number, t);
-        }
+        std::snprintf(f_number, sizeof f_number, "f/%g ", f.settings.f_number);
         if (!out.empty()) out += ';';
-        out += buf;
+        out += f_number + format_shutter(f.settings.shutter_s) + "s";
     }
     return out;
 }
