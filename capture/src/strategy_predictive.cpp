@@ -54,11 +54,13 @@
 //
 // The thresholds are scaled to the camera's white level (ExposureThresholds::scaled_to), taken
 // from the summary; a summary that does not say is planned at the reference white level, and
-// the frames still to come are re-planned as soon as the first frame tells the real one.
+// the frames still to come are re-planned as soon as the first frame tells the real one, by the
+// same two-block rule and frame budget (PredictiveStrategy::replan_for_white_level).
 #include "strategy_predictive.hpp"
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include <spdlog/spdlog.h>
 
@@ -132,6 +134,175 @@ Blocks place_blocks(double sky_end, double sun_end, double noise_end, double max
     return b;
 }
 
+// Factors this close (2^1e-6) are the same frame: what rounding in the stops arithmetic leaves.
+const double kFactorTolerance = std::exp2(1e-6);
+
+// A plan with what a replan needs to know of it.
+struct ExposurePlan {
+    Blocks blocks;
+    double sun_end = 0.0;    // the shortest frame: the sun's peak under saturation with the margin
+    double sky_end = 0.0;    // the longest factor that keeps the sky's high percentile under saturation
+    double noise_end = 0.0;  // where the dim sky is planned: the noise target, or less over the budget
+    double sun_gap_stops = 0.0;
+    double min_f = 0.0;
+    double max_f = 0.0;
+    std::vector<double> factors() const { return blocks.factors(sun_end, min_f); }
+    // The widest gap the plan allows above a frame at `lower`: 3 stops in the sky block, the sun
+    // block's gap below it.
+    double allowed_gap_stops(double lower) const {
+        return lower * kFactorTolerance >= blocks.sky_shortest ? 3.0 : sun_gap_stops;
+    }
+};
+
+ExposurePlan plan_blocks(const SkyRadianceSummary& summary, const ExposureLadder& ladder, const StrategyLimits& limits,
+                         int white_level_dn) {
+    ExposurePlan plan;
+    const double margin = std::exp2(limits.predictive_margin_stops);
+    const ExposureThresholds thresholds = limits.thresholds.scaled_to(white_level_dn);
+    const double sat_dn = thresholds.saturated_dn;
+    plan.min_f = ladder.min_exposure_factor();
+    plan.max_f = ladder.max_exposure_factor();
+    const double brightest = std::max(summary.high_dn_per_exposure, summary.peak_dn_per_exposure);
+    plan.sun_end =
+        summary.peak_is_lower_bound ? plan.min_f : std::clamp(sat_dn / margin / brightest, plan.min_f, plan.max_f);
+    plan.sky_end =
+        std::clamp(sat_dn / margin / std::max(summary.high_dn_per_exposure, 1e-300), plan.sun_end, plan.max_f);
+    plan.sun_gap_stops = sun_block_max_gap_stops(limits, thresholds);
+    plan.noise_end = longest_needed_factor(summary, ladder, limits, white_level_dn);
+    if (plan.noise_end <= plan.sun_end) {
+        // The sun's frame already lifts the dim sky to its target: one frame.
+        plan.noise_end = plan.sun_end;
+        plan.blocks.sky_shortest = plan.sun_end;
+        return plan;
+    }
+    plan.blocks = place_blocks(plan.sky_end, plan.sun_end, plan.noise_end, plan.max_f, plan.sun_gap_stops);
+    if (plan.blocks.frames() > limits.max_frames) {
+        // Over the frame budget the noise target gives way first, down to the underexposure rule.
+        const double cover = factor_lifting_low_to(summary, ladder, underexposure_end_dn(limits, thresholds));
+        const int room = std::max(0, limits.max_frames - 1 - plan.blocks.sun_gaps);
+        plan.noise_end =
+            std::max(std::min(plan.noise_end, plan.sky_end * std::exp2(3.0 * room)), std::min(cover, plan.noise_end));
+        plan.blocks = place_blocks(plan.sky_end, plan.sun_end, plan.noise_end, plan.max_f, plan.sun_gap_stops);
+    }
+    return plan;
+}
+
+// The frames a replan adds to those already taken.
+struct Extension {
+    std::vector<double> shorter;  // toward the sun, descending
+    std::vector<double> longer;   // toward the shadows, ascending
+    int frames() const { return static_cast<int>(shorter.size() + longer.size()); }
+};
+
+// The exposure factor the camera takes for a planned one.
+double snapped(double planned_factor, const ExposureLadder& ladder) {
+    return ladder.at(ladder.aperture_for(planned_factor), planned_factor).exposure_factor;
+}
+
+// A planned frame that the camera would take within kMinUsefulExtensionStops of a frame already
+// taken repeats it: the taken frame stands in for it.
+bool repeats(double planned_factor, double taken_factor, const ExposureLadder& ladder) {
+    return std::abs(std::log2(snapped(planned_factor, ladder) / taken_factor)) < kMinUsefulExtensionStops;
+}
+
+// One side of a replan: the frames beyond a frame taken, ordered away from it, and whether the
+// gap from the frame taken to the first of them stays within its block's.
+struct Side {
+    std::vector<double> frames;
+    bool fits = true;
+    std::optional<double> left_out;  // the planned frame a frame taken stands in for
+};
+
+bool first_gap_fits(double taken, const std::vector<double>& frames, double allowed_gap_stops) {
+    return frames.empty() || std::abs(std::log2(frames.front() / taken)) <= allowed_gap_stops + 1e-9;
+}
+
+// The new plan's frames beyond `taken` (shorter ones when `toward_sun`), without the one that
+// repeats it: the frame taken stands in for that one, in its block, and the gap beyond it widens.
+Side planned_beyond(const ExposurePlan& plan, double taken, bool toward_sun, const ExposureLadder& ladder) {
+    const std::vector<double> planned = plan.factors();
+    Side side;
+    if (toward_sun) {
+        for (auto it = planned.rbegin(); it != planned.rend(); ++it) {
+            if (*it * kFactorTolerance < taken) side.frames.push_back(*it);
+        }
+    } else {
+        for (const double f : planned) {
+            if (f > taken * kFactorTolerance) side.frames.push_back(f);
+        }
+    }
+    if (side.frames.empty() || !repeats(side.frames.front(), taken, ladder)) return side;
+    side.left_out = side.frames.front();
+    side.frames.erase(side.frames.begin());
+    if (!side.frames.empty()) {
+        // Measured as the plan measures its gaps, between ideal factors: the frame taken sits where
+        // the left-out one would, moved by what separates it from that one as the camera takes it.
+        // The camera's own snapping of a planned frame widens no gap the plan did not.
+        const double in_plan = *side.left_out * (taken / snapped(*side.left_out, ladder));
+        const double lower = toward_sun ? side.frames.front() : *side.left_out;
+        side.fits = first_gap_fits(in_plan, side.frames, plan.allowed_gap_stops(lower));
+    }
+    return side;
+}
+
+// The two blocks laid again below `shortest_taken` (place_blocks), with that frame as the sky
+// block's top; at or below the sky's bright end (or standing in for the plan's frame there) as the
+// frame the sun block spreads from.
+Side relaid_toward_sun(const ExposurePlan& plan, double shortest_taken, const ExposureLadder& ladder) {
+    const bool holds_bright_end = repeats(plan.blocks.sky_shortest, shortest_taken, ladder);
+    const double bright_end = holds_bright_end ? shortest_taken : std::min(plan.sky_end, shortest_taken);
+    const Blocks b = place_blocks(bright_end, plan.sun_end, shortest_taken, shortest_taken, plan.sun_gap_stops);
+    const std::vector<double> f = b.factors(plan.sun_end, plan.min_f);
+    Side side;
+    for (auto it = f.rbegin(); it != f.rend(); ++it) {
+        if (*it * kFactorTolerance < shortest_taken && !repeats(*it, shortest_taken, ladder))
+            side.frames.push_back(*it);
+    }
+    // By construction the first gap is the block's, except where place_blocks moved the block down
+    // to the sun's limit to spare a repeat (under 0.3 stops): then it is checked.
+    side.fits = first_gap_fits(shortest_taken, side.frames, b.sky_gaps > 0 ? 3.0 : plan.sun_gap_stops);
+    return side;
+}
+
+// The sky block laid again from `longest_taken` up to where the plan puts the dim sky, 3 stops
+// apart (evenly, where max_exposure_s caps it), as place_blocks lays it from the sky's bright end.
+Side relaid_toward_shadows(const ExposurePlan& plan, double longest_taken) {
+    Blocks b;
+    b.sky_shortest = longest_taken;
+    b.sky_gaps = gaps_needed(std::min(plan.noise_end, plan.max_f), longest_taken, 3.0);
+    if (b.sky_gaps == 0) return {};
+    b.sky_gap_stops = std::min(3.0, std::log2(plan.max_f / longest_taken) / b.sky_gaps);
+    Side side;
+    side.frames = b.factors(plan.sun_end, plan.min_f);
+    side.frames.erase(side.frames.begin());  // the frame taken
+    return side;
+}
+
+// The fewest frames that keep every gap: the new plan's without its repeat, the side laid again,
+// or the new plan's with the repeat (which always fit), preferred in that order on a tie.
+std::vector<double> choose(const Side& planned, const Side& relaid) {
+    std::vector<double> best = planned.frames;
+    if (planned.left_out) best.insert(best.begin(), *planned.left_out);
+    if (relaid.fits && relaid.frames.size() <= best.size()) best = relaid.frames;
+    if (planned.fits && planned.frames.size() <= best.size()) best = planned.frames;
+    return best;
+}
+
+std::vector<double> toward_sun(const ExposurePlan& plan, double shortest_taken, const ExposureLadder& ladder) {
+    if (shortest_taken <= plan.sun_end * kFactorTolerance) return {};
+    return choose(planned_beyond(plan, shortest_taken, true, ladder), relaid_toward_sun(plan, shortest_taken, ladder));
+}
+
+std::vector<double> toward_shadows(const ExposurePlan& plan, double longest_taken, const ExposureLadder& ladder) {
+    if (longest_taken * kFactorTolerance >= plan.noise_end) return {};
+    return choose(planned_beyond(plan, longest_taken, false, ladder), relaid_toward_shadows(plan, longest_taken));
+}
+
+Extension frames_beyond(const ExposurePlan& plan, double shortest_taken, double longest_taken,
+                        const ExposureLadder& ladder) {
+    return {toward_sun(plan, shortest_taken, ladder), toward_shadows(plan, longest_taken, ladder)};
+}
+
 }  // namespace
 
 double shadow_end_dn(const StrategyLimits& limits, const ExposureThresholds& scaled) {
@@ -150,25 +321,7 @@ double longest_needed_factor(const SkyRadianceSummary& summary, const ExposureLa
 
 std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
                                           const StrategyLimits& limits, int white_level_dn) {
-    const double margin = std::exp2(limits.predictive_margin_stops);
-    const ExposureThresholds thresholds = limits.thresholds.scaled_to(white_level_dn);
-    const double sat_dn = thresholds.saturated_dn;
-    const double min_f = ladder.min_exposure_factor(), max_f = ladder.max_exposure_factor();
-    const double brightest = std::max(summary.high_dn_per_exposure, summary.peak_dn_per_exposure);
-    const double sun_end = summary.peak_is_lower_bound ? min_f : std::clamp(sat_dn / margin / brightest, min_f, max_f);
-    const double sky_end = std::clamp(sat_dn / margin / std::max(summary.high_dn_per_exposure, 1e-300), sun_end, max_f);
-    double noise_end = longest_needed_factor(summary, ladder, limits, white_level_dn);
-    if (noise_end <= sun_end) return {sun_end};
-    const double sun_gap_stops = sun_block_max_gap_stops(limits, thresholds);
-    Blocks blocks = place_blocks(sky_end, sun_end, noise_end, max_f, sun_gap_stops);
-    if (blocks.frames() > limits.max_frames) {
-        // Over the frame budget the noise target gives way first, down to the underexposure rule.
-        const double cover = factor_lifting_low_to(summary, ladder, underexposure_end_dn(limits, thresholds));
-        const int room = std::max(0, limits.max_frames - 1 - blocks.sun_gaps);
-        noise_end = std::max(std::min(noise_end, sky_end * std::exp2(3.0 * room)), std::min(cover, noise_end));
-        blocks = place_blocks(sky_end, sun_end, noise_end, max_f, sun_gap_stops);
-    }
-    return blocks.factors(sun_end, min_f);
+    return plan_blocks(summary, ladder, limits, white_level_dn).factors();
 }
 
 std::size_t first_frame_index(const SkyRadianceSummary& summary, const std::vector<double>& factors,
@@ -222,19 +375,6 @@ PredictiveStrategy::PredictiveStrategy(const CameraCapabilities& caps, const Str
         plan.size(), plan.front(), plan.back(), first_factor_);
 }
 
-void PredictiveStrategy::drop_noise_only_frames(double from_factor) {
-    const double under_dn = underexposure_end_dn(limits_, limits_.thresholds.scaled_to(planned_white_level_dn_));
-    const double coverage = factor_lifting_low_to(*summary_, ladder_, under_dn) / std::exp2(1e-6);
-    double previous = from_factor;
-    for (auto it = longer_.begin(); it != longer_.end(); previous = *it++) {
-        if (previous >= coverage) {
-            spdlog::debug("event=strategy_prune strategy=predictive side=noise skipped={}", longer_.end() - it);
-            longer_.erase(it, longer_.end());
-            return;
-        }
-    }
-}
-
 PlannedFrame PredictiveStrategy::planned_frame(double ideal_factor, Pending kind) {
     pending_ = kind;
     pending_ideal_factor_ = ideal_factor;
@@ -281,37 +421,49 @@ std::optional<PlannedFrame> PredictiveStrategy::next() {
 }
 
 void PredictiveStrategy::replan_for_white_level(int white_level_dn) {
-    // The plan was made for another white level: plan again for the range the new thresholds
-    // need, and reach it from the frames taken so far in 3-stop steps, shot in the same order as
-    // a plan's (longer first, then shorter). A step clamped at the camera's range is kept only while it still
-    // extends the range by kMinUsefulExtensionStops, as for any extension.
-    const std::vector<double> replanned = plan_exposure_factors(*summary_, ladder_, limits_, white_level_dn);
-    // The long side aims at what the dim sky needs, not at the plan's longest: that one carries the
-    // rounding slack of a plan anchored at the sun, and these steps start from the first frame.
-    const double longest_needed = longest_needed_factor(*summary_, ladder_, limits_, white_level_dn);
-    spdlog::info("event=strategy_replan strategy=predictive reason=white_level planned_for={} camera={}",
-                 planned_white_level_dn_, white_level_dn);
+    // The plan was made for another white level. The frames still to come follow the main plan's
+    // rule at the new one: plan again (plan_blocks) and, on each side of the frames taken (they span
+    // [shortest, longest]), shoot the new plan's frames beyond them (frames_beyond), shorter ones
+    // descending, longer ones ascending, as now longer first. Why not more simply that:
+    //  * A planned frame the camera would take within kMinUsefulExtensionStops of a frame taken
+    //    repeats it: the frame taken stands in for it, in its block. That widens the gap beyond by
+    //    up to the same amount, and the sky block's gaps are exactly 3 stops (the sun block's often
+    //    near its limit), so the plan's frames can then break the gap rule. Shooting the repeat
+    //    would keep the gaps at the cost of a frame that adds under a third of a stop; moving only
+    //    the next frame closer passes the excess on to the one after it, down to the sun's limit.
+    //  * A frame taken that is not one of the plan's sits between two of them (no gap is wider
+    //    than the plan's), but the plan's blocks were spread without it: from the sky's bright end
+    //    up, from the sky block's shortest frame down to the sun. A first frame already holding the
+    //    sky's bright end (below the new sky block) can carry the sun block with a frame fewer.
+    // So each side is also laid again from the frame taken by the block rule itself (toward the
+    // sun place_blocks, the frame taken as the sky block's top, or where it holds the sky's bright
+    // end as the frame the sun block spreads from; toward the shadows 3-stop gaps up to where the
+    // plan puts the dim sky), and of the two the one whose gaps all hold with fewer frames is shot,
+    // the new plan's on a tie: it is the sky block where the plan puts it, the bright end at its
+    // limit. The new plan's frames with the repeat always hold, and stand where neither does (the
+    // frame taken would widen a gap and place_blocks moved a block by under 0.3 stops to spare a
+    // repeat) or have fewer frames. So every gap stays within its block's, the sun's frame at its
+    // limit, and no side takes more frames than the new plan has beyond the frames taken.
+    // The frame budget counts the frames taken: over it the noise target gives way first, as in
+    // the main plan (plan_blocks with a smaller budget), down to the underexposure rule; what still
+    // does not fit is cut by the frame limit in next(), with its flags. (The old rule here, which
+    // left out noise-only longer frames whenever the total merely filled the budget, is gone with
+    // it from the main plan.)
+    StrategyLimits budgeted = limits_;
+    Extension extension;
+    for (;; --budgeted.max_frames) {
+        const ExposurePlan plan = plan_blocks(*summary_, ladder_, budgeted, white_level_dn);
+        extension = frames_beyond(plan, record_.shortest_factor(), record_.longest_factor(), ladder_);
+        if (record_.frames() + extension.frames() <= limits_.max_frames || budgeted.max_frames <= 1) break;
+    }
+    spdlog::info(
+        "event=strategy_replan strategy=predictive reason=white_level planned_for={} camera={} shorter={} "
+        "longer={} frame_budget={}",
+        planned_white_level_dn_, white_level_dn, extension.shorter.size(), extension.longer.size(),
+        budgeted.max_frames);
     planned_white_level_dn_ = white_level_dn;
-    shorter_.clear();
-    longer_.clear();
-    const double tolerance = std::exp2(1e-6);
-    for (double f = record_.shortest_factor(), covered = f; f > replanned.front() * tolerance;) {
-        f = std::max(f / 8.0, ladder_.min_exposure_factor());
-        const double snapped = ladder_.at(ladder_.aperture_for(f), f).exposure_factor;
-        if (std::log2(covered / snapped) < kMinUsefulExtensionStops) break;
-        shorter_.push_back(f);
-        covered = snapped;
-    }
-    for (double f = record_.longest_factor(), covered = f; f < longest_needed / tolerance;) {
-        f = std::min(f * 8.0, ladder_.max_exposure_factor());
-        const double snapped = ladder_.at(ladder_.aperture_for(f), f).exposure_factor;
-        if (std::log2(snapped / covered) < kMinUsefulExtensionStops) break;
-        longer_.push_back(f);
-        covered = snapped;
-    }
-    if (record_.frames() + static_cast<int>(shorter_.size() + longer_.size()) >= limits_.max_frames) {
-        drop_noise_only_frames(record_.longest_factor());
-    }
+    shorter_.assign(extension.shorter.begin(), extension.shorter.end());
+    longer_.assign(extension.longer.begin(), extension.longer.end());
 }
 
 void PredictiveStrategy::close_sun_side(bool saturated, double ideal_factor) {

@@ -47,6 +47,7 @@ private:
     StrategyLimits limits_;
     ExposureLadder ladder_;
     std::unique_ptr<PaperStrategy> fallback_;  // no usable previous summary
+    // A frame showed another white level than planned: the frames still to come follow a plan for it.
     void replan_for_white_level(int white_level_dn);
     PlannedFrame planned_frame(double ideal_factor, Pending kind);
     // After a frame at `ideal_factor`: what it says about the frames still planned on its side.
@@ -54,9 +55,6 @@ private:
     // `expected_underexposed`: the summary's low percentile falls below underexposed_dn at that frame.
     void close_shadow_side(bool underexposed, double ideal_factor, bool expected_underexposed);
     bool plan_expected_underexposed(double exposure_factor) const;
-    // Leaves out the planned longer frames that come after one (from `from_factor` on) that already
-    // lifts the dim sky above underexposure: they serve the noise target only.
-    void drop_noise_only_frames(double from_factor);
 
     std::optional<SkyRadianceSummary> summary_;
     int planned_white_level_dn_ = 0;  // the white level the plan's thresholds were scaled to

@@ -729,35 +729,144 @@ TEST(PredictiveStrategy, PlansWithThresholdsScaledToTheCamerasWhiteLevel) {
     EXPECT_FALSE(has_flag(*s, "plan_extended"));  // unscaled, the shortest frame would saturate at 2250 DN
 }
 
+std::vector<ExposureSettings> settings_of(const std::vector<Taken>& taken) {
+    std::vector<ExposureSettings> all;
+    for (const auto& t : taken) all.push_back(t.settings);
+    return all;
+}
+
 TEST(PredictiveStrategy, ReplansWhenTheFirstFrameRevealsAnotherWhiteLevel) {
     const auto caps = standard_camera();
     // The summary does not say which camera: the plan assumes the reference 16380, whose bulk frame
-    // is f/4 1/4 s. The 12-bit camera then needs a shortest frame of about f/16 1/8000 s: the frames
-    // after the first reach it in 3-stop steps from the first, as `paper` would (the last a clamp at
-    // the camera's shortest shutter), all planned, none an extension.
+    // is f/4 1/4 s. The 12-bit camera's first frame saturates the bright sky (its thresholds are a
+    // quarter). The frames after it are the plan for 4095 from the start, every one shorter than the
+    // first: its sky frame f/4 1/15 s (2 stops under the first) and its sun block; the first frame
+    // reaches beyond them toward the shadows and needs nothing longer. All planned, none an extension.
     const auto unknown = summary_of({1.0e5, 5.0e5}, 3.75e9, kNow - std::chrono::minutes(1));
     ASSERT_EQ(unknown.white_level_dn, 0);
     auto s = predictive(unknown);
     const ExposureThresholds scaled = ExposureThresholds{}.scaled_to(4095);
     const auto taken = run(*s, kTwelveBitScene, caps, scaled, 4095);
-    expect_sequence(taken, {{4, 1.0 / 4, "plan"},
-                            {16, 1.0 / 2, "plan"},
-                            {16, 1.0 / 15, "plan"},
-                            {16, 1.0 / 125, "plan"},
-                            {16, 1.0 / 1000, "plan"},
-                            {16, 1.0 / 8000, "plan"}});
+    auto known = unknown;
+    known.white_level_dn = 4095;
+    auto reference = predictive(known);
+    const auto planned_for_twelve_bits = run(*reference, kTwelveBitScene, caps, scaled, 4095);
+    expect_sequence(planned_for_twelve_bits, {{4, 1.0 / 15, "plan"},
+                                              {16, 1.0 / 10, "plan"},
+                                              {16, 1.0 / 80, "plan"},
+                                              {16, 1.0 / 800, "plan"},
+                                              {16, 1.0 / 8000, "plan"}});
+    EXPECT_DOUBLE_EQ(taken.front().settings.shutter_s, 1.0 / 4);
+    auto after_the_first = settings_of(taken);
+    after_the_first.erase(after_the_first.begin());
+    EXPECT_EQ(after_the_first, settings_of(planned_for_twelve_bits));
+    for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
     EXPECT_TRUE(judge(kTwelveBitScene, taken.front().settings, scaled).saturated);
     EXPECT_FALSE(judge(kTwelveBitScene, taken.front().settings, scaled).underexposed);
     EXPECT_FALSE(judge(kTwelveBitScene, taken.back().settings, scaled).saturated);
     EXPECT_FALSE(has_flag(*s, "sun_clipped"));
     EXPECT_FALSE(has_flag(*s, "plan_extended"));
+}
 
-    // Planned for 12 bits from the start, the shortest frame is the same.
-    auto known = summary_of({1.0e5, 5.0e5}, 3.75e9, kNow - std::chrono::minutes(1));
-    known.white_level_dn = 4095;
-    auto reference = predictive(known);
-    const auto planned_for_twelve_bits = run(*reference, kTwelveBitScene, caps, scaled, 4095);
-    EXPECT_EQ(shortest_of(taken).settings, shortest_of(planned_for_twelve_bits).settings);
+TEST(PredictiveStrategy, AReplanWhoseFirstFrameIsOneOfTheNewPlansTakesNoFrameMore) {
+    const auto caps = standard_camera();
+    // A camera at 15400 (6% under the summary's 16380): the new plan's factors are 0.09 stops
+    // shorter, and its bright-end frame snaps to the first frame's f/4 1/15 s. The first frame
+    // stands in for it, and the frames after it are the rest of the new plan: five frames, as
+    // planned for 15400 from the start.
+    const double k = 15400.0 / 16380.0;
+    const Scene scene{4.0e5 * k, 1.5e10 * k};
+    auto previous = summary_of({4.0e5 * k, 2.0e6 * k}, 1.5e10 * k, kNow - std::chrono::minutes(1));
+    previous.white_level_dn = 16380;
+    auto s = predictive(previous);
+    const ExposureThresholds scaled = ExposureThresholds{}.scaled_to(15400);
+    const auto taken = run(*s, scene, caps, scaled, 15400);
+    previous.white_level_dn = 15400;
+    auto reference = predictive(previous);
+    const auto planned_for_it = run(*reference, scene, caps, scaled, 15400);
+    ASSERT_EQ(planned_for_it.size(), 5u);
+    EXPECT_EQ(settings_of(taken), settings_of(planned_for_it));
+    EXPECT_TRUE(s->flags().empty());
+}
+
+TEST(PredictiveStrategy, OverTheFrameBudgetAReplanGivesUpTheNoiseTargetFirst) {
+    const auto caps = standard_camera();
+    // A 12-bit camera behind a summary that does not say so (planned at 16380), sky 1e4–5e5 and sun
+    // 3.75e9 in its DN. The plan for 4095 is f/4 1/15 s and f/4 0.5 s (the dim sky at the noise
+    // target 2250/8 = 281 DN: 312) and a sun block of 4; the first frame, f/4 1/4 s, is not one of
+    // them and leaves the dim sky at 156 DN: above the underexposure rule (125·2^0.25 = 149), under
+    // the target.
+    const Scene scene{1.0e4, 3.75e9};
+    const auto unknown = summary_of({1.0e4, 5.0e5}, 3.75e9, kNow - std::chrono::minutes(1));
+    const ExposureThresholds scaled = ExposureThresholds{}.scaled_to(4095);
+    // Seven frames fit the default budget of 7: every planned frame is taken and the noise target
+    // is met (a plan that merely fills the budget keeps its noise frame).
+    auto s = predictive(unknown);
+    const auto taken = run(*s, scene, caps, scaled, 4095);
+    expect_sequence(taken, {{4, 1.0 / 4, "plan"},
+                            {4, 0.5, "plan"},
+                            {4, 1.0 / 15, "plan"},
+                            {16, 1.0 / 10, "plan"},
+                            {16, 1.0 / 80, "plan"},
+                            {16, 1.0 / 800, "plan"},
+                            {16, 1.0 / 8000, "plan"}});
+    EXPECT_GE(scene.low * exposure_factor(longest_of(taken).settings), 2250.0 / 8.0);
+    EXPECT_TRUE(s->flags().empty());
+    // In six, the noise target gives way (the first frame already clears the underexposure rule)
+    // and the sun keeps every frame it needs: nothing is clipped or cut.
+    StrategyLimits six;
+    six.max_frames = 6;
+    auto tight = predictive(unknown, six);
+    const auto fewer = run(*tight, scene, caps, scaled, 4095);
+    expect_sequence(fewer, {{4, 1.0 / 4, "plan"},
+                            {4, 1.0 / 15, "plan"},
+                            {16, 1.0 / 10, "plan"},
+                            {16, 1.0 / 80, "plan"},
+                            {16, 1.0 / 800, "plan"},
+                            {16, 1.0 / 8000, "plan"}});
+    const double dim_dn = scene.low * exposure_factor(longest_of(fewer).settings);
+    EXPECT_GE(dim_dn, 125.0 * std::exp2(StrategyLimits{}.predictive_margin_stops));
+    EXPECT_LT(dim_dn, 2250.0 / 8.0);
+    EXPECT_FALSE(judge(scene, shortest_of(fewer).settings, scaled).saturated);
+    EXPECT_TRUE(tight->flags().empty());
+}
+
+TEST(PredictiveStrategy, AReplanLaysASideAgainWhereTheFrameTakenWouldWidenItsGap) {
+    // A camera with shutter speeds a tenth of a stop apart, so frames land where they are planned.
+    CameraCapabilities caps = standard_camera();
+    caps.shutter_speeds_s.clear();
+    for (int k = 0; k <= 180; ++k) caps.shutter_speeds_s.push_back(std::exp2(0.1 * k - 13.0));
+    // Sky 1e5–2e6, sun 1.5e10. The summary says 15000 but the camera is at 16380: the new plan is
+    // 0.13 stops longer than the old, whose first frame (the sky's bright end, f/4 2^-4.2 s) now
+    // sits just under the new plan's bright-end frame. The new plan's sky block is that frame and
+    // one exactly 3 stops above it (which lifts the dim sky past the noise target, 1125 DN). After
+    // the first frame that longer frame would be more than 3 stops away; shooting the new
+    // bright-end frame as well would repeat the first within a fifth of a stop. Laid again from
+    // the first frame, the sky block's longer frame sits 3 stops above it: as many frames as the
+    // new plan, every gap within its block's.
+    const Scene scene{1.0e5, 1.5e10};
+    auto previous = summary_of({1.0e5, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1));
+    previous.white_level_dn = 15000;
+    auto s = make_strategy("predictive", caps, {}, previous, kNow);
+    const auto taken = run(*s, scene, caps);
+    previous.white_level_dn = 16380;
+    auto reference = make_strategy("predictive", caps, {}, previous, kNow);
+    const auto planned_for_it = run(*reference, scene, caps);
+    ASSERT_EQ(planned_for_it.size(), 6u);
+    ASSERT_EQ(taken.size(), planned_for_it.size());
+    EXPECT_NEAR(stops_between(taken[0], taken[1]), 3.0, 1e-9);
+    // After the longer frame, the new plan's sun block as planned.
+    for (std::size_t i = 2; i < taken.size(); ++i) EXPECT_EQ(taken[i].settings, planned_for_it[i].settings) << i;
+    EXPECT_GE(scene.low * exposure_factor(taken[1].settings), 9000.0 / 8.0);
+    EXPECT_FALSE(judge({1.0e5, 2.0e6}, taken[0].settings, {}).saturated);
+    EXPECT_FALSE(judge(scene, shortest_of(taken).settings, {}).saturated);
+    // No frame repeats another within the strategies' 0.3 stops (kMinUsefulExtensionStops).
+    for (std::size_t i = 0; i < taken.size(); ++i) {
+        for (std::size_t j = i + 1; j < taken.size(); ++j) {
+            EXPECT_GE(std::abs(stops_between(taken[i], taken[j])), 0.3) << i << " " << j;
+        }
+    }
+    EXPECT_TRUE(s->flags().empty());
 }
 
 TEST(PredictiveStrategy, FourteenBitCameraWithThresholdsConfiguredForTwelveBits) {
@@ -778,6 +887,29 @@ TEST(PredictiveStrategy, FourteenBitCameraWithThresholdsConfiguredForTwelveBits)
     EXPECT_FALSE(judge(scene, shortest_of(taken).settings, scaled).saturated);
     EXPECT_FALSE(judge(scene, longest_of(taken).settings, scaled).underexposed);
     EXPECT_FALSE(has_flag(*s, "plan_extended"));
+
+    // A summary that does not say is planned at the configured 4095: its first frame, f/16 1/4 s,
+    // is 2 stops under the 14-bit plan's bright-end frame (f/4 1/15 s), which is taken next. The
+    // first frame already holds the sky's bright end, so the sun block spreads from it: 11 stops to
+    // the sun's limit in 3 even gaps, not the 14-bit plan's 4 from f/4 1/15 s. Five frames, as many
+    // as planned for 14 bits from the start.
+    previous.white_level_dn = 0;
+    auto unknown = predictive(previous, limits);
+    const auto replanned = run(*unknown, scene, caps, scaled, 16383);
+    expect_sequence(replanned, {{16, 1.0 / 4, "plan"},
+                                {4, 1.0 / 15, "plan"},
+                                {16, 1.0 / 50, "plan"},
+                                {16, 1.0 / 640, "plan"},
+                                {16, 1.0 / 8000, "plan"}});
+    EXPECT_EQ(replanned[1].settings, taken.front().settings);
+    const double sun_block_max_gap_stops = std::log2(9002.0 / 500.0) - 0.5;
+    for (std::size_t i = 3; i < replanned.size(); ++i) {
+        EXPECT_LE(-stops_between(replanned[i - 1], replanned[i]), sun_block_max_gap_stops + 1.0 / 6) << i;
+    }
+    EXPECT_LE(-stops_between(replanned[0], replanned[2]), sun_block_max_gap_stops + 1.0 / 6);
+    EXPECT_FALSE(judge(scene, shortest_of(replanned).settings, scaled).saturated);
+    EXPECT_GE(scene.low * exposure_factor(longest_of(replanned).settings), 9002.0 / 8.0);
+    EXPECT_TRUE(unknown->flags().empty());
 }
 
 // --- thresholds, mask, analysis ------------------------------------------------------------------
