@@ -5,6 +5,8 @@
 //   sum_d  Σ dᵢ over accepted samples (hat: Σ wᵢ·xᵢ)
 //   sum_e  Σ eᵢ                        (hat: Σ wᵢ)
 //   sum_x  Σ dᵢ/eᵢ                     (the read-noise correction term)
+//   sum_et Σ eᵢ·tᵢ, tᵢ the frame's middle in seconds from the reference time (hat: Σ wᵢ·tᵢ): the
+//          moment the value shows is sum_et / sum_e (MergedMosaic::sky_time, sun_region_time)
 //   nflags bits 0-5: accepted samples n; bit 6: saturated in some frame; bit 7: underexposed in some frame
 //   keep   index of the accepted frame that wins motion decisions: nearest the reference time, or
 //          inside the sun's region the one with the smallest exposure factor
@@ -44,7 +46,8 @@ constexpr std::uint8_t kSaturatedSeen = 0x40;
 constexpr std::uint8_t kUnderexposedSeen = 0x80;
 
 struct FrameParams {
-    float factor = 0.0f;  // exposure_factor(settings)
+    float factor = 0.0f;    // exposure_factor(settings)
+    float middle_s = 0.0f;  // the frame's middle, seconds from the merge's reference time
     const float* lut = nullptr;
     int black_dn = 0;
     int lo_raw = 0;  // raw value: valid when lo_raw <= y < hi_raw
@@ -80,6 +83,7 @@ struct Accumulators {
     float* sum_d = nullptr;
     float* sum_e = nullptr;
     float* sum_x = nullptr;
+    float* sum_et = nullptr;
     std::uint8_t* nflags = nullptr;
     std::uint8_t* keep = nullptr;
     float* fb_x = nullptr;
@@ -115,6 +119,7 @@ inline std::uint64_t resolve_conflict(const Accumulators& a, std::size_t i, floa
         a.sum_d[i] = d;
         a.sum_e[i] = e;
         a.sum_x[i] = xi;
+        a.sum_et[i] = e * fp.middle_s;
         a.nflags[i] = static_cast<std::uint8_t>((nf & ~kCountMask) | 1);
         a.keep[i] = fp.index;
         return n;
@@ -153,10 +158,12 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
             a.sum_d[i] = w * xi;
             a.sum_e[i] = w;
             a.sum_x[i] = xi;
+            a.sum_et[i] = w * fp.middle_s;
         } else {
             a.sum_d[i] = a.sum_d[i] + w * xi;
             a.sum_e[i] = a.sum_e[i] + w;
             a.sum_x[i] = a.sum_x[i] + xi;
+            a.sum_et[i] = a.sum_et[i] + w * fp.middle_s;
         }
         a.nflags[i] = static_cast<std::uint8_t>(nf + 1);
         return 0;
@@ -165,6 +172,7 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
         a.sum_d[i] = d;
         a.sum_e[i] = e;
         a.sum_x[i] = xi;
+        a.sum_et[i] = e * fp.middle_s;
         a.keep[i] = fp.index;
         a.nflags[i] = static_cast<std::uint8_t>(nf + 1);
         return 0;
@@ -183,6 +191,7 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
     a.sum_d[i] = sd + d;
     a.sum_e[i] = se + e;
     a.sum_x[i] = a.sum_x[i] + xi;
+    a.sum_et[i] = a.sum_et[i] + e * fp.middle_s;
     if (kr.rank < kr.table[a.keep[i] & kCountMask]) {
         a.keep[i] = fp.index;
     }
@@ -410,6 +419,7 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
     const __m256 v_inv_r = _mm256_set1_ps(g.inv_radius);
     const __m256 v_scale = _mm256_set1_ps(static_cast<float>(kLutIntervals));
     const __m256 v_factor = _mm256_set1_ps(fp.factor);
+    const __m256 v_middle = _mm256_set1_ps(fp.middle_s);
     const __m256i v_black = _mm256_set1_epi32(fp.black_dn);
     const __m256i v_lo = _mm256_set1_epi32(fp.lo_raw);
     const __m256i v_hi = _mm256_set1_epi32(fp.hi_raw);
@@ -457,6 +467,7 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
             const __m256 sd = _mm256_loadu_ps(a.sum_d + i);
             const __m256 se = _mm256_loadu_ps(a.sum_e + i);
             const __m256 sx = _mm256_loadu_ps(a.sum_x + i);
+            const __m256 st = _mm256_loadu_ps(a.sum_et + i);
             __m256i accept = valid;
             if (np.motion) {
                 const __m256 xh = _mm256_div_ps(sd, se);
@@ -477,9 +488,12 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
             const __m256 sd_new = _mm256_blendv_ps(d, _mm256_add_ps(sd, d), hasf);
             const __m256 se_new = _mm256_blendv_ps(e, _mm256_add_ps(se, e), hasf);
             const __m256 sx_new = _mm256_blendv_ps(xi, _mm256_add_ps(sx, xi), hasf);
+            const __m256 et = _mm256_mul_ps(e, v_middle);
+            const __m256 st_new = _mm256_blendv_ps(et, _mm256_add_ps(st, et), hasf);
             _mm256_storeu_ps(a.sum_d + i, _mm256_blendv_ps(sd, sd_new, acc));
             _mm256_storeu_ps(a.sum_e + i, _mm256_blendv_ps(se, se_new, acc));
             _mm256_storeu_ps(a.sum_x + i, _mm256_blendv_ps(sx, sx_new, acc));
+            _mm256_storeu_ps(a.sum_et + i, _mm256_blendv_ps(st, st_new, acc));
             nf_new = _mm256_add_epi32(nf_new, _mm256_and_si256(accept, v_one));
 
             const __m256i keep = _mm256_and_si256(load_bytes8(a.keep + i), v_count_mask);
@@ -626,7 +640,7 @@ struct StreamingMerger::State {
     std::vector<std::size_t> row_start;  // accumulator index of each row's first in-circle pixel
     std::size_t inside = 0;
     std::vector<int> band_rows;  // row boundaries of the thread bands (threads + 1 entries)
-    Buffer<float> sum_d, sum_e, sum_x, fb_x, fb_f;
+    Buffer<float> sum_d, sum_e, sum_x, sum_et, fb_x, fb_f;
     Buffer<std::uint8_t> nflags, keep;
     std::map<double, std::vector<float>> luts;  // per f-number
     std::array<float, 64> dt_table{};           // per frame index: |middle - reference time|, seconds
@@ -643,6 +657,7 @@ struct StreamingMerger::State {
     std::vector<double> sun_under_wx;
     std::vector<std::uint8_t> sun_moved;
     std::vector<float> sun_dropped_x;
+    std::array<float, 64> middle_table{};     // per frame index: middle - reference time, seconds
     std::array<float, 64> saturated_table{};  // per frame index, DN above black
     std::vector<FrameRecordInternal> frames;
     std::optional<CfaPattern> cfa;
@@ -653,7 +668,7 @@ struct StreamingMerger::State {
     bool finished = false;
 
     Accumulators accumulators() const {
-        return {sum_d.get(), sum_e.get(), sum_x.get(), nflags.get(), keep.get(), fb_x.get(), fb_f.get()};
+        return {sum_d.get(), sum_e.get(), sum_x.get(), sum_et.get(), nflags.get(), keep.get(), fb_x.get(), fb_f.get()};
     }
 
     const std::vector<float>& lut_for(double f_number) {
@@ -828,6 +843,7 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
     s.sum_d = uninitialised<float>(slots);
     s.sum_e = uninitialised<float>(slots);
     s.sum_x = uninitialised<float>(slots);
+    s.sum_et = uninitialised<float>(slots);
     s.fb_x = uninitialised<float>(slots);
     s.fb_f = uninitialised<float>(slots);
     s.keep = uninitialised<std::uint8_t>(slots);
@@ -955,8 +971,9 @@ void StreamingMerger::add(const RawFrame& frame) {
     fp.lo_raw = frame.black_level_dn + th.underexposed_dn;
     fp.hi_raw = frame.black_level_dn + th.saturated_dn;
     fp.index = static_cast<std::uint8_t>(s.frames.size());
-    const KeepRank by_time{static_cast<float>(std::abs(duration_to_seconds(frame_middle(frame) - *s.reference_time))),
-                           s.dt_table.data()};
+    fp.middle_s = static_cast<float>(duration_to_seconds(frame_middle(frame) - *s.reference_time));
+    const KeepRank by_time{std::abs(fp.middle_s), s.dt_table.data()};
+    s.middle_table[fp.index] = fp.middle_s;
     const KeepRank by_factor{fp.factor, s.factor_table.data()};
     s.dt_table[fp.index] = by_time.rank;
     s.factor_table[fp.index] = by_factor.rank;
@@ -1053,7 +1070,35 @@ MergedMosaic StreamingMerger::finish() {
 
     struct Counts {
         std::uint64_t valid = 0, saturated = 0, under = 0, inside = 0, fallback = 0;
+        // The sky's moment (MergedMosaic::sky_time) over its pixels with one (sky_moment): Σ x,
+        // Σ x·t, and Σ x over those the reference frame measured.
+        double timed_value = 0.0, value_time = 0.0, reference_value = 0.0;
     };
+    std::uint8_t reference_frame = 0;  // nearest the reference time (the keep rank), the earliest of equals
+    for (std::size_t k = 1; k < s.frames.size(); ++k) {
+        if (s.dt_table[k] < s.dt_table[reference_frame]) reference_frame = static_cast<std::uint8_t>(k);
+    }
+    // A valid pixel's moment, seconds from the reference time.
+    auto moment_s = [&s](std::size_t i) { return static_cast<double>(s.sum_et[i]) / static_cast<double>(s.sum_e[i]); };
+    // Outside the sun's region: a valid pixel's moment, and whether the reference frame's sample is
+    // among its samples (keep holds the accepted frame nearest the reference time); an underexposed
+    // one carries the longest underexposed frame's estimate, which in a static sky is the longest
+    // frame's (a pixel whose fallback came from another frame has no moment). Saturated: none.
+    struct PixelMoment {
+        double t_s = 0.0;
+        bool by_reference = false;
+    };
+    const float longest_factor = static_cast<float>(s.frames[longest].factor);
+    auto sky_moment = [&](std::size_t i, Validity code) -> std::optional<PixelMoment> {
+        if (code == Validity::valid) {
+            return PixelMoment{moment_s(i), !hat && (s.keep[i] & kCountMask) == reference_frame};  // hat: no keep
+        }
+        if (code == Validity::underexposed_all && s.fb_f[i] == longest_factor) {
+            return PixelMoment{s.middle_table[longest], longest == reference_frame};
+        }
+        return std::nullopt;
+    };
+    const bool has_sun = !s.sun_begin.empty();
     std::vector<Counts> counts(s.band_rows.size());
     run_bands(s.band_rows, [&](std::size_t band, int row_begin, int row_end) {
         Counts c;
@@ -1061,6 +1106,8 @@ MergedMosaic StreamingMerger::finish() {
             const std::size_t offset = static_cast<std::size_t>(y) * static_cast<std::size_t>(s.width);
             const int xb = s.x_begin[static_cast<std::size_t>(y)];
             const std::size_t acc_row = s.row_start[static_cast<std::size_t>(y)];
+            const int sun_b = has_sun ? s.sun_begin[static_cast<std::size_t>(y)] : 0;
+            const int sun_e = has_sun ? s.sun_end[static_cast<std::size_t>(y)] : 0;
             for (int x = xb; x < s.x_end[static_cast<std::size_t>(y)]; ++x) {
                 const std::size_t i = acc_row + static_cast<std::size_t>(x - xb);
                 const std::size_t out_i = offset + static_cast<std::size_t>(x);
@@ -1101,6 +1148,13 @@ MergedMosaic StreamingMerger::finish() {
                 }
                 m.value[out_i] = out;
                 m.validity[out_i] = static_cast<std::uint8_t>(code);
+                if (x >= sun_b && x < sun_e) continue;  // the sun's region: its own moment
+                if (const std::optional<PixelMoment> pm = sky_moment(i, code)) {
+                    const double weight = std::max(static_cast<double>(out), 0.0);
+                    c.timed_value += weight;
+                    c.value_time += weight * pm->t_s;
+                    if (pm->by_reference) c.reference_value += weight;
+                }
             }
         }
         counts[band] = c;
@@ -1119,9 +1173,19 @@ MergedMosaic StreamingMerger::finish() {
     // frame, so its final authority is the shortest frame, and a valid authority sample is always in
     // the accumulators (a later, longer frame that disagrees loses to it; only a shorter one could
     // displace it). Its part of a pixel's estimate is its linearised weight e - u times d/e.
+    // The moments the sky and the sun's region show (MergedMosaic::sky_time, sun_region_time): a
+    // valid pixel's is the weighted mean of the middles of the frames its value rests on (the
+    // estimator's shot-noise weights); a region pixel whose value is the shortest frame's own view
+    // (the combination of its moment's readings, or its lower bound when saturated everywhere) has
+    // that frame's middle, and is held by it as a pixel its valid sample measured is; a part's moment
+    // is the mean of its pixels' moments weighted by their value. An underexposed pixel's fallback
+    // (the longest frame's estimate, whose frame is not kept) has none.
     double region_value = 0.0;
     double region_shortest = 0.0;
     double region_disagreement = 0.0;
+    double region_held_by_shortest = 0.0;  // Σ x (sun_region_reference_frame_share)
+    double region_timed_value = 0.0;       // Σ x and Σ x·t over the pixels with a moment
+    double region_value_time = 0.0;
     for (std::size_t y = 0; y < s.sun_begin.size(); ++y) {
         for (int x = s.sun_begin[y]; x < s.sun_end[y]; ++x) {
             const std::size_t j = s.sun_row_start[y] + static_cast<std::size_t>(x - s.sun_begin[y]);
@@ -1135,8 +1199,18 @@ MergedMosaic StreamingMerger::finish() {
                 // (read noise) is no negative radiance: 0, flagged underexposed.
                 m.value[out_i] = static_cast<float>(std::max(s.sun_under_wx[j] / s.sun_under_w[j], 0.0));
             }
-            region_value += static_cast<double>(m.value[out_i]);
+            const double x_value = m.value[out_i];
+            region_value += x_value;
             const bool moment_measured = n > 0 && s.sun_seen[j] == SampleClass::valid;
+            if (n > 0) {
+                region_timed_value += x_value;
+                region_value_time += x_value * moment_s(i);
+                if (moment_measured) region_held_by_shortest += x_value;
+            } else if (!(nf & kUnderexposedSeen) || (s.noise.motion && s.sun_seen[j] == SampleClass::underexposed)) {
+                region_held_by_shortest += x_value;
+                region_timed_value += x_value;
+                region_value_time += x_value * static_cast<double>(s.middle_table[s.sun_frame[j]]);
+            }
             if (s.sun_moved[j] && n > 0 && !moment_measured) {
                 region_disagreement += unmeasured_moment_change(s.sun_dropped_x[j], m.value[out_i], s.sun_seen[j],
                                                                 s.sun_d[j], s.sun_e[j], s.noise);
@@ -1155,9 +1229,19 @@ MergedMosaic StreamingMerger::finish() {
     if (!hat && region_value > 0.0) {
         m.sun_region_shortest_share = region_shortest / region_value;
         if (s.noise.motion) m.sun_region_moment_disagreement = region_disagreement / region_value;
+        m.sun_region_reference_frame_share = region_held_by_shortest / region_value;
     }
+    if (!hat && region_timed_value > 0.0) {
+        m.sun_region_time = *s.reference_time + seconds_to_duration(region_value_time / region_timed_value);
+    }
+    double sky_value = 0.0;
+    double sky_value_time = 0.0;
+    double sky_reference_value = 0.0;
     std::uint64_t inside = 0;
     for (const auto& c : counts) {
+        sky_value += c.timed_value;
+        sky_value_time += c.value_time;
+        sky_reference_value += c.reference_value;
         m.valid_pixels += c.valid;
         m.saturated_all_pixels += c.saturated;
         m.underexposed_all_pixels += c.under;
@@ -1165,18 +1249,25 @@ MergedMosaic StreamingMerger::finish() {
         inside += c.inside;
     }
     m.outside_pixels = s.pixels - inside;
+    if (sky_value > 0.0) {
+        m.sky_time = *s.reference_time + seconds_to_duration(sky_value_time / sky_value);
+        if (!hat) m.sky_reference_frame_share = std::clamp(sky_reference_value / sky_value, 0.0, 1.0);
+    }
     if (m.numeric_fallback_pixels > 0) {
         spdlog::warn("event=merge_numeric_fallback pixels={}", m.numeric_fallback_pixels);
     }
     spdlog::debug(
         "event=merge_finish frames={} valid={} saturated_all={} underexposed_all={} motion_dropped={} "
-        "sun_region_shortest_share={} sun_region_moment_disagreement={}",
+        "sun_region_shortest_share={} sun_region_moment_disagreement={} sky_time_s={} sun_region_time_s={}",
         m.frame_count, m.valid_pixels, m.saturated_all_pixels, m.underexposed_all_pixels, m.motion_dropped_samples,
-        m.sun_region_shortest_share.value_or(-1.0), m.sun_region_moment_disagreement.value_or(-1.0));
+        m.sun_region_shortest_share.value_or(-1.0), m.sun_region_moment_disagreement.value_or(-1.0),
+        m.sky_time ? duration_to_seconds(*m.sky_time - *s.reference_time) : NAN,
+        m.sun_region_time ? duration_to_seconds(*m.sun_region_time - *s.reference_time) : NAN);
     // Release the accumulators now: the mosaic is what lives on.
     s.sum_d.reset();
     s.sum_e.reset();
     s.sum_x.reset();
+    s.sum_et.reset();
     s.fb_x.reset();
     s.fb_f.reset();
     s.nflags.reset();

@@ -110,9 +110,11 @@ void add_merge_flags(const MergedMosaic& mosaic, const Calibration& calibration,
     }
 }
 
-UtcTime midpoint(UtcTime a, UtcTime b) { return a + (b - a) / 2; }
+// set_reference_times: a part is as its reference frame saw it when that frame's samples hold at
+// least this share of its value.
+constexpr double kReferenceFrameHoldsAPartAboveShare = 0.5;
 
-UtcTime frame_middle(const FrameRecord& f) { return midpoint(f.exposure_start, f.exposure_end); }
+UtcTime midpoint(UtcTime a, UtcTime b) { return a + (b - a) / 2; }
 
 // Where the merge lets the shortest frame win motion disagreements: the disc's whole path during the
 // bracket, from where the ephemeris puts it at `start` (at most a frame before the first exposure's
@@ -120,17 +122,6 @@ UtcTime frame_middle(const FrameRecord& f) { return midpoint(f.exposure_start, f
 std::optional<SunRegion> merge_sun_region(const Calibration& calibration, const Site& site, UtcTime start, int width_px,
                                           int height_px) {
     return sun_region(calibration, site, start, width_px, height_px, kMergeSunRegionMarginDeg);
-}
-
-// The merge's motion references (merge.hpp): the sky is as in the first frame, the sun's region as
-// in the frame with the smallest exposure factor (the earliest of equals, as the merge breaks ties).
-void set_reference_times(ProbeMetadata& m) {
-    std::size_t shortest = 0;
-    for (std::size_t k = 1; k < m.frames.size(); ++k) {
-        if (exposure_factor(m.frames[k].settings) < exposure_factor(m.frames[shortest].settings)) shortest = k;
-    }
-    m.sky_reference_time = frame_middle(m.frames.front());
-    m.sun_reference_time = frame_middle(m.frames[shortest]);
 }
 
 std::string fmt_flags(const std::vector<std::string>& flags) {
@@ -156,6 +147,7 @@ public:
         if (site_known_) {
             merge_options.sun_region = merge_sun_region(calibration, options.site, start, width_px, height_px);
         }
+        has_sun_region_ = merge_options.sun_region.has_value();
         merger_.emplace(calibration, width_px, height_px, merge_options);
         meta_.site = options.site;
         meta_.strategy = std::move(strategy_name);
@@ -202,7 +194,7 @@ public:
             meta_.capture_end = std::max(meta_.capture_end, f.exposure_end);
         }
         const UtcTime mid = midpoint(meta_.capture_start, meta_.capture_end);
-        set_reference_times(meta_);
+        set_reference_times(meta_, mosaic, has_sun_region_);
         meta_.flags = std::move(strategy_flags);
         if (site_known_) {
             // Where the disc is in the image: as the shortest frame saw it.
@@ -240,6 +232,7 @@ private:
     const Calibration& calibration_;
     const PipelineOptions& options_;
     bool site_known_;
+    bool has_sun_region_ = false;  // the merge has a sun region: the sun was above the horizon at the start
     StageTimings& cpu_;
     int white_level_dn_ = 0;
     std::optional<SkyMask> mask_;
@@ -248,6 +241,45 @@ private:
 };
 
 }  // namespace
+
+UtcTime shortest_frame_middle(const std::vector<FrameRecord>& frames) {
+    if (frames.empty()) throw std::invalid_argument("no frames: no shortest frame");
+    std::size_t shortest = 0;
+    for (std::size_t k = 1; k < frames.size(); ++k) {
+        if (exposure_factor(frames[k].settings) < exposure_factor(frames[shortest].settings)) shortest = k;
+    }
+    return frame_middle(frames[shortest]);
+}
+
+// The moment each part of the probe shows. On a motion disagreement the merge keeps its reference
+// frame's samples: the first frame's for the sky, the shortest frame's in the sun's region (the only
+// one that sees the disc). Where that frame measured most of the part's value, the part is as it saw
+// it, and its middle is the part's moment: the rest either agreed with it or rests on frames taken
+// close by, and with the disc in view its position is the shortest frame's (a moment pulled toward
+// the longer frames that hold the aureole would move the ephemeris disc off the recorded one: at
+// 1200x800, clear low sun, bracket1 sun energy 0.95% -> 1.60%). Where it measured little, the
+// part is as the frames that did measure it saw it, and the merge's measured moment
+// (MergedMosaic::sky_time, sun_region_time) says when: a bracket from 1/8000 s to 2 s under a
+// moving overcast records its sky and the sun's region in its last frames, two minutes after the
+// first (1200x800: sky RMS 7.19% -> 0.66%, sun energy 8.01% -> 0.11% against the truth at the
+// reported moments). The measured moment alone would describe a sky of moving clouds worse than the
+// reference frame does (scattered clouds, paper: sky RMS 1.56% -> 10.0%): its bright clouds come
+// from the short frames, its disagreeing pixels from the first.
+void set_reference_times(ProbeMetadata& m, const MergedMosaic& mosaic, bool sun_in_view) {
+    if (m.frames.empty()) throw std::invalid_argument("set_reference_times: no frames");
+    auto moment = [](UtcTime reference_frame_middle, const std::optional<double>& reference_share,
+                     const std::optional<UtcTime>& measured) {
+        if (!measured || !reference_share || *reference_share >= kReferenceFrameHoldsAPartAboveShare) {
+            return reference_frame_middle;
+        }
+        return *measured;
+    };
+    m.sky_reference_time = moment(frame_middle(m.frames.front()), mosaic.sky_reference_frame_share, mosaic.sky_time);
+    // No region (the sun below the horizon, or no site): no disc to see, the sun's cone is sky.
+    m.sun_reference_time = sun_in_view ? moment(shortest_frame_middle(m.frames),
+                                                mosaic.sun_region_reference_frame_share, mosaic.sun_region_time)
+                                       : m.sky_reference_time;
+}
 
 PipelineResult capture_probe(Camera& camera, const Calibration& calibration, const PipelineOptions& options,
                              Clock& clock) {

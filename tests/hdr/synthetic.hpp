@@ -336,6 +336,10 @@ inline void expect_matches_reference_and_kernels_agree(const Calibration& c, con
     EXPECT_EQ(a.validity, b.validity);
     EXPECT_EQ(a.motion_dropped_samples, b.motion_dropped_samples);
     EXPECT_EQ(a.sun_region_moment_disagreement, b.sun_region_moment_disagreement);
+    EXPECT_EQ(a.sky_time, b.sky_time);
+    EXPECT_EQ(a.sun_region_time, b.sun_region_time);
+    EXPECT_EQ(a.sky_reference_frame_share, b.sky_reference_frame_share);
+    EXPECT_EQ(a.sun_region_reference_frame_share, b.sun_region_reference_frame_share);
 }
 
 }  // namespace skyprobe::test

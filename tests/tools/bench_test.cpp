@@ -424,3 +424,33 @@ TEST(BenchFramesOut, TakesTheFramesTheBenchRowTakes) {
     fs::remove_all(dir);
     fs::remove(dir.string() + ".log");
 }
+
+// bracket1 runs from 1/8000 s f/16 to 2 s f/4 over 130 s. Under a moving overcast its first frame
+// (also its shortest) sees nothing valid, and the sky and the sun's surround come from its last
+// frames, two minutes later: the probe must say so (its reference times are the moments those frames
+// measured), or against the truth at the first frame the sky was 7% and the sun's energy 8% off,
+// unflagged. Twilight, with the sun below the horizon, is the same: all sky, seen by the last frame.
+TEST(BenchMoments, AProbeIsScoredAtTheMomentItsFramesMeasured) {
+    const fs::path dir = fs::temp_directory_path() / ("skyprobe-bench-moments-" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    const CliRun run = run_skyprobe(
+        "bench --size 600x400 --scenes overcast,twilight --strategies bracket1 --no-hat --out " + dir.string(),
+        dir.string() + ".log");
+    ASSERT_EQ(run.exit_code, 0) << run.output;
+    std::ifstream in(dir / "bench.json");
+    const nlohmann::json rows = nlohmann::json::parse(in).at("rows");
+    ASSERT_EQ(rows.size(), 2u);
+    for (const auto& row : rows) {
+        SCOPED_TRACE(row.dump());
+        EXPECT_EQ(row.at("frames").get<int>(), 19);
+        ASSERT_TRUE(row.at("sun_energy_err").is_number());
+        EXPECT_LT(std::abs(row.at("sun_energy_err").get<double>()), 0.01);
+        EXPECT_LT(std::abs(row.at("ghi_err").get<double>()), 0.01);
+        if (row.at("scene") == "overcast") {
+            EXPECT_LT(row.at("sky_rel_rms").get<double>(), 0.015);
+            EXPECT_TRUE(row.at("flags").empty());
+        }
+    }
+    fs::remove_all(dir);
+    fs::remove(dir.string() + ".log");
+}

@@ -339,9 +339,11 @@ TEST(EndToEnd, SunEnergyWithTheSunMovingOnThePaperRigMatchesTheSunReferenceTime)
     ASSERT_FALSE(has_flag(m, "sun_clipped"));
     EXPECT_FALSE(has_flag(m, "sun_moment_mixed")) << "the 1% holds for an unflagged probe";
     ASSERT_GE(m.frames.size(), 3u);
-    EXPECT_EQ(m.sky_reference_time,
-              m.frames.front().exposure_start + (m.frames.front().exposure_end - m.frames.front().exposure_start) / 2);
-    EXPECT_GT(duration_to_seconds(m.sun_reference_time - m.sky_reference_time), 20.0);
+    // The disc's moment, the last frame's, not the sky's: a crop around the sun is mostly its bright
+    // surround, which the metering frame saturates, so the sky here shows the later frames' moment.
+    EXPECT_EQ(m.sun_reference_time, shortest_frame_middle(m.frames));
+    EXPECT_EQ(m.sun_reference_time, frame_middle(m.frames.back()));
+    EXPECT_GT(duration_to_seconds(m.sun_reference_time - frame_middle(m.frames.front())), 20.0);
     const SunPosition at_sun_time = sun_position(m.site, m.sun_reference_time);
     EXPECT_EQ(m.sun.azimuth_deg, at_sun_time.azimuth_deg);  // the header's sun is the disc in the image
     const auto got = sun_energy(run.result.probe, run.calibration, apparent_sun(m), 5.0);

@@ -99,16 +99,6 @@ SimRigConfig rig_for(const RunSettings& settings) {
     return rig;
 }
 
-UtcTime shortest_frame_middle(const std::vector<FrameRecord>& frames) {
-    if (frames.empty()) throw std::invalid_argument("no frames: no sun reference time");
-    std::size_t shortest = 0;
-    for (std::size_t k = 1; k < frames.size(); ++k) {
-        if (exposure_factor(frames[k].settings) < exposure_factor(frames[shortest].settings)) shortest = k;
-    }
-    const auto& f = frames[shortest];
-    return f.exposure_start + (f.exposure_end - f.exposure_start) / 2;
-}
-
 namespace {
 
 DemosaicMode develop_mode_of(const Probe& probe, const Calibration& sensor_calibration) {
@@ -236,7 +226,9 @@ int dump_frames(const BenchScene& scene, const std::string& strategy_name, const
                                                  });
     if (capture.frames.empty()) throw std::runtime_error("strategy " + strategy_name + " took no frames");
     const auto& first = capture.frames.front();
-    const UtcTime sky_time = first.exposure_start + (first.exposure_end - first.exposure_start) / 2;
+    // The peers' truth at the frames' own moments, which no tool's merge moved: the first frame's
+    // for the sky (the frame a motion disagreement keeps), the shortest frame's for the sun.
+    const UtcTime sky_time = frame_middle(first);
     const UtcTime sun_time = shortest_frame_middle(capture.frames);
     const SunPosition sun = camera.scene().at(sun_time).sun();
     const TruthImage truth = composed_sensor_truth(camera, cal, sky_time, sun_time,
@@ -309,10 +301,10 @@ BenchRow run_hat_row(const BenchScene& scene, const RunSettings& settings) {
         metadata.camera = camera.identity();
         metadata.frames = capture.frames;
         metadata.flags = capture.flags;
-        // No motion test in the hat merge: the disc still comes from the shortest frame only.
-        const auto& first = capture.frames.front();
-        metadata.sky_reference_time = first.exposure_start + (first.exposure_end - first.exposure_start) / 2;
-        metadata.sun_reference_time = shortest_frame_middle(capture.frames);
+        // No motion test and no sun region in the hat merge: the disc still comes from the shortest
+        // frame only, and nothing says the reference frames measured too little.
+        set_reference_times(metadata, mosaic,
+                            sun_position(scene.config.site, metadata.capture_start).elevation_deg > 0.0);
         metadata.sun = sun_position(scene.config.site, metadata.sun_reference_time);
         const Stopwatch develop_time;
         probe = develop(mosaic, cal, DemosaicMode::half_size, metadata);

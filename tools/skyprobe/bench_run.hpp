@@ -36,10 +36,6 @@ SimRigConfig rig_for(const RunSettings& settings);
 // strategy cost, sun_sampling_err what the Bayer sampling of the disc costs at this size.
 SkyMetrics score_against_truth(const Probe& probe, const SimulatedCamera& camera);
 
-// The middle of the frame with the smallest exposure factor (the earliest of equals): what the
-// merge's sun region shows.
-UtcTime shortest_frame_middle(const std::vector<FrameRecord>& frames);
-
 // Production rows: capture_probe() with the strategy (predictive gets a `paper` probe taken
 // previous_probe_lead_s earlier to plan from), merged with inverse-variance weights.
 BenchRow run_production_row(const BenchScene& scene, const std::string& strategy, const RunSettings& settings);

@@ -8,6 +8,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/camera.hpp"
@@ -37,6 +38,17 @@ struct PipelineOptions {
 inline constexpr double kSunRegionBracketAllowanceS = 100.0;
 inline constexpr double kMergeSunRegionMarginDeg = kSunRegionMarginDeg + 15.05 / 3600.0 * kSunRegionBracketAllowanceS;
 inline constexpr double kProbeSunRegionDeg = 0.265 + kMergeSunRegionMarginDeg;
+
+struct MergedMosaic;
+
+// The middle of the frame with the smallest exposure factor (the earliest of equals), the only one
+// that can see the disc. Throws std::invalid_argument for no frames.
+UtcTime shortest_frame_middle(const std::vector<FrameRecord>& frames);
+
+// Sets m.sky_reference_time and m.sun_reference_time (probe.hpp) from m.frames (not empty: throws
+// std::invalid_argument) and the moments the merge measured. `sun_in_view`: the site is known and the
+// sun was above the horizon at the capture's start (else there is no disc to see).
+void set_reference_times(ProbeMetadata& m, const MergedMosaic& mosaic, bool sun_in_view);
 
 struct StageTimings {
     double analysis_ms = 0.0;

@@ -34,6 +34,9 @@ struct FrameRecord {
     std::string reason;  // why the strategy took it ("meter", "underexposed", "saturated", "plan", ...)
 };
 
+// The middle of a frame's exposure.
+inline UtcTime frame_middle(const FrameRecord& f) { return f.exposure_start + (f.exposure_end - f.exposure_start) / 2; }
+
 struct ProbeMetadata {
     UtcTime capture_start{};
     UtcTime capture_end{};
@@ -42,13 +45,17 @@ struct ProbeMetadata {
     std::string calibration_id;
     CameraIdentity camera;
     std::vector<FrameRecord> frames;
-    // The merge's motion references. The sun's region (pipeline.hpp kProbeSunRegionDeg around the sun
-    // at capture_start) is as seen at sun_reference_time, the rest of the sky as at
-    // sky_reference_time: on a motion disagreement the merge keeps the first frame's
-    // samples (sky_reference_time is its middle), except within the disc's path, where it keeps the
-    // frame with the smallest exposure factor, the only one that sees the disc unsaturated
-    // (sun_reference_time is its middle). On a slow camera these are tens of seconds apart. A file
-    // without them reads back with both at the capture's mid-point.
+    // When the probe shows the sky: the sun's region (pipeline.hpp kProbeSunRegionDeg around the sun
+    // at capture_start) as at sun_reference_time, the rest of the sky as at sky_reference_time. On
+    // a motion disagreement the merge keeps the first frame's samples, except within the disc's path,
+    // where it keeps the frame with the smallest exposure factor, the only one that sees the disc
+    // unsaturated. Where that frame measured most of its part, the part is as it saw it and the
+    // time is its middle; where it measured little (a bracket from short to long under an
+    // overcast: its first frame sees only the sun's surround, its shortest frame no sky at all), the
+    // part is as the frames that did measure it saw it, and the time is their weighted moment
+    // (pipeline.hpp set_reference_times). With the sun below the horizon there is no disc to see and
+    // sun_reference_time is sky_reference_time. On a slow camera the two are tens of seconds apart.
+    // A file without them reads back with both at the capture's mid-point.
     UtcTime sky_reference_time{};
     UtcTime sun_reference_time{};
     SunPosition sun;  // ephemeris at sun_reference_time, so it matches the disc in the image
