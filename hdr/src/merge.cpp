@@ -5,8 +5,6 @@
 //   sum_d  Σ dᵢ over accepted samples (hat: Σ wᵢ·xᵢ)
 //   sum_e  Σ eᵢ                        (hat: Σ wᵢ)
 //   sum_x  Σ dᵢ/eᵢ                     (the read-noise correction term)
-//   sum_et Σ eᵢ·tᵢ, tᵢ the frame's middle in seconds from the reference time (hat: Σ wᵢ·tᵢ): the
-//          moment the value shows is sum_et / sum_e (MergedMosaic::sky_time, sun_region_time)
 //   nflags bits 0-5: accepted samples n; bit 6: saturated in some frame; bit 7: underexposed in some frame
 //   keep   index of the accepted frame that wins motion decisions: nearest the reference time, or
 //          inside the sun's region the one with the smallest exposure factor
@@ -83,7 +81,6 @@ struct Accumulators {
     float* sum_d = nullptr;
     float* sum_e = nullptr;
     float* sum_x = nullptr;
-    float* sum_et = nullptr;
     std::uint8_t* nflags = nullptr;
     std::uint8_t* keep = nullptr;
     float* fb_x = nullptr;
@@ -119,7 +116,6 @@ inline std::uint64_t resolve_conflict(const Accumulators& a, std::size_t i, floa
         a.sum_d[i] = d;
         a.sum_e[i] = e;
         a.sum_x[i] = xi;
-        a.sum_et[i] = e * fp.middle_s;
         a.nflags[i] = static_cast<std::uint8_t>((nf & ~kCountMask) | 1);
         a.keep[i] = fp.index;
         return n;
@@ -158,12 +154,10 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
             a.sum_d[i] = w * xi;
             a.sum_e[i] = w;
             a.sum_x[i] = xi;
-            a.sum_et[i] = w * fp.middle_s;
         } else {
             a.sum_d[i] = a.sum_d[i] + w * xi;
             a.sum_e[i] = a.sum_e[i] + w;
             a.sum_x[i] = a.sum_x[i] + xi;
-            a.sum_et[i] = a.sum_et[i] + w * fp.middle_s;
         }
         a.nflags[i] = static_cast<std::uint8_t>(nf + 1);
         return 0;
@@ -172,7 +166,6 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
         a.sum_d[i] = d;
         a.sum_e[i] = e;
         a.sum_x[i] = xi;
-        a.sum_et[i] = e * fp.middle_s;
         a.keep[i] = fp.index;
         a.nflags[i] = static_cast<std::uint8_t>(nf + 1);
         return 0;
@@ -191,7 +184,6 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
     a.sum_d[i] = sd + d;
     a.sum_e[i] = se + e;
     a.sum_x[i] = a.sum_x[i] + xi;
-    a.sum_et[i] = a.sum_et[i] + e * fp.middle_s;
     if (kr.rank < kr.table[a.keep[i] & kCountMask]) {
         a.keep[i] = fp.index;
     }
@@ -199,17 +191,42 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
     return 0;
 }
 
-// Accumulator index of pixel x on a row: acc_shift + x (only in-circle pixels have accumulators).
-std::uint64_t scalar_row(const Accumulators& a, const std::uint16_t* raw_row, std::ptrdiff_t acc_shift, int x_begin,
-                         int x_end, float dy2, const RowGeometry& g, const FrameParams& fp, const NoiseParams& np,
-                         const KeepRank& kr) {
+// What a frame did on a span of a row: the samples the motion test dropped, and the samples it
+// accepted, with their signal (DN above black; integers, so exact whichever kernel ran), counted
+// when accepted: the frame's part of the sky's measurement (MergedMosaic::sky_time). A sample a
+// later frame's disagreement drops still counts; drops are rare (motion_dropped_samples).
+struct SpanResult {
     std::uint64_t dropped = 0;
+    std::uint64_t accepted = 0;
+    std::int64_t accepted_dn = 0;
+    SpanResult& operator+=(const SpanResult& o) {
+        dropped += o.dropped;
+        accepted += o.accepted;
+        accepted_dn += o.accepted_dn;
+        return *this;
+    }
+};
+
+// Accumulator index of pixel x on a row: acc_shift + x (only in-circle pixels have accumulators).
+SpanResult scalar_row(const Accumulators& a, const std::uint16_t* raw_row, std::ptrdiff_t acc_shift, int x_begin,
+                      int x_end, float dy2, const RowGeometry& g, const FrameParams& fp, const NoiseParams& np,
+                      const KeepRank& kr) {
+    SpanResult r;
     for (int x = x_begin; x < x_end; ++x) {
         const float v = lut_value(fp.lut, rho_of(x, dy2, g));
         const float e = fp.factor * v;
-        dropped += step_pixel(a, static_cast<std::size_t>(acc_shift + x), raw_row[x], e, fp, np, kr);
+        const auto i = static_cast<std::size_t>(acc_shift + x);
+        const int n_before = a.nflags[i] & kCountMask;
+        const std::uint64_t dropped = step_pixel(a, i, raw_row[x], e, fp, np, kr);
+        r.dropped += dropped;
+        const int n_after = a.nflags[i] & kCountMask;
+        // Accepted: the count grew, or the sample replaced the accumulated ones (resolve_conflict).
+        if (n_after > n_before || (dropped > 0 && n_after == 1 && a.keep[i] == fp.index)) {
+            ++r.accepted;
+            r.accepted_dn += raw_row[x] - fp.black_dn;
+        }
     }
-    return dropped;
+    return r;
 }
 
 // The sun's region. The shortest frame seen so far at a pixel is its authority: only it can see the
@@ -239,11 +256,26 @@ struct SunState {
     // the bracket), with that moment's estimate (the latest dropped, radiance).
     std::uint8_t* moved = nullptr;
     float* dropped_x = nullptr;
+    // Σ eᵢ·tᵢ over the accumulated samples, tᵢ their frames' middles (seconds from the reference
+    // time): the pixel's moment is sum_et / Σ eᵢ (MergedMosaic::sun_region_time).
+    double* sum_et = nullptr;
 };
 
 inline void note_dropped(const SunState& ss, std::size_t j, float x) {
     ss.moved[j] = 1;
     ss.dropped_x[j] = x;
+}
+
+// Follows SunState::sum_et through one step of the accumulators: a sample added extends it, one that
+// replaced the accumulated samples (or came first) starts it afresh.
+inline void track_sample_time(const SunState& ss, std::size_t j, int n_before, int n_after, bool replaced, float e,
+                              float middle_s) {
+    const double et = static_cast<double>(e) * static_cast<double>(middle_s);
+    if (replaced || (n_before == 0 && n_after == 1)) {
+        ss.sum_et[j] = et;
+    } else if (n_after == n_before + 1) {
+        ss.sum_et[j] += et;
+    }
 }
 
 struct FrameTables {  // per frame index
@@ -384,13 +416,14 @@ std::uint64_t sun_row(const Accumulators& a, const SunState& ss, std::size_t j0,
                 continue;
             }
         }
+        const int n_before = a.nflags[i] & kCountMask;
         const std::uint64_t stepped = step_pixel(a, i, y_raw, e, fp, np, kr);
         dropped += stepped;
-        if (stepped > 0) {
-            // Either the accumulated samples gave way to this one, or this one was dropped.
-            const bool replaced = had_samples && (a.nflags[i] & kCountMask) == 1 && a.keep[i] == fp.index;
-            note_dropped(ss, j, replaced ? prior_x : d / e);
-        }
+        const int n_after = a.nflags[i] & kCountMask;
+        // Either the accumulated samples gave way to this one, or this one was dropped.
+        const bool replaced = stepped > 0 && had_samples && n_after == 1 && a.keep[i] == fp.index;
+        if (stepped > 0) note_dropped(ss, j, replaced ? prior_x : d / e);
+        track_sample_time(ss, j, n_before, n_after, replaced, e, fp.middle_s);
     }
     return dropped;
 }
@@ -408,18 +441,20 @@ __attribute__((target("avx2"))) inline __m256i load_bytes8(const std::uint8_t* i
     return _mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(in)));
 }
 
-__attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, const std::uint16_t* raw_row,
-                                                       std::ptrdiff_t acc_shift, int x_begin, int x_end, float dy2,
-                                                       const RowGeometry& g, const FrameParams& fp,
-                                                       const NoiseParams& np, const KeepRank& kr) {
+__attribute__((target("avx2"))) SpanResult avx2_row(const Accumulators& a, const std::uint16_t* raw_row,
+                                                    std::ptrdiff_t acc_shift, int x_begin, int x_end, float dy2,
+                                                    const RowGeometry& g, const FrameParams& fp, const NoiseParams& np,
+                                                    const KeepRank& kr) {
     std::uint64_t dropped = 0;
+    __m256i v_accepted_dn = _mm256_setzero_si256();  // per lane: < 2^31 for rows up to 2^18 px
+    std::int64_t conflict_accepted_dn = 0;
+    std::uint64_t accepted = 0;
     const __m256 iota = _mm256_setr_ps(0, 1, 2, 3, 4, 5, 6, 7);
     const __m256 v_half_minus_cx = _mm256_set1_ps(g.half_minus_cx);
     const __m256 v_dy2 = _mm256_set1_ps(dy2);
     const __m256 v_inv_r = _mm256_set1_ps(g.inv_radius);
     const __m256 v_scale = _mm256_set1_ps(static_cast<float>(kLutIntervals));
     const __m256 v_factor = _mm256_set1_ps(fp.factor);
-    const __m256 v_middle = _mm256_set1_ps(fp.middle_s);
     const __m256i v_black = _mm256_set1_epi32(fp.black_dn);
     const __m256i v_lo = _mm256_set1_epi32(fp.lo_raw);
     const __m256i v_hi = _mm256_set1_epi32(fp.hi_raw);
@@ -467,7 +502,6 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
             const __m256 sd = _mm256_loadu_ps(a.sum_d + i);
             const __m256 se = _mm256_loadu_ps(a.sum_e + i);
             const __m256 sx = _mm256_loadu_ps(a.sum_x + i);
-            const __m256 st = _mm256_loadu_ps(a.sum_et + i);
             __m256i accept = valid;
             if (np.motion) {
                 const __m256 xh = _mm256_div_ps(sd, se);
@@ -488,13 +522,13 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
             const __m256 sd_new = _mm256_blendv_ps(d, _mm256_add_ps(sd, d), hasf);
             const __m256 se_new = _mm256_blendv_ps(e, _mm256_add_ps(se, e), hasf);
             const __m256 sx_new = _mm256_blendv_ps(xi, _mm256_add_ps(sx, xi), hasf);
-            const __m256 et = _mm256_mul_ps(e, v_middle);
-            const __m256 st_new = _mm256_blendv_ps(et, _mm256_add_ps(st, et), hasf);
             _mm256_storeu_ps(a.sum_d + i, _mm256_blendv_ps(sd, sd_new, acc));
             _mm256_storeu_ps(a.sum_e + i, _mm256_blendv_ps(se, se_new, acc));
             _mm256_storeu_ps(a.sum_x + i, _mm256_blendv_ps(sx, sx_new, acc));
-            _mm256_storeu_ps(a.sum_et + i, _mm256_blendv_ps(st, st_new, acc));
             nf_new = _mm256_add_epi32(nf_new, _mm256_and_si256(accept, v_one));
+            v_accepted_dn = _mm256_add_epi32(v_accepted_dn, _mm256_and_si256(_mm256_sub_epi32(y, v_black), accept));
+            accepted += static_cast<std::uint64_t>(
+                __builtin_popcount(static_cast<unsigned>(_mm256_movemask_ps(_mm256_castsi256_ps(accept)))));
 
             const __m256i keep = _mm256_and_si256(load_bytes8(a.keep + i), v_count_mask);
             const __m256 keep_rank = _mm256_i32gather_ps(kr.table, keep, 4);
@@ -543,11 +577,21 @@ __attribute__((target("avx2"))) std::uint64_t avx2_row(const Accumulators& a, co
             _mm256_store_ps(d_l, d);
             _mm256_store_ps(e_l, e);
             _mm256_store_ps(x_l, xi);
-            dropped += resolve_conflict(a, i + static_cast<std::size_t>(lane), d_l[lane], e_l[lane], x_l[lane], fp, kr);
+            const std::size_t li = i + static_cast<std::size_t>(lane);
+            const std::uint64_t lane_dropped = resolve_conflict(a, li, d_l[lane], e_l[lane], x_l[lane], fp, kr);
+            dropped += lane_dropped;
+            if ((a.nflags[li] & kCountMask) == 1 && a.keep[li] == fp.index) {  // it replaced them
+                ++accepted;
+                conflict_accepted_dn += static_cast<std::int64_t>(d_l[lane]);
+            }
         }
     }
-    dropped += scalar_row(a, raw_row, acc_shift, x, x_end, dy2, g, fp, np, kr);
-    return dropped;
+    alignas(32) std::int32_t lanes[8];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), v_accepted_dn);
+    SpanResult r{dropped, accepted, conflict_accepted_dn};
+    for (const std::int32_t v : lanes) r.accepted_dn += v;
+    r += scalar_row(a, raw_row, acc_shift, x, x_end, dy2, g, fp, np, kr);
+    return r;
 }
 
 bool cpu_has_avx2() {
@@ -640,7 +684,7 @@ struct StreamingMerger::State {
     std::vector<std::size_t> row_start;  // accumulator index of each row's first in-circle pixel
     std::size_t inside = 0;
     std::vector<int> band_rows;  // row boundaries of the thread bands (threads + 1 entries)
-    Buffer<float> sum_d, sum_e, sum_x, sum_et, fb_x, fb_f;
+    Buffer<float> sum_d, sum_e, sum_x, fb_x, fb_f;
     Buffer<std::uint8_t> nflags, keep;
     std::map<double, std::vector<float>> luts;  // per f-number
     std::array<float, 64> dt_table{};           // per frame index: |middle - reference time|, seconds
@@ -657,8 +701,12 @@ struct StreamingMerger::State {
     std::vector<double> sun_under_wx;
     std::vector<std::uint8_t> sun_moved;
     std::vector<float> sun_dropped_x;
+    std::vector<double> sun_sum_et;
     std::array<float, 64> middle_table{};     // per frame index: middle - reference time, seconds
     std::array<float, 64> saturated_table{};  // per frame index, DN above black
+    // Per frame index: its samples accepted outside the sun's region and their signal (SpanResult).
+    std::array<std::uint64_t, 64> accepted_table{};
+    std::array<std::int64_t, 64> accepted_dn_table{};
     std::vector<FrameRecordInternal> frames;
     std::optional<CfaPattern> cfa;
     std::optional<UtcTime> reference_time;
@@ -668,7 +716,7 @@ struct StreamingMerger::State {
     bool finished = false;
 
     Accumulators accumulators() const {
-        return {sum_d.get(), sum_e.get(), sum_x.get(), sum_et.get(), nflags.get(), keep.get(), fb_x.get(), fb_f.get()};
+        return {sum_d.get(), sum_e.get(), sum_x.get(), nflags.get(), keep.get(), fb_x.get(), fb_f.get()};
     }
 
     const std::vector<float>& lut_for(double f_number) {
@@ -843,7 +891,6 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
     s.sum_d = uninitialised<float>(slots);
     s.sum_e = uninitialised<float>(slots);
     s.sum_x = uninitialised<float>(slots);
-    s.sum_et = uninitialised<float>(slots);
     s.fb_x = uninitialised<float>(slots);
     s.fb_f = uninitialised<float>(slots);
     s.keep = uninitialised<std::uint8_t>(slots);
@@ -869,6 +916,7 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
         s.sun_under_wx.assign(region_pixels, 0.0);
         s.sun_moved.assign(region_pixels, 0);
         s.sun_dropped_x.assign(region_pixels, 0.0f);
+        s.sun_sum_et.assign(region_pixels, 0.0);
     }
 }
 
@@ -978,17 +1026,18 @@ void StreamingMerger::add(const RawFrame& frame) {
     s.dt_table[fp.index] = by_time.rank;
     s.factor_table[fp.index] = by_factor.rank;
     s.saturated_table[fp.index] = static_cast<float>(fp.saturated_dn);
-    const SunState sun_state{s.sun_frame.data(),   s.sun_seen.data(),     s.sun_e.data(),     s.sun_d.data(),
-                             s.sun_under_w.data(), s.sun_under_wx.data(), s.sun_moved.data(), s.sun_dropped_x.data()};
+    const SunState sun_state{s.sun_frame.data(), s.sun_seen.data(),      s.sun_e.data(),
+                             s.sun_d.data(),     s.sun_under_w.data(),   s.sun_under_wx.data(),
+                             s.sun_moved.data(), s.sun_dropped_x.data(), s.sun_sum_et.data()};
     const FrameTables tables{s.factor_table.data(), s.saturated_table.data()};
     const bool has_sun = !s.sun_begin.empty();
     s.frames.push_back({frame.settings, exposure_factor(frame.settings), th.underexposed_dn, th.saturated_dn});
 
     const Accumulators acc = s.accumulators();
-    std::vector<std::uint64_t> dropped(s.band_rows.size(), 0);
+    std::vector<SpanResult> per_band(s.band_rows.size());
     const bool avx2 = s.use_avx2;
     run_bands(s.band_rows, [&](std::size_t band, int row_begin, int row_end) {
-        std::uint64_t local = 0;
+        SpanResult local;
         for (int y = row_begin; y < row_end; ++y) {
             const std::size_t offset = static_cast<std::size_t>(y) * static_cast<std::size_t>(s.width);
             const std::uint16_t* raw_row = frame.cfa_dn.data() + offset;
@@ -997,7 +1046,7 @@ void StreamingMerger::add(const RawFrame& frame) {
             const float dy2 = s.dy2[static_cast<std::size_t>(y)];
             const auto shift = static_cast<std::ptrdiff_t>(s.row_start[static_cast<std::size_t>(y)]) - xb;
             auto span = [&](int begin, int end) {
-                if (end <= begin) return std::uint64_t{0};
+                if (end <= begin) return SpanResult{};
                 return avx2 ? avx2_row(acc, raw_row, shift, begin, end, dy2, s.geometry, fp, s.noise, by_time)
                             : scalar_row(acc, raw_row, shift, begin, end, dy2, s.geometry, fp, s.noise, by_time);
             };
@@ -1007,20 +1056,23 @@ void StreamingMerger::add(const RawFrame& frame) {
                 // The sun's few pixels go through the scalar kernel (the same operations, so both
                 // kernels still agree bit for bit); the rest of the row keeps the fast path.
                 local += span(xb, sb);
-                local += sun_row(acc, sun_state, s.sun_row_start[static_cast<std::size_t>(y)], raw_row, shift, sb, se,
-                                 dy2, s.geometry, fp, s.noise, by_factor, tables);
+                local.dropped += sun_row(acc, sun_state, s.sun_row_start[static_cast<std::size_t>(y)], raw_row, shift,
+                                         sb, se, dy2, s.geometry, fp, s.noise, by_factor, tables);
                 local += span(se, xe);
             } else {
                 local += span(xb, xe);
             }
         }
-        dropped[band] = local;
+        per_band[band] = local;
     });
-    std::uint64_t total = 0;
-    for (auto v : dropped) {
-        total += v;
+    SpanResult frame_total;
+    for (const auto& v : per_band) {
+        frame_total += v;
     }
+    const std::uint64_t total = frame_total.dropped;
     s.motion_dropped += total;
+    s.accepted_table[fp.index] = frame_total.accepted;
+    s.accepted_dn_table[fp.index] = frame_total.accepted_dn;
     spdlog::debug("event=merge_add frame={} f_number={} shutter_s={} iso={} motion_dropped={} kernel={}",
                   s.frames.size(), frame.settings.f_number, frame.settings.shutter_s, frame.settings.iso, total,
                   avx2 ? "avx2" : "scalar");
@@ -1070,35 +1122,7 @@ MergedMosaic StreamingMerger::finish() {
 
     struct Counts {
         std::uint64_t valid = 0, saturated = 0, under = 0, inside = 0, fallback = 0;
-        // The sky's moment (MergedMosaic::sky_time) over its pixels with one (sky_moment): Σ x,
-        // Σ x·t, and Σ x over those the reference frame measured.
-        double timed_value = 0.0, value_time = 0.0, reference_value = 0.0;
     };
-    std::uint8_t reference_frame = 0;  // nearest the reference time (the keep rank), the earliest of equals
-    for (std::size_t k = 1; k < s.frames.size(); ++k) {
-        if (s.dt_table[k] < s.dt_table[reference_frame]) reference_frame = static_cast<std::uint8_t>(k);
-    }
-    // A valid pixel's moment, seconds from the reference time.
-    auto moment_s = [&s](std::size_t i) { return static_cast<double>(s.sum_et[i]) / static_cast<double>(s.sum_e[i]); };
-    // Outside the sun's region: a valid pixel's moment, and whether the reference frame's sample is
-    // among its samples (keep holds the accepted frame nearest the reference time); an underexposed
-    // one carries the longest underexposed frame's estimate, which in a static sky is the longest
-    // frame's (a pixel whose fallback came from another frame has no moment). Saturated: none.
-    struct PixelMoment {
-        double t_s = 0.0;
-        bool by_reference = false;
-    };
-    const float longest_factor = static_cast<float>(s.frames[longest].factor);
-    auto sky_moment = [&](std::size_t i, Validity code) -> std::optional<PixelMoment> {
-        if (code == Validity::valid) {
-            return PixelMoment{moment_s(i), !hat && (s.keep[i] & kCountMask) == reference_frame};  // hat: no keep
-        }
-        if (code == Validity::underexposed_all && s.fb_f[i] == longest_factor) {
-            return PixelMoment{s.middle_table[longest], longest == reference_frame};
-        }
-        return std::nullopt;
-    };
-    const bool has_sun = !s.sun_begin.empty();
     std::vector<Counts> counts(s.band_rows.size());
     run_bands(s.band_rows, [&](std::size_t band, int row_begin, int row_end) {
         Counts c;
@@ -1106,8 +1130,6 @@ MergedMosaic StreamingMerger::finish() {
             const std::size_t offset = static_cast<std::size_t>(y) * static_cast<std::size_t>(s.width);
             const int xb = s.x_begin[static_cast<std::size_t>(y)];
             const std::size_t acc_row = s.row_start[static_cast<std::size_t>(y)];
-            const int sun_b = has_sun ? s.sun_begin[static_cast<std::size_t>(y)] : 0;
-            const int sun_e = has_sun ? s.sun_end[static_cast<std::size_t>(y)] : 0;
             for (int x = xb; x < s.x_end[static_cast<std::size_t>(y)]; ++x) {
                 const std::size_t i = acc_row + static_cast<std::size_t>(x - xb);
                 const std::size_t out_i = offset + static_cast<std::size_t>(x);
@@ -1148,13 +1170,6 @@ MergedMosaic StreamingMerger::finish() {
                 }
                 m.value[out_i] = out;
                 m.validity[out_i] = static_cast<std::uint8_t>(code);
-                if (x >= sun_b && x < sun_e) continue;  // the sun's region: its own moment
-                if (const std::optional<PixelMoment> pm = sky_moment(i, code)) {
-                    const double weight = std::max(static_cast<double>(out), 0.0);
-                    c.timed_value += weight;
-                    c.value_time += weight * pm->t_s;
-                    if (pm->by_reference) c.reference_value += weight;
-                }
             }
         }
         counts[band] = c;
@@ -1185,6 +1200,7 @@ MergedMosaic StreamingMerger::finish() {
     double region_disagreement = 0.0;
     double region_held_by_shortest = 0.0;  // Σ x (sun_region_reference_frame_share)
     double region_timed_value = 0.0;       // Σ x and Σ x·t over the pixels with a moment
+    std::uint64_t region_valid_pixels = 0;
     double region_value_time = 0.0;
     for (std::size_t y = 0; y < s.sun_begin.size(); ++y) {
         for (int x = s.sun_begin[y]; x < s.sun_end[y]; ++x) {
@@ -1203,8 +1219,9 @@ MergedMosaic StreamingMerger::finish() {
             region_value += x_value;
             const bool moment_measured = n > 0 && s.sun_seen[j] == SampleClass::valid;
             if (n > 0) {
+                ++region_valid_pixels;
                 region_timed_value += x_value;
-                region_value_time += x_value * moment_s(i);
+                region_value_time += x_value * (s.sun_sum_et[j] / static_cast<double>(s.sum_e[i]));
                 if (moment_measured) region_held_by_shortest += x_value;
             } else if (!(nf & kUnderexposedSeen) || (s.noise.motion && s.sun_seen[j] == SampleClass::underexposed)) {
                 region_held_by_shortest += x_value;
@@ -1234,14 +1251,8 @@ MergedMosaic StreamingMerger::finish() {
     if (!hat && region_timed_value > 0.0) {
         m.sun_region_time = *s.reference_time + seconds_to_duration(region_value_time / region_timed_value);
     }
-    double sky_value = 0.0;
-    double sky_value_time = 0.0;
-    double sky_reference_value = 0.0;
     std::uint64_t inside = 0;
     for (const auto& c : counts) {
-        sky_value += c.timed_value;
-        sky_value_time += c.value_time;
-        sky_reference_value += c.reference_value;
         m.valid_pixels += c.valid;
         m.saturated_all_pixels += c.saturated;
         m.underexposed_all_pixels += c.under;
@@ -1249,9 +1260,28 @@ MergedMosaic StreamingMerger::finish() {
         inside += c.inside;
     }
     m.outside_pixels = s.pixels - inside;
-    if (sky_value > 0.0) {
-        m.sky_time = *s.reference_time + seconds_to_duration(sky_value_time / sky_value);
-        if (!hat) m.sky_reference_frame_share = std::clamp(sky_reference_value / sky_value, 0.0, 1.0);
+    // The sky's moment: the frames' middles weighted by the signal each contributed outside the sun's
+    // region (SpanResult), counted per frame as it streams, so the kernels carry no per-pixel clock
+    // (one more accumulator costs the merge ~20%: it is bound by the accumulators' memory traffic).
+    // Without a valid sample anywhere the sky is the longest frame's underexposed estimate, shown at
+    // that frame's middle.
+    std::size_t reference = 0;  // nearest the reference time (the keep rank), the earliest of equals
+    double signal = 0.0, signal_time = 0.0;
+    for (std::size_t k = 0; k < s.frames.size(); ++k) {
+        if (s.dt_table[k] < s.dt_table[reference]) reference = k;
+        signal += static_cast<double>(s.accepted_dn_table[k]);
+        signal_time += static_cast<double>(s.accepted_dn_table[k]) * s.middle_table[k];
+    }
+    const std::uint64_t sky_valid_pixels = m.valid_pixels - region_valid_pixels;
+    if (signal > 0.0) {
+        m.sky_time = *s.reference_time + seconds_to_duration(signal_time / signal);
+        if (!hat && sky_valid_pixels > 0) {
+            m.sky_reference_frame_share =
+                std::min(static_cast<double>(s.accepted_table[reference]) / static_cast<double>(sky_valid_pixels), 1.0);
+        }
+    } else if (m.underexposed_all_pixels > 0) {
+        m.sky_time = *s.reference_time + seconds_to_duration(s.middle_table[longest]);
+        if (!hat) m.sky_reference_frame_share = longest == reference ? 1.0 : 0.0;
     }
     if (m.numeric_fallback_pixels > 0) {
         spdlog::warn("event=merge_numeric_fallback pixels={}", m.numeric_fallback_pixels);
@@ -1267,7 +1297,6 @@ MergedMosaic StreamingMerger::finish() {
     s.sum_d.reset();
     s.sum_e.reset();
     s.sum_x.reset();
-    s.sum_et.reset();
     s.fb_x.reset();
     s.fb_f.reset();
     s.nflags.reset();

@@ -94,22 +94,26 @@ struct MergedMosaic {
     // shortest frames' own readings do not count: the value then shows their moment. A static
     // region drops (almost) nothing. Empty as sun_region_shortest_share, and without motion rejection.
     std::optional<double> sun_region_moment_disagreement;
-    // The moments the merged values show. A pixel's value is a weighted mean over frames (the
-    // estimator's weights, or the underexposed combination's inverse variances in the sun's region),
-    // so its moment is that weighted mean of its frames' middles; a part's moment is the mean of its
-    // pixels' moments weighted by their value. sky_time: the valid pixels outside the sun's region
-    // (empty when it has none). sun_region_time: the sun's region (empty without one, or when no
-    // pixel of it has a moment); with the disc in view it is within a fraction of a second of the
-    // shortest frame's middle (the disc outweighs its aureole), under an overcast, where only the
-    // longer frames hold the region, it is theirs. A bracket from short to long under a moving
-    // overcast shows its sky as the long frames saw it, a minute or more after the first frame.
+    // The moments the merged values show. sky_time: the middles of the frames weighted by the signal
+    // (DN above black) of the samples each contributed outside the sun's region, counted as they
+    // were accepted (a sample a later disagreement drops still counts; drops are rare), or without
+    // any valid sample the longest frame's middle (the underexposed estimate is its); empty when
+    // every pixel saturated. sun_region_time: each region pixel's value is a weighted mean over
+    // frames, so its moment is that mean of its frames' middles (shot-noise weights; the shortest
+    // frame's own middle where the value is its view: the combination of its moment's readings or
+    // its lower bound), and the region's is the mean of its pixels' moments weighted by their value.
+    // With the disc in view it is within a fraction of a second of the shortest frame's middle (the
+    // disc outweighs its aureole). Empty without a region, with hat weights, or when no region pixel
+    // has a moment. A bracket from short to long under a moving overcast shows its sky as its long
+    // frames saw it, a minute or more after the first frame.
     std::optional<UtcTime> sky_time;
     std::optional<UtcTime> sun_region_time;
     // How much of a part its reference frame measured, the frame whose samples win the part's motion
-    // disagreements: the share of the part's value (Σ x) at pixels where that frame's sample is a
-    // valid one. Sky: the valid pixels outside the sun's region and the frame nearest
-    // MergeOptions::reference_time (empty as sky_time, and with hat weights). The sun's region: its
-    // pixels and the shortest frame (empty as sun_region_shortest_share).
+    // disagreements. Sky: the frame nearest MergeOptions::reference_time, and the share of the valid
+    // pixels outside the sun's region at which it had a sample accepted (empty as sky_time, when no
+    // pixel is valid, and with hat weights). The sun's region: the shortest frame, and the
+    // share of the region's value (Σ x) at pixels it holds: its valid sample is among theirs, or
+    // the value is its own view (empty as sun_region_shortest_share).
     std::optional<double> sky_reference_frame_share;
     std::optional<double> sun_region_reference_frame_share;
     int frame_count = 0;
