@@ -110,8 +110,8 @@ void add_merge_flags(const MergedMosaic& mosaic, const Calibration& calibration,
     }
 }
 
-// set_reference_times: a part is as its reference frame saw it when that frame's samples hold at
-// least this share of its value.
+// set_reference_times: a part is as its reference frame saw it when that frame measured at least
+// this share of it (MergedMosaic::sky_reference_frame_share, sun_region_reference_frame_share).
 constexpr double kReferenceFrameHoldsAPartAboveShare = 0.5;
 
 UtcTime midpoint(UtcTime a, UtcTime b) { return a + (b - a) / 2; }
@@ -253,18 +253,17 @@ UtcTime shortest_frame_middle(const std::vector<FrameRecord>& frames) {
 
 // The moment each part of the probe shows. On a motion disagreement the merge keeps its reference
 // frame's samples: the first frame's for the sky, the shortest frame's in the sun's region (the only
-// one that sees the disc). Where that frame measured most of the part's value, the part is as it saw
-// it, and its middle is the part's moment: the rest either agreed with it or rests on frames taken
-// close by, and with the disc in view its position is the shortest frame's (a moment pulled toward
-// the longer frames that hold the aureole would move the ephemeris disc off the recorded one: at
-// 1200x800, clear low sun, bracket1 sun energy 0.95% -> 1.60%). Where it measured little, the
-// part is as the frames that did measure it saw it, and the merge's measured moment
-// (MergedMosaic::sky_time, sun_region_time) says when: a bracket from 1/8000 s to 2 s under a
-// moving overcast records its sky and the sun's region in its last frames, two minutes after the
-// first (1200x800: sky RMS 7.19% -> 0.66%, sun energy 8.01% -> 0.11% against the truth at the
-// reported moments). The measured moment alone would describe a sky of moving clouds worse than the
-// reference frame does (scattered clouds, paper: sky RMS 1.56% -> 10.0%): its bright clouds come
-// from the short frames, its disagreeing pixels from the first.
+// one that sees the disc). Where that frame measured most of the part, the part is as it saw it,
+// and its middle is the part's moment: the rest agreed with it, and with the disc in view the
+// disc's position is that frame's (a moment pulled toward the longer frames that hold the aureole
+// would move the ephemeris disc off the recorded one). Where it measured little, the part is as the
+// frames that did measure it saw it, and the merge's measured moment (MergedMosaic::sky_time,
+// sun_region_time) says when: a bracket from 1/8000 s to 2 s under a moving overcast records its sky
+// and the sun's region in its last frames, two minutes after the first (1200x800: sky RMS 7.19% ->
+// 0.66%, sun energy 8.01% -> 0.10% against the truth at the reported moments). The measured moment
+// alone would describe a sky of moving clouds far worse than the reference frame does (scattered
+// clouds, paper: sky RMS 1.56% -> 16.6%): its bright clouds come from the short frames, its
+// disagreeing pixels from the first.
 void set_reference_times(ProbeMetadata& m, const MergedMosaic& mosaic, bool sun_in_view) {
     if (m.frames.empty()) throw std::invalid_argument("set_reference_times: no frames");
     auto moment = [](UtcTime reference_frame_middle, const std::optional<double>& reference_share,
