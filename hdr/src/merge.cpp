@@ -1275,13 +1275,13 @@ MergedMosaic StreamingMerger::finish() {
     const std::uint64_t sky_valid_pixels = m.valid_pixels - region_valid_pixels;
     if (signal > 0.0) {
         m.sky_time = *s.reference_time + seconds_to_duration(signal_time / signal);
-        if (!hat && sky_valid_pixels > 0) {
+        if (sky_valid_pixels > 0) {
             m.sky_reference_frame_share =
                 std::min(static_cast<double>(s.accepted_table[reference]) / static_cast<double>(sky_valid_pixels), 1.0);
         }
     } else if (m.underexposed_all_pixels > 0) {
         m.sky_time = *s.reference_time + seconds_to_duration(s.middle_table[longest]);
-        if (!hat) m.sky_reference_frame_share = longest == reference ? 1.0 : 0.0;
+        m.sky_reference_frame_share = longest == reference ? 1.0 : 0.0;
     }
     if (m.numeric_fallback_pixels > 0) {
         spdlog::warn("event=merge_numeric_fallback pixels={}", m.numeric_fallback_pixels);

@@ -30,10 +30,10 @@ std::vector<RawFrame> timed_frames(const Calibration& c, const Field& field,
     return frames;
 }
 
-// Both frames valid everywhere: each pixel's value is the weighted mean of the two frames' readings
-// (shot-noise weights ∝ exposure, the longer 8x the shorter), and so is its moment; every pixel has
-// the same ratio, so the sky's moment is exactly that mean. The first frame measured it all.
-TEST(MergeMoment, AValidSkyShowsItsFramesMiddlesWeightedAsTheEstimateWeighsThem) {
+// Both frames valid everywhere: the sky's moment is the frames' middles weighted by the signal each
+// contributed, 8:1 as their exposures (and as the estimate's shot-noise weights). The first frame
+// measured every pixel.
+TEST(MergeMoment, AValidSkyShowsItsFramesMiddlesWeightedByTheSignalEachContributed) {
     const auto c = test::synthetic_calibration(64, 64, 2.0, 8.0);
     const Field field(64 * 64, 2e9);  // f/16: ~7630 DN at 1/1024 s, ~954 DN at 1/8192 s
     const auto frames = timed_frames(c, field, {{16.0, 1.0 / 1024.0, 100}, {16.0, 1.0 / 8192.0, 100}}, 10.0, nullptr);
@@ -49,8 +49,8 @@ TEST(MergeMoment, AValidSkyShowsItsFramesMiddlesWeightedAsTheEstimateWeighsThem)
 }
 
 // A bracket from short to long over a dim sky: the first frame reads below its floor everywhere,
-// so the sky rests on the last two frames alone, and shows their moment (the weighted mean of their
-// middles, 4:1 by exposure), 20-30 s after the first frame. The first frame measured none of it.
+// so the sky rests on the last two frames alone, and shows their moment (their middles weighted 1:4
+// by their signal), 20-30 s after the first frame. The first frame measured none of it.
 TEST(MergeMoment, ASkyTheFirstFrameCouldNotMeasureShowsTheFramesThatDid) {
     const auto c = test::synthetic_calibration(64, 64, 2.0, 8.0);
     const Field field(64 * 64, 2e5);  // f/4: 26 DN at 1/512 s, 1563 DN at 1/8 s, 6250 DN at 1/2 s
@@ -122,9 +122,9 @@ TEST(MergeMoment, TheSunsRegionShowsTheMomentOfTheFramesItsValueRestsOn) {
     }
 }
 
-// Hat weights: the sky's moment is the hat-weighted mean of the frames' middles; no shares (no
-// motion rule to have a reference frame for).
-TEST(MergeMoment, HatWeightsGiveAMomentButNoShares) {
+// Hat weights: the sky's moment and its first frame's share are counted as for inverse-variance
+// weights (the frames' signal and samples); the first frame measured every pixel.
+TEST(MergeMoment, HatWeightsGiveTheSkysMomentAndShare) {
     const auto c = test::synthetic_calibration(64, 64, 2.0, 8.0);
     const Field field(64 * 64, 2e9);
     const auto frames = timed_frames(c, field, {{16.0, 1.0 / 1024.0, 100}, {16.0, 1.0 / 8192.0, 100}}, 10.0, nullptr);
@@ -136,7 +136,9 @@ TEST(MergeMoment, HatWeightsGiveAMomentButNoShares) {
     const double shown_s = seconds_between(middle_of(frames[0]), *m.sky_time);
     EXPECT_GT(shown_s, 0.0);
     EXPECT_LT(shown_s, t1);
-    EXPECT_FALSE(m.sky_reference_frame_share.has_value());
+    EXPECT_NEAR(shown_s, t1 / 9.0, 1e-3);  // the signal: 8:1
+    ASSERT_TRUE(m.sky_reference_frame_share.has_value());
+    EXPECT_DOUBLE_EQ(*m.sky_reference_frame_share, 1.0);
     EXPECT_FALSE(m.sun_region_reference_frame_share.has_value());
 }
 

@@ -110,8 +110,8 @@ struct MergedMosaic {
     std::optional<UtcTime> sun_region_time;
     // How much of a part its reference frame measured, the frame whose samples win the part's motion
     // disagreements. Sky: the frame nearest MergeOptions::reference_time, and the share of the valid
-    // pixels outside the sun's region at which it had a sample accepted (empty as sky_time, when no
-    // pixel is valid, and with hat weights). The sun's region: the shortest frame, and the
+    // pixels outside the sun's region at which it had a sample accepted (empty as sky_time, and when
+    // no pixel is valid). The sun's region: the shortest frame, and the
     // share of the region's value (Σ x) at pixels it holds: its valid sample is among theirs, or
     // the value is its own view (empty as sun_region_shortest_share).
     std::optional<double> sky_reference_frame_share;
