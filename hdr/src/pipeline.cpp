@@ -197,7 +197,8 @@ public:
         set_reference_times(meta_, mosaic, has_sun_region_);
         meta_.flags = std::move(strategy_flags);
         if (site_known_) {
-            // Where the disc is in the image: as the shortest frame saw it.
+            // Where the disc is in the image: as the frames that measured the sun's region saw it
+            // (with the disc in view, the shortest frame).
             meta_.sun = sun_position(options_.site, meta_.sun_reference_time);
             add_merge_flags(mosaic, calibration_, meta_.sun, options_.limits.thresholds, meta_.flags);
         } else {

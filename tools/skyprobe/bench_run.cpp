@@ -302,7 +302,7 @@ BenchRow run_hat_row(const BenchScene& scene, const RunSettings& settings) {
         metadata.frames = capture.frames;
         metadata.flags = capture.flags;
         // No motion test and no sun region in the hat merge: the disc still comes from the shortest
-        // frame only, and nothing says the reference frames measured too little.
+        // frame only, and the sky is timed by the frames that measured it, as in the other rows.
         set_reference_times(metadata, mosaic,
                             sun_position(scene.config.site, metadata.capture_start).elevation_deg > 0.0);
         metadata.sun = sun_position(scene.config.site, metadata.sun_reference_time);
