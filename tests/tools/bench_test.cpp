@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <system_error>
 #include <vector>
 
 namespace fs = std::filesystem;
@@ -50,6 +51,33 @@ std::vector<std::vector<std::string>> read_csv(const fs::path& path) {
         rows.push_back(cells);
     }
     return rows;
+}
+
+// A scratch directory for one test, and a log file beside it: both removed when the test ends,
+// whether its assertions held or not.
+class ScratchDir {
+public:
+    explicit ScratchDir(const std::string& name)
+        : path_(fs::temp_directory_path() / (name + "-" + std::to_string(::getpid()))) {
+        fs::remove_all(path_);
+    }
+    ~ScratchDir() {
+        std::error_code ignored;
+        fs::remove_all(path_, ignored);
+        fs::remove(log(), ignored);
+    }
+    ScratchDir(const ScratchDir&) = delete;
+    ScratchDir& operator=(const ScratchDir&) = delete;
+    const fs::path& path() const { return path_; }
+    fs::path log() const { return path_.string() + ".log"; }
+
+private:
+    fs::path path_;
+};
+
+nlohmann::json read_json(const fs::path& file) {
+    std::ifstream in(file);
+    return nlohmann::json::parse(in);
 }
 
 class BenchQuick : public ::testing::Test {
@@ -232,8 +260,8 @@ void write_equirect_sky(const fs::path& path, int width_px, int height_px) {
 }
 
 TEST(BenchEnvMap, AnEquirectangularExrIsASceneScoredAgainstItself) {
-    const fs::path dir = fs::temp_directory_path() / ("skyprobe-bench-envmap-" + std::to_string(::getpid()));
-    fs::remove_all(dir);
+    const ScratchDir scratch("skyprobe-bench-envmap");
+    const fs::path& dir = scratch.path();
     fs::create_directories(dir);
     write_equirect_sky(dir / "sky.exr", 128, 64);
     const CliRun run =
@@ -241,8 +269,7 @@ TEST(BenchEnvMap, AnEquirectangularExrIsASceneScoredAgainstItself) {
                          " --env-scale 2 --strategies paper,predictive --size 320x214 --out " + (dir / "out").string(),
                      dir / "stdout.txt");
     ASSERT_EQ(run.exit_code, 0) << run.output;
-    std::ifstream in(dir / "out" / "bench.json");
-    const auto j = nlohmann::json::parse(in);
+    const auto j = read_json(dir / "out" / "bench.json");
     ASSERT_EQ(j["rows"].size(), 3u) << "paper, predictive and the hat-weighted bracket1 row";
     for (const auto& row : j["rows"]) {
         SCOPED_TRACE(row.dump());
@@ -262,12 +289,11 @@ TEST(BenchEnvMap, AnEquirectangularExrIsASceneScoredAgainstItself) {
     const double ghi_truth = j["rows"][0]["ghi_truth_lux"].get<double>();
     EXPECT_GT(ghi_truth, 2.0e4);
     EXPECT_LT(ghi_truth, 8.0e4);
-    fs::remove_all(dir);
 }
 
 TEST(BenchEnvMap, AMapThatIsNotTwoToOneIsRejectedByName) {
-    const fs::path dir = fs::temp_directory_path() / ("skyprobe-bench-envmap-bad-" + std::to_string(::getpid()));
-    fs::remove_all(dir);
+    const ScratchDir scratch("skyprobe-bench-envmap-bad");
+    const fs::path& dir = scratch.path();
     fs::create_directories(dir);
     write_equirect_sky(dir / "square.exr", 64, 64);
     const CliRun run = run_skyprobe("bench --scenes env_map --env-map " + (dir / "square.exr").string() +
@@ -276,7 +302,6 @@ TEST(BenchEnvMap, AMapThatIsNotTwoToOneIsRejectedByName) {
     EXPECT_NE(run.exit_code, 0);
     EXPECT_NE(run.output.find("square.exr"), std::string::npos) << run.output;
     EXPECT_NE(run.output.find("2:1"), std::string::npos) << run.output;
-    fs::remove_all(dir);
 }
 
 nlohmann::json last_json_line(const std::string& output) {
@@ -289,12 +314,12 @@ nlohmann::json last_json_line(const std::string& output) {
 }
 
 TEST(BenchFramesOut, EveryToolsSunIsScoredAgainstTheSampledTruthWrittenNextToTheTruth) {
-    const fs::path dir = fs::temp_directory_path() / ("skyprobe-bench-frames-" + std::to_string(::getpid()));
-    fs::remove_all(dir);
+    const ScratchDir scratch("skyprobe-bench-frames");
+    const fs::path& dir = scratch.path();
     const fs::path out = dir / "clear_high_sun";
     const CliRun dump =
         run_skyprobe("bench --frames-out " + out.string() + " --scene clear_high_sun --strategy paper --size 600x400",
-                     dir.string() + ".log");
+                     scratch.log());
     ASSERT_EQ(dump.exit_code, 0) << dump.output;
     ASSERT_TRUE(fs::exists(out / "truth_sampled.exr"));
     {
@@ -307,8 +332,7 @@ TEST(BenchFramesOut, EveryToolsSunIsScoredAgainstTheSampledTruthWrittenNextToThe
                                (out / "calibration.json").string() + " --scene-json " + (out / "scene.json").string();
     // The scene's truth scored as a tool's output: its sun differs from the sampled truth by exactly
     // the sampling, and its sky is perfect.
-    const CliRun as_truth =
-        run_skyprobe("bench --score " + (out / "truth.exr").string() + common, dir.string() + ".log");
+    const CliRun as_truth = run_skyprobe("bench --score " + (out / "truth.exr").string() + common, scratch.log());
     ASSERT_EQ(as_truth.exit_code, 0) << as_truth.output;
     const auto t = last_json_line(as_truth.output);
     const double sampling = t["sun_sampling_err"].get<double>();
@@ -319,7 +343,7 @@ TEST(BenchFramesOut, EveryToolsSunIsScoredAgainstTheSampledTruthWrittenNextToThe
     EXPECT_LT(t["sky_rel_rms"].get<double>(), 1e-6);
     // The sampled truth scored as a tool's output: a perfect merge.
     const CliRun as_sampled =
-        run_skyprobe("bench --score " + (out / "truth_sampled.exr").string() + common, dir.string() + ".log");
+        run_skyprobe("bench --score " + (out / "truth_sampled.exr").string() + common, scratch.log());
     ASSERT_EQ(as_sampled.exit_code, 0) << as_sampled.output;
     EXPECT_LT(last_json_line(as_sampled.output)["sun_energy_err"].get<double>(), 1e-6);
     EXPECT_LT(last_json_line(as_sampled.output)["ghi_err"].get<double>(), 1e-6);
@@ -328,22 +352,18 @@ TEST(BenchFramesOut, EveryToolsSunIsScoredAgainstTheSampledTruthWrittenNextToThe
     for (const auto& f : fs::directory_iterator(out / "frames")) frames += " " + f.path().string();
     const CliRun merge = run_skyprobe("merge" + frames + " --calibration " + (out / "calibration.json").string() +
                                           " --out " + (out / "skyprobe.exr").string(),
-                                      dir.string() + ".log");
+                                      scratch.log());
     ASSERT_EQ(merge.exit_code, 0) << merge.output;
-    const CliRun as_probe =
-        run_skyprobe("bench --score " + (out / "skyprobe.exr").string() + common, dir.string() + ".log");
+    const CliRun as_probe = run_skyprobe("bench --score " + (out / "skyprobe.exr").string() + common, scratch.log());
     ASSERT_EQ(as_probe.exit_code, 0) << as_probe.output;
     const auto p = last_json_line(as_probe.output);
     EXPECT_NEAR(p["sun_sampling_err"].get<double>(), sampling, 1e-9);
     EXPECT_TRUE(std::isfinite(p["sun_energy_err"].get<double>()));
     // Without the sampled truth the score refuses, naming the file it looked for.
     fs::remove(out / "truth_sampled.exr");
-    const CliRun missing =
-        run_skyprobe("bench --score " + (out / "truth.exr").string() + common, dir.string() + ".log");
+    const CliRun missing = run_skyprobe("bench --score " + (out / "truth.exr").string() + common, scratch.log());
     EXPECT_NE(missing.exit_code, 0);
     EXPECT_NE(missing.output.find("truth_sampled.exr"), std::string::npos) << missing.output;
-    fs::remove_all(dir);
-    fs::remove(dir.string() + ".log");
 }
 
 TEST(BenchCli, RejectsUnknownOptionsAndBadSizes) {
@@ -360,13 +380,11 @@ TEST(BenchCli, RejectsUnknownOptionsAndBadSizes) {
 // A whole simulated day, coarse (one slot an hour): the summary's counts agree with each other and
 // with the per-probe CSV, which holds every probe of every strategy in slot order.
 TEST(BenchDay, SummaryAndPerProbeCsvAgree) {
-    const fs::path dir = fs::temp_directory_path() / ("skyprobe-bench-day-" + std::to_string(::getpid()));
-    fs::remove_all(dir);
-    const CliRun run =
-        run_skyprobe("bench --day 2026-03-20 --interval 3600 --out " + dir.string(), dir.string() + ".log");
+    const ScratchDir scratch("skyprobe-bench-day");
+    const fs::path& dir = scratch.path();
+    const CliRun run = run_skyprobe("bench --day 2026-03-20 --interval 3600 --out " + dir.string(), scratch.log());
     ASSERT_EQ(run.exit_code, 0) << run.output;
-    std::ifstream in(dir / "bench.json");
-    const nlohmann::json day = nlohmann::json::parse(in).at("day");
+    const nlohmann::json day = read_json(dir / "bench.json").at("day");
     EXPECT_EQ(day.at("slots").get<int>(), 24);
     const int night = day.at("night_skipped").get<int>();
     EXPECT_GT(night, 6);  // an equinox: about half the day is night
@@ -399,30 +417,25 @@ TEST(BenchDay, SummaryAndPerProbeCsvAgree) {
         EXPECT_EQ(probes[name], 24 - night) << name;
         EXPECT_EQ(s.at("total_frames").get<int>(), frames[name]) << name;
     }
-    fs::remove_all(dir);
-    fs::remove(dir.string() + ".log");
 }
 
 // The frames written for the peers are the frames the bench row takes: the same analysis as the
 // pipeline, whose sun pixels are never tolerated as defects. fast_clouds at 1200x800 with paper
 // is a case where tolerating them stopped the bright loop a frame early (6 frames, not 7).
 TEST(BenchFramesOut, TakesTheFramesTheBenchRowTakes) {
-    const fs::path dir = fs::temp_directory_path() / ("skyprobe-bench-same-frames-" + std::to_string(::getpid()));
-    fs::remove_all(dir);
+    const ScratchDir scratch("skyprobe-bench-same-frames");
+    const fs::path& dir = scratch.path();
     const CliRun row = run_skyprobe(
         "bench --size 1200x800 --scenes fast_clouds --strategies paper --no-hat --out " + (dir / "row").string(),
-        dir.string() + ".log");
+        scratch.log());
     ASSERT_EQ(row.exit_code, 0) << row.output;
-    std::ifstream in(dir / "row" / "bench.json");
-    const nlohmann::json rows = nlohmann::json::parse(in).at("rows");
+    const nlohmann::json rows = read_json(dir / "row" / "bench.json").at("rows");
     ASSERT_EQ(rows.size(), 1u);
     const CliRun dump = run_skyprobe(
         "bench --frames-out " + (dir / "frames").string() + " --scene fast_clouds --strategy paper --size 1200x800",
-        dir.string() + ".log");
+        scratch.log());
     ASSERT_EQ(dump.exit_code, 0) << dump.output;
     EXPECT_EQ(last_json_line(dump.output).at("frames").get<int>(), rows[0].at("frames").get<int>()) << dump.output;
-    fs::remove_all(dir);
-    fs::remove(dir.string() + ".log");
 }
 
 // bracket1 runs from 1/8000 s f/16 to 2 s f/4 over 130 s. Under a moving overcast its first frame
@@ -431,14 +444,13 @@ TEST(BenchFramesOut, TakesTheFramesTheBenchRowTakes) {
 // measured), or against the truth at the first frame the sky was 7% and the sun's energy 8% off,
 // unflagged. Twilight, with the sun below the horizon, is the same: all sky, seen by the last frame.
 TEST(BenchMoments, AProbeIsScoredAtTheMomentItsFramesMeasured) {
-    const fs::path dir = fs::temp_directory_path() / ("skyprobe-bench-moments-" + std::to_string(::getpid()));
-    fs::remove_all(dir);
-    const CliRun run = run_skyprobe(
-        "bench --size 600x400 --scenes overcast,twilight --strategies bracket1 --no-hat --out " + dir.string(),
-        dir.string() + ".log");
+    const ScratchDir scratch("skyprobe-bench-moments");
+    const CliRun run =
+        run_skyprobe("bench --size 600x400 --scenes overcast,twilight --strategies bracket1 --no-hat --out " +
+                         scratch.path().string(),
+                     scratch.log());
     ASSERT_EQ(run.exit_code, 0) << run.output;
-    std::ifstream in(dir / "bench.json");
-    const nlohmann::json rows = nlohmann::json::parse(in).at("rows");
+    const nlohmann::json rows = read_json(scratch.path() / "bench.json").at("rows");
     ASSERT_EQ(rows.size(), 2u);
     for (const auto& row : rows) {
         SCOPED_TRACE(row.dump());
@@ -451,6 +463,4 @@ TEST(BenchMoments, AProbeIsScoredAtTheMomentItsFramesMeasured) {
             EXPECT_TRUE(row.at("flags").empty());
         }
     }
-    fs::remove_all(dir);
-    fs::remove(dir.string() + ".log");
 }
