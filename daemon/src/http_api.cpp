@@ -170,13 +170,39 @@ struct ApiError {
     std::string message;
 };
 
+// Strings in a body may carry a client's bytes (a path, a parameter value) that are not valid
+// UTF-8; they are sent with U+FFFD in their place, so serialising an answer never throws.
 void send_json(httplib::Response& res, int status, const json& body) {
     res.status = status;
-    res.set_content(body.dump(), "application/json");
+    res.set_content(body.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");
 }
 
 void send_error(httplib::Response& res, const ApiError& e) {
     send_json(res, e.status, json{{"error", {{"code", e.code}, {"message", e.message}}}});
+}
+
+// The JSON body of an answer httplib itself gave a status (no route, a bad method, a limit).
+void send_error_page(const httplib::Request& req, httplib::Response& res) {
+    if (!res.body.empty() || res.status == 304) return;
+    switch (res.status) {
+        case 404:
+            send_error(res, {404, "not_found", "no such endpoint: " + req.path.substr(0, 100)});
+            break;
+        case 405:
+            send_error(res, {405, "method_not_allowed", "method not allowed here"});
+            break;
+        case 413:
+            send_error(res, {413, "payload_too_large", "request body too large"});
+            break;
+        case 414:
+            send_error(res, {414, "uri_too_long", "request URI too long"});
+            break;
+        case 416:
+            send_error(res, {416, "range_not_satisfiable", "malformed Range header"});
+            break;
+        default:
+            if (res.status >= 400) send_error(res, {res.status, "http_" + std::to_string(res.status), "request failed"});
+    }
 }
 
 std::string iso(UtcTime t) { return format_iso8601_utc(t); }
@@ -542,28 +568,29 @@ void HttpApi::install_routes() {
         }
         return httplib::Server::HandlerResponse::Unhandled;
     });
-    s.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
-        if (!res.body.empty() || res.status == 304) return;
-        switch (res.status) {
-            case 404:
-                send_error(res, {404, "not_found", "no such endpoint: " + req.path.substr(0, 100)});
-                break;
-            case 405:
-                send_error(res, {405, "method_not_allowed", "method not allowed here"});
-                break;
-            case 413:
-                send_error(res, {413, "payload_too_large", "request body too large"});
-                break;
-            case 414:
-                send_error(res, {414, "uri_too_long", "request URI too long"});
-                break;
-            case 416:
-                send_error(res, {416, "range_not_satisfiable", "malformed Range header"});
-                break;
-            default:
-                if (res.status >= 400)
-                    send_error(res, {res.status, "http_" + std::to_string(res.status), "request failed"});
+    // httplib calls the error handler outside its own try block, so nothing may escape it: an
+    // exception here would end the process.
+    s.set_error_handler([](const httplib::Request& req, httplib::Response& res) noexcept {
+        try {
+            send_error_page(req, res);
+        } catch (...) {
+            res.set_content(R"({"error":{"code":"internal","message":"internal error"}})", "application/json");
         }
+    });
+    // An exception that escapes a handler is answered as an internal error without httplib's
+    // EXCEPTION_WHAT header, which would hand its text to the client.
+    s.set_exception_handler([](const httplib::Request& req, httplib::Response& res, std::exception_ptr ep) {
+        std::string what = "unknown exception";
+        try {
+            if (ep) std::rethrow_exception(ep);
+        } catch (const std::exception& e) {
+            what = e.what();
+        } catch (...) {
+        }
+        spdlog::error("event=http_error path={} reason=\"{}\"", req.path, what);
+        res.status = 500;
+        res.set_content(R"({"error":{"code":"internal","message":"internal error; see the daemon log"}})",
+                        "application/json");
     });
     s.set_logger([&svc](const httplib::Request& req, const httplib::Response& res) {
         svc.metrics().record_http(res.status);

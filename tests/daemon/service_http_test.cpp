@@ -344,6 +344,31 @@ TEST_F(ServiceHttp, BadRequestsGetClearErrors) {
     EXPECT_EQ(big->status, 413);
 }
 
+// A path or query value that is not valid UTF-8 is echoed in error messages: the answer must be
+// a 4xx JSON error (bytes replaced), never an exception that ends the process or leaks its text.
+TEST_F(ServiceHttp, RequestsThatAreNotUtf8GetJsonErrorsAndTheServerStaysUp) {
+    auto c = client();
+    const std::string cut_character = "/" + std::string(97, 'a') + "%e2%82";  // a path cut mid-character
+    for (const std::string& target :
+         {std::string("/%ff"), std::string("/%c0%ae"), cut_character, std::string("/api/v1/probes/%ff"),
+          std::string("/api/v1/probes/1%ff.exr"), std::string("/api/v1/probes?%ff=1"),
+          std::string("/api/v1/probes?date=%ff"), std::string("/api/v1/probes?from=%c0%ae"),
+          std::string("/api/v1/probes?limit=%fe"), std::string("/api/v1/probes?cursor=%ff%ff")}) {
+        auto r = c.Get(target);
+        ASSERT_TRUE(r) << target << ": no answer (did the server die?)";
+        EXPECT_GE(r->status, 400) << target;
+        EXPECT_LT(r->status, 500) << target << " " << r->body;
+        EXPECT_FALSE(r->has_header("EXCEPTION_WHAT")) << target;
+        EXPECT_EQ(r->get_header_value("Content-Type"), "application/json") << target;
+        const json j = json::parse(r->body, nullptr, false);
+        ASSERT_TRUE(j.is_object()) << target << " " << r->body;
+        EXPECT_TRUE(j["error"]["code"].is_string()) << target;
+    }
+    auto status = c.Get("/api/v1/status");
+    ASSERT_TRUE(status);
+    EXPECT_EQ(status->status, 200);
+}
+
 TEST_F(ServiceHttp, PathTricksNeverLeaveTheArchive) {
     auto c = client();
     for (const char* path :
