@@ -49,6 +49,18 @@ endif()
 list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
 include(SkyprobeLibrary)
 
+# skyprobe/version.hpp: the version and the git revision the programs were built from, for
+# `--version` and the bench's report. Regenerated at every build, rewritten only when it changes.
+set(SKYPROBE_VERSION_HEADER ${PROJECT_BINARY_DIR}/generated/skyprobe/version.hpp)
+add_custom_target(skyprobe_version_header
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUT=${SKYPROBE_VERSION_HEADER}
+    -DVERSION=${PROJECT_VERSION} -P ${PROJECT_SOURCE_DIR}/cmake/version.cmake
+  BYPRODUCTS ${SKYPROBE_VERSION_HEADER}
+  COMMENT "skyprobe/version.hpp")
+add_library(skyprobe_version INTERFACE)
+target_include_directories(skyprobe_version INTERFACE ${PROJECT_BINARY_DIR}/generated)
+add_dependencies(skyprobe_version skyprobe_version_header)
+
 add_subdirectory(capture)
 add_subdirectory(tests/emulator)
 add_subdirectory(config)

@@ -1,6 +1,6 @@
 // Frame analysis on the critical path: the strategy judges each 5616×3744 frame before choosing
 // the next exposure, so the analysis must cost a small fraction of the frame's transfer time
-// (issue 3: under 5%). Reported in ms per frame, against a plain read of the same buffer measured
+// (the target: under 5%). Reported in ms per frame, against a plain read of the same buffer measured
 // in the same run (both as the thread's CPU time, best of 10), and as a percentage of the
 // simulator's paper-rig and modern-camera transfer times.
 #include <benchmark/benchmark.h>

@@ -1,7 +1,7 @@
 // Merge speed on a full-size 7-frame probe (5616x3744, 294 MB of raw input), against this machine's
 // memory bandwidth measured in the same run (summing the same 294 MB on the same two threads).
 //   merge_bench --benchmark_min_time=2s
-// Targets (issue 3): merge < 0.3 s, merge + calibrate + demosaic < 1 s, + EXR write < 1.5 s.
+// Targets: merge < 0.3 s, merge + calibrate + demosaic < 1 s, + EXR write < 1.5 s.
 #include <benchmark/benchmark.h>
 
 #include <unistd.h>

@@ -1,6 +1,6 @@
 // Per-probe overhead of the archive (SHA-256, JPEG preview, catalog transaction, directory
 // fsyncs) against the baseline of writing the EXR alone (write_probe_exr: temp, fsync, rename,
-// fsync dir), both on the same disk in the same run. The budget: under 2% of the capture
+// fsync dir), both on the same disk in the same run. The budget: under 2% of the capture
 // cycle (60 s by default).
 //
 // Run: storage_bench [--benchmark_...]; files go to $SKYPROBE_BENCH_DIR or ./storage-bench-tmp

@@ -9,7 +9,7 @@ if(SKYPROBE_DAEMON_SOURCES)
   # skyprobed parses its options with the CLI's strict shared parser (tools/skyprobe/options.*).
   add_executable(skyprobed main.cpp ${PROJECT_SOURCE_DIR}/tools/skyprobe/options.cpp)
   target_include_directories(skyprobed PRIVATE ${PROJECT_SOURCE_DIR}/tools)
-  target_link_libraries(skyprobed PRIVATE skyprobe_daemon_core skyprobe_warnings)
+  target_link_libraries(skyprobed PRIVATE skyprobe_daemon_core skyprobe_version skyprobe_warnings)
   install(TARGETS skyprobed RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})
 endif()
 
@@ -20,7 +20,7 @@ file(GLOB SKYPROBE_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tools/sky
 add_executable(skyprobe ${SKYPROBE_CLI_SOURCES})
 target_include_directories(skyprobe PRIVATE ${PROJECT_SOURCE_DIR}/tools)
 target_link_libraries(skyprobe PRIVATE skyprobe_hdr skyprobe_capture skyprobe_config skyprobe_ptpip_emulator
-  skyprobe_warnings ${CMAKE_DL_LIBS})
+  skyprobe_version skyprobe_warnings ${CMAKE_DL_LIBS})
 target_link_options(skyprobe PRIVATE LINKER:--as-needed)
 install(TARGETS skyprobe RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
@@ -38,12 +38,10 @@ file(RELATIVE_PATH SKYPROBE_PLOT_MODULE_INSTALL_RELDIR ${CMAKE_INSTALL_FULL_BIND
 set_source_files_properties(${PROJECT_SOURCE_DIR}/tools/skyprobe/bench_plot.cpp PROPERTIES COMPILE_DEFINITIONS
   "SKYPROBE_PLOT_MODULE_INSTALL_RELDIR=\"${SKYPROBE_PLOT_MODULE_INSTALL_RELDIR}\"")
 
-# `skyprobe bench` prints the build it ran on (the git revision is the one at configure time).
-execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} describe --always --dirty
-  OUTPUT_VARIABLE SKYPROBE_GIT_DESCRIBE OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+# `skyprobe bench` prints the build it ran on (the revision comes from skyprobe/version.hpp).
 string(TOUPPER "${CMAKE_BUILD_TYPE}" SKYPROBE_BUILD_TYPE_UPPER)
 set_source_files_properties(${PROJECT_SOURCE_DIR}/tools/skyprobe/bench_machine.cpp PROPERTIES COMPILE_DEFINITIONS
-  "SKYPROBE_BUILD_TYPE=\"${CMAKE_BUILD_TYPE}\";SKYPROBE_CXX_FLAGS=\"${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${SKYPROBE_BUILD_TYPE_UPPER}}\";SKYPROBE_GIT_DESCRIBE=\"${SKYPROBE_GIT_DESCRIBE}\"")
+  "SKYPROBE_BUILD_TYPE=\"${CMAKE_BUILD_TYPE}\";SKYPROBE_CXX_FLAGS=\"${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${SKYPROBE_BUILD_TYPE_UPPER}}\"")
 
 # `skyprobe bench --score` decodes HDRMerge's Deflate-compressed float DNG itself.
 find_package(ZLIB REQUIRED)

@@ -2,6 +2,8 @@
 // and the signals together; all the work lives in skyprobe_daemon_core.
 #include <signal.h>
 
+#include <cstdio>
+
 #include <string>
 #include <vector>
 
@@ -12,6 +14,7 @@
 #include "skyprobe/daemon/service.hpp"
 #include "skyprobe/daemon/signals.hpp"
 #include "skyprobe/options.hpp"
+#include "skyprobe/version.hpp"
 
 namespace {
 
@@ -31,7 +34,8 @@ constexpr const char* kUsage =
     "  --camera sim|gphoto2 camera.backend\n"
     "  --clock-speed X      clock.speed, simulator only: run X times faster than real time\n"
     "  --clock-start T      clock.start, simulator only: the simulated clock's start (ISO-8601 with zone)\n"
-    "Signals: SIGTERM/SIGINT stop, SIGHUP reloads the config file.";
+    "  --help, --version    this text; the version and git revision of this build\n"
+    "Signals: SIGTERM/SIGINT stop, SIGHUP reloads the config file.\n";
 
 skyprobe::DaemonConfig build_config(const skyprobe::cli::Options& opts) {
     skyprobe::DaemonConfig config;
@@ -66,17 +70,22 @@ int main(int argc, char** argv) {
         opts.emplace(args,
                      std::set<std::string>{"--config", "--data-dir", "--listen", "--camera", "--clock-speed",
                                            "--clock-start"},
-                     std::set<std::string>{"--help"});
+                     std::set<std::string>{"--help", "--version"});
         if (!opts->positional().empty()) {
             throw skyprobe::cli::UsageError("unexpected argument '" + opts->positional().front() + "'");
         }
     } catch (const skyprobe::cli::UsageError& e) {
         spdlog::error("event=usage_error reason=\"{}\"", e.what());
-        spdlog::info("{}", kUsage);
+        std::fputs(kUsage, stderr);
         return kExitUsage;
     }
+    // Asked for by a person, before the daemon runs: plain text on stdout, not log lines.
     if (opts->flag("--help")) {
-        spdlog::info("{}", kUsage);
+        std::fputs(kUsage, stdout);
+        return 0;
+    }
+    if (opts->flag("--version")) {
+        std::printf("skyprobed %s (git %s)\n", skyprobe::kVersion, skyprobe::kGitRevision);
         return 0;
     }
 

@@ -1242,8 +1242,8 @@ TEST(CentreWeightedMean, WeightsTheCentreMore) {
 }
 
 // --- simulated sky at a small frame size -----------------------------------------------------------
-// At 600x400 the solar disc (0.53°) is about one pixel: a tolerance of a few pixels used to let a
-// saturated sun pass as a defect, so `paper` stopped after three frames and clipped the sun.
+// At 600x400 the solar disc (0.53°) is about one pixel: a tolerance of a few pixels for defects would
+// let a saturated sun pass as one, and `paper` would stop after three frames with the sun clipped.
 
 struct SimulatedRun {
     std::vector<ExposureSettings> frames;

@@ -279,7 +279,7 @@ TEST(CameraHealth, TheLoopReconnectsWhenTheBackoffEndsNotAtTheNextSlot) {
     ASSERT_TRUE(s.camera_recovery.health.next_attempt.has_value());
     const UtcTime backoff_end = *s.camera_recovery.health.next_attempt;
     ASSERT_LT(backoff_end, slot3);
-    // The loop sleeps until the backoff ends (before this change: until the 10:03 slot).
+    // The loop sleeps until the backoff ends, not until the next slot (10:03).
     EXPECT_EQ(clock.blocked_until(), backoff_end);
     ASSERT_TRUE(s.camera_recovery.next_retry_at.has_value());
     EXPECT_EQ(*s.camera_recovery.next_retry_at, backoff_end);

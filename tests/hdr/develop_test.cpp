@@ -124,7 +124,7 @@ TEST(Develop, ChannelsBelowZeroAreDesaturatedKeepingTheLuminance) {
 
 TEST(Develop, APointSourceOnOneCfaColourKeepsItsLuminanceIntegral) {
     // The sun's disc on a small frame lights one CFA sample of a block: the block's colour is far
-    // outside the gamut. Clipping the negative channels used to add energy to the disc (+0.5% of
+    // outside the gamut. Clipping the negative channels would add energy to the disc (+0.5% of
     // the sun's energy at full resolution); the integral must be what the linear develop gives.
     const auto c = colour_calibration();
     for (const auto mode : {DemosaicMode::half_size, DemosaicMode::full_size}) {

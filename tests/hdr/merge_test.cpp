@@ -173,10 +173,11 @@ TEST(Merge, SaturatedEverywhereIsTheLargestClippedReadingOverItsExposure) {
         frames.push_back(test::render_frame(c, field, settings[k], nullptr, black, 16383, t));
         t += std::chrono::seconds(3);
     }
-    const RawFrame& first_shortest = frames[frames.size() - 2];  // what the old rule took the bound from
+    const RawFrame& first_shortest = frames[frames.size() - 2];  // the first of the shortest frames
     ASSERT_EQ(exposure_factor(first_shortest.settings), short_factor);
 
-    // The expected bound, and the old rule's (the threshold over the shortest frame's exposure).
+    // The expected bound (the largest saturated reading over its exposure), and the naive one (the
+    // threshold over the shortest frame's exposure), which the merge must beat.
     auto expected_bound = [&](const std::vector<RawFrame>& stack, std::size_t i, int x, int y) {
         double best = 0.0;
         for (const auto& f : stack) {
@@ -197,19 +198,19 @@ TEST(Merge, SaturatedEverywhereIsTheLargestClippedReadingOverItsExposure) {
             ++saturated;
             const auto i = index_of(c, x, y);
             const double e_short = short_factor * c.vignetting_at(16.0, test::rho_of_pixel(c, x, y));
-            const double old_bound = ExposureThresholds{}.scaled_to(16383).saturated_dn / e_short;
+            const double naive_bound = ExposureThresholds{}.scaled_to(16383).saturated_dn / e_short;
             const double bound = expected_bound(frames, i, x, y);
             ASSERT_NEAR(m.value_at(x, y) / bound, 1.0, 1e-5) << x << "," << y;
-            ASSERT_GE(m.value_at(x, y), old_bound * (1.0 - 1e-5)) << x << "," << y;
+            ASSERT_GE(m.value_at(x, y), naive_bound * (1.0 - 1e-5)) << x << "," << y;
             // Noise free: the reading is the truth rounded to a DN, or clipped below it.
             ASSERT_LE(m.value_at(x, y), field[i] * (1.0 + 1e-4)) << x << "," << y;
-            tighter += m.value_at(x, y) > 1.5 * old_bound ? 1 : 0;
+            tighter += m.value_at(x, y) > 1.5 * naive_bound ? 1 : 0;
             const double first_d = first_shortest.cfa_dn[i] - first_shortest.black_level_dn;
             another_frame_wins += bound > first_d / e_short * (1.0 + 1e-3) ? 1 : 0;
         }
     }
     EXPECT_GT(saturated, 1500);
-    EXPECT_GT(tighter, saturated / 2);  // fails with the old rule
+    EXPECT_GT(tighter, saturated / 2);  // fails with the naive bound
     EXPECT_GT(another_frame_wins, saturated / 4);
     EXPECT_EQ(m.saturated_all_pixels, static_cast<std::uint64_t>(saturated));
 
@@ -534,7 +535,8 @@ TEST(Merge, SunRegionKeepsTheShortestFramesDiscWhereItMovedAfterTheLongFrames) {
     sun_rule.sun_region = SunRegion{62.0, 64.0, 9.0};
     const MergedMosaic after = test::merge_all(c, frames, sun_rule);
 
-    // The old rule keeps the disc where the early and late positions overlap, and the middle frame's.
+    // Without the sun-region rule the disc is kept where the early and late positions overlap, and
+    // the middle frame's.
     EXPECT_GT(std::abs(disc_sum(before) / truth - 1.0), 0.2);
     EXPECT_NEAR(disc_sum(after) / truth, 1.0, 1e-3);
     // The disc is nearly all of the region's value; the 1/6400 s frame shares it where both saw it.
@@ -571,8 +573,8 @@ TEST(Merge, SunRegionKeepsTheShortestFramesDiscWhereItMovedAfterTheLongFrames) {
 
 // A cloud dims the sun's region between the long frames and the shortest one (the paper's bracket
 // ends on the f/16 1/8192 s frame). Where that frame reads below its floor, a longer frame's valid
-// sample of the brighter moment used to stand in for the sun's moment unchallenged (the test compared
-// its prediction with the floor, not with the reading): +150% here. Against the reading it is
+// sample of the brighter moment would stand in for the sun's moment unchallenged if it were tested
+// against the floor rather than the reading: +150% here. Against the reading it is
 // dropped, and the pixel keeps the authority's own reading over its exposure. A patch of the region
 // that did not change keeps its valid sample: the two-sided test does not trigger on noise.
 TEST(Merge, SunRegionDropsALongerFramesBrighterMomentWhereTheShortestReadsBelowItsFloor) {

@@ -350,7 +350,7 @@ TEST(EndToEnd, SunEnergyWithTheSunMovingOnThePaperRigMatchesTheSunReferenceTime)
     const auto want = sun_energy(truth_probe(run, run.sun_truth), run.calibration, apparent_sun(m), 5.0);
     ASSERT_GT(want.luminance_lx, 0.0);
     EXPECT_FALSE(got.lower_bound);
-    EXPECT_NEAR(got.luminance_lx / want.luminance_lx, 1.0, 0.01)  // issue 3: within 1% when unsaturated
+    EXPECT_NEAR(got.luminance_lx / want.luminance_lx, 1.0, 0.01)  // within 1% when unsaturated
         << "probe " << got.luminance_lx << " lx, truth " << want.luminance_lx << " lx";
 }
 
@@ -375,7 +375,7 @@ TEST(EndToEnd, NoiseFreeProbeHasTheSampledTruthsSunAndTheSamplingDeficitIsApart)
     EXPECT_FALSE(m.sun_energy_lower_bound);
     EXPECT_LT(*m.sun_energy_err, 0.005) << "the merge's own error";
     EXPECT_GT(std::abs(*m.sun_sampling_err), 0.01) << "a one-pixel disc on a Bayer sensor";
-    // The scene-truth figure the bench used to report is the two combined.
+    // Against the scene's truth the error is the two combined.
     const double against_scene = m.sun_energy_probe_lux / m.sun_energy_truth_lux - 1.0;
     EXPECT_GT(std::abs(against_scene), 0.01);
     EXPECT_NEAR(against_scene, *m.sun_sampling_err, 0.005);

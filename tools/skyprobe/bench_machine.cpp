@@ -8,14 +8,13 @@
 #include <sstream>
 #include <thread>
 
+#include "skyprobe/version.hpp"
+
 #ifndef SKYPROBE_BUILD_TYPE
 #define SKYPROBE_BUILD_TYPE "unknown"
 #endif
 #ifndef SKYPROBE_CXX_FLAGS
 #define SKYPROBE_CXX_FLAGS "unknown"
-#endif
-#ifndef SKYPROBE_GIT_DESCRIBE
-#define SKYPROBE_GIT_DESCRIBE ""
 #endif
 
 namespace skyprobe::bench {
@@ -77,7 +76,7 @@ BuildInfo this_build() {
 #endif
     b.build_type = SKYPROBE_BUILD_TYPE;
     b.cxx_flags = SKYPROBE_CXX_FLAGS;
-    b.git_describe = SKYPROBE_GIT_DESCRIBE;
+    b.git_describe = kGitRevision;
     return b;
 }
 

@@ -6,6 +6,7 @@
 
 #include "skyprobe/commands.hpp"
 #include "skyprobe/options.hpp"
+#include "skyprobe/version.hpp"
 
 namespace {
 
@@ -27,7 +28,7 @@ constexpr Command kCommands[] = {
 void usage(std::FILE* out) {
     std::fprintf(out, "usage: skyprobe COMMAND [OPTIONS]\n\ncommands:\n");
     for (const auto& c : kCommands) std::fprintf(out, "  %-15s %s\n", c.name, c.summary);
-    std::fprintf(out, "\n`skyprobe COMMAND --help` describes a command's options.\n");
+    std::fprintf(out, "\n`skyprobe COMMAND --help` describes a command's options; `skyprobe --version` the build.\n");
 }
 
 }  // namespace
@@ -40,6 +41,10 @@ int main(int argc, char** argv) {
     const std::string name = argv[1];
     if (name == "--help" || name == "-h" || name == "help") {
         usage(stdout);
+        return 0;
+    }
+    if (name == "--version") {
+        std::printf("skyprobe %s (git %s)\n", skyprobe::kVersion, skyprobe::kGitRevision);
         return 0;
     }
     for (const auto& c : kCommands) {
