@@ -657,14 +657,4 @@ Gphoto2FrameTiming Gphoto2Camera::last_frame_timing() const {
     return impl_->timing;
 }
 
-void Gphoto2Camera::reset_port_and_close() {
-    std::lock_guard lock(impl_->mutex);
-    impl_->close();
-    if (!starts_with(impl_->port, "usb:")) {
-        throw CameraError(CameraError::Kind::unsupported, "port " + impl_->port + " has no USB device to reset");
-    }
-    const auto usb = make_libusb_resetter();
-    reset_usb_device(impl_->port, *usb);
-}
-
 }  // namespace skyprobe

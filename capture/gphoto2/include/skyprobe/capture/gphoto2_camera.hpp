@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "skyprobe/capture/camera.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 
 namespace skyprobe {
 
@@ -74,7 +74,6 @@ struct Gphoto2FrameTiming {
     double decode_s = 0.0;    // LibRaw decode and the EXIF check
     int widgets_written = 0;
     int widgets_unchanged = 0;  // not written: the camera already held the value (verified by EXIF)
-    double total_s() const { return settings_s + trigger_s + wait_s + download_s + delete_s + decode_s; }
 };
 
 // How the backend drives the camera's controls; chosen from the widgets the camera exposes.
@@ -109,11 +108,6 @@ public:
     // in manual at the longest listed shutter within the cap instead.
     bool last_capture_capped() const;
     Gphoto2FrameTiming last_frame_timing() const;
-
-    // Closes the camera and resets its port (USB reset); afterwards the object is unusable and
-    // must be replaced by a new one. Throws CameraError(unsupported) for ports that cannot be
-    // reset (PTP/IP).
-    void reset_port_and_close();
 
 private:
     struct Impl;

@@ -17,7 +17,7 @@
 #include <string>
 
 #include "skyprobe/capture/camera.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/gphoto2_camera.hpp"
 
 namespace skyprobe {
