@@ -13,6 +13,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include "skyprobe/base/parallel_rows.hpp"
+
 #if defined(__linux__)
 #include <sys/mman.h>
 #endif
@@ -99,18 +101,10 @@ struct Converter {
     }
 };
 
-template <class Fn>
-void parallel_rows(int rows, Fn&& fn) {
-    const int mid = rows / 2;
-    std::thread worker([&] { fn(mid, rows, 1); });
-    fn(0, mid, 0);
-    worker.join();
-}
-
 void develop_half(const MergedMosaic& m, const Converter& conv, Probe& p, std::array<DevelopStats, 2>& stats) {
     const int w = m.width_px / 2;
     const int h = m.height_px / 2;
-    parallel_rows(h, [&](int row_begin, int row_end, int band) {
+    parallel_row_bands(h, 2, [&](int row_begin, int row_end, int band) {
         DevelopStats& st = stats[static_cast<std::size_t>(band)];
         for (int j = row_begin; j < row_end; ++j) {
             for (int i = 0; i < w; ++i) {
@@ -231,7 +225,7 @@ void develop_full(const MergedMosaic& m, const Converter& conv, Probe& p, std::a
     const int w = m.width_px;
     const int h = m.height_px;
     const bool bayer = allow_fast_path && is_bayer(m.cfa);
-    parallel_rows(h, [&](int row_begin, int row_end, int band) {
+    parallel_row_bands(h, 2, [&](int row_begin, int row_end, int band) {
         DevelopStats& st = stats[static_cast<std::size_t>(band)];
         for (int y = row_begin; y < row_end; ++y) {
             const bool interior_row = bayer && y > 0 && y + 1 < h;

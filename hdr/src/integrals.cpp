@@ -12,6 +12,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include "skyprobe/base/parallel_rows.hpp"
+
 namespace skyprobe {
 
 namespace {
@@ -66,7 +68,6 @@ void check_probe(const Probe& p, const char* what) {
 // circle, on two row bands, and combines the bands' compensated sums.
 template <class Fn>
 Accum for_each_pixel(const Probe& p, const Calibration& cal, Fn&& fn) {
-    const int mid = p.height_px / 2;
     Accum bands[2];
     auto run = [&](int row_begin, int row_end, Accum& acc) {
         for (int j = row_begin; j < row_end; ++j) {
@@ -88,9 +89,7 @@ Accum for_each_pixel(const Probe& p, const Calibration& cal, Fn&& fn) {
             }
         }
     };
-    std::thread worker([&] { run(mid, p.height_px, bands[1]); });
-    run(0, mid, bands[0]);
-    worker.join();
+    parallel_row_bands(p.height_px, 2, [&](int row_begin, int row_end, int band) { run(row_begin, row_end, bands[band]); });
     bands[0].add(bands[1]);
     return bands[0];
 }

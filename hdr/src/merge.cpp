@@ -34,6 +34,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include "skyprobe/base/parallel_rows.hpp"
+
 namespace skyprobe {
 
 namespace {
@@ -975,18 +977,13 @@ UtcTime frame_middle(const RawFrame& f) {
     return f.exposure_start;
 }
 
+// fn(band, row_begin, row_end) for each band between consecutive entries of band_rows.
 template <class Fn>
 void run_bands(const std::vector<int>& band_rows, Fn&& fn) {
-    const std::size_t bands = band_rows.size() - 1;
-    std::vector<std::thread> workers;
-    workers.reserve(bands > 0 ? bands - 1 : 0);
-    for (std::size_t b = 1; b < bands; ++b) {
-        workers.emplace_back([&fn, &band_rows, b] { fn(b, band_rows[b], band_rows[b + 1]); });
-    }
-    fn(0, band_rows[0], band_rows[1]);
-    for (auto& w : workers) {
-        w.join();
-    }
+    run_in_bands(static_cast<int>(band_rows.size()) - 1, [&](int band) {
+        const auto b = static_cast<std::size_t>(band);
+        fn(b, band_rows[b], band_rows[b + 1]);
+    });
 }
 
 }  // namespace

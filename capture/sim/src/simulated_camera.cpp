@@ -22,7 +22,8 @@
 
 #include <spdlog/spdlog.h>
 
-#include "parallel_rows.hpp"
+#include "nonfinite.hpp"
+#include "skyprobe/base/parallel_rows.hpp"
 #include "sky_model.hpp"
 
 namespace skyprobe {
@@ -316,7 +317,7 @@ RawFrame SimulatedCamera::render_frame(const ExposureSettings& settings, UtcTime
     std::vector<std::uint64_t> bad_rows(static_cast<std::size_t>(f.height_px), 0);
     const int w = f.width_px;
 
-    sim::parallel_rows(f.height_px, rig_.render_threads, [&](int y) {
+    parallel_rows(f.height_px, rig_.render_threads, [&](int y) {
         std::uint16_t* out = f.cfa_dn.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(w);
         const std::size_t base = static_cast<std::size_t>(y) * static_cast<std::size_t>(w);
         std::uint64_t bad = 0;

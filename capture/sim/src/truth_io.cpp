@@ -8,10 +8,11 @@
 
 #include <spdlog/spdlog.h>
 
-#include "parallel_rows.hpp"
+#include "nonfinite.hpp"
+#include "skyprobe/base/parallel_rows.hpp"
 #include "sky_model.hpp"
-#include "skyprobe/capture/atomic_file.hpp"
-#include "skyprobe/capture/exr_rgb.hpp"
+#include "skyprobe/base/atomic_file.hpp"
+#include "skyprobe/base/exr_rgb.hpp"
 
 namespace skyprobe {
 
@@ -89,7 +90,7 @@ TruthImage render_fisheye(const SkySnapshot& snapshot, const Calibration& calibr
     img.height_px = calibration.height_px;
     img.rgb.assign(static_cast<std::size_t>(img.width_px) * static_cast<std::size_t>(img.height_px) * 3, 0.f);
     std::vector<std::uint64_t> bad_rows(static_cast<std::size_t>(img.height_px), 0);
-    sim::parallel_rows(img.height_px, threads, [&](int y) {
+    parallel_rows(img.height_px, threads, [&](int y) {
         float* row = img.rgb.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(img.width_px) * 3;
         std::uint64_t bad = 0;
         for (int x = 0; x < img.width_px; ++x) {

@@ -1,53 +1,61 @@
-// Internal: row-block parallelism for the simulator's per-pixel loops.
+// The one way work is split over threads: bands of rows, each on its own thread (the first on the
+// caller's). Every worker's exception is caught and the first one rethrown in the caller once all
+// have finished, because an exception escaping a std::thread ends the process.
 #pragma once
 
 #include <algorithm>
-#include <cstdint>
+#include <cstddef>
 #include <exception>
-#include <stdexcept>
-#include <string>
 #include <thread>
 #include <vector>
 
-#include <spdlog/spdlog.h>
+namespace skyprobe {
 
-#include "sky_model.hpp"
-
-namespace skyprobe::sim {
-
-template <class RowFn>
-void parallel_rows(int height, int threads, RowFn row_fn) {
-    constexpr int kBlock = 16;  // interleaved blocks balance the circle's uneven rows
-    const int n = std::max(1, std::min(threads, 64));
-    auto worker = [&](int index, std::exception_ptr& error) {
+// Runs task(band) for every band in [0, bands): band 0 on the calling thread, the others on
+// threads of their own. Rethrows the lowest band's exception after every band has finished.
+template <class Task>
+void run_in_bands(int bands, Task&& task) {
+    const int n = std::max(1, bands);
+    std::vector<std::exception_ptr> errors(static_cast<std::size_t>(n));
+    auto guarded = [&](int band) {
         try {
-            for (int y0 = index * kBlock; y0 < height; y0 += n * kBlock) {
-                const int y1 = std::min(height, y0 + kBlock);
-                for (int y = y0; y < y1; ++y) row_fn(y);
-            }
+            task(band);
         } catch (...) {
-            error = std::current_exception();
+            errors[static_cast<std::size_t>(band)] = std::current_exception();
         }
     };
-    std::vector<std::exception_ptr> errors(static_cast<std::size_t>(n));
-    std::vector<std::thread> pool;
-    for (int i = 1; i < n; ++i) pool.emplace_back(worker, i, std::ref(errors[static_cast<std::size_t>(i)]));
-    worker(0, errors[0]);
-    for (auto& t : pool) t.join();
+    std::vector<std::thread> workers;
+    workers.reserve(static_cast<std::size_t>(n - 1));
+    for (int band = 1; band < n; ++band) workers.emplace_back(guarded, band);
+    guarded(0);
+    for (auto& w : workers) w.join();
     for (auto& e : errors)
         if (e) std::rethrow_exception(e);
 }
 
-// A parallel_rows loop counts each row's non-finite values in that row's own slot (no shared
-// counter between threads). A simulator that produced any is broken, so the total is logged as
-// `event` and thrown rather than handed on as a silently wrong image.
-inline void throw_if_nonfinite(const std::vector<std::uint64_t>& nonfinite_per_row, const char* event,
-                               const char* values) {
-    std::uint64_t bad = 0;
-    for (auto b : nonfinite_per_row) bad += b;
-    if (bad == 0) return;
-    spdlog::error("event={} pixels={}", event, bad);
-    throw std::runtime_error("simulator produced " + std::to_string(bad) + " non-finite " + values + " values");
+// Rows [0, rows) in `bands` contiguous bands of near-equal height: fn(row_begin, row_end, band).
+template <class Fn>
+void parallel_row_bands(int rows, int bands, Fn&& fn) {
+    const int n = std::max(1, bands);
+    run_in_bands(n, [&](int band) {
+        const int begin = static_cast<int>(static_cast<long long>(rows) * band / n);
+        const int end = static_cast<int>(static_cast<long long>(rows) * (band + 1) / n);
+        fn(begin, end, band);
+    });
 }
 
-}  // namespace skyprobe::sim
+// Rows in interleaved blocks of 16 over `threads` threads (at most 64), so that rows of uneven cost
+// (those crossing a fisheye's image circle) are shared evenly: fn(y) for every row.
+template <class Fn>
+void parallel_rows(int rows, int threads, Fn&& fn) {
+    constexpr int kBlock = 16;
+    const int n = std::max(1, std::min(threads, 64));
+    run_in_bands(n, [&](int band) {
+        for (int y0 = band * kBlock; y0 < rows; y0 += n * kBlock) {
+            const int y1 = std::min(rows, y0 + kBlock);
+            for (int y = y0; y < y1; ++y) fn(y);
+        }
+    });
+}
+
+}  // namespace skyprobe
