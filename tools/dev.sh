@@ -14,7 +14,7 @@ packages=(
   libgphoto2-dev libusb-1.0-0-dev libopenimageio-dev libopenexr-dev libraw-dev libtiff-dev
   libspdlog-dev nlohmann-json3-dev libcpp-httplib-dev libsqlite3-dev liberfa-dev libsystemd-dev
   libssl-dev zlib1g-dev libgtest-dev libgmock-dev libbenchmark-dev
-  gphoto2 dcraw systemd openimageio-tools sqlite3
+  gphoto2 dcraw systemd openimageio-tools sqlite3 python3
 )
 
 as_root() {
@@ -45,10 +45,11 @@ case "${1:-}" in
     cmake --build build -j "$(nproc)"
     mkdir -p out/data
     shift
-    exec ./build/daemon/skyprobed --data-dir out/data --listen 127.0.0.1:8080 "$@"
+    exec ./build/bin/skyprobed --data-dir out/data --listen 127.0.0.1:8080 "$@"
     ;;
   test)
     install_packages
+    python3 tools/check_includes.py  # every include points the allowed way (docs/architecture.md)
     configure build-test -DCMAKE_BUILD_TYPE=Release -DSKYPROBE_BUILD_TESTS=ON
     cmake --build build-test -j "$(nproc)"
     ctest --test-dir build-test --output-on-failure -j "$(nproc)" --timeout 600
@@ -57,8 +58,8 @@ case "${1:-}" in
     # The unit-test areas (including the numerical stress tests) under ASan + UBSan.
     install_packages
     configure build-asan -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g" -DSKYPROBE_SANITIZE=ON \
-      -DSKYPROBE_BUILD_BENCH=OFF -DSKYPROBE_TEST_AREAS="config;capture;hdr;storage"
-    cmake --build build-asan -j "$(nproc)" --target test_config test_capture test_hdr test_storage
+      -DSKYPROBE_BUILD_BENCH=OFF -DSKYPROBE_TEST_AREAS="base;config;capture;hdr;storage"
+    cmake --build build-asan -j "$(nproc)" --target test_base test_config test_capture test_hdr test_storage
     ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
       ctest --test-dir build-asan --output-on-failure -j "$(nproc)" --timeout 900
     ;;
