@@ -61,12 +61,21 @@ add_library(skyprobe_version INTERFACE)
 target_include_directories(skyprobe_version INTERFACE ${PROJECT_BINARY_DIR}/generated)
 add_dependencies(skyprobe_version skyprobe_version_header)
 
+# The programs and the plot module they load sit together in bin/ of the build tree.
+set(SKYPROBE_PROGRAM_DIR ${PROJECT_BINARY_DIR}/bin)
+
+# Libraries in dependency order (docs/architecture.md; tools/check_includes.py keeps the order).
+add_subdirectory(base)
 add_subdirectory(capture)
-add_subdirectory(tests/emulator)
 add_subdirectory(config)
 add_subdirectory(hdr)
 add_subdirectory(storage)
 add_subdirectory(daemon)
+add_subdirectory(bench/harness)
+# The programs.
+add_subdirectory(skyprobed)
+add_subdirectory(cli)
+add_subdirectory(systemd)
 
 if(SKYPROBE_BUILD_TESTS)
   enable_testing()
@@ -74,5 +83,5 @@ if(SKYPROBE_BUILD_TESTS)
 endif()
 
 if(SKYPROBE_BUILD_BENCH)
-  add_subdirectory(bench)
+  add_subdirectory(bench/micro)
 endif()

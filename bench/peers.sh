@@ -74,8 +74,8 @@ case "$repeat" in '' | *[!0-9]* | 0) echo "peers.sh: --repeat must be a positive
 # The script pins itself: every tool it starts inherits the same CPUs.
 taskset -cp "${cpus:-0-$((threads - 1))}" $$ >/dev/null
 export OMP_NUM_THREADS=$threads
-skyprobe="$build/daemon/skyprobe"
-merger="${merge_build:-$build}/daemon/skyprobe"
+skyprobe="$build/bin/skyprobe"
+merger="${merge_build:-$build}/bin/skyprobe"
 for b in "$skyprobe" "$merger"; do
   [ -x "$b" ] || { echo "peers.sh: $b not built (cmake --build $(dirname "$(dirname "$b")") --target skyprobe)" >&2; exit 2; }
 done

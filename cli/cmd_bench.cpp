@@ -10,14 +10,14 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "skyprobe/bench_day.hpp"
-#include "skyprobe/bench_machine.hpp"
-#include "skyprobe/bench_plot.hpp"
-#include "skyprobe/bench_report.hpp"
-#include "skyprobe/bench_run.hpp"
-#include "skyprobe/bench_score.hpp"
-#include "skyprobe/commands.hpp"
-#include "skyprobe/options.hpp"
+#include "skyprobe/bench/day.hpp"
+#include "skyprobe/bench/machine.hpp"
+#include "skyprobe/bench/plot.hpp"
+#include "skyprobe/bench/report.hpp"
+#include "skyprobe/bench/run.hpp"
+#include "skyprobe/bench/score.hpp"
+#include "commands.hpp"
+#include "skyprobe/base/options.hpp"
 
 namespace skyprobe::cli {
 namespace {

@@ -23,13 +23,13 @@
 #include "skyprobe/capture/gphoto2_camera.hpp"
 #include "skyprobe/capture/recovery.hpp"
 #include "skyprobe/capture/simulator.hpp"
-#include "skyprobe/commands.hpp"
+#include "commands.hpp"
 #include "skyprobe/hdr/pipeline.hpp"
 #include "skyprobe/hdr/probe.hpp"
-#include "skyprobe/options.hpp"
-#include "skyprobe/probe_json.hpp"
-#include "skyprobe/scene_options.hpp"
-#include "skyprobe/site_options.hpp"
+#include "skyprobe/base/options.hpp"
+#include "probe_json.hpp"
+#include "scene_options.hpp"
+#include "site_options.hpp"
 
 namespace skyprobe::cli {
 namespace {

@@ -2,9 +2,9 @@
 // JSON on stdout and exits 0, or prints every problem, each naming its key path, and exits 2.
 #include <iostream>
 
-#include "skyprobe/commands.hpp"
+#include "commands.hpp"
 #include "skyprobe/config/config.hpp"
-#include "skyprobe/options.hpp"
+#include "skyprobe/base/options.hpp"
 
 namespace skyprobe::cli {
 

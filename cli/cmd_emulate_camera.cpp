@@ -9,11 +9,11 @@
 
 #include <spdlog/spdlog.h>
 
-#include "skyprobe/commands.hpp"
-#include "skyprobe/options.hpp"
+#include "commands.hpp"
+#include "skyprobe/base/options.hpp"
 
-#include "ptpip_emulator.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/ptpip_emulator.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/simulator.hpp"
 
 namespace skyprobe::cli {

@@ -19,12 +19,12 @@
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/raw_io.hpp"
-#include "skyprobe/commands.hpp"
+#include "commands.hpp"
 #include "skyprobe/hdr/pipeline.hpp"
 #include "skyprobe/hdr/probe.hpp"
-#include "skyprobe/options.hpp"
-#include "skyprobe/probe_json.hpp"
-#include "skyprobe/site_options.hpp"
+#include "skyprobe/base/options.hpp"
+#include "probe_json.hpp"
+#include "site_options.hpp"
 
 namespace skyprobe::cli {
 namespace {

@@ -13,14 +13,14 @@
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/camera.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
 #include "skyprobe/capture/raw_io.hpp"
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/capture/strategy.hpp"
-#include "skyprobe/commands.hpp"
-#include "skyprobe/options.hpp"
-#include "skyprobe/scene_options.hpp"
+#include "commands.hpp"
+#include "skyprobe/base/options.hpp"
+#include "scene_options.hpp"
 
 namespace skyprobe::cli {
 namespace {

@@ -4,8 +4,8 @@
 #include <stdexcept>
 #include <string>
 
-#include "skyprobe/commands.hpp"
-#include "skyprobe/options.hpp"
+#include "commands.hpp"
+#include "skyprobe/base/options.hpp"
 #include "skyprobe/version.hpp"
 
 namespace {

@@ -1,4 +1,4 @@
-#include "skyprobe/probe_json.hpp"
+#include "probe_json.hpp"
 
 namespace skyprobe::cli {
 

@@ -1,4 +1,4 @@
-#include "skyprobe/scene_options.hpp"
+#include "scene_options.hpp"
 
 #include <sstream>
 

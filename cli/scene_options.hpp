@@ -9,9 +9,9 @@
 #include <set>
 #include <string>
 
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/simulator.hpp"
-#include "skyprobe/options.hpp"
+#include "skyprobe/base/options.hpp"
 
 namespace skyprobe::cli {
 

@@ -1,4 +1,4 @@
-#include "skyprobe/site_options.hpp"
+#include "site_options.hpp"
 
 #include <cmath>
 #include <string>

@@ -6,7 +6,7 @@
 #include <optional>
 
 #include "skyprobe/capture/ephemeris.hpp"
-#include "skyprobe/options.hpp"
+#include "skyprobe/base/options.hpp"
 
 namespace skyprobe::cli {
 

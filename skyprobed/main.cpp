@@ -13,7 +13,7 @@
 #include "skyprobe/daemon/logging.hpp"
 #include "skyprobe/daemon/service.hpp"
 #include "skyprobe/daemon/signals.hpp"
-#include "skyprobe/options.hpp"
+#include "skyprobe/base/options.hpp"
 #include "skyprobe/version.hpp"
 
 namespace {

@@ -2,11 +2,9 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 # One GoogleTest executable per area; each test file lives in tests/<area>/.
-# The PTP/IP camera emulator (tests/emulator) is built from the top level: the CLI's
-# `emulate-camera` runs it standalone even when the tests are not built.
 
 # Which areas to build: the sanitizer build in CI takes the unit-test areas only.
-set(SKYPROBE_TEST_AREAS "config;capture;hdr;storage;daemon;gphoto2;tools" CACHE STRING "test areas to build")
+set(SKYPROBE_TEST_AREAS "base;config;capture;hdr;storage;daemon;gphoto2;bench;cli" CACHE STRING "test areas to build")
 
 function(skyprobe_test_area area)
   if(NOT area IN_LIST SKYPROBE_TEST_AREAS)
@@ -25,26 +23,27 @@ function(skyprobe_test_area area)
   gtest_discover_tests(test_${area} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${area})
 endfunction()
 
+skyprobe_test_area(base skyprobe_base PkgConfig::OPENEXR)
 skyprobe_test_area(config skyprobe_config)
-skyprobe_test_area(capture skyprobe_capture PkgConfig::OIIO)
-skyprobe_test_area(hdr skyprobe_hdr PkgConfig::OIIO PkgConfig::OPENEXR)
-skyprobe_test_area(storage skyprobe_storage SQLite::SQLite3 PkgConfig::OIIO)
-skyprobe_test_area(daemon skyprobe_daemon_core PkgConfig::HTTPLIB PkgConfig::OIIO)
+skyprobe_test_area(capture skyprobe_capture_sim skyprobe_capture PkgConfig::OIIO)
+skyprobe_test_area(hdr skyprobe_hdr skyprobe_capture_sim PkgConfig::OIIO PkgConfig::OPENEXR)
+skyprobe_test_area(storage skyprobe_storage skyprobe_capture_sim SQLite::SQLite3 PkgConfig::OIIO)
+skyprobe_test_area(daemon skyprobe_daemon PkgConfig::HTTPLIB PkgConfig::OIIO)
 if(TARGET test_daemon)
   # The process tests run skyprobed; the install test installs it and the CLI.
   add_dependencies(test_daemon skyprobed skyprobe)
 endif()
-if(TARGET skyprobe_ptpip_emulator)
-  skyprobe_test_area(gphoto2 skyprobe_capture skyprobe_hdr skyprobe_config skyprobe_ptpip_emulator PkgConfig::GPHOTO2
-    PkgConfig::HTTPLIB)
-  if(TARGET test_gphoto2 AND TARGET skyprobed)
-    add_dependencies(test_gphoto2 skyprobed)  # the end-to-end test runs the daemon binary
-  endif()
+skyprobe_test_area(gphoto2 skyprobe_capture_gphoto2 skyprobe_capture_emulator skyprobe_hdr skyprobe_config
+  PkgConfig::GPHOTO2 PkgConfig::HTTPLIB)
+if(TARGET test_gphoto2)
+  add_dependencies(test_gphoto2 skyprobed)  # the end-to-end test runs the daemon binary
 endif()
-skyprobe_test_area(tools skyprobe_capture skyprobe_hdr skyprobe_ptpip_emulator PkgConfig::OIIO)
-if(TARGET test_tools)
-  # The bench's scoring is unit-tested in-process; the bench test runs the CLI binary itself.
-  target_sources(test_tools PRIVATE ${PROJECT_SOURCE_DIR}/tools/skyprobe/bench_metrics.cpp)
-  target_include_directories(test_tools PRIVATE ${PROJECT_SOURCE_DIR}/tools)
-  add_dependencies(test_tools skyprobe)
+# The bench harness is tested in-process and through the CLI binary, which the tests run.
+skyprobe_test_area(bench skyprobe_bench skyprobe_capture_sim PkgConfig::OIIO)
+if(TARGET test_bench)
+  add_dependencies(test_bench skyprobe)
+endif()
+skyprobe_test_area(cli skyprobe_capture_emulator skyprobe_hdr PkgConfig::OIIO)
+if(TARGET test_cli)
+  add_dependencies(test_cli skyprobe)
 endif()

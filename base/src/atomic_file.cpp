@@ -1,4 +1,4 @@
-#include "skyprobe/capture/atomic_file.hpp"
+#include "skyprobe/base/atomic_file.hpp"
 
 #include <fcntl.h>
 #include <sys/stat.h>

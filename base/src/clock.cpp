@@ -1,4 +1,4 @@
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 
 #include <algorithm>
 #include <cctype>

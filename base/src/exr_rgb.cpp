@@ -1,5 +1,5 @@
 // Every OpenEXR/Iex exception is caught here and rethrown naming the file.
-#include "skyprobe/capture/exr_rgb.hpp"
+#include "skyprobe/base/exr_rgb.hpp"
 
 #include <OpenEXR/ImfChannelList.h>
 #include <OpenEXR/ImfFrameBuffer.h>

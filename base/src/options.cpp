@@ -1,4 +1,4 @@
-#include "skyprobe/options.hpp"
+#include "skyprobe/base/options.hpp"
 
 #include <charconv>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "skyprobe/capture/percent_encoding.hpp"
+#include "skyprobe/base/percent_encoding.hpp"
 
 #include <cctype>
 

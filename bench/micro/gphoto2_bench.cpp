@@ -25,8 +25,8 @@
 
 #include <spdlog/spdlog.h>
 
-#include "ptpip_emulator.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/ptpip_emulator.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/gphoto2_camera.hpp"
 #include "skyprobe/capture/raw_io.hpp"
 

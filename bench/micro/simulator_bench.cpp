@@ -5,7 +5,7 @@
 
 #include <benchmark/benchmark.h>
 
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/simulator.hpp"
 
 namespace {

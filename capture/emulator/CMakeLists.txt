@@ -1,7 +1,4 @@
-# The PTP/IP camera emulator: a library so the gphoto2 tests run it in-process and the CLI's
-# `skyprobe emulate-camera` runs it standalone.
-add_library(skyprobe_ptpip_emulator STATIC ptpip_emulator.cpp ptpip_wire.cpp)
-target_include_directories(skyprobe_ptpip_emulator PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(skyprobe_ptpip_emulator PUBLIC skyprobe_capture spdlog::spdlog Threads::Threads
-  PRIVATE skyprobe_warnings)
-
+# The PTP/IP camera emulator: a camera on 127.0.0.1 that libgphoto2 drives like a real one, its
+# frames rendered by the simulated camera (`skyprobe emulate-camera`, the gphoto2 tests).
+skyprobe_library(capture_emulator)
+target_link_libraries(skyprobe_capture_emulator PUBLIC skyprobe_capture_sim spdlog::spdlog Threads::Threads)

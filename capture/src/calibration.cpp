@@ -10,7 +10,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "skyprobe/capture/atomic_file.hpp"
+#include "skyprobe/base/atomic_file.hpp"
 
 namespace skyprobe {
 

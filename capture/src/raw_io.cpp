@@ -12,8 +12,8 @@
 #include <memory>
 #include <sstream>
 
-#include "skyprobe/capture/atomic_file.hpp"
-#include "skyprobe/capture/percent_encoding.hpp"
+#include "skyprobe/base/atomic_file.hpp"
+#include "skyprobe/base/percent_encoding.hpp"
 
 namespace skyprobe {
 

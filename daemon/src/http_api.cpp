@@ -20,7 +20,7 @@
 #include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
-#include "skyprobe/capture/percent_encoding.hpp"
+#include "skyprobe/base/percent_encoding.hpp"
 #include "skyprobe/daemon/service.hpp"
 #include "skyprobe/storage/paths.hpp"
 

@@ -27,7 +27,7 @@
 #include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
-#include "skyprobe/capture/atomic_file.hpp"
+#include "skyprobe/base/atomic_file.hpp"
 #include "skyprobe/hdr/probe.hpp"
 
 namespace skyprobe {

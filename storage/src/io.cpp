@@ -11,7 +11,7 @@
 
 #include <openssl/evp.h>
 
-#include "skyprobe/capture/atomic_file.hpp"
+#include "skyprobe/base/atomic_file.hpp"
 #include "skyprobe/storage/catalog.hpp"
 
 namespace skyprobe {

@@ -12,7 +12,7 @@
 #include <system_error>
 #include <vector>
 
-#include "skyprobe/capture/atomic_file.hpp"
+#include "skyprobe/base/atomic_file.hpp"
 
 namespace skyprobe {
 namespace {

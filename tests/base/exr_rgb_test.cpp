@@ -1,6 +1,6 @@
 // The shared OpenEXR RGB reader/writer (simulator truth, env maps, the bench's scoring), checked
 // against files written and read by an independent implementation (OpenImageIO).
-#include "skyprobe/capture/exr_rgb.hpp"
+#include "skyprobe/base/exr_rgb.hpp"
 
 #include <gtest/gtest.h>
 #include <unistd.h>

@@ -3,7 +3,7 @@
 
 #include <string>
 
-#include "skyprobe/capture/percent_encoding.hpp"
+#include "skyprobe/base/percent_encoding.hpp"
 
 namespace skyprobe {
 namespace {

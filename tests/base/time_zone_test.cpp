@@ -1,4 +1,4 @@
-#include "skyprobe/daemon/time_zone.hpp"
+#include "skyprobe/base/time_zone.hpp"
 
 #include <gtest/gtest.h>
 

@@ -6,7 +6,7 @@
 #include <numbers>
 #include <vector>
 
-#include "skyprobe/bench_metrics.hpp"
+#include "skyprobe/bench/metrics.hpp"
 
 namespace skyprobe::bench {
 namespace {

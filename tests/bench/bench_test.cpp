@@ -21,7 +21,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const fs::path kBinary = fs::path(SKYPROBE_BINARY_DIR) / "daemon" / "skyprobe";
+const fs::path kBinary = fs::path(SKYPROBE_BINARY_DIR) / "bin" / "skyprobe";
 
 struct CliRun {
     int exit_code = -1;

@@ -8,9 +8,9 @@
 #include <string>
 #include <vector>
 
-#include "skyprobe/bench_metrics.hpp"
+#include "skyprobe/bench/metrics.hpp"
 #include "skyprobe/capture/calibration.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/hdr/develop.hpp"

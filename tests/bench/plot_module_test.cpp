@@ -18,8 +18,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const fs::path kBuiltCli = fs::path(SKYPROBE_BINARY_DIR) / "daemon" / "skyprobe";
-const fs::path kBuiltModule = fs::path(SKYPROBE_BINARY_DIR) / "daemon" / "libskyprobe_plot.so";
+const fs::path kBuiltCli = fs::path(SKYPROBE_BINARY_DIR) / "bin" / "skyprobe";
+const fs::path kBuiltModule = fs::path(SKYPROBE_BINARY_DIR) / "bin" / "libskyprobe_plot.so";
 
 struct Result {
     int exit_code = -1;

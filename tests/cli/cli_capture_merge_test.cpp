@@ -16,9 +16,9 @@
 
 #include <nlohmann/json.hpp>
 
-#include "emulator/ptpip_emulator.hpp"
+#include "skyprobe/capture/ptpip_emulator.hpp"
 #include "skyprobe/capture/calibration.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/hdr/probe.hpp"
 
@@ -37,7 +37,7 @@ std::string quote(const std::string& s) { return "'" + s + "'"; }
 
 // `env` is prepended to the command line as VAR=value assignments.
 Result skyprobe(const std::string& args, const fs::path& scratch, const std::string& env = "") {
-    const fs::path binary = fs::path(SKYPROBE_BINARY_DIR) / "daemon" / "skyprobe";
+    const fs::path binary = fs::path(SKYPROBE_BINARY_DIR) / "bin" / "skyprobe";
     const fs::path err_file = scratch / "stderr.txt";
     const std::string cmd = env + " " + quote(binary.string()) + " " + args + " 2>" + quote(err_file.string());
     Result r;
@@ -101,7 +101,7 @@ protected:
         std::random_device rd;
         dir_ = fs::temp_directory_path() / ("skyprobe-cli-" + std::to_string(rd()));
         fs::create_directories(dir_);
-        ASSERT_TRUE(fs::exists(fs::path(SKYPROBE_BINARY_DIR) / "daemon" / "skyprobe")) << "build the skyprobe target";
+        ASSERT_TRUE(fs::exists(fs::path(SKYPROBE_BINARY_DIR) / "bin" / "skyprobe")) << "build the skyprobe target";
     }
     void TearDown() override { fs::remove_all(dir_); }
 

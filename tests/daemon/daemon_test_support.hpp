@@ -97,7 +97,7 @@ inline bool wait_for(const std::function<bool()>& done, std::chrono::millisecond
     return done();
 }
 
-inline fs::path skyprobed_path() { return fs::path(SKYPROBE_BINARY_DIR) / "daemon" / "skyprobed"; }
+inline fs::path skyprobed_path() { return fs::path(SKYPROBE_BINARY_DIR) / "bin" / "skyprobed"; }
 
 // skyprobed as a child process, its stderr (the log) in a file; `env` adds NAME=VALUE entries to
 // the inherited environment.

@@ -35,7 +35,7 @@ Output run_stdout(const fs::path& binary, const std::string& args) {
     return out;
 }
 
-fs::path cli_path() { return fs::path(SKYPROBE_BINARY_DIR) / "daemon" / "skyprobe"; }
+fs::path cli_path() { return fs::path(SKYPROBE_BINARY_DIR) / "bin" / "skyprobe"; }
 
 TEST(ProgramWords, DaemonHelpIsPlainUsageOnStdout) {
     const Output out = run_stdout(skyprobed_path(), "--help");

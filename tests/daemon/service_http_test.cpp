@@ -12,7 +12,7 @@
 
 #include "daemon/daemon_test_support.hpp"
 #include "skyprobe/daemon/service.hpp"
-#include "skyprobe/daemon/time_zone.hpp"
+#include "skyprobe/base/time_zone.hpp"
 
 namespace skyprobe::daemon {
 namespace {

@@ -154,7 +154,7 @@ TEST(Install, CmakeInstallPutsEverythingWhereTheReadmeSays) {
     const fs::path live = prefix / "etc" / "skyprobe" / "skyprobed.json";
     const fs::path doc = prefix / "share" / "doc" / "skyprobe" / "skyprobed.example.json";
     for (const auto& p : {unit, sysusers, udev, example, live, doc}) EXPECT_TRUE(fs::is_regular_file(p)) << p;
-    // `skyprobe bench` loads its plot module from here (tools/skyprobe/bench_plot.cpp).
+    // `skyprobe bench` loads its plot module from here (bench/harness/src/plot.cpp).
     EXPECT_TRUE(fs::is_regular_file(prefix / "lib" / "skyprobe" / "libskyprobe_plot.so")) << read_text(out);
 
     // The unit names this prefix's binary and config, with no template markers left.

@@ -8,8 +8,8 @@
 #include <memory>
 #include <string>
 
-#include "emulator/ptpip_emulator.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/ptpip_emulator.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/gphoto2_camera.hpp"
 
 namespace skyprobe::test {

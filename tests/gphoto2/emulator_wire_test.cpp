@@ -14,8 +14,8 @@
 #include <string>
 #include <vector>
 
-#include "emulator/ptpip_emulator.hpp"
-#include "emulator/ptpip_wire.hpp"
+#include "skyprobe/capture/ptpip_emulator.hpp"
+#include "skyprobe/capture/ptpip_wire.hpp"
 #include "emulator_fixture.hpp"
 
 namespace skyprobe::test {

@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/hdr/pipeline.hpp"
 

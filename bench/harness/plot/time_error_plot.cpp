@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "plot_module.h"
+#include "skyprobe/bench/plot_module.h"
 
 namespace {
 

@@ -1,4 +1,4 @@
-#include "skyprobe/bench_day.hpp"
+#include "skyprobe/bench/day.hpp"
 
 #include <spdlog/spdlog.h>
 #include <cmath>

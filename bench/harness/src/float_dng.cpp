@@ -1,4 +1,4 @@
-#include "skyprobe/bench_float_dng.hpp"
+#include "skyprobe/bench/float_dng.hpp"
 
 #include <zlib.h>
 

@@ -1,4 +1,4 @@
-#include "skyprobe/bench_machine.hpp"
+#include "skyprobe/bench/machine.hpp"
 
 #include <sys/resource.h>
 #include <sys/utsname.h>

@@ -1,4 +1,4 @@
-#include "skyprobe/bench_metrics.hpp"
+#include "skyprobe/bench/metrics.hpp"
 
 #include <algorithm>
 #include <cmath>

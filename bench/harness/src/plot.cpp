@@ -1,4 +1,4 @@
-#include "skyprobe/bench_plot.hpp"
+#include "skyprobe/bench/plot.hpp"
 
 #include <dlfcn.h>
 
@@ -7,7 +7,7 @@
 #include <cstdio>
 #include <stdexcept>
 
-#include "skyprobe/plot/plot_module.h"
+#include "skyprobe/bench/plot_module.h"
 
 #ifndef SKYPROBE_PLOT_MODULE_INSTALL_RELDIR
 #error "SKYPROBE_PLOT_MODULE_INSTALL_RELDIR (the module's install directory relative to the binary's) is set by CMake"

@@ -1,4 +1,4 @@
-#include "skyprobe/bench_report.hpp"
+#include "skyprobe/bench/report.hpp"
 
 #include <cstdio>
 #include <fstream>
@@ -7,7 +7,7 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "skyprobe/capture/atomic_file.hpp"
+#include "skyprobe/base/atomic_file.hpp"
 
 namespace skyprobe::bench {
 namespace {

@@ -1,4 +1,4 @@
-#include "skyprobe/bench_run.hpp"
+#include "skyprobe/bench/run.hpp"
 
 #include <chrono>
 #include <cmath>
@@ -6,9 +6,9 @@
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
-#include "skyprobe/bench_machine.hpp"
-#include "skyprobe/bench_score.hpp"
-#include "skyprobe/capture/exr_rgb.hpp"
+#include "skyprobe/bench/machine.hpp"
+#include "skyprobe/bench/score.hpp"
+#include "skyprobe/base/exr_rgb.hpp"
 #include "skyprobe/capture/raw_io.hpp"
 #include "skyprobe/hdr/develop.hpp"
 #include "skyprobe/hdr/merge.hpp"

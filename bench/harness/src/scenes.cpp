@@ -1,4 +1,4 @@
-#include "skyprobe/bench_scenes.hpp"
+#include "skyprobe/bench/scenes.hpp"
 
 #include <algorithm>
 #include <chrono>

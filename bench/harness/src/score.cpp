@@ -1,11 +1,11 @@
-#include "skyprobe/bench_score.hpp"
+#include "skyprobe/bench/score.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
-#include "skyprobe/bench_float_dng.hpp"
-#include "skyprobe/capture/exr_rgb.hpp"
+#include "skyprobe/bench/float_dng.hpp"
+#include "skyprobe/base/exr_rgb.hpp"
 #include "skyprobe/hdr/develop.hpp"
 #include "skyprobe/hdr/probe.hpp"
 

@@ -1,4 +1,4 @@
-#include "ptpip_emulator.hpp"
+#include "skyprobe/capture/ptpip_emulator.hpp"
 
 #include <arpa/inet.h>
 #include <fcntl.h>
@@ -24,7 +24,7 @@
 
 #include <spdlog/spdlog.h>
 
-#include "ptpip_wire.hpp"
+#include "skyprobe/capture/ptpip_wire.hpp"
 #include "skyprobe/capture/raw_io.hpp"
 
 namespace skyprobe::emulator {

@@ -1,4 +1,4 @@
-#include "ptpip_wire.hpp"
+#include "skyprobe/capture/ptpip_wire.hpp"
 
 #include <limits>
 

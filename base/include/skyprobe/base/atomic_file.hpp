@@ -1,6 +1,5 @@
 // Crash-safe file replacement: the one way every skyprobe writer (calibration, raw frames, probe
-// EXRs, previews, the simulator's truth, bench reports) puts a file in place. It lives in the
-// capture library because that is the lowest library every other one links.
+// EXRs, previews, the simulator's truth, bench reports) puts a file in place.
 #pragma once
 
 #include <filesystem>

@@ -1,6 +1,6 @@
 // Percent-encoding (RFC 3986 section 2.1) for the two places skyprobe writes text that must not
 // carry some bytes as themselves: the DNG description's key=value words (raw_io) and the daemon's
-// URL query values. It lives in the capture library, the lowest one both link.
+// URL query values.
 #pragma once
 
 #include <string>

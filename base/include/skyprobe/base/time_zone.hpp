@@ -11,7 +11,7 @@
 #include <utility>
 #include <vector>
 
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 
 namespace skyprobe::daemon {
 

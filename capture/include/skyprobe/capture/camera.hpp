@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 
 namespace skyprobe {
 

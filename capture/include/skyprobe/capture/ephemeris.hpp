@@ -2,7 +2,7 @@
 #pragma once
 
 #include "skyprobe/capture/calibration.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 
 namespace skyprobe {
 

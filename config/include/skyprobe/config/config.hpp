@@ -13,7 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
 #include "skyprobe/capture/strategy.hpp"
 

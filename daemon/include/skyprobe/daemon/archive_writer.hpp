@@ -18,7 +18,7 @@
 #include <optional>
 #include <thread>
 
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/hdr/probe.hpp"
 #include "skyprobe/storage/archive.hpp"
 

@@ -7,7 +7,7 @@
 #include <optional>
 #include <string>
 
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
 
 namespace skyprobe::daemon {

@@ -16,7 +16,7 @@
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/camera.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/recovery.hpp"
 #include "skyprobe/capture/strategy.hpp"
 #include "skyprobe/config/config.hpp"
@@ -25,7 +25,7 @@
 #include "skyprobe/daemon/metrics.hpp"
 #include "skyprobe/daemon/scheduler.hpp"
 #include "skyprobe/daemon/systemd_notify.hpp"
-#include "skyprobe/daemon/time_zone.hpp"
+#include "skyprobe/base/time_zone.hpp"
 #include "skyprobe/storage/archive.hpp"
 
 namespace skyprobe::daemon {

@@ -8,7 +8,7 @@
 #include <optional>
 
 #include "skyprobe/capture/calibration.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/strategy.hpp"
 #include "skyprobe/hdr/merge.hpp"
 #include "skyprobe/hdr/probe.hpp"

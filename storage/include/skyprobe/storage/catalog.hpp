@@ -13,7 +13,7 @@
 #include <vector>
 
 #include "skyprobe/capture/camera.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
 
 struct sqlite3;

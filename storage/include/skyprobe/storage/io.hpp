@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "skyprobe/capture/atomic_file.hpp"  // kTempMarker, shared with every writer
+#include "skyprobe/base/atomic_file.hpp"  // kTempMarker, shared with every writer
 #include "skyprobe/hdr/probe.hpp"
 
 namespace skyprobe {

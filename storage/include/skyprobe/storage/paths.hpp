@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <string>
 
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 
 namespace skyprobe {
 

@@ -6,8 +6,8 @@
 #include <string>
 #include <vector>
 
-#include "skyprobe/bench_report.hpp"
-#include "skyprobe/bench_run.hpp"
+#include "skyprobe/bench/report.hpp"
+#include "skyprobe/bench/run.hpp"
 
 namespace skyprobe::bench {
 

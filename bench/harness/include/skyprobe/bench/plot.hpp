@@ -1,5 +1,5 @@
 // The run time against error plot: one point per (scene, strategy[, merge]) on log-log axes,
-// coloured by strategy. The drawing lives in libskyprobe_plot.so (tools/skyprobe/plot/), loaded
+// coloured by strategy. The drawing lives in libskyprobe_plot.so (bench/harness/plot/), loaded
 // only here, so the CLI starts without OpenImageIO; this side assigns colours and finds the module.
 #pragma once
 

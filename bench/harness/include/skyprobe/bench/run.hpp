@@ -7,8 +7,8 @@
 #include <optional>
 #include <string>
 
-#include "skyprobe/bench_report.hpp"
-#include "skyprobe/bench_scenes.hpp"
+#include "skyprobe/bench/report.hpp"
+#include "skyprobe/bench/scenes.hpp"
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/capture/strategy.hpp"
 #include "skyprobe/hdr/pipeline.hpp"

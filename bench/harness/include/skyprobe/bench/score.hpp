@@ -7,7 +7,7 @@
 
 #include <nlohmann/json_fwd.hpp>
 
-#include "skyprobe/bench_metrics.hpp"
+#include "skyprobe/bench/metrics.hpp"
 
 namespace skyprobe::bench {
 

@@ -14,7 +14,7 @@
 #include <vector>
 
 #include "skyprobe/capture/camera.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/simulator.hpp"
 
 namespace skyprobe::emulator {

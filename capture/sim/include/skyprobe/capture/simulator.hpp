@@ -12,7 +12,7 @@
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/camera.hpp"
-#include "skyprobe/capture/clock.hpp"
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
 
 namespace skyprobe {
