@@ -7,7 +7,7 @@
 #include <iterator>
 #include <stdexcept>
 
-namespace skyprobe::daemon {
+namespace skyprobe {
 namespace {
 
 constexpr std::int64_t kSecondsPerDay = 86400;
@@ -308,4 +308,4 @@ std::chrono::year_month_day parse_date(const std::string& text) {
     return ymd;
 }
 
-}  // namespace skyprobe::daemon
+}  // namespace skyprobe

@@ -1,5 +1,7 @@
 #include "skyprobe/config/config.hpp"
 
+#include "skyprobe/base/time_zone.hpp"
+
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
@@ -496,20 +498,14 @@ ListenAddress parse_listen_address(const std::string& text) {
     return {host, parse_port_number(port, text, true)};
 }
 
+// Known: the system's zoneinfo has a well-formed TZif file of that name (the daemon's own reader).
 bool is_known_time_zone(const std::string& name) {
-    if (name == "UTC") return true;
-    if (name.empty() || name.size() > 64 || name.front() == '/' || name.find("..") != std::string::npos) return false;
-    const bool safe = std::all_of(name.begin(), name.end(), [](char ch) {
-        return std::isalnum(static_cast<unsigned char>(ch)) || ch == '/' || ch == '_' || ch == '-' || ch == '+';
-    });
-    if (!safe) return false;
-    const std::filesystem::path file = std::filesystem::path("/usr/share/zoneinfo") / name;
-    std::error_code ec;
-    if (!std::filesystem::is_regular_file(file, ec)) return false;
-    std::ifstream in(file, std::ios::binary);
-    char magic[4] = {};
-    in.read(magic, 4);
-    return in.gcount() == 4 && std::memcmp(magic, "TZif", 4) == 0;
+    try {
+        (void)TimeZone::load(name);
+        return true;
+    } catch (const std::invalid_argument&) {
+        return false;
+    }
 }
 
 std::vector<ConfigProblem> validate_config(const DaemonConfig& c) {

@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-namespace skyprobe::daemon {
+namespace skyprobe {
 namespace {
 
 using namespace std::chrono;
@@ -97,4 +97,4 @@ TEST(ParseDate, StrictCalendarDates) {
 }
 
 }  // namespace
-}  // namespace skyprobe::daemon
+}  // namespace skyprobe

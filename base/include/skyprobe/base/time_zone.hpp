@@ -13,7 +13,7 @@
 
 #include "skyprobe/base/clock.hpp"
 
-namespace skyprobe::daemon {
+namespace skyprobe {
 
 class TimeZone {
 public:
@@ -61,4 +61,4 @@ private:
 // "YYYY-MM-DD", strictly (a real calendar date); throws std::invalid_argument naming the text.
 std::chrono::year_month_day parse_date(const std::string& text);
 
-}  // namespace skyprobe::daemon
+}  // namespace skyprobe
