@@ -16,6 +16,7 @@
 #include "skyprobe/bench/report.hpp"
 #include "skyprobe/bench/run.hpp"
 #include "skyprobe/bench/score.hpp"
+#include "skyprobe/capture/strategy.hpp"
 #include "commands.hpp"
 #include "skyprobe/base/options.hpp"
 
@@ -84,8 +85,8 @@ TimingProfile parse_timing(const std::string& name) {
 
 void validate_strategies(const std::vector<std::string>& names) {
     for (const auto& n : names) {
-        if (n != "fixed" && n != "paper" && n != "predictive" && n != "bracket1") {
-            throw UsageError("--strategies: '" + n + "' is not one of fixed, paper, predictive, bracket1");
+        if (!is_strategy_name(n)) {
+            throw UsageError("--strategies: '" + n + "' is not one of " + strategy_name_list());
         }
     }
 }

@@ -23,6 +23,7 @@
 #include "skyprobe/capture/gphoto2_camera.hpp"
 #include "skyprobe/capture/recovery.hpp"
 #include "skyprobe/capture/simulator.hpp"
+#include "skyprobe/capture/strategy.hpp"
 #include "commands.hpp"
 #include "skyprobe/hdr/pipeline.hpp"
 #include "skyprobe/hdr/probe.hpp"
@@ -88,8 +89,8 @@ PipelineOptions pipeline_options(const Options& o) {
     PipelineOptions options;
     options.strategy = o.require("--strategy");
     const std::string& strategy = options.strategy;
-    if (strategy != "fixed" && strategy != "paper" && strategy != "predictive" && strategy != "bracket1") {
-        throw UsageError("--strategy '" + strategy + "' is not one of: fixed, paper, predictive, bracket1");
+    if (!is_strategy_name(strategy)) {
+        throw UsageError("--strategy '" + strategy + "' is not one of: " + strategy_name_list());
     }
     options.demosaic = demosaic_mode(o.get_or("--demosaic", "half"));
     options.limits.max_exposure_s = o.number("--max-exposure", options.limits.max_exposure_s);

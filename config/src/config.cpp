@@ -177,7 +177,6 @@ private:
 };
 
 const std::vector<std::string> kBackends = {"sim", "gphoto2"};
-const std::vector<std::string> kStrategies = {"fixed", "paper", "predictive"};
 const std::vector<std::string> kScenes = {"clear", "hazy", "scattered", "broken", "overcast"};
 const std::vector<std::string> kTimings = {"paper", "modern"};
 const std::vector<std::string> kLogLevels = {"trace", "debug", "info", "warn", "error", "critical", "off"};
@@ -535,7 +534,7 @@ std::vector<ConfigProblem> validate_config(const DaemonConfig& c) {
                                                            std::to_string(t.saturated_dn) + "), not " +
                                                            std::to_string(t.underexposed_dn));
     check.range_int("camera.thresholds.tolerance_pixels", t.tolerance_pixels, 0, 100'000'000);
-    check.choice("camera.strategy", cam.strategy, kStrategies);
+    check.choice("camera.strategy", cam.strategy, daemon_strategy_names());
     check.range("camera.max_exposure_s", cam.max_exposure_s, 1e-5, 60, " s");
     check.range_int("camera.iso", cam.iso, 25, 409600);
     check.choice("camera.simulator.scene", cam.simulator.scene, kScenes);

@@ -195,7 +195,21 @@ public:
     virtual std::vector<std::string> flags() const = 0;
 };
 
-// name: fixed | paper | predictive | bracket1. Throws std::invalid_argument for an unknown name.
+// The strategies' names, the one list: make_strategy takes each of them. bracket1 (19 frames one
+// stop apart) is the bench's exhaustive reference, so the daemon's config offers the others only.
+inline const std::vector<std::string>& strategy_names() {
+    static const std::vector<std::string> names{"fixed", "paper", "predictive", "bracket1"};
+    return names;
+}
+inline const std::vector<std::string>& daemon_strategy_names() {
+    static const std::vector<std::string> names{"fixed", "paper", "predictive"};
+    return names;
+}
+bool is_strategy_name(const std::string& name);
+// The names joined by ", " (for messages that list what is allowed).
+std::string strategy_name_list(const std::vector<std::string>& names = strategy_names());
+
+// name: one of strategy_names(). Throws std::invalid_argument for an unknown name.
 std::unique_ptr<ExposureStrategy> make_strategy(const std::string& name, const CameraCapabilities& caps,
                                                 const StrategyLimits& limits,
                                                 const std::optional<SkyRadianceSummary>& previous, UtcTime now);
