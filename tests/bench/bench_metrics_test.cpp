@@ -82,7 +82,7 @@ TEST(BenchMetrics, SunConeIsExcludedFromSkyErrorButCountsInSunEnergy) {
     EXPECT_GT(m.ghi_err, 0.1);
 }
 
-TEST(BenchMetrics, IntegralsAreScoredAgainstTheSampledTruthWithTheSamplingApart) {
+TEST(BenchMetrics, IntegralsAreScoredAgainstTheScenesTruthWithTheSamplingApart) {
     const auto cal = grid(240, 160, 76.0);
     const auto truth = sky(cal, kSun);
     // A sampled truth 5% below the scene's, and a probe that is a perfect merge of it.
@@ -91,26 +91,33 @@ TEST(BenchMetrics, IntegralsAreScoredAgainstTheSampledTruthWithTheSamplingApart)
     const auto m = score_luminance(sampled, nullptr, truth, sampled, cal, kSun);
     ASSERT_TRUE(m.sun_energy_err.has_value());
     ASSERT_TRUE(m.sun_sampling_err.has_value());
-    EXPECT_NEAR(*m.sun_energy_err, 0.0, 1e-6) << "the merge costs nothing";
+    ASSERT_TRUE(m.sun_merge_err.has_value());
+    EXPECT_NEAR(*m.sun_energy_err, 0.05, 1e-6) << "against the scene: the sampling's deficit is the error";
     EXPECT_NEAR(*m.sun_sampling_err, -0.05, 1e-6) << "signed: the sampled sun holds less";
+    EXPECT_NEAR(*m.sun_merge_err, 0.0, 1e-6) << "the merge costs nothing";
     EXPECT_NEAR(m.sun_energy_sampled_lux, 0.95 * m.sun_energy_truth_lux, 1e-6 * m.sun_energy_truth_lux);
     EXPECT_NEAR(m.ghi_sampled_lux, 0.95 * m.ghi_truth_lux, 1e-6 * m.ghi_truth_lux);
-    // GHI holds the sun, so it is scored the same way; the per-pixel sky error stays against the scene.
-    EXPECT_NEAR(m.ghi_err, 0.0, 1e-6);
+    // GHI is scored the same way, and so is the per-pixel sky error.
+    EXPECT_NEAR(m.ghi_err, 0.05, 1e-6);
+    ASSERT_TRUE(m.ghi_merge_err.has_value());
+    EXPECT_NEAR(*m.ghi_merge_err, 0.0, 1e-6);
     ASSERT_TRUE(m.ghi_sampling_err.has_value());
     EXPECT_NEAR(*m.ghi_sampling_err, -0.05, 1e-6);
     EXPECT_NEAR(m.sky_rel_rms, 0.05, 1e-12);
     ASSERT_TRUE(m.sky_sampling_rel_rms.has_value()) << "the floor a perfect merge reaches";
     EXPECT_NEAR(*m.sky_sampling_rel_rms, 0.05, 1e-12);
-    // The scene's truth itself, scored as a probe: the sampled truth's deficit is now its error.
+    // The scene's truth itself, scored as a probe: no error, and the merge figure is the sampling's.
     const auto t = score_luminance(truth, nullptr, truth, sampled, cal, kSun);
-    EXPECT_NEAR(*t.sun_energy_err, 1.0 / 0.95 - 1.0, 1e-6);
+    EXPECT_NEAR(*t.sun_energy_err, 0.0, 1e-6);
+    EXPECT_NEAR(*t.sun_merge_err, 1.0 / 0.95 - 1.0, 1e-6);
     // Without a sampled truth the sun is scored against the scene's, and there is no sampling column.
     const auto plain = score_luminance(sampled, nullptr, truth, cal, kSun);
     EXPECT_NEAR(*plain.sun_energy_err, 0.05, 1e-6);
     EXPECT_FALSE(plain.sun_sampling_err.has_value());
     EXPECT_NEAR(plain.ghi_err, 0.05, 1e-6);
     EXPECT_FALSE(plain.ghi_sampling_err.has_value());
+    EXPECT_FALSE(plain.sun_merge_err.has_value());
+    EXPECT_FALSE(plain.ghi_merge_err.has_value());
     EXPECT_FALSE(plain.sky_sampling_rel_rms.has_value());
     EXPECT_EQ(plain.sun_energy_sampled_lux, 0.0);
 }

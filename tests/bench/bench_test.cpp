@@ -159,7 +159,7 @@ TEST_F(BenchQuick, CsvMatchesJson) {
     }
 }
 
-TEST_F(BenchQuick, SunAndGhiAreScoredAgainstTheSampledTruthWithTheSamplingInItsOwnColumns) {
+TEST_F(BenchQuick, SunAndGhiAreScoredAgainstTheScenesTruthWithTheSamplingInItsOwnColumns) {
     ASSERT_EQ(run_->exit_code, 0) << run_->output;
     EXPECT_NE(run_->output.find("| sun energy err % | sun sampling err % | GHI err % | GHI sampling err % |"),
               std::string::npos)
@@ -182,13 +182,15 @@ TEST_F(BenchQuick, SunAndGhiAreScoredAgainstTheSampledTruthWithTheSamplingInItsO
         const double sampled = row["sun_energy_sampled_lux"].get<double>();
         const double truth = row["sun_energy_truth_lux"].get<double>();
         ASSERT_GT(sampled, 0.0);
-        EXPECT_NEAR(row["sun_energy_err"].get<double>(), std::abs(probe - sampled) / sampled, 1e-12);
+        EXPECT_NEAR(row["sun_energy_err"].get<double>(), std::abs(probe - truth) / truth, 1e-12);
+        EXPECT_NEAR(row["sun_merge_err"].get<double>(), std::abs(probe - sampled) / sampled, 1e-12);
         EXPECT_NEAR(row["sun_sampling_err"].get<double>(), (sampled - truth) / truth, 1e-12);
         const double ghi_probe = row["ghi_probe_lux"].get<double>();
         const double ghi_sampled = row["ghi_sampled_lux"].get<double>();
         const double ghi_truth = row["ghi_truth_lux"].get<double>();
         ASSERT_GT(ghi_sampled, 0.0);
-        EXPECT_NEAR(row["ghi_err"].get<double>(), std::abs(ghi_probe - ghi_sampled) / ghi_sampled, 1e-12);
+        EXPECT_NEAR(row["ghi_err"].get<double>(), std::abs(ghi_probe - ghi_truth) / ghi_truth, 1e-12);
+        EXPECT_NEAR(row["ghi_merge_err"].get<double>(), std::abs(ghi_probe - ghi_sampled) / ghi_sampled, 1e-12);
         EXPECT_NEAR(row["ghi_sampling_err"].get<double>(), (ghi_sampled - ghi_truth) / ghi_truth, 1e-12);
         if (row["scored_pixels"].get<long long>() > 0) {
             ASSERT_TRUE(row["sky_sampling_rel_rms"].is_number());
@@ -313,7 +315,7 @@ nlohmann::json last_json_line(const std::string& output) {
     return nlohmann::json::parse(last);
 }
 
-TEST(BenchFramesOut, EveryToolsSunIsScoredAgainstTheSampledTruthWrittenNextToTheTruth) {
+TEST(BenchFramesOut, EveryToolsSunIsDecomposedWithTheSampledTruthWrittenNextToTheTruth) {
     const ScratchDir scratch("skyprobe-bench-frames");
     const fs::path& dir = scratch.path();
     const fs::path out = dir / "clear_high_sun";
@@ -330,23 +332,25 @@ TEST(BenchFramesOut, EveryToolsSunIsScoredAgainstTheSampledTruthWrittenNextToThe
     }
     const std::string common = " --truth " + (out / "truth.exr").string() + " --calibration " +
                                (out / "calibration.json").string() + " --scene-json " + (out / "scene.json").string();
-    // The scene's truth scored as a tool's output: its sun differs from the sampled truth by exactly
-    // the sampling, and its sky is perfect.
+    // The scene's truth scored as a tool's output: no error against the scene; against the sampled
+    // truth it differs by exactly the sampling; its sky is perfect.
     const CliRun as_truth = run_skyprobe("bench --score " + (out / "truth.exr").string() + common, scratch.log());
     ASSERT_EQ(as_truth.exit_code, 0) << as_truth.output;
     const auto t = last_json_line(as_truth.output);
     const double sampling = t["sun_sampling_err"].get<double>();
     EXPECT_GT(std::abs(sampling), 0.01) << "a one-pixel disc at 600x400";
-    EXPECT_NEAR(t["sun_energy_err"].get<double>(), std::abs(sampling) / (1.0 + sampling), 1e-6);
+    EXPECT_LT(t["sun_energy_err"].get<double>(), 1e-6);
+    EXPECT_NEAR(t["sun_merge_err"].get<double>(), std::abs(sampling) / (1.0 + sampling), 1e-6);
     const double ghi_sampling = t["ghi_sampling_err"].get<double>();
-    EXPECT_NEAR(t["ghi_err"].get<double>(), std::abs(ghi_sampling) / (1.0 + ghi_sampling), 1e-6);
+    EXPECT_LT(t["ghi_err"].get<double>(), 1e-6);
+    EXPECT_NEAR(t["ghi_merge_err"].get<double>(), std::abs(ghi_sampling) / (1.0 + ghi_sampling), 1e-6);
     EXPECT_LT(t["sky_rel_rms"].get<double>(), 1e-6);
     // The sampled truth scored as a tool's output: a perfect merge.
     const CliRun as_sampled =
         run_skyprobe("bench --score " + (out / "truth_sampled.exr").string() + common, scratch.log());
     ASSERT_EQ(as_sampled.exit_code, 0) << as_sampled.output;
-    EXPECT_LT(last_json_line(as_sampled.output)["sun_energy_err"].get<double>(), 1e-6);
-    EXPECT_LT(last_json_line(as_sampled.output)["ghi_err"].get<double>(), 1e-6);
+    EXPECT_LT(last_json_line(as_sampled.output)["sun_merge_err"].get<double>(), 1e-6);
+    EXPECT_LT(last_json_line(as_sampled.output)["ghi_merge_err"].get<double>(), 1e-6);
     // Our probe (its own grid, with its validity): the same sampled truth, so the same sampling figure.
     std::string frames;
     for (const auto& f : fs::directory_iterator(out / "frames")) frames += " " + f.path().string();

@@ -354,10 +354,10 @@ TEST(EndToEnd, SunEnergyWithTheSunMovingOnThePaperRigMatchesTheSunReferenceTime)
         << "probe " << got.luminance_lx << " lx, truth " << want.luminance_lx << " lx";
 }
 
-TEST(EndToEnd, NoiseFreeProbeHasTheSampledTruthsSunAndTheSamplingDeficitIsApart) {
+TEST(EndToEnd, NoiseFreeProbesSunErrorDecomposesIntoSamplingAndMerge) {
     // At 600x400 the disc is about one pixel: against the scene's truth the probe's sun energy is off
     // by what sampling that pixel on one CFA colour costs, whatever the merge does. Against the truth
-    // sampled and developed like the probe (the bench's reference) only the merge's error is left.
+    // sampled and developed like the probe only the merge's error is left.
     CaptureSetup setup;
     setup.freeze_scene = true;
     const ProbeRun run = capture({"2026-06-21T19:50:00Z"}, setup);
@@ -372,11 +372,13 @@ TEST(EndToEnd, NoiseFreeProbeHasTheSampledTruthsSunAndTheSamplingDeficitIsApart)
         bench::score_luminance(bench::probe_luminance(p), &p.validity, scene, sampled, grid, apparent_sun(p.metadata));
     ASSERT_TRUE(m.sun_energy_err.has_value());
     ASSERT_TRUE(m.sun_sampling_err.has_value());
+    ASSERT_TRUE(m.sun_merge_err.has_value());
     EXPECT_FALSE(m.sun_energy_lower_bound);
-    EXPECT_LT(*m.sun_energy_err, 0.005) << "the merge's own error";
+    EXPECT_LT(*m.sun_merge_err, 0.005) << "the merge's own error";
     EXPECT_GT(std::abs(*m.sun_sampling_err), 0.01) << "a one-pixel disc on a Bayer sensor";
     // Against the scene's truth the error is the two combined.
     const double against_scene = m.sun_energy_probe_lux / m.sun_energy_truth_lux - 1.0;
+    EXPECT_NEAR(*m.sun_energy_err, std::abs(against_scene), 1e-9);
     EXPECT_GT(std::abs(against_scene), 0.01);
     EXPECT_NEAR(against_scene, *m.sun_sampling_err, 0.005);
 }

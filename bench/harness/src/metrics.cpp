@@ -259,23 +259,23 @@ SkyMetrics score(const std::vector<double>& probe_in, const std::vector<std::uin
     m.sun_energy_probe_lux = sun_p.luminance_lx;
     m.sun_energy_truth_lux = sun_energy(truth_grid, cal, sun, options.circumsolar_deg).luminance_lx;
     m.sun_energy_lower_bound = sun_p.lower_bound;
-    // The reference the probe is scored against for the integrals: the sampled truth when there is one
-    // (a perfect merge's), else the scene's. Its difference from the scene's is reported apart.
-    double ghi_reference_lux = m.ghi_truth_lux, sun_reference_lux = m.sun_energy_truth_lux;
+    // Every error is against the scene's truth. With a sampled truth (a perfect merge's) the figure is
+    // also decomposed: the sampling's own cost, and the probe against the sampled truth.
+    m.ghi_err = m.ghi_truth_lux > 0.0 ? relative_difference(m.ghi_probe_lux, m.ghi_truth_lux) : 0.0;
+    // Below the horizon (twilight) the cone holds no truth energy: the error is undefined, not zero.
+    if (m.sun_energy_truth_lux > 0.0) m.sun_energy_err = relative_difference(m.sun_energy_probe_lux, m.sun_energy_truth_lux);
     if (sampled) {
         const Probe sampled_grid = as_probe(*sampled, truth_codes, cal);
         m.ghi_sampled_lux = global_horizontal_illuminance(sampled_grid, cal).luminance_lx;
         m.sun_energy_sampled_lux = sun_energy(sampled_grid, cal, sun, options.circumsolar_deg).luminance_lx;
-        ghi_reference_lux = m.ghi_sampled_lux;
-        sun_reference_lux = m.sun_energy_sampled_lux;
         if (m.ghi_truth_lux > 0.0) m.ghi_sampling_err = (m.ghi_sampled_lux - m.ghi_truth_lux) / m.ghi_truth_lux;
-        if (m.sun_energy_truth_lux > 0.0)
+        if (m.ghi_sampled_lux > 0.0) m.ghi_merge_err = relative_difference(m.ghi_probe_lux, m.ghi_sampled_lux);
+        if (m.sun_energy_truth_lux > 0.0) {
             m.sun_sampling_err = (m.sun_energy_sampled_lux - m.sun_energy_truth_lux) / m.sun_energy_truth_lux;
+            if (m.sun_energy_sampled_lux > 0.0)
+                m.sun_merge_err = relative_difference(m.sun_energy_probe_lux, m.sun_energy_sampled_lux);
+        }
     }
-    m.ghi_err = ghi_reference_lux > 0.0 ? relative_difference(m.ghi_probe_lux, ghi_reference_lux) : 0.0;
-    // Below the horizon (twilight) the cone holds no truth energy: the error is undefined, not zero.
-    if (m.sun_energy_truth_lux > 0.0 && sun_reference_lux > 0.0)
-        m.sun_energy_err = relative_difference(m.sun_energy_probe_lux, sun_reference_lux);
     return m;
 }
 

@@ -31,17 +31,20 @@ struct SkyMetrics {
     // truth, or no valid sky sample.
     std::optional<double> sky_sampling_rel_rms;
     // Integrals (hdr/integrals.hpp) over every scored sky pixel, flagged ones included:
-    // |E_probe - E_sampled| / E_sampled over the disc + 5 deg, against the CFA-sampled truth
-    // (developed_truth) when the score has one, else against the scene's truth: what the merge and the
-    // strategy cost. Empty: no sun above the horizon.
+    // |E_probe - E_truth| / E_truth over the disc + 5 deg, against the scene's truth: what a user's
+    // instrument would see. Empty: no sun above the horizon.
     std::optional<double> sun_energy_err;
+    // The decomposition beside it, when the score has a CFA-sampled truth (developed_truth):
+    // |E_probe - E_sampled| / E_sampled, what the merge and the strategy cost on their own.
+    std::optional<double> sun_merge_err;
     // (E_sampled - E_truth) / E_truth, signed: what a disc this small costs on a Bayer sensor at this
     // size, common to every strategy and tool (negative: the sampled disc holds less than the scene's).
     // Empty: no sampled truth, or no sun.
     std::optional<double> sun_sampling_err;
-    // |GHI_probe - GHI_ref| / GHI_ref, the reference being the CFA-sampled truth when the score has one
-    // (the sun is a large part of GHI, and its disc's sampling with it), else the scene's truth.
+    // |GHI_probe - GHI_truth| / GHI_truth, against the scene's truth.
     double ghi_err = 0.0;
+    // |GHI_probe - GHI_sampled| / GHI_sampled, as sun_merge_err. Empty: no sampled truth.
+    std::optional<double> ghi_merge_err;
     // (GHI_sampled - GHI_truth) / GHI_truth, signed, as sun_sampling_err. Empty: no sampled truth.
     std::optional<double> ghi_sampling_err;
     bool ghi_lower_bound = false;  // a pixel in it was saturated in every frame
@@ -93,11 +96,10 @@ SkyMetrics score_luminance(const std::vector<double>& probe_cd_m2, const std::ve
                            const std::vector<double>& truth_cd_m2, const Calibration& grid_calibration,
                            const SkyDirection& sun, const ScoreOptions& options = {});
 
-// As above, with the integrals scored against `sampled_truth_cd_m2` (developed_truth's luminance on
-// the same grid, composed like the truth): sun_energy_err and ghi_err are the probe against it,
-// sun_sampling_err and ghi_sampling_err it against the scene's truth. The per-pixel sky error stays
-// against the scene's truth (outside the sun's 5 deg the sampled truth differs from it only at sharp
-// cloud edges, by far less than any probe's sky error).
+// As above, and decomposed with `sampled_truth_cd_m2` (developed_truth's luminance on the same grid,
+// composed like the truth): sun_merge_err and ghi_merge_err are the probe against it,
+// sun_sampling_err and ghi_sampling_err it against the scene's truth. Every error itself stays
+// against the scene's truth.
 SkyMetrics score_luminance(const std::vector<double>& probe_cd_m2, const std::vector<std::uint8_t>* validity,
                            const std::vector<double>& truth_cd_m2, const std::vector<double>& sampled_truth_cd_m2,
                            const Calibration& grid_calibration, const SkyDirection& sun,
