@@ -101,7 +101,7 @@ int main(int argc, char** argv) {
         if (auto file = opts->get("--config")) service_options.config_file = *file;
         skyprobe::daemon::Service service(std::move(service_options));
         service.start();
-        spdlog::info("event=open_in_browser url={}/api/v1/status", service.base_url());
+        spdlog::info("event=open_in_browser url={}/", service.base_url());
         while (true) {
             const int sig = signals->wait(std::chrono::milliseconds(1000));
             if (sig == SIGHUP) {

@@ -208,6 +208,37 @@ TEST(DaemonProcess, RunsOnDefaultsAndTheSimulatorWithoutAConfig) {
     EXPECT_EQ(d.wait_exit(5s).value_or(-1), 0);
 }
 
+// The first five minutes: skyprobed with no config at all, at whatever hour the test runs, serves
+// the dashboard at once and has a probe of a daylit simulated sky within two minutes.
+TEST(DaemonProcess, AFirstRunAtAnyHourShowsADaylitProbeWithinTwoMinutes) {
+    TempDir dir("first-run");
+    Daemon d({"--data-dir", (dir.path / "data").string(), "--listen", "127.0.0.1:0"}, dir.path / "run.log");
+    ASSERT_TRUE(wait_for([&] { return d.log().find("event=open_in_browser url=http://127.0.0.1:") != std::string::npos; }, 20s))
+        << d.log();
+    httplib::Client client("127.0.0.1", *d.port());
+    client.set_read_timeout(10, 0);
+    const auto page = client.Get("/");
+    ASSERT_TRUE(page);
+    EXPECT_EQ(page->status, 200);
+    EXPECT_NE(page->body.find("<title>skyprobe</title>"), std::string::npos);
+    bool probe = false;
+    ASSERT_TRUE(wait_for(
+        [&] {
+            const auto r = client.Get("/api/v1/probes/latest");
+            probe = r && r->status == 200;
+            return probe;
+        },
+        120s, 1s))
+        << d.log();
+    const json latest = json::parse(client.Get("/api/v1/probes/latest")->body);
+    EXPECT_GE(latest["sun"]["elevation_deg"].get<double>(), kSimulatedDaylightElevation_deg - 1.0);
+    const json status = json::parse(client.Get("/api/v1/status")->body);
+    // Simulated unless the real sun happened to be up at the default site (0°N 0°E) already.
+    EXPECT_EQ(status["clock"]["description"], status["clock"]["simulated"].get<bool>() ? "simulated clock" : "real clock");
+    d.signal(SIGTERM);
+    EXPECT_EQ(d.wait_exit(10s).value_or(-1), 0);
+}
+
 // ENOSPC at the storage seam: the service degrades (status says disk_full), records failed
 // attempts, keeps running, and recovers by itself when space returns.
 class FillableDisk final : public StorageIo {
