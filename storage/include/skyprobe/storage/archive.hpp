@@ -19,6 +19,7 @@
 #include "skyprobe/storage/catalog.hpp"
 #include "skyprobe/storage/io.hpp"
 #include "skyprobe/storage/paths.hpp"
+#include "skyprobe/storage/preview.hpp"
 
 namespace skyprobe {
 
@@ -139,9 +140,5 @@ private:
     bool last_store_full_ = false;  // the last store failed for lack of space
     int lock_fd_ = -1;
 };
-
-// A small sRGB preview: luminance-preserving Reinhard tone map of cd/m² scaled to the probe's
-// log-average luminance, `width_px` wide (aspect kept), validity outside_image drawn black.
-std::vector<unsigned char> encode_preview_jpeg(const Probe& probe, int width_px, int quality);
 
 }  // namespace skyprobe
