@@ -30,6 +30,7 @@ pkg_check_modules(ERFA REQUIRED IMPORTED_TARGET erfa)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 # cpp-httplib ships a header and a shared library, but no CMake package.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+pkg_check_modules(MOSQUITTO REQUIRED IMPORTED_TARGET libmosquitto)
 
 # Our own code is held to -Wall -Wextra -Werror; third-party headers come in as SYSTEM.
 add_library(skyprobe_warnings INTERFACE)

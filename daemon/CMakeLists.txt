@@ -2,10 +2,19 @@
 # in-process; skyprobed's main only wires them together.
 file(GLOB SKYPROBE_DAEMON_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 if(SKYPROBE_DAEMON_SOURCES)
-  add_library(skyprobe_daemon_core STATIC ${SKYPROBE_DAEMON_SOURCES})
+  # The dashboard (web/) is compiled in: GET / works with no files beside the binary.
+  set(SKYPROBE_WEB_FILES index.html app.css app.js)
+  list(TRANSFORM SKYPROBE_WEB_FILES PREPEND ${PROJECT_SOURCE_DIR}/web/ OUTPUT_VARIABLE SKYPROBE_WEB_PATHS)
+  set(SKYPROBE_WEB_SOURCE ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp)
+  add_custom_command(OUTPUT ${SKYPROBE_WEB_SOURCE}
+    COMMAND ${CMAKE_COMMAND} -DWEB_DIR=${PROJECT_SOURCE_DIR}/web -DOUTPUT=${SKYPROBE_WEB_SOURCE}
+      "-DFILES=${SKYPROBE_WEB_FILES}" -P ${PROJECT_SOURCE_DIR}/cmake/EmbedWebAssets.cmake
+    DEPENDS ${SKYPROBE_WEB_PATHS} ${PROJECT_SOURCE_DIR}/cmake/EmbedWebAssets.cmake
+    COMMENT "Embedding the dashboard (web/)" VERBATIM)
+  add_library(skyprobe_daemon_core STATIC ${SKYPROBE_DAEMON_SOURCES} ${SKYPROBE_WEB_SOURCE})
   target_include_directories(skyprobe_daemon_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
   target_link_libraries(skyprobe_daemon_core PUBLIC skyprobe_storage skyprobe_hdr skyprobe_capture skyprobe_config
-    PRIVATE skyprobe_warnings PkgConfig::HTTPLIB PkgConfig::SYSTEMD)
+    PRIVATE skyprobe_warnings PkgConfig::HTTPLIB PkgConfig::SYSTEMD PkgConfig::OIIO PkgConfig::MOSQUITTO)
   # skyprobed parses its options with the CLI's strict shared parser (tools/skyprobe/options.*).
   add_executable(skyprobed main.cpp ${PROJECT_SOURCE_DIR}/tools/skyprobe/options.cpp)
   target_include_directories(skyprobed PRIVATE ${PROJECT_SOURCE_DIR}/tools)

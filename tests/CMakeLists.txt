@@ -29,7 +29,7 @@ skyprobe_test_area(config skyprobe_config)
 skyprobe_test_area(capture skyprobe_capture PkgConfig::OIIO)
 skyprobe_test_area(hdr skyprobe_hdr PkgConfig::OIIO PkgConfig::OPENEXR)
 skyprobe_test_area(storage skyprobe_storage SQLite::SQLite3 PkgConfig::OIIO)
-skyprobe_test_area(daemon skyprobe_daemon_core PkgConfig::HTTPLIB PkgConfig::OIIO)
+skyprobe_test_area(daemon skyprobe_daemon_core PkgConfig::HTTPLIB PkgConfig::OIIO PkgConfig::MOSQUITTO)
 if(TARGET test_daemon)
   # The process tests run skyprobed; the install test installs it and the CLI.
   add_dependencies(test_daemon skyprobed skyprobe)

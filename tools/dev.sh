@@ -13,8 +13,8 @@ packages=(
   build-essential cmake ninja-build pkg-config git
   libgphoto2-dev libusb-1.0-0-dev libopenimageio-dev libopenexr-dev libraw-dev libtiff-dev
   libspdlog-dev nlohmann-json3-dev libcpp-httplib-dev libsqlite3-dev liberfa-dev libsystemd-dev
-  libssl-dev zlib1g-dev libgtest-dev libgmock-dev libbenchmark-dev
-  gphoto2 dcraw systemd openimageio-tools sqlite3
+  libssl-dev zlib1g-dev libgtest-dev libgmock-dev libbenchmark-dev libmosquitto-dev
+  gphoto2 dcraw systemd openimageio-tools sqlite3 mosquitto chromium
 )
 
 as_root() {
@@ -45,6 +45,7 @@ case "${1:-}" in
     cmake --build build -j "$(nproc)"
     mkdir -p out/data
     shift
+    echo "dev.sh: the dashboard will be at http://127.0.0.1:8080/ (the daemon's log follows)"
     exec ./build/daemon/skyprobed --data-dir out/data --listen 127.0.0.1:8080 "$@"
     ;;
   test)

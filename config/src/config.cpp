@@ -97,6 +97,13 @@ public:
         optional_value(key, out, [&](Int& value) { integer(key, value); });
     }
 
+    void boolean(const std::string& key, bool& out) {
+        const json* v = take(key);
+        if (v == nullptr) return;
+        if (!v->is_boolean()) return wrong_type(key, *v, "true or false");
+        out = v->get<bool>();
+    }
+
     void string(const std::string& key, std::string& out) {
         const json* v = take(key);
         if (v == nullptr) return;
@@ -275,6 +282,48 @@ void read_storage(ObjectReader r, StorageConfig& s) {
     r.finish();
 }
 
+std::optional<std::filesystem::path> optional_path(ObjectReader& r, const std::string& key) {
+    std::optional<std::string> text;
+    r.optional_string(key, text);
+    if (!text) return std::nullopt;
+    return std::filesystem::path(*text);
+}
+
+// An absent or null block leaves `out` empty (no MQTT).
+void read_mqtt(ObjectReader& root, std::optional<MqttConfig>& out) {
+    if (root.is_null("mqtt") || !root.present("mqtt")) {
+        root.child("mqtt");  // allowed, absent
+        out.reset();
+        return;
+    }
+    ObjectReader r = root.child("mqtt");
+    MqttConfig m;
+    r.require("host");
+    r.string("host", m.host);
+    r.integer("port", m.port);
+    r.string("base_topic", m.base_topic);
+    r.boolean("home_assistant_discovery", m.home_assistant_discovery);
+    r.optional_string("username", m.username);
+    m.password_file = optional_path(r, "password_file");
+    if (r.is_null("tls") || !r.present("tls")) {
+        r.child("tls");  // allowed, absent: plain TCP
+    } else {
+        ObjectReader t = r.child("tls");
+        MqttTlsConfig tls;
+        t.require("ca_file");
+        std::string ca;
+        t.string("ca_file", ca);
+        tls.ca_file = ca;
+        tls.cert_file = optional_path(t, "cert_file");
+        tls.key_file = optional_path(t, "key_file");
+        t.finish();
+        m.tls = tls;
+        if (!r.present("port")) m.port = 8883;  // MQTT over TLS
+    }
+    r.finish();
+    out = m;
+}
+
 void read_document(const json& j, DaemonConfig& c, std::vector<ConfigProblem>& problems) {
     ObjectReader root(&j, "", problems);
     if (!j.is_object()) return;
@@ -292,6 +341,7 @@ void read_document(const json& j, DaemonConfig& c, std::vector<ConfigProblem>& p
     }
     read_clock(root.child("clock"), c.clock, problems);
     read_storage(root.child("storage"), c.storage);
+    read_mqtt(root, c.mqtt);
     {
         ObjectReader h = root.child("http");
         h.string("listen", c.http.listen);
@@ -512,6 +562,39 @@ bool is_known_time_zone(const std::string& name) {
     return in.gcount() == 4 && std::memcmp(magic, "TZif", 4) == 0;
 }
 
+namespace {
+
+void check_readable(Checker& check, const std::string& path, const std::filesystem::path& file) {
+    if (file.empty()) return check.add(path, "must be a file path, not empty");
+    std::ifstream in(file);
+    if (!in) check.add(path, "cannot read " + file.string() + ": " + std::strerror(errno));
+}
+
+void check_mqtt(Checker& check, const MqttConfig& m) {
+    if (m.host.empty() || !valid_host(m.host)) check.add("mqtt.host", "must be a host name or an IP address, not \"" + m.host + "\"");
+    check.range_int("mqtt.port", m.port, 1, 65535);
+    const std::string& base = m.base_topic;
+    if (base.empty() || base.front() == '/' || base.back() == '/' || base.find_first_of("+#") != std::string::npos ||
+        base.find('\0') != std::string::npos)
+        check.add("mqtt.base_topic", "must be a topic like \"skyprobe\" or \"roof/sky\": not empty, no leading or "
+                                     "trailing '/', no '+' or '#', not \"" + base + "\"");
+    if (m.username && m.username->empty()) check.add("mqtt.username", "must be null or a non-empty name");
+    if (m.password_file) {
+        if (!m.username) check.add("mqtt.password_file", "needs mqtt.username (a password alone is not sent)");
+        check_readable(check, "mqtt.password_file", *m.password_file);
+    }
+    if (m.tls) {
+        check_readable(check, "mqtt.tls.ca_file", m.tls->ca_file);
+        if (m.tls->cert_file.has_value() != m.tls->key_file.has_value())
+            check.add(m.tls->cert_file ? "mqtt.tls.key_file" : "mqtt.tls.cert_file",
+                      "cert_file and key_file go together (a client certificate and its key)");
+        if (m.tls->cert_file) check_readable(check, "mqtt.tls.cert_file", *m.tls->cert_file);
+        if (m.tls->key_file) check_readable(check, "mqtt.tls.key_file", *m.tls->key_file);
+    }
+}
+
+}  // namespace
+
 std::vector<ConfigProblem> validate_config(const DaemonConfig& c) {
     std::vector<ConfigProblem> problems;
     Checker check(problems);
@@ -588,6 +671,7 @@ std::vector<ConfigProblem> validate_config(const DaemonConfig& c) {
                                                 std::to_string(kMinTokenLength) +
                                                 " printable characters without spaces (a short token is guessable)");
     }
+    if (c.mqtt) check_mqtt(check, *c.mqtt);
     check.choice("logging.level", c.logging.level, kLogLevels);
     check.choice("logging.format", c.logging.format, kLogFormats);
     return problems;
@@ -641,6 +725,25 @@ DaemonConfig load_config(const std::filesystem::path& path) {
     return parse_config_text(text.str(), path.string());
 }
 
+namespace {
+
+nlohmann::json mqtt_json(const MqttConfig& m) {
+    using nlohmann::json;
+    auto path = [](const std::optional<std::filesystem::path>& p) { return p ? json(p->string()) : json(nullptr); };
+    json tls = nullptr;
+    if (m.tls)
+        tls = {{"ca_file", m.tls->ca_file.string()}, {"cert_file", path(m.tls->cert_file)}, {"key_file", path(m.tls->key_file)}};
+    return {{"host", m.host},
+            {"port", m.port},
+            {"base_topic", m.base_topic},
+            {"home_assistant_discovery", m.home_assistant_discovery},
+            {"username", m.username ? json(*m.username) : json(nullptr)},
+            {"password_file", path(m.password_file)},
+            {"tls", tls}};
+}
+
+}  // namespace
+
 nlohmann::json to_json(const DaemonConfig& c) {
     using nlohmann::json;
     auto optional_string = [](const auto& v) -> json { return v ? json(*v) : json(nullptr); };
@@ -685,6 +788,7 @@ nlohmann::json to_json(const DaemonConfig& c) {
           {"control_token", optional_string(c.http.control_token)},
           {"worker_nice", c.http.worker_nice},
           {"download_bytes_per_s", c.http.download_bytes_per_s}}},
+        {"mqtt", c.mqtt ? mqtt_json(*c.mqtt) : json(nullptr)},
         {"logging", {{"level", c.logging.level}, {"format", c.logging.format}}},
     };
     return j;

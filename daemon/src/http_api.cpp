@@ -22,6 +22,7 @@
 
 #include "skyprobe/capture/percent_encoding.hpp"
 #include "skyprobe/daemon/service.hpp"
+#include "http_dashboard.hpp"
 #include "skyprobe/storage/paths.hpp"
 
 namespace skyprobe::daemon {
@@ -163,12 +164,7 @@ private:
 constexpr std::size_t kMaxParamBytes = 256;
 constexpr std::size_t kStreamChunkBytes = 64 * 1024;
 
-// A client error with its HTTP status and a stable machine-readable code.
-struct ApiError {
-    int status;
-    std::string code;
-    std::string message;
-};
+}  // namespace
 
 // Strings in a body may carry a client's bytes (a path, a parameter value) that are not valid
 // UTF-8; they are sent with U+FFFD in their place, so serialising an answer never throws.
@@ -180,6 +176,8 @@ void send_json(httplib::Response& res, int status, const json& body) {
 void send_error(httplib::Response& res, const ApiError& e) {
     send_json(res, e.status, json{{"error", {{"code", e.code}, {"message", e.message}}}});
 }
+
+namespace {
 
 // The JSON body of an answer httplib itself gave a status (no route, a bad method, a limit).
 void send_error_page(const httplib::Request& req, httplib::Response& res) {
@@ -323,7 +321,12 @@ json status_json(const ServiceStatus& s, const Service& service) {
              {"backlog_waits", s.archive_queue.backlog_waits},
              {"abandoned", s.archive_queue.abandoned},
              {"last_write_s", s.archive_queue.last_write_s}}},
-           {"clock", {{"now", iso(s.clock_now)}, {"speed", s.clock_speed}}},
+           {"clock",
+            {{"now", iso(s.clock_now)},
+             {"speed", s.clock_speed},
+             {"simulated", s.clock_simulated},
+             {"offset_s", s.clock_offset_s},
+             {"description", s.clock_simulated ? "simulated clock" : "real clock"}}},
            {"uptime_s", s.uptime_s},
            {"consecutive_failures", s.consecutive_failures},
            {"last_error", s.last_error ? json{{"time", iso(s.last_error->time)}, {"message", s.last_error->message}}
@@ -352,6 +355,8 @@ UtcTime parse_time_param(const std::string& name, const std::string& text) {
     }
 }
 
+}  // namespace
+
 void check_params(const httplib::Request& req, const std::set<std::string>& allowed) {
     for (const auto& [key, value] : req.params) {
         if (!allowed.count(key)) {
@@ -370,6 +375,8 @@ void check_params(const httplib::Request& req, const std::set<std::string>& allo
         }
     }
 }
+
+namespace {
 
 // An open archive file, streamed with pread: HTTP threads never hold a lock while sending.
 struct OpenFile {
@@ -597,6 +604,7 @@ void HttpApi::install_routes() {
         spdlog::debug("event=http method={} path={} status={}", req.method, req.path, res.status);
     });
 
+    install_dashboard_routes(s, svc, [guarded](httplib::Server::Handler h) { return guarded(std::move(h)); });
     s.Get("/healthz", guarded([&svc](const httplib::Request& req, httplib::Response& res) {
               check_params(req, {});
               const auto st = svc.status();
@@ -668,7 +676,7 @@ void HttpApi::install_routes() {
               send_json(res, 200, body);
           }));
     s.Get(R"(/api/v1/probes/([^/]+))", guarded([&svc, throttle](const httplib::Request& req, httplib::Response& res) {
-              check_params(req, {});
+              check_params(req, {"size"});
               std::string name = req.matches[1];
               std::string ext;
               for (const char* e : {".exr", ".jpg"}) {
@@ -686,6 +694,9 @@ void HttpApi::install_routes() {
                   row = svc.catalog().by_id(id);
                   if (!row) throw ApiError{404, "unknown_probe", "no probe with id " + std::to_string(id)};
               }
+              if (req.has_param("size") && ext != ".jpg") {
+                  throw ApiError{400, "unknown_parameter", "size applies to the preview ({id}.jpg) only"};
+              }
               if (ext.empty()) {
                   if (name == "latest") row = svc.catalog().by_id(row->id);  // with frames
                   send_json(res, 200, probe_json(*row, true));
@@ -700,6 +711,7 @@ void HttpApi::install_routes() {
                              row->exr_sha256.empty() ? "exr-" + std::to_string(row->id) : row->exr_sha256, throttle);
               } else {
                   if (row->jpeg_path.empty()) throw ApiError{404, "no_preview", "this probe has no JPEG preview"};
+                  if (req.has_param("size")) return serve_thumbnail(req, res, svc, *row);
                   serve_file(
                       req, res, svc.archive(), row->jpeg_path, "image/jpeg", "",
                       "jpg-" + (row->exr_sha256.empty() ? std::to_string(row->id) : row->exr_sha256.substr(0, 32)),

@@ -136,6 +136,18 @@ std::string Metrics::render_prometheus(const Gauges& g) const {
     sample("skyprobe_http_connections_queued", "gauge", "Accepted connections waiting for an HTTP worker.",
            g.http_connections_queued);
     sample("skyprobe_http_workers_busy", "gauge", "HTTP workers serving a connection.", g.http_workers_busy);
+    if (g.mqtt_enabled) {
+        sample("skyprobe_mqtt_connected", "gauge", "1 while connected to the MQTT broker.", g.mqtt_connected ? 1 : 0);
+        sample("skyprobe_mqtt_queued_messages", "gauge", "MQTT messages waiting for the broker.", g.mqtt_queued);
+        sample("skyprobe_mqtt_published_total", "counter", "MQTT messages handed to the broker's connection.",
+               g.mqtt_published);
+        sample("skyprobe_mqtt_dropped_total", "counter",
+               "MQTT messages dropped from the full queue while the broker was away (the oldest first).",
+               g.mqtt_dropped);
+        sample("skyprobe_mqtt_connect_failures_total", "counter",
+               "MQTT connections refused, unreachable or lost (each retried after a doubling backoff).",
+               g.mqtt_connect_failures);
+    }
     sample("skyprobe_uptime_seconds", "gauge", "Seconds since the daemon started (real time).", g.uptime_s);
     sample("skyprobe_disk_free_bytes", "gauge", "Free bytes on the data directory's file system.", g.disk_free_bytes);
     sample("skyprobe_archive_bytes", "gauge", "Bytes of probes, previews and raws in the catalog.", g.archive_bytes);

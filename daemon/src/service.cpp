@@ -1,11 +1,14 @@
 #include "skyprobe/daemon/service.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <sstream>
 
 #include <spdlog/spdlog.h>
 
 #include "skyprobe/daemon/http_api.hpp"
+#include "skyprobe/daemon/mqtt_reports.hpp"
+#include "skyprobe/hdr/integrals.hpp"
 #include "skyprobe/hdr/pipeline.hpp"
 
 namespace skyprobe::daemon {
@@ -96,6 +99,7 @@ std::vector<std::string> restart_only_changes(const DaemonConfig& a, const Daemo
     if (a.calibration_file != b.calibration_file) keys.push_back("calibration_file");
     if (a.clock.speed != b.clock.speed || a.clock.start != b.clock.start) keys.push_back("clock");
     if (a.site.time_zone != b.site.time_zone) keys.push_back("site.time_zone");
+    if (to_json(a)["mqtt"] != to_json(b)["mqtt"]) keys.push_back("mqtt");
     return keys;
 }
 
@@ -144,6 +148,11 @@ void Service::start() {
             "event=camera_simulated note=\"no camera configured: running on the simulated sky camera; "
             "probes are marked simulated in the status, EXR headers and catalog\"");
     }
+    if (config_.camera.simulated() && !config_.clock.start) {
+        spdlog::info("event=clock_simulated now={} note=\"simulated clock: no clock.start given, so the simulator "
+                     "starts at the site's next daylight (sun {} deg up) and runs from there\"",
+                     format_iso8601_utc(clock_->now()), kSimulatedDaylightElevation_deg);
+    }
     if (clock_->real_seconds_per_clock_second() != 1.0) {
         spdlog::info("event=clock_accelerated now={} real_seconds_per_clock_second={}",
                      format_iso8601_utc(clock_->now()), clock_->real_seconds_per_clock_second());
@@ -172,7 +181,14 @@ void Service::start() {
         http.download_bytes_per_s = config_.http.download_bytes_per_s;
         http_ = std::make_unique<HttpApi>(*this, http);
         http_->start();
-        spdlog::info("event=http_listening url={}/api/v1/status", base_url());
+        spdlog::info("event=http_listening url={}/ note=\"the dashboard; the API is under /api/v1\"", base_url());
+    }
+    if (config_.mqtt) {
+        // Discovery is sent again on every connection: a broker restarted without persistence
+        // forgets retained messages.
+        mqtt_ = std::make_unique<MqttPublisher>(*config_.mqtt,
+                                                [](MqttPublisher& m) { publish_home_assistant_discovery(m); });
+        publish_mqtt_state();
     }
     loop_alive_ = true;
     thread_ = std::thread([this] { loop(); });
@@ -197,6 +213,7 @@ void Service::stop() {
         http_->stop();
         http_.reset();
     }
+    mqtt_.reset();  // after the writer: the last probe's messages are queued; the thread says offline
     spdlog::info("event=service_stopped");
 }
 
@@ -236,6 +253,7 @@ bool Service::apply_config(const DaemonConfig& incoming) {
     next.calibration_file = config_.calibration_file;
     next.clock = config_.clock;
     next.site.time_zone = config_.site.time_zone;
+    next.mqtt = config_.mqtt;
     const auto last = scheduler_.last_slot();
     scheduler_ = Scheduler(schedule_options(next, *clock_));
     if (last) scheduler_.mark_done(*last);
@@ -329,6 +347,9 @@ ServiceStatus Service::status() const {
     s.clock_now = clock_->now();
     const double real_per_clock = clock_->real_seconds_per_clock_second();
     s.clock_speed = real_per_clock > 0.0 ? 1.0 / real_per_clock : 0.0;
+    s.clock_offset_s = duration_to_seconds(s.clock_now - make_system_clock()->now());
+    // A second of slack: the two readings are taken one after the other.
+    s.clock_simulated = s.camera.simulated && (s.clock_speed != 1.0 || std::abs(s.clock_offset_s) > 1.0);
     s.uptime_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_real_).count();
     s.started_at = clock_->now() - seconds_to_duration(s.uptime_s / (real_per_clock > 0.0 ? real_per_clock : 1.0));
     s.loop_alive = loop_alive_;
@@ -364,6 +385,15 @@ Metrics::Gauges Service::gauges() const {
         g.http_workers_busy = http.busy;
         g.http_connections_shed = http.shed;
     }
+    if (mqtt_) {
+        const MqttStats m = mqtt_->stats();
+        g.mqtt_enabled = true;
+        g.mqtt_connected = m.connected;
+        g.mqtt_queued = m.queued;
+        g.mqtt_published = m.published;
+        g.mqtt_dropped = m.dropped;
+        g.mqtt_connect_failures = m.connect_failures;
+    }
     return g;
 }
 
@@ -386,7 +416,36 @@ void Service::set_state(ServiceState s, std::optional<UtcTime> until) {
     }
 }
 
-void Service::notify_status() const { notifier_.status(status().summary()); }
+void Service::notify_status() const {
+    notifier_.status(status().summary());
+    publish_mqtt_state();
+}
+
+std::optional<MqttStats> Service::mqtt_stats() const {
+    if (!mqtt_) return std::nullopt;
+    return mqtt_->stats();
+}
+
+void Service::publish_mqtt_state() const {
+    if (!mqtt_) return;
+    const ServiceStatus s = status();
+    publish_state(*mqtt_, {{"state", to_string(s.state)},
+                           {"summary", s.summary()},
+                           {"probes_today", s.probes_today},
+                           {"last_probe_id", s.last_probe ? nlohmann::json(s.last_probe->id) : nlohmann::json(nullptr)},
+                           {"simulated_clock", s.clock_simulated},
+                           {"time", format_iso8601_utc(s.clock_now)}});
+}
+
+std::optional<double> Service::probe_ghi_lx(const Probe& probe) const {
+    std::optional<Calibration> calibration;
+    {
+        std::lock_guard lock(mutex_);
+        calibration = calibration_;
+    }
+    if (!calibration) return std::nullopt;
+    return global_horizontal_illuminance(probe, *calibration).luminance_lx;
+}
 
 void Service::record_failure(FailureKind kind, const std::string& reason) {
     const UtcTime now = clock_->now();
@@ -768,6 +827,14 @@ void Service::on_probe_archived(const ArchiveJob& job, const StoreOutcome& outco
             metrics_.record_probe(static_cast<int>(job.probe.metadata.frames.size()),
                                   duration_to_seconds(committed - job.capture_started), job.camera_seconds,
                                   write_real_s);
+            try {
+                // On the writer thread, from the probe still in memory: the dashboard's view of it
+                // is ready before the status names it.
+                const ProbeView view = views_.remember(outcome.row->id, job.probe);
+                if (mqtt_) publish_probe(*mqtt_, *outcome.row, view.json, probe_ghi_lx(job.probe));
+            } catch (const std::exception& e) {
+                spdlog::warn("event=probe_view_failed id={} reason=\"{}\"", outcome.row->id, e.what());
+            }
             {
                 std::lock_guard lock(mutex_);
                 last_probe_ = outcome.row;

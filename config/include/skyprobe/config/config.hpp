@@ -85,6 +85,24 @@ struct HttpConfig {
     std::uint64_t download_bytes_per_s = 0;
 };
 
+// TLS to the broker: the CA that signs its certificate, and optionally this client's own pair.
+struct MqttTlsConfig {
+    std::filesystem::path ca_file;
+    std::optional<std::filesystem::path> cert_file;  // with key_file: a client certificate
+    std::optional<std::filesystem::path> key_file;
+};
+
+// Publishing each probe's summary and the daemon's state to an MQTT broker (optional).
+struct MqttConfig {
+    std::string host;
+    int port = 1883;
+    std::string base_topic = "skyprobe";  // topics are BASE/state, BASE/probe, BASE/sun_visible, ...
+    bool home_assistant_discovery = true;  // retained config messages under homeassistant/
+    std::optional<std::string> username;
+    std::optional<std::filesystem::path> password_file;  // its first line is the password
+    std::optional<MqttTlsConfig> tls;                     // empty: plain TCP
+};
+
 struct LoggingConfig {
     std::string level = "info";   // trace | debug | info | warn | error | critical | off
     std::string format = "text";  // text | json
@@ -98,6 +116,7 @@ struct DaemonConfig {
     ClockConfig clock;
     StorageConfig storage;
     HttpConfig http;
+    std::optional<MqttConfig> mqtt;  // empty: no MQTT
     LoggingConfig logging;
 };
 

@@ -61,6 +61,12 @@ public:
         std::uint64_t http_connections_queued = 0;
         std::uint64_t http_workers_busy = 0;
         std::uint64_t http_connections_shed = 0;
+        bool mqtt_enabled = false;  // an mqtt block is configured: the mqtt_* gauges below are its
+        bool mqtt_connected = false;
+        std::uint64_t mqtt_queued = 0;
+        std::uint64_t mqtt_published = 0;
+        std::uint64_t mqtt_dropped = 0;
+        std::uint64_t mqtt_connect_failures = 0;
     };
     std::string render_prometheus(const Gauges& gauges) const;
 

@@ -23,6 +23,8 @@
 #include "skyprobe/daemon/archive_writer.hpp"
 #include "skyprobe/daemon/http_api.hpp"
 #include "skyprobe/daemon/metrics.hpp"
+#include "skyprobe/daemon/mqtt_publisher.hpp"
+#include "skyprobe/daemon/probe_views.hpp"
 #include "skyprobe/daemon/scheduler.hpp"
 #include "skyprobe/daemon/systemd_notify.hpp"
 #include "skyprobe/daemon/time_zone.hpp"
@@ -57,8 +59,15 @@ struct CameraSetup {
 // Builds the configured camera (simulated for backend "sim"). May throw: the service retries later.
 using CameraFactory = std::function<CameraSetup(const DaemonConfig&, Clock&)>;
 CameraSetup make_configured_camera(const DaemonConfig& config, Clock& clock);
-// The system clock, or for the simulator an accelerated one when clock.speed/start ask for it.
+// The system clock for a real camera. For the simulator a clock at clock.speed from clock.start,
+// or when no clock.start is given, from next_simulated_daylight (the system clock when that is now
+// and the speed is 1).
 std::unique_ptr<Clock> make_configured_clock(const DaemonConfig& config);
+// The sun's elevation at which the simulator's clock starts when no clock.start is given.
+inline constexpr double kSimulatedDaylightElevation_deg = 10.0;
+// `now` when the sun is at least kSimulatedDaylightElevation_deg (or the schedule's threshold, if
+// higher) above the site's horizon, else the next time it climbs there.
+UtcTime next_simulated_daylight(const DaemonConfig& config, UtcTime now);
 
 struct ServiceOptions {
     DaemonConfig config;
@@ -111,6 +120,9 @@ struct ServiceStatus {
     std::uint64_t archive_bytes = 0;
     UtcTime clock_now{};
     double clock_speed = 1.0;
+    // The simulator's clock, not the real time (another start or speed): the status says so plainly.
+    bool clock_simulated = false;
+    double clock_offset_s = 0.0;  // clock_now minus the system's real time
     UtcTime started_at{};
     double uptime_s = 0.0;  // real seconds
     std::optional<LastError> last_error;
@@ -148,6 +160,8 @@ public:
     const TimeZone& time_zone() const;  // the site's
     Archive& archive() { return *archive_; }
     Catalog& catalog() { return archive_->catalog(); }
+    ProbeViews& views() { return views_; }
+    std::optional<MqttStats> mqtt_stats() const;  // empty without an mqtt block  // the dashboard's per-probe views, thumbnails, sky strips
     Metrics& metrics() { return metrics_; }
     Clock& clock() { return *clock_; }
     // The bound HTTP port (useful with port 0), 0 when not serving.
@@ -174,6 +188,9 @@ private:
     void refresh_storage_health();
     void maybe_enforce_retention(UtcTime now);
     void notify_status() const;
+    void publish_mqtt_state() const;  // BASE/state, when MQTT is configured
+    // The probe's global horizontal illuminance with the camera's calibration; empty without one.
+    std::optional<double> probe_ghi_lx(const Probe& probe) const;
     Metrics::Gauges gauges() const;
     friend class HttpApi;
 
@@ -185,6 +202,8 @@ private:
     std::unique_ptr<HttpApi> http_;
     SystemdNotifier notifier_;
     Metrics metrics_;
+    ProbeViews views_;
+    std::unique_ptr<MqttPublisher> mqtt_;  // set in start() when config.mqtt is; read-only afterwards
     TimeZone time_zone_;
     std::chrono::steady_clock::time_point started_real_;
 

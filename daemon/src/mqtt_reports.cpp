@@ -1,0 +1,78 @@
+#include "skyprobe/daemon/mqtt_reports.hpp"
+
+#include <algorithm>
+
+#include "skyprobe/capture/clock.hpp"
+
+namespace skyprobe::daemon {
+
+using nlohmann::json;
+
+namespace {
+
+std::string topic(const MqttPublisher& mqtt, const std::string& leaf) { return mqtt.config().base_topic + "/" + leaf; }
+
+// Home Assistant's object ids allow [a-zA-Z0-9_-]: the base topic with everything else as '_'.
+std::string node_id(const std::string& base_topic) {
+    std::string id = "skyprobe_" + base_topic;
+    std::replace_if(id.begin(), id.end(), [](char c) { return !std::isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '-'; },
+                    '_');
+    return id;
+}
+
+void publish_json(MqttPublisher& mqtt, const std::string& t, const json& body) {
+    mqtt.publish(t, body.dump(-1, ' ', false, json::error_handler_t::replace), true);
+}
+
+}  // namespace
+
+void publish_home_assistant_discovery(MqttPublisher& mqtt) {
+    if (!mqtt.config().home_assistant_discovery) return;
+    const std::string node = node_id(mqtt.config().base_topic);
+    const json device{{"identifiers", {node}}, {"name", "skyprobe " + mqtt.config().base_topic}, {"manufacturer", "skyprobe"},
+                      {"model", "all-sky HDR probe"}};
+    auto config = [&](const std::string& name, const std::string& object, const std::string& state_leaf,
+                      const std::string& value_template) {
+        return json{{"name", name},
+                    {"unique_id", node + "_" + object},
+                    {"object_id", node + "_" + object},
+                    {"state_topic", topic(mqtt, state_leaf)},
+                    {"value_template", value_template},
+                    {"availability_topic", topic(mqtt, "availability")},
+                    {"device", device}};
+    };
+    json ghi = config("Global horizontal illuminance", "ghi", "products", "{{ value_json.ghi_lx }}");
+    ghi["unit_of_measurement"] = "lx";
+    ghi["device_class"] = "illuminance";
+    ghi["state_class"] = "measurement";
+    publish_json(mqtt, "homeassistant/sensor/" + node + "/ghi/config", ghi);
+    json sun = config("Sun visible", "sun_visible", "products", "{{ 'ON' if value_json.sun_visible else 'OFF' }}");
+    sun["device_class"] = "light";
+    publish_json(mqtt, "homeassistant/binary_sensor/" + node + "/sun_visible/config", sun);
+    publish_json(mqtt, "homeassistant/sensor/" + node + "/state/config",
+                 config("State", "state", "state", "{{ value_json.state }}"));
+}
+
+void publish_state(MqttPublisher& mqtt, const json& state) { publish_json(mqtt, topic(mqtt, "state"), state); }
+
+void publish_probe(MqttPublisher& mqtt, const ProbeRow& row, const json& view, std::optional<double> ghi_lx) {
+    publish_json(mqtt, topic(mqtt, "probe"),
+                 {{"id", row.id},
+                  {"capture_start", format_iso8601_utc(row.capture_start)},
+                  {"frame_count", row.frame_count},
+                  {"flags", row.flags},
+                  {"simulated", row.simulated},
+                  {"sun", {{"azimuth_deg", row.sun_azimuth_deg}, {"elevation_deg", row.sun_elevation_deg}}},
+                  {"url", "/api/v1/probes/" + std::to_string(row.id)}});
+    const json& measured = view["sun"]["measured"];
+    publish_json(mqtt, topic(mqtt, "products"),
+                 {{"id", row.id},
+                  {"capture_start", format_iso8601_utc(row.capture_start)},
+                  {"ghi_lx", ghi_lx ? json(*ghi_lx) : json(nullptr)},
+                  {"sun_visible", measured.is_object()},
+                  {"sun_measured",
+                   measured.is_object() ? json{{"azimuth_deg", measured["azimuth_deg"]}, {"elevation_deg", measured["elevation_deg"]}}
+                                        : json(nullptr)}});
+}
+
+}  // namespace skyprobe::daemon
