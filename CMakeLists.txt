@@ -53,6 +53,7 @@ add_subdirectory(capture)
 add_subdirectory(tests/emulator)
 add_subdirectory(config)
 add_subdirectory(hdr)
+add_subdirectory(products)
 add_subdirectory(storage)
 add_subdirectory(daemon)
 
