@@ -4,7 +4,7 @@ file(GLOB SKYPROBE_DAEMON_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/
 if(SKYPROBE_DAEMON_SOURCES)
   add_library(skyprobe_daemon_core STATIC ${SKYPROBE_DAEMON_SOURCES})
   target_include_directories(skyprobe_daemon_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-  target_link_libraries(skyprobe_daemon_core PUBLIC skyprobe_storage skyprobe_hdr skyprobe_capture skyprobe_config
+  target_link_libraries(skyprobe_daemon_core PUBLIC skyprobe_storage skyprobe_products skyprobe_hdr skyprobe_capture skyprobe_config
     PRIVATE skyprobe_warnings PkgConfig::HTTPLIB PkgConfig::SYSTEMD)
   # skyprobed parses its options with the CLI's strict shared parser (tools/skyprobe/options.*).
   add_executable(skyprobed main.cpp ${PROJECT_SOURCE_DIR}/tools/skyprobe/options.cpp)

@@ -229,4 +229,8 @@ std::optional<UtcTime> next_sun_crossing(const Site& site, UtcTime from, double 
     return std::nullopt;
 }
 
+double kasten_young_air_mass(double zenith_deg) {
+    return 1.0 / (std::cos(zenith_deg / kDegPerRad) + 0.50572 * std::pow(96.07995 - zenith_deg, -1.6364));
+}
+
 }  // namespace skyprobe

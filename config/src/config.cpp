@@ -97,6 +97,17 @@ public:
         optional_value(key, out, [&](Int& value) { integer(key, value); });
     }
 
+    void optional_number(const std::string& key, std::optional<double>& out) {
+        optional_value(key, out, [&](double& value) { number(key, value); });
+    }
+
+    void boolean(const std::string& key, bool& out) {
+        const json* v = take(key);
+        if (v == nullptr) return;
+        if (!v->is_boolean()) return wrong_type(key, *v, "true or false");
+        out = v->get<bool>();
+    }
+
     void string(const std::string& key, std::string& out) {
         const json* v = take(key);
         if (v == nullptr) return;
@@ -299,6 +310,14 @@ void read_document(const json& j, DaemonConfig& c, std::vector<ConfigProblem>& p
         h.integer("worker_nice", c.http.worker_nice);
         h.integer("download_bytes_per_s", c.http.download_bytes_per_s);
         h.finish();
+    }
+    {
+        ObjectReader p = root.child("products");
+        p.optional_number("ground_albedo", c.products.ground_albedo);
+        p.number("sunshine_threshold_lx", c.products.sunshine_threshold_lx);
+        p.number("max_gap_s", c.products.max_gap_s);
+        p.boolean("backfill_at_start", c.products.backfill_at_start);
+        p.finish();
     }
     {
         ObjectReader l = root.child("logging");
@@ -575,6 +594,9 @@ std::vector<ConfigProblem> validate_config(const DaemonConfig& c) {
         check.add("http.listen", e.what());
     }
     check.range_int("http.worker_nice", c.http.worker_nice, 0, 19);
+    if (c.products.ground_albedo) check.range("products.ground_albedo", *c.products.ground_albedo, 0.0, 1.0);
+    check.range("products.sunshine_threshold_lx", c.products.sunshine_threshold_lx, 1.0, 200000.0, " lx");
+    check.range("products.max_gap_s", c.products.max_gap_s, 1.0, 86400.0, " s");
     // Below 64 KiB/s a single probe download would take an hour: surely a typo for a larger value.
     if (c.http.download_bytes_per_s != 0 && c.http.download_bytes_per_s < 65536) {
         check.add("http.download_bytes_per_s", "must be 0 (no cap) or at least 65536 bytes per second, got " +
@@ -685,6 +707,11 @@ nlohmann::json to_json(const DaemonConfig& c) {
           {"control_token", optional_string(c.http.control_token)},
           {"worker_nice", c.http.worker_nice},
           {"download_bytes_per_s", c.http.download_bytes_per_s}}},
+        {"products",
+         {{"ground_albedo", c.products.ground_albedo ? json(*c.products.ground_albedo) : json(nullptr)},
+          {"sunshine_threshold_lx", c.products.sunshine_threshold_lx},
+          {"max_gap_s", c.products.max_gap_s},
+          {"backfill_at_start", c.products.backfill_at_start}}},
         {"logging", {{"level", c.logging.level}, {"format", c.logging.format}}},
     };
     return j;

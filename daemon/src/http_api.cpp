@@ -23,6 +23,8 @@
 #include "skyprobe/capture/percent_encoding.hpp"
 #include "skyprobe/daemon/service.hpp"
 #include "skyprobe/storage/paths.hpp"
+#include "http_products.hpp"
+#include "http_support.hpp"
 
 namespace skyprobe::daemon {
 
@@ -160,26 +162,7 @@ private:
     std::condition_variable cond_;
 };
 
-constexpr std::size_t kMaxParamBytes = 256;
 constexpr std::size_t kStreamChunkBytes = 64 * 1024;
-
-// A client error with its HTTP status and a stable machine-readable code.
-struct ApiError {
-    int status;
-    std::string code;
-    std::string message;
-};
-
-// Strings in a body may carry a client's bytes (a path, a parameter value) that are not valid
-// UTF-8; they are sent with U+FFFD in their place, so serialising an answer never throws.
-void send_json(httplib::Response& res, int status, const json& body) {
-    res.status = status;
-    res.set_content(body.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");
-}
-
-void send_error(httplib::Response& res, const ApiError& e) {
-    send_json(res, e.status, json{{"error", {{"code", e.code}, {"message", e.message}}}});
-}
 
 // The JSON body of an answer httplib itself gave a status (no route, a bad method, a limit).
 void send_error_page(const httplib::Request& req, httplib::Response& res) {
@@ -331,17 +314,6 @@ json status_json(const ServiceStatus& s, const Service& service) {
     return j;
 }
 
-std::int64_t parse_id(const std::string& text) {
-    if (text.empty() || text.size() > 18 ||
-        !std::all_of(text.begin(), text.end(), [](char c) { return c >= '0' && c <= '9'; })) {
-        throw ApiError{400, "bad_id", "probe id '" + text.substr(0, 40) + "' is not a positive integer"};
-    }
-    std::int64_t id = 0;
-    std::from_chars(text.data(), text.data() + text.size(), id);
-    if (id <= 0) throw ApiError{400, "bad_id", "probe id must be positive"};
-    return id;
-}
-
 UtcTime parse_time_param(const std::string& name, const std::string& text) {
     if (text.size() > 40) throw ApiError{400, "bad_parameter", name + " is too long"};
     try {
@@ -349,25 +321,6 @@ UtcTime parse_time_param(const std::string& name, const std::string& text) {
     } catch (const std::exception& e) {
         throw ApiError{400, "bad_parameter",
                        name + ": '" + text + "' is not an ISO-8601 time with a zone (" + e.what() + ")"};
-    }
-}
-
-void check_params(const httplib::Request& req, const std::set<std::string>& allowed) {
-    for (const auto& [key, value] : req.params) {
-        if (!allowed.count(key)) {
-            std::string list;
-            for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
-            throw ApiError{400, "unknown_parameter",
-                           "unknown query parameter '" + key.substr(0, 40) +
-                               "' (allowed: " + (list.empty() ? "none" : list) + ")"};
-        }
-        if (value.size() > kMaxParamBytes) {
-            throw ApiError{400, "parameter_too_long",
-                           "query parameter '" + key + "' is longer than " + std::to_string(kMaxParamBytes) + " bytes"};
-        }
-        if (req.get_param_value_count(key) > 1) {
-            throw ApiError{400, "repeated_parameter", "query parameter '" + key + "' given more than once"};
-        }
     }
 }
 
@@ -529,23 +482,7 @@ void HttpApi::install_routes() {
     Service& svc = service_;
     const std::shared_ptr<DownloadThrottle> throttle = throttle_;
 
-    // Wraps a handler so every ApiError and exception becomes a JSON error with its status.
-    auto guarded = [](auto handler) {
-        return [handler](const httplib::Request& req, httplib::Response& res) {
-            try {
-                handler(req, res);
-            } catch (const ApiError& e) {
-                send_error(res, e);
-            } catch (const CursorError& e) {
-                send_error(res, {400, "bad_cursor", e.what()});
-            } catch (const std::invalid_argument& e) {
-                send_error(res, {400, "bad_request", e.what()});
-            } catch (const std::exception& e) {
-                spdlog::error("event=http_error path={} reason=\"{}\"", req.path, e.what());
-                send_error(res, {500, "internal", "internal error; see the daemon log"});
-            }
-        };
-    };
+    const auto guarded = [](auto handler) { return guard_api_errors(std::move(handler)); };
 
     const std::shared_ptr<ConnectionQueue> queue = queue_;
     s.set_pre_routing_handler([queue](const httplib::Request& req, httplib::Response& res) {
@@ -688,7 +625,9 @@ void HttpApi::install_routes() {
               }
               if (ext.empty()) {
                   if (name == "latest") row = svc.catalog().by_id(row->id);  // with frames
-                  send_json(res, 200, probe_json(*row, true));
+                  json body = probe_json(*row, true);
+                  body["products"] = probe_products_json(svc.catalog(), row->id);
+                  send_json(res, 200, body);
                   return;
               }
               if (row->status == ProbeStatus::missing) {
@@ -706,6 +645,8 @@ void HttpApi::install_routes() {
                       throttle);
               }
           }));
+
+    install_product_routes(s, svc);
 
     // Control: a bearer token from the config; refused outright when none is configured.
     auto control = [&svc, guarded](auto action) {

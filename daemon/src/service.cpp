@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include "skyprobe/daemon/http_api.hpp"
 #include "skyprobe/hdr/pipeline.hpp"
@@ -149,7 +150,7 @@ void Service::start() {
                      format_iso8601_utc(clock_->now()), clock_->real_seconds_per_clock_second());
     }
     archive_ = std::make_unique<Archive>(archive_options(options_));
-    writer_ = std::make_unique<ArchiveWriter>([this](const Probe& probe) { return archive_->try_store_probe(probe); },
+    writer_ = std::make_unique<ArchiveWriter>([this](Probe& probe) { return store_with_products(probe); },
                                               [this](const ArchiveJob& job, const StoreOutcome& outcome,
                                                      double write_s) { on_probe_archived(job, outcome, write_s); },
                                               *clock_, kArchiveMaxWaiting);
@@ -163,6 +164,7 @@ void Service::start() {
     }
     refresh_storage_health();
     ensure_camera();
+    if (config_.products.backfill_at_start) backfill_thread_ = std::thread([this] { run_backfill(); });
     if (options_.serve_http) {
         const auto address = parse_listen_address(config_.http.listen);
         HttpOptions http;
@@ -192,6 +194,8 @@ void Service::stop() {
     // Before joining the loop: a loop waiting for room in the archive queue is released (its
     // probe is abandoned), the probe being archived is finished, a waiting one within the budget.
     if (writer_) writer_->close(options_.archive_drain_budget);
+    backfill_stop_ = true;
+    if (backfill_thread_.joinable()) backfill_thread_.join();
     if (thread_.joinable()) thread_.join();
     if (http_) {
         http_->stop();
@@ -759,6 +763,34 @@ void Service::capture_once(std::optional<UtcTime> slot) {
                  format_iso8601_utc(capture_start), frames, result.capture_seconds, to_string(handoff),
                  handoff_s * 1e3);
     notify_status();
+}
+
+std::optional<Calibration> Service::calibration() const {
+    std::lock_guard lock(mutex_);
+    return calibration_;
+}
+
+StoreOutcome Service::store_with_products(Probe& probe) {
+    const std::optional<Calibration> calibration = this->calibration();
+    const ProductOptions options = product_options(config().products);
+    ComputedProducts computed;
+    computed.sun_apparent_elevation_deg = probe.metadata.sun.apparent_elevation_deg;
+    if (calibration) {
+        computed = writer_products_.compute(probe, *calibration, options);
+    } else {
+        computed.error = "no calibration to compute the products with";
+    }
+    if (computed.products) probe.metadata.products_json = nlohmann::json(*computed.products).dump();
+    StoreOutcome outcome = archive_->try_store_probe(probe);
+    if (outcome.status == StoreStatus::stored && outcome.row)
+        record_products(archive_->catalog(), outcome.row->id, computed, clock_->now());
+    return outcome;
+}
+
+void Service::run_backfill() {
+    // Old probes wait for CPU the capture loop and the HTTP threads do not need.
+    lower_current_thread_priority(19);
+    backfill_products(*archive_, calibration(), product_options(config().products), *clock_, backfill_stop_);
 }
 
 void Service::on_probe_archived(const ArchiveJob& job, const StoreOutcome& outcome, double write_real_s) {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cctype>
+#include <cstdio>
 #include <fstream>
 #include <iterator>
 #include <stdexcept>
@@ -306,6 +307,13 @@ std::chrono::year_month_day parse_date(const std::string& text) {
     const std::chrono::year_month_day ymd{std::chrono::year{y}, std::chrono::month{m}, std::chrono::day{d}};
     if (!ymd.ok()) throw std::invalid_argument("date '" + text + "' does not exist in the calendar");
     return ymd;
+}
+
+std::string format_date(std::chrono::year_month_day day) {
+    char buf[16];
+    std::snprintf(buf, sizeof buf, "%04d-%02u-%02u", static_cast<int>(day.year()), static_cast<unsigned>(day.month()),
+                  static_cast<unsigned>(day.day()));
+    return buf;
 }
 
 }  // namespace skyprobe::daemon

@@ -129,6 +129,7 @@ Imf::Header make_header(const Probe& p) {
                                   {"white_level_dn", m.planning->white_level_dn}}
                        .dump());
     }
+    if (!m.products_json.empty()) put_string(h, "skyprobe:products", m.products_json);
     h.insert("skyprobe:frameCount", Imf::IntAttribute(static_cast<int>(m.frames.size())));
     for (std::size_t k = 0; k < m.frames.size(); ++k) {
         const std::string prefix = "skyprobe:frame." + std::to_string(k) + ".";
@@ -217,6 +218,7 @@ ProbeMetadata metadata_from_header(const Imf::Header& h) {
         p.white_level_dn = j.value("white_level_dn", 0);
         m.planning = p;
     }
+    m.products_json = get_string(h, "skyprobe:products");
     const std::string frames = get_string(h, "skyprobe:frames");
     if (!frames.empty()) {
         for (const auto& f : nlohmann::json::parse(frames)) {

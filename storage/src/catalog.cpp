@@ -8,9 +8,13 @@
 #include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
+#include "sqlite_statement.hpp"
+
 namespace skyprobe {
 
 namespace {
+
+using namespace catalog_sql;
 
 // Migrations, applied in order, each in its own transaction together with the new user_version.
 // Never edit a released step: add a new one.
@@ -73,100 +77,45 @@ CREATE TABLE failures (
 CREATE INDEX failures_by_time ON failures (time_ns);
 CREATE INDEX frames_with_raws ON frames (raw_path) WHERE raw_path IS NOT NULL;
 )sql"},
-};
-
-std::int64_t to_ns(UtcTime t) { return t.time_since_epoch().count(); }
-UtcTime from_ns(std::int64_t ns) { return UtcTime(Duration(ns)); }
-
-class Statement {
-public:
-    Statement(sqlite3* db, const char* sql, const std::filesystem::path& path) : db_(db), path_(path) {
-        if (sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr) != SQLITE_OK) fail("preparing a statement");
-    }
-    ~Statement() { sqlite3_finalize(stmt_); }
-    Statement(const Statement&) = delete;
-    Statement& operator=(const Statement&) = delete;
-
-    Statement& bind(int i, std::int64_t v) {
-        check(sqlite3_bind_int64(stmt_, i, v));
-        return *this;
-    }
-    Statement& bind(int i, double v) {
-        check(sqlite3_bind_double(stmt_, i, v));
-        return *this;
-    }
-    Statement& bind(int i, const std::string& v) {
-        check(sqlite3_bind_text(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT));
-        return *this;
-    }
-    Statement& bind_null(int i) {
-        check(sqlite3_bind_null(stmt_, i));
-        return *this;
-    }
-    template <typename T>
-    Statement& bind_optional(int i, const std::optional<T>& v) {
-        return v ? bind(i, *v) : bind_null(i);
-    }
-
-    // True while there is a row.
-    bool step() {
-        const int rc = sqlite3_step(stmt_);
-        if (rc == SQLITE_ROW) return true;
-        if (rc == SQLITE_DONE) return false;
-        fail("running a statement");
-    }
-    void run() {
-        while (step()) {
-        }
-    }
-
-    std::int64_t int64(int col) const { return sqlite3_column_int64(stmt_, col); }
-    double real(int col) const { return sqlite3_column_double(stmt_, col); }
-    bool is_null(int col) const { return sqlite3_column_type(stmt_, col) == SQLITE_NULL; }
-    std::string text(int col) const {
-        const auto* p = sqlite3_column_text(stmt_, col);
-        return p ? std::string(reinterpret_cast<const char*>(p),
-                               static_cast<std::size_t>(sqlite3_column_bytes(stmt_, col)))
-                 : std::string();
-    }
-
-private:
-    void check(int rc) {
-        if (rc != SQLITE_OK) fail("binding a parameter");
-    }
-    [[noreturn]] void fail(const char* what) {
-        const int code = sqlite3_extended_errcode(db_);
-        const std::string message = "catalog " + path_.string() + ": " + what + ": " + sqlite3_errmsg(db_);
-        const int primary = code & 0xff;
-        if (primary == SQLITE_FULL) throw StorageFullError(message);
-        if (primary == SQLITE_CORRUPT || primary == SQLITE_NOTADB) throw CatalogCorruptError(message);
-        throw StorageError(message);
-    }
-    sqlite3* db_;
-    sqlite3_stmt* stmt_ = nullptr;
-    const std::filesystem::path& path_;
-};
-
-// BEGIN IMMEDIATE ... COMMIT, rolled back when an exception leaves the scope.
-class Transaction {
-public:
-    Transaction(sqlite3* db, const std::filesystem::path& path) : db_(db), path_(path) {
-        Statement(db_, "BEGIN IMMEDIATE", path_).run();
-    }
-    ~Transaction() {
-        if (!committed_) sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
-    }
-    Transaction(const Transaction&) = delete;
-    Transaction& operator=(const Transaction&) = delete;
-    void commit() {
-        Statement(db_, "COMMIT", path_).run();
-        committed_ = true;
-    }
-
-private:
-    sqlite3* db_;
-    const std::filesystem::path& path_;
-    bool committed_ = false;
+    // The sky products of each probe. Column names are the products' JSON paths, so the catalog, the
+    // JSON and the CSV name each figure alike. A NULL figure is not available (its reason in
+    // not_available, a JSON object by figure name); lower_bounds lists the figures that are lower
+    // bounds. products_json is the whole record in the products' one JSON form; error is set instead
+    // when they could not be computed.
+    {3, R"sql(
+CREATE TABLE products (
+    probe_id INTEGER PRIMARY KEY REFERENCES probes (id) ON DELETE CASCADE,
+    computed_at_ns INTEGER NOT NULL,
+    products_json TEXT CHECK (products_json IS NULL OR json_valid(products_json)),
+    error TEXT,
+    sun_apparent_elevation_deg REAL NOT NULL DEFAULT 0,
+    "illuminance.ghi_lx" REAL,
+    "illuminance.dhi_lx" REAL,
+    "illuminance.dni_lx" REAL,
+    "illuminance.dni_from_difference_lx" REAL,
+    "illuminance.dni_disagreement_fraction" REAL,
+    "illuminance.vertical_lx.N" REAL,
+    "illuminance.vertical_lx.E" REAL,
+    "illuminance.vertical_lx.S" REAL,
+    "illuminance.vertical_lx.W" REAL,
+    "sun.azimuth_deg" REAL,
+    "sun.elevation_deg" REAL,
+    "sun.illuminance_lx" REAL,
+    "sun.solid_angle_sr" REAL,
+    "sun.rgb.r" REAL,
+    "sun.rgb.g" REAL,
+    "sun.rgb.b" REAL,
+    "sun.ephemeris_offset_deg" REAL,
+    "sun.visible" INTEGER CHECK ("sun.visible" IS NULL OR "sun.visible" IN (0, 1)),
+    "sun.direct_share" REAL,
+    "sun.ephemeris_azimuth_deg" REAL,
+    "sun.ephemeris_elevation_deg" REAL,
+    "clouds.fraction" REAL,
+    lower_bounds TEXT NOT NULL DEFAULT '[]' CHECK (json_valid(lower_bounds)),
+    not_available TEXT NOT NULL DEFAULT '{}' CHECK (json_valid(not_available)),
+    CHECK ((products_json IS NULL) <> (error IS NULL))
+);
+)sql"},
 };
 
 constexpr const char* kProbeColumns =
@@ -575,6 +524,19 @@ void Catalog::delete_probe(std::int64_t id) {
     Statement s(db_, "DELETE FROM probes WHERE id = ?", path_);
     s.bind(1, id);
     s.run();
+}
+
+std::vector<ProbeRow> Catalog::probes_without_products(int limit) const {
+    std::lock_guard lock(mutex_);
+    Statement s(db_,
+                select_probes("WHERE status = 'ok' AND id NOT IN (SELECT probe_id FROM products WHERE products_json IS "
+                              "NOT NULL) ORDER BY capture_start_ns, id LIMIT ?")
+                    .c_str(),
+                path_);
+    s.bind(1, std::int64_t{limit});
+    std::vector<ProbeRow> out;
+    while (s.step()) out.push_back(read_probe(s));
+    return out;
 }
 
 std::vector<ProbeRow> Catalog::oldest_probes(int limit) const {

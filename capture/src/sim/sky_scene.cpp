@@ -49,10 +49,6 @@ PresetParameters preset_parameters(WeatherPreset p) {
     throw std::logic_error("unknown weather preset");
 }
 
-double kasten_young_air_mass(double zenith_deg) {
-    return 1.0 / (std::cos(zenith_deg * kDeg) + 0.50572 * std::pow(96.07995 - zenith_deg, -1.6364));
-}
-
 // Preetham et al. 1999 zenith luminance fit, kcd/m². Its tan(chi) diverges as the sun nears the
 // zenith (and it overestimates measured zenith luminances there, Zotti et al. 2007), so the sun's
 // zenith angle is limited to >= 30°; at T = 2.5 this caps the zenith at ~8 kcd/m².
@@ -546,6 +542,10 @@ SkyScene& SkyScene::operator=(SkyScene&&) noexcept = default;
 const SceneConfig& SkyScene::config() const { return impl_->config; }
 double SkyScene::turbidity() const { return impl_->turbidity; }
 double SkyScene::cloud_coverage() const { return impl_->coverage; }
+Rgb SkyScene::sun_extinction_per_air_mass() const {
+    const double scale = impl_->turbidity / kReferenceTurbidity;
+    return {kSunBeta[0] * scale, kSunBeta[1] * scale, kSunBeta[2] * scale};
+}
 
 SkySnapshot SkyScene::at(UtcTime t) const {
     auto s = std::make_shared<SkySnapshot::Impl>();

@@ -23,6 +23,11 @@ struct SunPosition {
 // Throws std::invalid_argument for a latitude/longitude out of range.
 SunPosition sun_position(const Site& site, UtcTime t);
 
+// Relative optical air mass toward a zenith angle (Kasten & Young 1989; 1 at the zenith, about 38
+// at the horizon), for the sun's apparent zenith angle. Defined up to 96.07°; beyond that the
+// formula's base turns negative and the result is NaN.
+double kasten_young_air_mass(double zenith_deg);
+
 // The next time after `from` (within `horizon`) at which the sun's geometric elevation crosses
 // `elevation_deg` going up (rising = true) or down; empty when it does not (polar day/night).
 std::optional<UtcTime> next_sun_crossing(const Site& site, UtcTime from, double elevation_deg, bool rising,

@@ -155,6 +155,9 @@ public:
     const SceneConfig& config() const;
     double turbidity() const;
     double cloud_coverage() const;  // fraction of the cloud plane covered (0 clear/hazy)
+    // The sun disc's extinction beta per RGB channel: its radiance is alpha * exp(-beta * m) in
+    // the Kasten-Young air mass m of the apparent zenith angle (Lalonde et al. eqs. 4-5).
+    Rgb sun_extinction_per_air_mass() const;
     SkySnapshot at(UtcTime t) const;
 
     struct Impl;

@@ -85,6 +85,20 @@ struct HttpConfig {
     std::uint64_t download_bytes_per_s = 0;
 };
 
+// What the daemon computes from each probe (skyprobe/products) and how a day's series is summarised.
+struct ProductsConfig {
+    // Isotropic ground reflectance added to illuminance on tilted planes (/illuminance); empty: the
+    // sky part only. The four façade figures are always the sky part.
+    std::optional<double> ground_albedo;
+    // WMO's sunshine threshold of 120 W/m² direct normal irradiance in the probe's unit: lux, at a
+    // direct-beam luminous efficacy of 100 lm/W.
+    double sunshine_threshold_lx = 12000.0;
+    // A day's integrals (exposure, sunshine) do not bridge two probes further apart than this.
+    double max_gap_s = 900.0;
+    // At start-up, compute the products of archived probes that have none (in the background).
+    bool backfill_at_start = true;
+};
+
 struct LoggingConfig {
     std::string level = "info";   // trace | debug | info | warn | error | critical | off
     std::string format = "text";  // text | json
@@ -98,6 +112,7 @@ struct DaemonConfig {
     ClockConfig clock;
     StorageConfig storage;
     HttpConfig http;
+    ProductsConfig products;
     LoggingConfig logging;
 };
 

@@ -58,8 +58,9 @@ struct DrainReport {
 
 class ArchiveWriter {
 public:
-    // Stores one probe (the archive's try_store_probe); runs on the writer thread.
-    using Store = std::function<StoreOutcome(const Probe&)>;
+    // Stores one probe (the archive's try_store_probe); runs on the writer thread. It may add to
+    // the probe's metadata before writing it (its products).
+    using Store = std::function<StoreOutcome(Probe&)>;
     // Told about every write once its outcome is known (the row is committed when stored); runs on
     // the writer thread, outside the writer's lock.
     using Done = std::function<void(const ArchiveJob&, const StoreOutcome&, double write_real_s)>;

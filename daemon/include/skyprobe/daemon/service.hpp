@@ -23,6 +23,7 @@
 #include "skyprobe/daemon/archive_writer.hpp"
 #include "skyprobe/daemon/http_api.hpp"
 #include "skyprobe/daemon/metrics.hpp"
+#include "skyprobe/daemon/probe_products.hpp"
 #include "skyprobe/daemon/scheduler.hpp"
 #include "skyprobe/daemon/systemd_notify.hpp"
 #include "skyprobe/daemon/time_zone.hpp"
@@ -146,6 +147,8 @@ public:
     ServiceStatus status() const;
     DaemonConfig config() const;
     const TimeZone& time_zone() const;  // the site's
+    // The camera's calibration (empty until a camera is set up): the geometry of its probes.
+    std::optional<Calibration> calibration() const;
     Archive& archive() { return *archive_; }
     Catalog& catalog() { return archive_->catalog(); }
     Metrics& metrics() { return metrics_; }
@@ -157,6 +160,11 @@ public:
 private:
     void loop();
     void capture_once(std::optional<UtcTime> slot);
+    // On the writer thread: the probe's products into its header, the probe into the archive, then
+    // the products into the catalog.
+    StoreOutcome store_with_products(Probe& probe);
+    // On its own thread at start-up (products.backfill_at_start).
+    void run_backfill();
     // On the writer thread once a handed-off probe's outcome is known.
     void on_probe_archived(const ArchiveJob& job, const StoreOutcome& outcome, double write_real_s);
     // While the ladder waits out a backoff that ends before `plan_at`: when it ends (empty: no
@@ -182,6 +190,9 @@ private:
     CameraFactory camera_factory_;
     std::unique_ptr<Archive> archive_;
     std::unique_ptr<ArchiveWriter> writer_;  // after archive_: it is closed before the archive goes
+    ProbeProductsMaker writer_products_;     // the writer thread's
+    std::atomic<bool> backfill_stop_{false};
+    std::thread backfill_thread_;
     std::unique_ptr<HttpApi> http_;
     SystemdNotifier notifier_;
     Metrics metrics_;

@@ -60,5 +60,7 @@ private:
 
 // "YYYY-MM-DD", strictly (a real calendar date); throws std::invalid_argument naming the text.
 std::chrono::year_month_day parse_date(const std::string& text);
+// The same form back, e.g. "2026-06-21".
+std::string format_date(std::chrono::year_month_day day);
 
 }  // namespace skyprobe::daemon

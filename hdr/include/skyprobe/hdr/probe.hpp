@@ -69,6 +69,9 @@ struct ProbeMetadata {
     // What the next probe's predictive plan needs (header attribute skyprobe:planning, JSON), so a
     // probe file alone is enough to plan from (`skyprobe capture --previous PROBE.exr`).
     std::optional<SkyRadianceSummary> planning;
+    // The probe's sky products (skyprobe/products, header attribute skyprobe:products) in their one
+    // JSON serialisation, when they were computed before the file was written; empty otherwise.
+    std::string products_json;
     bool simulated() const { return camera.simulated; }
 };
 

@@ -15,6 +15,7 @@
 #include "skyprobe/capture/camera.hpp"
 #include "skyprobe/capture/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
+#include "skyprobe/products/sky_products.hpp"
 
 struct sqlite3;
 
@@ -116,8 +117,37 @@ struct CatalogTotals {
     std::uint64_t total_bytes() const { return exr_bytes + jpeg_bytes + raw_bytes; }
 };
 
+// A probe's sky products as the catalog keeps them (table products, schema version 3): the products,
+// or why they could not be computed for it.
+struct ProductsRecord {
+    std::int64_t probe_id = 0;
+    std::optional<SkyProducts> products;  // empty when computing them failed
+    std::string error;                    // set exactly when products is empty
+    // The sun's apparent (refracted) elevation at the probe's sun reference time: the air mass its
+    // light crossed (kasten_young_air_mass of 90° minus it).
+    double sun_apparent_elevation_deg = 0.0;
+    UtcTime computed_at{};
+};
+
+// One probe of a day's series: the catalog's figures of its products (every figure of SkyProducts
+// has a column, so the products are whole), read without opening the EXR or parsing JSON.
+struct ProductsSeriesRow {
+    std::int64_t probe_id = 0;
+    UtcTime capture_start{};
+    std::vector<std::string> flags;  // the probe's
+    double sun_apparent_elevation_deg = 0.0;
+    SkyProducts products;
+};
+
+// Probes and probes with products whose capture_start falls in [start, start + bucket).
+struct BucketCount {
+    UtcTime start{};
+    std::int64_t probes = 0;
+    std::int64_t with_products = 0;
+};
+
 // The schema version this build writes (PRAGMA user_version).
-inline constexpr int kCatalogSchemaVersion = 2;
+inline constexpr int kCatalogSchemaVersion = 3;
 
 class Catalog {
 public:
@@ -147,6 +177,22 @@ public:
     std::vector<FailureRow> failures(std::optional<UtcTime> from, std::optional<UtcTime> to, int limit) const;
     CatalogTotals totals() const;
     std::uint64_t total_bytes() const { return totals().total_bytes(); }
+
+    // Products (one row per probe; a probe's row goes with it). put_products replaces an earlier
+    // record of the probe, so a failed computation can be retried. A probe id with no probe row is
+    // a StorageError.
+    void put_products(std::int64_t probe_id, const SkyProducts& products, double sun_apparent_elevation_deg,
+                      UtcTime computed_at);
+    void put_products_error(std::int64_t probe_id, const std::string& error, UtcTime computed_at);
+    std::optional<ProductsRecord> products_of(std::int64_t probe_id) const;
+    // Probes with status ok whose products are not recorded, or whose computation failed, oldest
+    // first: the backfill's work list.
+    std::vector<ProbeRow> probes_without_products(int limit) const;
+    // The probes with products in [from, to) on capture_start, ascending by (capture_start, id).
+    std::vector<ProductsSeriesRow> products_series(UtcTime from, UtcTime to) const;
+    // Counts per bucket of `bucket` (a divisor of an hour: whole quarter hours keep every time zone's
+    // local days apart), ascending; buckets without probes are left out.
+    std::vector<BucketCount> counts_per_bucket(Duration bucket) const;
 
     // Maintenance used by the archive (reconcile, retention).
     std::vector<ProbeRow> all_probes() const;  // without frames, ascending
