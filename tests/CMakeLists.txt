@@ -6,7 +6,7 @@ include(GoogleTest)
 # `emulate-camera` runs it standalone even when the tests are not built.
 
 # Which areas to build: the sanitizer build in CI takes the unit-test areas only.
-set(SKYPROBE_TEST_AREAS "config;capture;hdr;storage;daemon;gphoto2;tools" CACHE STRING "test areas to build")
+set(SKYPROBE_TEST_AREAS "config;capture;hdr;products;storage;daemon;gphoto2;tools" CACHE STRING "test areas to build")
 
 function(skyprobe_test_area area)
   if(NOT area IN_LIST SKYPROBE_TEST_AREAS)
@@ -28,6 +28,7 @@ endfunction()
 skyprobe_test_area(config skyprobe_config)
 skyprobe_test_area(capture skyprobe_capture PkgConfig::OIIO)
 skyprobe_test_area(hdr skyprobe_hdr PkgConfig::OIIO PkgConfig::OPENEXR)
+skyprobe_test_area(products skyprobe_products skyprobe_hdr skyprobe_capture PkgConfig::OPENEXR)
 skyprobe_test_area(storage skyprobe_storage SQLite::SQLite3 PkgConfig::OIIO)
 skyprobe_test_area(daemon skyprobe_daemon_core PkgConfig::HTTPLIB PkgConfig::OIIO)
 if(TARGET test_daemon)

@@ -13,6 +13,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include "skyprobe/hdr/integrals.hpp"
+
 #if defined(__linux__)
 #include <sys/mman.h>
 #endif
@@ -107,6 +109,18 @@ void parallel_rows(int rows, Fn&& fn) {
     worker.join();
 }
 
+// The camera RGB of half-size block (i, j): R, the mean of the two G, B.
+std::array<double, 3> block_camera_rgb(const MergedMosaic& m, int i, int j) {
+    std::array<double, 3> cam{0, 0, 0};
+    for (int k = 0; k < 4; ++k) {
+        const int x = 2 * i + (k & 1);
+        const int y = 2 * j + (k >> 1);
+        cam[static_cast<std::size_t>(m.cfa.color(x, y))] += m.value_at(x, y);
+    }
+    cam[1] *= 0.5;
+    return cam;
+}
+
 void develop_half(const MergedMosaic& m, const Converter& conv, Probe& p, std::array<DevelopStats, 2>& stats) {
     const int w = m.width_px / 2;
     const int h = m.height_px / 2;
@@ -114,15 +128,9 @@ void develop_half(const MergedMosaic& m, const Converter& conv, Probe& p, std::a
         DevelopStats& st = stats[static_cast<std::size_t>(band)];
         for (int j = row_begin; j < row_end; ++j) {
             for (int i = 0; i < w; ++i) {
-                std::array<double, 3> cam{0, 0, 0};
                 Validity v = Validity::valid;
-                for (int k = 0; k < 4; ++k) {
-                    const int x = 2 * i + (k & 1);
-                    const int y = 2 * j + (k >> 1);
-                    v = worse(v, m.validity_at(x, y));
-                    cam[static_cast<std::size_t>(m.cfa.color(x, y))] += m.value_at(x, y);
-                }
-                cam[1] *= 0.5;
+                for (int k = 0; k < 4; ++k) v = worse(v, m.validity_at(2 * i + (k & 1), 2 * j + (k >> 1)));
+                const std::array<double, 3> cam = block_camera_rgb(m, i, j);
                 const std::size_t o = static_cast<std::size_t>(j) * static_cast<std::size_t>(w) + static_cast<std::size_t>(i);
                 if (v != Validity::outside_image && conv.below_horizon(2.0 * i + 0.5, 2.0 * j + 0.5)) {
                     v = Validity::outside_image;
@@ -136,6 +144,72 @@ void develop_half(const MergedMosaic& m, const Converter& conv, Probe& p, std::a
             }
         }
     });
+}
+
+// A half-size block takes each colour from its one or two sites of that colour. A solar disc of a few
+// sites puts a different share of itself on each site, so its blocks' colours -- and the disc's
+// luminance, the larger part of GHI on a clear day -- come out several percent off, by an amount that
+// depends on where the disc's centre falls among the sites. With the disc's position and flux per colour
+// fitted to the mosaic (estimate_disc_peak), each block's disc part is replaced by what the block
+// receives of that disc in every colour (the mean of its four sites' shares), the rest of the block
+// (sky, aureole) as recorded. Nothing changes when the sun is below the horizon, outside the image,
+// not found in the mosaic, or under a saturated site (its blocks are lower bounds anyway).
+void resample_disc_half(const MergedMosaic& m, const Calibration& cal, const ProbeMetadata& meta, const Converter& conv,
+                        Probe& p, DevelopStats& st) {
+    const SkyDirection sun{meta.sun.azimuth_deg, meta.sun.apparent_elevation_deg};
+    if (!(sun.elevation_deg > -0.265)) return;
+    const auto at = cal.pixel_of_direction(sun);
+    if (!at) return;
+    // The brightest site within a degree (plus two sites) of the ephemeris: the disc.
+    const int reach = static_cast<int>(std::ceil(cal.fisheye.radius_px / 90.0)) + 2;
+    const int cx = static_cast<int>(std::floor((*at)[0])), cy = static_cast<int>(std::floor((*at)[1]));
+    int bx = -1, by = -1;
+    double brightest = -1.0;
+    for (int y = std::max(0, cy - reach); y <= std::min(m.height_px - 1, cy + reach); ++y) {
+        for (int x = std::max(0, cx - reach); x <= std::min(m.width_px - 1, cx + reach); ++x) {
+            if (m.validity_at(x, y) == Validity::outside_image) continue;
+            const double v = m.value_at(x, y);
+            if (v > brightest) {
+                brightest = v;
+                bx = x;
+                by = y;
+            }
+        }
+    }
+    if (bx < 0) return;
+    const auto disc = estimate_disc_peak(m, cal, bx, by);
+    if (!disc) return;
+    const double major = std::max(disc->disc.radial_semi_axis_px, disc->disc.tangential_semi_axis_px);
+    const int half = static_cast<int>(std::ceil(major)) + 2;
+    const int i0 = std::max(0, static_cast<int>(std::floor(disc->disc.centre_x_px - half)) / 2);
+    const int j0 = std::max(0, static_cast<int>(std::floor(disc->disc.centre_y_px - half)) / 2);
+    const int i1 = std::min(p.width_px - 1, static_cast<int>(std::ceil(disc->disc.centre_x_px + half)) / 2);
+    const int j1 = std::min(p.height_px - 1, static_cast<int>(std::ceil(disc->disc.centre_y_px + half)) / 2);
+    for (int j = j0; j <= j1; ++j) {
+        for (int i = i0; i <= i1; ++i) {
+            const std::size_t o = static_cast<std::size_t>(j) * static_cast<std::size_t>(p.width_px) + static_cast<std::size_t>(i);
+            if (static_cast<Validity>(p.validity[o]) == Validity::outside_image) continue;
+            std::array<double, 3> recorded_share{0, 0, 0};
+            std::array<int, 3> sites{0, 0, 0};
+            double block_share = 0.0;
+            for (int k = 0; k < 4; ++k) {
+                const int x = 2 * i + (k & 1);
+                const int y = 2 * j + (k >> 1);
+                const double share = solar_disc_pixel_share(disc->disc, x, y);
+                const auto c = static_cast<std::size_t>(m.cfa.color(x, y));
+                recorded_share[c] += share;
+                ++sites[c];
+                block_share += share;
+            }
+            if (block_share == 0.0) continue;
+            std::array<double, 3> cam = block_camera_rgb(m, i, j);
+            for (std::size_t c = 0; c < 3; ++c) {
+                if (sites[c] == 0) continue;
+                cam[c] += disc->flux[c] * (block_share / 4.0 - recorded_share[c] / sites[c]);
+            }
+            conv.convert(cam, &p.rgb_cd_m2[3 * o], st);
+        }
+    }
 }
 
 // A full-size probe is 270 MB of fresh memory. With transparent huge pages on request only (the
@@ -356,6 +430,7 @@ Probe develop(const MergedMosaic& mosaic, const Calibration& calibration, Demosa
     std::array<DevelopStats, 2> band_stats{};
     if (half) {
         develop_half(mosaic, conv, p, band_stats);
+        resample_disc_half(mosaic, calibration, metadata, conv, p, band_stats[0]);
     } else {
         develop_full(mosaic, conv, p, band_stats, kernel == DevelopKernel::automatic);
     }

@@ -1,6 +1,6 @@
 // `skyprobe simulate`: renders one raw frame of the simulated sky camera and writes
-// DIR/frame.dng, DIR/truth.exr (the true radiance, cd/m²) and DIR/calibration.json (the true
-// calibration), then prints one JSON object describing the frame on stdout.
+// DIR/frame.dng, DIR/truth.exr (the true radiance, cd/m²), DIR/cloud_mask.exr (the true cloud mask)
+// and DIR/calibration.json (the true calibration), then prints one JSON object describing the frame on stdout.
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -27,7 +27,7 @@ namespace {
 
 constexpr const char* kUsage =
     "usage: skyprobe simulate SCENE --aperture F --shutter 1/8000 [--iso 100] --out DIR\n"
-    "  writes DIR/frame.dng, DIR/truth.exr, DIR/calibration.json and prints a JSON summary\n";
+    "  writes DIR/frame.dng, DIR/truth.exr, DIR/cloud_mask.exr, DIR/calibration.json and prints a JSON summary\n";
 
 // Max raw value above black within the sun's disc (plus a pixel), when the sun is in view.
 std::optional<int> max_raw_in_sun_disc(const RawFrame& f, const Calibration& cal, const std::array<double, 2>& p) {
@@ -82,6 +82,7 @@ int cmd_simulate(const Args& args) {
     std::filesystem::create_directories(out);
     write_dng(frame, out / "frame.dng");
     write_truth_exr(truth, out / "truth.exr");
+    write_cloud_mask_exr(camera.render_truth_cloud_mask(scene_time), out / "cloud_mask.exr");
     save_calibration(calibration, out / "calibration.json");
 
     const SunPosition sun = sun_position(scene.site, scene_time);
@@ -129,6 +130,7 @@ int cmd_simulate(const Args& args) {
         {"files",
          {{"frame", (out / "frame.dng").string()},
           {"truth", (out / "truth.exr").string()},
+          {"cloud_mask", (out / "cloud_mask.exr").string()},
           {"calibration", (out / "calibration.json").string()}}},
     };
     if (scene.env_map) {

@@ -186,6 +186,10 @@ TruthImage SimulatedCamera::render_truth(UtcTime t) const {
     return render_fisheye(scene_.at(t), calibration_, rig_.render_threads);
 }
 
+TruthCloudMask SimulatedCamera::render_truth_cloud_mask(UtcTime t) const {
+    return render_cloud_mask(scene_.at(t), calibration_, rig_.render_threads);
+}
+
 RawFrame SimulatedCamera::capture(const CaptureRequest& request) {
     validate(request);
     const TimingProfile& timing = rig_.timing;

@@ -112,3 +112,53 @@ TruthImage render_fisheye(const SkySnapshot& snapshot, const Calibration& calibr
 }
 
 }  // namespace skyprobe
+
+namespace skyprobe {
+
+TruthCloudMask render_cloud_mask(const SkySnapshot& snapshot, const Calibration& calibration, int threads) {
+    const sim::SkyKernel& k = snapshot.impl().kernel;
+    const sim::FisheyeMapper mapper(calibration.fisheye);
+    const sim::HorizonMask horizon(calibration.horizon_min_elevation_deg);
+    TruthCloudMask mask;
+    mask.width_px = calibration.width_px;
+    mask.height_px = calibration.height_px;
+    mask.cloud.assign(static_cast<std::size_t>(mask.width_px) * static_cast<std::size_t>(mask.height_px),
+                      kTruthCloudNotSky);
+    const bool clouds = k.procedural && k.clouds.enabled;
+    sim::parallel_rows(mask.height_px, threads, [&](int y) {
+        std::uint8_t* row = mask.cloud.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(mask.width_px);
+        for (int x = 0; x < mask.width_px; ++x) {
+            sim::Vec3f d;
+            float rho;
+            if (!mapper.direction(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f, d, rho)) continue;
+            if (horizon.obstructed(d) || d.z <= 0.f) continue;
+            // The same footprint the radiance is rendered with, so the mask matches the image.
+            const float tau = clouds ? k.clouds.optical_depth(d, mapper.footprint_rad) : 0.f;
+            row[x] = tau >= static_cast<float>(kTruthCloudMinOpticalDepth) ? 1 : 0;
+        }
+    });
+    return mask;
+}
+
+void write_cloud_mask_exr(const TruthCloudMask& mask, const std::filesystem::path& path) {
+    const std::string name = path.string();
+    const std::size_t n = static_cast<std::size_t>(mask.width_px) * static_cast<std::size_t>(mask.height_px);
+    if (mask.width_px <= 0 || mask.height_px <= 0 || mask.cloud.size() != n)
+        throw std::runtime_error("cloud mask for '" + name + "' has inconsistent dimensions");
+    std::vector<float> rgb(3 * n);
+    for (std::size_t i = 0; i < n; ++i) {
+        const float v = mask.cloud[i] == kTruthCloudNotSky ? -1.f : static_cast<float>(mask.cloud[i]);
+        rgb[3 * i] = rgb[3 * i + 1] = rgb[3 * i + 2] = v;
+    }
+    replace_file_atomically(path, [&](const std::filesystem::path& temporary) {
+        try {
+            write_exr_rgb(temporary, mask.width_px, mask.height_px, rgb,
+                          {{"skyprobe:units", "cloud mask: 1 cloud, 0 clear, -1 not sky"},
+                           {"skyprobe:cloud_min_optical_depth", std::to_string(kTruthCloudMinOpticalDepth)}});
+        } catch (const std::runtime_error& e) {
+            throw std::runtime_error("cannot write cloud mask '" + name + "': " + e.what());
+        }
+    });
+}
+
+}  // namespace skyprobe

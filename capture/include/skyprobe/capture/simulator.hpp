@@ -168,6 +168,22 @@ private:
 // its footprint (the sun's disc is supersampled), zero outside the image circle.
 TruthImage render_fisheye(const SkySnapshot& snapshot, const Calibration& calibration, int threads = 2);
 
+// The scene's cloud mask in a calibration's fisheye geometry, one value per pixel: 1 where the line of
+// sight's cloud optical depth at the pixel's centre reaches kTruthCloudMinOpticalDepth, 0 for clear sky
+// (and for a scene without clouds), kTruthCloudNotSky outside the image circle and below the horizon
+// mask. The truth cloud products are scored against.
+inline constexpr double kTruthCloudMinOpticalDepth = 1.0;
+inline constexpr std::uint8_t kTruthCloudNotSky = 255;
+struct TruthCloudMask {
+    int width_px = 0;
+    int height_px = 0;
+    std::vector<std::uint8_t> cloud;
+};
+TruthCloudMask render_cloud_mask(const SkySnapshot& snapshot, const Calibration& calibration, int threads = 2);
+// Writes the mask as a grey float OpenEXR (R = G = B: 1 cloud, 0 clear, -1 not sky) atomically;
+// throws std::runtime_error naming the path.
+void write_cloud_mask_exr(const TruthCloudMask& mask, const std::filesystem::path& path);
+
 class SimulatedCamera final : public Camera {
 public:
     SimulatedCamera(SceneConfig scene, SimRigConfig rig, Clock& clock);
@@ -188,6 +204,7 @@ public:
     Calibration true_calibration() const;
     // The truth of a frame is render_truth(scene_time(frame)).
     TruthImage render_truth(UtcTime t) const;
+    TruthCloudMask render_truth_cloud_mask(UtcTime t) const;
     static UtcTime scene_time(const RawFrame& frame);
 
     const SkyScene& scene() const { return scene_; }

@@ -1,0 +1,323 @@
+// The products of one probe: one pass over the geometry's sky pixels for the horizontal and façade
+// integrals (collecting the pixels near the sun on the way), then the sun from those few pixels.
+#include "skyprobe/products/compute.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "clear_sky_sun.hpp"
+#include "skyprobe/hdr/integrals.hpp"
+
+namespace skyprobe {
+
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+// The sun is looked for this far from the ephemeris: a drifting north or lens centre moves it by a
+// degree or two before anything else notices.
+constexpr double kSunSearchDeg = 10.0;
+// The surround the sun's excess is measured against: a ring just outside the direct cone.
+constexpr double kSurroundInnerDeg = kDirectConeHalfAngleDeg;
+constexpr double kSurroundOuterDeg = kDirectConeHalfAngleDeg + 1.0;
+// Below this elevation sin(altitude) turns the small (GH − DH) into a large, unreliable DN.
+constexpr double kDifferenceMinElevationDeg = 2.0;
+// Clouds need daylight colour: civil twilight's end.
+constexpr double kCloudMinSunElevationDeg = -6.0;
+
+struct Integral {
+    NeumaierSum sum;
+    bool lower_bound = false;
+    void add(double v, bool saturated) {
+        sum.add(v);
+        lower_bound = lower_bound || saturated;
+    }
+    MeasuredValue measured() const { return MeasuredValue::of(sum.value(), lower_bound); }
+};
+
+double luminance(const float* rgb, const Rgb& w) {
+    return w[0] * static_cast<double>(rgb[0]) + w[1] * static_cast<double>(rgb[1]) + w[2] * static_cast<double>(rgb[2]);
+}
+
+double dot(const float* d, const std::array<double, 3>& v) {
+    return static_cast<double>(d[0]) * v[0] + static_cast<double>(d[1]) * v[1] + static_cast<double>(d[2]) * v[2];
+}
+
+// A pixel near the sun, kept from the main pass.
+struct NearSun {
+    std::size_t k;
+    double luminance_cd_m2;
+};
+
+struct Pass {
+    Integral ghi;
+    std::array<Integral, 4> facade;  // N, E, S, W
+    std::vector<NearSun> near_sun;
+    std::size_t saturated_pixels = 0;
+};
+
+Pass main_pass(const Probe& probe, const ProbeGeometry& g, const std::array<double, 3>& ephemeris, bool sun_up) {
+    Pass pass;
+    const double cos_search = std::cos(kSunSearchDeg * kDeg);
+    const Rgb& w = probe.luminance_weights;
+    for (std::size_t k = 0; k < g.size(); ++k) {
+        const std::size_t o = g.pixel_index(k);
+        const auto v = static_cast<Validity>(probe.validity[o]);
+        if (v == Validity::outside_image) continue;
+        const bool saturated = v == Validity::saturated_all;
+        const double l = luminance(&probe.rgb_cd_m2[3 * o], w);
+        const double e = l * g.solid_angle_sr(k);
+        const float* d = g.direction(k);
+        pass.ghi.add(e * d[2], saturated);
+        if (saturated) ++pass.saturated_pixels;
+        const double north = d[1], east = d[0];
+        pass.facade[0].add(e * std::max(0.0, north), saturated && north > 0.0);
+        pass.facade[1].add(e * std::max(0.0, east), saturated && east > 0.0);
+        pass.facade[2].add(e * std::max(0.0, -north), saturated && north < 0.0);
+        pass.facade[3].add(e * std::max(0.0, -east), saturated && east < 0.0);
+        if (sun_up && dot(d, ephemeris) >= cos_search) pass.near_sun.push_back({k, l});
+    }
+    return pass;
+}
+
+std::array<double, 3> unit_of(const float* d) {
+    return {static_cast<double>(d[0]), static_cast<double>(d[1]), static_cast<double>(d[2])};
+}
+
+// What the pixels near the sun say about it.
+struct SunMeasurement {
+    std::array<double, 3> centroid{0.0, 0.0, 1.0};  // the excess's energy-weighted direction
+    double excess_peak_cd_m2 = 0.0;
+    // Over the direct cone around the centre used (the centroid when there is an excess, else the ephemeris):
+    Integral cone_lx;            // ∫ L dΩ: DNI
+    Integral cone_horizontal_lx;  // ∫ L cosθ dΩ: what the cone adds to GHI
+    Integral excess_lx;          // ∫ (L − surround) dΩ: the directional light
+    std::array<NeumaierSum, 3> excess_rgb;
+    NeumaierSum cone_sr;
+    std::size_t cone_saturated_pixels = 0;
+    std::array<double, 3> centre{0.0, 0.0, 1.0};
+};
+
+// Mean RGB over the ring between kSurroundInnerDeg and kSurroundOuterDeg around `centre`.
+Rgb surround_rgb(const Probe& probe, const ProbeGeometry& g, const std::vector<NearSun>& near,
+                 const std::array<double, 3>& centre) {
+    const double cos_in = std::cos(kSurroundInnerDeg * kDeg), cos_out = std::cos(kSurroundOuterDeg * kDeg);
+    std::array<NeumaierSum, 3> sum;
+    NeumaierSum sr;
+    for (const NearSun& p : near) {
+        const double c = dot(g.direction(p.k), centre);
+        if (c >= cos_in || c < cos_out) continue;
+        const double omega = g.solid_angle_sr(p.k);
+        const float* rgb = &probe.rgb_cd_m2[3 * g.pixel_index(p.k)];
+        for (std::size_t ch = 0; ch < 3; ++ch) sum[ch].add(static_cast<double>(rgb[ch]) * omega);
+        sr.add(omega);
+    }
+    if (!(sr.value() > 0.0)) return {0.0, 0.0, 0.0};
+    return {sum[0].value() / sr.value(), sum[1].value() / sr.value(), sum[2].value() / sr.value()};
+}
+
+// The energy-weighted direction of the excess over the surround within a small radius of the peak.
+std::optional<std::array<double, 3>> excess_centroid(const ProbeGeometry& g,
+                                                     const std::vector<NearSun>& near, const NearSun& peak,
+                                                     double surround_cd_m2) {
+    const double pixel_deg = 90.0 / g.fisheye().radius_px;
+    const double radius_deg = std::max(1.0, 2.5 * pixel_deg);
+    const double cos_r = std::cos(radius_deg * kDeg);
+    const auto p = unit_of(g.direction(peak.k));
+    NeumaierSum x, y, z;
+    for (const NearSun& q : near) {
+        if (dot(g.direction(q.k), p) < cos_r) continue;
+        const double excess = (q.luminance_cd_m2 - surround_cd_m2) * g.solid_angle_sr(q.k);
+        if (!(excess > 0.0)) continue;
+        const float* d = g.direction(q.k);
+        x.add(excess * d[0]);
+        y.add(excess * d[1]);
+        z.add(excess * d[2]);
+    }
+    const double n = std::sqrt(x.value() * x.value() + y.value() * y.value() + z.value() * z.value());
+    if (!(n > 0.0)) return std::nullopt;
+    return std::array<double, 3>{x.value() / n, y.value() / n, z.value() / n};
+}
+
+SunMeasurement measure_sun(const Probe& probe, const ProbeGeometry& g, const std::vector<NearSun>& near,
+                           const std::array<double, 3>& ephemeris) {
+    SunMeasurement m;
+    m.centre = ephemeris;
+    const Rgb& w = probe.luminance_weights;
+    const auto peak = std::max_element(near.begin(), near.end(), [&](const NearSun& a, const NearSun& b) {
+        return a.luminance_cd_m2 < b.luminance_cd_m2;
+    });
+    if (peak != near.end()) {
+        const Rgb ring = surround_rgb(probe, g, near, unit_of(g.direction(peak->k)));
+        const double ring_l = w[0] * ring[0] + w[1] * ring[1] + w[2] * ring[2];
+        m.excess_peak_cd_m2 = peak->luminance_cd_m2 - ring_l;
+        if (auto c = excess_centroid(g, near, *peak, ring_l)) {
+            m.centroid = *c;
+            m.centre = *c;
+        }
+    }
+    const Rgb surround = surround_rgb(probe, g, near, m.centre);
+    const double surround_l = w[0] * surround[0] + w[1] * surround[1] + w[2] * surround[2];
+    const double cos_cone = std::cos(kDirectConeHalfAngleDeg * kDeg);
+    for (const NearSun& q : near) {
+        const float* d = g.direction(q.k);
+        if (dot(d, m.centre) < cos_cone) continue;
+        const std::size_t o = g.pixel_index(q.k);
+        const bool saturated = static_cast<Validity>(probe.validity[o]) == Validity::saturated_all;
+        const double omega = g.solid_angle_sr(q.k);
+        if (saturated) ++m.cone_saturated_pixels;
+        m.cone_lx.add(q.luminance_cd_m2 * omega, saturated);
+        m.cone_horizontal_lx.add(q.luminance_cd_m2 * omega * d[2], saturated);
+        m.excess_lx.add((q.luminance_cd_m2 - surround_l) * omega, saturated);
+        const float* rgb = &probe.rgb_cd_m2[3 * o];
+        for (std::size_t ch = 0; ch < 3; ++ch) m.excess_rgb[ch].add((static_cast<double>(rgb[ch]) - surround[ch]) * omega);
+        m.cone_sr.add(omega);
+    }
+    return m;
+}
+
+void fill_sun_down(SkyProducts& p, const MeasuredValue& ghi, const std::string& reason) {
+    p.illuminance.dhi_lx = ghi;
+    p.illuminance.dni_lx = MeasuredValue::not_available(reason);
+    p.illuminance.dni_from_difference_lx = MeasuredValue::not_available(reason);
+    p.illuminance.dni_disagreement_fraction = MeasuredValue::not_available(reason);
+    SunProducts& s = p.sun;
+    s.azimuth_deg = s.elevation_deg = s.illuminance_lx = s.solid_angle_sr = s.ephemeris_offset_deg = s.direct_share =
+        MeasuredValue::not_available(reason);
+    s.rgb = MeasuredRgb::not_available(reason);
+    s.visible = MeasuredFlag::not_available(reason);
+}
+
+void fill_sun(SkyProducts& p, const SunMeasurement& m, const MeasuredValue& ghi, std::size_t saturated_pixels,
+              const SunPosition& ephemeris) {
+    IlluminanceProducts& il = p.illuminance;
+    SunProducts& s = p.sun;
+    const bool cone_lb = m.cone_lx.lower_bound;
+    il.dni_lx = m.cone_lx.measured();
+    // DHI has the cone's pixels removed: it is a lower bound only for a saturated pixel outside it.
+    const double dhi = *ghi.value - m.cone_horizontal_lx.sum.value();
+    il.dhi_lx = MeasuredValue::of(dhi, saturated_pixels > m.cone_saturated_pixels);
+    const SkyDirection centre = from_unit_vector(m.centre);
+    if (centre.elevation_deg >= kDifferenceMinElevationDeg) {
+        const double dn = (*ghi.value - dhi) / std::sin(centre.elevation_deg * kDeg);
+        il.dni_from_difference_lx = MeasuredValue::of(dn, cone_lb);
+        const double cone = m.cone_lx.sum.value();
+        il.dni_disagreement_fraction =
+            cone > 0.0 ? MeasuredValue::of((dn - cone) / cone)
+                       : MeasuredValue::not_available("no direct light in the cone");
+    } else {
+        const std::string reason = "sun below " + std::to_string(static_cast<int>(kDifferenceMinElevationDeg)) +
+                                   " deg: (GH - DH) / sin(altitude) is unreliable";
+        il.dni_from_difference_lx = MeasuredValue::not_available(reason);
+        il.dni_disagreement_fraction = MeasuredValue::not_available(reason);
+    }
+
+    const double clear_lx = products_detail::clear_sky_direct_normal_lx(ephemeris.apparent_elevation_deg);
+    const double excess_lx = std::max(0.0, m.excess_lx.sum.value());
+    s.illuminance_lx = MeasuredValue::of(excess_lx, m.excess_lx.lower_bound);
+    s.solid_angle_sr = MeasuredValue::of(m.cone_sr.value());
+    s.rgb = MeasuredRgb::of({std::max(0.0, m.excess_rgb[0].value()), std::max(0.0, m.excess_rgb[1].value()),
+                             std::max(0.0, m.excess_rgb[2].value())},
+                            m.excess_lx.lower_bound);
+    if (clear_lx > 0.0) {
+        const double share = excess_lx / clear_lx;
+        s.direct_share = MeasuredValue::of(share, m.excess_lx.lower_bound);
+        s.visible = MeasuredFlag::of(share >= kSunVisibleShare, m.excess_lx.lower_bound && share < kSunVisibleShare);
+    } else {
+        s.direct_share = MeasuredValue::not_available("the clear-sky sun has no direct light at this elevation");
+        s.visible = MeasuredFlag::of(excess_lx > 0.0);
+    }
+    if (s.visible.value.value_or(false)) {
+        s.azimuth_deg = MeasuredValue::of(centre.azimuth_deg);
+        s.elevation_deg = MeasuredValue::of(centre.elevation_deg);
+        s.ephemeris_offset_deg = MeasuredValue::of(
+            angular_distance_deg(centre, {ephemeris.azimuth_deg, ephemeris.apparent_elevation_deg}));
+    } else {
+        const std::string reason = "sun not visible: its disc does not stand out of its surround";
+        s.azimuth_deg = s.elevation_deg = s.ephemeris_offset_deg = MeasuredValue::not_available(reason);
+    }
+}
+
+void check_albedo(std::optional<double> albedo) {
+    if (albedo && !(*albedo >= 0.0 && *albedo <= 1.0)) {
+        throw std::invalid_argument("ground albedo must be in [0, 1], got " + std::to_string(*albedo));
+    }
+}
+
+}  // namespace
+
+SunPosition probe_sun_ephemeris(const Probe& probe) { return probe.metadata.sun; }
+
+ProductsWithMask compute_products_with_mask(const Probe& probe, const ProbeGeometry& geometry,
+                                            const ProductOptions& options) {
+    geometry.require_match(probe, "products");
+    check_albedo(options.ground_albedo);
+    const SunPosition ephemeris = probe_sun_ephemeris(probe);
+    const bool sun_up = ephemeris.apparent_elevation_deg > -0.265;
+    const auto ephemeris_dir = to_unit_vector({ephemeris.azimuth_deg, ephemeris.apparent_elevation_deg});
+    const Pass pass = main_pass(probe, geometry, ephemeris_dir, sun_up);
+
+    ProductsWithMask out;
+    SkyProducts& p = out.products;
+    p.sun.ephemeris_azimuth_deg = ephemeris.azimuth_deg;
+    p.sun.ephemeris_elevation_deg = ephemeris.apparent_elevation_deg;
+    p.illuminance.ghi_lx = pass.ghi.measured();
+    p.illuminance.vertical_lx = {pass.facade[0].measured(), pass.facade[1].measured(), pass.facade[2].measured(),
+                                 pass.facade[3].measured()};
+    if (sun_up) {
+        fill_sun(p, measure_sun(probe, geometry, pass.near_sun, ephemeris_dir), p.illuminance.ghi_lx,
+                 pass.saturated_pixels, ephemeris);
+    } else {
+        fill_sun_down(p, p.illuminance.ghi_lx, "sun below the horizon");
+    }
+    if (ephemeris.apparent_elevation_deg >= kCloudMinSunElevationDeg) {
+        CloudDetection clouds = detect_clouds(probe, geometry, ephemeris);
+        p.clouds.fraction = clouds.fraction;
+        out.cloud_mask = std::move(clouds.mask);
+    } else {
+        p.clouds.fraction = MeasuredValue::not_available("sun more than 6 deg below the horizon: no daylight colour");
+    }
+    return out;
+}
+
+SkyProducts compute_products(const Probe& probe, const ProbeGeometry& geometry, const ProductOptions& options) {
+    return compute_products_with_mask(probe, geometry, options).products;
+}
+
+MeasuredValue plane_illuminance(const Probe& probe, const ProbeGeometry& geometry, const PlaneOrientation& plane,
+                                std::optional<double> ground_albedo) {
+    geometry.require_match(probe, "plane illuminance");
+    check_albedo(ground_albedo);
+    if (!std::isfinite(plane.azimuth_deg) || !(plane.tilt_deg >= 0.0 && plane.tilt_deg <= 180.0)) {
+        throw std::invalid_argument("plane illuminance: azimuth must be finite and tilt in [0, 180] deg");
+    }
+    const double st = std::sin(plane.tilt_deg * kDeg), ct = std::cos(plane.tilt_deg * kDeg);
+    const std::array<double, 3> n{st * std::sin(plane.azimuth_deg * kDeg), st * std::cos(plane.azimuth_deg * kDeg), ct};
+    Integral sky, ghi;
+    const Rgb& w = probe.luminance_weights;
+    for (std::size_t k = 0; k < geometry.size(); ++k) {
+        const std::size_t o = geometry.pixel_index(k);
+        const auto v = static_cast<Validity>(probe.validity[o]);
+        if (v == Validity::outside_image) continue;
+        const bool saturated = v == Validity::saturated_all;
+        const double e = luminance(&probe.rgb_cd_m2[3 * o], w) * geometry.solid_angle_sr(k);
+        const float* d = geometry.direction(k);
+        const double c = dot(d, n);
+        if (c > 0.0) sky.add(e * c, saturated);
+        if (ground_albedo) ghi.add(e * d[2], saturated);
+    }
+    double total = sky.sum.value();
+    bool lower_bound = sky.lower_bound;
+    if (ground_albedo) {
+        // Isotropic ground of albedo ρ lit by GHI: radiance ρ·GHI/π over the plane's view of the ground.
+        total += *ground_albedo * ghi.sum.value() * (1.0 - ct) / 2.0;
+        lower_bound = lower_bound || (ghi.lower_bound && *ground_albedo > 0.0 && ct < 1.0);
+    }
+    return MeasuredValue::of(total, lower_bound);
+}
+
+}  // namespace skyprobe

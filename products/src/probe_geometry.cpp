@@ -1,0 +1,78 @@
+#include "skyprobe/products/probe_geometry.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "skyprobe/hdr/integrals.hpp"
+
+namespace skyprobe {
+
+namespace {
+
+bool same_fisheye(const FisheyeGeometry& a, const FisheyeGeometry& b) {
+    return a.center_x_px == b.center_x_px && a.center_y_px == b.center_y_px && a.radius_px == b.radius_px &&
+           a.north_azimuth_deg == b.north_azimuth_deg;
+}
+
+}  // namespace
+
+ProbeGeometry::ProbeGeometry(const Calibration& calibration, int width_px, int height_px,
+                             const FisheyeGeometry& probe_fisheye)
+    : calibration_(calibration), width_px_(width_px), height_px_(height_px), fisheye_(probe_fisheye) {
+    if (width_px <= 0 || height_px <= 0 || !(probe_fisheye.radius_px > 0.0) || !(calibration.fisheye.radius_px > 0.0)) {
+        throw std::invalid_argument("probe geometry: the size (" + std::to_string(width_px) + "x" +
+                                    std::to_string(height_px) + ") and both fisheye radii must be positive");
+    }
+    // probe_pixel_direction and probe_pixel_solid_angle_sr read only the probe's fisheye.
+    Probe shape;
+    shape.width_px = width_px;
+    shape.height_px = height_px;
+    shape.fisheye = probe_fisheye;
+    for (int j = 0; j < height_px; ++j) {
+        for (int i = 0; i < width_px; ++i) {
+            const auto dir = probe_pixel_direction(shape, i, j);
+            if (!dir) continue;
+            if (!calibration.is_sky(from_unit_vector(*dir))) continue;
+            const double rho = std::hypot(i + 0.5 - probe_fisheye.center_x_px, j + 0.5 - probe_fisheye.center_y_px) /
+                               probe_fisheye.radius_px;
+            pixel_.push_back(static_cast<std::uint32_t>(j * width_px + i));
+            for (double c : *dir) direction_.push_back(static_cast<float>(c));
+            solid_angle_sr_.push_back(probe_pixel_solid_angle_sr(shape, calibration, rho));
+        }
+    }
+}
+
+ProbeGeometry ProbeGeometry::of(const Probe& probe, const Calibration& calibration) {
+    return ProbeGeometry(calibration, probe.width_px, probe.height_px, probe.fisheye);
+}
+
+bool ProbeGeometry::matches(const Probe& probe) const {
+    return probe.width_px == width_px_ && probe.height_px == height_px_ && same_fisheye(probe.fisheye, fisheye_);
+}
+
+void ProbeGeometry::require_match(const Probe& probe, const char* what) const {
+    const std::size_t n = static_cast<std::size_t>(probe.width_px) * static_cast<std::size_t>(probe.height_px);
+    if (probe.width_px <= 0 || probe.height_px <= 0 || probe.rgb_cd_m2.size() != 3 * n || probe.validity.size() != n) {
+        throw std::invalid_argument(std::string(what) + ": the probe is empty or its pixel arrays disagree with its size");
+    }
+    if (!matches(probe)) {
+        throw std::invalid_argument(std::string(what) + ": the probe (" + std::to_string(probe.width_px) + "x" +
+                                    std::to_string(probe.height_px) +
+                                    ") has another size or fisheye than the geometry tables were built for (" +
+                                    std::to_string(width_px_) + "x" + std::to_string(height_px_) + ")");
+    }
+}
+
+const ProbeGeometry& ProbeGeometryCache::get(const Probe& probe, const Calibration& calibration) {
+    std::string key = to_json(calibration).dump();
+    if (!geometry_ || key != calibration_key_ || !geometry_->matches(probe)) {
+        geometry_ = std::make_unique<ProbeGeometry>(ProbeGeometry::of(probe, calibration));
+        calibration_key_ = std::move(key);
+    }
+    return *geometry_;
+}
+
+}  // namespace skyprobe
