@@ -127,8 +127,18 @@ Line fit_line(const std::vector<double>& x, const std::vector<double>& y) {
 
 constexpr int kMinFitPoints = 3;
 constexpr double kMinAirMassSpan = 0.5;
-// A cloud only dims the sun: a point this many residuals below the first line is dropped, once.
-constexpr double kCloudRejectionResiduals = 3.0;
+// A cloud only dims the sun: a point further below the first line than three robust standard
+// deviations (1.4826 median absolute residuals), and at least 5% dimmer, is dropped once.
+constexpr double kCloudRejectionDeviations = 3.0;
+constexpr double kMinCloudDimmingLn = 0.05;
+
+double rejection_depth(const Line& line, const std::vector<double>& x, const std::vector<double>& y) {
+    std::vector<double> abs_residuals;
+    for (std::size_t i = 0; i < x.size(); ++i) abs_residuals.push_back(std::abs(y[i] - (line.intercept + line.slope * x[i])));
+    const auto mid = abs_residuals.begin() + static_cast<std::ptrdiff_t>(abs_residuals.size() / 2);
+    std::nth_element(abs_residuals.begin(), mid, abs_residuals.end());
+    return std::max(kCloudRejectionDeviations * 1.4826 * *mid, kMinCloudDimmingLn);
+}
 
 ExtinctionChannel fit_channel(const std::vector<Point>& points, std::size_t c) {
     ExtinctionChannel out;
@@ -148,9 +158,10 @@ ExtinctionChannel fit_channel(const std::vector<Point>& points, std::size_t c) {
     const auto [lo, hi] = std::minmax_element(x.begin(), x.end());
     if (*hi - *lo < kMinAirMassSpan) return not_available("the sun's air mass spans less than 0.5 over the day");
     Line line = fit_line(x, y);
+    const double depth = rejection_depth(line, x, y);
     std::vector<double> kept_x, kept_y;
     for (std::size_t i = 0; i < x.size(); ++i) {
-        if (y[i] - (line.intercept + line.slope * x[i]) >= -kCloudRejectionResiduals * line.residual_rms) {
+        if (y[i] - (line.intercept + line.slope * x[i]) >= -depth) {
             kept_x.push_back(x[i]);
             kept_y.push_back(y[i]);
         }
