@@ -19,7 +19,7 @@ endif()
 file(GLOB SKYPROBE_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tools/skyprobe/*.cpp)
 add_executable(skyprobe ${SKYPROBE_CLI_SOURCES})
 target_include_directories(skyprobe PRIVATE ${PROJECT_SOURCE_DIR}/tools)
-target_link_libraries(skyprobe PRIVATE skyprobe_hdr skyprobe_capture skyprobe_config skyprobe_ptpip_emulator
+target_link_libraries(skyprobe PRIVATE skyprobe_products skyprobe_hdr skyprobe_capture skyprobe_config skyprobe_ptpip_emulator
   skyprobe_warnings ${CMAKE_DL_LIBS})
 target_link_options(skyprobe PRIVATE LINKER:--as-needed)
 install(TARGETS skyprobe RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -2,6 +2,7 @@
 #include "skyprobe/capture/exr_rgb.hpp"
 
 #include <OpenEXR/ImfChannelList.h>
+#include <OpenEXR/ImfStandardAttributes.h>
 #include <OpenEXR/ImfFrameBuffer.h>
 #include <OpenEXR/ImfHeader.h>
 #include <OpenEXR/ImfInputFile.h>
@@ -94,7 +95,7 @@ ExrRgbImage read_exr_rgb(const std::filesystem::path& path) {
 }
 
 void write_exr_rgb(const std::filesystem::path& path, int width_px, int height_px, std::span<const float> rgb,
-                   const std::vector<std::pair<std::string, std::string>>& string_attributes) {
+                   const std::vector<std::pair<std::string, std::string>>& string_attributes, ExrEnvmap envmap) {
     const std::string name = path.string();
     if (width_px <= 0 || height_px <= 0 ||
         rgb.size() != static_cast<std::size_t>(width_px) * static_cast<std::size_t>(height_px) * 3) {
@@ -105,6 +106,7 @@ void write_exr_rgb(const std::filesystem::path& path, int width_px, int height_p
         Imf::Header header(width_px, height_px);
         header.compression() = Imf::ZIP_COMPRESSION;
         for (const auto& [key, value] : string_attributes) header.insert(key, Imf::StringAttribute(value));
+        if (envmap == ExrEnvmap::latlong) Imf::addEnvmap(header, Imf::ENVMAP_LATLONG);
         Imf::FrameBuffer fb;
         const std::size_t row_bytes = kRgbBytesPerPixel * static_cast<std::size_t>(width_px);
         for (std::size_t c = 0; c < 3; ++c) {

@@ -11,33 +11,25 @@
 #include <vector>
 
 #include "clear_sky_sun.hpp"
+#include "sun_measure.hpp"
 #include "skyprobe/hdr/integrals.hpp"
 
 namespace skyprobe {
 
 namespace {
 
+using products_detail::NearSun;
+using products_detail::SunMeasurement;
+using products_detail::measure_sun;
+
 constexpr double kDeg = std::numbers::pi / 180.0;
-// The sun is looked for this far from the ephemeris: a drifting north or lens centre moves it by a
-// degree or two before anything else notices.
-constexpr double kSunSearchDeg = 10.0;
-// The surround the sun's excess is measured against: a ring just outside the direct cone.
-constexpr double kSurroundInnerDeg = kDirectConeHalfAngleDeg;
-constexpr double kSurroundOuterDeg = kDirectConeHalfAngleDeg + 1.0;
 // Below this elevation sin(altitude) turns the small (GH − DH) into a large, unreliable DN.
 constexpr double kDifferenceMinElevationDeg = 2.0;
 // Clouds need daylight colour: civil twilight's end.
 constexpr double kCloudMinSunElevationDeg = -6.0;
 
-struct Integral {
-    NeumaierSum sum;
-    bool lower_bound = false;
-    void add(double v, bool saturated) {
-        sum.add(v);
-        lower_bound = lower_bound || saturated;
-    }
-    MeasuredValue measured() const { return MeasuredValue::of(sum.value(), lower_bound); }
-};
+using Integral = products_detail::FlaggedSum;
+MeasuredValue measured(const Integral& i) { return MeasuredValue::of(i.sum.value(), i.lower_bound); }
 
 double luminance(const float* rgb, const Rgb& w) {
     return w[0] * static_cast<double>(rgb[0]) + w[1] * static_cast<double>(rgb[1]) + w[2] * static_cast<double>(rgb[2]);
@@ -46,12 +38,6 @@ double luminance(const float* rgb, const Rgb& w) {
 double dot(const float* d, const std::array<double, 3>& v) {
     return static_cast<double>(d[0]) * v[0] + static_cast<double>(d[1]) * v[1] + static_cast<double>(d[2]) * v[2];
 }
-
-// A pixel near the sun, kept from the main pass.
-struct NearSun {
-    std::size_t k;
-    double luminance_cd_m2;
-};
 
 struct Pass {
     Integral ghi;
@@ -62,7 +48,7 @@ struct Pass {
 
 Pass main_pass(const Probe& probe, const ProbeGeometry& g, const std::array<double, 3>& ephemeris, bool sun_up) {
     Pass pass;
-    const double cos_search = std::cos(kSunSearchDeg * kDeg);
+    const double cos_search = std::cos(products_detail::kSunSearchDeg * kDeg);
     const Rgb& w = probe.luminance_weights;
     for (std::size_t k = 0; k < g.size(); ++k) {
         const std::size_t o = g.pixel_index(k);
@@ -84,102 +70,6 @@ Pass main_pass(const Probe& probe, const ProbeGeometry& g, const std::array<doub
     return pass;
 }
 
-std::array<double, 3> unit_of(const float* d) {
-    return {static_cast<double>(d[0]), static_cast<double>(d[1]), static_cast<double>(d[2])};
-}
-
-// What the pixels near the sun say about it.
-struct SunMeasurement {
-    std::array<double, 3> centroid{0.0, 0.0, 1.0};  // the excess's energy-weighted direction
-    double excess_peak_cd_m2 = 0.0;
-    // Over the direct cone around the centre used (the centroid when there is an excess, else the ephemeris):
-    Integral cone_lx;            // ∫ L dΩ: DNI
-    Integral cone_horizontal_lx;  // ∫ L cosθ dΩ: what the cone adds to GHI
-    Integral excess_lx;          // ∫ (L − surround) dΩ: the directional light
-    std::array<NeumaierSum, 3> excess_rgb;
-    NeumaierSum cone_sr;
-    std::size_t cone_saturated_pixels = 0;
-    std::array<double, 3> centre{0.0, 0.0, 1.0};
-};
-
-// Mean RGB over the ring between kSurroundInnerDeg and kSurroundOuterDeg around `centre`.
-Rgb surround_rgb(const Probe& probe, const ProbeGeometry& g, const std::vector<NearSun>& near,
-                 const std::array<double, 3>& centre) {
-    const double cos_in = std::cos(kSurroundInnerDeg * kDeg), cos_out = std::cos(kSurroundOuterDeg * kDeg);
-    std::array<NeumaierSum, 3> sum;
-    NeumaierSum sr;
-    for (const NearSun& p : near) {
-        const double c = dot(g.direction(p.k), centre);
-        if (c >= cos_in || c < cos_out) continue;
-        const double omega = g.solid_angle_sr(p.k);
-        const float* rgb = &probe.rgb_cd_m2[3 * g.pixel_index(p.k)];
-        for (std::size_t ch = 0; ch < 3; ++ch) sum[ch].add(static_cast<double>(rgb[ch]) * omega);
-        sr.add(omega);
-    }
-    if (!(sr.value() > 0.0)) return {0.0, 0.0, 0.0};
-    return {sum[0].value() / sr.value(), sum[1].value() / sr.value(), sum[2].value() / sr.value()};
-}
-
-// The energy-weighted direction of the excess over the surround within a small radius of the peak.
-std::optional<std::array<double, 3>> excess_centroid(const ProbeGeometry& g,
-                                                     const std::vector<NearSun>& near, const NearSun& peak,
-                                                     double surround_cd_m2) {
-    const double pixel_deg = 90.0 / g.fisheye().radius_px;
-    const double radius_deg = std::max(1.0, 2.5 * pixel_deg);
-    const double cos_r = std::cos(radius_deg * kDeg);
-    const auto p = unit_of(g.direction(peak.k));
-    NeumaierSum x, y, z;
-    for (const NearSun& q : near) {
-        if (dot(g.direction(q.k), p) < cos_r) continue;
-        const double excess = (q.luminance_cd_m2 - surround_cd_m2) * g.solid_angle_sr(q.k);
-        if (!(excess > 0.0)) continue;
-        const float* d = g.direction(q.k);
-        x.add(excess * d[0]);
-        y.add(excess * d[1]);
-        z.add(excess * d[2]);
-    }
-    const double n = std::sqrt(x.value() * x.value() + y.value() * y.value() + z.value() * z.value());
-    if (!(n > 0.0)) return std::nullopt;
-    return std::array<double, 3>{x.value() / n, y.value() / n, z.value() / n};
-}
-
-SunMeasurement measure_sun(const Probe& probe, const ProbeGeometry& g, const std::vector<NearSun>& near,
-                           const std::array<double, 3>& ephemeris) {
-    SunMeasurement m;
-    m.centre = ephemeris;
-    const Rgb& w = probe.luminance_weights;
-    const auto peak = std::max_element(near.begin(), near.end(), [&](const NearSun& a, const NearSun& b) {
-        return a.luminance_cd_m2 < b.luminance_cd_m2;
-    });
-    if (peak != near.end()) {
-        const Rgb ring = surround_rgb(probe, g, near, unit_of(g.direction(peak->k)));
-        const double ring_l = w[0] * ring[0] + w[1] * ring[1] + w[2] * ring[2];
-        m.excess_peak_cd_m2 = peak->luminance_cd_m2 - ring_l;
-        if (auto c = excess_centroid(g, near, *peak, ring_l)) {
-            m.centroid = *c;
-            m.centre = *c;
-        }
-    }
-    const Rgb surround = surround_rgb(probe, g, near, m.centre);
-    const double surround_l = w[0] * surround[0] + w[1] * surround[1] + w[2] * surround[2];
-    const double cos_cone = std::cos(kDirectConeHalfAngleDeg * kDeg);
-    for (const NearSun& q : near) {
-        const float* d = g.direction(q.k);
-        if (dot(d, m.centre) < cos_cone) continue;
-        const std::size_t o = g.pixel_index(q.k);
-        const bool saturated = static_cast<Validity>(probe.validity[o]) == Validity::saturated_all;
-        const double omega = g.solid_angle_sr(q.k);
-        if (saturated) ++m.cone_saturated_pixels;
-        m.cone_lx.add(q.luminance_cd_m2 * omega, saturated);
-        m.cone_horizontal_lx.add(q.luminance_cd_m2 * omega * d[2], saturated);
-        m.excess_lx.add((q.luminance_cd_m2 - surround_l) * omega, saturated);
-        const float* rgb = &probe.rgb_cd_m2[3 * o];
-        for (std::size_t ch = 0; ch < 3; ++ch) m.excess_rgb[ch].add((static_cast<double>(rgb[ch]) - surround[ch]) * omega);
-        m.cone_sr.add(omega);
-    }
-    return m;
-}
-
 void fill_sun_down(SkyProducts& p, const MeasuredValue& ghi, const std::string& reason) {
     p.illuminance.dhi_lx = ghi;
     p.illuminance.dni_lx = MeasuredValue::not_available(reason);
@@ -196,18 +86,18 @@ void fill_sun(SkyProducts& p, const SunMeasurement& m, const MeasuredValue& ghi,
               const SunPosition& ephemeris) {
     IlluminanceProducts& il = p.illuminance;
     SunProducts& s = p.sun;
-    const bool cone_lb = m.cone_lx.lower_bound;
-    il.dni_lx = m.cone_lx.measured();
+    const bool cone_lb = m.excess_lx.lower_bound;
+    const double cone_lx = m.excess_lx.sum.value() + m.surround_lx;
+    il.dni_lx = MeasuredValue::of(cone_lx, cone_lb);
     // DHI has the cone's pixels removed: it is a lower bound only for a saturated pixel outside it.
-    const double dhi = *ghi.value - m.cone_horizontal_lx.sum.value();
+    const double dhi = *ghi.value - m.excess_horizontal_lx.sum.value() - m.surround_horizontal_lx;
     il.dhi_lx = MeasuredValue::of(dhi, saturated_pixels > m.cone_saturated_pixels);
     const SkyDirection centre = from_unit_vector(m.centre);
     if (centre.elevation_deg >= kDifferenceMinElevationDeg) {
         const double dn = (*ghi.value - dhi) / std::sin(centre.elevation_deg * kDeg);
         il.dni_from_difference_lx = MeasuredValue::of(dn, cone_lb);
-        const double cone = m.cone_lx.sum.value();
         il.dni_disagreement_fraction =
-            cone > 0.0 ? MeasuredValue::of((dn - cone) / cone)
+            cone_lx > 0.0 ? MeasuredValue::of((dn - cone_lx) / cone_lx)
                        : MeasuredValue::not_available("no direct light in the cone");
     } else {
         const std::string reason = "sun below " + std::to_string(static_cast<int>(kDifferenceMinElevationDeg)) +
@@ -219,7 +109,7 @@ void fill_sun(SkyProducts& p, const SunMeasurement& m, const MeasuredValue& ghi,
     const double clear_lx = products_detail::clear_sky_direct_normal_lx(ephemeris.apparent_elevation_deg);
     const double excess_lx = std::max(0.0, m.excess_lx.sum.value());
     s.illuminance_lx = MeasuredValue::of(excess_lx, m.excess_lx.lower_bound);
-    s.solid_angle_sr = MeasuredValue::of(m.cone_sr.value());
+    s.solid_angle_sr = MeasuredValue::of(m.cone_sr);
     s.rgb = MeasuredRgb::of({std::max(0.0, m.excess_rgb[0].value()), std::max(0.0, m.excess_rgb[1].value()),
                              std::max(0.0, m.excess_rgb[2].value())},
                             m.excess_lx.lower_bound);
@@ -265,9 +155,9 @@ ProductsWithMask compute_products_with_mask(const Probe& probe, const ProbeGeome
     SkyProducts& p = out.products;
     p.sun.ephemeris_azimuth_deg = ephemeris.azimuth_deg;
     p.sun.ephemeris_elevation_deg = ephemeris.apparent_elevation_deg;
-    p.illuminance.ghi_lx = pass.ghi.measured();
-    p.illuminance.vertical_lx = {pass.facade[0].measured(), pass.facade[1].measured(), pass.facade[2].measured(),
-                                 pass.facade[3].measured()};
+    p.illuminance.ghi_lx = measured(pass.ghi);
+    p.illuminance.vertical_lx = {measured(pass.facade[0]), measured(pass.facade[1]), measured(pass.facade[2]),
+                                 measured(pass.facade[3])};
     if (sun_up) {
         fill_sun(p, measure_sun(probe, geometry, pass.near_sun, ephemeris_dir), p.illuminance.ghi_lx,
                  pass.saturated_pixels, ephemeris);

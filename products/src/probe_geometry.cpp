@@ -27,6 +27,7 @@ ProbeGeometry::ProbeGeometry(const Calibration& calibration, int width_px, int h
                                     std::to_string(height_px) + ") and both fisheye radii must be positive");
     }
     // probe_pixel_direction and probe_pixel_solid_angle_sr read only the probe's fisheye.
+    index_of_pixel_.assign(static_cast<std::size_t>(width_px) * static_cast<std::size_t>(height_px), kNotSky);
     Probe shape;
     shape.width_px = width_px;
     shape.height_px = height_px;
@@ -38,6 +39,8 @@ ProbeGeometry::ProbeGeometry(const Calibration& calibration, int width_px, int h
             if (!calibration.is_sky(from_unit_vector(*dir))) continue;
             const double rho = std::hypot(i + 0.5 - probe_fisheye.center_x_px, j + 0.5 - probe_fisheye.center_y_px) /
                                probe_fisheye.radius_px;
+            index_of_pixel_[static_cast<std::size_t>(j) * static_cast<std::size_t>(width_px) + static_cast<std::size_t>(i)] =
+                static_cast<std::uint32_t>(pixel_.size());
             pixel_.push_back(static_cast<std::uint32_t>(j * width_px + i));
             for (double c : *dir) direction_.push_back(static_cast<float>(c));
             solid_angle_sr_.push_back(probe_pixel_solid_angle_sr(shape, calibration, rho));
@@ -47,6 +50,16 @@ ProbeGeometry::ProbeGeometry(const Calibration& calibration, int width_px, int h
 
 ProbeGeometry ProbeGeometry::of(const Probe& probe, const Calibration& calibration) {
     return ProbeGeometry(calibration, probe.width_px, probe.height_px, probe.fisheye);
+}
+
+ProbeGeometry ProbeGeometry::of(const Probe& probe) {
+    Calibration own;
+    own.id = probe.metadata.calibration_id;
+    own.width_px = probe.width_px;
+    own.height_px = probe.height_px;
+    own.fisheye = probe.fisheye;
+    own.luminance_weights = probe.luminance_weights;
+    return ProbeGeometry(own, probe.width_px, probe.height_px, probe.fisheye);
 }
 
 bool ProbeGeometry::matches(const Probe& probe) const {

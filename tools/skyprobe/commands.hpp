@@ -12,6 +12,8 @@ using Args = std::vector<std::string>;  // the arguments after the subcommand na
 int cmd_simulate(const Args& args);
 int cmd_capture(const Args& args);
 int cmd_merge(const Args& args);
+int cmd_products(const Args& args);
+int cmd_export(const Args& args);
 int cmd_bench(const Args& args);
 int cmd_config(const Args& args);
 int cmd_emulate_camera(const Args& args);

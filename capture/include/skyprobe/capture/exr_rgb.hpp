@@ -31,11 +31,16 @@ std::vector<std::string> exr_channel_names(const std::filesystem::path& path);
 // channels it has.
 ExrRgbImage read_exr_rgb(const std::filesystem::path& path);
 
+// What the standard envmap attribute says the image is: nothing, or an equirectangular environment
+// map (OpenEXR's latlong convention, ImfEnvmap.h).
+enum class ExrEnvmap { none, latlong };
+
 // Writes float32 R, G, B, ZIP compressed, with optional string attributes in the header. Not
 // atomic: wrap in replace_file_atomically (atomic_file.hpp) when a reader may see the path.
 // Throws std::invalid_argument when rgb.size() != width_px * height_px * 3, std::runtime_error
 // naming the file when writing fails.
 void write_exr_rgb(const std::filesystem::path& path, int width_px, int height_px, std::span<const float> rgb,
-                   const std::vector<std::pair<std::string, std::string>>& string_attributes = {});
+                   const std::vector<std::pair<std::string, std::string>>& string_attributes = {},
+                   ExrEnvmap envmap = ExrEnvmap::none);
 
 }  // namespace skyprobe

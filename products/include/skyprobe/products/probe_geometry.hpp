@@ -21,6 +21,10 @@ public:
     ProbeGeometry(const Calibration& calibration, int width_px, int height_px, const FisheyeGeometry& probe_fisheye);
     // The geometry of this probe's frame under this calibration.
     static ProbeGeometry of(const Probe& probe, const Calibration& calibration);
+    // Without the rig's calibration: the probe's own fisheye and no horizon mask (the probe's validity
+    // already marks what lay below it). Pixel solid angles depend only on the fisheye, so the
+    // integrals are the same.
+    static ProbeGeometry of(const Probe& probe);
 
     // True when `probe` has this geometry's size and fisheye (the tables apply to it).
     bool matches(const Probe& probe) const;
@@ -37,6 +41,9 @@ public:
     std::size_t pixel_index(std::size_t k) const { return pixel_[k]; }  // y * width + x
     const float* direction(std::size_t k) const { return &direction_[3 * k]; }
     double solid_angle_sr(std::size_t k) const { return solid_angle_sr_[k]; }
+    // The table index of probe pixel y * width + x, or kNotSky.
+    static constexpr std::uint32_t kNotSky = 0xFFFFFFFFu;
+    std::uint32_t index_of_pixel(std::size_t pixel) const { return index_of_pixel_[pixel]; }
 
 private:
     Calibration calibration_;
@@ -46,6 +53,7 @@ private:
     std::vector<std::uint32_t> pixel_;
     std::vector<float> direction_;  // 3 per pixel
     std::vector<double> solid_angle_sr_;
+    std::vector<std::uint32_t> index_of_pixel_;
 };
 
 // Keeps the last geometry built and rebuilds it only when a probe's size, fisheye or calibration

@@ -1,0 +1,330 @@
+// The lat-long export. Every map pixel is split into sub-samples finer than the probe's pixels; each
+// sub-sample takes the probe pixel its direction falls in, and each probe pixel's energy (radiance ×
+// solid angle) is shared among the sub-samples that took it in proportion to their solid angles, so
+// the map holds exactly the probe's energy wherever the map is finer or coarser than the probe. In the
+// map a row is one elevation and a column one azimuth, so a sub-sample's probe position needs only a
+// per-row radius and a per-column direction.
+#include "skyprobe/products/latlong.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "skyprobe/capture/atomic_file.hpp"
+#include "skyprobe/capture/exr_rgb.hpp"
+#include "sun_measure.hpp"
+
+namespace skyprobe {
+
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+constexpr double kDeg = kPi / 180.0;
+
+double longitude_of_column(int width_px, double u) { return -2.0 * kPi * (u / (width_px - 1) - 0.5); }
+double latitude_of_row(int height_px, double v) { return -kPi * (v / (height_px - 1) - 0.5); }
+
+void check_size(int width_px, int height_px) {
+    if (width_px < 8 || width_px % 2 != 0 || height_px != width_px / 2) {
+        throw std::invalid_argument("lat-long map: the width must be even and at least 8, the height half of it (got " +
+                                    std::to_string(width_px) + "x" + std::to_string(height_px) + ")");
+    }
+}
+
+// Sub-samples per map pixel and axis: at least two per probe pixel's radial size where the map is coarser.
+int subsamples_per_axis(int height_px, const FisheyeGeometry& probe) {
+    const double map_deg = 180.0 / (height_px - 1);
+    const double probe_deg = 90.0 / probe.radius_px;
+    return std::clamp(static_cast<int>(std::ceil(2.0 * map_deg / probe_deg)), 1, 16);
+}
+
+// The band of latitude a sub-row (or row) centred at `lat` with height `dlat` covers, clipped at the poles:
+// sin(top) − sin(bottom).
+double band_sin(double lat, double dlat) {
+    const double top = std::min(kPi / 2.0, lat + dlat / 2.0), bottom = std::max(-kPi / 2.0, lat - dlat / 2.0);
+    return std::sin(top) - std::sin(bottom);
+}
+
+struct SubGrid {
+    int s = 1;          // sub-samples per axis
+    int columns = 0;    // width * s
+    int rows = 0;       // height * s
+    std::vector<double> row_sin;       // per sub-row: its latitude band's sin(top) − sin(bottom)
+    std::vector<double> row_radius;    // per sub-row: probe radius of its elevation (negative: below the horizon)
+    std::vector<double> column_dx;     // per sub-column: probe x offset per unit radius
+    std::vector<double> column_dy;
+    std::vector<double> column_dlon;   // per sub-column: longitude width
+};
+
+// Sub-sample centres of map pixel u: u + (a + 0.5)/s − 0.5 in pixel-index units (pixel u's centre at u).
+SubGrid make_subgrid(int width_px, int height_px, const FisheyeGeometry& f) {
+    SubGrid g;
+    g.s = subsamples_per_axis(height_px, f);
+    g.columns = width_px * g.s;
+    g.rows = height_px * g.s;
+    const double dlat = kPi / (height_px - 1) / g.s;
+    for (int r = 0; r < g.rows; ++r) {
+        const double v = (r + 0.5) / g.s - 0.5;
+        const double lat = latitude_of_row(height_px, std::clamp(v, 0.0, static_cast<double>(height_px - 1)));
+        // The first and last rows' outer halves lie beyond the poles: clipped by band_sin.
+        g.row_sin.push_back(v < 0.0 || v > height_px - 1 ? 0.0 : band_sin(lat, dlat));
+        const double zenith = kPi / 2.0 - lat;
+        g.row_radius.push_back(lat >= 0.0 ? zenith / (kPi / 2.0) * f.radius_px : -1.0);
+    }
+    const double dlon = 2.0 * kPi / (width_px - 1) / g.s;
+    const double north = f.north_azimuth_deg * kDeg;
+    for (int c = 0; c < g.columns; ++c) {
+        const double u = (c + 0.5) / g.s - 0.5;
+        // Beyond the first and last columns' centres lies the same meridian as the other edge: those
+        // halves count once, on the edge they belong to.
+        g.column_dlon.push_back(u < 0.0 || u > width_px - 1 ? 0.0 : dlon);
+        const double lon = longitude_of_column(width_px, std::clamp(u, 0.0, static_cast<double>(width_px - 1)));
+        // Map frame (x east, z south): longitude φ has east = sin φ, north = −cos φ: azimuth = π − φ.
+        const double relative = (kPi - lon) - north;
+        // Calibration::direction_of_pixel's inverse: dx = −r sin a, dy = −r cos a (a from the image top).
+        g.column_dx.push_back(-std::sin(relative));
+        g.column_dy.push_back(-std::cos(relative));
+    }
+    return g;
+}
+
+// The probe pixel sub-sample (c, r) falls in, or kNotSky.
+std::uint32_t sky_index_at(const SubGrid& sg, const ProbeGeometry& g, int c, int r) {
+    const double radius = sg.row_radius[static_cast<std::size_t>(r)];
+    if (radius < 0.0) return ProbeGeometry::kNotSky;
+    const FisheyeGeometry& f = g.fisheye();
+    const double x = f.center_x_px + radius * sg.column_dx[static_cast<std::size_t>(c)];
+    const double y = f.center_y_px + radius * sg.column_dy[static_cast<std::size_t>(c)];
+    const auto i = static_cast<long>(std::floor(x)), j = static_cast<long>(std::floor(y));
+    if (i < 0 || j < 0 || i >= g.width_px() || j >= g.height_px()) return ProbeGeometry::kNotSky;
+    return g.index_of_pixel(static_cast<std::size_t>(j) * static_cast<std::size_t>(g.width_px()) + static_cast<std::size_t>(i));
+}
+
+bool pixel_counts(const Probe& probe, const ProbeGeometry& g, std::uint32_t k) {
+    return k != ProbeGeometry::kNotSky && static_cast<Validity>(probe.validity[g.pixel_index(k)]) != Validity::outside_image;
+}
+
+}  // namespace
+
+SunInMap sun_in_map_from_name(const std::string& name) {
+    if (name == "keep") return SunInMap::keep;
+    if (name == "remove") return SunInMap::remove;
+    throw std::invalid_argument("unknown sun handling '" + name + "' (valid: keep, remove)");
+}
+
+std::array<double, 3> to_map_frame(const std::array<double, 3>& enu) { return {enu[0], enu[2], -enu[1]}; }
+std::array<double, 3> from_map_frame(const std::array<double, 3>& m) { return {m[0], -m[2], m[1]}; }
+
+std::array<double, 3> latlong_pixel_direction(int width_px, int height_px, int u, int v) {
+    check_size(width_px, height_px);
+    const double lon = longitude_of_column(width_px, u), lat = latitude_of_row(height_px, v);
+    return {std::sin(lon) * std::cos(lat), std::sin(lat), std::cos(lon) * std::cos(lat)};
+}
+
+double latlong_pixel_solid_angle_sr(int width_px, int height_px, int u, int v) {
+    check_size(width_px, height_px);
+    const double dlon = 2.0 * kPi / (width_px - 1) * (u == 0 || u == width_px - 1 ? 0.5 : 1.0);
+    return dlon * band_sin(latitude_of_row(height_px, v), kPi / (height_px - 1));
+}
+
+std::array<int, 2> latlong_pixel_of(int width_px, int height_px, const std::array<double, 3>& d) {
+    check_size(width_px, height_px);
+    const double n = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    const double lat = std::asin(std::clamp(d[1] / n, -1.0, 1.0));
+    const double lon = (d[0] == 0.0 && d[2] == 0.0) ? 0.0 : std::atan2(d[0], d[2]);
+    const int u = static_cast<int>(std::lround((0.5 - lon / (2.0 * kPi)) * (width_px - 1)));
+    const int v = static_cast<int>(std::lround((0.5 - lat / kPi) * (height_px - 1)));
+    return {std::clamp(u, 0, width_px - 1), std::clamp(v, 0, height_px - 1)};
+}
+
+std::optional<SunLight> measure_sun_light(const Probe& probe, const ProbeGeometry& geometry) {
+    geometry.require_match(probe, "sun light");
+    const SunPosition& sun = probe.metadata.sun;
+    if (!(sun.apparent_elevation_deg > -0.265)) return std::nullopt;
+    const auto ephemeris = to_unit_vector({sun.azimuth_deg, sun.apparent_elevation_deg});
+    const auto near = products_detail::pixels_near_sun(probe, geometry, ephemeris);
+    const products_detail::SunMeasurement m = products_detail::measure_sun(probe, geometry, near, ephemeris);
+    if (!m.centroid_found || !(m.excess_lx.sum.value() > 0.0)) return std::nullopt;
+    SunLight light;
+    light.direction = to_map_frame(m.centroid);
+    light.illuminance_lx = m.excess_lx.sum.value();
+    light.angular_diameter_deg = 2.0 * kDirectConeHalfAngleDeg;
+    for (std::size_t c = 0; c < 3; ++c) light.rgb_lx[c] = std::max(0.0, m.excess_rgb[c].value());
+    light.lower_bound = m.excess_lx.lower_bound;
+    return light;
+}
+
+LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const LatLongOptions& options) {
+    geometry.require_match(probe, "lat-long map");
+    const int w = options.width_px, h = options.width_px / 2;
+    check_size(w, h);
+    for (double c : options.ground_rgb_cd_m2) {
+        if (!(c >= 0.0 && std::isfinite(c))) throw std::invalid_argument("lat-long map: the ground colour must be finite and not negative");
+    }
+    const SubGrid sg = make_subgrid(w, h, geometry.fisheye());
+
+    // The sun's cone, replaced by its surround when the sun is removed.
+    std::optional<products_detail::SunMeasurement> sun;
+    if (options.sun == SunInMap::remove) {
+        const SunPosition& s = probe.metadata.sun;
+        if (s.apparent_elevation_deg > -0.265) {
+            const auto ephemeris = to_unit_vector({s.azimuth_deg, s.apparent_elevation_deg});
+            auto m = products_detail::measure_sun(probe, geometry, products_detail::pixels_near_sun(probe, geometry, ephemeris),
+                                                  ephemeris);
+            if (m.centroid_found && m.excess_lx.sum.value() > 0.0) sun = m;
+        }
+    }
+    const auto sun_map_dir = sun ? to_map_frame(sun->centre) : std::array<double, 3>{0, 0, 0};
+    const double cos_cone = std::cos(kDirectConeHalfAngleDeg * kDeg);
+
+    // Pass 1: the solid angle every probe pixel is given.
+    std::vector<double> given_sr(geometry.size(), 0.0);
+    for (int r = 0; r < sg.rows; ++r) {
+        for (int c = 0; c < sg.columns; ++c) {
+            const std::uint32_t k = sky_index_at(sg, geometry, c, r);
+            if (!pixel_counts(probe, geometry, k)) continue;
+            given_sr[k] += sg.row_sin[static_cast<std::size_t>(r)] * sg.column_dlon[static_cast<std::size_t>(c)];
+        }
+    }
+    // Pass 2: each sub-sample's share of its probe pixel's energy, summed per map pixel.
+    LatLongMap map;
+    map.width_px = w;
+    map.height_px = h;
+    map.rgb.assign(static_cast<std::size_t>(w) * static_cast<std::size_t>(h) * 3, 0.0f);
+    std::vector<double> energy(map.rgb.size(), 0.0);
+    std::array<NeumaierSum, 3> removed;
+    NeumaierSum removed_l;
+    const Rgb& lw = probe.luminance_weights;
+    for (int r = 0; r < sg.rows; ++r) {
+        const int v = std::clamp(static_cast<int>(std::lround((r + 0.5) / sg.s - 0.5)), 0, h - 1);
+        const double lat = latitude_of_row(h, (r + 0.5) / sg.s - 0.5);
+        for (int c = 0; c < sg.columns; ++c) {
+            const double sub_sr = sg.row_sin[static_cast<std::size_t>(r)] * sg.column_dlon[static_cast<std::size_t>(c)];
+            if (sub_sr == 0.0) continue;
+            const int u = std::clamp(static_cast<int>(std::lround((c + 0.5) / sg.s - 0.5)), 0, w - 1);
+            const std::size_t o = 3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
+            const std::uint32_t k = sky_index_at(sg, geometry, c, r);
+            if (!pixel_counts(probe, geometry, k)) {
+                if (lat < 0.0) {
+                    for (std::size_t ch = 0; ch < 3; ++ch) energy[o + ch] += options.ground_rgb_cd_m2[ch] * sub_sr;
+                }
+                continue;
+            }
+            const float* rgb = &probe.rgb_cd_m2[3 * geometry.pixel_index(k)];
+            const double share = geometry.solid_angle_sr(k) / given_sr[k] * sub_sr;
+            bool in_sun = false;
+            if (sun) {
+                const double lon = longitude_of_column(w, (c + 0.5) / sg.s - 0.5);
+                const std::array<double, 3> d{std::sin(lon) * std::cos(lat), std::sin(lat), std::cos(lon) * std::cos(lat)};
+                in_sun = d[0] * sun_map_dir[0] + d[1] * sun_map_dir[1] + d[2] * sun_map_dir[2] >= cos_cone;
+            }
+            double excess_l = 0.0;
+            for (std::size_t ch = 0; ch < 3; ++ch) {
+                const double e = static_cast<double>(rgb[ch]) * share;
+                if (in_sun) {
+                    // The cone takes its surround's radiance; the rest moves into the light.
+                    const double fill = sun->surround_rgb[ch] * sub_sr;
+                    energy[o + ch] += fill;
+                    removed[ch].add(e - fill);
+                    excess_l += lw[ch] * (e - fill);
+                } else {
+                    energy[o + ch] += e;
+                }
+            }
+            if (in_sun) removed_l.add(excess_l);
+        }
+    }
+    for (int v = 0; v < h; ++v) {
+        for (int u = 0; u < w; ++u) {
+            const double sr = latlong_pixel_solid_angle_sr(w, h, u, v);
+            const std::size_t o = 3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
+            for (std::size_t ch = 0; ch < 3; ++ch) {
+                const double value = sr > 0.0 ? energy[o + ch] / sr : 0.0;
+                map.rgb[o + ch] = static_cast<float>(std::min(value, static_cast<double>(std::numeric_limits<float>::max())));
+            }
+        }
+    }
+    if (sun) {
+        SunLight light;
+        light.direction = sun_map_dir;
+        light.illuminance_lx = removed_l.value();
+        light.angular_diameter_deg = 2.0 * kDirectConeHalfAngleDeg;
+        for (std::size_t ch = 0; ch < 3; ++ch) light.rgb_lx[ch] = removed[ch].value();
+        light.lower_bound = sun->excess_lx.lower_bound;
+        map.sun_light = light;
+    }
+    return map;
+}
+
+void write_latlong_exr(const LatLongMap& map, const Probe& probe, const std::filesystem::path& path) {
+    const std::string name = path.string();
+    try {
+        replace_file_atomically(path, [&](const std::filesystem::path& temporary) {
+            write_exr_rgb(temporary, map.width_px, map.height_px, map.rgb,
+                          {{"skyprobe:units", "linear Rec.709 RGB, luminance in cd/m2"},
+                           {"skyprobe:frame", "+x east, +y up (zenith), +z south; north is -z (the left and right edges)"},
+                           {"skyprobe:sun", map.sun_light ? "removed (disc and 2.5 deg cone filled from the surround)" : "kept"},
+                           {"skyprobe:capture_start", format_iso8601_utc(probe.metadata.capture_start)},
+                           {"skyprobe:calibration_id", probe.metadata.calibration_id}},
+                          ExrEnvmap::latlong);
+        });
+    } catch (const std::exception& e) {
+        throw ProbeFileError("cannot write lat-long map '" + name + "': " + e.what());
+    }
+}
+
+void to_json(nlohmann::json& j, const SunLight& l) {
+    j = {{"direction", l.direction},
+         {"frame", "+x east, +y up, +z south (OpenEXR latlong)"},
+         {"illuminance_lx", l.illuminance_lx},
+         {"angular_diameter_deg", l.angular_diameter_deg},
+         {"rgb_lx", l.rgb_lx},
+         {"lower_bound", l.lower_bound}};
+}
+
+void from_json(const nlohmann::json& j, SunLight& l) {
+    try {
+        l.direction = j.at("direction").get<std::array<double, 3>>();
+        l.illuminance_lx = j.at("illuminance_lx").get<double>();
+        l.angular_diameter_deg = j.at("angular_diameter_deg").get<double>();
+        l.rgb_lx = j.at("rgb_lx").get<Rgb>();
+        l.lower_bound = j.at("lower_bound").get<bool>();
+    } catch (const nlohmann::json::exception& e) {
+        throw std::invalid_argument(std::string("sun light JSON: ") + e.what());
+    }
+}
+
+std::string GendaylitInputs::command_line() const {
+    nlohmann::json n = {altitude_deg, azimuth_deg, direct_normal_lx, diffuse_horizontal_lx};
+    return "gendaylit -ang " + n[0].dump() + " " + n[1].dump() + " -L " + n[2].dump() + " " + n[3].dump();
+}
+
+void to_json(nlohmann::json& j, const GendaylitInputs& g) {
+    j = {{"altitude_deg", g.altitude_deg},
+         {"azimuth_deg", g.azimuth_deg},
+         {"azimuth_convention", "from south, positive toward west (gendaylit -ang)"},
+         {"direct_normal_lx", g.direct_normal_lx},
+         {"diffuse_horizontal_lx", g.diffuse_horizontal_lx},
+         {"command", g.command_line()}};
+}
+
+std::optional<GendaylitInputs> gendaylit_inputs(const SkyProducts& p) {
+    if (!(p.sun.ephemeris_elevation_deg > 0.0) || !p.illuminance.dni_lx.value || !p.illuminance.dhi_lx.value) {
+        return std::nullopt;
+    }
+    GendaylitInputs g;
+    // The measured direction when the disc shows, else the ephemeris.
+    g.altitude_deg = p.sun.elevation_deg.value.value_or(p.sun.ephemeris_elevation_deg);
+    const double azimuth_from_north = p.sun.azimuth_deg.value.value_or(p.sun.ephemeris_azimuth_deg);
+    // From south, west positive: north-based 180 (south) is 0, 270 (west) is +90.
+    g.azimuth_deg = std::remainder(azimuth_from_north - 180.0, 360.0);
+    g.direct_normal_lx = std::max(0.0, *p.illuminance.dni_lx.value);
+    g.diffuse_horizontal_lx = std::max(0.0, *p.illuminance.dhi_lx.value);
+    return g;
+}
+
+}  // namespace skyprobe
