@@ -45,10 +45,11 @@ constexpr const char* kRgbColumns[] = {"sun.rgb.r", "sun.rgb.g", "sun.rgb.b"};
 constexpr const char* kVisibleName = "sun.visible";
 constexpr const char* kEphemerisColumns[] = {"sun.ephemeris_azimuth_deg", "sun.ephemeris_elevation_deg"};
 
-// The figure columns, quoted, in the order the statements bind and read them.
-std::string figure_columns() {
+// The figure columns, quoted and after `table` (e.g. "x."), in the order the statements bind and
+// read them.
+std::string figure_columns(const std::string& table = "") {
     std::string out;
-    auto add = [&](const char* name) { out += (out.empty() ? "\"" : ", \"") + std::string(name) + "\""; };
+    auto add = [&](const char* name) { out += (out.empty() ? "" : ", ") + table + "\"" + name + "\""; };
     for (const auto& f : kValueFigures) add(f.name);
     for (const char* c : kRgbColumns) add(c);
     add(kVisibleName);
@@ -195,14 +196,8 @@ std::optional<ProductsRecord> Catalog::products_of(std::int64_t probe_id) const 
 
 std::vector<ProductsSeriesRow> Catalog::products_series(UtcTime from, UtcTime to) const {
     const std::string sql =
-        "SELECT p.id, p.capture_start_ns, p.flags, x.sun_apparent_elevation_deg, " + [] {
-            std::string cols;
-            for (const auto& f : kValueFigures) cols += "x.\"" + std::string(f.name) + "\", ";
-            for (const char* c : kRgbColumns) cols += "x.\"" + std::string(c) + "\", ";
-            cols += "x.\"" + std::string(kVisibleName) + "\", ";
-            for (const char* c : kEphemerisColumns) cols += "x.\"" + std::string(c) + "\", ";
-            return cols;
-        }() + "x.lower_bounds, x.not_available FROM products x JOIN probes p ON p.id = x.probe_id "
+        "SELECT p.id, p.capture_start_ns, p.flags, x.sun_apparent_elevation_deg, " + figure_columns("x.") +
+        ", x.lower_bounds, x.not_available FROM products x JOIN probes p ON p.id = x.probe_id "
               "WHERE x.products_json IS NOT NULL AND p.capture_start_ns >= ? AND p.capture_start_ns < ? "
               "ORDER BY p.capture_start_ns, p.id";
     std::lock_guard lock(mutex_);

@@ -318,6 +318,31 @@ TEST(Config, HttpPriorityAndDownloadCapAreCheckedAndReachTheConfig) {
     expect_problem(text, "http.download_bytes_per_s", {"integer"});
 }
 
+TEST(Config, ProductsKeysAreCheckedAndReachTheConfig) {
+    const DaemonConfig defaults = config_from_json(minimal());
+    EXPECT_FALSE(defaults.products.ground_albedo);
+    EXPECT_EQ(defaults.products.sunshine_threshold_lx, 12000.0);
+    EXPECT_TRUE(defaults.products.backfill_at_start);
+    json j = minimal();
+    j["products"] = {{"ground_albedo", 0.25}, {"sunshine_threshold_lx", 10500}, {"max_gap_s", 600},
+                     {"backfill_at_start", false}};
+    const DaemonConfig c = config_from_json(j);
+    EXPECT_EQ(c.products.ground_albedo, 0.25);
+    EXPECT_EQ(c.products.sunshine_threshold_lx, 10500.0);
+    EXPECT_EQ(c.products.max_gap_s, 600.0);
+    EXPECT_FALSE(c.products.backfill_at_start);
+    EXPECT_TRUE(c == config_from_json(to_json(c)));
+    json albedo = minimal();
+    albedo["products"]["ground_albedo"] = 1.5;
+    expect_problem(albedo, "products.ground_albedo", {"between 0 and 1"});
+    json gap = minimal();
+    gap["products"]["max_gap_s"] = 0;
+    expect_problem(gap, "products.max_gap_s", {"between 1 and 86400"});
+    json flag = minimal();
+    flag["products"]["backfill_at_start"] = "yes";
+    expect_problem(flag, "products.backfill_at_start", {"true or false"});
+}
+
 TEST(Config, SyntaxErrorsNameTheFileLineAndColumn) {
     TempDir dir;
     const auto file = dir.write("broken.json", "{\n  \"site\": {\n    \"latitude_deg\": 4x\n  }\n}\n");

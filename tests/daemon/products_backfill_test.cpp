@@ -154,8 +154,10 @@ protected:
                 90s, 50ms));
             service.stop();
             for (const auto& r : service.catalog().all_probes()) {
+                const auto record = service.catalog().products_of(r.id);
+                ASSERT_TRUE(record && record->products) << r.id << (record ? record->error : "");
                 rows_.push_back(r);
-                original_.push_back(*service.catalog().products_of(r.id)->products);
+                original_.push_back(*record->products);
             }
         }
         sql(dir_.path / "data" / kCatalogFileName, "DELETE FROM products");
