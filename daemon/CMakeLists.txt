@@ -13,7 +13,7 @@ if(SKYPROBE_DAEMON_SOURCES)
     COMMENT "Embedding the dashboard (web/)" VERBATIM)
   add_library(skyprobe_daemon_core STATIC ${SKYPROBE_DAEMON_SOURCES} ${SKYPROBE_WEB_SOURCE})
   target_include_directories(skyprobe_daemon_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-  target_link_libraries(skyprobe_daemon_core PUBLIC skyprobe_storage skyprobe_hdr skyprobe_capture skyprobe_config
+  target_link_libraries(skyprobe_daemon_core PUBLIC skyprobe_storage skyprobe_products skyprobe_hdr skyprobe_capture skyprobe_config
     PRIVATE skyprobe_warnings PkgConfig::HTTPLIB PkgConfig::SYSTEMD PkgConfig::OIIO PkgConfig::MOSQUITTO)
   # skyprobed parses its options with the CLI's strict shared parser (tools/skyprobe/options.*).
   add_executable(skyprobed main.cpp ${PROJECT_SOURCE_DIR}/tools/skyprobe/options.cpp)
@@ -28,7 +28,7 @@ endif()
 file(GLOB SKYPROBE_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tools/skyprobe/*.cpp)
 add_executable(skyprobe ${SKYPROBE_CLI_SOURCES})
 target_include_directories(skyprobe PRIVATE ${PROJECT_SOURCE_DIR}/tools)
-target_link_libraries(skyprobe PRIVATE skyprobe_hdr skyprobe_capture skyprobe_config skyprobe_ptpip_emulator
+target_link_libraries(skyprobe PRIVATE skyprobe_products skyprobe_hdr skyprobe_capture skyprobe_config skyprobe_ptpip_emulator
   skyprobe_warnings ${CMAKE_DL_LIBS})
 target_link_options(skyprobe PRIVATE LINKER:--as-needed)
 install(TARGETS skyprobe RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -109,7 +109,7 @@ async function showProbe(id, where) {
     ['Camera', `${p.camera.backend}${p.simulated ? ' (simulated)' : ''} ${p.camera.model}`],
     ['Strategy', p.strategy],
     ['Sun (ephemeris)', `azimuth ${fmt(sun.ephemeris.azimuth_deg, 4)}°, elevation ${fmt(sun.ephemeris.elevation_deg, 3)}°`],
-    ['Sun (measured)', sun.measured ? `azimuth ${fmt(sun.measured.azimuth_deg, 4)}°, elevation ${fmt(sun.measured.elevation_deg, 3)}°, peak ${fmt(sun.measured.peak_cd_m2)} cd/m²` : 'not visible'],
+    ['Sun (measured)', sun.measured ? `azimuth ${fmt(sun.measured.azimuth_deg, 4)}°, elevation ${fmt(sun.measured.elevation_deg, 3)}°` : 'not visible'],
     ['Luminance', `${fmt(view.luminance_cd_m2.min)} – ${fmt(view.luminance_cd_m2.max)} cd/m²`],
     ['Flags', flags],
     ['Files', el('span', {}, el('a', { href: p.exr.url }, 'EXR'), ' · ', el('a', { href: p.jpeg ? p.jpeg.url : '#' }, 'preview JPEG'), ' · ', el('a', { href: p.url }, 'metadata (JSON)'))],
@@ -143,8 +143,8 @@ async function dayProbes(date) {
 async function loadToday() {
   if (!state.status) return;
   const date = localDate(state.status.clock.now);
-  const probes = await dayProbes(date);
-  drawChart(probes);
+  const [probes, day] = await Promise.all([dayProbes(date), api(`/api/v1/days/${date}`)]);
+  drawChart(probes, day.probes);
   if (probes.length) {
     // Revalidated by its ETag (the day's count and last probe), so a new probe shows without a reload.
     const r = await fetch(`/api/v1/days/${date}/sky-strip.jpg`, { cache: 'no-cache' });
@@ -157,38 +157,52 @@ async function loadToday() {
   $('h-today').textContent = `Today (${date})`;
 }
 
-function drawChart(probes) {
+const value = (m) => (m && m.value !== undefined ? m.value : null);
+const klx = (v) => `${(v / 1000).toFixed(0)} klx`;
+
+// Each series on its own scale (stated in the legend), against local time.
+function drawChart(probes, rows) {
   const svg = $('chart');
   svg.replaceChildren();
-  const W = 640, H = 220, L = 36, R = 36, T = 10, B = 24;
+  const W = 640, H = 220, L = 10, R = 10, T = 10, B = 24;
   if (!probes.length) { svg.append(svgEl('text', { x: W / 2, y: H / 2, 'text-anchor': 'middle' }, 'no probes yet today')); return; }
-  const t = probes.map((p) => Date.parse(p.capture_start));
+  const frames = new Map(probes.map((p) => [p.id, p.frame_count]));
+  const t = rows.map((r) => Date.parse(r.time));
   const t0 = Math.min(...t), t1 = Math.max(...t, t0 + 60000);
   const x = (v) => L + ((v - t0) / (t1 - t0)) * (W - L - R);
+  const lux = rows.flatMap((r) => [value(r.illuminance.ghi_lx), value(r.illuminance.dni_lx)]).filter((v) => v !== null);
+  const luxMax = Math.max(1000, ...lux);
   const series = [
-    { name: 'sun elevation (°)', colour: '#e5a84b', values: probes.map((p) => p.sun.elevation_deg), lo: -10, hi: 90, axis: 'left' },
-    { name: 'frames per probe', colour: '#6cb6ff', values: probes.map((p) => p.frame_count), lo: 0, hi: Math.max(8, ...probes.map((p) => p.frame_count)), axis: 'right' },
+    { name: `GHI (0–${klx(luxMax)})`, colour: '#e5a84b', values: rows.map((r) => value(r.illuminance.ghi_lx)), lo: 0, hi: luxMax },
+    { name: `DHI (0–${klx(luxMax)})`, colour: '#6cb6ff', values: rows.map((r) => value(r.illuminance.dhi_lx)), lo: 0, hi: luxMax },
+    { name: `DNI (0–${klx(luxMax)})`, colour: '#f07178', values: rows.map((r) => value(r.illuminance.dni_lx)), lo: 0, hi: luxMax },
+    { name: 'cloud fraction (0–1)', colour: '#c3c9d6', values: rows.map((r) => value(r.clouds.fraction)), lo: 0, hi: 1 },
+    { name: 'sun elevation (−10–90°)', colour: '#7fc97f', values: rows.map((r) => r.sun.ephemeris_elevation_deg), lo: -10, hi: 90 },
+    { name: 'frames per probe (0–16)', colour: '#b48ead', values: rows.map((r) => frames.get(r.id) ?? null), lo: 0, hi: 16 },
   ];
   for (const s of series) {
-    const y = (v) => H - B - ((v - s.lo) / (s.hi - s.lo)) * (H - T - B);
-    const d = s.values.map((v, i) => `${i ? 'L' : 'M'}${x(t[i]).toFixed(1)} ${y(v).toFixed(1)}`).join('');
+    const y = (v) => H - B - ((Math.min(Math.max(v, s.lo), s.hi) - s.lo) / (s.hi - s.lo)) * (H - T - B);
+    let d = '', pen = 'M';
+    s.values.forEach((v, i) => {
+      if (v === null) { pen = 'M'; return; }
+      d += `${pen}${x(t[i]).toFixed(1)} ${y(v).toFixed(1)}`;
+      pen = 'L';
+    });
     svg.append(svgEl('path', { d, fill: 'none', stroke: s.colour, 'stroke-width': 1.5, class: 'series', 'data-name': s.name }));
-    const ax = s.axis === 'left' ? 4 : W - R + 4;
-    svg.append(svgEl('text', { x: ax, y: T + 8, fill: s.colour }, String(s.hi)), svgEl('text', { x: ax, y: H - B }, String(s.lo)));
   }
   for (const v of [t0, (t0 + t1) / 2, t1]) {
     svg.append(svgEl('text', { x: x(v), y: H - 6, 'text-anchor': 'middle' }, new Date(v).toLocaleTimeString([], { timeZone: state.timeZone, hour: '2-digit', minute: '2-digit' })));
   }
   $('chart-title').replaceChildren('The day\'s probes against local time: ',
-    ...series.map((s) => el('span', { style: `color:${s.colour}` }, s.name + '  ')));
+    ...series.map((s) => el('span', { style: `color:${s.colour}`, class: 'legend-item' }, s.name + '  ')));
 }
 
 // ----- Archive: calendar and day grid -----
 async function showMonth(month) {
   state.month = month;
   $('month-title').textContent = month;
-  const body = await api(`/api/v1/days?month=${month}`);
-  const counts = Object.fromEntries(body.days.map((d) => [d.date, d.probes]));
+  const body = await api('/api/v1/days');
+  const counts = Object.fromEntries(body.days.filter((d) => d.date.startsWith(month)).map((d) => [d.date, d.probes]));
   const [yy, mm] = month.split('-').map(Number);
   const first = new Date(Date.UTC(yy, mm - 1, 1)).getUTCDay();
   const ndays = new Date(Date.UTC(yy, mm, 0)).getUTCDate();

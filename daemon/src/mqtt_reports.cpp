@@ -46,6 +46,11 @@ void publish_home_assistant_discovery(MqttPublisher& mqtt) {
     ghi["device_class"] = "illuminance";
     ghi["state_class"] = "measurement";
     publish_json(mqtt, "homeassistant/sensor/" + node + "/ghi/config", ghi);
+    json clouds = config("Cloud cover", "cloud_cover", "products",
+                         "{{ none if value_json.cloud_fraction is none else (value_json.cloud_fraction * 100) | round(1) }}");
+    clouds["unit_of_measurement"] = "%";
+    clouds["state_class"] = "measurement";
+    publish_json(mqtt, "homeassistant/sensor/" + node + "/cloud_cover/config", clouds);
     json sun = config("Sun visible", "sun_visible", "products", "{{ 'ON' if value_json.sun_visible else 'OFF' }}");
     sun["device_class"] = "light";
     publish_json(mqtt, "homeassistant/binary_sensor/" + node + "/sun_visible/config", sun);
@@ -55,7 +60,9 @@ void publish_home_assistant_discovery(MqttPublisher& mqtt) {
 
 void publish_state(MqttPublisher& mqtt, const json& state) { publish_json(mqtt, topic(mqtt, "state"), state); }
 
-void publish_probe(MqttPublisher& mqtt, const ProbeRow& row, const json& view, std::optional<double> ghi_lx) {
+void publish_probe(MqttPublisher& mqtt, const ProbeRow& row, const std::optional<SkyProducts>& products,
+                   const std::string& products_error) {
+    const std::string url = "/api/v1/probes/" + std::to_string(row.id);
     publish_json(mqtt, topic(mqtt, "probe"),
                  {{"id", row.id},
                   {"capture_start", format_iso8601_utc(row.capture_start)},
@@ -63,16 +70,20 @@ void publish_probe(MqttPublisher& mqtt, const ProbeRow& row, const json& view, s
                   {"flags", row.flags},
                   {"simulated", row.simulated},
                   {"sun", {{"azimuth_deg", row.sun_azimuth_deg}, {"elevation_deg", row.sun_elevation_deg}}},
-                  {"url", "/api/v1/probes/" + std::to_string(row.id)}});
-    const json& measured = view["sun"]["measured"];
-    publish_json(mqtt, topic(mqtt, "products"),
-                 {{"id", row.id},
-                  {"capture_start", format_iso8601_utc(row.capture_start)},
-                  {"ghi_lx", ghi_lx ? json(*ghi_lx) : json(nullptr)},
-                  {"sun_visible", measured.is_object()},
-                  {"sun_measured",
-                   measured.is_object() ? json{{"azimuth_deg", measured["azimuth_deg"]}, {"elevation_deg", measured["elevation_deg"]}}
-                                        : json(nullptr)}});
+                  {"url", url}});
+    auto value = [](const auto& measured) { return measured.value ? json(*measured.value) : json(nullptr); };
+    json body{{"id", row.id}, {"capture_start", format_iso8601_utc(row.capture_start)}, {"url", url + "/products"}};
+    if (products) {
+        body["ghi_lx"] = value(products->illuminance.ghi_lx);
+        body["dhi_lx"] = value(products->illuminance.dhi_lx);
+        body["dni_lx"] = value(products->illuminance.dni_lx);
+        body["cloud_fraction"] = value(products->clouds.fraction);
+        body["sun_visible"] = value(products->sun.visible);
+    } else {
+        for (const char* k : {"ghi_lx", "dhi_lx", "dni_lx", "cloud_fraction", "sun_visible"}) body[k] = nullptr;
+        body["products_error"] = products_error;
+    }
+    publish_json(mqtt, topic(mqtt, "products"), body);
 }
 
 }  // namespace skyprobe::daemon

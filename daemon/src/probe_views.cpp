@@ -7,7 +7,6 @@
 #include <spdlog/spdlog.h>
 
 #include "skyprobe/capture/calibration.hpp"
-#include "skyprobe/hdr/integrals.hpp"
 
 namespace skyprobe::daemon {
 
@@ -32,35 +31,18 @@ json direction_json(const Probe& probe, const SkyDirection& d) {
     return j;
 }
 
-// The energy-weighted centroid direction of the pixels within a stop of the peak: the sun's core
-// as the image shows it. Empty when the peak is below kSunVisiblePeak_cd_m2.
-std::optional<SkyDirection> measured_sun(const Probe& probe, double peak_cd_m2) {
-    if (!(peak_cd_m2 >= kSunVisiblePeak_cd_m2)) return std::nullopt;
-    const double threshold = 0.5 * peak_cd_m2;
-    std::array<double, 3> sum{0.0, 0.0, 0.0};
-    for (int j = 0; j < probe.height_px; ++j)
-        for (int i = 0; i < probe.width_px; ++i) {
-            const std::size_t k = static_cast<std::size_t>(j) * static_cast<std::size_t>(probe.width_px) +
-                                  static_cast<std::size_t>(i);
-            const float* rgb = &probe.rgb_cd_m2[k * 3];
-            const double y = probe.luminance_weights[0] * rgb[0] + probe.luminance_weights[1] * rgb[1] +
-                             probe.luminance_weights[2] * rgb[2];
-            if (!(y >= threshold) || !std::isfinite(y)) continue;
-            const auto v = probe_pixel_direction(probe, i, j);
-            if (!v) continue;
-            for (std::size_t c = 0; c < 3; ++c) sum[c] += y * (*v)[c];
-        }
-    const double norm = std::sqrt(sum[0] * sum[0] + sum[1] * sum[1] + sum[2] * sum[2]);
-    if (!(norm > 0.0)) return std::nullopt;
-    constexpr double kDegPerRad = 180.0 / 3.14159265358979323846;
-    double azimuth_deg = std::atan2(sum[0], sum[1]) * kDegPerRad;  // x east, y north
-    if (azimuth_deg < 0.0) azimuth_deg += 360.0;
-    return SkyDirection{azimuth_deg, std::asin(std::clamp(sum[2] / norm, -1.0, 1.0)) * kDegPerRad};
+// The sun as the probe's products measured it (their directional light), when they say it shows.
+std::optional<SkyDirection> measured_sun(const std::optional<SkyProducts>& products) {
+    if (!products) return std::nullopt;
+    const SunProducts& sun = products->sun;
+    if (!sun.visible.value || !*sun.visible.value || !sun.azimuth_deg.value || !sun.elevation_deg.value)
+        return std::nullopt;
+    return SkyDirection{*sun.azimuth_deg.value, *sun.elevation_deg.value};
 }
 
 }  // namespace
 
-ProbeView make_probe_view(std::int64_t id, const Probe& probe) {
+ProbeView make_probe_view(std::int64_t id, const Probe& probe, const std::optional<SkyProducts>& products) {
     const LuminanceRange range = luminance_range(probe);
     const ToneCurve curve = ToneCurve::for_range(range.log_average_cd_m2, range.peak_cd_m2);
     json compass = json::array();
@@ -73,7 +55,7 @@ ProbeView make_probe_view(std::int64_t id, const Probe& probe) {
         compass.push_back(std::move(p));
     }
     const SunPosition& sun = probe.metadata.sun;
-    const auto measured = measured_sun(probe, range.peak_cd_m2);
+    const auto measured = measured_sun(products);
     ProbeView v;
     v.json = {{"id", id},
               {"image", {{"width_px", probe.width_px}, {"height_px", probe.height_px}}},
@@ -88,7 +70,6 @@ ProbeView make_probe_view(std::int64_t id, const Probe& probe) {
                 {"middle_grey_cd_m2", curve.middle_grey_cd_m2},
                 {"white_cd_m2", curve.white_cd_m2},
                 {"toe_power", curve.toe_power}}}};
-    if (measured) v.json["sun"]["measured"]["peak_cd_m2"] = range.peak_cd_m2;
     v.strip_column = meridian_column(probe, kSkyStripHeightPx);
     return v;
 }
@@ -99,8 +80,8 @@ void ProbeViews::insert_bounded(Map& map, std::size_t bound, std::int64_t id, Va
     while (map.size() > bound) map.erase(map.begin());
 }
 
-ProbeView ProbeViews::remember(std::int64_t id, const Probe& probe) {
-    ProbeView v = make_probe_view(id, probe);
+ProbeView ProbeViews::remember(std::int64_t id, const Probe& probe, const std::optional<SkyProducts>& products) {
+    ProbeView v = make_probe_view(id, probe, products);
     std::lock_guard lock(mutex_);
     insert_bounded(views_, max_views_, id, v);
     return v;
@@ -112,7 +93,9 @@ ProbeView ProbeViews::view(const Archive& archive, const ProbeRow& row) {
         if (auto it = views_.find(row.id); it != views_.end()) return it->second;
     }
     // Outside the lock: reading an EXR takes tens of milliseconds.
-    ProbeView v = make_probe_view(row.id, read_probe_exr(archive.data_dir() / row.exr_path));
+    const auto record = archive.catalog().products_of(row.id);
+    ProbeView v = make_probe_view(row.id, read_probe_exr(archive.data_dir() / row.exr_path),
+                                  record ? record->products : std::nullopt);
     std::lock_guard lock(mutex_);
     insert_bounded(views_, max_views_, row.id, v);
     return v;

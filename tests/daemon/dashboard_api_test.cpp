@@ -1,6 +1,6 @@
 // The dashboard over real HTTP on 127.0.0.1, the daemon in-process on a clear simulated morning:
-// the embedded page, the days with their counts, a day's sky strip, a probe's view (compass, the
-// sun measured against the ephemeris, the tone curve) and thumbnails; and the preview's tone curve
+// the embedded page, a day's sky strip, a probe's view (compass, the
+// sun measured by the products against the ephemeris, the tone curve) and thumbnails; and the preview's tone curve
 // itself (the sun's core is the brightest thing in it, the clear sky is blue).
 #include <httplib.h>
 
@@ -99,24 +99,6 @@ TEST_F(Dashboard, ThePageIsServedFromTheBinaryWithItsETag) {
     EXPECT_EQ(missing->status, 404);
 }
 
-TEST_F(Dashboard, DaysOfAMonthCountTheirProbes) {
-    auto c = client();
-    const std::string date = today();
-    const auto r = c.Get("/api/v1/days?month=" + date.substr(0, 7));
-    ASSERT_TRUE(r);
-    ASSERT_EQ(r->status, 200) << r->body;
-    const json body = json::parse(r->body);
-    ASSERT_EQ(body["days"].size(), 1u) << r->body;
-    EXPECT_EQ(body["days"][0]["date"], date);
-    const auto [begin, end] = service_->time_zone().local_day_utc(parse_date(date));
-    EXPECT_EQ(body["days"][0]["probes"], service_->catalog().count(begin, end));
-    for (const char* bad : {"/api/v1/days?month=2026-13", "/api/v1/days?month=June", "/api/v1/days"}) {
-        const auto e = c.Get(bad);
-        ASSERT_TRUE(e);
-        EXPECT_EQ(e->status, 400) << bad;
-    }
-}
-
 TEST_F(Dashboard, TheSkyStripHasOneColumnPerProbe) {
     auto c = client();
     const std::string date = today();
@@ -161,7 +143,6 @@ TEST_F(Dashboard, AProbesViewPlacesTheCompassAndTheSun) {
     EXPECT_NEAR(sun["measured"]["elevation_deg"].get<double>(), sun["ephemeris"]["elevation_deg"].get<double>(), 0.5);
     EXPECT_NEAR(sun["measured"]["azimuth_deg"].get<double>(), sun["ephemeris"]["azimuth_deg"].get<double>(),
                 0.5 / std::cos(sun["ephemeris"]["elevation_deg"].get<double>() * 3.14159265 / 180.0));
-    EXPECT_GT(sun["measured"]["peak_cd_m2"].get<double>(), kSunVisiblePeak_cd_m2);
     EXPECT_EQ(v["tone_curve"]["white_cd_m2"], v["luminance_cd_m2"]["max"]);
     for (const char* bad : {"/api/v1/probes/0/view", "/api/v1/probes/abc/view"}) {
         const auto e = c.Get(bad);

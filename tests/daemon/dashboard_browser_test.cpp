@@ -66,7 +66,7 @@ protected:
             " const strip = document.getElementById('strip');"
             " const series = document.querySelectorAll('#chart path.series');"
             " return img && img.complete && img.naturalWidth > 0 && strip.complete && strip.naturalWidth > 0 &&"
-            " series.length === 2 && series[0].getAttribute('d').includes('L') &&"
+            " series.length === 6 && series[0].getAttribute('d').includes('L') &&"
             " document.querySelector('#now #state') !== null; })()",
             30s);
     }
@@ -90,7 +90,10 @@ TEST_F(Browser, NowShowsTheLatestProbeTheChartAndTheStripWithNoConsoleError) {
     EXPECT_NE(text.find("Tone curve: filmic log"), std::string::npos);
     EXPECT_NE(text.find("Sun (measured)"), std::string::npos);
     EXPECT_EQ(browser_->evaluate("document.querySelectorAll('#latest .preview svg text').length"), 4);  // N E S W
-    EXPECT_EQ(browser_->evaluate("document.querySelector('#chart-title').textContent.includes('sun elevation')"), true);
+    for (const char* name : {"GHI", "DHI", "DNI", "cloud fraction", "sun elevation", "frames per probe"})
+        EXPECT_EQ(browser_->evaluate("document.querySelector('#chart-title').textContent.includes('" + std::string(name) + "')"),
+                  true)
+            << name;
     expect_no_console_messages();
 }
 

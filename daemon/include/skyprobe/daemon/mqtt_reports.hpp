@@ -2,7 +2,7 @@
 //   BASE/availability  "online" / "offline" (the broker's will when the connection drops)
 //   BASE/state         the daemon's state after every change
 //   BASE/probe         the newest probe's summary
-//   BASE/products      what the newest probe measured (GHI, whether the sun is visible)
+//   BASE/products      the newest probe's sky products (GHI, DHI, DNI, cloud fraction, sun visible)
 // and, with home_assistant_discovery, Home Assistant's discovery configs under homeassistant/.
 #pragma once
 
@@ -12,16 +12,18 @@
 #include <nlohmann/json.hpp>
 
 #include "skyprobe/daemon/mqtt_publisher.hpp"
+#include "skyprobe/products/sky_products.hpp"
 #include "skyprobe/storage/catalog.hpp"
 
 namespace skyprobe::daemon {
 
-// Home Assistant's discovery messages (retained) for the sensors: GHI, sun visible, state.
+// Home Assistant's discovery messages (retained) for the sensors: GHI, cloud cover, sun visible,
+// state.
 void publish_home_assistant_discovery(MqttPublisher& mqtt);
 void publish_state(MqttPublisher& mqtt, const nlohmann::json& state);
-// `view` is the probe's /api/v1/probes/{id}/view answer (its measured sun); `ghi_lx` its global
-// horizontal illuminance (hdr/integrals.hpp).
-void publish_probe(MqttPublisher& mqtt, const ProbeRow& row, const nlohmann::json& view,
-                   std::optional<double> ghi_lx);
+// The probe's summary and its products; a figure without a value is null (`products_error` says
+// why when there are no products at all).
+void publish_probe(MqttPublisher& mqtt, const ProbeRow& row, const std::optional<SkyProducts>& products,
+                   const std::string& products_error);
 
 }  // namespace skyprobe::daemon
