@@ -30,6 +30,7 @@ pkg_check_modules(ERFA REQUIRED IMPORTED_TARGET erfa)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 # cpp-httplib ships a header and a shared library, but no CMake package.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+pkg_check_modules(MOSQUITTO REQUIRED IMPORTED_TARGET libmosquitto)
 
 # Our own code is held to -Wall -Wextra -Werror; third-party headers come in as SYSTEM.
 add_library(skyprobe_warnings INTERFACE)
@@ -69,6 +70,7 @@ add_subdirectory(base)
 add_subdirectory(capture)
 add_subdirectory(config)
 add_subdirectory(hdr)
+add_subdirectory(products)
 add_subdirectory(storage)
 add_subdirectory(daemon)
 add_subdirectory(bench/harness)

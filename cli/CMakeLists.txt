@@ -4,7 +4,7 @@
 file(GLOB SKYPROBE_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(skyprobe ${SKYPROBE_CLI_SOURCES})
 target_include_directories(skyprobe PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(skyprobe PRIVATE skyprobe_bench skyprobe_hdr skyprobe_config skyprobe_capture_emulator
+target_link_libraries(skyprobe PRIVATE skyprobe_bench skyprobe_products skyprobe_hdr skyprobe_config skyprobe_capture_emulator
   skyprobe_capture_gphoto2 skyprobe_capture_sim skyprobe_capture skyprobe_base skyprobe_version skyprobe_warnings
   ${CMAKE_DL_LIBS})
 target_link_options(skyprobe PRIVATE LINKER:--as-needed)

@@ -1,5 +1,5 @@
 // skyprobed: the observatory daemon. Wires the config, the service (capture loop + HTTP API)
-// and the signals together; all the work lives in skyprobe_daemon_core.
+// and the signals together; all the work lives in skyprobe_daemon.
 #include <signal.h>
 
 #include <cstdio>
@@ -110,7 +110,7 @@ int main(int argc, char** argv) {
         if (auto file = opts->get("--config")) service_options.config_file = *file;
         skyprobe::daemon::Service service(std::move(service_options));
         service.start();
-        spdlog::info("event=open_in_browser url={}/api/v1/status", service.base_url());
+        spdlog::info("event=open_in_browser url={}/", service.base_url());
         while (true) {
             const int sig = signals->wait(std::chrono::milliseconds(1000));
             if (sig == SIGHUP) {

@@ -4,7 +4,7 @@ include(GoogleTest)
 # One GoogleTest executable per area; each test file lives in tests/<area>/.
 
 # Which areas to build: the sanitizer build in CI takes the unit-test areas only.
-set(SKYPROBE_TEST_AREAS "base;config;capture;hdr;storage;daemon;gphoto2;bench;cli" CACHE STRING "test areas to build")
+set(SKYPROBE_TEST_AREAS "base;config;capture;hdr;products;storage;daemon;gphoto2;bench;cli" CACHE STRING "test areas to build")
 
 function(skyprobe_test_area area)
   if(NOT area IN_LIST SKYPROBE_TEST_AREAS)
@@ -23,12 +23,13 @@ function(skyprobe_test_area area)
   gtest_discover_tests(test_${area} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${area})
 endfunction()
 
-skyprobe_test_area(base skyprobe_base PkgConfig::OPENEXR)
+skyprobe_test_area(base skyprobe_base PkgConfig::OPENEXR PkgConfig::OIIO)
 skyprobe_test_area(config skyprobe_config)
 skyprobe_test_area(capture skyprobe_capture_sim skyprobe_capture PkgConfig::OIIO)
 skyprobe_test_area(hdr skyprobe_hdr skyprobe_capture_sim PkgConfig::OIIO PkgConfig::OPENEXR)
+skyprobe_test_area(products skyprobe_products skyprobe_hdr skyprobe_capture_sim skyprobe_capture PkgConfig::OPENEXR)
 skyprobe_test_area(storage skyprobe_storage skyprobe_capture_sim SQLite::SQLite3 PkgConfig::OIIO)
-skyprobe_test_area(daemon skyprobe_daemon PkgConfig::HTTPLIB PkgConfig::OIIO)
+skyprobe_test_area(daemon skyprobe_daemon PkgConfig::HTTPLIB PkgConfig::OIIO PkgConfig::MOSQUITTO)
 if(TARGET test_daemon)
   # The process tests run skyprobed; the install test installs it and the CLI.
   add_dependencies(test_daemon skyprobed skyprobe)

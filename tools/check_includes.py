@@ -19,7 +19,7 @@ TARGETS = {
     "capture_emulator": ("capture/emulator", "capture/emulator/include", ["capture_sim", "capture", "base"]),
     "config": ("config", "config/include", ["capture", "base"]),
     "hdr": ("hdr", "hdr/include", ["capture", "base"]),
-    "products": ("products", "products/include", ["hdr", "capture", "base"]),
+    "products": ("products", "products/include", ["hdr", "capture_sim", "capture", "base"]),
     "storage": ("storage", "storage/include", ["products", "hdr", "capture", "base"]),
     "mqtt": ("mqtt", "mqtt/include", ["products", "storage", "hdr", "config", "capture", "base"]),
     "daemon": ("daemon", "daemon/include",

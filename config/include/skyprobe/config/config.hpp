@@ -85,6 +85,38 @@ struct HttpConfig {
     std::uint64_t download_bytes_per_s = 0;
 };
 
+// TLS to the broker: the CA that signs its certificate, and optionally this client's own pair.
+struct MqttTlsConfig {
+    std::filesystem::path ca_file;
+    std::optional<std::filesystem::path> cert_file;  // with key_file: a client certificate
+    std::optional<std::filesystem::path> key_file;
+};
+
+// Publishing each probe's summary and the daemon's state to an MQTT broker (optional).
+struct MqttConfig {
+    std::string host;
+    int port = 1883;
+    std::string base_topic = "skyprobe";  // topics are BASE/state, BASE/probe, BASE/sun_visible, ...
+    bool home_assistant_discovery = true;  // retained config messages under homeassistant/
+    std::optional<std::string> username;
+    std::optional<std::filesystem::path> password_file;  // its first line is the password
+    std::optional<MqttTlsConfig> tls;                     // empty: plain TCP
+};
+
+// What the daemon computes from each probe (skyprobe/products) and how a day's series is summarised.
+struct ProductsConfig {
+    // Isotropic ground reflectance added to illuminance on tilted planes (/illuminance); empty: the
+    // sky part only. The four façade figures are always the sky part.
+    std::optional<double> ground_albedo;
+    // WMO's sunshine threshold of 120 W/m² direct normal irradiance in the probe's unit: lux, at a
+    // direct-beam luminous efficacy of 100 lm/W.
+    double sunshine_threshold_lx = 12000.0;
+    // A day's integrals (exposure, sunshine) do not bridge two probes further apart than this.
+    double max_gap_s = 900.0;
+    // At start-up, compute the products of archived probes that have none (in the background).
+    bool backfill_at_start = true;
+};
+
 struct LoggingConfig {
     std::string level = "info";   // trace | debug | info | warn | error | critical | off
     std::string format = "text";  // text | json
@@ -98,6 +130,8 @@ struct DaemonConfig {
     ClockConfig clock;
     StorageConfig storage;
     HttpConfig http;
+    std::optional<MqttConfig> mqtt;  // empty: no MQTT
+    ProductsConfig products;
     LoggingConfig logging;
 };
 

@@ -23,6 +23,9 @@
 #include "skyprobe/daemon/archive_writer.hpp"
 #include "skyprobe/daemon/http_api.hpp"
 #include "skyprobe/daemon/metrics.hpp"
+#include "skyprobe/daemon/mqtt_publisher.hpp"
+#include "skyprobe/daemon/probe_views.hpp"
+#include "skyprobe/daemon/probe_products.hpp"
 #include "skyprobe/daemon/scheduler.hpp"
 #include "skyprobe/daemon/systemd_notify.hpp"
 #include "skyprobe/base/time_zone.hpp"
@@ -57,8 +60,15 @@ struct CameraSetup {
 // Builds the configured camera (simulated for backend "sim"). May throw: the service retries later.
 using CameraFactory = std::function<CameraSetup(const DaemonConfig&, Clock&)>;
 CameraSetup make_configured_camera(const DaemonConfig& config, Clock& clock);
-// The system clock, or for the simulator an accelerated one when clock.speed/start ask for it.
+// The system clock for a real camera. For the simulator a clock at clock.speed from clock.start,
+// or when no clock.start is given, from next_simulated_daylight (the system clock when that is now
+// and the speed is 1).
 std::unique_ptr<Clock> make_configured_clock(const DaemonConfig& config);
+// The sun's elevation at which the simulator's clock starts when no clock.start is given.
+inline constexpr double kSimulatedDaylightElevation_deg = 10.0;
+// `now` when the sun is at least kSimulatedDaylightElevation_deg (or the schedule's threshold, if
+// higher) above the site's horizon, else the next time it climbs there.
+UtcTime next_simulated_daylight(const DaemonConfig& config, UtcTime now);
 
 struct ServiceOptions {
     DaemonConfig config;
@@ -111,6 +121,9 @@ struct ServiceStatus {
     std::uint64_t archive_bytes = 0;
     UtcTime clock_now{};
     double clock_speed = 1.0;
+    // The simulator's clock, not the real time (another start or speed): the status says so plainly.
+    bool clock_simulated = false;
+    double clock_offset_s = 0.0;  // clock_now minus the system's real time
     UtcTime started_at{};
     double uptime_s = 0.0;  // real seconds
     std::optional<LastError> last_error;
@@ -146,8 +159,12 @@ public:
     ServiceStatus status() const;
     DaemonConfig config() const;
     const TimeZone& time_zone() const;  // the site's
+    // The camera's calibration (empty until a camera is set up): the geometry of its probes.
+    std::optional<Calibration> calibration() const;
     Archive& archive() { return *archive_; }
     Catalog& catalog() { return archive_->catalog(); }
+    ProbeViews& views() { return views_; }
+    std::optional<MqttStats> mqtt_stats() const;  // empty without an mqtt block  // the dashboard's per-probe views, thumbnails, sky strips
     Metrics& metrics() { return metrics_; }
     Clock& clock() { return *clock_; }
     // The bound HTTP port (useful with port 0), 0 when not serving.
@@ -157,6 +174,11 @@ public:
 private:
     void loop();
     void capture_once(std::optional<UtcTime> slot);
+    // On the writer thread: the probe's products into its header, the probe into the archive, then
+    // the products into the catalog.
+    StoreOutcome store_with_products(Probe& probe);
+    // On its own thread at start-up (products.backfill_at_start).
+    void run_backfill();
     // On the writer thread once a handed-off probe's outcome is known.
     void on_probe_archived(const ArchiveJob& job, const StoreOutcome& outcome, double write_real_s);
     // While the ladder waits out a backoff that ends before `plan_at`: when it ends (empty: no
@@ -174,6 +196,7 @@ private:
     void refresh_storage_health();
     void maybe_enforce_retention(UtcTime now);
     void notify_status() const;
+    void publish_mqtt_state() const;  // BASE/state, when MQTT is configured
     Metrics::Gauges gauges() const;
     friend class HttpApi;
 
@@ -182,9 +205,14 @@ private:
     CameraFactory camera_factory_;
     std::unique_ptr<Archive> archive_;
     std::unique_ptr<ArchiveWriter> writer_;  // after archive_: it is closed before the archive goes
+    ProbeProductsMaker writer_products_;     // the writer thread's
+    std::atomic<bool> backfill_stop_{false};
+    std::thread backfill_thread_;
     std::unique_ptr<HttpApi> http_;
     SystemdNotifier notifier_;
     Metrics metrics_;
+    ProbeViews views_;
+    std::unique_ptr<MqttPublisher> mqtt_;  // set in start() when config.mqtt is; read-only afterwards
     TimeZone time_zone_;
     std::chrono::steady_clock::time_point started_real_;
 
