@@ -1,6 +1,7 @@
 #include "skyprobe/capture/atomic_file.hpp"
 
 #include <fcntl.h>
+#include <sys/random.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -23,21 +24,30 @@ struct TemporaryFile {
     std::filesystem::path path;
 };
 
-// mkostemps gives a unique name, so concurrent writers of the same target never share a file.
+// A fresh name of six random letters per attempt (O_EXCL), so concurrent writers of the same
+// target never share a file. open() with 0666 leaves the mode to the process umask (the unit's
+// UMask=), where mkstemp would force 0600 and a fixed chmod would override what the admin chose.
 TemporaryFile create_temporary_beside(const std::filesystem::path& path) {
     if (path.filename().empty() || path.filename() == "." || path.filename() == "..") {
         fail(path, "not a file name", EINVAL);
     }
+    static constexpr char kLetters[] = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789";
     const std::string extension = path.extension().string();
-    std::string name =
-        (path.parent_path() / ("." + path.filename().string() + kTempMarker + ".XXXXXX" + extension)).string();
-    const int fd = ::mkostemps(name.data(), static_cast<int>(extension.size()), O_CLOEXEC);
-    if (fd < 0) {
-        fail(path, "create temporary file", errno);
+    constexpr int kAttempts = 100;
+    for (int attempt = 0; attempt < kAttempts; ++attempt) {
+        unsigned char random[6];
+        if (::getrandom(random, sizeof random, 0) != static_cast<ssize_t>(sizeof random)) {
+            fail(path, "draw a temporary name", errno);
+        }
+        std::string suffix;
+        for (const unsigned char r : random) suffix += kLetters[r % (sizeof kLetters - 1)];
+        const std::string name =
+            (path.parent_path() / ("." + path.filename().string() + kTempMarker + "." + suffix + extension)).string();
+        const int fd = ::open(name.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+        if (fd >= 0) return {fd, name};
+        if (errno != EEXIST) fail(path, "create temporary file", errno);
     }
-    // mkostemps creates 0600; probes, previews and raw files are ordinary data others may read.
-    ::fchmod(fd, 0644);
-    return {fd, name};
+    fail(path, "create temporary file (no free name)", EEXIST);
 }
 
 void write_all(int fd, std::span<const unsigned char> bytes, const std::filesystem::path& temporary) {

@@ -24,6 +24,12 @@ constexpr const char* kLockFileName = "archive.lock";
 
 bool is_disk_full_errno(int e) { return e == ENOSPC || e == EDQUOT || e == EFBIG; }
 
+bool is_disk_full_error(const std::exception& e) {
+    if (dynamic_cast<const StorageFullError*>(&e) != nullptr) return true;
+    const auto* se = dynamic_cast<const std::system_error*>(&e);
+    return se != nullptr && is_disk_full_errno(se->code().value());
+}
+
 bool ends_with(const std::string& s, const std::string& suffix) {
     return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
@@ -369,6 +375,7 @@ ProbeRow Archive::store_locked(const Probe& probe, const std::vector<RawFrame>* 
     const fs::path jpeg = options_.data_dir / row.jpeg_path;
 
     std::vector<fs::path> written;
+    bool files_durable = false;
     try {
         create_directories_durably(exr.parent_path());
         written.push_back(exr);
@@ -394,8 +401,18 @@ ProbeRow Archive::store_locked(const Probe& probe, const std::vector<RawFrame>* 
             }
         }
         // Files are durable; only now does the catalog learn about them.
+        files_durable = true;
         row.id = catalog_->insert_probe(row);
     } catch (const std::exception& e) {
+        const bool full_error = is_disk_full_error(e);
+        if (files_durable && !full_error) {
+            // The probe is safe on disk; only its row is missing (a busy or failing catalog).
+            // Start-up's reconcile indexes an EXR without a row, so deleting it would lose the probe.
+            spdlog::error("event=catalog_insert_failed path={} files_kept=true error=\"{}\"", exr_relative, e.what());
+            throw StorageError("archive: probe " + exr_relative +
+                               " is on disk but its catalog row was not written (" + e.what() +
+                               "); its files are kept and indexed at the next start");
+        }
         for (const auto& p : written) remove_quietly(p);
         // A writer that failed half-way may have left its temporary file beside the target.
         std::error_code ec;
@@ -404,9 +421,7 @@ ProbeRow Archive::store_locked(const Probe& probe, const std::vector<RawFrame>* 
                 const std::string name = it->path().filename().string();
                 if (is_temp_name(name) && name.find(p.stem().string()) != std::string::npos) remove_quietly(it->path());
             }
-        bool full = dynamic_cast<const StorageFullError*>(&e) != nullptr;
-        if (const auto* se = dynamic_cast<const std::system_error*>(&e))
-            full = full || is_disk_full_errno(se->code().value());
+        bool full = full_error;
         if (!full) {
             // Writers such as the EXR library do not always keep errno: judge by the free space,
             // with room for an uncompressed float probe.
@@ -532,22 +547,41 @@ RetentionReport Archive::retention_locked(UtcTime now) {
 
     // Age limits first: raws beyond keep_raw_days (all of them when raws are no longer kept).
     delete_captured_before(now - std::chrono::days(options_.keep_raw_days), oldest_raws, delete_raw);
-    if (options_.max_age_days)
-        delete_captured_before(now - std::chrono::days(*options_.max_age_days), oldest_probes, delete_probe);
+    if (options_.max_age_days) {
+        // The clock alone cannot be trusted with deletions: after a forward jump (a roof PC that
+        // booted without NTP, an RTC reset), "older than N days" would be the whole archive. A
+        // probe goes only once the archive also holds N newer days of its own.
+        UtcTime cutoff = now - std::chrono::days(*options_.max_age_days);
+        const auto nth_day = catalog_->nth_newest_capture_day(*options_.max_age_days);
+        cutoff = nth_day ? std::min(cutoff, *nth_day) : UtcTime::min();
+        delete_captured_before(cutoff, oldest_probes, delete_probe);
+    }
 
-    // Then the free-space floor: oldest raws, then oldest probes, one at a time.
+    // Then the free-space floor: oldest raws, then oldest probes, one at a time, while deleting
+    // can restore it. When the archive is smaller than the shortfall, something else fills the
+    // disk and deleting probes would empty the archive without reaching the floor: nothing is
+    // deleted, the status says disk_full. The newest capture day is never deleted for space.
     std::uint64_t free = 0;
     try {
         free = free_bytes();
-        while (free < options_.min_free_bytes) {
-            if (const auto raws = catalog_->oldest_raws(1); !raws.empty()) {
-                delete_raw(raws.front());
-            } else if (const auto probes = catalog_->oldest_probes(1); !probes.empty()) {
-                delete_probe(probes.front());
-            } else {
-                break;
+        const std::uint64_t shortfall = free < options_.min_free_bytes ? options_.min_free_bytes - free : 0;
+        const std::uint64_t archive_bytes = catalog_->totals().total_bytes();
+        if (shortfall > archive_bytes) {
+            spdlog::warn("event=retention_floor_unreachable shortfall_bytes={} archive_bytes={} deleted=0", shortfall,
+                         archive_bytes);
+        } else {
+            const std::optional<UtcTime> newest_day = catalog_->nth_newest_capture_day(1);
+            while (free < options_.min_free_bytes) {
+                if (const auto raws = catalog_->oldest_raws(1); !raws.empty()) {
+                    delete_raw(raws.front());
+                } else if (const auto probes = catalog_->oldest_probes(1);
+                           !probes.empty() && newest_day && probes.front().capture_start < *newest_day) {
+                    delete_probe(probes.front());
+                } else {
+                    break;
+                }
+                free = free_bytes();
             }
-            free = free_bytes();
         }
     } catch (const std::exception& e) {
         spdlog::error("event=retention_failed data_dir={} error=\"{}\"", root.string(), e.what());

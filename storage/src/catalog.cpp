@@ -586,6 +586,18 @@ std::vector<ProbeRow> Catalog::oldest_probes(int limit) const {
     return out;
 }
 
+std::optional<UtcTime> Catalog::nth_newest_capture_day(int n) const {
+    std::lock_guard lock(mutex_);
+    constexpr std::int64_t kDayNs = 86'400'000'000'000;
+    Statement s(db_,
+                "SELECT DISTINCT capture_start_ns / ?1 AS day FROM probes WHERE capture_start_ns >= 0 "
+                "ORDER BY day DESC LIMIT 1 OFFSET ?2",
+                path_);
+    s.bind(1, kDayNs).bind(2, std::int64_t{n - 1});
+    if (!s.step()) return std::nullopt;
+    return from_ns(s.int64(0) * kDayNs);
+}
+
 std::vector<Catalog::RawRef> Catalog::oldest_raws(int limit) const {
     std::lock_guard lock(mutex_);
     Statement s(db_,

@@ -1,5 +1,12 @@
 #include "skyprobe/storage/paths.hpp"
 
+#include <fcntl.h>
+#include <linux/openat2.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
+#include <cerrno>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -69,6 +76,31 @@ bool is_safe_relative_path(const std::string& relative_path) {
         begin = end + 1;
     }
     return true;
+}
+
+int open_beneath(const std::filesystem::path& root, const std::string& relative_path) {
+    const int dir = ::open(root.c_str(), O_PATH | O_DIRECTORY | O_CLOEXEC);
+    if (dir < 0) return -1;
+    open_how how{};
+    how.flags = O_RDONLY | O_CLOEXEC;
+    how.resolve = RESOLVE_BENEATH | RESOLVE_NO_MAGICLINKS;
+    int fd = static_cast<int>(::syscall(SYS_openat2, dir, relative_path.c_str(), &how, sizeof how));
+    if (fd < 0 && errno == ENOSYS) {
+        // Kernels before 5.6: resolve the path and check it is still under the root.
+        std::error_code ec;
+        const auto real_root = std::filesystem::canonical(root, ec);
+        const auto real = std::filesystem::canonical(root / relative_path, ec);
+        const auto rel = real.lexically_relative(real_root);
+        if (ec || rel.empty() || *rel.begin() == "..") {
+            errno = EXDEV;
+        } else {
+            fd = ::open(real.c_str(), O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
+        }
+    }
+    const int saved = errno;
+    ::close(dir);
+    errno = saved;
+    return fd;
 }
 
 }  // namespace skyprobe

@@ -56,6 +56,21 @@ TEST_F(AtomicFile, WritesAndReplacesLeavingOnlyTheTarget) {
     EXPECT_EQ(st.st_mode & 0777, 0644U);
 }
 
+// The mode is the process umask's (systemd's UMask=), for both writers: nothing widens it.
+TEST_F(AtomicFile, FilesTakeTheProcessUmask) {
+    const mode_t previous = ::umask(027);
+    write_file_atomically(dir_ / "preview.jpg", bytes("jpeg"));
+    replace_file_atomically(dir_ / "probe.exr", [](const fs::path& temporary) {
+        std::ofstream(temporary, std::ios::binary) << "exr";
+    });
+    ::umask(previous);
+    for (const char* name : {"preview.jpg", "probe.exr"}) {
+        struct stat st {};
+        ASSERT_EQ(::stat((dir_ / name).c_str(), &st), 0);
+        EXPECT_EQ(st.st_mode & 0777, 0640U) << name;
+    }
+}
+
 TEST_F(AtomicFile, MissingDirectoryIsASystemErrorNamingThePath) {
     const fs::path target = dir_ / "no-such-day" / "probe.exr";
     try {

@@ -5,6 +5,11 @@
 #include <OpenImageIO/imageio.h>
 
 #include <fstream>
+#include <cstring>
+
+#include <unistd.h>
+
+#include <sqlite3.h>
 
 #include "skyprobe/capture/raw_io.hpp"
 #include "storage/probe_fixture.hpp"
@@ -306,10 +311,11 @@ TEST(Retention, DeletesOldestRawsFirstThenOldestProbes) {
     const std::vector<RawFrame> raws = {make_raw(0, 256, 256), make_raw(1, 256, 256), make_raw(2, 256, 256)};
     const UtcTime t0 = utc("2026-12-13T10:00:00Z");
     std::vector<ProbeRow> rows;
-    for (int i = 0; i < 4; ++i) rows.push_back(a.store_probe(make_probe(t0 + std::chrono::minutes(i)), &raws));
+    // One probe a day: the newest day is never deleted for space.
+    for (int i = 0; i < 4; ++i) rows.push_back(a.store_probe(make_probe(t0 + std::chrono::days(i)), &raws));
     const std::uint64_t one_raw = a.catalog().totals().raw_bytes / 12;
     ASSERT_GT(one_raw, 100'000U);
-    const UtcTime now = t0 + std::chrono::hours(1);
+    const UtcTime now = t0 + std::chrono::days(3) + std::chrono::hours(1);
 
     // Plenty of space: nothing happens.
     RetentionReport r = a.enforce_retention(now);
@@ -340,12 +346,15 @@ TEST(Retention, DeletesOldestRawsFirstThenOldestProbes) {
     EXPECT_FALSE(fs::exists(a.data_dir() / rows[0].exr_path));
     EXPECT_FALSE(fs::exists(a.data_dir() / rows[0].jpeg_path));
 
-    // A disk too small for the floor whatever is deleted: degraded, reported, no exception.
+    // A disk too small for the floor whatever is deleted: degraded, reported, no exception, and
+    // nothing deleted, since deleting could not restore the floor.
+    const auto probes_before = a.catalog().totals().probes;
     disk->capacity_bytes = 10;
     r = a.enforce_retention(now);
     EXPECT_TRUE(r.health.degraded);
     EXPECT_EQ(r.health.reason, "disk_full");
-    EXPECT_EQ(a.catalog().totals().probes, 0);
+    EXPECT_EQ(r.probes_deleted, 0);
+    EXPECT_EQ(a.catalog().totals().probes, probes_before);
     const StoreOutcome outcome = a.try_store_probe(make_probe(t0 + std::chrono::minutes(10)));
     EXPECT_TRUE(outcome.status == StoreStatus::stored || outcome.status == StoreStatus::disk_full);
     EXPECT_TRUE(a.health().degraded);
@@ -375,6 +384,110 @@ TEST(Retention, AgeLimitsForRawsAndProbes) {
     EXPECT_FALSE(a.catalog().by_id(middle.id)->frames[0].raw_path);
     EXPECT_TRUE(a.catalog().by_id(fresh.id)->frames[0].raw_path);
     EXPECT_EQ(files_under(a.data_dir() / "raws").size(), 3U);
+}
+
+// Unrelated data filling the disk a little more before every pass: the floor deletes old days
+// while that can restore it, but never the newest capture day, so the archive never empties.
+TEST(Retention, FreeSpaceFloorNeverEmptiesTheArchive) {
+    TempDir dir;
+    auto disk = std::make_shared<SimulatedDisk>();
+    auto o = options_for(dir, disk);
+    o.min_free_bytes = 1'000'000;
+    Archive a(o);
+    const UtcTime t0 = utc("2026-12-10T10:00:00Z");
+    for (int day = 0; day < 3; ++day)
+        for (int i = 0; i < 2; ++i) a.store_probe(make_probe(t0 + std::chrono::days(day) + std::chrono::minutes(i)));
+    const std::uint64_t archive_bytes = a.catalog().totals().total_bytes();
+    for (int pass = 0; pass < 20; ++pass) {
+        disk->capacity_bytes = disk->used_bytes(a.data_dir()) + o.min_free_bytes - archive_bytes / 8;
+        a.enforce_retention(t0 + std::chrono::days(3));
+    }
+    EXPECT_EQ(a.catalog().totals().probes, 2);
+    for (const auto& p : a.catalog().all_probes()) EXPECT_GE(p.capture_start, t0 + std::chrono::days(2));
+}
+
+// A forward clock jump of ten years with max_age_days: only what the archive's own days have
+// aged out goes, not every probe the jumped clock calls old.
+TEST(Retention, ForwardClockJumpDoesNotDeleteTheArchive) {
+    TempDir dir;
+    auto o = options_for(dir);
+    o.max_age_days = 2;
+    Archive a(o);
+    const UtcTime t0 = utc("2026-12-10T10:00:00Z");
+    for (int day = 0; day < 3; ++day) a.store_probe(make_probe(t0 + std::chrono::days(day)));
+    const UtcTime jumped = t0 + std::chrono::days(3650);
+    const RetentionReport r = a.enforce_retention(jumped);
+    // Days 10, 11, 12 and a 2-day limit: the 2nd newest day (the 11th) stays, the 10th goes.
+    EXPECT_EQ(r.probes_deleted, 1);
+    EXPECT_EQ(a.catalog().totals().probes, 2);
+    a.store_probe(make_probe(jumped));
+    a.enforce_retention(jumped);
+    EXPECT_EQ(a.catalog().totals().probes, 2);  // the jumped day and the newest real one
+}
+
+// A catalog that refuses the row (busy, I/O error) after the files are durable: the files stay,
+// and the next start indexes them, so the probe is not lost.
+TEST(Archive, CatalogErrorAfterDurableFilesKeepsThemForReindexing) {
+    TempDir dir;
+    std::string exr_relative;
+    {
+        Archive a(options_for(dir));
+        a.store_probe(make_probe(utc("2026-12-13T10:15:00Z")));
+        {
+            sqlite3* db = nullptr;
+            ASSERT_EQ(sqlite3_open((a.data_dir() / kCatalogFileName).c_str(), &db), SQLITE_OK);
+            ASSERT_EQ(sqlite3_exec(db,
+                                   "CREATE TRIGGER refuse BEFORE INSERT ON probes BEGIN "
+                                   "SELECT RAISE(ABORT, 'injected catalog failure'); END;",
+                                   nullptr, nullptr, nullptr),
+                      SQLITE_OK);
+            sqlite3_close(db);
+        }
+        try {
+            a.store_probe(make_probe(utc("2026-12-13T10:16:00Z")));
+            FAIL() << "the insert should have failed";
+        } catch (const StorageFullError&) {
+            FAIL() << "not a full disk";
+        } catch (const StorageError& e) {
+            EXPECT_NE(std::string(e.what()).find("kept"), std::string::npos) << e.what();
+        }
+        exr_relative = "probes/2026/12/13/20261213T101600Z.exr";
+        EXPECT_TRUE(fs::exists(a.data_dir() / exr_relative));
+        EXPECT_TRUE(fs::exists(a.data_dir() / "probes/2026/12/13/20261213T101600Z.jpg"));
+        sqlite3* db = nullptr;
+        ASSERT_EQ(sqlite3_open((a.data_dir() / kCatalogFileName).c_str(), &db), SQLITE_OK);
+        ASSERT_EQ(sqlite3_exec(db, "DROP TRIGGER refuse", nullptr, nullptr, nullptr), SQLITE_OK);
+        sqlite3_close(db);
+    }
+    Archive a(options_for(dir));
+    EXPECT_EQ(a.recovery_report().reindexed, 1);
+    EXPECT_TRUE(a.catalog().by_exr_path(exr_relative));
+    EXPECT_EQ(a.catalog().totals().probes, 2);
+}
+
+// Reads never leave the data directory through a symlink, whether the file or a directory on
+// the way is the link; links that stay inside still work.
+TEST(Paths, OpenBeneathRefusesSymlinksThatLeaveTheRoot) {
+    TempDir dir;
+    const fs::path root = dir.path() / "data";
+    const fs::path outside = dir.path() / "outside";
+    fs::create_directories(root / "probes" / "2026");
+    fs::create_directories(outside);
+    std::ofstream(outside / "secret.txt") << "secret";
+    std::ofstream(root / "probes" / "2026" / "inside.exr") << "probe";
+    fs::create_symlink(outside / "secret.txt", root / "probes" / "2026" / "file-out.exr");
+    fs::create_symlink(outside, root / "probes" / "2027");
+    fs::create_symlink("inside.exr", root / "probes" / "2026" / "file-in.exr");
+    for (const char* rel : {"probes/2026/file-out.exr", "probes/2027/secret.txt"}) {
+        const int fd = open_beneath(root, rel);
+        EXPECT_LT(fd, 0) << rel;
+        if (fd >= 0) ::close(fd);
+    }
+    for (const char* rel : {"probes/2026/inside.exr", "probes/2026/file-in.exr"}) {
+        const int fd = open_beneath(root, rel);
+        EXPECT_GE(fd, 0) << rel << ": " << std::strerror(errno);
+        if (fd >= 0) ::close(fd);
+    }
 }
 
 TEST(Paths, RejectTricks) {

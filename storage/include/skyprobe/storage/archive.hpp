@@ -98,7 +98,8 @@ public:
     // Writes the probe's files and then its catalog rows. Raw frames are written only when
     // keep_raw_days > 0 and `raws` is given (one per frame, in order). Throws StorageFullError when
     // the disk is full, StorageError otherwise; either way no row is added and no partial or
-    // temporary file is left behind.
+    // temporary file is left behind. When only the catalog row fails (not for space), the
+    // durable files are kept: start-up's reconcile indexes them.
     ProbeRow store_probe(const Probe& probe, const std::vector<RawFrame>* raws = nullptr);
     // For the capture loop: never throws. Makes room first when below the floor, retries once
     // after a full disk (running retention in between), and reports the outcome.
@@ -107,9 +108,10 @@ public:
     // only the catalog's own lock, never waits for a probe being stored.
     void record_failure(UtcTime time, const std::string& reason) noexcept;
 
-    // Deletes raws older than keep_raw_days and probes older than max_age_days, then, while free
-    // space is below the floor, the oldest raws first and then the oldest probes (files, then rows).
-    // `now` comes from the daemon's Clock.
+    // Deletes raws older than keep_raw_days and probes older than max_age_days (by the clock and
+    // by the archive's own days: N newer capture days must exist), then, while free space is below
+    // the floor and deleting can restore it, the oldest raws first and then the oldest probes
+    // (files, then rows), never the newest capture day's. `now` comes from the daemon's Clock.
     RetentionReport enforce_retention(UtcTime now);
     // The same, unless a store, retention or recovery holds the archive: then nothing is done and
     // the result is empty. For the capture loop, which must not wait for the archive writer.

@@ -154,6 +154,8 @@ public:
     void delete_probe(std::int64_t id);  // frames go with it (ON DELETE CASCADE)
     // Oldest probes first (capture_start, id).
     std::vector<ProbeRow> oldest_probes(int limit) const;
+    // The start (00:00 UTC) of the n-th newest UTC day with a probe (n >= 1), if there are n such days.
+    std::optional<UtcTime> nth_newest_capture_day(int n) const;
     struct RawRef {
         std::int64_t probe_id;
         int frame_index;

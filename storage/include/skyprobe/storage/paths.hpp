@@ -24,4 +24,9 @@ std::string raw_relative_path_for(const std::string& exr_relative_path, int fram
 // segments, only [A-Za-z0-9._-] per segment. Used before touching the file system.
 bool is_safe_relative_path(const std::string& relative_path);
 
+// Opens root/relative_path read-only, refusing to resolve outside `root`: a symlink anywhere on
+// the way (a day directory, the file) that leads out of the data directory, or an absolute
+// one, fails with errno EXDEV or ELOOP. Returns the descriptor, or -1 with errno set.
+int open_beneath(const std::filesystem::path& root, const std::string& relative_path);
+
 }  // namespace skyprobe
