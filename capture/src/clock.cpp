@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <limits>
 #include <stdexcept>
 
 namespace skyprobe {
@@ -156,6 +157,13 @@ UtcTime parse_iso8601(const std::string& text) {
 
     const auto local = std::chrono::sys_days{date} + std::chrono::hours{hour} + std::chrono::minutes{minute} +
                        std::chrono::seconds{second};
+    // Times are int64 nanoseconds (1677-09-21 .. 2262-04-11); beyond, the sum below would overflow.
+    constexpr std::int64_t kLimitS = std::numeric_limits<std::int64_t>::max() / 1'000'000'000 - 1;
+    const std::int64_t utc_s =
+        std::chrono::duration_cast<std::chrono::seconds>(local.time_since_epoch() - offset).count();
+    if (utc_s < -kLimitS || utc_s > kLimitS) {
+        bad_time(text, "outside the years 1678 to 2262 that a nanosecond clock can hold");
+    }
     // Local time = UTC + offset, so UTC = local - offset.
     return UtcTime{std::chrono::duration_cast<Duration>(local.time_since_epoch()) + fraction - offset};
 }

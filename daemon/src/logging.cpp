@@ -32,6 +32,25 @@ public:
     std::unique_ptr<custom_flag_formatter> clone() const override { return std::make_unique<JsonEscapedMessage>(); }
 };
 
+// %~: the message with control characters as \xNN, so a client's bytes in a logged value (a
+// decoded path with "%0a") cannot start a line of their own and forge an entry.
+class TextEscapedMessage final : public spdlog::custom_flag_formatter {
+public:
+    void format(const spdlog::details::log_msg& msg, const std::tm&, spdlog::memory_buf_t& dest) override {
+        static const char* hex = "0123456789abcdef";
+        for (char c : std::string_view(msg.payload.data(), msg.payload.size())) {
+            const auto u = static_cast<unsigned char>(c);
+            if (u < 0x20 || u == 0x7f) {
+                const char esc[] = {'\\', 'x', hex[u >> 4], hex[u & 15]};
+                dest.append(esc, esc + 4);
+            } else {
+                dest.push_back(c);
+            }
+        }
+    }
+    std::unique_ptr<custom_flag_formatter> clone() const override { return std::make_unique<TextEscapedMessage>(); }
+};
+
 }  // namespace
 
 void configure_logging(const std::string& level, const std::string& format) {
@@ -50,8 +69,9 @@ void configure_logging(const std::string& level, const std::string& format) {
             R"({"time":"%Y-%m-%dT%H:%M:%S.%eZ","level":"%l","thread":%t,"msg":"%*"})");
         logger->set_formatter(std::move(formatter));
     } else if (format == "text") {
-        logger->set_formatter(std::make_unique<spdlog::pattern_formatter>("%Y-%m-%dT%H:%M:%S.%eZ %l %v",
-                                                                          spdlog::pattern_time_type::utc));
+        auto formatter = std::make_unique<spdlog::pattern_formatter>(spdlog::pattern_time_type::utc);
+        formatter->add_flag<TextEscapedMessage>('~').set_pattern("%Y-%m-%dT%H:%M:%S.%eZ %l %~");
+        logger->set_formatter(std::move(formatter));
     } else {
         throw std::invalid_argument("logging.format '" + format + "' is not one of text|json");
     }

@@ -196,9 +196,15 @@ TimeZone TimeZone::load(const std::string& iana_name, const std::filesystem::pat
     try {
         if (data.size() < 44 || data.compare(0, 4, "TZif") != 0) throw std::invalid_argument("not a TZif file");
         const char version = data[4];
+        // Counts are unsigned in RFC 8536 but a hostile file may set the top bit: each is
+        // checked against a bound before any offset is computed from it.
         auto counts = [&](std::size_t at) {
+            constexpr std::array<std::int64_t, 6> kMax{256, 256, 10000, 100000, 256, 65536};
             std::array<std::int64_t, 6> c{};
-            for (std::size_t k = 0; k < 6; ++k) c[k] = read_be(data, at + 20 + 4 * k, 4);
+            for (std::size_t k = 0; k < 6; ++k) {
+                c[k] = read_be(data, at + 20 + 4 * k, 4);
+                if (c[k] < 0 || c[k] > kMax[k]) throw std::invalid_argument("bad counts");
+            }
             return c;
         };
         // isutcnt, isstdcnt, leapcnt, timecnt, typecnt, charcnt

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <numeric>
 #include <string>
 #include <vector>
@@ -15,6 +16,7 @@
 #include "skyprobe/capture/camera.hpp"
 #include "skyprobe/capture/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
+#include "skyprobe/capture/exr_rgb.hpp"
 #include "skyprobe/capture/simulator.hpp"
 
 namespace skyprobe {
@@ -492,6 +494,33 @@ TEST(Simulator, EnvMapErrorsNameTheFileAndTheProblem) {
     const fs::path bad = dir / "nan.exr";
     write_exr(bad, 16, 8, std::nanf(""), 1.f, 1.f);
     expect_error(bad, "non-finite");
+    const fs::path inf = dir / "inf.exr";
+    write_exr(inf, 16, 8, 1.f, std::numeric_limits<float>::infinity(), 1.f);
+    expect_error(inf, "pixel (0, 0)");
+    fs::remove_all(dir);
+}
+
+// What real HDR files carry (tiny negatives, as Poly Haven's courtyard.exr has -0.000156 among
+// values near 1) is clamped to 0 and counted; a large negative is refused, naming its pixel.
+TEST(Simulator, EnvMapTinyNegativesAreClampedLargeOnesRefused) {
+    const fs::path dir = temp_dir("envneg");
+    auto map_with = [&](const std::string& file, float value_at_5_3) {
+        std::vector<float> rgb(32 * 16 * 3, 1.0f);
+        rgb[(3 * 32 + 5) * 3 + 1] = value_at_5_3;
+        write_exr_rgb(dir / file, 32, 16, rgb, {});
+        return dir / file;
+    };
+    SceneConfig sc = scene(WeatherPreset::clear);
+    sc.env_map = EnvironmentMapSource{map_with("tiny.exr", -0.000156f), 0.0, 1.0};
+    EXPECT_NO_THROW(SkyScene s(sc));
+    sc.env_map = EnvironmentMapSource{map_with("large.exr", -0.5f), 0.0, 1.0};
+    try {
+        SkyScene s(sc);
+        ADD_FAILURE() << "a -0.5 among values of 1 was accepted";
+    } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("pixel (5, 3)"), std::string::npos) << e.what();
+        EXPECT_NE(std::string(e.what()).find("negative"), std::string::npos) << e.what();
+    }
     fs::remove_all(dir);
 }
 

@@ -2,6 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
+#include <array>
+#include <filesystem>
+#include <fstream>
+
 namespace skyprobe::daemon {
 namespace {
 
@@ -87,6 +93,33 @@ TEST(TimeZone, RejectsUnknownZonesAndPathTricks) {
             EXPECT_NE(std::string(e.what()).find("time zone"), std::string::npos) << e.what();
         }
     }
+}
+
+// A TZif whose counts are negative as signed 32-bit numbers (here charcnt = -50, which steers
+// the offsets back into the header) is malformed, never read out of bounds or half-accepted.
+TEST(TimeZone, RejectsTzifWithNegativeCounts) {
+    const auto dir = std::filesystem::temp_directory_path() / ("skyprobe-tzif-" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir / "Test");
+    auto be32 = [](std::int32_t v) {
+        const auto u = static_cast<std::uint32_t>(v);
+        return std::string{static_cast<char>(u >> 24), static_cast<char>(u >> 16), static_cast<char>(u >> 8),
+                           static_cast<char>(u)};
+    };
+    for (const std::array<std::int32_t, 6>& counts :
+         {std::array<std::int32_t, 6>{0, 0, 0, 0, 1, -50}, std::array<std::int32_t, 6>{0, 0, -1, 0, 1, 0},
+          std::array<std::int32_t, 6>{-1, 0, 0, 0, 1, 0}}) {
+        std::string file = "TZif2" + std::string(15, '\0');
+        for (const auto c : counts) file += be32(c);
+        file += be32(3600) + std::string{'\0', '\0'};  // one ttinfo: UTC+1, not DST
+        std::ofstream(dir / "Test" / "Negative", std::ios::binary) << file;
+        try {
+            TimeZone::load("Test/Negative", dir);
+            ADD_FAILURE() << "accepted counts " << counts[2] << " " << counts[5];
+        } catch (const std::invalid_argument& e) {
+            EXPECT_NE(std::string(e.what()).find("malformed"), std::string::npos) << e.what();
+        }
+    }
+    std::filesystem::remove_all(dir);
 }
 
 TEST(ParseDate, StrictCalendarDates) {

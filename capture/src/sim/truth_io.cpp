@@ -15,6 +15,11 @@
 
 namespace skyprobe {
 
+namespace {
+// A negative value up to this share of the map's mean magnitude is HDR processing's residue.
+constexpr double kEnvMapNegativeTolerance = 1e-3;
+}  // namespace
+
 std::shared_ptr<const sim::EnvMapData> load_environment_map(const EnvironmentMapSource& source) {
     const std::string name = source.path.string();
     std::error_code ec;
@@ -40,19 +45,42 @@ std::shared_ptr<const sim::EnvMapData> load_environment_map(const EnvironmentMap
     env->height = map.height_px;
     env->rotate_deg = static_cast<float>(source.rotate_deg);
     const std::size_t n = static_cast<std::size_t>(map.width_px) * static_cast<std::size_t>(map.height_px);
-    env->rgb.resize(n * 3);
-    for (std::size_t i = 0; i < n; ++i) {
-        for (std::size_t c = 0; c < 3; ++c) {
-            const double v = static_cast<double>(map.rgb[i * 3 + c]) * source.scale;
-            if (!std::isfinite(v) || v < 0.0 || v > 3.0e38) {
-                throw std::invalid_argument("env map '" + name +
-                                            "' has a non-finite, negative or overflowing value at pixel (" +
-                                            std::to_string(i % static_cast<std::size_t>(map.width_px)) + ", " +
-                                            std::to_string(i / static_cast<std::size_t>(map.width_px)) + ")");
-            }
-            env->rgb[i * 3 + c] = static_cast<float>(v);
-        }
+    const auto w = static_cast<std::size_t>(map.width_px);
+    auto pixel = [&](std::size_t i) { return "pixel (" + std::to_string(i % w) + ", " + std::to_string(i / w) + ")"; };
+    // First what would corrupt any result: NaN, infinity, values beyond a float. The mean
+    // magnitude sets the scale of what counts as a tiny negative below.
+    double magnitude_sum = 0.0;
+    for (std::size_t i = 0; i < n * 3; ++i) {
+        const double v = static_cast<double>(map.rgb[i]) * source.scale;
+        if (!std::isfinite(v) || std::fabs(v) > 3.0e38)
+            throw std::invalid_argument("env map '" + name + "' has a non-finite or overflowing value at " +
+                                        pixel(i / 3));
+        magnitude_sum += std::fabs(v);
     }
+    // HDR tools leave small negatives (ringing of resampling filters, black-level subtraction):
+    // Blender's bundled Poly Haven skies carry -0.000156 among values near 1. Those are clamped
+    // to 0, counted and logged; a negative beyond a thousandth of the map's mean magnitude is a
+    // broken map, refused with the pixel.
+    const double tolerance = kEnvMapNegativeTolerance * magnitude_sum / static_cast<double>(n * 3);
+    std::size_t clamped = 0;
+    double most_negative = 0.0;
+    env->rgb.resize(n * 3);
+    for (std::size_t i = 0; i < n * 3; ++i) {
+        double v = static_cast<double>(map.rgb[i]) * source.scale;
+        if (v < 0.0) {
+            if (-v > tolerance)
+                throw std::invalid_argument("env map '" + name + "' has a negative value " + std::to_string(v) +
+                                            " at " + pixel(i / 3) + ", beyond the tolerated " +
+                                            std::to_string(-tolerance));
+            most_negative = std::min(most_negative, v);
+            ++clamped;
+            v = 0.0;
+        }
+        env->rgb[i] = static_cast<float>(v);
+    }
+    if (clamped > 0)
+        spdlog::warn("event=sim_env_map_negatives_clamped path={} values={} most_negative={} tolerance={}", name,
+                     clamped, most_negative, tolerance);
     spdlog::info("event=sim_env_map_loaded path={} width={} height={} rotate_deg={} scale={}", name, map.width_px,
                  map.height_px, source.rotate_deg, source.scale);
     return env;
