@@ -1,5 +1,9 @@
 #include "skyprobe/config/config.hpp"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
@@ -296,8 +300,13 @@ void read_document(const json& j, DaemonConfig& c, std::vector<ConfigProblem>& p
         ObjectReader h = root.child("http");
         h.string("listen", c.http.listen);
         h.optional_string("control_token", c.http.control_token);
+        h.optional_string("control_token_file", c.http.control_token_file);
         h.integer("worker_nice", c.http.worker_nice);
         h.integer("download_bytes_per_s", c.http.download_bytes_per_s);
+        h.integer("max_connections", c.http.max_connections);
+        h.integer("max_header_bytes", c.http.max_header_bytes);
+        h.integer("max_body_bytes", c.http.max_body_bytes);
+        h.integer("header_timeout_s", c.http.header_timeout_s);
         h.finish();
     }
     {
@@ -580,6 +589,15 @@ std::vector<ConfigProblem> validate_config(const DaemonConfig& c) {
         check.add("http.download_bytes_per_s", "must be 0 (no cap) or at least 65536 bytes per second, got " +
                                                    std::to_string(c.http.download_bytes_per_s));
     }
+    // The gate holds up to max_connections x max_header_bytes; a head must fit a socket's
+    // default receive buffer, and the open connections the default limit of file descriptors.
+    check.range_int("http.max_connections", c.http.max_connections, 1, 4096);
+    check.range_int("http.max_header_bytes", c.http.max_header_bytes, 1024, 65536);
+    check.range_int("http.max_body_bytes", c.http.max_body_bytes, 0, 1048576);
+    check.range_int("http.header_timeout_s", c.http.header_timeout_s, 1, 300);
+    if (c.http.control_token_file && c.http.control_token && !c.http.control_token_from_file) {
+        check.add("http.control_token_file", "give either http.control_token or http.control_token_file, not both");
+    }
     if (c.http.control_token) {
         const std::string& token = *c.http.control_token;
         const bool printable = std::all_of(token.begin(), token.end(), [](char ch) { return ch > ' ' && ch < 127; });
@@ -602,6 +620,15 @@ DaemonConfig config_from_json(const nlohmann::json& j, const std::string& source
     // default, so only keys without a type problem are reported again.
     std::set<std::string> already;
     for (const auto& p : problems) already.insert(p.key_path);
+    if (c.http.control_token_file && !c.http.control_token) {
+        try {
+            c.http.control_token = read_control_token_file(*c.http.control_token_file);
+            c.http.control_token_from_file = true;
+        } catch (const std::invalid_argument& e) {
+            problems.push_back({"http.control_token_file", e.what()});
+            already.insert("http.control_token_file");
+        }
+    }
     for (auto& p : validate_config(c))
         if (!already.count(p.key_path)) problems.push_back(std::move(p));
     if (!problems.empty()) throw ConfigError(source, std::move(problems));
@@ -618,6 +645,16 @@ DaemonConfig parse_config_text(const std::string& text, const std::string& sourc
         const auto colon = what.find(": ");
         const std::string cause = colon == std::string::npos ? what : what.substr(colon + 2);
         throw ConfigError(source, {{"", "invalid JSON at " + line_column(text, e.byte) + ": " + cause}});
+    } catch (const nlohmann::json::out_of_range& e) {
+        // "number overflow parsing '1e400'": a number beyond a double; say where it is.
+        const std::string what = e.what();
+        const auto open = what.find('\'');
+        const auto close = what.rfind('\'');
+        const std::string number = open != std::string::npos && close > open ? what.substr(open + 1, close - open - 1) : "";
+        const auto at = number.empty() ? std::string::npos : text.find(number);
+        throw ConfigError(source, {{"", "number " + (number.empty() ? std::string("") : number + " ") +
+                                            (at == std::string::npos ? "" : "at " + line_column(text, at + 1) + " ") +
+                                            "is too large for a double"}});
     }
     std::vector<ConfigProblem> problems = find_duplicate_keys(text);
     try {
@@ -627,6 +664,34 @@ DaemonConfig parse_config_text(const std::string& text, const std::string& sourc
         problems.insert(problems.end(), e.problems().begin(), e.problems().end());
     }
     throw ConfigError(source, std::move(problems));
+}
+
+std::string read_control_token_file(const std::filesystem::path& path) {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
+    if (fd < 0) throw std::invalid_argument("cannot open '" + path.string() + "': " + std::strerror(errno));
+    struct stat st {};
+    std::string token;
+    const bool stat_ok = ::fstat(fd, &st) == 0;
+    if (stat_ok && S_ISREG(st.st_mode) && (st.st_mode & 077) == 0 && st.st_size <= 4096) {
+        token.resize(static_cast<std::size_t>(st.st_size));
+        const ssize_t n = ::read(fd, token.data(), token.size());
+        token.resize(n > 0 ? static_cast<std::size_t>(n) : 0);
+    }
+    ::close(fd);
+    if (!stat_ok || !S_ISREG(st.st_mode)) throw std::invalid_argument("'" + path.string() + "' is not a regular file");
+    if ((st.st_mode & 077) != 0) {
+        char mode[8];
+        std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
+        throw std::invalid_argument("'" + path.string() + "' has mode " + mode +
+                                    ": group and others may access it; chmod 0600 (owner only)");
+    }
+    if (st.st_size > 4096) throw std::invalid_argument("'" + path.string() + "' is larger than 4096 bytes");
+    while (!token.empty() && (token.back() == '\n' || token.back() == '\r')) token.pop_back();
+    const bool printable = std::all_of(token.begin(), token.end(), [](char ch) { return ch > ' ' && ch < 127; });
+    if (token.size() < kMinTokenLength || !printable)
+        throw std::invalid_argument("'" + path.string() + "' must hold one line of at least " +
+                                    std::to_string(kMinTokenLength) + " printable characters without spaces");
+    return token;
 }
 
 DaemonConfig load_config(const std::filesystem::path& path) {
@@ -682,9 +747,15 @@ nlohmann::json to_json(const DaemonConfig& c) {
           {"keep_raw_days", c.storage.keep_raw_days}}},
         {"http",
          {{"listen", c.http.listen},
-          {"control_token", optional_string(c.http.control_token)},
+          // A token read from its file stays there: the effective config is printed and logged.
+          {"control_token", c.http.control_token_from_file ? json(nullptr) : optional_string(c.http.control_token)},
+          {"control_token_file", optional_string(c.http.control_token_file)},
           {"worker_nice", c.http.worker_nice},
-          {"download_bytes_per_s", c.http.download_bytes_per_s}}},
+          {"download_bytes_per_s", c.http.download_bytes_per_s},
+          {"max_connections", c.http.max_connections},
+          {"max_header_bytes", c.http.max_header_bytes},
+          {"max_body_bytes", c.http.max_body_bytes},
+          {"header_timeout_s", c.http.header_timeout_s}}},
         {"logging", {{"level", c.logging.level}, {"format", c.logging.format}}},
     };
     return j;

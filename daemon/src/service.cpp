@@ -84,15 +84,28 @@ void throw_if_invalid(const DaemonConfig& c, const std::string& source) {
     if (!problems.empty()) throw ConfigError(source, std::move(problems));
 }
 
-// Which changed keys a reload cannot apply to a running daemon.
+// The keys of `section` whose value differs between a and b, as "section.key", except `live` ones.
+void changed_keys(const nlohmann::json& a, const nlohmann::json& b, const std::string& section,
+                  const std::vector<std::string>& live, std::vector<std::string>& keys) {
+    for (const auto& [key, value] : a.at(section).items()) {
+        if (std::find(live.begin(), live.end(), key) != live.end()) continue;
+        if (!b.at(section).contains(key) || b.at(section).at(key) != value) keys.push_back(section + "." + key);
+    }
+}
+
+// Which changed keys a reload cannot apply to a running daemon: the archive, the logger and the
+// HTTP server are set up once at start (only the control token is read per request).
 std::vector<std::string> restart_only_changes(const DaemonConfig& a, const DaemonConfig& b) {
+    const nlohmann::json ja = to_json(a);
+    const nlohmann::json jb = to_json(b);
     std::vector<std::string> keys;
-    if (a.storage.data_dir != b.storage.data_dir) keys.push_back("storage.data_dir");
-    if (a.http.listen != b.http.listen) keys.push_back("http.listen");
+    changed_keys(ja, jb, "storage", {}, keys);
+    changed_keys(ja, jb, "logging", {}, keys);
+    changed_keys(ja, jb, "http", {"control_token", "control_token_file"}, keys);
     if (a.camera.backend != b.camera.backend) keys.push_back("camera.backend");
     if (a.camera.port != b.camera.port) keys.push_back("camera.port");
     if (a.camera.model != b.camera.model) keys.push_back("camera.model");
-    if (to_json(a)["camera"]["simulator"] != to_json(b)["camera"]["simulator"]) keys.push_back("camera.simulator");
+    if (ja["camera"]["simulator"] != jb["camera"]["simulator"]) keys.push_back("camera.simulator");
     if (a.calibration_file != b.calibration_file) keys.push_back("calibration_file");
     if (a.clock.speed != b.clock.speed || a.clock.start != b.clock.start) keys.push_back("clock");
     if (a.site.time_zone != b.site.time_zone) keys.push_back("site.time_zone");
@@ -170,6 +183,10 @@ void Service::start() {
         http.port = address.port;
         http.worker_nice = config_.http.worker_nice;
         http.download_bytes_per_s = config_.http.download_bytes_per_s;
+        http.max_connections = static_cast<std::size_t>(config_.http.max_connections);
+        http.max_header_bytes = static_cast<std::size_t>(config_.http.max_header_bytes);
+        http.max_payload_bytes = static_cast<std::size_t>(config_.http.max_body_bytes);
+        http.header_timeout_s = config_.http.header_timeout_s;
         http_ = std::make_unique<HttpApi>(*this, http);
         http_->start();
         spdlog::info("event=http_listening url={}/api/v1/status", base_url());
@@ -223,12 +240,18 @@ bool Service::apply_config(const DaemonConfig& incoming) {
         return false;
     }
     std::lock_guard lock(mutex_);
-    for (const auto& key : restart_only_changes(config_, next)) {
+    const std::vector<std::string> needs_restart = restart_only_changes(config_, next);
+    for (const auto& key : needs_restart) {
         spdlog::warn("event=config_reload_needs_restart key={} note=\"kept the running value\"", key);
     }
     // Keep what only a restart can change; take the rest.
-    next.storage.data_dir = config_.storage.data_dir;
-    next.http.listen = config_.http.listen;
+    next.storage = config_.storage;
+    next.logging = config_.logging;
+    {
+        const auto token = next.http.control_token;
+        next.http = config_.http;
+        next.http.control_token = token;
+    }
     next.camera.backend = config_.camera.backend;
     next.camera.port = config_.camera.port;
     next.camera.model = config_.camera.model;
@@ -240,8 +263,9 @@ bool Service::apply_config(const DaemonConfig& incoming) {
     scheduler_ = Scheduler(schedule_options(next, *clock_));
     if (last) scheduler_.mark_done(*last);
     config_ = next;
-    spdlog::info("event=config_reloaded interval_s={} min_sun_elevation_deg={} strategy={}",
-                 config_.schedule.interval_s, config_.schedule.min_sun_elevation_deg, config_.camera.strategy);
+    spdlog::info("event=config_reloaded interval_s={} min_sun_elevation_deg={} strategy={} needs_restart={}",
+                 config_.schedule.interval_s, config_.schedule.min_sun_elevation_deg, config_.camera.strategy,
+                 join_flags(needs_restart));
     if (!probing_) clock_->interrupt();  // re-plan with the new schedule now
     return true;
 }

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <sys/stat.h>
+
 #include <unistd.h>
 #include <filesystem>
 #include <fstream>
@@ -257,6 +259,75 @@ TEST(Config, SimulatorOnlyClockAndCalibrationRules) {
     json bad_start = minimal();
     bad_start["clock"]["start"] = "2026-06-21 03:30";
     expect_problem(bad_start, "clock.start", {"ISO-8601"});
+}
+
+// A start the nanosecond clock cannot hold (it ends in 2262) is refused, not wrapped around.
+TEST(Config, ClockStartBeyondTheClocksRangeIsRefused) {
+    for (const char* start : {"9999-12-31T23:59:59Z", "2262-04-12T00:00:00Z", "1600-01-01T00:00:00Z"}) {
+        json j = minimal();
+        j["clock"]["start"] = start;
+        expect_problem(j, "clock.start", {"2262"});
+    }
+    json ok = minimal();
+    ok["clock"]["start"] = "2262-04-10T00:00:00Z";
+    EXPECT_NO_THROW((void)config_from_json(ok));
+}
+
+// A number beyond a double is a ConfigError naming it and where, not an uncaught exception.
+TEST(Config, NumberTooLargeForADoubleIsAClearError) {
+    const std::string text = "{\"site\": {\"latitude_deg\": 47, \"longitude_deg\": 8},\n \"clock\": {\"speed\": 1e400}}";
+    try {
+        (void)parse_config_text(text, "big.json");
+        FAIL() << "1e400 accepted";
+    } catch (const ConfigError& e) {
+        const std::string what = e.what();
+        EXPECT_NE(what.find("1e400"), std::string::npos) << what;
+        EXPECT_NE(what.find("too large"), std::string::npos) << what;
+        EXPECT_NE(what.find("line 2"), std::string::npos) << what;
+    }
+}
+
+// The control token from its own file: read when owner-only, refused (naming the mode) when
+// group or others may read it, and never printed with the effective config.
+TEST(Config, ControlTokenFileIsModeCheckedAndNeverPrinted) {
+    TempDir dir;
+    const std::string token = "0123456789abcdef-from-file";
+    const auto file = dir.write("token", token + "\n");
+    ASSERT_EQ(::chmod(file.c_str(), 0600), 0);
+    json j = minimal();
+    j["http"]["control_token_file"] = file.string();
+    const DaemonConfig c = config_from_json(j);
+    EXPECT_EQ(c.http.control_token, token);
+    EXPECT_EQ(to_json(c).dump().find(token), std::string::npos);
+    EXPECT_NO_THROW((void)config_from_json(to_json(c)));  // the effective config loads again
+
+    ASSERT_EQ(::chmod(file.c_str(), 0640), 0);
+    expect_problem(j, "http.control_token_file", {"0640", "chmod 0600"});
+    ASSERT_EQ(::chmod(file.c_str(), 0604), 0);
+    expect_problem(j, "http.control_token_file", {"0604"});
+
+    const auto short_token = dir.write("short", "abc\n");
+    ASSERT_EQ(::chmod(short_token.c_str(), 0600), 0);
+    j["http"]["control_token_file"] = short_token.string();
+    expect_problem(j, "http.control_token_file", {"at least 16"});
+
+    j["http"]["control_token_file"] = (dir.path() / "missing").string();
+    expect_problem(j, "http.control_token_file", {"cannot open"});
+
+    ASSERT_EQ(::chmod(file.c_str(), 0600), 0);
+    j["http"]["control_token_file"] = file.string();
+    j["http"]["control_token"] = "another-token-inline-0123";
+    expect_problem(j, "http.control_token_file", {"not both"});
+}
+
+// The HTTP server's per-client bounds are checked like every other key.
+TEST(Config, HttpBoundsAreRangeChecked) {
+    for (const auto& [key, value] : std::vector<std::pair<std::string, int>>{
+             {"max_connections", 0}, {"max_header_bytes", 100}, {"max_body_bytes", -1}, {"header_timeout_s", 0}}) {
+        json j = minimal();
+        j["http"][key] = value;
+        expect_problem(j, "http." + key, {"between"});
+    }
 }
 
 TEST(Config, CameraPorts) {

@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "daemon/archive_checks.hpp"
 #include "daemon/daemon_test_support.hpp"
 #include "skyprobe/daemon/service.hpp"
 #include "skyprobe/storage/archive.hpp"
@@ -25,27 +26,6 @@ fs::path write_config(const fs::path& dir, const DaemonConfig& c) {
     const fs::path file = dir / "skyprobed.json";
     write_text(file, to_json(c).dump(2));
     return file;
-}
-
-// Every row's file exists and matches its checksum; no temporary files are left; SQLite is happy.
-void expect_consistent_archive(const fs::path& data_dir, std::int64_t* probes = nullptr) {
-    ArchiveOptions options;
-    options.data_dir = data_dir;
-    options.min_free_bytes = 1;
-    Archive archive(options);
-    EXPECT_EQ(archive.recovery_report().quick_check, "ok");
-    EXPECT_FALSE(archive.recovery_report().catalog_was_corrupt);
-    EXPECT_EQ(archive.catalog().quick_check(), "ok");
-    const auto rows = archive.catalog().all_probes();
-    for (const auto& row : rows) {
-        if (row.status != ProbeStatus::ok) continue;
-        EXPECT_TRUE(fs::exists(archive.absolute_path(row.exr_path))) << row.exr_path;
-        EXPECT_TRUE(archive.verify_checksum(row)) << row.exr_path;
-    }
-    for (const auto& entry : fs::recursive_directory_iterator(data_dir)) {
-        EXPECT_EQ(entry.path().filename().string().find(kTempMarker), std::string::npos) << entry.path();
-    }
-    if (probes) *probes = static_cast<std::int64_t>(rows.size());
 }
 
 // Probes take ~50 s of clock time with the paper's timings; at 60x that is ~0.8 s real, so a
@@ -131,12 +111,26 @@ TEST(DaemonProcess, SighupReloadsAndRejectsInvalidConfigs) {
 
     DaemonConfig changed = c;
     changed.schedule.interval_s = 120.0;
-    changed.http.listen = "127.0.0.1:1";  // needs a restart: reported, not applied
+    // Each of these needs a restart: reported by name, not applied.
+    changed.http.listen = "127.0.0.1:1";
+    changed.storage.min_free_bytes = 2;
+    changed.logging.format = "json";
+    changed.http.worker_nice = 3;
+    changed.http.download_bytes_per_s = 1 << 20;
     write_config(dir.path, changed);
     d.signal(SIGHUP);
     ASSERT_TRUE(wait_for([&] { return d.log().find("event=config_reloaded interval_s=120") != std::string::npos; }, 10s))
         << d.log();
-    EXPECT_NE(d.log().find("event=config_reload_needs_restart key=http.listen"), std::string::npos);
+    for (const char* key : {"http.listen", "storage.min_free_bytes", "logging.format", "http.worker_nice",
+                            "http.download_bytes_per_s"}) {
+        EXPECT_NE(d.log().find(std::string("event=config_reload_needs_restart key=") + key), std::string::npos)
+            << key << "\n"
+            << d.log();
+    }
+    EXPECT_NE(d.log().find("needs_restart=storage.min_free_bytes,logging.format,http.download_bytes_per_s,"
+                           "http.listen,http.worker_nice"),
+              std::string::npos)
+        << d.log();
     EXPECT_EQ(client.Get("/healthz")->status, 200);
     d.signal(SIGTERM);
     EXPECT_EQ(d.wait_exit(5s).value_or(-1), 0);

@@ -78,11 +78,21 @@ struct StorageConfig {
 struct HttpConfig {
     std::string listen = "127.0.0.1:8080";     // HOST:PORT, [IPv6]:PORT; port 0 picks a free port
     std::optional<std::string> control_token;  // bearer token for POST control; empty = control refused
+    // A file holding the token instead (the config is world-readable; this file must not be).
+    // Read when the config is loaded, into control_token; never printed with the effective config.
+    std::optional<std::string> control_token_file;
+    bool control_token_from_file = false;  // control_token was read from control_token_file
     // HTTP worker threads run this much nicer than the capture loop, so serving downloads never
     // takes CPU the capture needs (0..19; 0 = same priority).
     int worker_nice = 10;
     // Cap on each EXR/JPEG download, bytes per second; 0 = no cap.
     std::uint64_t download_bytes_per_s = 0;
+    // What one client can make the server hold: open connections in all, the bytes of one
+    // request's line and headers, of its body, and how long its head may take to arrive.
+    int max_connections = 512;
+    int max_header_bytes = 16384;
+    int max_body_bytes = 65536;
+    int header_timeout_s = 10;
 };
 
 struct LoggingConfig {
@@ -127,6 +137,10 @@ DaemonConfig config_from_json(const nlohmann::json& j, const std::string& source
 DaemonConfig parse_config_text(const std::string& text, const std::string& source);
 // Reads and parses a file; every error names the file.
 DaemonConfig load_config(const std::filesystem::path& path);
+
+// The token in `path`: a regular file (not a symlink) no group or other user may access, one
+// line of at least 16 printable characters. Throws std::invalid_argument naming the cause.
+std::string read_control_token_file(const std::filesystem::path& path);
 // The effective configuration with every default filled in; config_from_json(to_json(c)) == c.
 nlohmann::json to_json(const DaemonConfig& c);
 // Checks cross-key rules and ranges of an already-built config (e.g. after overrides).
