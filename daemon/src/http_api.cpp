@@ -21,6 +21,8 @@
 #include <nlohmann/json.hpp>
 
 #include "skyprobe/capture/percent_encoding.hpp"
+#include "skyprobe/daemon/http_gate.hpp"
+#include "skyprobe/daemon/http_ranges.hpp"
 #include "skyprobe/daemon/service.hpp"
 #include "skyprobe/storage/paths.hpp"
 
@@ -86,79 +88,6 @@ private:
 };
 
 namespace {
-
-// httplib's fixed pool, with every worker lowered below the capture loop's priority before it
-// takes its first connection, so a CPU-bound burst of downloads yields to a probe; and with a
-// bound on the accepted connections waiting for a worker. httplib 0.11.4's enqueue() cannot
-// refuse a connection (it returns void and owns the socket), so a connection beyond the bound is
-// served at once on the accept thread, where the pre-routing handler answers it with a quick 503
-// "overloaded" (Retry-After, Connection: close) without touching the service. While it does, the
-// accept thread takes no new connections: the kernel's listen backlog then holds them (and
-// refuses beyond it), so memory and threads stay bounded whatever clients do.
-class BoundedPool final : public httplib::TaskQueue {
-public:
-    BoundedPool(std::size_t threads, int nice_increment, std::shared_ptr<ConnectionQueue> queue)
-        : queue_(std::move(queue)) {
-        for (std::size_t i = 0; i < threads; ++i) {
-            threads_.emplace_back([this, nice_increment] {
-                if (!lower_current_thread_priority(nice_increment)) {
-                    spdlog::warn("event=http_priority_unchanged reason=\"{}\"", std::strerror(errno));
-                }
-                work();
-            });
-        }
-    }
-    ~BoundedPool() override = default;
-    void enqueue(std::function<void()> fn) override {
-        {
-            std::lock_guard lock(mutex_);
-            if (jobs_.size() < queue_->max_queued) {
-                jobs_.push_back(std::move(fn));
-                queue_->queued = jobs_.size();
-                cond_.notify_one();
-                return;
-            }
-        }
-        const std::uint64_t shed = ++queue_->shed;
-        spdlog::warn("event=http_overloaded max_queued={} busy={} shed_total={} answer=503", queue_->max_queued,
-                     queue_->busy.load(), shed);
-        queue_->shedding_thread = std::this_thread::get_id();
-        fn();  // the pre-routing handler sees shedding_thread and answers 503 at once
-        queue_->shedding_thread = std::thread::id();
-    }
-    void shutdown() override {
-        {
-            std::lock_guard lock(mutex_);
-            shutdown_ = true;
-        }
-        cond_.notify_all();
-        for (auto& t : threads_) t.join();
-    }
-
-private:
-    void work() {
-        while (true) {
-            std::function<void()> fn;
-            {
-                std::unique_lock lock(mutex_);
-                cond_.wait(lock, [this] { return shutdown_ || !jobs_.empty(); });
-                if (shutdown_ && jobs_.empty()) return;
-                fn = std::move(jobs_.front());
-                jobs_.pop_front();
-                queue_->queued = jobs_.size();
-            }
-            ++queue_->busy;
-            fn();
-            --queue_->busy;
-        }
-    }
-    std::shared_ptr<ConnectionQueue> queue_;
-    std::vector<std::thread> threads_;
-    std::deque<std::function<void()>> jobs_;
-    bool shutdown_ = false;
-    std::mutex mutex_;
-    std::condition_variable cond_;
-};
 
 constexpr std::size_t kMaxParamBytes = 256;
 constexpr std::size_t kStreamChunkBytes = 64 * 1024;
@@ -381,8 +310,8 @@ struct OpenFile {
     }
 };
 
+// RFC 7232 §3.2: "*" matches any current file only as the whole field value.
 bool etag_matches(const std::string& if_none_match, const std::string& etag) {
-    if (if_none_match.find('*') != std::string::npos) return true;
     std::size_t pos = 0;
     while (pos < if_none_match.size()) {
         auto comma = if_none_match.find(',', pos);
@@ -390,6 +319,7 @@ bool etag_matches(const std::string& if_none_match, const std::string& etag) {
         std::string tag = if_none_match.substr(pos, comma - pos);
         tag.erase(0, tag.find_first_not_of(" \t"));
         tag.erase(tag.find_last_not_of(" \t") + 1);
+        if (tag == "*" && pos == 0 && comma == if_none_match.size()) return true;
         if (tag.rfind("W/", 0) == 0) tag = tag.substr(2);  // weak comparison, RFC 7232 §3.2
         if (tag == etag) return true;
         pos = comma + 1;
@@ -397,27 +327,43 @@ bool etag_matches(const std::string& if_none_match, const std::string& etag) {
     return false;
 }
 
-bool ranges_satisfiable(const httplib::Ranges& ranges, std::uint64_t size) {
-    for (const auto& [first, last] : ranges) {
-        if (first == -1) {
-            if (last <= 0) return false;  // suffix range of zero bytes
-            continue;
-        }
-        if (first < 0 || static_cast<std::uint64_t>(first) >= size) return false;
-        if (last != -1 && last < first) return false;
-    }
-    return true;
+// Streams `pieces` (literal bytes and spans of the open file) as one body of known length.
+void set_body_pieces(httplib::Response& res, const std::shared_ptr<OpenFile>& file, std::vector<BodyPiece> pieces,
+                     const std::string& content_type, const std::shared_ptr<DownloadThrottle>& throttle) {
+    const std::uint64_t length = total_length(pieces);
+    auto shared = std::make_shared<const std::vector<BodyPiece>>(std::move(pieces));
+    res.set_content_provider(
+        static_cast<std::size_t>(length), content_type,
+        [file, shared, throttle](std::size_t offset, std::size_t, httplib::DataSink& sink) {
+            std::uint64_t at = 0;
+            for (const BodyPiece& piece : *shared) {
+                if (offset >= at + piece.length()) {
+                    at += piece.length();
+                    continue;
+                }
+                const std::uint64_t within = offset - at;
+                if (!piece.file_length) return sink.write(piece.literal.data() + within, piece.literal.size() - within);
+                std::vector<char> buf(
+                    static_cast<std::size_t>(std::min<std::uint64_t>(piece.file_length - within, kStreamChunkBytes)));
+                const ssize_t n =
+                    ::pread(file->fd, buf.data(), buf.size(), static_cast<off_t>(piece.file_offset + within));
+                if (n <= 0) return false;
+                throttle->acquire(static_cast<std::size_t>(n));
+                return sink.write(buf.data(), static_cast<std::size_t>(n));
+            }
+            return false;
+        });
 }
 
+// `immutable`: a probe's numbered files never change; "latest" does, and is revalidated (ETag).
 void serve_file(const httplib::Request& req, httplib::Response& res, const Archive& archive,
                 const std::string& relative_path, const std::string& content_type, const std::string& download_name,
-                const std::string& etag_seed, const std::shared_ptr<DownloadThrottle>& throttle) {
+                const std::string& etag_seed, bool immutable, const std::shared_ptr<DownloadThrottle>& throttle) {
     if (relative_path.empty() || !is_safe_relative_path(relative_path)) {
         throw ApiError{404, "file_not_found", "this probe has no such file"};
     }
-    const auto path = archive.absolute_path(relative_path);
     auto file = std::make_shared<OpenFile>();
-    file->fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
+    file->fd = open_beneath(archive.data_dir(), relative_path);
     struct stat st {};
     if (file->fd < 0 || ::fstat(file->fd, &st) != 0 || !S_ISREG(st.st_mode)) {
         throw ApiError{404, "file_missing", "the file of this probe is missing from the archive"};
@@ -428,28 +374,46 @@ void serve_file(const httplib::Request& req, httplib::Response& res, const Archi
     res.set_header("ETag", etag);
     res.set_header("Last-Modified", http_date(file->mtime_s));
     res.set_header("Accept-Ranges", "bytes");
-    res.set_header("Cache-Control", "public, max-age=31536000, immutable");
+    res.set_header("Cache-Control", immutable ? "public, max-age=31536000, immutable" : "no-cache");
     if (!download_name.empty()) res.set_header("Content-Disposition", "attachment; filename=\"" + download_name + "\"");
     if (req.has_header("If-None-Match") && etag_matches(req.get_header_value("If-None-Match"), etag)) {
         res.status = 304;
         return;
     }
-    if (!req.ranges.empty() && !ranges_satisfiable(req.ranges, file->size)) {
-        res.set_header("Content-Range", "bytes */" + std::to_string(file->size));
-        send_error(res, {416, "range_not_satisfiable",
-                         "the requested range lies outside the file's " + std::to_string(file->size) + " bytes"});
+    const RangeRequest range = parse_byte_ranges(req.get_header_value("Range"), file->size);
+    switch (range.verdict) {
+        case RangeVerdict::whole:
+            res.status = 200;
+            if (file->size == 0) {
+                res.set_content("", content_type);
+            } else {
+                set_body_pieces(res, file, {{"", 0, file->size}}, content_type, throttle);
+            }
+            return;
+        case RangeVerdict::partial:
+            break;
+        case RangeVerdict::too_many:
+            res.set_header("Content-Range", "bytes */" + std::to_string(file->size));
+            throw ApiError{416, "too_many_ranges",
+                           "at most " + std::to_string(kMaxByteRanges) + " ranges may be asked for at once"};
+        case RangeVerdict::malformed:
+            throw ApiError{416, "range_not_satisfiable", "malformed Range header"};
+        case RangeVerdict::unsatisfiable:
+            res.set_header("Content-Range", "bytes */" + std::to_string(file->size));
+            throw ApiError{416, "range_not_satisfiable",
+                           "the requested range lies outside the file's " + std::to_string(file->size) + " bytes"};
+    }
+    res.status = 206;
+    if (range.ranges.size() == 1) {
+        const ByteRange& r = range.ranges.front();
+        res.set_header("Content-Range", "bytes " + std::to_string(r.first) + "-" + std::to_string(r.last) + "/" +
+                                            std::to_string(file->size));
+        set_body_pieces(res, file, {{"", r.first, r.length()}}, content_type, throttle);
         return;
     }
-    res.status = req.ranges.empty() ? 200 : 206;
-    res.set_content_provider(static_cast<std::size_t>(file->size), content_type,
-                             [file, throttle](std::size_t offset, std::size_t length, httplib::DataSink& sink) {
-                                 std::vector<char> buf(std::min(length, kStreamChunkBytes));
-                                 const ssize_t n =
-                                     ::pread(file->fd, buf.data(), buf.size(), static_cast<off_t>(offset));
-                                 if (n <= 0) return false;
-                                 throttle->acquire(static_cast<std::size_t>(n));
-                                 return sink.write(buf.data(), static_cast<std::size_t>(n));
-                             });
+    const std::string boundary = "skyprobe-" + etag_seed.substr(0, 24);
+    set_body_pieces(res, file, multipart_byteranges(range.ranges, file->size, content_type, boundary),
+                    "multipart/byteranges; boundary=" + boundary, throttle);
 }
 
 // RFC 3986's unreserved characters: the only ones a query value may carry as themselves.
@@ -465,12 +429,25 @@ std::string download_base(const ProbeRow& row) {
 
 }  // namespace
 
+namespace {
+
+// The bounds the gate relies on: at least one worker, queue slot and connection.
+HttpOptions sane(HttpOptions o) {
+    o.threads = std::max(1, o.threads);
+    o.max_queued_connections = std::max<std::size_t>(1, o.max_queued_connections);
+    o.max_connections = std::max<std::size_t>(1, o.max_connections);
+    return o;
+}
+
+}  // namespace
+
 HttpApi::HttpApi(Service& service, HttpOptions options)
     : service_(service),
-      options_(std::move(options)),
+      options_(sane(std::move(options))),
       throttle_(std::make_shared<DownloadThrottle>(options_.download_bytes_per_s)),
       queue_(std::make_shared<ConnectionQueue>()),
-      server_(std::make_unique<httplib::Server>()) {
+      server_(std::make_unique<GatedServer>(options_, queue_,
+                                            [&service](int status) { service.metrics().record_http(status); })) {
     install_routes();
 }
 
@@ -481,23 +458,19 @@ ConnectionQueueStats HttpApi::connection_stats() const {
     s.busy = queue_->busy;
     s.queued = queue_->queued;
     s.shed = queue_->shed;
+    s.waiting = queue_->waiting;
+    s.evicted = queue_->evicted;
     return s;
 }
 
 HttpApi::~HttpApi() { stop(); }
 
 void HttpApi::start() {
-    const auto threads = static_cast<std::size_t>(std::max(1, options_.threads));
     const int nice = options_.worker_nice;
-    queue_->max_queued = std::max<std::size_t>(1, options_.max_queued_connections);
-    queue_->workers = threads;
-    const auto queue = queue_;
-    server_->new_task_queue = [threads, nice, queue] { return new BoundedPool(threads, nice, queue); };
     server_->set_read_timeout(options_.read_timeout_s, 0);
     server_->set_write_timeout(options_.write_timeout_s, 0);
     server_->set_idle_interval(0, 100000);
     server_->set_payload_max_length(options_.max_payload_bytes);
-    server_->set_keep_alive_max_count(1000);
     server_->set_keep_alive_timeout(options_.keep_alive_timeout_s);
     // Small JSON answers must not wait for Nagle + delayed ACK (~40 ms per request otherwise).
     server_->set_tcp_nodelay(true);
@@ -511,17 +484,22 @@ void HttpApi::start() {
         }
         port_ = options_.port;
     }
+    server_->start_gate();
     thread_ = std::thread([this, nice] {
         lower_current_thread_priority(nice);  // the accept loop, like the workers
         server_->listen_after_bind();
     });
-    spdlog::info("event=http_threads workers={} nice_increment={} download_bytes_per_s={}", threads, nice,
-                 options_.download_bytes_per_s);
+    spdlog::info(
+        "event=http_threads workers={} nice_increment={} download_bytes_per_s={} max_connections={} "
+        "max_header_bytes={} max_body_bytes={} header_timeout_s={}",
+        options_.threads, nice, options_.download_bytes_per_s, options_.max_connections, options_.max_header_bytes,
+        options_.max_payload_bytes, options_.header_timeout_s);
 }
 
 void HttpApi::stop() {
     if (server_) server_->stop();
     if (thread_.joinable()) thread_.join();
+    if (server_) server_->stop_gate();
 }
 
 void HttpApi::install_routes() {
@@ -547,16 +525,7 @@ void HttpApi::install_routes() {
         };
     };
 
-    const std::shared_ptr<ConnectionQueue> queue = queue_;
-    s.set_pre_routing_handler([queue](const httplib::Request& req, httplib::Response& res) {
-        if (queue->shedding_thread.load() == std::this_thread::get_id()) {
-            res.set_header("Retry-After", "1");
-            res.set_header("Connection", "close");
-            send_error(res, {503, "overloaded",
-                             "too many connections are waiting for the HTTP workers (" +
-                                 std::to_string(queue->max_queued) + " queued); retry shortly"});
-            return httplib::Server::HandlerResponse::Handled;
-        }
+    s.set_pre_routing_handler([](const httplib::Request& req, httplib::Response& res) {
         // The decoded path may not climb: "..", encoded dots and NULs are refused before routing.
         std::string lower = req.target;
         std::transform(lower.begin(), lower.end(), lower.begin(), [](unsigned char c) { return std::tolower(c); });
@@ -671,8 +640,9 @@ void HttpApi::install_routes() {
               check_params(req, {});
               std::string name = req.matches[1];
               std::string ext;
+              // One extension at most: "1.jpg.exr" is no probe's name.
               for (const char* e : {".exr", ".jpg"}) {
-                  if (name.size() > 4 && name.compare(name.size() - 4, 4, e) == 0) {
+                  if (ext.empty() && name.size() > 4 && name.compare(name.size() - 4, 4, e) == 0) {
                       ext = e;
                       name.resize(name.size() - 4);
                   }
@@ -697,13 +667,14 @@ void HttpApi::install_routes() {
               }
               if (ext == ".exr") {
                   serve_file(req, res, svc.archive(), row->exr_path, "image/x-exr", download_base(*row) + ".exr",
-                             row->exr_sha256.empty() ? "exr-" + std::to_string(row->id) : row->exr_sha256, throttle);
+                             row->exr_sha256.empty() ? "exr-" + std::to_string(row->id) : row->exr_sha256,
+                             name != "latest", throttle);
               } else {
                   if (row->jpeg_path.empty()) throw ApiError{404, "no_preview", "this probe has no JPEG preview"};
                   serve_file(
                       req, res, svc.archive(), row->jpeg_path, "image/jpeg", "",
                       "jpg-" + (row->exr_sha256.empty() ? std::to_string(row->id) : row->exr_sha256.substr(0, 32)),
-                      throttle);
+                      name != "latest", throttle);
               }
           }));
 
@@ -714,7 +685,7 @@ void HttpApi::install_routes() {
             const auto token = svc.config().http.control_token;
             if (!token || token->empty()) {
                 throw ApiError{403, "control_disabled",
-                               "control endpoints are disabled: set http.control_token in the config"};
+                               "control endpoints are disabled: set http.control_token_file (or http.control_token) in the config"};
             }
             const std::string auth = req.get_header_value("Authorization");
             const std::string prefix = "Bearer ";

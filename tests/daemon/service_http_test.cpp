@@ -284,6 +284,63 @@ TEST_F(ServiceHttp, DownloadsHonourETagAndRange) {
     EXPECT_EQ(beyond->status, 416);
     EXPECT_EQ(beyond->get_header_value("Content-Range"), "bytes */" + std::to_string(full->body.size()));
     EXPECT_EQ(c.Get(url, {{"Range", "bytes=abc"}})->status, 416);
+
+    // Ends past EOF clamped, at most 16 ranges, multipart framing whose Content-Length is the
+    // body's, and JSON answers never cut.
+    const std::string size = std::to_string(full->body.size());
+
+    auto clamped = c.Get(url, {{"Range", "bytes=10-99999999999"}});
+    ASSERT_TRUE(clamped);
+    EXPECT_EQ(clamped->status, 206);
+    EXPECT_EQ(clamped->body, full->body.substr(10));
+    EXPECT_EQ(clamped->get_header_value("Content-Range"),
+              "bytes 10-" + std::to_string(full->body.size() - 1) + "/" + size);
+
+    auto multi = c.Get(url, {{"Range", "bytes=0-3, 10-18, -4"}});
+    ASSERT_TRUE(multi);
+    EXPECT_EQ(multi->status, 206);
+    const std::string type = multi->get_header_value("Content-Type");
+    ASSERT_EQ(type.rfind("multipart/byteranges; boundary=", 0), 0u) << type;
+    const std::string boundary = type.substr(type.find('=') + 1);
+    EXPECT_EQ(multi->get_header_value("Content-Length"), std::to_string(multi->body.size()));
+    const std::string expected =
+        "--" + boundary + "\r\nContent-Type: image/x-exr\r\nContent-Range: bytes 0-3/" + size + "\r\n\r\n" +
+        full->body.substr(0, 4) + "\r\n--" + boundary + "\r\nContent-Type: image/x-exr\r\nContent-Range: bytes 10-18/" +
+        size + "\r\n\r\n" + full->body.substr(10, 9) + "\r\n--" + boundary +
+        "\r\nContent-Type: image/x-exr\r\nContent-Range: bytes " + std::to_string(full->body.size() - 4) + "-" +
+        std::to_string(full->body.size() - 1) + "/" + size + "\r\n\r\n" + full->body.substr(full->body.size() - 4) +
+        "\r\n--" + boundary + "--\r\n";
+    EXPECT_EQ(multi->body, expected);
+
+    std::string many = "bytes=0-0";
+    for (int i = 1; i <= 16; ++i) many += "," + std::to_string(i) + "-" + std::to_string(i);
+    expect_error(c.Get(url, {{"Range", many}}), 416, "too_many_ranges");
+
+    auto status = c.Get("/api/v1/status", {{"Range", "bytes=0-9"}});
+    ASSERT_TRUE(status);
+    EXPECT_EQ(status->status, 200);
+    EXPECT_TRUE(json::parse(status->body, nullptr, false).is_object()) << status->body;
+}
+
+// "latest" changes: never `immutable`; a numbered probe's files are. "*" matches only as the
+// whole If-None-Match; "{id}.jpg.exr" is no file.
+TEST_F(ServiceHttp, CachingHeadersAndNamesAreExact) {
+    auto c = client();
+    const auto latest = service_->catalog().latest();
+    ASSERT_TRUE(latest);
+    const std::string id = std::to_string(latest->id);
+    for (const char* file : {"latest.exr", "latest.jpg"}) {
+        auto r = c.Get(std::string("/api/v1/probes/") + file, {{"If-None-Match", "\"x\""}});
+        ASSERT_TRUE(r);
+        EXPECT_EQ(r->get_header_value("Cache-Control").find("immutable"), std::string::npos) << file;
+        EXPECT_EQ(r->get_header_value("Cache-Control"), "no-cache") << file;
+    }
+    auto numbered = c.Get("/api/v1/probes/" + id + ".exr");
+    EXPECT_NE(numbered->get_header_value("Cache-Control").find("immutable"), std::string::npos);
+    EXPECT_EQ(c.Get("/api/v1/probes/" + id + ".exr", {{"If-None-Match", "*"}})->status, 304);
+    EXPECT_EQ(c.Get("/api/v1/probes/" + id + ".exr", {{"If-None-Match", "\"a*b\""}})->status, 200);
+    EXPECT_EQ(c.Get("/api/v1/probes/" + id + ".exr", {{"If-None-Match", "\"x\", *"}})->status, 200);
+    expect_error(c.Get("/api/v1/probes/" + id + ".jpg.exr"), 400, "bad_id");
 }
 
 TEST_F(ServiceHttp, ControlNeedsTheBearerToken) {

@@ -9,10 +9,6 @@
 #include <string>
 #include <thread>
 
-namespace httplib {
-class Server;
-}
-
 namespace skyprobe::daemon {
 
 class Service;
@@ -29,10 +25,18 @@ struct HttpOptions {
     // privilege), and downloads together are capped at this rate (0: no cap).
     int worker_nice = 10;
     std::uint64_t download_bytes_per_s = 0;
-    // Accepted connections waiting for a free worker. Beyond this a connection gets a quick 503
-    // "overloaded" on the accept thread, and while it does the kernel's listen backlog holds the rest.
+    // Requests (heads complete) waiting for a free worker. Beyond this a request gets a quick 503
+    // "overloaded" from the gate thread (http_gate.hpp).
     std::size_t max_queued_connections = 32;
-    // How long an idle (kept-alive or not yet talking) connection may hold a worker.
+    // Open connections in all. A connection still sending its request head waits in the gate,
+    // not on a worker; when the bound is reached the one waiting longest is closed (408).
+    std::size_t max_connections = 512;
+    // A request line and headers, together, at most this; beyond: 431.
+    std::size_t max_header_bytes = 16 * 1024;
+    // A request head must be complete this long after the connection opens (or, kept alive,
+    // after its first byte); beyond: 408. The body: read_timeout_s after the head.
+    int header_timeout_s = 10;
+    // How long an idle kept-alive connection stays open.
     int keep_alive_timeout_s = 5;
 };
 
@@ -43,8 +47,8 @@ struct ConnectionQueue {
     std::atomic<std::size_t> queued{0};
     std::atomic<std::size_t> busy{0};
     std::atomic<std::uint64_t> shed{0};
-    // The accept thread while it answers a connection beyond the bound with a 503.
-    std::atomic<std::thread::id> shedding_thread{};
+    std::atomic<std::size_t> waiting{0};     // connections whose request head has not arrived
+    std::atomic<std::uint64_t> evicted{0};   // closed to make room for a new connection
 };
 
 struct ConnectionQueueStats {
@@ -53,9 +57,12 @@ struct ConnectionQueueStats {
     std::size_t busy = 0;    // workers serving a connection
     std::size_t queued = 0;  // accepted connections waiting for a worker
     std::uint64_t shed = 0;  // connections answered 503 because the queue was full
+    std::size_t waiting = 0;     // connections still sending their request head (in the gate)
+    std::uint64_t evicted = 0;   // slow connections closed to let a new one in
 };
 
 class DownloadThrottle;
+class GatedServer;
 
 class HttpApi {
 public:
@@ -74,7 +81,7 @@ private:
     HttpOptions options_;
     std::shared_ptr<DownloadThrottle> throttle_;
     std::shared_ptr<ConnectionQueue> queue_;
-    std::unique_ptr<httplib::Server> server_;
+    std::unique_ptr<GatedServer> server_;
     std::thread thread_;
     int port_ = 0;
 };
