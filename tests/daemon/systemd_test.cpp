@@ -200,5 +200,35 @@ TEST(Install, CmakeInstallPutsEverythingWhereTheReadmeSays) {
     EXPECT_EQ(output.find("skyprobed.service:"), std::string::npos) << output;
 }
 
+// The unit's sandbox, as systemd itself scores it: `systemd-analyze security` at most 2.5 ("OK"),
+// with what a USB camera and the API need still allowed.
+TEST(SystemdUnit, SecurityExposureIsAtMostTwoPointFive) {
+    TempDir dir("unitsecurity");
+    std::string unit = read_text(fs::path(SKYPROBE_SOURCE_DIR) / "systemd/skyprobed.service.in");
+    for (const auto& [from, to] : std::vector<std::pair<std::string, std::string>>{
+             {"@SKYPROBED_PATH@", "/usr/sbin/skyprobed"},
+             {"@SKYPROBE_CONFIG_FILE@", "/etc/skyprobe/skyprobed.json"},
+             {"@SKYPROBE_DOC_DIR@", "/usr/share/doc/skyprobe"}}) {
+        for (auto at = unit.find(from); at != std::string::npos; at = unit.find(from)) unit.replace(at, from.size(), to);
+    }
+    const fs::path path = dir.path / "skyprobed.service";
+    write_text(path, unit);
+    const fs::path out = dir.path / "security.txt";
+    const int rc = std::system(("systemd-analyze security --offline=true --no-pager '" + path.string() + "' > '" +
+                                out.string() + "' 2>&1")
+                                   .c_str());
+    const std::string report = read_text(out);
+    ASSERT_EQ(rc, 0) << report;
+    const std::regex overall(R"(Overall exposure level for skyprobed\.service: ([0-9]+\.[0-9]+))");
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(report, m, overall)) << report;
+    EXPECT_LE(std::stod(m[1].str()), 2.5) << report;
+    // What the rig needs: the USB camera's device nodes and group, IPv4/IPv6 sockets for the API.
+    for (const char* line : {"DeviceAllow=char-usb_device rw", "SupplementaryGroups=plugdev",
+                             "RestrictAddressFamilies=AF_UNIX AF_INET AF_INET6 AF_NETLINK", "UMask=0027"}) {
+        EXPECT_NE(unit.find(line), std::string::npos) << line;
+    }
+}
+
 }  // namespace
 }  // namespace skyprobe::daemon
