@@ -6,7 +6,8 @@ include(GoogleTest)
 # `emulate-camera` runs it standalone even when the tests are not built.
 
 # Which areas to build: the sanitizer build in CI takes the unit-test areas only.
-set(SKYPROBE_TEST_AREAS "config;capture;hdr;storage;daemon;gphoto2;tools" CACHE STRING "test areas to build")
+set(SKYPROBE_TEST_AREAS "config;capture;hdr;storage;daemon;gphoto2;tools;reliability" CACHE STRING
+  "test areas to build")
 
 function(skyprobe_test_area area)
   if(NOT area IN_LIST SKYPROBE_TEST_AREAS)
@@ -40,6 +41,16 @@ if(TARGET skyprobe_ptpip_emulator)
   if(TARGET test_gphoto2 AND TARGET skyprobed)
     add_dependencies(test_gphoto2 skyprobed)  # the end-to-end test runs the daemon binary
   endif()
+endif()
+# Faults and attacks on the real daemon, CI-sized (bench/reliability.sh runs them long).
+skyprobe_test_area(reliability skyprobe_daemon_core PkgConfig::HTTPLIB)
+if(TARGET test_reliability)
+  # The I/O fault tests run skyprobed with this library preloaded (ENOSPC/EIO at the syscall).
+  add_library(skyprobe_io_fault_shim MODULE ${CMAKE_CURRENT_SOURCE_DIR}/reliability/shim/io_fault_shim.cpp)
+  target_link_libraries(skyprobe_io_fault_shim PRIVATE ${CMAKE_DL_LIBS} skyprobe_warnings)
+  add_dependencies(test_reliability skyprobed skyprobe_io_fault_shim)
+  target_compile_definitions(test_reliability PRIVATE
+    SKYPROBE_IO_FAULT_SHIM="$<TARGET_FILE:skyprobe_io_fault_shim>")
 endif()
 skyprobe_test_area(tools skyprobe_capture skyprobe_hdr skyprobe_ptpip_emulator PkgConfig::OIIO)
 if(TARGET test_tools)
