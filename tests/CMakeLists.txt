@@ -4,7 +4,8 @@ include(GoogleTest)
 # One GoogleTest executable per area; each test file lives in tests/<area>/.
 
 # Which areas to build: the sanitizer build in CI takes the unit-test areas only.
-set(SKYPROBE_TEST_AREAS "base;config;capture;hdr;products;storage;daemon;gphoto2;bench;cli" CACHE STRING "test areas to build")
+set(SKYPROBE_TEST_AREAS "base;config;capture;hdr;products;storage;daemon;gphoto2;bench;cli;reliability" CACHE STRING
+  "test areas to build")
 
 function(skyprobe_test_area area)
   if(NOT area IN_LIST SKYPROBE_TEST_AREAS)
@@ -48,3 +49,14 @@ skyprobe_test_area(cli skyprobe_capture_emulator skyprobe_hdr PkgConfig::OIIO)
 if(TARGET test_cli)
   add_dependencies(test_cli skyprobe)
 endif()
+# Faults and attacks on the real daemon, CI-sized (bench/reliability.sh runs them long).
+skyprobe_test_area(reliability skyprobe_daemon PkgConfig::HTTPLIB)
+if(TARGET test_reliability)
+  # The I/O fault tests run skyprobed with this library preloaded (ENOSPC/EIO at the syscall).
+  add_library(skyprobe_io_fault_shim MODULE ${CMAKE_CURRENT_SOURCE_DIR}/reliability/shim/io_fault_shim.cpp)
+  target_link_libraries(skyprobe_io_fault_shim PRIVATE ${CMAKE_DL_LIBS} skyprobe_warnings)
+  add_dependencies(test_reliability skyprobed skyprobe_io_fault_shim)
+  target_compile_definitions(test_reliability PRIVATE
+    SKYPROBE_IO_FAULT_SHIM="$<TARGET_FILE:skyprobe_io_fault_shim>")
+endif()
+
