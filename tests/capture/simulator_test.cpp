@@ -16,7 +16,7 @@
 #include "skyprobe/capture/camera.hpp"
 #include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
-#include "skyprobe/capture/exr_rgb.hpp"
+#include "skyprobe/base/exr_rgb.hpp"
 #include "skyprobe/capture/simulator.hpp"
 
 namespace skyprobe {

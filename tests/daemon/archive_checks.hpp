@@ -6,7 +6,7 @@
 #include <cstdint>
 #include <filesystem>
 
-#include "skyprobe/capture/atomic_file.hpp"
+#include "skyprobe/base/atomic_file.hpp"
 #include "skyprobe/storage/archive.hpp"
 
 namespace skyprobe::daemon::testing_support {
