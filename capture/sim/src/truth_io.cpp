@@ -154,7 +154,7 @@ TruthCloudMask render_cloud_mask(const SkySnapshot& snapshot, const Calibration&
     mask.cloud.assign(static_cast<std::size_t>(mask.width_px) * static_cast<std::size_t>(mask.height_px),
                       kTruthCloudNotSky);
     const bool clouds = k.procedural && k.clouds.enabled;
-    sim::parallel_rows(mask.height_px, threads, [&](int y) {
+    parallel_rows(mask.height_px, threads, [&](int y) {
         std::uint8_t* row = mask.cloud.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(mask.width_px);
         for (int x = 0; x < mask.width_px; ++x) {
             sim::Vec3f d;
