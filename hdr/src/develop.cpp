@@ -149,11 +149,13 @@ void develop_half(const MergedMosaic& m, const Converter& conv, Probe& p, std::a
 // A half-size block takes each colour from its one or two sites of that colour. A solar disc of a few
 // sites puts a different share of itself on each site, so its blocks' colours -- and the disc's
 // luminance, the larger part of GHI on a clear day -- come out several percent off, by an amount that
-// depends on where the disc's centre falls among the sites. With the disc's position and flux per colour
-// fitted to the mosaic (estimate_disc_peak), each block's disc part is replaced by what the block
-// receives of that disc in every colour (the mean of its four sites' shares), the rest of the block
-// (sky, aureole) as recorded. Nothing changes when the sun is below the horizon, outside the image,
-// not found in the mosaic, or under a saturated site (its blocks are lower bounds anyway).
+// depends on where the disc's centre falls among the sites. estimate_disc_peak gives the disc's flux per
+// colour. A disc large enough to fit (two sites across) has its position too: each block's disc part is
+// replaced by what the fitted disc puts on its four sites, in every colour. A smaller one has its colour
+// from its aureole: each site's excess over the sky divided by its colour's strength is the disc's share
+// on that site in one reference colour, and each block gets the mean of its four sites' shares in every
+// colour. The rest of each block (sky, aureole) stays as recorded. Nothing changes when the sun is below the horizon, outside the
+// image, not found in the mosaic, or under a saturated site (its blocks are lower bounds anyway).
 void resample_disc_half(const MergedMosaic& m, const Calibration& cal, const ProbeMetadata& meta, const Converter& conv,
                         Probe& p, DevelopStats& st) {
     const SkyDirection sun{meta.sun.azimuth_deg, meta.sun.apparent_elevation_deg};
@@ -164,7 +166,7 @@ void resample_disc_half(const MergedMosaic& m, const Calibration& cal, const Pro
     const int reach = static_cast<int>(std::ceil(cal.fisheye.radius_px / 90.0)) + 2;
     const int cx = static_cast<int>(std::floor((*at)[0])), cy = static_cast<int>(std::floor((*at)[1]));
     int bx = -1, by = -1;
-    double brightest = -1.0;
+    double brightest = 0.0;
     for (int y = std::max(0, cy - reach); y <= std::min(m.height_px - 1, cy + reach); ++y) {
         for (int x = std::max(0, cx - reach); x <= std::min(m.width_px - 1, cx + reach); ++x) {
             if (m.validity_at(x, y) == Validity::outside_image) continue;
@@ -179,33 +181,43 @@ void resample_disc_half(const MergedMosaic& m, const Calibration& cal, const Pro
     if (bx < 0) return;
     const auto disc = estimate_disc_peak(m, cal, bx, by);
     if (!disc) return;
+    const double strongest = std::max({disc->flux[0], disc->flux[1], disc->flux[2]});
+    if (!(strongest > 0.0)) return;
+    std::array<double, 3> strength{};
+    for (std::size_t c = 0; c < 3; ++c) {
+        strength[c] = disc->flux[c] / strongest;
+        if (!(strength[c] > 0.0)) return;  // a colour the disc does not show: no reference to share it by
+    }
+    // The disc's centre lies within about a semi-axis of its brightest site, its edge a semi-axis further.
     const double major = std::max(disc->disc.radial_semi_axis_px, disc->disc.tangential_semi_axis_px);
-    const int half = static_cast<int>(std::ceil(major)) + 2;
-    const int i0 = std::max(0, static_cast<int>(std::floor(disc->disc.centre_x_px - half)) / 2);
-    const int j0 = std::max(0, static_cast<int>(std::floor(disc->disc.centre_y_px - half)) / 2);
-    const int i1 = std::min(p.width_px - 1, static_cast<int>(std::ceil(disc->disc.centre_x_px + half)) / 2);
-    const int j1 = std::min(p.height_px - 1, static_cast<int>(std::ceil(disc->disc.centre_y_px + half)) / 2);
+    const int core = static_cast<int>(std::ceil((disc->position_fitted ? 2.0 : 1.0) * major + 1.0));
+    const int i0 = std::max(0, (bx - core) / 2), i1 = std::min(p.width_px - 1, (bx + core) / 2);
+    const int j0 = std::max(0, (by - core) / 2), j1 = std::min(p.height_px - 1, (by + core) / 2);
     for (int j = j0; j <= j1; ++j) {
         for (int i = i0; i <= i1; ++i) {
             const std::size_t o = static_cast<std::size_t>(j) * static_cast<std::size_t>(p.width_px) + static_cast<std::size_t>(i);
             if (static_cast<Validity>(p.validity[o]) == Validity::outside_image) continue;
-            std::array<double, 3> recorded_share{0, 0, 0};
+            std::array<double, 3> recorded{0, 0, 0};
             std::array<int, 3> sites{0, 0, 0};
-            double block_share = 0.0;
+            double share = 0.0;  // the block's disc, in the strongest colour's units
             for (int k = 0; k < 4; ++k) {
                 const int x = 2 * i + (k & 1);
                 const int y = 2 * j + (k >> 1);
-                const double share = solar_disc_pixel_share(disc->disc, x, y);
                 const auto c = static_cast<std::size_t>(m.cfa.color(x, y));
-                recorded_share[c] += share;
                 ++sites[c];
-                block_share += share;
+                if (disc->position_fitted) {
+                    const double fitted = solar_disc_pixel_share(disc->disc, x, y);
+                    recorded[c] += disc->flux[c] * fitted;
+                    share += strongest * fitted;
+                } else {
+                    const double excess = m.value_at(x, y) - disc->background[c];
+                    recorded[c] += excess;
+                    share += excess / strength[c];
+                }
             }
-            if (block_share == 0.0) continue;
             std::array<double, 3> cam = block_camera_rgb(m, i, j);
             for (std::size_t c = 0; c < 3; ++c) {
-                if (sites[c] == 0) continue;
-                cam[c] += disc->flux[c] * (block_share / 4.0 - recorded_share[c] / sites[c]);
+                if (sites[c] > 0) cam[c] += strength[c] * share / 4.0 - recorded[c] / sites[c];
             }
             conv.convert(cam, &p.rgb_cd_m2[3 * o], st);
         }

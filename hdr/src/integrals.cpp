@@ -521,6 +521,7 @@ std::optional<DiscPeakEstimate> estimate_disc_peak(const MergedMosaic& m, const 
     }
 
     DiscPeakEstimate e;
+    e.position_fitted = true;
     e.recorded_peak = recorded;
     e.flux = best_fit.flux;
     e.background = win.background;
@@ -607,7 +608,9 @@ SkyRadianceSummary summarize_for_planning(const MergedMosaic& m, const Calibrati
         return s;  // no sky: an invalid summary, the strategy falls back to metering
     }
     s.peak_dn_per_exposure = s.brightest_site_dn_per_exposure;
-    if (const auto disc = estimate_disc_peak(m, cal, brightest_x, brightest_y)) {
+    // A sky with no site above zero (a noise-free night) has no brightest site to fit a disc around.
+    const auto disc = brightest_x >= 0 ? estimate_disc_peak(m, cal, brightest_x, brightest_y) : std::nullopt;
+    if (disc) {
         // Only ever raised: the brightest site as recorded is a floor the next probe's can reach.
         s.peak_dn_per_exposure = std::max(s.peak_dn_per_exposure, disc->centred_peak * brightest_vignetting);
         spdlog::debug(

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "hdr/synthetic.hpp"
+#include "skyprobe/hdr/develop.hpp"
 #include "skyprobe/hdr/integrals.hpp"
 
 namespace skyprobe {
@@ -263,6 +264,100 @@ TEST(PlanningPeak, SaturatedDiscGivesNoEstimate) {
     EXPECT_TRUE(s.peak_is_lower_bound);
     EXPECT_EQ(s.peak_dn_per_exposure, s.brightest_site_dn_per_exposure);
     EXPECT_THROW(estimate_disc_peak(m, c, 600, 0), std::invalid_argument);
+}
+
+// A sky without any site above zero (a noise-free night) has no disc to look for: the summary is
+// made without one.
+TEST(PlanningPeak, ASkyWithNoSignalGivesASummaryWithoutADisc) {
+    const Calibration c = test::synthetic_calibration(600, 400);
+    DiscScene dark;
+    dark.centre_x_px = 300.5;
+    dark.centre_y_px = 200.5;
+    dark.aureole = 0.0;
+    const SkyRadianceSummary s = summarize_for_planning(render(c, dark), c, UtcTime{});
+    EXPECT_EQ(s.brightest_site_dn_per_exposure, 0.0);
+    EXPECT_EQ(s.peak_dn_per_exposure, 0.0);
+}
+
+// The developed disc's flux per colour (over its colour's mean radiance: its solid angle in sites,
+// aureole included) at offsets half a site apart over a whole Bayer period, with the disc resampled
+// (the ephemeris points at it) and without (the sun below the horizon: each block's own sites alone).
+struct DevelopedDiscRange {
+    std::array<double, 3> lo{1e300, 1e300, 1e300}, hi{0, 0, 0};
+    double luminance_lo = 1e300, luminance_hi = 0.0;  // resampled, Rec.709 weights
+    std::array<double, 3> lo_plain{1e300, 1e300, 1e300}, hi_plain{0, 0, 0};
+};
+
+DevelopedDiscRange developed_disc_range(int width_px, int height_px, double aureole) {
+    const Calibration c = test::synthetic_calibration(width_px, height_px);
+    const auto at = corner_at_zenith(c, 30.0);
+    DevelopedDiscRange r;
+    for (double oy = 0.0; oy < 2.0; oy += 0.5) {
+        for (double ox = 0.0; ox < 2.0; ox += 0.5) {
+            DiscScene scene;
+            scene.centre_x_px = at[0] + ox;
+            scene.centre_y_px = at[1] + oy;
+            scene.disc_mean = kHighSun;
+            scene.sky = {6000.0, 9000.0, 8000.0};
+            scene.aureole = aureole;
+            const MergedMosaic m = render(c, scene);
+            ProbeMetadata with_sun;
+            const auto sun = c.direction_of_pixel(scene.centre_x_px - 0.5, scene.centre_y_px - 0.5);
+            EXPECT_TRUE(sun.has_value());
+            if (!sun) continue;
+            with_sun.sun.azimuth_deg = sun->azimuth_deg;
+            with_sun.sun.elevation_deg = with_sun.sun.apparent_elevation_deg = sun->elevation_deg;
+            ProbeMetadata sun_down = with_sun;
+            sun_down.sun.elevation_deg = sun_down.sun.apparent_elevation_deg = -10.0;
+            for (const bool resampled : {true, false}) {
+                const Probe p = develop(m, c, DemosaicMode::half_size, resampled ? with_sun : sun_down);
+                std::array<double, 3> flux{0, 0, 0};
+                const int bx = static_cast<int>(scene.centre_x_px / 2), by = static_cast<int>(scene.centre_y_px / 2);
+                for (int j = by - 12; j <= by + 12; ++j) {
+                    for (int i = bx - 12; i <= bx + 12; ++i) {
+                        const float* rgb = &p.rgb_cd_m2[3 * (static_cast<std::size_t>(j) * static_cast<std::size_t>(p.width_px) +
+                                                             static_cast<std::size_t>(i))];
+                        for (std::size_t ch = 0; ch < 3; ++ch) flux[ch] += 4.0 * (rgb[ch] - scene.sky[ch]);
+                    }
+                }
+                if (resampled) {
+                    const Rgb w{0.2126, 0.7152, 0.0722};
+                    const double l = (w[0] * flux[0] + w[1] * flux[1] + w[2] * flux[2]) /
+                                     (w[0] * kHighSun[0] + w[1] * kHighSun[1] + w[2] * kHighSun[2]);
+                    r.luminance_lo = std::min(r.luminance_lo, l);
+                    r.luminance_hi = std::max(r.luminance_hi, l);
+                }
+                for (std::size_t ch = 0; ch < 3; ++ch) {
+                    const double f = flux[ch] / kHighSun[ch];
+                    (resampled ? r.lo : r.lo_plain)[ch] = std::min((resampled ? r.lo : r.lo_plain)[ch], f);
+                    (resampled ? r.hi : r.hi_plain)[ch] = std::max((resampled ? r.hi : r.hi_plain)[ch], f);
+                }
+            }
+        }
+    }
+    return r;
+}
+
+// A disc a little over two sites across (a 1200x800 frame, no aureole): its luminance within 1% and each
+// colour's flux within 2% wherever it lands, where the blocks' own sites alone swing them by tens of percent.
+TEST(PlanningPeak, HalfSizeDevelopKeepsAResolvedDiscsFluxPerColourWhereverItLands) {
+    const DevelopedDiscRange r = developed_disc_range(1200, 800, 0.0);
+    EXPECT_LT(r.luminance_hi / r.luminance_lo, 1.01) << r.luminance_lo << ".." << r.luminance_hi;
+    for (std::size_t ch = 0; ch < 3; ++ch) {
+        EXPECT_LT(r.hi[ch] / r.lo[ch], 1.02) << "colour " << ch << ": " << r.lo[ch] << ".." << r.hi[ch];
+        EXPECT_GT(r.hi_plain[ch] / r.lo_plain[ch], 1.2) << "colour " << ch << ": the block's own sites alone";
+        EXPECT_NEAR(r.lo[ch] / r.lo[1], 1.0, 0.02) << "colour " << ch;  // the same disc in every colour
+    }
+}
+
+// A disc of about one site (600x400): its colour comes from its aureole, so a few percent remain, against
+// a factor of up to a hundred from the blocks' own sites.
+TEST(PlanningPeak, HalfSizeDevelopKeepsAnUnresolvedDiscsFluxWithinAFewPercent) {
+    const DevelopedDiscRange r = developed_disc_range(600, 400, 1.25e-3);
+    for (std::size_t ch = 0; ch < 3; ++ch) {
+        EXPECT_LT(r.hi[ch] / r.lo[ch], 1.08) << "colour " << ch << ": " << r.lo[ch] << ".." << r.hi[ch];
+        EXPECT_GT(r.hi_plain[ch] / r.lo_plain[ch], 2.0) << "colour " << ch << ": the block's own sites alone";
+    }
 }
 
 // namespace skyprobe

@@ -3,7 +3,9 @@
 // products are scored against.
 #pragma once
 
+#include <map>
 #include <string>
+#include <tuple>
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/clock.hpp"
@@ -63,6 +65,15 @@ inline SimProbe simulate_probe(const SimSpec& spec) {
         if (out.cloud_mask.cloud[i] != kTruthCloudNotSky) p.validity[i] = static_cast<std::uint8_t>(Validity::valid);
     }
     return out;
+}
+
+// The same spec's probe once per test program: a 1200x800 capture takes seconds.
+inline const SimProbe& shared_probe(const SimSpec& spec) {
+    static std::map<std::tuple<std::string, int, int, int, std::uint64_t>, SimProbe> cache;
+    const auto key = std::make_tuple(spec.time, static_cast<int>(spec.weather), spec.width_px, spec.height_px, spec.seed);
+    auto it = cache.find(key);
+    if (it == cache.end()) it = cache.emplace(key, simulate_probe(spec)).first;
+    return it->second;
 }
 
 }  // namespace skyprobe::test

@@ -116,6 +116,7 @@ struct DiscPeakEstimate {
     SolarDiscImage disc;             // as fitted
     double residual_fraction = 0.0;  // the fit's residual sum of squares over the excess's
     bool aureole_colour = false;     // an unresolved disc's colour came from its aureole
+    bool position_fitted = false;    // a resolved disc: `disc` is where the fit put it
 };
 std::optional<DiscPeakEstimate> estimate_disc_peak(const MergedMosaic& mosaic, const Calibration& calibration, int x_px,
                                                    int y_px);
