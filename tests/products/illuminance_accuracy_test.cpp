@@ -9,6 +9,7 @@
 #include "sim_probe.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
 #include "skyprobe/products/compute.hpp"
+#include "skyprobe/products/latlong.hpp"
 
 namespace skyprobe {
 namespace {
@@ -164,6 +165,24 @@ TEST(IlluminanceAccuracy, FullSizeClearSkyIsWithinOnePercentAndTheSunWithinFiveH
     const SkyProducts& p = scored.probe;
     ASSERT_TRUE(p.sun.azimuth_deg.value && p.sun.elevation_deg.value);
     EXPECT_LT(angular_distance_deg({*p.sun.azimuth_deg.value, *p.sun.elevation_deg.value}, scene_sun(s, spec)), 0.05);
+    // Its 2048x1024 lat-long map, the sun moved into the light, keeps its GHI.
+    const ProbeGeometry g = ProbeGeometry::of(s.probe, s.calibration);
+    LatLongOptions o;
+    o.sun = SunInMap::remove;
+    const LatLongMap map = make_latlong(s.probe, g, o);
+    ASSERT_TRUE(map.sun_light.has_value());
+    double map_ghi = map.sun_light->illuminance_lx * map.sun_light->direction[1];
+    const Rgb& w = s.probe.luminance_weights;
+    for (int v = 0; v < map.height_px; ++v) {
+        for (int u = 0; u < map.width_px; ++u) {
+            const auto d = latlong_pixel_direction(map.width_px, map.height_px, u, v);
+            if (d[1] <= 0.0) continue;
+            const float* rgb = &map.rgb[3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(map.width_px) + static_cast<std::size_t>(u))];
+            map_ghi += (w[0] * rgb[0] + w[1] * rgb[1] + w[2] * rgb[2]) * d[1] *
+                       latlong_pixel_solid_angle_sr(map.width_px, map.height_px, u, v);
+        }
+    }
+    EXPECT_NEAR(map_ghi / *p.illuminance.ghi_lx.value, 1.0, 0.005);
 }
 
 }  // namespace
