@@ -19,6 +19,7 @@
 #include "emulator/ptpip_emulator.hpp"
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/clock.hpp"
+#include "skyprobe/capture/exr_rgb.hpp"
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/hdr/probe.hpp"
 
@@ -391,6 +392,53 @@ TEST_F(CliTest, MergeBadInputNamesTheFileAndLeavesNothingBehind) {
     EXPECT_FALSE(fs::exists(out));
     // No temporary files either.
     for (const auto& e : fs::directory_iterator(dir_)) EXPECT_EQ(e.path().string().find(".tmp"), std::string::npos);
+}
+
+// `skyprobe products` and `skyprobe export` on a captured probe.
+TEST_F(CliTest, ProductsPrintsTheProbesProductsAndExportWritesTheMapAndTheSunLight) {
+    const fs::path out = dir_ / "probe";
+    ASSERT_EQ(skyprobe("capture --camera sim " + scene() + " --strategy paper --tolerance-pixels 0 --out " +
+                           quote(out.string()),
+                       dir_)
+                  .exit_code,
+              0);
+    const std::string probe = quote((out / "probe.exr").string());
+    const Result p = skyprobe("products " + probe + " --calibration " + quote((out / "calibration.json").string()), dir_);
+    ASSERT_EQ(p.exit_code, 0) << p.err;
+    const auto j = nlohmann::json::parse(p.out);
+    EXPECT_GT(j.at("products").at("illuminance").at("ghi_lx").at("value").get<double>(), 1000.0);
+    EXPECT_TRUE(j.at("products").at("sun").at("visible").at("value").get<bool>());
+    EXPECT_TRUE(j.at("gendaylit").at("command").get<std::string>().starts_with("gendaylit -ang "));
+    // Without the calibration the probe's own fisheye gives the same GHI.
+    const auto own = nlohmann::json::parse(skyprobe("products " + probe, dir_).out);
+    EXPECT_NEAR(own.at("products").at("illuminance").at("ghi_lx").at("value").get<double>(),
+                j.at("products").at("illuminance").at("ghi_lx").at("value").get<double>(), 1e-6);
+
+    const fs::path map = dir_ / "map.exr", sun = dir_ / "sun.json";
+    const Result e = skyprobe("export " + probe + " --latlong " + quote(map.string()) +
+                                  " --width 256 --sun remove --sun-json " + quote(sun.string()),
+                              dir_);
+    ASSERT_EQ(e.exit_code, 0) << e.err;
+    const ExrRgbImage image = read_exr_rgb(map);
+    EXPECT_EQ(image.width_px, 256);
+    EXPECT_EQ(image.height_px, 128);
+    std::ifstream in(sun);
+    const auto light = nlohmann::json::parse(in);
+    EXPECT_GT(light.at("illuminance_lx").get<double>(), 1000.0);
+    EXPECT_EQ(light.at("direction").size(), 3u);
+
+    // Bad options name themselves and write nothing.
+    const fs::path none = dir_ / "none.exr";
+    Result bad = skyprobe("export " + probe + " --latlong " + quote(none.string()) + " --width 255", dir_);
+    EXPECT_EQ(bad.exit_code, 2);
+    EXPECT_NE(bad.err.find("--width"), std::string::npos) << bad.err;
+    bad = skyprobe("export " + probe + " --latlong " + quote(none.string()) + " --sun drop", dir_);
+    EXPECT_EQ(bad.exit_code, 2);
+    EXPECT_NE(bad.err.find("--sun"), std::string::npos) << bad.err;
+    EXPECT_FALSE(fs::exists(none));
+    bad = skyprobe("products " + quote((dir_ / "missing.exr").string()), dir_);
+    EXPECT_NE(bad.exit_code, 0);
+    EXPECT_NE(bad.err.find("missing.exr"), std::string::npos) << bad.err;
 }
 
 }  // namespace
