@@ -1,7 +1,10 @@
 // Merge speed on a full-size 7-frame probe (5616x3744, 294 MB of raw input), against this machine's
 // memory bandwidth measured in the same run (summing the same 294 MB on the same two threads).
 //   merge_bench --benchmark_min_time=2s
-// Targets (issue 3): merge < 0.3 s, merge + calibrate + demosaic < 1 s, + EXR write < 1.5 s.
+// Targets: merge < 0.3 s, merge + calibrate + demosaic < 1 s, + EXR write < 1.5 s; a probe's sky
+// products <= 5% of the merge's time (BM_Products over BM_Merge7Frames/1 in the same run, the geometry
+// tables built once beforehand as the daemon builds them once per calibration); a lat-long export of
+// the probe to 2048x1024 <= 0.2 s.
 #include <benchmark/benchmark.h>
 
 #include <unistd.h>
@@ -15,6 +18,8 @@
 #include "skyprobe/hdr/develop.hpp"
 #include "skyprobe/hdr/merge.hpp"
 #include "skyprobe/hdr/probe.hpp"
+#include "skyprobe/products/compute.hpp"
+#include "skyprobe/products/latlong.hpp"
 
 namespace {
 
@@ -174,6 +179,53 @@ void BM_MergeDevelopWriteExr(benchmark::State& state) {
     state.SetLabel("half_size float32 ZIP");
 }
 
+// The half-size probe of the stack, with a site and time so the sun and the clear sky have a place.
+const Probe& developed_probe() {
+    static const Probe p = [] {
+        const Stack& s = stack();
+        ProbeMetadata meta;
+        meta.site = {34.02, -118.29, 100.0};
+        meta.sun_reference_time = meta.sky_reference_time = parse_iso8601("2004-02-19T20:00:00Z");
+        meta.sun = sun_position(meta.site, meta.sun_reference_time);
+        return develop(merge(s, MergeKernel::automatic), s.calibration, DemosaicMode::half_size, meta);
+    }();
+    return p;
+}
+
+void BM_ProductsGeometryTables(benchmark::State& state) {
+    const Probe& p = developed_probe();
+    for (auto _ : state) {
+        const ProbeGeometry g = ProbeGeometry::of(p, stack().calibration);
+        benchmark::DoNotOptimize(g.size());
+    }
+    state.SetLabel("once per calibration");
+}
+
+void BM_Products(benchmark::State& state) {
+    const Probe& p = developed_probe();
+    const ProbeGeometry g = ProbeGeometry::of(p, stack().calibration);
+    for (auto _ : state) {
+        const SkyProducts products = compute_products(p, g);
+        benchmark::DoNotOptimize(products.illuminance.ghi_lx.value);
+    }
+    state.SetLabel(std::to_string(p.width_px) + "x" + std::to_string(p.height_px) + " probe, clouds included");
+}
+
+void BM_LatLong2048(benchmark::State& state) {
+    const Probe& p = developed_probe();
+    const ProbeGeometry g = ProbeGeometry::of(p, stack().calibration);
+    LatLongOptions o;
+    o.sun = state.range(0) == 0 ? SunInMap::keep : SunInMap::remove;
+    for (auto _ : state) {
+        const LatLongMap m = make_latlong(p, g, o);
+        benchmark::DoNotOptimize(m.rgb.data());
+    }
+    state.SetLabel(state.range(0) == 0 ? "sun kept" : "sun removed");
+}
+
+BENCHMARK(BM_ProductsGeometryTables)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK(BM_Products)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK(BM_LatLong2048)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 BENCHMARK(BM_MemoryBandwidthSum294MB)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 BENCHMARK(BM_Merge7Frames)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK(BM_Merge7FramesSunRegion)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);

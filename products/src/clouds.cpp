@@ -26,8 +26,11 @@ constexpr std::array<double, 7> kCandidateTurbidities{2.0, 2.5, 3.0, 4.0, 5.0, 6
 // The share of the sky the turbidity is fitted to: the best-matching fifth (a sky at least that clear
 // is matched by its own turbidity; an overcast is white whichever is chosen).
 constexpr double kTurbidityFitQuantile = 0.2;
-// Every this many sky pixels one takes part in the turbidity fit.
-constexpr std::size_t kFitStride = 16;
+// About this many sky pixels take part in the turbidity fit and the illuminant's colour.
+constexpr std::size_t kFitSamples = 20000;
+// The clear sky is smooth away from the sun (whose cone is not classified): it is evaluated once per
+// square of pixels this many across per this many pixels of fisheye radius, and reused for its pixels.
+constexpr double kModelCellsPerRadius = 150.0;
 // A pixel is cloud when its log blue-to-red ratio has moved this share of the way from the clear sky's
 // toward the colour of the light on the cloud bases.
 constexpr double kWhiteningShare = 0.5;
@@ -56,12 +59,15 @@ SkySnapshot clear_sky(const Probe& probe, double turbidity) {
 // The colour of the clear sky's light on a horizontal plane: what lights the cloud bases from above
 // (the sun above a cloud is not occluded by it). The sun's part from the radiance at its centre over
 // the disc's solid angle (limb darkening changes the level, not the colour).
+std::size_t fit_stride(std::size_t pixels) { return std::max<std::size_t>(1, pixels / kFitSamples); }
+
 double illuminant_log_blue_to_red(const SkySnapshot& model, const ProbeGeometry& g, const SunPosition& sun) {
     NeumaierSum r, b;
-    for (std::size_t k = 0; k < g.size(); k += kFitStride) {
+    const std::size_t stride = fit_stride(g.size());
+    for (std::size_t k = 0; k < g.size(); k += stride) {
         const float* d = g.direction(k);
         const Rgb sky = model.radiance_rgb_cd_m2(from_unit_vector({d[0], d[1], d[2]}));
-        const double w = g.solid_angle_sr(k) * static_cast<double>(kFitStride) * static_cast<double>(d[2]);
+        const double w = g.solid_angle_sr(k) * static_cast<double>(stride) * static_cast<double>(d[2]);
         r.add(sky[0] * w);
         b.add(sky[2] * w);
     }
@@ -133,7 +139,7 @@ CloudDetection detect_clouds(const Probe& probe, const ProbeGeometry& geometry, 
         return out;
     }
     std::vector<SkyPixel> sample;
-    for (std::size_t i = 0; i < pixels.size(); i += kFitStride) sample.push_back(pixels[i]);
+    for (std::size_t i = 0; i < pixels.size(); i += fit_stride(pixels.size())) sample.push_back(pixels[i]);
     double best_misfit = std::numeric_limits<double>::infinity();
     double turbidity = kCandidateTurbidities[0];
     for (double t : kCandidateTurbidities) {
@@ -146,10 +152,23 @@ CloudDetection detect_clouds(const Probe& probe, const ProbeGeometry& geometry, 
     const SkySnapshot model = clear_sky(probe, turbidity);
     const double log_white = illuminant_log_blue_to_red(model, geometry, sun);
 
+    // The model per cell of `cell` x `cell` pixels, at the direction of the first sky pixel met in it.
+    const int cell = std::max(1, static_cast<int>(std::lround(geometry.fisheye().radius_px / kModelCellsPerRadius)));
+    const int cells_x = (probe.width_px + cell - 1) / cell;
+    std::vector<Rgb> cell_model(static_cast<std::size_t>(cells_x) * static_cast<std::size_t>((probe.height_px + cell - 1) / cell));
+    std::vector<std::uint8_t> cell_known(cell_model.size(), 0);
     NeumaierSum cloud_sr, classified_sr;
     for (const SkyPixel& p : pixels) {
         const float* d = geometry.direction(p.k);
-        const Rgb clear_rgb = model.radiance_rgb_cd_m2(from_unit_vector({d[0], d[1], d[2]}));
+        const std::size_t o = geometry.pixel_index(p.k);
+        const std::size_t c = static_cast<std::size_t>(o / static_cast<std::size_t>(probe.width_px) / static_cast<std::size_t>(cell)) *
+                                  static_cast<std::size_t>(cells_x) +
+                              o % static_cast<std::size_t>(probe.width_px) / static_cast<std::size_t>(cell);
+        if (!cell_known[c]) {
+            cell_model[c] = model.radiance_rgb_cd_m2(from_unit_vector({d[0], d[1], d[2]}));
+            cell_known[c] = 1;
+        }
+        const Rgb& clear_rgb = cell_model[c];
         const double log_clear = log_blue_to_red(clear_rgb[0], clear_rgb[2]);
         const double threshold = log_clear + kWhiteningShare * (log_white - log_clear);
         // Whiter than the threshold: toward the illuminant from the clear sky, whichever side it lies on.

@@ -35,11 +35,12 @@ void check_size(int width_px, int height_px) {
     }
 }
 
-// Sub-samples per map pixel and axis: at least two per probe pixel's radial size where the map is coarser.
+// Sub-samples per map pixel and axis: one and a half per probe pixel's radial size (its smallest: the
+// fisheye stretches it tangentially) where the map is coarser, so every probe pixel takes some.
 int subsamples_per_axis(int height_px, const FisheyeGeometry& probe) {
     const double map_deg = 180.0 / (height_px - 1);
     const double probe_deg = 90.0 / probe.radius_px;
-    return std::clamp(static_cast<int>(std::ceil(2.0 * map_deg / probe_deg)), 1, 16);
+    return std::clamp(static_cast<int>(std::ceil(1.5 * map_deg / probe_deg)), 1, 16);
 }
 
 // The band of latitude a sub-row (or row) centred at `lat` with height `dlat` covers, clipped at the poles:
@@ -58,6 +59,8 @@ struct SubGrid {
     std::vector<double> column_dx;     // per sub-column: probe x offset per unit radius
     std::vector<double> column_dy;
     std::vector<double> column_dlon;   // per sub-column: longitude width
+    std::vector<double> column_sin_lon, column_cos_lon;
+    std::vector<double> row_sin_lat, row_cos_lat;
 };
 
 // Sub-sample centres of map pixel u: u + (a + 0.5)/s − 0.5 in pixel-index units (pixel u's centre at u).
@@ -74,6 +77,8 @@ SubGrid make_subgrid(int width_px, int height_px, const FisheyeGeometry& f) {
         g.row_sin.push_back(v < 0.0 || v > height_px - 1 ? 0.0 : band_sin(lat, dlat));
         const double zenith = kPi / 2.0 - lat;
         g.row_radius.push_back(lat >= 0.0 ? zenith / (kPi / 2.0) * f.radius_px : -1.0);
+        g.row_sin_lat.push_back(std::sin(lat));
+        g.row_cos_lat.push_back(std::cos(lat));
     }
     const double dlon = 2.0 * kPi / (width_px - 1) / g.s;
     const double north = f.north_azimuth_deg * kDeg;
@@ -83,6 +88,8 @@ SubGrid make_subgrid(int width_px, int height_px, const FisheyeGeometry& f) {
         // halves count once, on the edge they belong to.
         g.column_dlon.push_back(u < 0.0 || u > width_px - 1 ? 0.0 : dlon);
         const double lon = longitude_of_column(width_px, std::clamp(u, 0.0, static_cast<double>(width_px - 1)));
+        g.column_sin_lon.push_back(std::sin(lon));
+        g.column_cos_lon.push_back(std::cos(lon));
         // Map frame (x east, z south): longitude φ has east = sin φ, north = −cos φ: azimuth = π − φ.
         const double relative = (kPi - lon) - north;
         // Calibration::direction_of_pixel's inverse: dx = −r sin a, dy = −r cos a (a from the image top).
@@ -201,7 +208,8 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
     const Rgb& lw = probe.luminance_weights;
     for (int r = 0; r < sg.rows; ++r) {
         const int v = std::clamp(static_cast<int>(std::lround((r + 0.5) / sg.s - 0.5)), 0, h - 1);
-        const double lat = latitude_of_row(h, (r + 0.5) / sg.s - 0.5);
+        const bool below_horizon = sg.row_radius[static_cast<std::size_t>(r)] < 0.0;
+        const double sin_lat = sg.row_sin_lat[static_cast<std::size_t>(r)], cos_lat = sg.row_cos_lat[static_cast<std::size_t>(r)];
         for (int c = 0; c < sg.columns; ++c) {
             const double sub_sr = sg.row_sin[static_cast<std::size_t>(r)] * sg.column_dlon[static_cast<std::size_t>(c)];
             if (sub_sr == 0.0) continue;
@@ -209,7 +217,7 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
             const std::size_t o = 3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
             const std::uint32_t k = sky_index_at(sg, geometry, c, r);
             if (!pixel_counts(probe, geometry, k)) {
-                if (lat < 0.0) {
+                if (below_horizon) {
                     for (std::size_t ch = 0; ch < 3; ++ch) energy[o + ch] += options.ground_rgb_cd_m2[ch] * sub_sr;
                 }
                 continue;
@@ -218,9 +226,9 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
             const double share = geometry.solid_angle_sr(k) / given_sr[k] * sub_sr;
             bool in_sun = false;
             if (sun) {
-                const double lon = longitude_of_column(w, (c + 0.5) / sg.s - 0.5);
-                const std::array<double, 3> d{std::sin(lon) * std::cos(lat), std::sin(lat), std::cos(lon) * std::cos(lat)};
-                in_sun = d[0] * sun_map_dir[0] + d[1] * sun_map_dir[1] + d[2] * sun_map_dir[2] >= cos_cone;
+                const auto cc = static_cast<std::size_t>(c);
+                const double dx = sg.column_sin_lon[cc] * cos_lat, dz = sg.column_cos_lon[cc] * cos_lat;
+                in_sun = dx * sun_map_dir[0] + sin_lat * sun_map_dir[1] + dz * sun_map_dir[2] >= cos_cone;
             }
             double excess_l = 0.0;
             for (std::size_t ch = 0; ch < 3; ++ch) {
