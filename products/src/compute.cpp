@@ -46,18 +46,23 @@ struct Pass {
     std::size_t saturated_pixels = 0;
 };
 
-Pass main_pass(const Probe& probe, const ProbeGeometry& g, const std::array<double, 3>& ephemeris, bool sun_up) {
-    Pass pass;
-    const double cos_search = std::cos(products_detail::kSunSearchDeg * kDeg);
+// Calls fn(k, luminance, luminance × solid angle, direction, saturated) for every sky pixel with a sample.
+template <class Fn>
+void for_each_sky_pixel(const Probe& probe, const ProbeGeometry& g, Fn&& fn) {
     const Rgb& w = probe.luminance_weights;
     for (std::size_t k = 0; k < g.size(); ++k) {
         const std::size_t o = g.pixel_index(k);
         const auto v = static_cast<Validity>(probe.validity[o]);
         if (v == Validity::outside_image) continue;
-        const bool saturated = v == Validity::saturated_all;
         const double l = luminance(&probe.rgb_cd_m2[3 * o], w);
-        const double e = l * g.solid_angle_sr(k);
-        const float* d = g.direction(k);
+        fn(k, l, l * g.solid_angle_sr(k), g.direction(k), v == Validity::saturated_all);
+    }
+}
+
+Pass main_pass(const Probe& probe, const ProbeGeometry& g, const std::array<double, 3>& ephemeris, bool sun_up) {
+    Pass pass;
+    const double cos_search = std::cos(products_detail::kSunSearchDeg * kDeg);
+    for_each_sky_pixel(probe, g, [&](std::size_t k, double l, double e, const float* d, bool saturated) {
         pass.ghi.add(e * d[2], saturated);
         if (saturated) ++pass.saturated_pixels;
         const double north = d[1], east = d[0];
@@ -66,7 +71,7 @@ Pass main_pass(const Probe& probe, const ProbeGeometry& g, const std::array<doub
         pass.facade[2].add(e * std::max(0.0, -north), saturated && north < 0.0);
         pass.facade[3].add(e * std::max(0.0, -east), saturated && east < 0.0);
         if (sun_up && dot(d, ephemeris) >= cos_search) pass.near_sun.push_back({k, l});
-    }
+    });
     return pass;
 }
 
@@ -188,18 +193,11 @@ MeasuredValue plane_illuminance(const Probe& probe, const ProbeGeometry& geometr
     const double st = std::sin(plane.tilt_deg * kDeg), ct = std::cos(plane.tilt_deg * kDeg);
     const std::array<double, 3> n{st * std::sin(plane.azimuth_deg * kDeg), st * std::cos(plane.azimuth_deg * kDeg), ct};
     Integral sky, ghi;
-    const Rgb& w = probe.luminance_weights;
-    for (std::size_t k = 0; k < geometry.size(); ++k) {
-        const std::size_t o = geometry.pixel_index(k);
-        const auto v = static_cast<Validity>(probe.validity[o]);
-        if (v == Validity::outside_image) continue;
-        const bool saturated = v == Validity::saturated_all;
-        const double e = luminance(&probe.rgb_cd_m2[3 * o], w) * geometry.solid_angle_sr(k);
-        const float* d = geometry.direction(k);
+    for_each_sky_pixel(probe, geometry, [&](std::size_t, double, double e, const float* d, bool saturated) {
         const double c = dot(d, n);
         if (c > 0.0) sky.add(e * c, saturated);
         if (ground_albedo) ghi.add(e * d[2], saturated);
-    }
+    });
     double total = sky.sum.value();
     bool lower_bound = sky.lower_bound;
     if (ground_albedo) {

@@ -80,15 +80,7 @@ TEST(IlluminanceAccuracy, HazySkyAt1200x800IsWithinOnePercentOfTheTruth) {
 
 TEST(IlluminanceAccuracy, OvercastSkyAt1200x800IsWithinOnePercentOfTheTruth) {
     const Scored s = score(test::shared_probe(spec_of(WeatherPreset::overcast)));
-    const IlluminanceProducts& p = s.probe.illuminance;
-    const IlluminanceProducts& t = s.truth.illuminance;
-    expect_within(p.ghi_lx, t.ghi_lx, 0.01, "GHI");
-    expect_within(p.dhi_lx, t.dhi_lx, 0.01, "DHI");
-    expect_within(p.dni_lx, t.dni_lx, 0.01, "DNI");
-    expect_within(p.vertical_lx.N, t.vertical_lx.N, 0.01, "vertical N");
-    expect_within(p.vertical_lx.E, t.vertical_lx.E, 0.01, "vertical E");
-    expect_within(p.vertical_lx.S, t.vertical_lx.S, 0.01, "vertical S");
-    expect_within(p.vertical_lx.W, t.vertical_lx.W, 0.01, "vertical W");
+    expect_illuminance_within_one_percent(s);
     // No disc: the sun is not visible and its direction is not claimed.
     ASSERT_TRUE(s.probe.sun.visible.value.has_value());
     EXPECT_FALSE(*s.probe.sun.visible.value);
