@@ -152,34 +152,38 @@ CloudDetection detect_clouds(const Probe& probe, const ProbeGeometry& geometry, 
     const SkySnapshot model = clear_sky(probe, turbidity);
     const double log_white = illuminant_log_blue_to_red(model, geometry, sun);
 
-    // The model per cell of `cell` x `cell` pixels, at the direction of the first sky pixel met in it.
+    // The model per cell of `cell` x `cell` pixels, at the direction of the first sky pixel met in it:
+    // its log blue-to-red ratio's threshold and its luminance.
+    struct CellModel {
+        double threshold = 0.0;
+        double luminance_cd_m2 = 0.0;
+        bool known = false;
+    };
     const int cell = std::max(1, static_cast<int>(std::lround(geometry.fisheye().radius_px / kModelCellsPerRadius)));
-    const int cells_x = (probe.width_px + cell - 1) / cell;
-    std::vector<Rgb> cell_model(static_cast<std::size_t>(cells_x) * static_cast<std::size_t>((probe.height_px + cell - 1) / cell));
-    std::vector<std::uint8_t> cell_known(cell_model.size(), 0);
+    const auto cells_x = static_cast<std::size_t>((probe.width_px + cell - 1) / cell);
+    const auto width = static_cast<std::size_t>(probe.width_px);
+    std::vector<CellModel> cells(cells_x * static_cast<std::size_t>((probe.height_px + cell - 1) / cell));
+    const Rgb& w = probe.luminance_weights;
     NeumaierSum cloud_sr, classified_sr;
     for (const SkyPixel& p : pixels) {
-        const float* d = geometry.direction(p.k);
         const std::size_t o = geometry.pixel_index(p.k);
-        const std::size_t c = static_cast<std::size_t>(o / static_cast<std::size_t>(probe.width_px) / static_cast<std::size_t>(cell)) *
-                                  static_cast<std::size_t>(cells_x) +
-                              o % static_cast<std::size_t>(probe.width_px) / static_cast<std::size_t>(cell);
-        if (!cell_known[c]) {
-            cell_model[c] = model.radiance_rgb_cd_m2(from_unit_vector({d[0], d[1], d[2]}));
-            cell_known[c] = 1;
+        CellModel& m = cells[o / width / static_cast<std::size_t>(cell) * cells_x + o % width / static_cast<std::size_t>(cell)];
+        if (!m.known) {
+            const float* d = geometry.direction(p.k);
+            const Rgb clear_rgb = model.radiance_rgb_cd_m2(from_unit_vector({d[0], d[1], d[2]}));
+            const double log_clear = log_blue_to_red(clear_rgb[0], clear_rgb[2]);
+            m.threshold = log_clear + kWhiteningShare * (log_white - log_clear);
+            m.luminance_cd_m2 = w[0] * clear_rgb[0] + w[1] * clear_rgb[1] + w[2] * clear_rgb[2];
+            m.known = true;
         }
-        const Rgb& clear_rgb = cell_model[c];
-        const double log_clear = log_blue_to_red(clear_rgb[0], clear_rgb[2]);
-        const double threshold = log_clear + kWhiteningShare * (log_white - log_clear);
-        // Whiter than the threshold: toward the illuminant from the clear sky, whichever side it lies on.
-        const bool whiter = log_white < log_clear ? p.log_measured < threshold : p.log_measured > threshold;
-        const double clear_l = probe.luminance_weights[0] * clear_rgb[0] + probe.luminance_weights[1] * clear_rgb[1] +
-                               probe.luminance_weights[2] * clear_rgb[2];
-        const bool cloud = whiter || p.luminance_cd_m2 < kDarkerThanClearShare * clear_l;
+        // Beyond the threshold toward the illuminant, whichever side of the clear sky it lies on.
+        const double toward_white = m.threshold > log_white ? 1.0 : -1.0;
+        const bool whiter = toward_white * (m.threshold - p.log_measured) > 0.0;
+        const bool cloud = whiter || p.luminance_cd_m2 < kDarkerThanClearShare * m.luminance_cd_m2;
         const double omega = geometry.solid_angle_sr(p.k);
         classified_sr.add(omega);
         if (cloud) cloud_sr.add(omega);
-        out.mask.classes[geometry.pixel_index(p.k)] = static_cast<std::uint8_t>(cloud ? CloudClass::cloud : CloudClass::clear);
+        out.mask.classes[o] = static_cast<std::uint8_t>(cloud ? CloudClass::cloud : CloudClass::clear);
     }
     out.fraction = MeasuredValue::of(cloud_sr.value() / classified_sr.value());
     return out;
