@@ -120,9 +120,11 @@ bool has_flag(const ProbeMetadata& m, const std::string& flag) {
 
 // What a perfect merge would give (bench::developed_truth, shared with the bench's sun scoring): the
 // truth sampled on the CFA as the sensor samples it and developed by the same develop() as the
-// probe. What remains between the two is the merge's error alone.
+// probe, with the probe's metadata (its sun's disc resampled alike). What remains between the two is
+// the merge's error alone.
 Probe developed_truth(const ProbeRun& run) {
-    return bench::developed_truth(run.truth.rgb, run.calibration, run.cfa, DemosaicMode::half_size);
+    return bench::developed_truth(run.truth.rgb, run.calibration, run.cfa, DemosaicMode::half_size,
+                                  run.result.probe.metadata);
 }
 
 double sky_range_stops(const ProbeRun& run) {
@@ -356,7 +358,8 @@ TEST(EndToEnd, SunEnergyWithTheSunMovingOnThePaperRigMatchesTheSunReferenceTime)
 
 TEST(EndToEnd, NoiseFreeProbeHasTheSampledTruthsSunAndTheSamplingDeficitIsApart) {
     // At 600x400 the disc is about one pixel: against the scene's truth the probe's sun energy is off
-    // by what sampling that pixel on one CFA colour costs, whatever the merge does. Against the truth
+    // by what sampling that pixel on the CFA costs (its colour read from its aureole), whatever the
+    // merge does. Against the truth
     // sampled and developed like the probe (the bench's reference) only the merge's error is left.
     CaptureSetup setup;
     setup.freeze_scene = true;

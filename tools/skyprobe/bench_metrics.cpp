@@ -294,7 +294,7 @@ SkyMetrics score_luminance(const std::vector<double>& probe, const std::vector<s
 }
 
 Probe developed_truth(const std::vector<float>& truth_rgb, const Calibration& cal, const CfaPattern& cfa,
-                      DemosaicMode mode) {
+                      DemosaicMode mode, const ProbeMetadata& metadata) {
     const auto n = static_cast<std::size_t>(cal.width_px) * static_cast<std::size_t>(cal.height_px);
     if (cal.width_px <= 0 || cal.height_px <= 0 || truth_rgb.size() != 3 * n) {
         throw std::invalid_argument("developed_truth: the truth has " + std::to_string(truth_rgb.size()) +
@@ -321,7 +321,7 @@ Probe developed_truth(const std::vector<float>& truth_rgb, const Calibration& ca
         }
     }
     perfect.outside_pixels = n - perfect.valid_pixels;
-    return develop(perfect, cal, mode, {});
+    return develop(perfect, cal, mode, metadata);
 }
 
 }  // namespace skyprobe::bench

@@ -108,10 +108,13 @@ SkyMetrics score_luminance(const std::vector<double>& probe_cd_m2, const std::ve
 // the sensor samples it (one colour per pixel), then developed by the production develop() in `mode`.
 // Between a probe and this only the merge's (and the strategy's) error remains; what it differs from
 // the truth by is the Bayer sampling and the demosaic, common to every merge -- a solar disc of a few
-// pixels whose edge falls on a blue site loses several percent of its luminance here.
-// Throws std::invalid_argument when the truth is not 3 x width x height of the calibration.
+// pixels whose edge falls on a blue site loses several percent of its luminance in a plain demosaic.
+// `metadata` is what develop() is given: with our probe's (its sun), the half-size develop resamples
+// the disc as it does the probe's; without (the default), each block keeps its own sites, as a tool
+// with a plain demosaic sees it. Throws std::invalid_argument when the truth is not 3 x width x height
+// of the calibration.
 Probe developed_truth(const std::vector<float>& truth_rgb_cd_m2, const Calibration& sensor_calibration,
-                      const CfaPattern& cfa, DemosaicMode mode);
+                      const CfaPattern& cfa, DemosaicMode mode, const ProbeMetadata& metadata = {});
 
 // Least-squares scale s minimising sum((s*p - t)/t)^2 over the sky pixels outside the sun's cone
 // where both are positive and the probe has a valid sample (relative-error metric, so dim and

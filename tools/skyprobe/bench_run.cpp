@@ -126,7 +126,7 @@ SkyMetrics score_against_truth(const Probe& probe, const SimulatedCamera& camera
     auto truth_at = [&](UtcTime t) {
         TruthImage render = camera.render_truth(t);
         Truths out;
-        out.sampled = probe_luminance(developed_truth(render.rgb, cal, camera.rig().sensor.cfa, mode));
+        out.sampled = probe_luminance(developed_truth(render.rgb, cal, camera.rig().sensor.cfa, mode, m));
         const LinearImage image = as_linear_image(std::move(render), cal);
         out.scene = luminance_on_grid(image, cal.luminance_weights, probe.fisheye, probe.width_px, probe.height_px);
         return out;
