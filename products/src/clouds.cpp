@@ -1,8 +1,8 @@
-// Cloud detection: each sky pixel's blue-to-red ratio between the clear sky's (a Perez/Preetham
-// clear sky at the probe's sun position) and the light that falls on the cloud bases (the colour of
-// the probe's own global horizontal illuminance, which lights them). A cloud is whiter than the clear
-// sky there; near the sun the clear sky whitens too, and the model's circumsolar brightening keeps the
-// glare from reading as cloud.
+// Cloud detection: each sky pixel's blue-to-red ratio between the clear sky's (the simulator's
+// Perez/Preetham clear sky at the probe's site and sun reference time, its turbidity fitted) and the
+// colour of the light on the cloud bases (the clear sky's horizontal illuminance), and its radiance
+// against the clear sky's. Near the sun the clear sky whitens too, which keeps the glare from reading
+// as cloud.
 #include "skyprobe/products/clouds.hpp"
 
 #include <algorithm>
@@ -10,8 +10,8 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
-#include <vector>
 #include <string>
+#include <vector>
 
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/hdr/integrals.hpp"

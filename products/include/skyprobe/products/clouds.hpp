@@ -1,8 +1,9 @@
-// Clouds from the calibrated radiance and colour against a clear sky at the probe's sun position:
-// a cloud is whiter (its blue-to-red ratio nearer the light's) and, away from the sun, brighter or
-// darker than a Perez clear sky of the same zenith brightness predicts. The radiance keeps the sun's
-// surround (bright and white on a clear day too) from being called cloud, since the clear model has
-// the same circumsolar brightening. See products/README.md for what it can and cannot see.
+// Clouds from the calibrated radiance and colour against a Perez/Preetham clear sky at the probe's sun
+// position (its turbidity fitted to the clearest-looking part of the sky): a cloud is whiter (its
+// blue-to-red ratio nearer the colour of the light on the cloud bases) or darker than half the clear
+// sky's radiance. The sun's surround, bright and white on a clear day too, is not called cloud, since
+// the clear model has the same circumsolar whitening. See products/README.md for what it can and
+// cannot see.
 #pragma once
 
 #include <cstdint>
@@ -34,7 +35,8 @@ struct CloudDetection {
     CloudMask mask;
 };
 
-// n/a when the sun is more than 6° below the horizon (no daylight colour to read).
+// n/a when the sun is more than 6° below the horizon (no daylight colour to read) or no sky pixel has
+// a valid sample.
 CloudDetection detect_clouds(const Probe& probe, const ProbeGeometry& geometry, const SunPosition& sun);
 
 }  // namespace skyprobe
