@@ -25,6 +25,8 @@ using products_detail::measure_sun;
 constexpr double kDeg = std::numbers::pi / 180.0;
 // Below this elevation sin(altitude) turns the small (GH − DH) into a large, unreliable DN.
 constexpr double kDifferenceMinElevationDeg = 2.0;
+// A probe merged without a site has no ephemeris: no sun to look for, no clear sky to compare with.
+constexpr const char* kSiteUnknown = "site unknown: the sun's position was not computed";
 // Clouds need daylight colour: civil twilight's end.
 constexpr double kCloudMinSunElevationDeg = -6.0;
 
@@ -152,7 +154,9 @@ ProductsWithMask compute_products_with_mask(const Probe& probe, const ProbeGeome
     geometry.require_match(probe, "products");
     check_albedo(options.ground_albedo);
     const SunPosition ephemeris = probe_sun_ephemeris(probe);
-    const bool sun_up = ephemeris.apparent_elevation_deg > -0.265;
+    const auto& flags = probe.metadata.flags;
+    const bool site_known = std::find(flags.begin(), flags.end(), "site_unknown") == flags.end();
+    const bool sun_up = site_known && ephemeris.apparent_elevation_deg > -0.265;
     const auto ephemeris_dir = to_unit_vector({ephemeris.azimuth_deg, ephemeris.apparent_elevation_deg});
     const Pass pass = main_pass(probe, geometry, ephemeris_dir, sun_up);
 
@@ -167,9 +171,11 @@ ProductsWithMask compute_products_with_mask(const Probe& probe, const ProbeGeome
         fill_sun(p, measure_sun(probe, geometry, pass.near_sun, ephemeris_dir), p.illuminance.ghi_lx,
                  pass.saturated_pixels, ephemeris);
     } else {
-        fill_sun_down(p, p.illuminance.ghi_lx, "sun below the horizon");
+        fill_sun_down(p, p.illuminance.ghi_lx, site_known ? "sun below the horizon" : kSiteUnknown);
     }
-    if (ephemeris.apparent_elevation_deg >= kCloudMinSunElevationDeg) {
+    if (!site_known) {
+        p.clouds.fraction = MeasuredValue::not_available(kSiteUnknown);
+    } else if (ephemeris.apparent_elevation_deg >= kCloudMinSunElevationDeg) {
         CloudDetection clouds = detect_clouds(probe, geometry, ephemeris);
         p.clouds.fraction = clouds.fraction;
         out.cloud_mask = std::move(clouds.mask);

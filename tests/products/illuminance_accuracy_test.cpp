@@ -147,6 +147,17 @@ TEST(IlluminanceAccuracy, TheSunBelowTheHorizonLeavesItsFiguresNotAvailableWithT
     EXPECT_LT(p.sun.ephemeris_elevation_deg, -6.0);
 }
 
+TEST(IlluminanceAccuracy, AProbeMergedWithoutASiteHasNoSunAndNoCloudsWithTheReason) {
+    test::SimProbe s = test::shared_probe(spec_of(WeatherPreset::clear));
+    s.probe.metadata.flags.push_back("site_unknown");
+    const SkyProducts p = compute_products(s.probe, ProbeGeometry::of(s.probe, s.calibration));
+    EXPECT_TRUE(p.illuminance.ghi_lx.value.has_value());
+    EXPECT_FALSE(p.illuminance.dni_lx.value.has_value());
+    EXPECT_NE(p.illuminance.dni_lx.na_reason.find("site unknown"), std::string::npos);
+    EXPECT_FALSE(p.sun.visible.value.has_value());
+    EXPECT_NE(p.clouds.fraction.na_reason.find("site unknown"), std::string::npos);
+}
+
 TEST(IlluminanceAccuracy, FullSizeClearSkyIsWithinOnePercentAndTheSunWithinFiveHundredthsOfADegree) {
     test::SimSpec spec = spec_of(WeatherPreset::clear);
     spec.width_px = 5616;
