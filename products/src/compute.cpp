@@ -20,6 +20,8 @@ namespace {
 
 using products_detail::NearSun;
 using products_detail::SunMeasurement;
+using products_detail::dot;
+using products_detail::luminance;
 using products_detail::measure_sun;
 
 constexpr double kDeg = std::numbers::pi / 180.0;
@@ -32,14 +34,6 @@ constexpr double kCloudMinSunElevationDeg = -6.0;
 
 using Integral = products_detail::FlaggedSum;
 MeasuredValue measured(const Integral& i) { return MeasuredValue::of(i.sum.value(), i.lower_bound); }
-
-double luminance(const float* rgb, const Rgb& w) {
-    return w[0] * static_cast<double>(rgb[0]) + w[1] * static_cast<double>(rgb[1]) + w[2] * static_cast<double>(rgb[2]);
-}
-
-double dot(const float* d, const std::array<double, 3>& v) {
-    return static_cast<double>(d[0]) * v[0] + static_cast<double>(d[1]) * v[1] + static_cast<double>(d[2]) * v[2];
-}
 
 struct Pass {
     Integral ghi;

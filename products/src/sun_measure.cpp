@@ -15,14 +15,6 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr double kSurroundInnerDeg = kDirectConeHalfAngleDeg;
 constexpr double kSurroundOuterDeg = kDirectConeHalfAngleDeg + kSurroundWidthDeg;
 
-double dot(const float* d, const std::array<double, 3>& v) {
-    return static_cast<double>(d[0]) * v[0] + static_cast<double>(d[1]) * v[1] + static_cast<double>(d[2]) * v[2];
-}
-
-double luminance(const float* rgb, const Rgb& w) {
-    return w[0] * static_cast<double>(rgb[0]) + w[1] * static_cast<double>(rgb[1]) + w[2] * static_cast<double>(rgb[2]);
-}
-
 std::array<double, 3> unit_of(const float* d) {
     return {static_cast<double>(d[0]), static_cast<double>(d[1]), static_cast<double>(d[2])};
 }

@@ -11,6 +11,15 @@
 
 namespace skyprobe::products_detail {
 
+// A table direction (float) dotted with a unit vector, in double.
+inline double dot(const float* d, const std::array<double, 3>& v) {
+    return static_cast<double>(d[0]) * v[0] + static_cast<double>(d[1]) * v[1] + static_cast<double>(d[2]) * v[2];
+}
+// Luminance (cd/m²) of one probe pixel's RGB by the probe's weights.
+inline double luminance(const float* rgb, const Rgb& w) {
+    return w[0] * static_cast<double>(rgb[0]) + w[1] * static_cast<double>(rgb[1]) + w[2] * static_cast<double>(rgb[2]);
+}
+
 // The sun is looked for this far from the ephemeris: a drifting north or lens centre moves it by a
 // degree or two before anything else notices.
 inline constexpr double kSunSearchDeg = 10.0;
