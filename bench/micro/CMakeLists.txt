@@ -12,3 +12,4 @@ target_link_libraries(gphoto2_bench PRIVATE skyprobe_capture_emulator skyprobe_c
 foreach(name service_bench products_bench)
   target_link_libraries(${name} PRIVATE skyprobe_daemon PkgConfig::HTTPLIB)
 endforeach()
+target_link_libraries(merge_bench PRIVATE skyprobe_products)

@@ -1,8 +1,8 @@
-// Cloud detection: each sky pixel's blue-to-red ratio between the clear sky's (a Perez/Preetham
-// clear sky at the probe's sun position) and the light that falls on the cloud bases (the colour of
-// the probe's own global horizontal illuminance, which lights them). A cloud is whiter than the clear
-// sky there; near the sun the clear sky whitens too, and the model's circumsolar brightening keeps the
-// glare from reading as cloud.
+// Cloud detection: each sky pixel's blue-to-red ratio between the clear sky's (the simulator's
+// Perez/Preetham clear sky at the probe's site and sun reference time, its turbidity fitted) and the
+// colour of the light on the cloud bases (the clear sky's horizontal illuminance), and its radiance
+// against the clear sky's. Near the sun the clear sky whitens too, which keeps the glare from reading
+// as cloud.
 #include "skyprobe/products/clouds.hpp"
 
 #include <algorithm>
@@ -10,8 +10,8 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
-#include <vector>
 #include <string>
+#include <vector>
 
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/hdr/integrals.hpp"
@@ -26,8 +26,11 @@ constexpr std::array<double, 7> kCandidateTurbidities{2.0, 2.5, 3.0, 4.0, 5.0, 6
 // The share of the sky the turbidity is fitted to: the best-matching fifth (a sky at least that clear
 // is matched by its own turbidity; an overcast is white whichever is chosen).
 constexpr double kTurbidityFitQuantile = 0.2;
-// Every this many sky pixels one takes part in the turbidity fit.
-constexpr std::size_t kFitStride = 16;
+// About this many sky pixels take part in the turbidity fit and the illuminant's colour.
+constexpr std::size_t kFitSamples = 20000;
+// The clear sky is smooth away from the sun (whose cone is not classified): it is evaluated once per
+// square of pixels this many across per this many pixels of fisheye radius, and reused for its pixels.
+constexpr double kModelCellsPerRadius = 150.0;
 // A pixel is cloud when its log blue-to-red ratio has moved this share of the way from the clear sky's
 // toward the colour of the light on the cloud bases.
 constexpr double kWhiteningShare = 0.5;
@@ -56,12 +59,15 @@ SkySnapshot clear_sky(const Probe& probe, double turbidity) {
 // The colour of the clear sky's light on a horizontal plane: what lights the cloud bases from above
 // (the sun above a cloud is not occluded by it). The sun's part from the radiance at its centre over
 // the disc's solid angle (limb darkening changes the level, not the colour).
+std::size_t fit_stride(std::size_t pixels) { return std::max<std::size_t>(1, pixels / kFitSamples); }
+
 double illuminant_log_blue_to_red(const SkySnapshot& model, const ProbeGeometry& g, const SunPosition& sun) {
     NeumaierSum r, b;
-    for (std::size_t k = 0; k < g.size(); k += kFitStride) {
+    const std::size_t stride = fit_stride(g.size());
+    for (std::size_t k = 0; k < g.size(); k += stride) {
         const float* d = g.direction(k);
         const Rgb sky = model.radiance_rgb_cd_m2(from_unit_vector({d[0], d[1], d[2]}));
-        const double w = g.solid_angle_sr(k) * static_cast<double>(kFitStride) * static_cast<double>(d[2]);
+        const double w = g.solid_angle_sr(k) * static_cast<double>(stride) * static_cast<double>(d[2]);
         r.add(sky[0] * w);
         b.add(sky[2] * w);
     }
@@ -133,7 +139,7 @@ CloudDetection detect_clouds(const Probe& probe, const ProbeGeometry& geometry, 
         return out;
     }
     std::vector<SkyPixel> sample;
-    for (std::size_t i = 0; i < pixels.size(); i += kFitStride) sample.push_back(pixels[i]);
+    for (std::size_t i = 0; i < pixels.size(); i += fit_stride(pixels.size())) sample.push_back(pixels[i]);
     double best_misfit = std::numeric_limits<double>::infinity();
     double turbidity = kCandidateTurbidities[0];
     for (double t : kCandidateTurbidities) {
@@ -146,21 +152,38 @@ CloudDetection detect_clouds(const Probe& probe, const ProbeGeometry& geometry, 
     const SkySnapshot model = clear_sky(probe, turbidity);
     const double log_white = illuminant_log_blue_to_red(model, geometry, sun);
 
+    // The model per cell of `cell` x `cell` pixels, at the direction of the first sky pixel met in it:
+    // its log blue-to-red ratio's threshold and its luminance.
+    struct CellModel {
+        double threshold = 0.0;
+        double luminance_cd_m2 = 0.0;
+        bool known = false;
+    };
+    const int cell = std::max(1, static_cast<int>(std::lround(geometry.fisheye().radius_px / kModelCellsPerRadius)));
+    const auto cells_x = static_cast<std::size_t>((probe.width_px + cell - 1) / cell);
+    const auto width = static_cast<std::size_t>(probe.width_px);
+    std::vector<CellModel> cells(cells_x * static_cast<std::size_t>((probe.height_px + cell - 1) / cell));
+    const Rgb& w = probe.luminance_weights;
     NeumaierSum cloud_sr, classified_sr;
     for (const SkyPixel& p : pixels) {
-        const float* d = geometry.direction(p.k);
-        const Rgb clear_rgb = model.radiance_rgb_cd_m2(from_unit_vector({d[0], d[1], d[2]}));
-        const double log_clear = log_blue_to_red(clear_rgb[0], clear_rgb[2]);
-        const double threshold = log_clear + kWhiteningShare * (log_white - log_clear);
-        // Whiter than the threshold: toward the illuminant from the clear sky, whichever side it lies on.
-        const bool whiter = log_white < log_clear ? p.log_measured < threshold : p.log_measured > threshold;
-        const double clear_l = probe.luminance_weights[0] * clear_rgb[0] + probe.luminance_weights[1] * clear_rgb[1] +
-                               probe.luminance_weights[2] * clear_rgb[2];
-        const bool cloud = whiter || p.luminance_cd_m2 < kDarkerThanClearShare * clear_l;
+        const std::size_t o = geometry.pixel_index(p.k);
+        CellModel& m = cells[o / width / static_cast<std::size_t>(cell) * cells_x + o % width / static_cast<std::size_t>(cell)];
+        if (!m.known) {
+            const float* d = geometry.direction(p.k);
+            const Rgb clear_rgb = model.radiance_rgb_cd_m2(from_unit_vector({d[0], d[1], d[2]}));
+            const double log_clear = log_blue_to_red(clear_rgb[0], clear_rgb[2]);
+            m.threshold = log_clear + kWhiteningShare * (log_white - log_clear);
+            m.luminance_cd_m2 = w[0] * clear_rgb[0] + w[1] * clear_rgb[1] + w[2] * clear_rgb[2];
+            m.known = true;
+        }
+        // Beyond the threshold toward the illuminant, whichever side of the clear sky it lies on.
+        const double toward_white = m.threshold > log_white ? 1.0 : -1.0;
+        const bool whiter = toward_white * (m.threshold - p.log_measured) > 0.0;
+        const bool cloud = whiter || p.luminance_cd_m2 < kDarkerThanClearShare * m.luminance_cd_m2;
         const double omega = geometry.solid_angle_sr(p.k);
         classified_sr.add(omega);
         if (cloud) cloud_sr.add(omega);
-        out.mask.classes[geometry.pixel_index(p.k)] = static_cast<std::uint8_t>(cloud ? CloudClass::cloud : CloudClass::clear);
+        out.mask.classes[o] = static_cast<std::uint8_t>(cloud ? CloudClass::cloud : CloudClass::clear);
     }
     out.fraction = MeasuredValue::of(cloud_sr.value() / classified_sr.value());
     return out;

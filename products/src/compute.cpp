@@ -20,24 +20,20 @@ namespace {
 
 using products_detail::NearSun;
 using products_detail::SunMeasurement;
+using products_detail::dot;
+using products_detail::luminance;
 using products_detail::measure_sun;
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 // Below this elevation sin(altitude) turns the small (GH − DH) into a large, unreliable DN.
 constexpr double kDifferenceMinElevationDeg = 2.0;
+// A probe merged without a site has no ephemeris: no sun to look for, no clear sky to compare with.
+constexpr const char* kSiteUnknown = "site unknown: the sun's position was not computed";
 // Clouds need daylight colour: civil twilight's end.
 constexpr double kCloudMinSunElevationDeg = -6.0;
 
 using Integral = products_detail::FlaggedSum;
 MeasuredValue measured(const Integral& i) { return MeasuredValue::of(i.sum.value(), i.lower_bound); }
-
-double luminance(const float* rgb, const Rgb& w) {
-    return w[0] * static_cast<double>(rgb[0]) + w[1] * static_cast<double>(rgb[1]) + w[2] * static_cast<double>(rgb[2]);
-}
-
-double dot(const float* d, const std::array<double, 3>& v) {
-    return static_cast<double>(d[0]) * v[0] + static_cast<double>(d[1]) * v[1] + static_cast<double>(d[2]) * v[2];
-}
 
 struct Pass {
     Integral ghi;
@@ -46,18 +42,23 @@ struct Pass {
     std::size_t saturated_pixels = 0;
 };
 
-Pass main_pass(const Probe& probe, const ProbeGeometry& g, const std::array<double, 3>& ephemeris, bool sun_up) {
-    Pass pass;
-    const double cos_search = std::cos(products_detail::kSunSearchDeg * kDeg);
+// Calls fn(k, luminance, luminance × solid angle, direction, saturated) for every sky pixel with a sample.
+template <class Fn>
+void for_each_sky_pixel(const Probe& probe, const ProbeGeometry& g, Fn&& fn) {
     const Rgb& w = probe.luminance_weights;
     for (std::size_t k = 0; k < g.size(); ++k) {
         const std::size_t o = g.pixel_index(k);
         const auto v = static_cast<Validity>(probe.validity[o]);
         if (v == Validity::outside_image) continue;
-        const bool saturated = v == Validity::saturated_all;
         const double l = luminance(&probe.rgb_cd_m2[3 * o], w);
-        const double e = l * g.solid_angle_sr(k);
-        const float* d = g.direction(k);
+        fn(k, l, l * g.solid_angle_sr(k), g.direction(k), v == Validity::saturated_all);
+    }
+}
+
+Pass main_pass(const Probe& probe, const ProbeGeometry& g, const std::array<double, 3>& ephemeris, bool sun_up) {
+    Pass pass;
+    const double cos_search = std::cos(products_detail::kSunSearchDeg * kDeg);
+    for_each_sky_pixel(probe, g, [&](std::size_t k, double l, double e, const float* d, bool saturated) {
         pass.ghi.add(e * d[2], saturated);
         if (saturated) ++pass.saturated_pixels;
         const double north = d[1], east = d[0];
@@ -66,7 +67,7 @@ Pass main_pass(const Probe& probe, const ProbeGeometry& g, const std::array<doub
         pass.facade[2].add(e * std::max(0.0, -north), saturated && north < 0.0);
         pass.facade[3].add(e * std::max(0.0, -east), saturated && east < 0.0);
         if (sun_up && dot(d, ephemeris) >= cos_search) pass.near_sun.push_back({k, l});
-    }
+    });
     return pass;
 }
 
@@ -147,7 +148,9 @@ ProductsWithMask compute_products_with_mask(const Probe& probe, const ProbeGeome
     geometry.require_match(probe, "products");
     check_albedo(options.ground_albedo);
     const SunPosition ephemeris = probe_sun_ephemeris(probe);
-    const bool sun_up = ephemeris.apparent_elevation_deg > -0.265;
+    const auto& flags = probe.metadata.flags;
+    const bool site_known = std::find(flags.begin(), flags.end(), "site_unknown") == flags.end();
+    const bool sun_up = site_known && ephemeris.apparent_elevation_deg > -0.265;
     const auto ephemeris_dir = to_unit_vector({ephemeris.azimuth_deg, ephemeris.apparent_elevation_deg});
     const Pass pass = main_pass(probe, geometry, ephemeris_dir, sun_up);
 
@@ -162,9 +165,11 @@ ProductsWithMask compute_products_with_mask(const Probe& probe, const ProbeGeome
         fill_sun(p, measure_sun(probe, geometry, pass.near_sun, ephemeris_dir), p.illuminance.ghi_lx,
                  pass.saturated_pixels, ephemeris);
     } else {
-        fill_sun_down(p, p.illuminance.ghi_lx, "sun below the horizon");
+        fill_sun_down(p, p.illuminance.ghi_lx, site_known ? "sun below the horizon" : kSiteUnknown);
     }
-    if (ephemeris.apparent_elevation_deg >= kCloudMinSunElevationDeg) {
+    if (!site_known) {
+        p.clouds.fraction = MeasuredValue::not_available(kSiteUnknown);
+    } else if (ephemeris.apparent_elevation_deg >= kCloudMinSunElevationDeg) {
         CloudDetection clouds = detect_clouds(probe, geometry, ephemeris);
         p.clouds.fraction = clouds.fraction;
         out.cloud_mask = std::move(clouds.mask);
@@ -188,18 +193,11 @@ MeasuredValue plane_illuminance(const Probe& probe, const ProbeGeometry& geometr
     const double st = std::sin(plane.tilt_deg * kDeg), ct = std::cos(plane.tilt_deg * kDeg);
     const std::array<double, 3> n{st * std::sin(plane.azimuth_deg * kDeg), st * std::cos(plane.azimuth_deg * kDeg), ct};
     Integral sky, ghi;
-    const Rgb& w = probe.luminance_weights;
-    for (std::size_t k = 0; k < geometry.size(); ++k) {
-        const std::size_t o = geometry.pixel_index(k);
-        const auto v = static_cast<Validity>(probe.validity[o]);
-        if (v == Validity::outside_image) continue;
-        const bool saturated = v == Validity::saturated_all;
-        const double e = luminance(&probe.rgb_cd_m2[3 * o], w) * geometry.solid_angle_sr(k);
-        const float* d = geometry.direction(k);
+    for_each_sky_pixel(probe, geometry, [&](std::size_t, double, double e, const float* d, bool saturated) {
         const double c = dot(d, n);
         if (c > 0.0) sky.add(e * c, saturated);
         if (ground_albedo) ghi.add(e * d[2], saturated);
-    }
+    });
     double total = sky.sum.value();
     bool lower_bound = sky.lower_bound;
     if (ground_albedo) {
