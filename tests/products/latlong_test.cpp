@@ -13,7 +13,7 @@
 #include <unistd.h>
 
 #include "sim_probe.hpp"
-#include "skyprobe/capture/exr_rgb.hpp"
+#include "skyprobe/base/exr_rgb.hpp"
 #include "skyprobe/products/compute.hpp"
 #include "skyprobe/products/latlong.hpp"
 
