@@ -3,6 +3,7 @@
 // and rethrown as ProbeFileError naming the file.
 
 #include <Imath/half.h>
+#include <OpenEXR/IexErrnoExc.h>
 #include <OpenEXR/ImfChannelList.h>
 #include <OpenEXR/ImfChromaticitiesAttribute.h>
 #include <OpenEXR/ImfDoubleAttribute.h>
@@ -17,11 +18,13 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <limits>
 #include <sstream>
 #include <string>
+#include <system_error>
 #include <vector>
 
 #include <spdlog/spdlog.h>
@@ -331,6 +334,13 @@ void write_probe_exr(const Probe& probe, const std::filesystem::path& path, ExrP
         });
     } catch (const ProbeFileError&) {
         throw;
+    } catch (const std::system_error& e) {
+        // Keep the errno: the archive tells a full disk (ENOSPC, EDQUOT) from other failures by it.
+        throw std::system_error(e.code(), "write_probe_exr: " + path.string() + ": " + e.what());
+    } catch (const Iex::EnospcExc& e) {
+        throw std::system_error(ENOSPC, std::generic_category(), "write_probe_exr: " + path.string() + ": " + e.what());
+    } catch (const Iex::EdquotExc& e) {
+        throw std::system_error(EDQUOT, std::generic_category(), "write_probe_exr: " + path.string() + ": " + e.what());
     } catch (const std::exception& e) {
         throw ProbeFileError("write_probe_exr: " + path.string() + ": " + e.what());
     }

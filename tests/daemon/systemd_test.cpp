@@ -163,7 +163,8 @@ TEST(Install, CmakeInstallPutsEverythingWhereTheReadmeSays) {
               std::string::npos)
         << text;
     EXPECT_NE(text.find("file://" + (prefix / "share" / "doc" / "skyprobe").string()), std::string::npos) << text;
-    EXPECT_EQ(text.find('@'), std::string::npos) << text;
+    // (System-call sets such as @system-service are not markers: those are @NAME@.)
+    EXPECT_FALSE(std::regex_search(text, std::regex("@[A-Z_]+@"))) << text;
     EXPECT_NE(read_text(sysusers).find("u       skyprobe"), std::string::npos);
     EXPECT_NE(read_text(udev).find("GROUP=\"plugdev\""), std::string::npos);
     const std::string source_example = read_text(fs::path(SKYPROBE_SOURCE_DIR) / "config" / "skyprobed.example.json");

@@ -205,6 +205,23 @@ TEST(Reliability, GrammarBasedHttpAttackWhileCapturing) {
     const int port = service.http_port();
     write_text(dir.path / "data" / "secret.txt", "");  // a name inside the archive that no row refers to
 
+    // The status latency of a quiet server first, as the baseline of the same run.
+    std::vector<double> quiet_ms;
+    {
+        httplib::Client c("127.0.0.1", port);
+        c.set_read_timeout(10, 0);
+        for (int i = 0; i < 40; ++i) {
+            const auto t0 = std::chrono::steady_clock::now();
+            auto r = c.Get("/api/v1/status");
+            if (r && r->status == 200)
+                quiet_ms.push_back(
+                    std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+            std::this_thread::sleep_for(50ms);
+        }
+    }
+    std::sort(quiet_ms.begin(), quiet_ms.end());
+    const double quiet_p99 = quiet_ms.empty() ? 0.0 : quiet_ms[(quiet_ms.size() * 99) / 100];
+
     // A steady client reads the status through the attack.
     std::atomic<bool> stop{false};
     std::vector<double> status_ms;
@@ -258,9 +275,9 @@ TEST(Reliability, GrammarBasedHttpAttackWhileCapturing) {
         summary += " " + std::to_string(status) + ":" + std::to_string(n);
         if (status >= 500 && status != 503) server_errors += n;
     }
-    std::printf("reliability http_attack seed=%u requests=%ld outcomes=%s status_p99_ms=%.1f status_samples=%zu "
-                "status_failed=%zu\n",
-                seed, requests, summary.c_str(), p99, status_ms.size(), status_failed);
+    std::printf("reliability http_attack seed=%u requests=%ld outcomes=%s status_p99_ms=%.1f quiet_status_p99_ms=%.1f "
+                "status_samples=%zu status_failed=%zu\n",
+                seed, requests, summary.c_str(), p99, quiet_p99, status_ms.size(), status_failed);
     EXPECT_EQ(server_errors, 0u) << "first: " << first_5xx;
     EXPECT_EQ(leaks, 0u);
     EXPECT_EQ(outcomes[-1], 0u) << "connections refused: the server went away";
