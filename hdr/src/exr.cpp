@@ -335,8 +335,11 @@ void write_probe_exr(const Probe& probe, const std::filesystem::path& path, ExrP
     } catch (const ProbeFileError&) {
         throw;
     } catch (const std::system_error& e) {
-        // Keep the errno: the archive tells a full disk (ENOSPC, EDQUOT) from other failures by it.
-        throw std::system_error(e.code(), "write_probe_exr: " + path.string() + ": " + e.what());
+        // A full disk keeps its errno: the archive tells it from other failures by it.
+        const int error = e.code().value();
+        if (error == ENOSPC || error == EDQUOT || error == EFBIG)
+            throw std::system_error(e.code(), "write_probe_exr: " + path.string() + ": " + e.what());
+        throw ProbeFileError("write_probe_exr: " + path.string() + ": " + e.what());
     } catch (const Iex::EnospcExc& e) {
         throw std::system_error(ENOSPC, std::generic_category(), "write_probe_exr: " + path.string() + ": " + e.what());
     } catch (const Iex::EdquotExc& e) {

@@ -376,6 +376,9 @@ TEST_F(ServiceHttp, BadRequestsGetClearErrors) {
     expect_error(c.Get("/api/v1/probes?date=2026-06-21&from=2026-06-21T00:00:00Z"), 400, "bad_parameter");
     expect_error(c.Get("/api/v1/probes?from=2026-06-21T00:00:00"), 400, "bad_parameter");  // no zone
     expect_error(c.Get("/api/v1/probes?from=2026-06-22T00:00:00Z&to=2026-06-21T00:00:00Z"), 400, "bad_parameter");
+    // Beyond the nanosecond clock's range (2262): refused, never wrapped into "every probe".
+    expect_error(c.Get("/api/v1/probes?from=9999-12-31T23:59:59Z"), 400, "bad_parameter");
+    expect_error(c.Get("/api/v1/probes?to=1000-01-01T00:00:00Z"), 400, "bad_parameter");
     expect_error(c.Get("/api/v1/probes?limit=0"), 400, "bad_limit");
     expect_error(c.Get("/api/v1/probes?limit=1001"), 400, "bad_limit");
     expect_error(c.Get("/api/v1/probes?limit=12abc"), 400, "bad_limit");

@@ -93,6 +93,8 @@ enum class ExrPixelType { float32, half };
 // Writes atomically (temporary file, fsync, rename, fsync dir). ZIP compression. Half output that
 // would overflow or flush to zero is refused (ProbeFileError) unless a scale is stored
 // (allow_scaled_half): then the header carries skyprobe:halfScale and readers multiply back.
+// A full disk (ENOSPC, EDQUOT, EFBIG) is a std::system_error with that errno; other failures
+// are ProbeFileError.
 void write_probe_exr(const Probe& probe, const std::filesystem::path& path, ExrPixelType type = ExrPixelType::float32,
                      bool allow_scaled_half = false);
 // Reads pixels and metadata back. Throws ProbeFileError naming the file.
