@@ -650,7 +650,8 @@ DaemonConfig parse_config_text(const std::string& text, const std::string& sourc
         const std::string what = e.what();
         const auto open = what.find('\'');
         const auto close = what.rfind('\'');
-        const std::string number = open != std::string::npos && close > open ? what.substr(open + 1, close - open - 1) : "";
+        const std::string number =
+            open != std::string::npos && close > open ? what.substr(open + 1, close - open - 1) : "";
         const auto at = number.empty() ? std::string::npos : text.find(number);
         throw ConfigError(source, {{"", "number " + (number.empty() ? std::string("") : number + " ") +
                                             (at == std::string::npos ? "" : "at " + line_column(text, at + 1) + " ") +

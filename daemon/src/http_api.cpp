@@ -685,7 +685,8 @@ void HttpApi::install_routes() {
             const auto token = svc.config().http.control_token;
             if (!token || token->empty()) {
                 throw ApiError{403, "control_disabled",
-                               "control endpoints are disabled: set http.control_token_file (or http.control_token) in the config"};
+                               "control endpoints are disabled: set http.control_token_file (or http.control_token) "
+                               "in the config"};
             }
             const std::string auth = req.get_header_value("Authorization");
             const std::string prefix = "Bearer ";

@@ -83,7 +83,10 @@ void remote_address(int fd, std::string& ip, int& port) {
 class BoundedStream final : public httplib::Stream {
 public:
     BoundedStream(GateConnection& c, const HttpOptions& limits, std::size_t head_bytes)
-        : c_(c), limits_(limits), allowance_(head_bytes), deadline_(Clock::now() + std::chrono::seconds(limits.read_timeout_s)) {}
+        : c_(c),
+          limits_(limits),
+          allowance_(head_bytes),
+          deadline_(Clock::now() + std::chrono::seconds(limits.read_timeout_s)) {}
 
     // Lets the parser read a body of `bytes` more (capped at max_body_bytes).
     void allow_body(std::size_t bytes) { allowance_ += std::min(bytes, limits_.max_payload_bytes); }
@@ -318,7 +321,8 @@ void GatedServer::admit(std::unique_ptr<GateConnection> c) {
 
 bool GatedServer::settle(std::unique_ptr<GateConnection>& c, Clock::time_point now) {
     const RequestFrame f = frame_request(c->received, limits_.max_payload_bytes);
-    if (f.head_bytes > limits_.max_header_bytes || (f.head_bytes == 0 && c->received.size() > limits_.max_header_bytes)) {
+    if (f.head_bytes > limits_.max_header_bytes ||
+        (f.head_bytes == 0 && c->received.size() > limits_.max_header_bytes)) {
         refuse(std::move(c), 431, "request_header_too_large",
                "the request line and headers exceed " + std::to_string(limits_.max_header_bytes) + " bytes");
         return false;
@@ -365,8 +369,8 @@ void GatedServer::receive(GateConnection& c) {
         if (c.discarded >= kMaxDiscardedBytes) c.deadline = Clock::now();
     } else {
         // Up to the head's cap until the head is here, then up to the end of its body.
-        const std::size_t want = f.head_bytes ? f.head_bytes + static_cast<std::size_t>(f.body_bytes)
-                                              : limits_.max_header_bytes + 1;
+        const std::size_t want =
+            f.head_bytes ? f.head_bytes + static_cast<std::size_t>(f.body_bytes) : limits_.max_header_bytes + 1;
         const std::size_t old = c.received.size();
         const std::size_t room = want > old ? want - old : 0;
         if (room == 0) return;
@@ -482,7 +486,7 @@ void GatedServer::serve(std::unique_ptr<GateConnection> c) {
         if (frame.body_bytes > 0) strm.spoil();
     });
     if (!written || last || connection_closed || strm.spoiled()) return;  // closes the socket
-    c->received.erase(0, c->consumed);  // a pipelined next request stays for the gate
+    c->received.erase(0, c->consumed);                                    // a pipelined next request stays for the gate
     c->consumed = 0;
     c->idle = true;
     c->admitted = Clock::now();

@@ -275,7 +275,8 @@ TEST(Config, ClockStartBeyondTheClocksRangeIsRefused) {
 
 // A number beyond a double is a ConfigError naming it and where, not an uncaught exception.
 TEST(Config, NumberTooLargeForADoubleIsAClearError) {
-    const std::string text = "{\"site\": {\"latitude_deg\": 47, \"longitude_deg\": 8},\n \"clock\": {\"speed\": 1e400}}";
+    const std::string text =
+        "{\"site\": {\"latitude_deg\": 47, \"longitude_deg\": 8},\n \"clock\": {\"speed\": 1e400}}";
     try {
         (void)parse_config_text(text, "big.json");
         FAIL() << "1e400 accepted";

@@ -173,9 +173,8 @@ TEST_F(HttpBound, OversizedHeadsAre431AndMemoryStaysFlat) {
     http.max_header_bytes = 16 * 1024;
     start(http);
     const std::size_t before = resident_bytes();
-    for (const std::string& start_of_head :
-         {"GET /" + std::string(64, 'a'), std::string("GET / HTTP/1.1\r\nX-Big: "),
-          std::string("GET / HTTP/1.1\r\n")}) {
+    for (const std::string& start_of_head : {"GET /" + std::string(64, 'a'), std::string("GET / HTTP/1.1\r\nX-Big: "),
+                                             std::string("GET / HTTP/1.1\r\n")}) {
         RawClient c(api_->port());
         ASSERT_TRUE(c.send(start_of_head));
         // Up to 64 MB of one long line or of many headers; the server stops reading at 16 KB.
@@ -203,8 +202,9 @@ TEST_F(HttpBound, BodiesAreCappedAndNeverInflated) {
     start(http);
     const std::size_t before = resident_bytes();
     RawClient c(api_->port());
-    ASSERT_TRUE(c.send("POST /api/v1/capture HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n"
-                       "Content-Encoding: gzip\r\n\r\n"));
+    ASSERT_TRUE(
+        c.send("POST /api/v1/capture HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n"
+               "Content-Encoding: gzip\r\n\r\n"));
     const std::string chunk = "40000\r\n" + std::string(0x40000, '\0') + "\r\n";
     std::size_t sent = 0;
     while (sent < 64u * 1024 * 1024 && c.send(chunk)) sent += chunk.size();
@@ -264,8 +264,7 @@ TEST(HttpBoundQueue, RequestsBeyondTheQueueGetAQuick503AndServiceResumes) {
         const auto st = api.connection_stats();
         if (st.busy == 2 && st.queued == 1) break;
         hold();
-        wait_for([&] { return api.connection_stats().busy + api.connection_stats().queued > st.busy + st.queued; },
-                 3s);
+        wait_for([&] { return api.connection_stats().busy + api.connection_stats().queued > st.busy + st.queued; }, 3s);
     }
     ASSERT_TRUE(wait_for([&] { return api.connection_stats().busy == 2 && api.connection_stats().queued == 1; }, 10s))
         << describe();

@@ -210,7 +210,8 @@ TEST(SystemdUnit, SecurityExposureIsAtMostTwoPointFive) {
              {"@SKYPROBED_PATH@", "/usr/sbin/skyprobed"},
              {"@SKYPROBE_CONFIG_FILE@", "/etc/skyprobe/skyprobed.json"},
              {"@SKYPROBE_DOC_DIR@", "/usr/share/doc/skyprobe"}}) {
-        for (auto at = unit.find(from); at != std::string::npos; at = unit.find(from)) unit.replace(at, from.size(), to);
+        for (auto at = unit.find(from); at != std::string::npos; at = unit.find(from))
+            unit.replace(at, from.size(), to);
     }
     const fs::path path = dir.path / "skyprobed.service";
     write_text(path, unit);

@@ -39,8 +39,8 @@ public:
     explicit RequestGrammar(std::uint32_t seed) : rng_(seed) {}
 
     std::string next() {
-        std::string r = method() + " " + target() + " " + pick({"HTTP/1.1", "HTTP/1.0", "HTTP/9.9", "HTTP/1.1x", ""}) +
-                        "\r\n";
+        std::string r =
+            method() + " " + target() + " " + pick({"HTTP/1.1", "HTTP/1.0", "HTTP/9.9", "HTTP/1.1x", ""}) + "\r\n";
         const int headers = below(8);
         for (int i = 0; i < headers; ++i) r += header();
         if (chance(0.9)) r += "Connection: close\r\n";
@@ -133,7 +133,8 @@ private:
             case 4:
                 return "Content-Length: " + number() + "\r\n";
             case 5:
-                return std::string("Transfer-Encoding: ") + pick({"chunked", "gzip, chunked", "identity", "x"}) + "\r\n";
+                return std::string("Transfer-Encoding: ") + pick({"chunked", "gzip, chunked", "identity", "x"}) +
+                       "\r\n";
             case 6:
                 return std::string("Content-Encoding: ") + pick({"gzip", "deflate", "br"}) + "\r\n";
             case 7:
@@ -275,9 +276,10 @@ TEST(Reliability, GrammarBasedHttpAttackWhileCapturing) {
         summary += " " + std::to_string(status) + ":" + std::to_string(n);
         if (status >= 500 && status != 503) server_errors += n;
     }
-    std::printf("reliability http_attack seed=%u requests=%ld outcomes=%s status_p99_ms=%.1f quiet_status_p99_ms=%.1f "
-                "status_samples=%zu status_failed=%zu\n",
-                seed, requests, summary.c_str(), p99, quiet_p99, status_ms.size(), status_failed);
+    std::printf(
+        "reliability http_attack seed=%u requests=%ld outcomes=%s status_p99_ms=%.1f quiet_status_p99_ms=%.1f "
+        "status_samples=%zu status_failed=%zu\n",
+        seed, requests, summary.c_str(), p99, quiet_p99, status_ms.size(), status_failed);
     EXPECT_EQ(server_errors, 0u) << "first: " << first_5xx;
     EXPECT_EQ(leaks, 0u);
     EXPECT_EQ(outcomes[-1], 0u) << "connections refused: the server went away";

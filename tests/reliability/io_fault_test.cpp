@@ -39,7 +39,9 @@ Seen look(int port) {
     return s;
 }
 
-bool has(const std::vector<std::string>& v, const std::string& x) { return std::find(v.begin(), v.end(), x) != v.end(); }
+bool has(const std::vector<std::string>& v, const std::string& x) {
+    return std::find(v.begin(), v.end(), x) != v.end();
+}
 
 TEST(Reliability, IoFaultsAtTheSyscallDegradeAndRecoverWithoutLoss) {
     TempDir dir("iofault");
@@ -62,9 +64,8 @@ TEST(Reliability, IoFaultsAtTheSyscallDegradeAndRecoverWithoutLoss) {
     std::int64_t committed = 0;
     for (const Fault& fault : {Fault{"ENOSPC", "disk_full"}, Fault{"EIO", "storage_error"}}) {
         write_text(control, fault.name);
-        ASSERT_TRUE(wait_for([&] { return has(look(port).degraded_reasons, fault.reason); }, 30s))
-            << fault.name << "\n"
-            << d.log();
+        ASSERT_TRUE(wait_for([&] { return has(look(port).degraded_reasons, fault.reason); }, 30s)) << fault.name << "\n"
+                                                                                                   << d.log();
         const Seen during = look(port);
         EXPECT_NE(during.metrics.find("\nskyprobe_degraded 1"), std::string::npos) << fault.name;
         committed = during.probes;

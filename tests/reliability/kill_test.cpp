@@ -94,10 +94,11 @@ TEST(Reliability, RandomKillsWhileCapturingAndDownloadingLoseOnlyProbesInFlight)
         if (::testing::Test::HasFailure()) break;
     }
     EXPECT_GT(rows, 0);
-    std::printf("reliability kills=%ld probes=%lld stored_reported=%zu in_flight_lost=%zu lost_per_kill=%.2f "
-                "downloads=%zu\n",
-                kills, static_cast<long long>(rows), stored_total, in_flight_lost,
-                static_cast<double>(in_flight_lost) / static_cast<double>(kills), downloads);
+    std::printf(
+        "reliability kills=%ld probes=%lld stored_reported=%zu in_flight_lost=%zu lost_per_kill=%.2f "
+        "downloads=%zu\n",
+        kills, static_cast<long long>(rows), stored_total, in_flight_lost,
+        static_cast<double>(in_flight_lost) / static_cast<double>(kills), downloads);
 }
 
 }  // namespace

@@ -93,13 +93,13 @@ int open_common(const char* name, bool at, int dirfd, const char* path, int flag
 
 extern "C" {
 
-#define MODE_ARG(flags)                            \
-    mode_t mode = 0;                               \
-    if ((flags) & (O_CREAT | O_TMPFILE)) {         \
-        va_list ap;                                \
-        va_start(ap, flags);                       \
-        mode = (mode_t)va_arg(ap, int);            \
-        va_end(ap);                                \
+#define MODE_ARG(flags)                    \
+    mode_t mode = 0;                       \
+    if ((flags) & (O_CREAT | O_TMPFILE)) { \
+        va_list ap;                        \
+        va_start(ap, flags);               \
+        mode = (mode_t)va_arg(ap, int);    \
+        va_end(ap);                        \
     }
 
 int open(const char* path, int flags, ...) {
@@ -125,13 +125,13 @@ int close(int fd) {
     return real(fd);
 }
 
-#define FAIL_IF_TRACKED(fd)                \
-    if (fd_tracked(fd)) {                  \
-        const int e = current_fault();     \
-        if (e) {                           \
-            errno = e;                     \
-            return -1;                     \
-        }                                  \
+#define FAIL_IF_TRACKED(fd)            \
+    if (fd_tracked(fd)) {              \
+        const int e = current_fault(); \
+        if (e) {                       \
+            errno = e;                 \
+            return -1;                 \
+        }                              \
     }
 
 ssize_t write(int fd, const void* buf, size_t n) {

@@ -37,7 +37,7 @@ struct GateConnection {
     std::size_t consumed = 0;  // bytes of `received` the parser has read (0 while in the gate)
     std::size_t requests = 0;
     std::size_t discarded = 0;  // bytes of a refused body read and dropped
-    bool idle = false;  // between requests on a kept-alive connection (may close without a word)
+    bool idle = false;          // between requests on a kept-alive connection (may close without a word)
     std::chrono::steady_clock::time_point admitted{};
     std::chrono::steady_clock::time_point deadline{};
     std::string remote_ip;
@@ -99,7 +99,7 @@ private:
     int wake_fd_ = -1;
 
     std::mutex inbox_mutex_;
-    std::vector<std::unique_ptr<GateConnection>> inbox_;  // new and returning connections
+    std::vector<std::unique_ptr<GateConnection>> inbox_;    // new and returning connections
     std::vector<std::unique_ptr<GateConnection>> waiting_;  // the gate thread's own
 
     std::mutex jobs_mutex_;
