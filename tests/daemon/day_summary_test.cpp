@@ -109,8 +109,6 @@ TEST(DaySummary, TheExtinctionFitRecoversTheSimulatorsBetaPerChannelOnAClearDay)
     for (const char* t : times) {
         test::SimSpec spec;
         spec.time = t;
-        spec.width_px = 600;
-        spec.height_px = 400;
         const test::SimProbe sim = test::simulate_probe(spec);
         ProbeRow row;
         row.capture_start = sim.probe.metadata.capture_start;
@@ -129,13 +127,20 @@ TEST(DaySummary, TheExtinctionFitRecoversTheSimulatorsBetaPerChannelOnAClearDay)
     scene.site = {test::SimSpec{}.latitude_deg, test::SimSpec{}.longitude_deg, 100.0};
     scene.weather = WeatherPreset::clear;
     const Rgb truth = SkyScene(scene).sun_extinction_per_air_mass();
-    EXPECT_EQ(s.extinction.points, static_cast<int>(std::size(times)));
+    // The fit takes the probes whose disc shows unsaturated; a disc saturated in every frame (a lower
+    // bound) says too little about its colour.
+    int usable = 0;
+    for (const auto& r : series) usable += *r.products.sun.visible.value && !r.products.sun.rgb.lower_bound;
+    EXPECT_GE(usable, 4);
+    EXPECT_EQ(s.extinction.points, usable);
     EXPECT_GT(s.extinction.max_air_mass - s.extinction.min_air_mass, 1.0);
     for (std::size_t c = 0; c < 3; ++c) {
         const ExtinctionChannel& ch = s.extinction.rgb[c];
         ASSERT_TRUE(ch.beta.value) << ch.beta.na_reason;
         EXPECT_NEAR(*ch.beta.value, truth[c], 0.05 * truth[c]) << "channel " << c;
-        EXPECT_EQ(ch.points, static_cast<int>(std::size(times))) << "channel " << c;
+        EXPECT_EQ(ch.points, usable) << "channel " << c;
+        std::printf("extinction channel %zu: beta %.4f, simulator %.4f, ratio %.4f, residual %.4f\n", c, *ch.beta.value,
+                    truth[c], *ch.beta.value / truth[c], *ch.residual_rms.value);
     }
 }
 
