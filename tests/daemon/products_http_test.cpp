@@ -201,7 +201,8 @@ TEST_F(ProductsHttp, DaySummaryIntegratesTheSeries) {
     }
     const json& s = j["summary"];
     EXPECT_EQ(s["probes"], rows.size());
-    EXPECT_NEAR(s["daylight_exposure_lx_h"]["value"].get<double>(), lx_h, 1e-9 * lx_h);
+    // The rows' times are to the millisecond, the catalog's to the nanosecond.
+    EXPECT_NEAR(s["daylight_exposure_lx_h"]["value"].get<double>(), lx_h, 1e-6 * lx_h);
     // A clear midday: the sun shines all the time the probes bridge.
     EXPECT_GT(s["bridged_s"].get<double>(), 0.0);
     EXPECT_NEAR(s["sunshine_duration_s"]["value"].get<double>(), s["bridged_s"].get<double>(), 1e-6);
@@ -230,7 +231,8 @@ TEST_F(ProductsHttp, LatLongMapIsA2To1FloatExrInTheLatLongConvention) {
         EXPECT_EQ(spec.height, 32);
         EXPECT_GE(spec.nchannels, 3);
         EXPECT_EQ(spec.format, OIIO::TypeDesc::FLOAT);
-        EXPECT_EQ(spec.get_string_attribute("openexr:envmap", spec.get_string_attribute("envmap")), "latlong");
+        // OpenImageIO reads OpenEXR's envmap=latlong as this texture format.
+        EXPECT_EQ(spec.get_string_attribute("textureformat"), "LatLong Environment");
         std::vector<float> pixels(static_cast<std::size_t>(spec.width * spec.height * spec.nchannels));
         ASSERT_TRUE(in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data()));
         // The zenith row holds sky light; the nadir row the (black) ground.
