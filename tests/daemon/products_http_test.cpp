@@ -187,13 +187,14 @@ TEST_F(ProductsHttp, DaySeriesHasOneRowPerProbeInJsonAndCsv) {
 TEST_F(ProductsHttp, DaySummaryIntegratesTheSeries) {
     const json j = get_json("/api/v1/days/" + today());
     const json& rows = j["probes"];
-    // Daylight exposure: the trapezoid of GHI over the probes' times.
+    // Daylight exposure: the trapezoid of GHI over the probes' times (the catalog's, to the
+    // nanosecond; the rows say them to the millisecond).
+    const auto probes = service_->catalog().all_probes();
+    ASSERT_EQ(probes.size(), rows.size());
     double lx_h = 0.0;
     for (std::size_t i = 1; i < rows.size(); ++i) {
-        const double dt_h =
-            duration_to_seconds(parse_iso8601(rows[i]["time"].get<std::string>()) -
-                                parse_iso8601(rows[i - 1]["time"].get<std::string>())) /
-            3600.0;
+        ASSERT_EQ(rows[i]["id"].get<std::int64_t>(), probes[i].id);
+        const double dt_h = duration_to_seconds(probes[i].capture_start - probes[i - 1].capture_start) / 3600.0;
         lx_h += 0.5 *
                 (rows[i]["illuminance"]["ghi_lx"]["value"].get<double>() +
                  rows[i - 1]["illuminance"]["ghi_lx"]["value"].get<double>()) *
@@ -201,8 +202,7 @@ TEST_F(ProductsHttp, DaySummaryIntegratesTheSeries) {
     }
     const json& s = j["summary"];
     EXPECT_EQ(s["probes"], rows.size());
-    // The rows' times are to the millisecond, the catalog's to the nanosecond.
-    EXPECT_NEAR(s["daylight_exposure_lx_h"]["value"].get<double>(), lx_h, 1e-6 * lx_h);
+    EXPECT_NEAR(s["daylight_exposure_lx_h"]["value"].get<double>(), lx_h, 1e-9 * lx_h);
     // A clear midday: the sun shines all the time the probes bridge.
     EXPECT_GT(s["bridged_s"].get<double>(), 0.0);
     EXPECT_NEAR(s["sunshine_duration_s"]["value"].get<double>(), s["bridged_s"].get<double>(), 1e-6);
