@@ -49,7 +49,7 @@ TEST(Catalog, MigratesFromVersionOneKeepingRows) {
         "sun_elevation_deg) VALUES (1000000000, 2000000000, '1970-01-01T00:00:01.000Z', 1, 2, 3, 'paper', 'cal', "
         "'sim', 'm', 1, '[\"x\"]', 0, 'probes/old.exr', 'probes/old.jpg', 10, 1, 'ff', 90, 10)");
     Catalog c(db);
-    EXPECT_EQ(c.schema_version(), 2);
+    EXPECT_EQ(c.schema_version(), kCatalogSchemaVersion);
     const auto rows = c.all_probes();
     ASSERT_EQ(rows.size(), 1U);
     EXPECT_EQ(rows[0].exr_path, "probes/old.exr");
