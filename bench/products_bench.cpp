@@ -46,8 +46,8 @@ SkyProducts products_at(int k) {
     p.sun.direct_share = MeasuredValue::of(0.97);
     p.sun.ephemeris_azimuth_deg = 100.0 + 0.1 * k;
     p.sun.ephemeris_elevation_deg = 20.0 + 0.04 * k;
-    p.clouds.fraction = k % 3 == 0 ? MeasuredValue::not_available("no daylight colour to read")
-                                   : MeasuredValue::of(0.1);
+    p.clouds.fraction =
+        k % 3 == 0 ? MeasuredValue::not_available("no daylight colour to read") : MeasuredValue::of(0.1);
     return p;
 }
 
@@ -73,8 +73,10 @@ double get_ms(httplib::Client& client, const std::string& path, std::size_t& byt
     const auto t0 = Clock::now();
     auto r = client.Get(path);
     const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-    if (!r || r->status != 200) ++failures;
-    else bytes = r->body.size();
+    if (!r || r->status != 200)
+        ++failures;
+    else
+        bytes = r->body.size();
     return ms;
 }
 

@@ -86,8 +86,7 @@ MeasuredValue sunshine_duration(const std::vector<Interval>& intervals, double t
         lower = lower || (lower_here && share < 1.0);
         ++used;
     }
-    if (used == 0)
-        return MeasuredValue::not_available("no two consecutive probes with DNI within products.max_gap_s");
+    if (used == 0) return MeasuredValue::not_available("no two consecutive probes with DNI within products.max_gap_s");
     return MeasuredValue::of(seconds, lower);
 }
 
@@ -134,7 +133,8 @@ constexpr double kMinCloudDimmingLn = 0.05;
 
 double rejection_depth(const Line& line, const std::vector<double>& x, const std::vector<double>& y) {
     std::vector<double> abs_residuals;
-    for (std::size_t i = 0; i < x.size(); ++i) abs_residuals.push_back(std::abs(y[i] - (line.intercept + line.slope * x[i])));
+    for (std::size_t i = 0; i < x.size(); ++i)
+        abs_residuals.push_back(std::abs(y[i] - (line.intercept + line.slope * x[i])));
     const auto mid = abs_residuals.begin() + static_cast<std::ptrdiff_t>(abs_residuals.size() / 2);
     std::nth_element(abs_residuals.begin(), mid, abs_residuals.end());
     return std::max(kCloudRejectionDeviations * 1.4826 * *mid, kMinCloudDimmingLn);
@@ -194,8 +194,8 @@ ExtinctionFit extinction_fit(const std::vector<ProductsSeriesRow>& rows, double 
     ExtinctionFit fit;
     fit.points = static_cast<int>(points.size());
     if (!points.empty()) {
-        const auto [lo, hi] = std::minmax_element(points.begin(), points.end(),
-                                                  [](const Point& a, const Point& b) { return a.air_mass < b.air_mass; });
+        const auto [lo, hi] = std::minmax_element(
+            points.begin(), points.end(), [](const Point& a, const Point& b) { return a.air_mass < b.air_mass; });
         fit.min_air_mass = lo->air_mass;
         fit.max_air_mass = hi->air_mass;
     }

@@ -20,11 +20,11 @@
 #include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
+#include "http_products.hpp"
+#include "http_support.hpp"
 #include "skyprobe/capture/percent_encoding.hpp"
 #include "skyprobe/daemon/service.hpp"
 #include "skyprobe/storage/paths.hpp"
-#include "http_products.hpp"
-#include "http_support.hpp"
 
 namespace skyprobe::daemon {
 

@@ -77,8 +77,10 @@ json days_json(Service& svc) {
     }
     json list = json::array();
     for (const auto& [date, counts] : days) {
-        list.push_back(
-            {{"date", date}, {"probes", counts.first}, {"with_products", counts.second}, {"url", "/api/v1/days/" + date}});
+        list.push_back({{"date", date},
+                        {"probes", counts.first},
+                        {"with_products", counts.second},
+                        {"url", "/api/v1/days/" + date}});
     }
     return {{"time_zone", svc.time_zone().name()}, {"days", std::move(list)}};
 }
@@ -87,11 +89,14 @@ json days_json(Service& svc) {
 std::vector<std::string> row_flags(const ProductsSeriesRow& r) {
     std::vector<std::string> flags = r.flags;
     const IlluminanceProducts& i = r.products.illuminance;
-    const std::pair<const char*, const MeasuredValue*> figures[] = {
-        {"illuminance.ghi_lx", &i.ghi_lx},          {"illuminance.dhi_lx", &i.dhi_lx},
-        {"illuminance.dni_lx", &i.dni_lx},          {"illuminance.vertical_lx.N", &i.vertical_lx.N},
-        {"illuminance.vertical_lx.E", &i.vertical_lx.E}, {"illuminance.vertical_lx.S", &i.vertical_lx.S},
-        {"illuminance.vertical_lx.W", &i.vertical_lx.W}, {"clouds.fraction", &r.products.clouds.fraction}};
+    const std::pair<const char*, const MeasuredValue*> figures[] = {{"illuminance.ghi_lx", &i.ghi_lx},
+                                                                    {"illuminance.dhi_lx", &i.dhi_lx},
+                                                                    {"illuminance.dni_lx", &i.dni_lx},
+                                                                    {"illuminance.vertical_lx.N", &i.vertical_lx.N},
+                                                                    {"illuminance.vertical_lx.E", &i.vertical_lx.E},
+                                                                    {"illuminance.vertical_lx.S", &i.vertical_lx.S},
+                                                                    {"illuminance.vertical_lx.W", &i.vertical_lx.W},
+                                                                    {"clouds.fraction", &r.products.clouds.fraction}};
     for (const auto& [name, m] : figures)
         if (m->value && m->lower_bound) flags.push_back(std::string("lower_bound:") + name);
     return flags;
@@ -152,9 +157,9 @@ public:
         const auto calibration = svc.calibration();
         if (!calibration) throw ApiError{503, "no_calibration", "the camera is not set up yet: no calibration"};
         if (probe.metadata.calibration_id != calibration->id) {
-            throw ApiError{409, "calibration_mismatch", "the probe was taken with calibration '" +
-                                                            probe.metadata.calibration_id + "', the daemon has '" +
-                                                            calibration->id + "'"};
+            throw ApiError{409, "calibration_mismatch",
+                           "the probe was taken with calibration '" + probe.metadata.calibration_id +
+                               "', the daemon has '" + calibration->id + "'"};
         }
         std::lock_guard lock(mutex_);
         return fn(cache_.get(probe, *calibration));
@@ -295,28 +300,31 @@ void install_product_routes(httplib::Server& s, Service& svc) {
                          {"summary", summarise_day(rows, summary_options(svc.config().products))},
                          {"csv", "/api/v1/days/" + date + "?format=csv"}});
           }));
-    s.Get(R"(/api/v1/probes/([^/]+)/products)",
-          guard_api_errors([&svc](const httplib::Request& req, httplib::Response& res) {
-              check_params(req, {});
-              const std::int64_t id = parse_id(req.matches[1]);
-              if (!svc.catalog().by_id(id)) throw ApiError{404, "unknown_probe", "no probe with id " + std::to_string(id)};
-              const auto record = svc.catalog().products_of(id);
-              if (!record) throw ApiError{404, "no_products", "probe " + std::to_string(id) + "'s products are not computed yet"};
-              if (!record->products)
-                  throw ApiError{404, "products_failed",
-                                 "probe " + std::to_string(id) + "'s products could not be computed: " + record->error};
-              const auto gendaylit = gendaylit_inputs(*record->products);
-              json gendaylit_json = nullptr;
-              if (gendaylit) {
-                  gendaylit_json = *gendaylit;
-                  gendaylit_json["command_line"] = gendaylit->command_line();
-              }
-              send_json(res, 200,
-                        {{"id", id},
-                         {"computed_at", format_iso8601_utc(record->computed_at)},
-                         {"products", *record->products},
-                         {"gendaylit", gendaylit_json}});
-          }));
+    s.Get(
+        R"(/api/v1/probes/([^/]+)/products)",
+        guard_api_errors([&svc](const httplib::Request& req, httplib::Response& res) {
+            check_params(req, {});
+            const std::int64_t id = parse_id(req.matches[1]);
+            if (!svc.catalog().by_id(id))
+                throw ApiError{404, "unknown_probe", "no probe with id " + std::to_string(id)};
+            const auto record = svc.catalog().products_of(id);
+            if (!record)
+                throw ApiError{404, "no_products", "probe " + std::to_string(id) + "'s products are not computed yet"};
+            if (!record->products)
+                throw ApiError{404, "products_failed",
+                               "probe " + std::to_string(id) + "'s products could not be computed: " + record->error};
+            const auto gendaylit = gendaylit_inputs(*record->products);
+            json gendaylit_json = nullptr;
+            if (gendaylit) {
+                gendaylit_json = *gendaylit;
+                gendaylit_json["command_line"] = gendaylit->command_line();
+            }
+            send_json(res, 200,
+                      {{"id", id},
+                       {"computed_at", format_iso8601_utc(record->computed_at)},
+                       {"products", *record->products},
+                       {"gendaylit", gendaylit_json}});
+        }));
     s.Get(R"(/api/v1/probes/([^/]+)/latlong\.exr)",
           guard_api_errors([&svc, geometry](const httplib::Request& req, httplib::Response& res) {
               check_params(req, {"width", "sun"});
@@ -339,9 +347,11 @@ void install_product_routes(httplib::Server& s, Service& svc) {
               const auto light =
                   geometry->with(svc, probe, [&](const ProbeGeometry& g) { return measure_sun_light(probe, g); });
               if (!light)
-                  throw ApiError{404, "no_sun", "probe " + std::to_string(row.id) +
-                                                    " has no sun light: the sun is below the horizon or unmeasured"};
-              send_json(res, 200, {{"id", row.id}, {"frame", "OpenEXR latlong: +x east, +y up, +z south"}, {"sun", *light}});
+                  throw ApiError{404, "no_sun",
+                                 "probe " + std::to_string(row.id) +
+                                     " has no sun light: the sun is below the horizon or unmeasured"};
+              send_json(res, 200,
+                        {{"id", row.id}, {"frame", "OpenEXR latlong: +x east, +y up, +z south"}, {"sun", *light}});
           }));
     s.Get(R"(/api/v1/probes/([^/]+)/illuminance)",
           guard_api_errors([&svc, geometry](const httplib::Request& req, httplib::Response& res) {

@@ -38,8 +38,7 @@ std::optional<SkyProducts> products_from_metadata(const ProbeMetadata& metadata)
     return j.get<SkyProducts>();
 }
 
-bool record_products(Catalog& catalog, std::int64_t probe_id, const ComputedProducts& computed,
-                     UtcTime now) noexcept {
+bool record_products(Catalog& catalog, std::int64_t probe_id, const ComputedProducts& computed, UtcTime now) noexcept {
     try {
         if (computed.products) {
             catalog.put_products(probe_id, *computed.products, computed.sun_apparent_elevation_deg, now);
@@ -104,7 +103,8 @@ BackfillReport backfill_products(Archive& archive, const std::optional<Calibrati
                 if (failed_now.count(row.id)) continue;
                 progressed = true;
                 bool from_header = false;
-                const ComputedProducts computed = products_of_file(archive, row, calibration, options, maker, from_header);
+                const ComputedProducts computed =
+                    products_of_file(archive, row, calibration, options, maker, from_header);
                 const bool recorded = record_products(archive.catalog(), row.id, computed, clock.now());
                 if (!computed.products || !recorded) {
                     failed_now.insert(row.id);

@@ -64,8 +64,10 @@ struct Limits {
     json not_available = json::object();
     template <class T>
     void note(const char* name, const Measured<T>& m) {
-        if (!m.value) not_available[name] = m.na_reason;
-        else if (m.lower_bound) lower_bounds.push_back(name);
+        if (!m.value)
+            not_available[name] = m.na_reason;
+        else if (m.lower_bound)
+            lower_bounds.push_back(name);
     }
 };
 
@@ -94,7 +96,7 @@ Measured<T> measured_from(std::optional<T> value, const char* name, const json& 
     if (!value) {
         const auto it = na.find(name);
         return Measured<T>::not_available(it != na.end() && it->is_string() ? it->get<std::string>()
-                                                                             : std::string("not recorded"));
+                                                                            : std::string("not recorded"));
     }
     bool lower = false;
     for (const auto& l : lower_bounds) lower = lower || (l.is_string() && l.get_ref<const std::string&>() == name);
@@ -162,9 +164,9 @@ void Catalog::put_products(std::int64_t probe_id, const SkyProducts& products, d
 
 void Catalog::put_products_error(std::int64_t probe_id, const std::string& error, UtcTime computed_at) {
     std::lock_guard lock(mutex_);
-    Statement s(db_,
-                "INSERT OR REPLACE INTO products (probe_id, computed_at_ns, products_json, error) VALUES (?, ?, NULL, ?)",
-                path_);
+    Statement s(
+        db_, "INSERT OR REPLACE INTO products (probe_id, computed_at_ns, products_json, error) VALUES (?, ?, NULL, ?)",
+        path_);
     s.bind(1, probe_id).bind(2, to_ns(computed_at)).bind(3, error.empty() ? std::string("unknown error") : error);
     s.run();
 }
@@ -195,11 +197,11 @@ std::optional<ProductsRecord> Catalog::products_of(std::int64_t probe_id) const 
 }
 
 std::vector<ProductsSeriesRow> Catalog::products_series(UtcTime from, UtcTime to) const {
-    const std::string sql =
-        "SELECT p.id, p.capture_start_ns, p.flags, x.sun_apparent_elevation_deg, " + figure_columns("x.") +
-        ", x.lower_bounds, x.not_available FROM products x JOIN probes p ON p.id = x.probe_id "
-              "WHERE x.products_json IS NOT NULL AND p.capture_start_ns >= ? AND p.capture_start_ns < ? "
-              "ORDER BY p.capture_start_ns, p.id";
+    const std::string sql = "SELECT p.id, p.capture_start_ns, p.flags, x.sun_apparent_elevation_deg, " +
+                            figure_columns("x.") +
+                            ", x.lower_bounds, x.not_available FROM products x JOIN probes p ON p.id = x.probe_id "
+                            "WHERE x.products_json IS NOT NULL AND p.capture_start_ns >= ? AND p.capture_start_ns < ? "
+                            "ORDER BY p.capture_start_ns, p.id";
     std::lock_guard lock(mutex_);
     Statement s(db_, sql.c_str(), path_);
     s.bind(1, to_ns(from)).bind(2, to_ns(to));

@@ -85,16 +85,15 @@ TEST(ProductsCatalog, MigratesASchema2CatalogAndKeepsItsProbes) {
     EXPECT_TRUE(catalog.probes_without_products(10).empty());
 
     // The series reads each figure from its own column: the same products, limits included.
-    const auto series = catalog.products_series(parse_iso8601("2026-06-21T00:00:00Z"),
-                                                parse_iso8601("2026-06-22T00:00:00Z"));
+    const auto series =
+        catalog.products_series(parse_iso8601("2026-06-21T00:00:00Z"), parse_iso8601("2026-06-22T00:00:00Z"));
     ASSERT_EQ(series.size(), 1u);
     EXPECT_EQ(series[0].products, p);
     EXPECT_EQ(series[0].probe_id, todo[0].id);
     EXPECT_DOUBLE_EQ(series[0].sun_apparent_elevation_deg, 60.21);
     // Outside the window: nothing.
-    EXPECT_TRUE(catalog.products_series(parse_iso8601("2026-06-22T00:00:00Z"),
-                                        parse_iso8601("2026-06-23T00:00:00Z"))
-                    .empty());
+    EXPECT_TRUE(
+        catalog.products_series(parse_iso8601("2026-06-22T00:00:00Z"), parse_iso8601("2026-06-23T00:00:00Z")).empty());
 }
 
 TEST(ProductsCatalog, AnErrorIsRecordedRetriedAndReplacedAndProductsGoWithTheirProbe) {

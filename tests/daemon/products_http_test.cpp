@@ -53,8 +53,8 @@ protected:
         ASSERT_TRUE(wait_for(
             [&] {
                 const auto n = service_->catalog().totals().probes;
-                const bool writer_idle = !service_->status().archive_queue.writing &&
-                                         service_->status().archive_queue.waiting == 0;
+                const bool writer_idle =
+                    !service_->status().archive_queue.writing && service_->status().archive_queue.waiting == 0;
                 const bool same = n == stable && writer_idle;
                 stable = n;
                 return same;
@@ -88,8 +88,7 @@ protected:
         const json j = json::parse(r->body, nullptr, false);
         ASSERT_TRUE(j.is_object()) << r->body;
         EXPECT_EQ(j["error"]["code"], code) << path << ": " << r->body;
-        EXPECT_NE(j["error"]["message"].get<std::string>().find(names), std::string::npos)
-            << path << ": " << r->body;
+        EXPECT_NE(j["error"]["message"].get<std::string>().find(names), std::string::npos) << path << ": " << r->body;
     }
     static std::string today() {
         const auto first = service_->catalog().all_probes().front();

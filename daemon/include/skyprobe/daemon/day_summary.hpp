@@ -23,8 +23,8 @@ struct DaySummaryOptions {
 
 // ln(E) = ln(alpha) - beta * m over the fit's points, for one channel of the sun's RGB illuminance.
 struct ExtinctionChannel {
-    MeasuredValue alpha_lx;  // the sun's channel illuminance extrapolated to air mass 0
-    MeasuredValue beta;      // per unit air mass
+    MeasuredValue alpha_lx;      // the sun's channel illuminance extrapolated to air mass 0
+    MeasuredValue beta;          // per unit air mass
     MeasuredValue residual_rms;  // of ln(E) about the line
     int points = 0;
 };

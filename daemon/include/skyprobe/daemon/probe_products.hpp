@@ -25,7 +25,7 @@ ProductOptions product_options(const ProductsConfig& config);
 // The products of a probe, or why there are none.
 struct ComputedProducts {
     std::optional<SkyProducts> products;
-    std::string error;  // set exactly when products is empty
+    std::string error;                        // set exactly when products is empty
     double sun_apparent_elevation_deg = 0.0;  // metadata.sun: the air mass its light crossed
 };
 
@@ -49,13 +49,12 @@ std::optional<SkyProducts> products_from_metadata(const ProbeMetadata& metadata)
 // Records the outcome for an archived probe (products or the error); false when the catalog
 // refused it. Never throws: a catalog failure is logged (the backfill tries again at the next
 // start-up).
-bool record_products(Catalog& catalog, std::int64_t probe_id, const ComputedProducts& computed,
-                     UtcTime now) noexcept;
+bool record_products(Catalog& catalog, std::int64_t probe_id, const ComputedProducts& computed, UtcTime now) noexcept;
 
 struct BackfillReport {
-    int from_header = 0;  // products read from the EXR header
-    int computed = 0;     // products computed from the EXR's pixels
-    int failed = 0;       // recorded as errors (unreadable file, another calibration, ...)
+    int from_header = 0;   // products read from the EXR header
+    int computed = 0;      // products computed from the EXR's pixels
+    int failed = 0;        // recorded as errors (unreadable file, another calibration, ...)
     bool stopped = false;  // `stop` was raised before the work list was done
 };
 

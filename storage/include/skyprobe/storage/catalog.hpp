@@ -97,7 +97,7 @@ struct ProbeQuery {
 inline constexpr int kMaxPageLimit = 1000;
 
 struct ProbePage {
-    std::vector<ProbeRow> probes;  // ascending by (capture_start, id)
+    std::vector<ProbeRow> probes;            // ascending by (capture_start, id)
     std::optional<std::string> next_cursor;  // empty on the last page
 };
 
@@ -168,7 +168,7 @@ public:
     std::int64_t insert_probe(const ProbeRow& row);
     void record_failure(UtcTime time, const std::string& reason);
 
-    std::optional<ProbeRow> latest() const;  // newest "ok" probe by capture_start
+    std::optional<ProbeRow> latest() const;                // newest "ok" probe by capture_start
     std::optional<ProbeRow> by_id(std::int64_t id) const;  // with frames
     std::optional<ProbeRow> by_exr_path(const std::string& relative_path) const;
     ProbePage list(const ProbeQuery& query) const;  // throws CursorError, std::invalid_argument (limit)
