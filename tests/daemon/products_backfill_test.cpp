@@ -69,15 +69,15 @@ TEST(ProductsCatalog, MigratesASchema2CatalogAndKeepsItsProbes) {
     Catalog catalog(db);
     EXPECT_EQ(catalog.schema_version(), 3);
     ASSERT_EQ(catalog.totals().probes, 1);
-    const auto todo = catalog.probes_without_products(10);
-    ASSERT_EQ(todo.size(), 1u);
-    EXPECT_EQ(todo[0].exr_path, "probes/a.exr");
-    EXPECT_FALSE(catalog.products_of(todo[0].id));
+    const auto work_list = catalog.probes_without_products(10);
+    ASSERT_EQ(work_list.size(), 1u);
+    EXPECT_EQ(work_list[0].exr_path, "probes/a.exr");
+    EXPECT_FALSE(catalog.products_of(work_list[0].id));
 
     const SkyProducts p = example_products();
     const UtcTime computed = parse_iso8601("2026-06-22T00:00:00Z");
-    catalog.put_products(todo[0].id, p, 60.21, computed);
-    const auto record = catalog.products_of(todo[0].id);
+    catalog.put_products(work_list[0].id, p, 60.21, computed);
+    const auto record = catalog.products_of(work_list[0].id);
     ASSERT_TRUE(record && record->products);
     EXPECT_EQ(*record->products, p);
     EXPECT_EQ(record->computed_at, computed);
@@ -89,7 +89,7 @@ TEST(ProductsCatalog, MigratesASchema2CatalogAndKeepsItsProbes) {
         catalog.products_series(parse_iso8601("2026-06-21T00:00:00Z"), parse_iso8601("2026-06-22T00:00:00Z"));
     ASSERT_EQ(series.size(), 1u);
     EXPECT_EQ(series[0].products, p);
-    EXPECT_EQ(series[0].probe_id, todo[0].id);
+    EXPECT_EQ(series[0].probe_id, work_list[0].id);
     EXPECT_DOUBLE_EQ(series[0].sun_apparent_elevation_deg, 60.21);
     // Outside the window: nothing.
     EXPECT_TRUE(
