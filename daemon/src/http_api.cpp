@@ -20,14 +20,14 @@
 #include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
+#include "http_products.hpp"
+#include "http_support.hpp"
 #include "skyprobe/base/percent_encoding.hpp"
 #include "skyprobe/daemon/http_gate.hpp"
 #include "skyprobe/daemon/http_ranges.hpp"
 #include "skyprobe/daemon/service.hpp"
 #include "http_dashboard.hpp"
 #include "skyprobe/storage/paths.hpp"
-#include "http_products.hpp"
-#include "http_support.hpp"
 
 namespace skyprobe::daemon {
 

@@ -53,8 +53,8 @@ protected:
         ASSERT_TRUE(wait_for(
             [&] {
                 const auto n = service_->catalog().totals().probes;
-                const bool writer_idle = !service_->status().archive_queue.writing &&
-                                         service_->status().archive_queue.waiting == 0;
+                const bool writer_idle =
+                    !service_->status().archive_queue.writing && service_->status().archive_queue.waiting == 0;
                 const bool same = n == stable && writer_idle;
                 stable = n;
                 return same;
@@ -88,8 +88,7 @@ protected:
         const json j = json::parse(r->body, nullptr, false);
         ASSERT_TRUE(j.is_object()) << r->body;
         EXPECT_EQ(j["error"]["code"], code) << path << ": " << r->body;
-        EXPECT_NE(j["error"]["message"].get<std::string>().find(names), std::string::npos)
-            << path << ": " << r->body;
+        EXPECT_NE(j["error"]["message"].get<std::string>().find(names), std::string::npos) << path << ": " << r->body;
     }
     static std::string today() {
         const auto first = service_->catalog().all_probes().front();
@@ -187,13 +186,14 @@ TEST_F(ProductsHttp, DaySeriesHasOneRowPerProbeInJsonAndCsv) {
 TEST_F(ProductsHttp, DaySummaryIntegratesTheSeries) {
     const json j = get_json("/api/v1/days/" + today());
     const json& rows = j["probes"];
-    // Daylight exposure: the trapezoid of GHI over the probes' times.
+    // Daylight exposure: the trapezoid of GHI over the probes' times (the catalog's, to the
+    // nanosecond; the rows say them to the millisecond).
+    const auto probes = service_->catalog().all_probes();
+    ASSERT_EQ(probes.size(), rows.size());
     double lx_h = 0.0;
     for (std::size_t i = 1; i < rows.size(); ++i) {
-        const double dt_h =
-            duration_to_seconds(parse_iso8601(rows[i]["time"].get<std::string>()) -
-                                parse_iso8601(rows[i - 1]["time"].get<std::string>())) /
-            3600.0;
+        ASSERT_EQ(rows[i]["id"].get<std::int64_t>(), probes[i].id);
+        const double dt_h = duration_to_seconds(probes[i].capture_start - probes[i - 1].capture_start) / 3600.0;
         lx_h += 0.5 *
                 (rows[i]["illuminance"]["ghi_lx"]["value"].get<double>() +
                  rows[i - 1]["illuminance"]["ghi_lx"]["value"].get<double>()) *
@@ -230,7 +230,8 @@ TEST_F(ProductsHttp, LatLongMapIsA2To1FloatExrInTheLatLongConvention) {
         EXPECT_EQ(spec.height, 32);
         EXPECT_GE(spec.nchannels, 3);
         EXPECT_EQ(spec.format, OIIO::TypeDesc::FLOAT);
-        EXPECT_EQ(spec.get_string_attribute("openexr:envmap", spec.get_string_attribute("envmap")), "latlong");
+        // OpenImageIO reads OpenEXR's envmap=latlong as this texture format.
+        EXPECT_EQ(spec.get_string_attribute("textureformat"), "LatLong Environment");
         std::vector<float> pixels(static_cast<std::size_t>(spec.width * spec.height * spec.nchannels));
         ASSERT_TRUE(in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data()));
         // The zenith row holds sky light; the nadir row the (black) ground.
