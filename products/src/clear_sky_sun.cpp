@@ -5,20 +5,19 @@
 #include <cmath>
 #include <numbers>
 
+#include "skyprobe/capture/ephemeris.hpp"
+#include "skyprobe/capture/sun_extinction.hpp"
+
 namespace skyprobe::products_detail {
 
 namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
-constexpr std::array<double, 3> kAlpha{1.4243e10, 1.4463e10, 1.3e10};  // Table 1 (R, G, B)
-constexpr std::array<double, 3> kBeta{0.2187, 0.2399, 0.2889};
+using sun_extinction::kAlpha;
+using sun_extinction::kBeta;
 constexpr std::array<double, 3> kRec709Luminance{0.2126, 0.7152, 0.0722};
-constexpr double kZenithSunLuminanceCdM2 = 1.6e9;
+constexpr double kZenithSunLuminanceCdM2 = sun_extinction::kZenithLuminanceCdM2;
 constexpr double kSunRadiusDeg = 0.265;
-
-double kasten_young_air_mass(double zenith_deg) {
-    return 1.0 / (std::cos(zenith_deg * kDeg) + 0.50572 * std::pow(96.07995 - zenith_deg, -1.6364));
-}
 
 double table_luminance(double air_mass) {
     double y = 0.0;

@@ -12,18 +12,17 @@
 #include <spdlog/spdlog.h>
 
 #include "sky_model.hpp"
+#include "skyprobe/capture/sun_extinction.hpp"
 
 namespace skyprobe {
 namespace {
 
 constexpr double kPi = std::numbers::pi;
 constexpr double kDeg = kPi / 180.0;
-// Mean luminance of the unobstructed sun's disc at the zenith (air mass 1).
-constexpr double kSunZenithLuminance = 1.6e9;
+constexpr double kSunZenithLuminance = sun_extinction::kZenithLuminanceCdM2;
 constexpr double kSunRadiusDeg = 0.53 / 2.0;
-// Lalonde et al. 2010, Table 1 (fit to Stumpfel et al.'s HDR sky database): alpha, beta per RGB.
-constexpr std::array<double, 3> kSunAlpha{1.4243e10, 1.4463e10, 1.3e10};
-constexpr std::array<double, 3> kSunBeta{0.2187, 0.2399, 0.2889};
+constexpr std::array<double, 3> kSunAlpha = sun_extinction::kAlpha;
+constexpr std::array<double, 3> kSunBeta = sun_extinction::kBeta;
 // The database was taken under Los Angeles skies; we take its turbidity as the reference and
 // scale the scattering coefficients beta by turbidity / kReferenceTurbidity.
 constexpr double kReferenceTurbidity = 2.5;
