@@ -116,6 +116,19 @@ double NoiseModel::variance_dn2(double signal_dn) const {
     return std::max(signal_dn, 0.0) / gain_electrons_per_dn + read_noise_dn * read_noise_dn;
 }
 
+NoiseModel NoiseModel::at_iso(int iso) const {
+    IsoNoise nearest{reference_iso, gain_electrons_per_dn, read_noise_dn};
+    auto stops_from = [iso](int other) { return std::abs(std::log2(static_cast<double>(other) / iso)); };
+    for (const auto& m : per_iso) {
+        if (stops_from(m.iso) < stops_from(nearest.iso)) nearest = m;
+    }
+    NoiseModel out;
+    out.reference_iso = iso;
+    out.gain_electrons_per_dn = nearest.gain_electrons_per_dn * nearest.iso / static_cast<double>(iso);
+    out.read_noise_dn = nearest.read_noise_dn;
+    return out;
+}
+
 double Calibration::vignetting_at(double f_number, double rho) const {
     if (vignetting.empty()) {
         throw std::invalid_argument("calibration '" + id + "' has no vignetting polynomial");
@@ -301,6 +314,19 @@ void Calibration::validate() const {
     if (!(noise.read_noise_dn >= 0.0) || !std::isfinite(noise.read_noise_dn)) {
         invalid("noise.read_noise_dn", "must be a non-negative finite number");
     }
+    if (noise.reference_iso <= 0) invalid("noise.reference_iso", "must be a positive ISO");
+    for (std::size_t i = 0; i < noise.per_iso.size(); ++i) {
+        const IsoNoise& m = noise.per_iso[i];
+        const std::string key = "noise.per_iso[" + std::to_string(i) + "]";
+        if (m.iso <= 0) invalid(key + ".iso", "must be a positive ISO");
+        if (i > 0 && m.iso <= noise.per_iso[i - 1].iso) invalid(key + ".iso", "must be ascending without repeats");
+        if (!(m.gain_electrons_per_dn > 0.0) || !std::isfinite(m.gain_electrons_per_dn)) {
+            invalid(key + ".gain_electrons_per_dn", "must be a positive finite number");
+        }
+        if (!(m.read_noise_dn >= 0.0) || !std::isfinite(m.read_noise_dn)) {
+            invalid(key + ".read_noise_dn", "must be a non-negative finite number");
+        }
+    }
     if (!horizon_min_elevation_deg.empty()) {
         if (horizon_min_elevation_deg.size() != 360) {
             invalid("horizon_min_elevation_deg", "must have 360 values (one per degree of azimuth), got " +
@@ -414,6 +440,21 @@ VignettingPolynomial vignetting_from_json(const nlohmann::json& j, const std::st
     return p;
 }
 
+std::vector<IsoNoise> iso_noise_from_json(const nlohmann::json& list) {
+    if (!list.is_array()) invalid("noise.per_iso", "expected an array of {iso, gain_electrons_per_dn, read_noise_dn}");
+    std::vector<IsoNoise> out;
+    for (std::size_t i = 0; i < list.size(); ++i) {
+        ObjectReader m(list[i], "noise.per_iso[" + std::to_string(i) + "]");
+        IsoNoise n;
+        n.iso = m.integer("iso");
+        n.gain_electrons_per_dn = m.number("gain_electrons_per_dn");
+        n.read_noise_dn = m.number("read_noise_dn");
+        m.reject_unknown();
+        out.push_back(n);
+    }
+    return out;
+}
+
 }  // namespace
 
 Calibration calibration_from_json(const nlohmann::json& j) {
@@ -455,6 +496,8 @@ Calibration calibration_from_json(const nlohmann::json& j) {
         ObjectReader noise(in.get("noise"), "noise");
         c.noise.gain_electrons_per_dn = noise.number("gain_electrons_per_dn");
         c.noise.read_noise_dn = noise.number("read_noise_dn");
+        if (noise.has("reference_iso")) c.noise.reference_iso = noise.integer("reference_iso");
+        if (noise.has("per_iso")) c.noise.per_iso = iso_noise_from_json(noise.get("per_iso"));
         noise.reject_unknown();
     }
     if (in.has("horizon_min_elevation_deg")) {
@@ -482,7 +525,17 @@ nlohmann::json to_json(const Calibration& c) {
     j["nd_filter"] = {{"transmission", c.nd_transmission}, {"correction_matrix", c.nd_correction}};
     j["camera_to_rgb_cd_m2"] = c.camera_to_rgb_cd_m2;
     j["luminance_weights"] = c.luminance_weights;
-    j["noise"] = {{"gain_electrons_per_dn", c.noise.gain_electrons_per_dn}, {"read_noise_dn", c.noise.read_noise_dn}};
+    j["noise"] = {{"gain_electrons_per_dn", c.noise.gain_electrons_per_dn},
+                  {"read_noise_dn", c.noise.read_noise_dn},
+                  {"reference_iso", c.noise.reference_iso}};
+    if (!c.noise.per_iso.empty()) {
+        j["noise"]["per_iso"] = nlohmann::json::array();
+        for (const auto& m : c.noise.per_iso) {
+            j["noise"]["per_iso"].push_back({{"iso", m.iso},
+                                             {"gain_electrons_per_dn", m.gain_electrons_per_dn},
+                                             {"read_noise_dn", m.read_noise_dn}});
+        }
+    }
     if (!c.horizon_min_elevation_deg.empty()) {
         j["horizon_min_elevation_deg"] = c.horizon_min_elevation_deg;
     }

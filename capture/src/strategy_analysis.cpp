@@ -47,6 +47,10 @@ void StrategyLimits::validate() const {
     if (thresholds.reference_white_level_dn <= 0) fail("thresholds.reference_white_level_dn must be positive");
     if (!(max_exposure_s > 0.0) || !std::isfinite(max_exposure_s)) fail("max_exposure_s must be positive");
     if (iso <= 0) fail("iso must be positive");
+    if (max_iso < 0) fail("max_iso must be 0 (no raise) or positive");
+    if (!(long_exposure_cap_s >= 0.0) || !std::isfinite(long_exposure_cap_s)) {
+        fail("long_exposure_cap_s must be 0 (none) or positive");
+    }
     if (!(wide_f_number > 0.0) || !(narrow_f_number >= wide_f_number)) {
         fail("need 0 < wide_f_number <= narrow_f_number");
     }

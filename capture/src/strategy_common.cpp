@@ -12,29 +12,28 @@ double exposure_factor_of(const CaptureRequest& r) {
 
 namespace {
 
-int nearest_iso(const std::vector<int>& isos, int wanted) {
-    if (isos.empty()) return wanted;
-    int best = isos.front();
-    for (int iso : isos) {
-        if (std::abs(std::log2(static_cast<double>(iso) / wanted)) <
-            std::abs(std::log2(static_cast<double>(best) / wanted))) {
-            best = iso;
-        }
+// The camera's shutter speeds up to `longest_s`, ascending. A hair of tolerance so a camera's "2"
+// (stored as 2.0000001, say) still counts as 2 s.
+std::vector<double> speeds_up_to(const std::vector<double>& listed_s, double longest_s) {
+    std::vector<double> out;
+    for (double s : listed_s) {
+        if (s > 0.0 && s <= longest_s * (1.0 + 1e-6)) out.push_back(s);
     }
-    return best;
+    std::sort(out.begin(), out.end());
+    return out;
 }
+
+// Relative slack of a sixth of a stop: a snap to the end value is not a clamp.
+constexpr double kSlack = 1.1225;  // 2^(1/6)
 
 }  // namespace
 
 ExposureLadder::ExposureLadder(const CameraCapabilities& caps, const StrategyLimits& limits)
-    : allowed_(caps), limits_(limits) {
+    : allowed_(caps), long_(caps), limits_(limits) {
     limits.validate();
-    allowed_.shutter_speeds_s.clear();
-    // A hair of tolerance so a camera's "2" (stored as 2.0000001, say) still counts as 2 s.
-    for (double s : caps.shutter_speeds_s) {
-        if (s > 0.0 && s <= limits.max_exposure_s * (1.0 + 1e-6)) allowed_.shutter_speeds_s.push_back(s);
-    }
-    std::sort(allowed_.shutter_speeds_s.begin(), allowed_.shutter_speeds_s.end());
+    allowed_.shutter_speeds_s = speeds_up_to(caps.shutter_speeds_s, limits.max_exposure_s);
+    long_.shutter_speeds_s =
+        speeds_up_to(caps.shutter_speeds_s, std::max(limits.max_exposure_s, limits.long_exposure_cap_s));
     if (allowed_.shutter_speeds_s.empty()) {
         throw std::invalid_argument("exposure strategy: the camera lists no shutter speed up to max_exposure_s = " +
                                     std::to_string(limits.max_exposure_s) + " s");
@@ -42,21 +41,35 @@ ExposureLadder::ExposureLadder(const CameraCapabilities& caps, const StrategyLim
     if (caps.f_numbers.empty()) throw std::invalid_argument("exposure strategy: the camera lists no f-numbers");
     wide_f_ = snap_f_number(caps, limits.wide_f_number).value;
     narrow_f_ = snap_f_number(caps, limits.narrow_f_number).value;
-    iso_ = nearest_iso(caps.isos, limits.iso);
+    iso_ = nearest_listed_iso(caps.isos, limits.iso);
+    isos_ = {iso_};
+    const int ceiling = highest_listed_iso(caps.isos, iso_, limits.max_iso);
+    std::vector<int> listed = caps.isos;
+    std::sort(listed.begin(), listed.end());
+    for (int iso : listed) {
+        if (iso > isos_.back() && iso <= ceiling) isos_.push_back(iso);
+    }
 }
 
 ExposureLadder::Step ExposureLadder::at(double f_number, double ideal_exposure_factor) const {
-    const double iso_gain = static_cast<double>(iso_) / 100.0;
-    const double ideal_shutter_s = ideal_exposure_factor * f_number * f_number / iso_gain;
     const double lo = shortest_shutter_s(), hi = longest_shutter_s();
-    // Relative slack of a sixth of a stop: a snap to the end value is not a clamp.
-    constexpr double kSlack = 1.1225;  // 2^(1/6)
+    auto shutter_at = [&](int iso) { return ideal_exposure_factor * f_number * f_number * 100.0 / iso; };
+    // The lowest ISO whose shutter fits the motion budget; beyond the highest, a long exposure.
+    int iso = isos_.front();
+    for (int candidate : isos_) {
+        iso = candidate;
+        if (shutter_at(candidate) <= hi * kSlack) break;
+    }
+    const double ideal_shutter_s = shutter_at(iso);
+    const bool long_exposure = ideal_shutter_s > hi * kSlack && long_.shutter_speeds_s.back() > hi;
+    const CameraCapabilities& speeds = long_exposure ? long_ : allowed_;
+    const double longest = speeds.shutter_speeds_s.back();
     Step step;
-    step.clamped = ideal_shutter_s < lo / kSlack || ideal_shutter_s > hi * kSlack;
-    const double t = std::clamp(ideal_shutter_s, lo, hi);
+    step.clamped = ideal_shutter_s < lo / kSlack || ideal_shutter_s > longest * kSlack;
+    const double t = std::clamp(ideal_shutter_s, lo, longest);
     step.request.f_number = f_number;
-    step.request.iso = iso_;
-    step.request.shutter_s = snap_shutter(allowed_, t).value;
+    step.request.iso = iso;
+    step.request.shutter_s = snap_shutter(speeds, t).value;
     step.exposure_factor = exposure_factor_of(step.request);
     return step;
 }
@@ -75,6 +88,14 @@ double ExposureLadder::min_exposure_factor() const {
 
 double ExposureLadder::max_exposure_factor() const {
     return exposure_factor(ExposureSettings{wide_f_, longest_shutter_s(), iso_});
+}
+
+double ExposureLadder::max_gained_exposure_factor() const {
+    return exposure_factor(ExposureSettings{wide_f_, longest_shutter_s(), isos_.back()});
+}
+
+double ExposureLadder::max_long_exposure_factor() const {
+    return exposure_factor(ExposureSettings{wide_f_, long_.shutter_speeds_s.back(), isos_.back()});
 }
 
 void SequenceRecord::add(const RawFrame& frame, const FrameAnalysis& analysis) {
@@ -144,6 +165,26 @@ void SoftwareMeter::observe(const RawFrame& frame) {
 }  // namespace skyprobe::strategy_detail
 
 namespace skyprobe {
+
+int nearest_listed_iso(const std::vector<int>& isos, int wanted) {
+    if (isos.empty()) return wanted;
+    int best = isos.front();
+    for (int iso : isos) {
+        if (std::abs(std::log2(static_cast<double>(iso) / wanted)) <
+            std::abs(std::log2(static_cast<double>(best) / wanted))) {
+            best = iso;
+        }
+    }
+    return best;
+}
+
+int highest_listed_iso(const std::vector<int>& isos, int base, int ceiling) {
+    int best = base;
+    for (int iso : isos) {
+        if (iso > best && iso <= ceiling) best = iso;
+    }
+    return best;
+}
 
 FrameAnalysis analyze_frame_at_site(const RawFrame& frame, const SkyMask& mask, const ExposureThresholds& thresholds,
                                     const Calibration& calibration, const std::optional<Site>& site) {

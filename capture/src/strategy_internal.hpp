@@ -20,7 +20,9 @@ double exposure_factor_of(const CaptureRequest& r);
 
 // The camera's settings within the strategy's limits, addressed by ideal exposure factor
 // (t / N² · ISO/100). Strategies track the ideal factor in stops and only snap when asking the
-// camera, so snapping errors never accumulate along a sequence.
+// camera, so snapping errors never accumulate along a sequence. Beyond max_exposure_s at the base
+// ISO a request gains ISO (the lowest listed one that reaches the factor within max_exposure_s, up
+// to limits.max_iso), then lengthens up to limits.long_exposure_cap_s at the highest of those ISOs.
 class ExposureLadder {
 public:
     ExposureLadder(const CameraCapabilities& caps, const StrategyLimits& limits);
@@ -42,12 +44,21 @@ public:
     double shortest_shutter_s() const { return allowed_.shutter_speeds_s.front(); }
     double longest_shutter_s() const { return allowed_.shutter_speeds_s.back(); }
     double min_exposure_factor() const;  // shortest shutter at the narrow aperture
-    double max_exposure_factor() const;  // longest allowed shutter at the wide aperture
+    double max_exposure_factor() const;  // longest allowed shutter at the wide aperture, base ISO
+    // The same at the highest ISO the limits allow (what a plan may reach without long exposures),
+    // and with the longest shutter up to long_exposure_cap_s (what an extension may reach).
+    double max_gained_exposure_factor() const;
+    double max_long_exposure_factor() const;
+    int max_iso() const { return isos_.back(); }
+    // The ISOs a frame may use, ascending, from the base ISO.
+    const std::vector<int>& isos() const { return isos_; }
     bool aperture_priority() const { return allowed_.aperture_priority; }
     const CameraCapabilities& allowed() const { return allowed_; }
 
 private:
     CameraCapabilities allowed_;  // the camera's lists, shutter speeds cut at limits.max_exposure_s
+    CameraCapabilities long_;     // the same, shutter speeds cut at the long-exposure cap instead
+    std::vector<int> isos_;       // base ISO first, then the listed ones up to limits.max_iso
     StrategyLimits limits_;
     double wide_f_ = 4.0;
     double narrow_f_ = 16.0;

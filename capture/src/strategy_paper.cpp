@@ -12,12 +12,38 @@
 // spacing stays 3 stops on average, the snap error never accumulates); a loop whose next frame
 // falls outside the camera's shutter range or max_exposure_s takes one clamped frame at the limit
 // if that still adds at least kMinUsefulExtensionStops, then stops and flags the probe; max_frames
-// caps the whole sequence. Without an Av mode the metering frame comes from SoftwareMeter.
+// caps the whole sequence. Without an Av mode the metering frame comes from SoftwareMeter; so it
+// does when the camera's own metering frame reads more than kMeterTrustStops from the software
+// meter's target (a body that accepts Av but does not meter, or one fooled that far): the
+// frame is the software meter's first trial, and imageA is taken at the exposure its measured ratio
+// gives (a bounded number of trials) instead of being found by ×8 steps.
 #include "strategy_paper.hpp"
+
+#include <cmath>
 
 #include <spdlog/spdlog.h>
 
 namespace skyprobe::strategy_detail {
+
+namespace {
+
+// How far a camera-metered frame may read from the software meter's target and still count as
+// metered. A working meter reads the frame its own way: the sun's glare pulls it well below the
+// software meter's mid-grey (the simulator's, at a clear noon, 3.2 stops; with a sun 30 times
+// brighter than the ND filter was chosen for, 6.8 stops), and the paper's loop takes it from
+// there as written. A body that does not meter reads 11 stops or more off (1/8000 s where the sky
+// wants 1/4 s).
+constexpr double kMeterTrustStops = 8.0;
+
+// The centre-weighted mean of a camera-metered frame, in stops from kSoftwareMeterTargetFraction of
+// its raw range (positive: brighter).
+double stops_from_meter_target(const RawFrame& frame) {
+    const double range_dn = std::max(1, frame.white_level_dn - std::max(0, frame.black_level_dn));
+    const double mean_dn = std::max(centre_weighted_mean_dn(frame), 1e-3);
+    return std::log2(mean_dn / (kSoftwareMeterTargetFraction * range_dn));
+}
+
+}  // namespace
 
 PaperStrategy::PaperStrategy(const CameraCapabilities& caps, const StrategyLimits& limits)
     : limits_(limits), ladder_(caps, limits) {
@@ -93,6 +119,15 @@ void PaperStrategy::observe(const RawFrame& frame, const FrameAnalysis& analysis
                 // The trial frame already is at the metered shutter: it serves as imageA.
             } else {
                 record_.add(frame, analysis);
+                if (!meter_ && std::abs(stops_from_meter_target(frame)) > kMeterTrustStops) {
+                    spdlog::info(
+                        "event=meter_distrusted strategy=paper shutter_s={} stops_from_target={:.1f} "
+                        "note=\"the camera's metering frame is far from mid-grey: metering in software\"",
+                        frame.settings.shutter_s, stops_from_meter_target(frame));
+                    meter_.emplace(ladder_);
+                    meter_->observe(frame);
+                    if (!meter_->done() || !meter_->reuses_trial()) return;
+                }
             }
             observe_image_a(frame, analysis);
             return;

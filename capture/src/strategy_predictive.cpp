@@ -76,7 +76,7 @@ double underexposure_end_dn(const StrategyLimits& limits, const ExposureThreshol
 // The exposure factor that puts the summary's low percentile at `dn`, within the camera's range.
 double factor_lifting_low_to(const SkyRadianceSummary& summary, const ExposureLadder& ladder, double dn) {
     return std::clamp(dn / std::max(summary.low_dn_per_exposure, 1e-300), ladder.min_exposure_factor(),
-                      ladder.max_exposure_factor());
+                      ladder.max_gained_exposure_factor());
 }
 
 // Between the sky's bright end (the summary's high percentile) and the sun lie only the solar disc
@@ -161,7 +161,10 @@ ExposurePlan plan_blocks(const SkyRadianceSummary& summary, const ExposureLadder
     const ExposureThresholds thresholds = limits.thresholds.scaled_to(white_level_dn);
     const double sat_dn = thresholds.saturated_dn;
     plan.min_f = ladder.min_exposure_factor();
-    plan.max_f = ladder.max_exposure_factor();
+    // Gained ISO only as far as the noise target needs: the block's rounding slack at the long end
+    // would otherwise climb to a higher ISO (more read noise) than the lowest that meets the target.
+    plan.max_f = std::min(ladder.max_gained_exposure_factor(),
+                          std::max(ladder.max_exposure_factor(), longest_needed_factor(summary, ladder, limits, white_level_dn)));
     const double brightest = std::max(summary.high_dn_per_exposure, summary.peak_dn_per_exposure);
     plan.sun_end =
         summary.peak_is_lower_bound ? plan.min_f : std::clamp(sat_dn / margin / brightest, plan.min_f, plan.max_f);

@@ -235,6 +235,8 @@ void read_camera(ObjectReader r, CameraConfig& c) {
     r.string("strategy", c.strategy);
     r.number("max_exposure_s", c.max_exposure_s);
     r.integer("iso", c.iso);
+    r.optional_integer("max_iso", c.max_iso);
+    r.number("long_exposure_cap_s", c.long_exposure_cap_s);
     {
         ObjectReader s = r.child("simulator");
         s.string("scene", c.simulator.scene);
@@ -288,6 +290,7 @@ void read_document(const json& j, DaemonConfig& c, std::vector<ConfigProblem>& p
         ObjectReader s = root.child("schedule");
         s.number("interval_s", c.schedule.interval_s);
         s.number("min_sun_elevation_deg", c.schedule.min_sun_elevation_deg);
+        s.number("min_valid_sky_fraction", c.schedule.min_valid_sky_fraction);
         s.finish();
     }
     read_clock(root.child("clock"), c.clock, problems);
@@ -542,6 +545,15 @@ std::vector<ConfigProblem> validate_config(const DaemonConfig& c) {
     check.choice("camera.strategy", cam.strategy, kStrategies);
     check.range("camera.max_exposure_s", cam.max_exposure_s, 1e-5, 60, " s");
     check.range_int("camera.iso", cam.iso, 25, 409600);
+    if (cam.max_iso) {
+        check.range_int("camera.max_iso", *cam.max_iso, 25, 409600);
+        if (*cam.max_iso < cam.iso)
+            check.add("camera.max_iso", "must be at least camera.iso (" + std::to_string(cam.iso) + "), not " +
+                                            std::to_string(*cam.max_iso));
+    }
+    check.range("camera.long_exposure_cap_s", cam.long_exposure_cap_s, 1e-5, 60, " s");
+    if (cam.long_exposure_cap_s < cam.max_exposure_s)
+        check.add("camera.long_exposure_cap_s", "must be at least camera.max_exposure_s");
     check.choice("camera.simulator.scene", cam.simulator.scene, kScenes);
     check.range_int("camera.simulator.width_px", cam.simulator.width_px, 64, 16384);
     check.range_int("camera.simulator.height_px", cam.simulator.height_px, 64, 16384);
@@ -554,6 +566,7 @@ std::vector<ConfigProblem> validate_config(const DaemonConfig& c) {
 
     check.range("schedule.interval_s", c.schedule.interval_s, 1, 86400, " s");
     check.range("schedule.min_sun_elevation_deg", c.schedule.min_sun_elevation_deg, -90, 90, "°");
+    check.range("schedule.min_valid_sky_fraction", c.schedule.min_valid_sky_fraction, 0, 1, "");
 
     check.range("clock.speed", c.clock.speed, 1, 100000);
     if (cam.backend != "sim") {
@@ -663,6 +676,8 @@ nlohmann::json to_json(const DaemonConfig& c) {
           {"strategy", cam.strategy},
           {"max_exposure_s", cam.max_exposure_s},
           {"iso", cam.iso},
+          {"max_iso", cam.max_iso ? json(*cam.max_iso) : json(nullptr)},
+          {"long_exposure_cap_s", cam.long_exposure_cap_s},
           {"simulator",
            {{"scene", cam.simulator.scene},
             {"seed", cam.simulator.seed},
@@ -671,7 +686,9 @@ nlohmann::json to_json(const DaemonConfig& c) {
             {"timing", cam.simulator.timing}}}}},
         {"calibration_file", c.calibration_file ? json(c.calibration_file->string()) : json(nullptr)},
         {"schedule",
-         {{"interval_s", c.schedule.interval_s}, {"min_sun_elevation_deg", c.schedule.min_sun_elevation_deg}}},
+         {{"interval_s", c.schedule.interval_s},
+          {"min_sun_elevation_deg", c.schedule.min_sun_elevation_deg},
+          {"min_valid_sky_fraction", c.schedule.min_valid_sky_fraction}}},
         {"clock",
          {{"speed", c.clock.speed},
           {"start", c.clock.start ? json(format_iso8601_utc(*c.clock.start)) : json(nullptr)}}},

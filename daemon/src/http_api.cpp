@@ -293,6 +293,9 @@ json status_json(const ServiceStatus& s, const Service& service) {
     json j{{"state", to_string(s.state)},
            {"state_detail", detail},
            {"sleeping_until", s.sleeping_until ? json(iso(*s.sleeping_until)) : json(nullptr)},
+           {"night", s.night_rule ? json{{"rule", to_string(*s.night_rule)}, {"wake_elevation_deg", s.wake_elevation_deg}}
+                                  : json(nullptr)},
+           {"dusk_floor_deg", s.dusk_floor_deg ? json(*s.dusk_floor_deg) : json(nullptr)},
            {"degraded_reasons", s.degraded_reasons},
            {"paused", s.paused},
            {"camera",
@@ -304,6 +307,13 @@ json status_json(const ServiceStatus& s, const Service& service) {
              {"simulated", s.camera.simulated},
              {"recovery", recovery_json(s.camera_recovery)}}},
            {"last_probe", s.last_probe ? probe_json(*s.last_probe, false) : json(nullptr)},
+           {"sky_unmeasurable", s.sky_unmeasurable ? json{{"time", iso(s.sky_unmeasurable->time)},
+                                                         {"frames", s.sky_unmeasurable->frames},
+                                                         {"sun_elevation_deg", s.sky_unmeasurable->sun_elevation_deg},
+                                                         {"zenith_cd_m2", s.sky_unmeasurable->zenith_cd_m2},
+                                                         {"valid_sky_fraction", s.sky_unmeasurable->valid_sky_fraction},
+                                                         {"message", s.sky_unmeasurable->message}}
+                                                   : json(nullptr)},
            {"next_probe_at", s.next_probe_at && !s.paused ? json(iso(*s.next_probe_at)) : json(nullptr)},
            {"probes_today", s.probes_today},
            {"time_zone", service.time_zone().name()},

@@ -101,6 +101,11 @@ std::string Metrics::render_prometheus(const Gauges& g) const {
     }
     sample("skyprobe_skipped_slots_total", "counter", "Schedule slots skipped because a probe overran.",
            skipped_slots_);
+    metric("skyprobe_probes_skipped_total", "counter",
+           "Probes taken but not archived, by reason (sky_unmeasurable: too little of the sky measured).");
+    out << "skyprobe_probes_skipped_total{reason=\"sky_unmeasurable\"} " << unmeasurable_probes_ << '\n';
+    sample("skyprobe_skipped_probe_frames_total", "counter", "Raw frames in the probes not archived.",
+           unmeasurable_frames_);
     const double n = static_cast<double>(probes_.load());
     summary("skyprobe_probe_duration_seconds", "Wall time of a probe, capture to catalog row (clock seconds).",
             probe_us_sum_, n);

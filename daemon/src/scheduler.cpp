@@ -1,5 +1,6 @@
 #include "skyprobe/daemon/scheduler.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -24,9 +25,36 @@ UtcTime Scheduler::align_up(UtcTime t) const {
     return UtcTime{slots * options_.interval};
 }
 
-bool Scheduler::sun_up(UtcTime t) const {
-    return sun_position(options_.site, t).elevation_deg >= options_.min_sun_elevation_deg;
+const char* to_string(StopRule r) {
+    switch (r) {
+        case StopRule::min_sun_elevation:
+            return "min_sun_elevation";
+        case StopRule::sky_measurability:
+            return "sky_measurability";
+    }
+    return "unknown";
 }
+
+bool Scheduler::sun_setting(UtcTime t) const {
+    return sun_position(options_.site, t + std::chrono::minutes(5)).elevation_deg <
+           sun_position(options_.site, t).elevation_deg;
+}
+
+double Scheduler::dawn_threshold_deg() const {
+    return std::max(options_.min_sun_elevation_deg, floor_.dawn_deg.value_or(options_.min_sun_elevation_deg));
+}
+
+double Scheduler::threshold_deg(UtcTime t) const {
+    if (!sun_setting(t)) return dawn_threshold_deg();
+    return std::max(options_.min_sun_elevation_deg, floor_.dusk_deg.value_or(options_.min_sun_elevation_deg));
+}
+
+StopRule Scheduler::rule_at(UtcTime t) const {
+    return threshold_deg(t) > options_.min_sun_elevation_deg ? StopRule::sky_measurability
+                                                             : StopRule::min_sun_elevation;
+}
+
+bool Scheduler::sun_up(UtcTime t) const { return sun_position(options_.site, t).elevation_deg >= threshold_deg(t); }
 
 Plan Scheduler::plan(UtcTime now) {
     Plan plan;
@@ -41,7 +69,9 @@ Plan Scheduler::plan(UtcTime now) {
         return plan;
     }
     plan.skipped_slots = 0;  // slots in the dark were never due
-    const auto sunrise = next_sun_crossing(options_.site, slot, options_.min_sun_elevation_deg, true, kEphemerisHorizon);
+    plan.rule = rule_at(slot);
+    plan.wake_elevation_deg = dawn_threshold_deg();
+    const auto sunrise = next_sun_crossing(options_.site, slot, plan.wake_elevation_deg, true, kEphemerisHorizon);
     if (!sunrise) {
         plan.kind = Plan::Kind::recheck;
         plan.at = slot + kEphemerisHorizon;

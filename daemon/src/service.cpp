@@ -69,6 +69,8 @@ PipelineOptions pipeline_options(const DaemonConfig& c, const std::optional<SkyR
     o.limits.thresholds = c.camera.thresholds;
     o.limits.max_exposure_s = c.camera.max_exposure_s;
     o.limits.iso = c.camera.iso;
+    o.limits.max_iso = c.camera.max_iso.value_or(kDefaultMaxIso);
+    o.limits.long_exposure_cap_s = c.camera.long_exposure_cap_s;
     o.site = c.site.site;
     o.previous = previous;
     return o;
@@ -99,6 +101,53 @@ std::vector<std::string> restart_only_changes(const DaemonConfig& a, const Daemo
     return keys;
 }
 
+// A configured ISO or ISO ceiling the camera does not list: frames get the nearest listed ISO
+// (the highest listed below the ceiling), and the log says which.
+void log_iso_choice(const CameraConfig& c, const CameraCapabilities& caps) {
+    if (caps.isos.empty()) return;
+    const int base = nearest_listed_iso(caps.isos, c.iso);
+    if (base != c.iso) {
+        spdlog::warn("event=iso_unavailable key=camera.iso requested={} used={} note=\"the camera's nearest listed ISO\"",
+                     c.iso, base);
+    }
+    const int ceiling = c.max_iso.value_or(kDefaultMaxIso);
+    const int highest = highest_listed_iso(caps.isos, base, ceiling);
+    if (c.max_iso && highest != *c.max_iso) {
+        spdlog::warn(
+            "event=iso_unavailable key=camera.max_iso requested={} used={} note=\"the camera's highest listed ISO "
+            "at or below it\"",
+            *c.max_iso, highest);
+    }
+    spdlog::info("event=iso_range base_iso={} max_iso={} long_exposure_cap_s={}", base, highest, c.long_exposure_cap_s);
+}
+
+// The lowest sun elevation of this site's archived probes over the last days: where the sky was
+// still measurable, the dawn floor the schedule wakes at.
+constexpr auto kDawnLearningPeriod = std::chrono::hours(24 * 7);
+constexpr int kDawnLearningMaxPages = 20;
+
+bool same_site(const Site& a, const Site& b) {
+    return std::abs(a.latitude_deg - b.latitude_deg) < 0.01 && std::abs(a.longitude_deg - b.longitude_deg) < 0.01;
+}
+
+std::optional<double> lowest_archived_elevation_deg(const Catalog& catalog, const Site& site, UtcTime now) {
+    std::optional<double> lowest;
+    ProbeQuery q;
+    q.from = now - kDawnLearningPeriod;
+    q.limit = kMaxPageLimit;
+    q.include_missing = false;
+    for (int page = 0; page < kDawnLearningMaxPages; ++page) {
+        const ProbePage p = catalog.list(q);
+        for (const auto& row : p.probes) {
+            if (!same_site(row.site, site)) continue;
+            if (!lowest || row.sun_elevation_deg < *lowest) lowest = row.sun_elevation_deg;
+        }
+        if (!p.next_cursor) break;
+        q.cursor = p.next_cursor;
+    }
+    return lowest;
+}
+
 std::string join_flags(const std::vector<std::string>& flags) {
     std::string out;
     for (const auto& f : flags) out += (out.empty() ? "" : ",") + f;
@@ -110,7 +159,12 @@ std::string join_flags(const std::vector<std::string>& flags) {
 std::string ServiceStatus::summary() const {
     std::ostringstream s;
     s << to_string(state);
-    if (state == ServiceState::sleeping && sleeping_until) s << " until " << format_iso8601_utc(*sleeping_until);
+    if (state == ServiceState::sleeping && sleeping_until) {
+        s << " until " << format_iso8601_utc(*sleeping_until);
+        if (night_rule) {
+            s << " (day ended by " << to_string(*night_rule) << fmt::format(", dawn at {:.1f}°)", wake_elevation_deg);
+        }
+    }
     for (const auto& r : degraded_reasons) s << " [" << r << "]";
     s << "; camera " << (camera.backend.empty() ? "none" : camera.backend) << (camera.simulated ? " (simulated)" : "");
     if (camera_recovery.ladder && camera_recovery.step != "none") {
@@ -118,6 +172,7 @@ std::string ServiceStatus::summary() const {
     }
     s << "; probes today " << probes_today;
     if (last_probe) s << "; last " << format_iso8601_utc(last_probe->capture_start);
+    if (sky_unmeasurable) s << "; " << sky_unmeasurable->message;
     if (next_probe_at && state != ServiceState::paused) s << "; next " << format_iso8601_utc(*next_probe_at);
     return s.str();
 }
@@ -158,8 +213,11 @@ void Service::start() {
                  report.quick_check, report.reindexed, report.marked_missing, report.restored,
                  report.temp_files_removed);
     {
+        const auto lowest = lowest_archived_elevation_deg(archive_->catalog(), config_.site.site, clock_->now());
         std::lock_guard lock(mutex_);
         last_probe_ = archive_->catalog().latest();
+        lowest_archived_elevation_deg_ = lowest;
+        scheduler_.set_measurability_floor({std::nullopt, lowest});
     }
     refresh_storage_health();
     ensure_camera();
@@ -237,7 +295,9 @@ bool Service::apply_config(const DaemonConfig& incoming) {
     next.clock = config_.clock;
     next.site.time_zone = config_.site.time_zone;
     const auto last = scheduler_.last_slot();
+    const MeasurabilityFloor floor = scheduler_.measurability_floor();
     scheduler_ = Scheduler(schedule_options(next, *clock_));
+    scheduler_.set_measurability_floor(floor);
     if (last) scheduler_.mark_done(*last);
     config_ = next;
     spdlog::info("event=config_reloaded interval_s={} min_sun_elevation_deg={} strategy={}",
@@ -312,6 +372,10 @@ ServiceStatus Service::status() const {
             }
         }
         s.last_probe = last_probe_;
+        s.sky_unmeasurable = sky_unmeasurable_;
+        s.night_rule = state_ == ServiceState::sleeping ? night_rule_ : std::nullopt;
+        s.wake_elevation_deg = wake_elevation_deg_;
+        s.dusk_floor_deg = scheduler_.measurability_floor().dusk_deg;
         s.next_probe_at = next_probe_at_;
         s.storage = storage_health_;
         s.last_error = last_error_;
@@ -400,6 +464,70 @@ void Service::record_failure(FailureKind kind, const std::string& reason) {
     spdlog::warn("event=probe_failed kind={} reason=\"{}\"", to_string(kind), reason);
 }
 
+void Service::skip_unmeasurable_probe(const Probe& probe, const SkyMeasure& measure, double min_valid_sky_fraction) {
+    UnmeasurableSky skipped;
+    skipped.time = probe.metadata.capture_start;
+    skipped.frames = static_cast<int>(probe.metadata.frames.size());
+    skipped.sun_elevation_deg = probe.metadata.sun.elevation_deg;
+    skipped.zenith_cd_m2 = measure.zenith_cd_m2;
+    skipped.valid_sky_fraction = measure.valid_sky_fraction;
+    skipped.message = describe_unmeasurable_sky(measure, skipped.sun_elevation_deg);
+    // The failures table keeps the attempt: its time, its frames and why, in one parseable line.
+    const std::string reason = fmt::format(
+        "sky_unmeasurable: frames={} valid_sky_fraction={:.4f} min_valid_sky_fraction={:.4f} "
+        "sun_elevation_deg={:.2f} zenith_cd_m2={:.4g}",
+        skipped.frames, skipped.valid_sky_fraction, min_valid_sky_fraction, skipped.sun_elevation_deg,
+        skipped.zenith_cd_m2);
+    archive_->record_failure(skipped.time, reason);
+    metrics_.record_unmeasurable_probe(skipped.frames);
+    spdlog::info(
+        "event=probe_skipped reason=sky_unmeasurable capture_start={} frames={} valid_sky_fraction={:.4f} "
+        "min_valid_sky_fraction={:.4f} sun_elevation_deg={:.2f} zenith_cd_m2={:.4g} status=\"{}\"",
+        format_iso8601_utc(skipped.time), skipped.frames, skipped.valid_sky_fraction, min_valid_sky_fraction,
+        skipped.sun_elevation_deg, skipped.zenith_cd_m2, skipped.message);
+    {
+        std::lock_guard lock(mutex_);
+        sky_unmeasurable_ = std::move(skipped);
+    }
+    notify_status();
+}
+
+void Service::update_measurability(const PipelineResult& result, const DaemonConfig& config) {
+    const StrategyLimits limits = pipeline_options(config, std::nullopt).limits;
+    std::optional<double> margin;
+    try {
+        margin = measurability_margin_stops(result.summary, camera_->capabilities(), limits);
+    } catch (const std::exception& e) {
+        // A camera that went away right after its probe: this probe does not feed the prediction.
+        spdlog::warn("event=measurability_skipped reason=\"{}\"", e.what());
+    }
+    const UtcTime at = result.probe.metadata.capture_start;
+    const double elevation_deg = result.probe.metadata.sun.elevation_deg;
+    std::lock_guard lock(mutex_);
+    if (margin) twilight_.add(elevation_deg, *margin, scheduler_.sun_setting(at));
+    const MeasurabilityFloor floor{twilight_.dusk_floor_deg(), lowest_archived_elevation_deg_};
+    scheduler_.set_measurability_floor(floor);
+    spdlog::debug("event=measurability sun_elevation_deg={:.2f} margin_stops={} dusk_floor_deg={} dawn_floor_deg={}",
+                  elevation_deg, margin ? fmt::format("{:.2f}", *margin) : "none",
+                  floor.dusk_deg ? fmt::format("{:.2f}", *floor.dusk_deg) : "none",
+                  floor.dawn_deg ? fmt::format("{:.2f}", *floor.dawn_deg) : "none");
+}
+
+void Service::note_night(const Plan& plan) {
+    std::lock_guard lock(mutex_);
+    const bool changed = !night_rule_ || *night_rule_ != plan.rule || sleeping_until_ != plan.at;
+    night_rule_ = plan.rule;
+    wake_elevation_deg_ = plan.wake_elevation_deg;
+    if (!changed) return;
+    const auto& floor = scheduler_.measurability_floor();
+    spdlog::info(
+        "event=night rule={} until={} wake_elevation_deg={:.2f} min_sun_elevation_deg={:.2f} dusk_floor_deg={} "
+        "dawn_floor_deg={}",
+        to_string(plan.rule), format_iso8601_utc(plan.at), plan.wake_elevation_deg,
+        scheduler_.options().min_sun_elevation_deg, floor.dusk_deg ? fmt::format("{:.2f}", *floor.dusk_deg) : "none",
+        floor.dawn_deg ? fmt::format("{:.2f}", *floor.dawn_deg) : "none");
+}
+
 void Service::refresh_storage_health() {
     const StorageHealth health = archive_->health();
     bool changed = false;
@@ -457,7 +585,7 @@ bool Service::ensure_camera() {
         // only once it has been opened.
         bool connected = true;
         try {
-            setup.camera->capabilities();
+            log_iso_choice(config.camera, setup.camera->capabilities());
         } catch (const CameraError&) {
             connected = false;
         }
@@ -656,6 +784,7 @@ void Service::loop() {
                          plan.skipped_slots, format_iso8601_utc(plan.at));
         }
         const bool night = plan.kind == Plan::Kind::recheck || plan.after_night;
+        if (night) note_night(plan);
         set_state(night ? ServiceState::sleeping : ServiceState::capturing,
                   night ? std::optional<UtcTime>(plan.at) : std::nullopt);
         if (night) notify_status();
@@ -747,6 +876,12 @@ void Service::capture_once(std::optional<UtcTime> slot) {
         // The next plan depends on the sky this probe measured, not on whether it is archived yet.
         previous_summary_ = result.summary;
     }
+    update_measurability(result, config);
+    const SkyMeasure measure = measure_sky(result.probe);
+    if (measure.valid_sky_fraction < config.schedule.min_valid_sky_fraction) {
+        skip_unmeasurable_probe(result.probe, measure, config.schedule.min_valid_sky_fraction);
+        return;
+    }
     // The probe is complete: hand it to the archive writer even when a stop is pending (the drain
     // finishes or abandons it, never half-records it). The loop waits only when the queue is full.
     const auto handoff_begin = std::chrono::steady_clock::now();
@@ -771,6 +906,11 @@ void Service::on_probe_archived(const ArchiveJob& job, const StoreOutcome& outco
             {
                 std::lock_guard lock(mutex_);
                 last_probe_ = outcome.row;
+                sky_unmeasurable_.reset();
+                if (same_site(outcome.row->site, config_.site.site) &&
+                    (!lowest_archived_elevation_deg_ || outcome.row->sun_elevation_deg < *lowest_archived_elevation_deg_)) {
+                    lowest_archived_elevation_deg_ = outcome.row->sun_elevation_deg;
+                }
                 consecutive_failures_ = 0;
                 storage_error_ = false;
             }

@@ -45,6 +45,10 @@ constexpr std::uint8_t kUnderexposedSeen = 0x80;
 
 struct FrameParams {
     float factor = 0.0f;    // exposure_factor(settings)
+    // Electrons per DN of this frame's ISO over the calibration's reference ISO's: a sample's
+    // accumulated d and e are scaled by it, so Σd/Σe weighs a mixed-ISO stack's samples by the
+    // electrons they collected (1 for frames at the reference ISO).
+    float weight = 1.0f;
     float middle_s = 0.0f;  // the frame's middle, seconds from the merge's reference time
     const float* lut = nullptr;
     int black_dn = 0;
@@ -70,8 +74,12 @@ struct KeepRank {
 };
 
 struct NoiseParams {
-    float inv_gain = 1.0f;  // 1/g, DN per electron
-    float read_var = 0.0f;  // r², DN²
+    float inv_gain = 1.0f;  // 1/g, DN per electron, of the frame's ISO
+    float read_var = 0.0f;  // r², DN², of the frame's ISO
+    // The running estimate's noise from its ISO-weighted sums (FrameParams::weight): 1/g of the
+    // reference ISO, and the read variance of this frame's ISO in the weighted units (r²·weight²).
+    float est_inv_gain = 1.0f;
+    float est_read_var = 0.0f;
     float k2 = 16.0f;       // k_sigma²
     bool motion = true;
     bool hat = false;
@@ -162,9 +170,11 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
         a.nflags[i] = static_cast<std::uint8_t>(nf + 1);
         return 0;
     }
+    const float dw = d * fp.weight;
+    const float ew = e * fp.weight;
     if (n == 0) {
-        a.sum_d[i] = d;
-        a.sum_e[i] = e;
+        a.sum_d[i] = dw;
+        a.sum_e[i] = ew;
         a.sum_x[i] = xi;
         a.keep[i] = fp.index;
         a.nflags[i] = static_cast<std::uint8_t>(nf + 1);
@@ -175,14 +185,14 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
     if (np.motion) {
         const float xh = sd / se;
         const float var_i = (xh * e * np.inv_gain + np.read_var) / (e * e);
-        const float var_est = (xh * se * np.inv_gain + static_cast<float>(n) * np.read_var) / (se * se);
+        const float var_est = (xh * se * np.est_inv_gain + static_cast<float>(n) * np.est_read_var) / (se * se);
         const float diff = xi - xh;
         if (diff * diff > np.k2 * (var_i + var_est)) {
-            return resolve_conflict(a, i, d, e, xi, fp, kr);
+            return resolve_conflict(a, i, dw, ew, xi, fp, kr);
         }
     }
-    a.sum_d[i] = sd + d;
-    a.sum_e[i] = se + e;
+    a.sum_d[i] = sd + dw;
+    a.sum_e[i] = se + ew;
     a.sum_x[i] = a.sum_x[i] + xi;
     if (kr.rank < kr.table[a.keep[i] & kCountMask]) {
         a.keep[i] = fp.index;
@@ -322,7 +332,7 @@ inline std::uint64_t drop_contradicted(const Accumulators& a, std::size_t i, flo
     const float se = a.sum_e[i];
     const float xh = sd / se;
     const float predicted = xh * e;
-    const float var_est = (xh * se * np.inv_gain + static_cast<float>(n) * np.read_var) / (se * se);
+    const float var_est = (xh * se * np.est_inv_gain + static_cast<float>(n) * np.est_read_var) / (se * se);
     if (!contradicts(r, predicted, e * e * var_est, np)) return 0;
     a.nflags[i] = static_cast<std::uint8_t>(nf & ~kCountMask);
     return n;
@@ -423,7 +433,7 @@ std::uint64_t sun_row(const Accumulators& a, const SunState& ss, std::size_t j0,
         // Either the accumulated samples gave way to this one, or this one was dropped.
         const bool replaced = stepped > 0 && had_samples && n_after == 1 && a.keep[i] == fp.index;
         if (stepped > 0) note_dropped(ss, j, replaced ? prior_x : d / e);
-        track_sample_time(ss, j, n_before, n_after, replaced, e, fp.middle_s);
+        track_sample_time(ss, j, n_before, n_after, replaced, e * fp.weight, fp.middle_s);
     }
     return dropped;
 }
@@ -460,6 +470,9 @@ __attribute__((target("avx2"))) SpanResult avx2_row(const Accumulators& a, const
     const __m256i v_hi = _mm256_set1_epi32(fp.hi_raw);
     const __m256 v_inv_gain = _mm256_set1_ps(np.inv_gain);
     const __m256 v_read_var = _mm256_set1_ps(np.read_var);
+    const __m256 v_est_inv_gain = _mm256_set1_ps(np.est_inv_gain);
+    const __m256 v_est_read_var = _mm256_set1_ps(np.est_read_var);
+    const __m256 v_weight = _mm256_set1_ps(fp.weight);
     const __m256 v_k2 = _mm256_set1_ps(np.k2);
     const __m256 v_rank = _mm256_set1_ps(kr.rank);
     const __m256i v_index = _mm256_set1_epi32(fp.index);
@@ -507,9 +520,10 @@ __attribute__((target("avx2"))) SpanResult avx2_row(const Accumulators& a, const
                 const __m256 xh = _mm256_div_ps(sd, se);
                 const __m256 var_i = _mm256_div_ps(
                     _mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(xh, e), v_inv_gain), v_read_var), _mm256_mul_ps(e, e));
-                const __m256 var_est = _mm256_div_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(xh, se), v_inv_gain),
-                                                                   _mm256_mul_ps(_mm256_cvtepi32_ps(n), v_read_var)),
-                                                     _mm256_mul_ps(se, se));
+                const __m256 var_est =
+                    _mm256_div_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(xh, se), v_est_inv_gain),
+                                                _mm256_mul_ps(_mm256_cvtepi32_ps(n), v_est_read_var)),
+                                  _mm256_mul_ps(se, se));
                 const __m256 diff = _mm256_sub_ps(xi, xh);
                 const __m256 far = _mm256_cmp_ps(_mm256_mul_ps(diff, diff),
                                                  _mm256_mul_ps(v_k2, _mm256_add_ps(var_i, var_est)), _CMP_GT_OQ);
@@ -519,8 +533,10 @@ __attribute__((target("avx2"))) SpanResult avx2_row(const Accumulators& a, const
             }
             const __m256 hasf = _mm256_castsi256_ps(has);
             const __m256 acc = _mm256_castsi256_ps(accept);
-            const __m256 sd_new = _mm256_blendv_ps(d, _mm256_add_ps(sd, d), hasf);
-            const __m256 se_new = _mm256_blendv_ps(e, _mm256_add_ps(se, e), hasf);
+            const __m256 dw = _mm256_mul_ps(d, v_weight);
+            const __m256 ew = _mm256_mul_ps(e, v_weight);
+            const __m256 sd_new = _mm256_blendv_ps(dw, _mm256_add_ps(sd, dw), hasf);
+            const __m256 se_new = _mm256_blendv_ps(ew, _mm256_add_ps(se, ew), hasf);
             const __m256 sx_new = _mm256_blendv_ps(xi, _mm256_add_ps(sx, xi), hasf);
             _mm256_storeu_ps(a.sum_d + i, _mm256_blendv_ps(sd, sd_new, acc));
             _mm256_storeu_ps(a.sum_e + i, _mm256_blendv_ps(se, se_new, acc));
@@ -578,7 +594,8 @@ __attribute__((target("avx2"))) SpanResult avx2_row(const Accumulators& a, const
             _mm256_store_ps(e_l, e);
             _mm256_store_ps(x_l, xi);
             const std::size_t li = i + static_cast<std::size_t>(lane);
-            const std::uint64_t lane_dropped = resolve_conflict(a, li, d_l[lane], e_l[lane], x_l[lane], fp, kr);
+            const std::uint64_t lane_dropped =
+                resolve_conflict(a, li, d_l[lane] * fp.weight, e_l[lane] * fp.weight, x_l[lane], fp, kr);
             dropped += lane_dropped;
             if ((a.nflags[li] & kCountMask) == 1 && a.keep[li] == fp.index) {  // it replaced them
                 ++accepted;
@@ -838,6 +855,8 @@ StreamingMerger::StreamingMerger(const Calibration& calibration, int width_px, i
     s.reference_time = options.reference_time;
     s.noise.inv_gain = static_cast<float>(1.0 / nm.gain_electrons_per_dn);
     s.noise.read_var = static_cast<float>(nm.read_noise_dn * nm.read_noise_dn);
+    s.noise.est_inv_gain = s.noise.inv_gain;
+    s.noise.est_read_var = s.noise.read_var;
     s.noise.k2 = static_cast<float>(options.motion_k_sigma * options.motion_k_sigma);
     s.noise.hat = options.weighting == MergeWeighting::hat;
     s.noise.motion = options.motion_rejection && !s.noise.hat;
@@ -1030,6 +1049,13 @@ void StreamingMerger::add(const RawFrame& frame) {
                              s.sun_d.data(),     s.sun_under_w.data(),   s.sun_under_wx.data(),
                              s.sun_moved.data(), s.sun_dropped_x.data(), s.sun_sum_et.data()};
     const FrameTables tables{s.factor_table.data(), s.saturated_table.data()};
+    // The motion test weighs each sample by its own frame's noise: the gain and read noise of its ISO.
+    NoiseParams np = s.noise;
+    const NoiseModel frame_noise = s.calibration.noise.at_iso(frame.settings.iso);
+    fp.weight = static_cast<float>(frame_noise.gain_electrons_per_dn / s.calibration.noise.gain_electrons_per_dn);
+    np.inv_gain = static_cast<float>(1.0 / frame_noise.gain_electrons_per_dn);
+    np.read_var = static_cast<float>(frame_noise.read_noise_dn * frame_noise.read_noise_dn);
+    np.est_read_var = np.read_var * fp.weight * fp.weight;
     const bool has_sun = !s.sun_begin.empty();
     s.frames.push_back({frame.settings, exposure_factor(frame.settings), th.underexposed_dn, th.saturated_dn});
 
@@ -1047,8 +1073,8 @@ void StreamingMerger::add(const RawFrame& frame) {
             const auto shift = static_cast<std::ptrdiff_t>(s.row_start[static_cast<std::size_t>(y)]) - xb;
             auto span = [&](int begin, int end) {
                 if (end <= begin) return SpanResult{};
-                return avx2 ? avx2_row(acc, raw_row, shift, begin, end, dy2, s.geometry, fp, s.noise, by_time)
-                            : scalar_row(acc, raw_row, shift, begin, end, dy2, s.geometry, fp, s.noise, by_time);
+                return avx2 ? avx2_row(acc, raw_row, shift, begin, end, dy2, s.geometry, fp, np, by_time)
+                            : scalar_row(acc, raw_row, shift, begin, end, dy2, s.geometry, fp, np, by_time);
             };
             const int sb = has_sun ? s.sun_begin[static_cast<std::size_t>(y)] : 0;
             const int se = has_sun ? s.sun_end[static_cast<std::size_t>(y)] : 0;
@@ -1057,7 +1083,7 @@ void StreamingMerger::add(const RawFrame& frame) {
                 // kernels still agree bit for bit); the rest of the row keeps the fast path.
                 local += span(xb, sb);
                 local.dropped += sun_row(acc, sun_state, s.sun_row_start[static_cast<std::size_t>(y)], raw_row, shift,
-                                         sb, se, dy2, s.geometry, fp, s.noise, by_factor, tables);
+                                         sb, se, dy2, s.geometry, fp, np, by_factor, tables);
                 local += span(se, xe);
             } else {
                 local += span(xb, xe);

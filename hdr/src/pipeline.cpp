@@ -124,6 +124,17 @@ std::optional<SunRegion> merge_sun_region(const Calibration& calibration, const 
     return sun_region(calibration, site, start, width_px, height_px, kMergeSunRegionMarginDeg);
 }
 
+// A frame beyond max_exposure_s (the loop ran out of ISO): clouds blur in it.
+void add_long_exposure_flag(const std::vector<FrameRecord>& frames, const StrategyLimits& limits,
+                            std::vector<std::string>& flags) {
+    for (const auto& f : frames) {
+        if (f.settings.shutter_s > limits.max_exposure_s * (1.0 + 1e-6)) {
+            add_flag(flags, "long_exposure");
+            return;
+        }
+    }
+}
+
 std::string fmt_flags(const std::vector<std::string>& flags) {
     std::string out;
     for (const auto& f : flags) out += (out.empty() ? "" : ",") + f;
@@ -196,6 +207,7 @@ public:
         const UtcTime mid = midpoint(meta_.capture_start, meta_.capture_end);
         set_reference_times(meta_, mosaic, has_sun_region_);
         meta_.flags = std::move(strategy_flags);
+        add_long_exposure_flag(meta_.frames, options_.limits, meta_.flags);
         if (site_known_) {
             // Where the disc is in the image: as the frames that measured the sun's region saw it
             // (with the disc in view, the shortest frame).

@@ -324,5 +324,38 @@ TEST(Calibration, LoadErrorsNameTheFile) {
     std::filesystem::remove_all(dir);
 }
 
+TEST(NoiseModel, PerIsoEntriesRoundTripAndUnmeasuredIsosScaleFromTheNearest) {
+    Calibration c = sample_calibration();
+    c.noise.per_iso = {{400, 0.7, 4.0}, {1600, 0.16, 9.0}};
+    const Calibration back = calibration_from_json(to_json(c));
+    ASSERT_EQ(back.noise.per_iso.size(), 2u);
+    EXPECT_EQ(back.noise.per_iso[1].iso, 1600);
+    EXPECT_DOUBLE_EQ(back.noise.per_iso[1].read_noise_dn, 9.0);
+    EXPECT_EQ(to_json(back), to_json(c));
+    // Measured: as measured.
+    EXPECT_DOUBLE_EQ(c.noise.at_iso(1600).gain_electrons_per_dn, 0.16);
+    EXPECT_DOUBLE_EQ(c.noise.at_iso(1600).read_noise_dn, 9.0);
+    EXPECT_DOUBLE_EQ(c.noise.at_iso(100).gain_electrons_per_dn, 2.5);
+    // ISO 3200 from 1600 (the nearest): half the electrons per DN, the same read noise in DN.
+    EXPECT_DOUBLE_EQ(c.noise.at_iso(3200).gain_electrons_per_dn, 0.08);
+    EXPECT_DOUBLE_EQ(c.noise.at_iso(3200).read_noise_dn, 9.0);
+    // ISO 141 from the reference ISO 100 (half a stop away; 400 is one and a half).
+    EXPECT_DOUBLE_EQ(c.noise.at_iso(141).gain_electrons_per_dn, 2.5 * 100.0 / 141.0);
+    // Without per-ISO entries every ISO scales from the reference.
+    EXPECT_DOUBLE_EQ(sample_calibration().noise.at_iso(800).gain_electrons_per_dn, 2.5 / 8.0);
+    EXPECT_DOUBLE_EQ(sample_calibration().noise.at_iso(800).read_noise_dn, 3.0);
+}
+
+TEST(NoiseModel, BadPerIsoEntriesNameTheirKey) {
+    auto j = to_json(sample_calibration());
+    j["noise"]["per_iso"] = {{{"iso", 400}, {"gain_electrons_per_dn", 0.0}, {"read_noise_dn", 4.0}}};
+    EXPECT_NE(error_of(j).find("noise.per_iso[0].gain_electrons_per_dn"), std::string::npos) << error_of(j);
+    j["noise"]["per_iso"] = {{{"iso", 800}, {"gain_electrons_per_dn", 0.3}, {"read_noise_dn", 4.0}},
+                             {{"iso", 400}, {"gain_electrons_per_dn", 0.6}, {"read_noise_dn", 4.0}}};
+    EXPECT_NE(error_of(j).find("noise.per_iso[1].iso"), std::string::npos) << error_of(j);
+    j["noise"]["per_iso"] = {{{"iso", 400}, {"gain", 0.6}, {"read_noise_dn", 4.0}}};
+    EXPECT_NE(error_of(j).find("noise.per_iso[0]"), std::string::npos) << error_of(j);
+}
+
 }  // namespace
 }  // namespace skyprobe

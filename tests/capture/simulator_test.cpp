@@ -325,7 +325,7 @@ TEST(Simulator, OnlyDiscreteSettingsAreAccepted) {
     EXPECT_DOUBLE_EQ(caps.f_numbers.front(), 4.0);
     EXPECT_DOUBLE_EQ(caps.f_numbers.back(), 22.0);
     EXPECT_EQ(caps.isos.front(), 100);
-    EXPECT_EQ(caps.isos.back(), 1600);
+    EXPECT_EQ(caps.isos.back(), 3200);
     auto expect_unsupported = [&](const CaptureRequest& r, const std::string& listed) {
         try {
             cam.capture(r);

@@ -35,6 +35,10 @@ struct Scene {
     double low;                           // the dimmest sky pixel
     double high;                          // the brightest (sun included)
     double metered_shutter_s = 1.0 / 60;  // what the camera's Av meter answers at f/4
+    // The Av frame reads as a metered one (its centre-weighted mean at the software meter's target),
+    // as a working meter's does; false: it reads what the scene gives at metered_shutter_s (a body
+    // that accepts Av but does not meter).
+    bool meter_works = true;
 };
 
 FrameAnalysis judge(const Scene& scene, const ExposureSettings& s, const ExposureThresholds& t) {
@@ -76,8 +80,12 @@ std::vector<Taken> run(ExposureStrategy& strategy, const Scene& scene, const Cam
         frame.height_px = 16;
         frame.white_level_dn = white_level_dn;
         frame.settings = {r.f_number, r.shutter_s.value_or(scene.metered_shutter_s), r.iso};
-        // Uniform frame at the scene's low radiance, for software metering.
-        const double dn = std::min(static_cast<double>(white_level_dn), scene.low * exposure_factor(frame.settings));
+        // Uniform frame at the scene's low radiance, for software metering; a working Av meter's
+        // frame at its target.
+        const bool metered_frame = !r.shutter_s && scene.meter_works;
+        const double dn = metered_frame ? kSoftwareMeterTargetFraction * white_level_dn
+                                        : std::min(static_cast<double>(white_level_dn),
+                                                   scene.low * exposure_factor(frame.settings));
         frame.cfa_dn.assign(256, static_cast<std::uint16_t>(std::lround(dn)));
         taken.push_back({frame.settings, planned->reason, !r.shutter_s.has_value()});
         strategy.observe(frame, judge(scene, frame.settings, thresholds));
@@ -260,6 +268,49 @@ TEST(PaperStrategy, SoftwareMeterReusesTheTrialWhenItIsAlreadyRight) {
     const double low = 2047.5 * 960.0;  // the trial lands on the target
     const auto taken = run(*s, {low, 1.0e6}, caps);
     expect_sequence(taken, {{4, 1.0 / 60, "meter_trial"}});
+}
+
+// A body that accepts Av but exposes at its shortest shutter: its "metering" frame reads almost
+// nothing. The frame is recognised from its own mean, and the software meter's trials find the
+// exposure from the measured ratio; ×8 steps from 1/8000 s would take four frames to get there.
+TEST(PaperStrategy, AMeteringFrameFarFromMidGreyIsMeteredInSoftware) {
+    const auto caps = standard_camera();
+    auto s = paper(caps);
+    Scene scene{16000.0, 5.0e4, 1.0 / 8000};
+    scene.meter_works = false;
+    const auto taken = run(*s, scene, caps);
+    ASSERT_GE(taken.size(), 3u);
+    EXPECT_TRUE(taken[0].metered);
+    EXPECT_DOUBLE_EQ(taken[0].settings.shutter_s, 1.0 / 8000);
+    // 16000 · 1/128000 = 0.125 DN: lost in the noise, so the trial jumps 64× (1/125 s: 8 DN, still
+    // below 0.2% of the range), then 64× again (1/2 s: 500 DN), and meters from that: 2047.5 DN at
+    // 2.05 s, within max_exposure_s as 2 s.
+    EXPECT_EQ(taken[1].reason, "meter_trial");
+    EXPECT_DOUBLE_EQ(taken[1].settings.shutter_s, 1.0 / 125);
+    EXPECT_EQ(taken[2].reason, "meter_trial");
+    EXPECT_DOUBLE_EQ(taken[2].settings.shutter_s, 0.5);
+    ASSERT_EQ(taken.size(), 4u);
+    EXPECT_EQ(taken[3].reason, "meter");
+    EXPECT_DOUBLE_EQ(taken[3].settings.shutter_s, 2.0);
+    for (std::size_t i = 1; i < taken.size(); ++i) EXPECT_FALSE(taken[i].metered);
+    EXPECT_TRUE(s->flags().empty());
+}
+
+TEST(PaperStrategy, AMeteringFrameWithinEightStopsOfMidGreyIsTrusted) {
+    const auto caps = standard_camera();
+    auto s = paper(caps);
+    // The Av frame reads 2047.5 / 4 DN: two stops dark (a meter fooled by a bright cloud), still imageA.
+    Scene scene{2047.5 / 4 * 960.0, 1.0e6, 1.0 / 60};
+    scene.meter_works = false;
+    expect_sequence(run(*s, scene, caps), {{4, 1.0 / 60, "meter"}});
+    // Seven stops dark (the sun's glare in a working meter): the paper's ×8 loop takes it from there.
+    auto glare = paper(caps);
+    Scene dark{2047.5 / 128 * 960.0, 1.0e6, 1.0 / 60};
+    dark.meter_works = false;
+    const auto taken = run(*glare, dark, caps);
+    ASSERT_GE(taken.size(), 2u);
+    EXPECT_EQ(taken[0].reason, "meter");
+    EXPECT_EQ(taken[1].reason, "underexposed");
 }
 
 TEST(FixedStrategy, ShootsTable31SnappedToTheCamera) {
@@ -1389,6 +1440,78 @@ TEST(SimulatedSmallFrame, Bracket1ReachesTheSunsCore) {
     bool some_saturated_at_sun = false;
     for (const auto& a : r.analyses) some_saturated_at_sun |= a.saturated_at_sun;
     EXPECT_TRUE(some_saturated_at_sun);
+}
+
+}  // namespace
+}  // namespace skyprobe
+
+// --- ISO and long exposures beyond max_exposure_s ----------------------------------------------
+
+namespace skyprobe {
+namespace {
+
+TEST(GainedExposures, PaperRaisesIsoBeforeLengtheningAndStopsAtTheCap) {
+    const auto caps = standard_camera();  // ISO 100, 200, 400, 800
+    StrategyLimits limits;
+    limits.max_iso = 800;
+    limits.long_exposure_cap_s = 8.0;
+    auto s = paper(caps, limits);
+    // Nothing reaches 500 DN. After 1 s the ideal 8.5 s at ISO 100 fits max_exposure_s at ISO 400
+    // (2.13 s, snapped to 2 s): the lowest ISO that reaches it. The next ×8 needs 8.5 s even at
+    // ISO 800, so it lengthens to the 8 s cap; beyond that nothing is left.
+    const auto taken = run(*s, {10.0, 1.0e5}, caps);
+    ASSERT_EQ(taken.size(), 5u);
+    EXPECT_EQ(taken[2].settings.iso, 100);
+    EXPECT_DOUBLE_EQ(taken[2].settings.shutter_s, 1.0);
+    EXPECT_EQ(taken[3].settings.iso, 400);
+    EXPECT_DOUBLE_EQ(taken[3].settings.shutter_s, 2.0);
+    EXPECT_EQ(taken[4].settings.iso, 800);
+    EXPECT_DOUBLE_EQ(taken[4].settings.shutter_s, 8.0);
+    EXPECT_TRUE(has_flag(*s, "shadows_underexposed"));
+}
+
+TEST(GainedExposures, WithoutAMaxIsoEveryFrameStaysAtTheBaseIso) {
+    const auto caps = standard_camera();
+    auto s = paper(caps);
+    const auto taken = run(*s, {10.0, 1.0e5}, caps);
+    for (const auto& t : taken) EXPECT_EQ(t.settings.iso, 100);
+    EXPECT_DOUBLE_EQ(longest_of(taken).settings.shutter_s, 2.0);
+}
+
+TEST(GainedExposures, MaxIsoTakesTheHighestListedIsoAtOrBelowIt) {
+    const auto caps = standard_camera();  // lists 800, not 1000
+    StrategyLimits limits;
+    limits.max_iso = 1000;
+    auto s = paper(caps, limits);
+    const auto taken = run(*s, {10.0, 1.0e5}, caps);
+    int highest = 0;
+    for (const auto& t : taken) {
+        highest = std::max(highest, t.settings.iso);
+        EXPECT_NE(std::find(caps.isos.begin(), caps.isos.end(), t.settings.iso), caps.isos.end());
+        EXPECT_LE(t.settings.shutter_s, 2.0) << "no long exposure without long_exposure_cap_s";
+    }
+    EXPECT_EQ(highest, 800);
+}
+
+TEST(GainedExposures, PredictivePlansTheLowestIsoThatMeetsItsNoiseTarget) {
+    const auto caps = standard_camera();
+    // The noise target (9000/8 = 1125 DN) for a dim sky of 2500 needs factor 0.45: 7.2 s at ISO
+    // 100, 3.6 s at ISO 200 (beyond the 2 s budget), 1.8 s at ISO 400 (within it).
+    const Scene dusk{2500.0, 2.5e4};
+    StrategyLimits limits;
+    limits.max_iso = 800;
+    auto s = predictive(summary_of(dusk, 2.5e4, kNow - std::chrono::minutes(1)), limits);
+    const auto taken = run(*s, dusk, caps);
+    const Taken& longest = longest_of(taken);
+    EXPECT_EQ(longest.settings.iso, 400);
+    EXPECT_LE(longest.settings.shutter_s, 2.0);
+    EXPECT_GE(dusk.low * exposure_factor(longest.settings), 1125.0 * std::exp2(-1.0 / 6.0));
+    for (const auto& t : taken) EXPECT_LE(t.settings.iso, 400);
+    // At ISO 100 only, the longest frame is 2 s and misses the target.
+    auto base = predictive(summary_of(dusk, 2.5e4, kNow - std::chrono::minutes(1)));
+    const auto at_base = run(*base, dusk, caps);
+    EXPECT_EQ(longest_of(at_base).settings.iso, 100);
+    EXPECT_LT(dusk.low * exposure_factor(longest_of(at_base).settings), 1125.0);
 }
 
 }  // namespace

@@ -400,5 +400,30 @@ TEST(Config, CheckCommandPrintsTheEffectiveConfigOrTheErrors) {
     EXPECT_NE(err2.str().find(bad.string() + ": typo: unknown key"), std::string::npos) << err2.str();
 }
 
+TEST(Config, GainAndMeasurabilityKeysAreCheckedAgainstTheirNeighbours) {
+    const DaemonConfig defaults = config_from_json(minimal(), "test.json");
+    EXPECT_FALSE(defaults.camera.max_iso.has_value());
+    EXPECT_DOUBLE_EQ(defaults.camera.long_exposure_cap_s, 8.0);
+    EXPECT_DOUBLE_EQ(defaults.schedule.min_valid_sky_fraction, 0.5);
+    json j = minimal();
+    j["camera"]["iso"] = 400;
+    j["camera"]["max_iso"] = 200;
+    expect_problem(j, "camera.max_iso", {"at least camera.iso", "400", "200"});
+    json cap = minimal();
+    cap["camera"]["max_exposure_s"] = 4.0;
+    cap["camera"]["long_exposure_cap_s"] = 2.0;
+    expect_problem(cap, "camera.long_exposure_cap_s", {"at least camera.max_exposure_s"});
+    json share = minimal();
+    share["schedule"]["min_valid_sky_fraction"] = 1.5;
+    expect_problem(share, "schedule.min_valid_sky_fraction", {"between 0 and 1"});
+    json ok = minimal();
+    ok["camera"]["max_iso"] = 1600;
+    const DaemonConfig c = config_from_json(ok, "test.json");
+    ASSERT_TRUE(c.camera.max_iso.has_value());
+    EXPECT_EQ(*c.camera.max_iso, 1600);
+    EXPECT_EQ(to_json(c)["camera"]["max_iso"], 1600);
+    EXPECT_TRUE(to_json(defaults)["camera"]["max_iso"].is_null());
+}
+
 }  // namespace
 }  // namespace skyprobe

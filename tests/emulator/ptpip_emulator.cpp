@@ -57,6 +57,7 @@ constexpr FaultName kFaultNames[] = {
     {Fault::stall_transfer, "stall_transfer"},
     {Fault::refuse_property, "refuse_property"},
     {Fault::ignore_property, "ignore_property"},
+    {Fault::av_not_metered, "av_not_metered"},
 };
 
 bool write_all(int fd, const Bytes& data) {
@@ -839,7 +840,7 @@ struct PtpIpEmulator::Impl {
             settings = settings_locked();
             aperture_priority = properties.at(ptp::kExposureProgramMode).current == kProgramAperturePriority;
         }
-        if (aperture_priority) settings = meter(settings);
+        if (aperture_priority && !take_fault(Fault::av_not_metered)) settings = meter(settings);
         if (!wait_real(settings.shutter_s * options.real_seconds_per_exposure_second, session)) return;
         const RawFrame frame = source(settings);
         StoredObject object;

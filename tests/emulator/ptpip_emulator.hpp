@@ -46,6 +46,7 @@ enum class Fault {
     stall_transfer,       // GetObject: half the data, then silence for `stall_seconds`
     refuse_property,      // SetDevicePropValue answers InvalidDevicePropValue
     ignore_property,      // SetDevicePropValue answers OK but keeps the old value
+    av_not_metered,       // InitiateCapture in aperture priority exposes at the held shutter (no metering)
 };
 const char* to_string(Fault fault);
 // Names as printed by to_string; throws std::invalid_argument listing the allowed names.

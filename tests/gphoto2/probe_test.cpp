@@ -16,8 +16,7 @@ protected:
     void SetUp() override {
         temporary_home();
         scene_.site = {34.02, -118.29, 70.0};
-        // Local noon in Los Angeles: the sun high, the clock running at real speed.
-        clock_ = make_accelerated_clock(parse_iso8601("2026-06-21T19:50:00Z"), 1.0);
+        clock_ = make_accelerated_clock(clock_start(), 1.0);
         simulator_ = std::make_unique<SimulatedCamera>(scene_, SimRigConfig::with_size(360, 240), *clock_);
         emulator_ = std::make_unique<emulator::PtpIpEmulator>(fast_emulator_options(),
                                                               emulator::simulator_source(*simulator_, *clock_));
@@ -26,6 +25,9 @@ protected:
         o.port = emulator_->gphoto2_port();
         camera_ = std::make_unique<Gphoto2Camera>(shared_gphoto2_context(), o, *clock_);
     }
+
+    // Local noon in Los Angeles: the sun high, the clock running at real speed.
+    virtual UtcTime clock_start() const { return parse_iso8601("2026-06-21T19:50:00Z"); }
 
     PipelineOptions options(const std::string& strategy) const {
         PipelineOptions o;
@@ -81,6 +83,78 @@ TEST_F(ProbeThroughGphoto2, PaperThenPredictiveProbesAreCapturedAndMerged) {
 TEST_F(ProbeThroughGphoto2, ACameraFailureAbandonsTheProbe) {
     emulator_->inject(emulator::Fault::drop_mid_transfer, -1);
     EXPECT_THROW(capture_probe(*camera_, simulator_->true_calibration(), options("paper"), *clock_), CameraError);
+}
+
+// A body that accepts Av but does not meter: its "metering" frame comes at the shutter it holds
+// (1/8000 s, from the backend's dark frame at open). The frame is recognised from its own mean and
+// the software meter finds the exposure from measured ratios, instead of ×8 steps from 1/8000 s.
+TEST_F(ProbeThroughGphoto2, AMeterThatDoesNotMeterIsReplacedBySoftwareMetering) {
+    emulator_->inject(emulator::Fault::av_not_metered, 1);
+    const PipelineResult r = capture_probe(*camera_, simulator_->true_calibration(), options("paper"), *clock_);
+    const auto& frames = r.probe.metadata.frames;
+    ASSERT_GE(frames.size(), 2u);
+    EXPECT_EQ(frames[0].reason, "meter");
+    EXPECT_GT(frames[0].underexposed_sky_fraction, 0.9) << "the fault did not reach the frame";
+    EXPECT_EQ(frames[1].reason, "meter_trial");
+    // At most two trials and the metered frame before the sky's own frames: never a ×8 step from the
+    // unmetered frame.
+    int finding = 0;
+    for (const auto& f : frames) finding += f.reason == "meter" || f.reason == "meter_trial";
+    EXPECT_LE(finding, 4);
+    for (std::size_t i = 1; i < frames.size(); ++i) EXPECT_NE(frames[i].reason, "underexposed") << i;
+    const auto& flags = r.probe.metadata.flags;
+    EXPECT_EQ(std::find(flags.begin(), flags.end(), "frame_limit_reached"), flags.end());
+    expect_frames_from_the_camera(r);
+}
+
+// Evening in Los Angeles, the sun 3° below the horizon: 2 s at f/4 and ISO 100 leave the sky
+// underexposed, so the frames gain ISO, which the backend sets and reads back from each raw's EXIF.
+class DuskProbeThroughGphoto2 : public ProbeThroughGphoto2 {
+protected:
+    virtual double sun_elevation_deg() const { return -3.0; }
+    UtcTime clock_start() const override {
+        const auto t = next_sun_crossing({34.02, -118.29, 70.0}, parse_iso8601("2026-06-21T20:00:00Z"),
+                                         sun_elevation_deg(), false);
+        return t.value();
+    }
+};
+// Darker still: even the highest ISO leaves the sky underexposed, so the loop ends at the ceiling.
+class DarkDuskProbeThroughGphoto2 : public DuskProbeThroughGphoto2 {
+protected:
+    double sun_elevation_deg() const override { return -7.0; }
+};
+
+TEST_F(DuskProbeThroughGphoto2, FramesGainIsoUpToTheCeilingAndTheRawsSayIt) {
+    PipelineOptions o = options("paper");
+    o.limits.max_iso = 1600;
+    const PipelineResult r = capture_probe(*camera_, simulator_->true_calibration(), o, *clock_);
+    int highest = 0;
+    for (const auto& f : r.probe.metadata.frames) {
+        highest = std::max(highest, f.settings.iso);
+        EXPECT_LE(f.settings.shutter_s, o.limits.max_exposure_s + 1e-9);
+        EXPECT_LE(f.settings.iso, 1600);
+    }
+    EXPECT_GT(highest, 100) << "no frame gained ISO at dusk";
+    EXPECT_EQ(emulator_->stats().last_settings.iso, r.probe.metadata.frames.back().settings.iso);
+}
+
+// A camera that lists no ISO 3200 (the emulator's list stops at 1600 here): the ceiling is the
+// highest listed ISO below it.
+TEST_F(DarkDuskProbeThroughGphoto2, ACeilingTheCameraDoesNotListTakesTheHighestListedBelowIt) {
+    emulator_->stop();
+    auto eo = fast_emulator_options();
+    eo.isos = {100, 200, 400, 800, 1600};
+    emulator_ = std::make_unique<emulator::PtpIpEmulator>(eo, emulator::simulator_source(*simulator_, *clock_));
+    emulator_->start();
+    Gphoto2Options go;
+    go.port = emulator_->gphoto2_port();
+    camera_ = std::make_unique<Gphoto2Camera>(shared_gphoto2_context(), go, *clock_);
+    PipelineOptions o = options("paper");
+    o.limits.max_iso = 3200;
+    const PipelineResult r = capture_probe(*camera_, simulator_->true_calibration(), o, *clock_);
+    int highest = 0;
+    for (const auto& f : r.probe.metadata.frames) highest = std::max(highest, f.settings.iso);
+    EXPECT_EQ(highest, 1600);
 }
 
 }  // namespace

@@ -123,6 +123,51 @@ TEST(Merge, NoisyErrorIsNearTheInverseVarianceBoundAndBelowHatWeights) {
     EXPECT_LT(total_ours, total_hat);
 }
 
+// A stack whose frames differ in ISO: the same exposure at ISO 800 holds an eighth of the electrons
+// of ISO 100's, and its read noise in DN is larger. Weighted by each frame's electrons, the merge
+// stays near the Cramér–Rao bound of the per-ISO noise model. The bound is looser than the
+// single-ISO test's 1.10: the weights' read-noise offset (merge.hpp) is the reference ISO's for
+// every sample, which weighs the dim end of a high-ISO frame a little below its worth.
+TEST(Merge, MixedIsoStacksStayNearTheirInverseVarianceBound) {
+    auto c = test::synthetic_calibration(480, 360, 2.0, 8.0);
+    c.noise.per_iso = {{800, 0.25, 14.0}, {1600, 0.125, 22.0}};
+    const Field field = test::log_uniform_field(480, 360, 6000.0, 1.5e8, 4);
+    std::mt19937_64 rng(5);
+    const std::vector<ExposureSettings> settings = {{4.0, 2.0, 100},         {4.0, 0.25, 800},  {4.0, 0.125, 1600},
+                                                    {4.0, 0.25, 100},        {4.0, 1.0 / 32.0, 800},
+                                                    {4.0, 1.0 / 32.0, 100},  {16.0, 1.0 / 16.0, 100}};
+    const auto frames = render_stack(c, field, settings, &rng);
+    const MergedMosaic ours = test::merge_all(c, frames);
+    double sum_ours = 0.0, sum_bound = 0.0;
+    std::uint64_t n = 0;
+    for (int y = 0; y < c.height_px; ++y) {
+        for (int x = 0; x < c.width_px; ++x) {
+            const auto i = index_of(c, x, y);
+            if (ours.validity[i] != 0) continue;
+            const double rho = test::rho_of_pixel(c, x, y);
+            const double truth = field[i];
+            double fisher = 0.0;
+            int samples = 0;
+            for (const auto& s : settings) {
+                const NoiseModel nm = c.noise.at_iso(s.iso);
+                const double e = exposure_factor(s) * c.vignetting_at(s.f_number, rho);
+                const double mean_dn = truth * e;
+                if (mean_dn >= 500.0 && mean_dn < 9000.0) {
+                    fisher += e * e / nm.variance_dn2(mean_dn);
+                    ++samples;
+                }
+            }
+            if (samples < 2) continue;  // where the ISOs mix
+            sum_ours += std::pow(ours.value[i] / truth - 1.0, 2);
+            sum_bound += 1.0 / fisher / (truth * truth);
+            ++n;
+        }
+    }
+    ASSERT_GT(n, 20000u);
+    EXPECT_LE(std::sqrt(sum_ours / n), 1.20 * std::sqrt(sum_bound / n));
+    EXPECT_LT(ours.motion_dropped_samples, n / 1000) << "noise taken for motion";
+}
+
 TEST(Merge, PixelsWithoutAValidSampleAreFlaggedWithDefinedValues) {
     const auto c = test::synthetic_calibration(64, 64, 2.0, 8.0);
     Field field(64 * 64, 1e6);

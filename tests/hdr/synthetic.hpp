@@ -51,7 +51,8 @@ inline double rho_of_pixel(const Calibration& c, int x, int y) {
     return std::hypot(dx, dy) / c.fisheye.radius_px;
 }
 
-// One raw frame of the field. noise: Gaussian shot + read noise of the calibration's model.
+// One raw frame of the field. noise: Gaussian shot + read noise of the calibration's model at the
+// frame's ISO (NoiseModel::at_iso).
 inline RawFrame render_frame(const Calibration& c, const Field& field, const ExposureSettings& s, std::mt19937_64* rng,
                              int black = 512, int white = 16383, UtcTime start = UtcTime{}) {
     RawFrame f;
@@ -65,6 +66,7 @@ inline RawFrame render_frame(const Calibration& c, const Field& field, const Exp
     f.cfa_dn.resize(field.size());
     std::normal_distribution<double> normal(0.0, 1.0);
     const double factor = exposure_factor(s);
+    const NoiseModel noise = c.noise.at_iso(s.iso);
     for (int y = 0; y < c.height_px; ++y) {
         for (int x = 0; x < c.width_px; ++x) {
             const std::size_t i =
@@ -74,7 +76,7 @@ inline RawFrame render_frame(const Calibration& c, const Field& field, const Exp
             mean_dn = std::min(mean_dn, 1e9);
             double dn = mean_dn;
             if (rng != nullptr) {
-                dn += normal(*rng) * std::sqrt(c.noise.variance_dn2(mean_dn));
+                dn += normal(*rng) * std::sqrt(noise.variance_dn2(mean_dn));
             }
             const double raw = std::clamp(std::round(black + dn), 0.0, static_cast<double>(white));
             f.cfa_dn[i] = static_cast<std::uint16_t>(raw);
@@ -109,9 +111,18 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
         const auto& f = frames[k];
         dt[k] = std::abs(duration_to_seconds(f.exposure_start + (f.exposure_end - f.exposure_start) / 2 - ref));
     }
-    const double g = c.noise.gain_electrons_per_dn;
-    const double r2 = c.noise.read_noise_dn * c.noise.read_noise_dn;
+    // Each frame's noise is its ISO's; its samples' d and e are weighed by its electrons per DN over
+    // the reference ISO's (w), and the running estimate's noise is taken from those weighted sums.
+    const double g_ref = c.noise.gain_electrons_per_dn;
     const double k2 = o.motion_k_sigma * o.motion_k_sigma;
+    double g = g_ref, r2 = c.noise.read_noise_dn * c.noise.read_noise_dn, w = 1.0;  // of the frame at hand
+    auto use_frame_noise = [&](const RawFrame& f) {
+        const NoiseModel n = c.noise.at_iso(f.settings.iso);
+        g = n.gain_electrons_per_dn;
+        r2 = n.read_noise_dn * n.read_noise_dn;
+        w = g / g_ref;
+    };
+    const double u_coefficient = c.noise.read_noise_dn * c.noise.read_noise_dn * g_ref;
     std::uint64_t total_dropped = 0;
     for (int y = 0; y < c.height_px; ++y) {
         for (int x = 0; x < c.width_px; ++x) {
@@ -126,9 +137,10 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
             const bool in_sun = o.sun_region && o.sun_region->contains(x, y);
             auto rank = [&](std::size_t k) { return in_sun ? exposure_factor(frames[k].settings) : dt[k]; };
             struct Sample {
-                double d, e;
+                double d, e;  // e: exposure factor · vignetting (unweighted)
                 std::size_t frame;
                 double lo, hi;
+                double w;  // the frame's ISO weight
             };
             std::vector<Sample> kept;
             bool under_seen = false;
@@ -179,6 +191,7 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
             };
             for (std::size_t k = 0; k < frames.size(); ++k) {
                 const auto& f = frames[k];
+                use_frame_noise(f);
                 const auto th = o.thresholds.scaled_to(f.white_level_dn);
                 const int yraw = f.cfa_dn[i];
                 const double d = yraw - f.black_level_dn;
@@ -192,12 +205,12 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                         if (seen != Seen::valid && !kept.empty()) {
                             double sd = 0, se = 0;
                             for (const auto& s : kept) {
-                                sd += s.d;
-                                se += s.e;
+                                sd += s.w * s.d;
+                                se += s.w * s.e;
                             }
                             const double xh = sd / se;
                             const double predicted = xh * e;
-                            const double est_var = e * e * (xh * se / g + kept.size() * r2) / (se * se);
+                            const double est_var = e * e * (xh * se / g_ref + kept.size() * r2 * w * w) / (se * se);
                             if (contradicts(seen, d, th.saturated_dn, predicted, est_var)) {
                                 total_dropped += kept.size();
                                 kept.clear();
@@ -238,20 +251,21 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                     continue;
                 }
                 if (kept.empty() || !o.motion_rejection) {
-                    kept.push_back({d, e, k, double(th.underexposed_dn), double(th.saturated_dn)});
+                    kept.push_back({d, e, k, double(th.underexposed_dn), double(th.saturated_dn), w});
                     continue;
                 }
                 double sd = 0, se = 0;
                 std::size_t nearest = kept[0].frame;
                 for (const auto& s : kept) {
-                    sd += s.d;
-                    se += s.e;
+                    sd += s.w * s.d;
+                    se += s.w * s.e;
                     if (rank(s.frame) < rank(nearest)) {
                         nearest = s.frame;
                     }
                 }
                 const double xh = sd / se;
-                const double var = (xh * e / g + r2) / (e * e) + (xh * se / g + kept.size() * r2) / (se * se);
+                const double var =
+                    (xh * e / g + r2) / (e * e) + (xh * se / g_ref + kept.size() * r2 * w * w) / (se * se);
                 const double stat = (d / e - xh) * (d / e - xh) / (k2 * var);
                 if (std::abs(stat - 1.0) < 1e-3) {
                     out[i].borderline_motion = true;
@@ -259,12 +273,12 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                 if (stat > 1.0) {
                     if (rank(k) < rank(nearest)) {
                         total_dropped += kept.size();
-                        kept.assign(1, {d, e, k, double(th.underexposed_dn), double(th.saturated_dn)});
+                        kept.assign(1, {d, e, k, double(th.underexposed_dn), double(th.saturated_dn), w});
                     } else {
                         total_dropped += 1;
                     }
                 } else {
-                    kept.push_back({d, e, k, double(th.underexposed_dn), double(th.saturated_dn)});
+                    kept.push_back({d, e, k, double(th.underexposed_dn), double(th.saturated_dn), w});
                 }
             }
             auto& px = out[i];
@@ -272,19 +286,25 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                 // Pass 1: the shot-noise pilot. Pass 2: linearised inverse-variance weights e - u.
                 double sd = 0, se = 0;
                 for (const auto& s : kept) {
-                    sd += s.d;
-                    se += s.e;
+                    sd += s.w * s.d;
+                    se += s.w * s.e;
                 }
                 const double pilot = sd / se;
-                const double u = std::min(r2 * g / pilot, 0.5 * se / static_cast<double>(kept.size()));
+                const double u = std::min(u_coefficient / pilot, 0.5 * se / static_cast<double>(kept.size()));
                 double num = 0, den = 0;
                 for (const auto& s : kept) {
-                    const double w =
-                        o.weighting == MergeWeighting::hat ? std::min(s.d - s.lo, s.hi - 1.0 - s.d) + 1.0 : s.e - u;
-                    num += w * s.d / s.e;
-                    den += w;
+                    const double weight = o.weighting == MergeWeighting::hat
+                                              ? std::min(s.d - s.lo, s.hi - 1.0 - s.d) + 1.0
+                                              : s.w * s.e - u;
+                    num += weight * s.d / s.e;
+                    den += weight;
                 }
                 px.value = num / den;
+                // A linearised weight below zero (a low-gain sample's read-noise offset taken at the
+                // reference ISO's) can leave a non-positive value: the shot-noise pilot instead, as
+                // the merge does (MergedMosaic::numeric_fallback_pixels).
+                if (o.weighting != MergeWeighting::hat && (!std::isfinite(px.value) || !(px.value > 0.0)))
+                    px.value = pilot;
                 px.validity = Validity::valid;
             } else if (under_seen) {
                 // In the sun's region an underexposed authority's reading is the sun's moment's only sample.

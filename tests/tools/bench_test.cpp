@@ -464,3 +464,43 @@ TEST(BenchMoments, AProbeIsScoredAtTheMomentItsFramesMeasured) {
         }
     }
 }
+
+namespace {
+
+// The dusk sweep on the simulator at ISO up to 3200 and 2 s frames: a clear sky stays measured
+// (95% of its pixels valid, its error within twice the daytime probe's) down to the sun at −4°,
+// and what the daemon would not archive is said so; frames never pass max_exposure_s here.
+TEST(BenchDusk, AClearDuskStaysMeasuredDownToMinusFourDegrees) {
+    const ScratchDir scratch("skyprobe-bench-dusk");
+    const fs::path& dir = scratch.path();
+    const CliRun run = run_skyprobe("bench --dusk --size 300x200 --out " + dir.string(), scratch.log());
+    ASSERT_EQ(run.exit_code, 0) << run.output;
+    EXPECT_NE(run.output.find("## Dusk sweep"), std::string::npos);
+    const nlohmann::json rows = read_json(dir / "bench.json").at("dusk");
+    // 2 weathers x (15 elevations + the daytime reference) x 2 strategies.
+    ASSERT_EQ(rows.size(), 64u);
+    std::map<std::pair<std::string, std::string>, double> day_rms;
+    for (const auto& r : rows) {
+        if (r.at("daytime_reference").get<bool>()) {
+            day_rms[{r.at("weather"), r.at("strategy")}] = r.at("sky_rel_rms").get<double>();
+        }
+    }
+    int skipped = 0;
+    for (const auto& r : rows) {
+        const std::string weather = r.at("weather"), strategy = r.at("strategy");
+        const double elevation = r.at("sun_elevation_deg");
+        SCOPED_TRACE(weather + " " + strategy + " " + std::to_string(elevation));
+        EXPECT_LE(r.at("max_iso").get<int>(), 3200);
+        EXPECT_LE(r.at("longest_exposure_s").get<double>(), 2.0 + 1e-9);
+        EXPECT_EQ(r.at("archived").get<bool>(), r.at("valid_sky_fraction").get<double>() >= 0.5);
+        skipped += r.at("archived").get<bool>() ? 0 : 1;
+        if (weather == "clear" && elevation >= -4.0) {
+            EXPECT_GE(r.at("valid_sky_fraction").get<double>(), 0.95);
+            ASSERT_FALSE(r.at("sky_rel_rms").is_null());
+            EXPECT_LE(r.at("sky_rel_rms").get<double>(), 2.0 * day_rms[{weather, strategy}]);
+        }
+    }
+    EXPECT_GT(skipped, 0) << "the sweep reaches skies too dark to measure";
+}
+
+}  // namespace

@@ -11,8 +11,10 @@
 #include <sstream>
 
 #include "skyprobe/bench_day.hpp"
+#include "skyprobe/bench_dusk.hpp"
 #include "skyprobe/bench_machine.hpp"
 #include "skyprobe/bench_plot.hpp"
+#include "skyprobe/gain_options.hpp"
 #include "skyprobe/bench_report.hpp"
 #include "skyprobe/bench_run.hpp"
 #include "skyprobe/bench_score.hpp"
@@ -27,6 +29,8 @@ using namespace skyprobe::bench;
 
 const char* kUsage = R"(usage: skyprobe bench [--quick] [--out DIR] [--size WxH] [--scenes a,b,...]
                       [--strategies a,b,...] [--no-hat] [--timing paper|modern] [--keep-probes]
+                      [--max-exposure S] [--max-iso N] [--long-exposure-cap S]
+                      [--dusk [--strategies a,b,...]]
                       [--env-map FILE.exr [--env-rotate DEG] [--env-scale X]]
                       [--day YYYY-MM-DD [--interval S] [--lat DEG] [--lon DEG] [--weather PRESET]]
        skyprobe bench --frames-out DIR [--scene NAME] [--strategy NAME] [--size WxH]
@@ -41,6 +45,10 @@ that sampled truth against the scene's (what the Bayer sampling of a small disc 
 every strategy and tool). --score takes it from --sampled-truth, by default truth_sampled.exr next
 to --truth (bench --frames-out writes both). Capture time comes from a simulated clock (nothing is
 waited). --quick: 600x400 frames and four scenes (CI smoke). The full run uses 5616x3744 frames.
+--dusk sweeps the sun from +6 to -8 degrees in 1-degree steps on a clear and an overcast evening
+(paper and predictive unless --strategies, ISO up to 3200 unless --max-iso), with a daytime
+reference probe at 30 degrees: frames, ISO, longest exposure, valid sky share, sky error, and
+whether the daemon would archive the probe or skip it as sky_unmeasurable (under 50% valid).
 --day runs one probe per strategy (fixed, paper, predictive unless --strategies) every --interval
 seconds while the sun is above -6 degrees, at 600x400 unless --size; --out DIR adds day_probes.csv.
 scenes: clear_high_sun clear_low_sun hazy scattered_sun_out sun_behind_cloud overcast twilight
@@ -168,8 +176,11 @@ int cmd_bench(const Args& args) {
                                             "--scene-json",
                                             "--flat-field-f-number",
                                             "--tool",
-                                            "--seconds"},
-                                           {"--quick", "--no-hat", "--keep-probes", "--fit-scale"}, kUsage);
+                                            "--seconds",
+                                            "--max-exposure",
+                                            "--max-iso",
+                                            "--long-exposure-cap"},
+                                           {"--quick", "--no-hat", "--keep-probes", "--fit-scale", "--dusk"}, kUsage);
     if (!parsed) return 0;
     const Options& o = *parsed;
     log_to_stderr();
@@ -178,10 +189,17 @@ int cmd_bench(const Args& args) {
     const bool quick = o.flag("--quick");
     RunSettings settings;
     const bool day_mode = o.has("--day");
-    const std::string default_size = quick || day_mode ? "600x400" : "5616x3744";
+    const bool dusk_mode = o.flag("--dusk");
+    const std::string default_size = quick || day_mode || dusk_mode ? "600x400" : "5616x3744";
     std::tie(settings.width_px, settings.height_px) = parse_size(o.get_or("--size", default_size));
     settings.timing = parse_timing(o.get_or("--timing", "paper"));
     settings.keep_probes = o.flag("--keep-probes");
+    settings.limits.max_exposure_s = o.number("--max-exposure", settings.limits.max_exposure_s);
+    if (dusk_mode) {
+        // The sweep is about what gained frames can still measure: ISO up to the daemon's default.
+        settings.limits.max_iso = kDefaultMaxIso;
+    }
+    apply_gain_options(o, settings.limits);
 
     SceneSetup setup;
     setup.site.latitude_deg = o.number("--lat", setup.site.latitude_deg);
@@ -195,7 +213,7 @@ int cmd_bench(const Args& args) {
     const fs::path out_dir = o.get_or("--out", "");
     if (!out_dir.empty()) {
         fs::create_directories(out_dir);
-        if (!day_mode) require_plot_module();  // fail now, not after the whole matrix has run
+        if (!day_mode && !dusk_mode) require_plot_module();  // fail now, not after the whole matrix has run
     }
     const fs::path scratch = out_dir.empty() ? fs::temp_directory_path() : out_dir;
     settings.scratch_dir = settings.keep_probes ? scratch / "probes" : scratch;
@@ -214,7 +232,16 @@ int cmd_bench(const Args& args) {
        << describe(machine, build) << "\n\nFrames " << settings.width_px << "x" << settings.height_px
        << ", camera timing profile `" << settings.timing.name << "`.\n\n";
 
-    if (day_mode) {
+    if (dusk_mode) {
+        DuskSettings dusk;
+        if (o.has("--strategies")) {
+            dusk.strategies = split_list(o.require("--strategies"));
+            validate_strategies(dusk.strategies);
+        }
+        const std::vector<DuskRow> rows = run_dusk(dusk, setup, settings);
+        md << "## Dusk sweep\n\n" << markdown_table(rows) << "\n";
+        report["dusk"] = to_json(rows);
+    } else if (day_mode) {
         DaySettings day;
         day.date = o.require("--day");
         day.interval_s = o.number("--interval", 60.0);

@@ -22,6 +22,7 @@
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/gphoto2_camera.hpp"
 #include "skyprobe/capture/recovery.hpp"
+#include "skyprobe/gain_options.hpp"
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/commands.hpp"
 #include "skyprobe/hdr/pipeline.hpp"
@@ -36,7 +37,8 @@ namespace {
 
 constexpr const char* kUsage =
     "usage: skyprobe capture --camera sim [scene options] --strategy fixed|paper|predictive|bracket1\n"
-    "         [--previous PROBE.exr] [--demosaic half|full] [--max-exposure S] [--tolerance-pixels N]\n"
+    "         [--previous PROBE.exr] [--demosaic half|full] [--max-exposure S] [--max-iso N]\n"
+    "         [--long-exposure-cap S] [--tolerance-pixels N]\n"
     "         --out DIR\n"
     "       skyprobe capture --camera gphoto2 --port ptpip:HOST:PORT:PORT|usb:BUS,DEV|auto [--model M]\n"
     "         --calibration FILE --lat DEG --lon DEG [--elevation M] --strategy ... [the options above]\n"
@@ -93,6 +95,7 @@ PipelineOptions pipeline_options(const Options& o) {
     }
     options.demosaic = demosaic_mode(o.get_or("--demosaic", "half"));
     options.limits.max_exposure_s = o.number("--max-exposure", options.limits.max_exposure_s);
+    apply_gain_options(o, options.limits);
     const long long tolerance = o.integer("--tolerance-pixels", options.limits.thresholds.tolerance_pixels);
     if (tolerance < 0) throw UsageError("--tolerance-pixels must be >= 0");
     options.limits.thresholds.tolerance_pixels = static_cast<std::uint32_t>(tolerance);
@@ -198,7 +201,8 @@ int cmd_capture(const Args& args) {
     spdlog::set_default_logger(spdlog::stderr_color_mt("skyprobe-capture"));
     auto valued = scene_valued_options();
     valued.insert(
-        {"--camera", "--strategy", "--previous", "--out", "--demosaic", "--max-exposure", "--tolerance-pixels"});
+        {"--camera", "--strategy", "--previous", "--out", "--demosaic", "--max-exposure", "--max-iso",
+         "--long-exposure-cap", "--tolerance-pixels"});
     valued.insert(kGphoto2Only.begin(), kGphoto2Only.end());
     const auto parsed =
         parse_command_line(args, valued, scene_flag_options(), std::string(kUsage) + scene_options_usage());

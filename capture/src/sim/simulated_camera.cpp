@@ -110,6 +110,13 @@ FisheyeGeometry SimRigConfig::effective_fisheye() const {
     return g;
 }
 
+double SensorConfig::read_noise_dn_at(int iso) const {
+    const double preamp_dn_at_100 = read_noise_preamp_electrons / gain_electrons_per_dn;
+    const double gain_ratio = static_cast<double>(iso) / 100.0;
+    const double var_dn2 = read_noise_dn * read_noise_dn + preamp_dn_at_100 * preamp_dn_at_100 * (gain_ratio * gain_ratio - 1.0);
+    return std::sqrt(std::max(0.0, var_dn2));
+}
+
 SimulatedCamera::SimulatedCamera(SceneConfig scene, SimRigConfig rig, Clock& clock)
     : scene_(std::move(scene)), rig_(std::move(rig)), clock_(clock) {
     if (rig_.width_px < 16 || rig_.height_px < 16 || rig_.width_px > 20000 || rig_.height_px > 20000)
@@ -126,7 +133,7 @@ SimulatedCamera::SimulatedCamera(SceneConfig scene, SimRigConfig rig, Clock& clo
 
     caps_.shutter_speeds_s = standard_shutter_speeds_s(1.0 / 8000.0, 30.0);
     caps_.f_numbers = standard_f_numbers(4.0, 22.0);
-    caps_.isos = {100, 125, 160, 200, 250, 320, 400, 500, 640, 800, 1000, 1250, 1600};
+    caps_.isos = {100, 125, 160, 200, 250, 320, 400, 500, 640, 800, 1000, 1250, 1600, 2000, 2500, 3200};
     caps_.aperture_priority = true;
     caps_.width_px = rig_.width_px;
     caps_.height_px = rig_.height_px;
@@ -147,6 +154,11 @@ SimulatedCamera::SimulatedCamera(SceneConfig scene, SimRigConfig rig, Clock& clo
     // Quantisation to steps of q adds q²/12 of variance; the calibration folds it into read noise.
     const double q = s.quantisation_step_dn;
     c.noise.read_noise_dn = std::sqrt(s.read_noise_dn * s.read_noise_dn + q * q / 12.0);
+    c.noise.reference_iso = 100;
+    for (int iso : caps_.isos) {
+        const double read_dn = s.read_noise_dn_at(iso);
+        c.noise.per_iso.push_back({iso, s.gain_electrons_per_dn * 100.0 / iso, std::sqrt(read_dn * read_dn + q * q / 12.0)});
+    }
     c.horizon_min_elevation_deg = rig_.horizon_min_elevation_deg;
     c.validate();
 }
@@ -288,7 +300,8 @@ RawFrame SimulatedCamera::render_frame(const ExposureSettings& settings, UtcTime
     const std::vector<float> vig = vignetting_lut(calibration_, settings.f_number, n_lut);
 
     const float gain = static_cast<float>(sc.gain_electrons_per_dn * 100.0 / settings.iso);
-    const float read2 = static_cast<float>(sc.read_noise_dn * sc.read_noise_dn);
+    const double read_dn = sc.read_noise_dn_at(settings.iso);
+    const float read2 = static_cast<float>(read_dn * read_dn);
     // Dark current adds its shot noise but not its mean: the camera clamps each frame's black level
     // to its optical-black (masked) pixels, which collect the same dark charge, so the reported
     // black_level_dn already includes the mean dark signal -- as on a real 1Ds. (Adding the mean here

@@ -50,11 +50,26 @@ struct VignettingPolynomial {
     double evaluate(double rho) const;
 };
 
-// Variance of a raw sample (in DN², above black) is signal_dn / gain + read_noise_dn².
-struct NoiseModel {
+// A sensor's noise at one ISO, measured from two flats and a dark at that ISO (docs/real-rig.md).
+struct IsoNoise {
+    int iso = 100;
     double gain_electrons_per_dn = 1.0;
     double read_noise_dn = 2.0;
+};
+
+// Variance of a raw sample (in DN², above black) is signal_dn / gain + read_noise_dn², with gain
+// and read noise those of the frame's ISO (at_iso).
+struct NoiseModel {
+    double gain_electrons_per_dn = 1.0;  // at reference_iso
+    double read_noise_dn = 2.0;          // at reference_iso
+    int reference_iso = 100;
+    std::vector<IsoNoise> per_iso{};  // measured ISOs (optional), ascending
     double variance_dn2(double signal_dn) const;
+    // The model at `iso`: the measured entry, else the nearest measured ISO (reference_iso or a
+    // per_iso entry, nearest in stops) with its gain scaled by that ISO / iso (the analogue gain
+    // multiplies DN per electron) and its read noise in DN kept (a lower bound where the
+    // pre-amplifier's read noise dominates: measure the ISOs the loop uses).
+    NoiseModel at_iso(int iso) const;
 };
 
 struct Calibration {

@@ -58,7 +58,12 @@ struct SensorConfig {
     int linear_limit_dn = 12000;    // absolute value; above it the response compresses softly
     int quantisation_step_dn = 4;   // 12-bit data on a 0..16380 scale
     double gain_electrons_per_dn = 2.5;  // at ISO 100; scales as 100/ISO
-    double read_noise_dn = 6.0;
+    double read_noise_dn = 6.0;  // at ISO 100
+    // The part of the read noise before the analogue gain, in electrons: in DN it grows with ISO
+    // (read_noise_dn_at), while the part after the gain (the rest of read_noise_dn) stays.
+    double read_noise_preamp_electrons = 3.0;
+    // Read noise in DN at `iso`: sqrt(read_noise_dn² + (r_pre/g)²·((iso/100)² − 1)), g at ISO 100.
+    double read_noise_dn_at(int iso) const;
     // Its shot noise only: the mean dark signal is in each frame's optical-black-clamped black level.
     double dark_current_electrons_per_s = 0.3;
     bool noise = true;  // off: the expected value, only quantised (noise-free accuracy tests)

@@ -40,10 +40,28 @@ struct ExposureThresholds {
     std::uint64_t tolerance_for(std::uint64_t frame_px) const;
 };
 
+// The daemon's default ceiling for raising ISO (config camera.max_iso unset): the camera's highest
+// listed ISO up to this.
+constexpr int kDefaultMaxIso = 3200;
+
+// The camera's listed ISO nearest `wanted` in stops (`wanted` itself when the list is empty), and the
+// highest listed ISO from `base` up to `ceiling` (`base` when none is listed between them): what
+// a frame gets when the configured ISO or ceiling is not one of the camera's.
+int nearest_listed_iso(const std::vector<int>& isos, int wanted);
+int highest_listed_iso(const std::vector<int>& isos, int base, int ceiling);
+
 struct StrategyLimits {
     ExposureThresholds thresholds;
     double max_exposure_s = 2.0;  // longer frames blur moving clouds
     int iso = 100;
+    // When a frame needs more exposure than max_exposure_s gives at `iso` (dusk, dawn), it gains ISO
+    // through the camera's listed values up to the highest listed at or below max_iso (the lowest
+    // ISO that reaches the exposure), and only then lengthens beyond max_exposure_s up to
+    // long_exposure_cap_s (the probe is flagged long_exposure: clouds blur). max_iso 0 (or at most
+    // `iso`) keeps every frame at `iso`; long_exposure_cap_s 0 (or at most max_exposure_s) never
+    // goes beyond max_exposure_s.
+    int max_iso = 0;
+    double long_exposure_cap_s = 0.0;
     double wide_f_number = 4.0;
     double narrow_f_number = 16.0;
     int max_frames = 7;  // fixed | paper | predictive; bracket1 is a reference and takes its whole range

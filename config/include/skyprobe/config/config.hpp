@@ -54,6 +54,11 @@ struct CameraConfig {
     std::string strategy = "predictive";  // fixed | paper | predictive
     double max_exposure_s = 2.0;
     int iso = 100;
+    // The highest ISO the loop raises to when max_exposure_s leaves the sky underexposed; empty: the
+    // camera's highest listed ISO up to kDefaultMaxIso.
+    std::optional<int> max_iso;
+    // Beyond max_iso the loop lengthens frames up to this (flagging the probe long_exposure).
+    double long_exposure_cap_s = 8.0;
     SimulatorConfig simulator;
     bool simulated() const { return backend == "sim"; }
 };
@@ -61,6 +66,9 @@ struct CameraConfig {
 struct ScheduleConfig {
     double interval_s = 60.0;             // one probe per interval, aligned to the wall clock
     double min_sun_elevation_deg = -6.0;  // capture only while the sun is above this
+    // A probe whose sky has a smaller share of pixels with a valid sample is not archived: the
+    // catalog records the attempt as sky_unmeasurable.
+    double min_valid_sky_fraction = 0.5;
 };
 
 struct ClockConfig {

@@ -2,6 +2,7 @@
 // Lock-free atomics: /metrics never waits for a probe.
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <cstdint>
 #include <string>
@@ -24,6 +25,11 @@ public:
     void record_archive_handoff(double seconds);
     void record_failure(FailureKind kind);
     void record_skipped_slots(std::uint64_t n) { skipped_slots_ += n; }
+    // A probe taken but not archived because its sky was not measurable (sky_unmeasurable).
+    void record_unmeasurable_probe(int frames) {
+        ++unmeasurable_probes_;
+        unmeasurable_frames_ += static_cast<std::uint64_t>(std::max(0, frames));
+    }
     void record_http(int status);
     // How late a scheduled probe started after its slot (clock seconds): the schedule's jitter.
     void record_schedule_lateness(double seconds);
@@ -33,6 +39,7 @@ public:
     std::uint64_t failures(FailureKind kind) const { return failures_[static_cast<int>(kind)]; }
     std::uint64_t failures_total() const;
     std::uint64_t skipped_slots() const { return skipped_slots_; }
+    std::uint64_t unmeasurable_probes() const { return unmeasurable_probes_; }
     std::uint64_t archive_handoffs() const { return handoffs_; }
     double archive_handoff_seconds_sum() const { return static_cast<double>(handoff_us_sum_) / 1e6; }
     struct Lateness {
@@ -69,6 +76,8 @@ private:
     std::atomic<std::uint64_t> frames_{0};
     std::atomic<std::uint64_t> failures_[static_cast<int>(FailureKind::count_)]{};
     std::atomic<std::uint64_t> skipped_slots_{0};
+    std::atomic<std::uint64_t> unmeasurable_probes_{0};
+    std::atomic<std::uint64_t> unmeasurable_frames_{0};
     // Durations as integer microseconds so they can be atomics; sums stay exact far past decades.
     std::atomic<std::uint64_t> probe_us_sum_{0};
     std::atomic<std::uint64_t> camera_us_sum_{0};

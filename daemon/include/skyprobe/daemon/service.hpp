@@ -26,6 +26,9 @@
 #include "skyprobe/daemon/scheduler.hpp"
 #include "skyprobe/daemon/systemd_notify.hpp"
 #include "skyprobe/daemon/time_zone.hpp"
+#include "skyprobe/daemon/twilight.hpp"
+#include "skyprobe/hdr/pipeline.hpp"
+#include "skyprobe/hdr/sky_measure.hpp"
 #include "skyprobe/storage/archive.hpp"
 
 namespace skyprobe::daemon {
@@ -96,6 +99,17 @@ struct CameraRecoveryStatus {
     std::uint64_t reconnect_attempts = 0;  // made by the loop between probes
 };
 
+// A probe taken but not archived: too little of its sky had a valid sample
+// (schedule.min_valid_sky_fraction). The catalog's failures table holds the attempt.
+struct UnmeasurableSky {
+    UtcTime time{};  // the probe's capture start
+    int frames = 0;
+    double sun_elevation_deg = 0.0;
+    double zenith_cd_m2 = 0.0;
+    double valid_sky_fraction = 0.0;
+    std::string message;  // "too dark to measure (sun −5.2°, sky 0.3 cd/m² at the zenith)"
+};
+
 struct ServiceStatus {
     ServiceState state = ServiceState::starting;
     std::optional<UtcTime> sleeping_until;      // set while sleeping (night / polar night)
@@ -105,7 +119,15 @@ struct ServiceStatus {
     bool camera_connected = false;
     CameraRecoveryStatus camera_recovery;
     std::optional<ProbeRow> last_probe;
+    // The latest probe not archived for its sky, while no probe has been archived since.
+    std::optional<UnmeasurableSky> sky_unmeasurable;
     std::optional<UtcTime> next_probe_at;
+    // While sleeping through a night: the rule that ended the day, and the sun elevation of the
+    // wake-up (the dawn floor learned from the archive, or min_sun_elevation_deg).
+    std::optional<StopRule> night_rule;
+    double wake_elevation_deg = 0.0;
+    // The evening's prediction of where the sky becomes unmeasurable, when there is one.
+    std::optional<double> dusk_floor_deg;
     std::int64_t probes_today = 0;  // in the site's time zone
     StorageHealth storage;
     std::uint64_t archive_bytes = 0;
@@ -171,6 +193,12 @@ private:
     void sample_camera_health();
     void set_state(ServiceState s, std::optional<UtcTime> until = {});
     void record_failure(FailureKind kind, const std::string& reason);
+    // Feeds the probe's sky level to the twilight prediction and the scheduler's floor.
+    void update_measurability(const PipelineResult& result, const DaemonConfig& config);
+    // Remembers (and logs, when it changes) which rule ended the day and when the loop wakes.
+    void note_night(const Plan& plan);
+    // Records a probe whose sky was not measurable instead of archiving it.
+    void skip_unmeasurable_probe(const Probe& probe, const SkyMeasure& measure, double min_valid_sky_fraction);
     void refresh_storage_health();
     void maybe_enforce_retention(UtcTime now);
     void notify_status() const;
@@ -203,6 +231,11 @@ private:
     std::optional<UtcTime> sleeping_until_;
     std::optional<UtcTime> next_probe_at_;
     std::optional<ProbeRow> last_probe_;
+    std::optional<UnmeasurableSky> sky_unmeasurable_;
+    TwilightPredictor twilight_;
+    std::optional<double> lowest_archived_elevation_deg_;  // this site's, the last days': the dawn floor
+    std::optional<StopRule> night_rule_;
+    double wake_elevation_deg_ = 0.0;
     std::optional<LastError> last_error_;
     StorageHealth storage_health_;
     bool storage_error_ = false;
