@@ -282,6 +282,24 @@ json recovery_json(const CameraRecoveryStatus& r) {
             {"frames_failed", h.frames_failed}};
 }
 
+// While sleeping through a night: which rule ended the day and the dawn elevation of the wake-up.
+json night_json(const ServiceStatus& s) {
+    if (!s.night_rule) return nullptr;
+    return {{"rule", to_string(*s.night_rule)}, {"wake_elevation_deg", s.wake_elevation_deg}};
+}
+
+// The latest probe not archived because too little of its sky was measured.
+json unmeasurable_json(const ServiceStatus& s) {
+    if (!s.sky_unmeasurable) return nullptr;
+    const UnmeasurableSky& u = *s.sky_unmeasurable;
+    return {{"time", iso(u.time)},
+            {"frames", u.frames},
+            {"sun_elevation_deg", u.sun_elevation_deg},
+            {"zenith_cd_m2", u.zenith_cd_m2},
+            {"valid_sky_fraction", u.valid_sky_fraction},
+            {"message", u.message}};
+}
+
 json status_json(const ServiceStatus& s, const Service& service) {
     std::string detail = to_string(s.state);
     if (s.state == ServiceState::sleeping && s.sleeping_until) detail += " until " + iso(*s.sleeping_until);
@@ -293,8 +311,7 @@ json status_json(const ServiceStatus& s, const Service& service) {
     json j{{"state", to_string(s.state)},
            {"state_detail", detail},
            {"sleeping_until", s.sleeping_until ? json(iso(*s.sleeping_until)) : json(nullptr)},
-           {"night", s.night_rule ? json{{"rule", to_string(*s.night_rule)}, {"wake_elevation_deg", s.wake_elevation_deg}}
-                                  : json(nullptr)},
+           {"night", night_json(s)},
            {"dusk_floor_deg", s.dusk_floor_deg ? json(*s.dusk_floor_deg) : json(nullptr)},
            {"degraded_reasons", s.degraded_reasons},
            {"paused", s.paused},
@@ -307,13 +324,7 @@ json status_json(const ServiceStatus& s, const Service& service) {
              {"simulated", s.camera.simulated},
              {"recovery", recovery_json(s.camera_recovery)}}},
            {"last_probe", s.last_probe ? probe_json(*s.last_probe, false) : json(nullptr)},
-           {"sky_unmeasurable", s.sky_unmeasurable ? json{{"time", iso(s.sky_unmeasurable->time)},
-                                                         {"frames", s.sky_unmeasurable->frames},
-                                                         {"sun_elevation_deg", s.sky_unmeasurable->sun_elevation_deg},
-                                                         {"zenith_cd_m2", s.sky_unmeasurable->zenith_cd_m2},
-                                                         {"valid_sky_fraction", s.sky_unmeasurable->valid_sky_fraction},
-                                                         {"message", s.sky_unmeasurable->message}}
-                                                   : json(nullptr)},
+           {"sky_unmeasurable", unmeasurable_json(s)},
            {"next_probe_at", s.next_probe_at && !s.paused ? json(iso(*s.next_probe_at)) : json(nullptr)},
            {"probes_today", s.probes_today},
            {"time_zone", service.time_zone().name()},

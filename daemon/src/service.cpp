@@ -107,8 +107,9 @@ void log_iso_choice(const CameraConfig& c, const CameraCapabilities& caps) {
     if (caps.isos.empty()) return;
     const int base = nearest_listed_iso(caps.isos, c.iso);
     if (base != c.iso) {
-        spdlog::warn("event=iso_unavailable key=camera.iso requested={} used={} note=\"the camera's nearest listed ISO\"",
-                     c.iso, base);
+        spdlog::warn(
+            "event=iso_unavailable key=camera.iso requested={} used={} note=\"the camera's nearest listed ISO\"", c.iso,
+            base);
     }
     const int ceiling = c.max_iso.value_or(kDefaultMaxIso);
     const int highest = highest_listed_iso(caps.isos, base, ceiling);
@@ -492,7 +493,7 @@ void Service::skip_unmeasurable_probe(const Probe& probe, const SkyMeasure& meas
     notify_status();
 }
 
-void Service::update_measurability(const PipelineResult& result, const DaemonConfig& config) {
+void Service::update_measurability(const PipelineResult& result, const DaemonConfig& config, bool measured) {
     const StrategyLimits limits = pipeline_options(config, std::nullopt).limits;
     std::optional<double> margin;
     try {
@@ -504,7 +505,7 @@ void Service::update_measurability(const PipelineResult& result, const DaemonCon
     const UtcTime at = result.probe.metadata.capture_start;
     const double elevation_deg = result.probe.metadata.sun.elevation_deg;
     std::lock_guard lock(mutex_);
-    if (margin) twilight_.add(elevation_deg, *margin, scheduler_.sun_setting(at));
+    twilight_.add(elevation_deg, margin, scheduler_.sun_setting(at), measured);
     const MeasurabilityFloor floor{twilight_.dusk_floor_deg(), lowest_archived_elevation_deg_};
     scheduler_.set_measurability_floor(floor);
     spdlog::debug("event=measurability sun_elevation_deg={:.2f} margin_stops={} dusk_floor_deg={} dawn_floor_deg={}",
@@ -876,9 +877,10 @@ void Service::capture_once(std::optional<UtcTime> slot) {
         // The next plan depends on the sky this probe measured, not on whether it is archived yet.
         previous_summary_ = result.summary;
     }
-    update_measurability(result, config);
     const SkyMeasure measure = measure_sky(result.probe);
-    if (measure.valid_sky_fraction < config.schedule.min_valid_sky_fraction) {
+    const bool measured = measure.valid_sky_fraction >= config.schedule.min_valid_sky_fraction;
+    update_measurability(result, config, measured);
+    if (!measured) {
         skip_unmeasurable_probe(result.probe, measure, config.schedule.min_valid_sky_fraction);
         return;
     }
@@ -908,7 +910,8 @@ void Service::on_probe_archived(const ArchiveJob& job, const StoreOutcome& outco
                 last_probe_ = outcome.row;
                 sky_unmeasurable_.reset();
                 if (same_site(outcome.row->site, config_.site.site) &&
-                    (!lowest_archived_elevation_deg_ || outcome.row->sun_elevation_deg < *lowest_archived_elevation_deg_)) {
+                    (!lowest_archived_elevation_deg_ ||
+                     outcome.row->sun_elevation_deg < *lowest_archived_elevation_deg_)) {
                     lowest_archived_elevation_deg_ = outcome.row->sun_elevation_deg;
                 }
                 consecutive_failures_ = 0;

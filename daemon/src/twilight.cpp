@@ -17,7 +17,8 @@ double longest_allowed_factor(const CameraCapabilities& caps, const StrategyLimi
     }
     double widest = 0.0;
     for (double n : caps.f_numbers) {
-        if (widest == 0.0 || std::abs(std::log2(n / limits.wide_f_number)) < std::abs(std::log2(widest / limits.wide_f_number)))
+        if (widest == 0.0 ||
+            std::abs(std::log2(n / limits.wide_f_number)) < std::abs(std::log2(widest / limits.wide_f_number)))
             widest = n;
     }
     const int base = nearest_listed_iso(caps.isos, limits.iso);
@@ -33,25 +34,41 @@ std::optional<double> measurability_margin_stops(const SkyRadianceSummary& summa
     if (!(summary.low_dn_per_exposure > 0.0) || !(summary.high_dn_per_exposure > 0.0)) return std::nullopt;
     const double factor = longest_allowed_factor(caps, limits);
     if (!(factor > 0.0)) return std::nullopt;
-    const ExposureThresholds t =
-        limits.thresholds.scaled_to(summary.white_level_dn > 0 ? summary.white_level_dn
-                                                               : limits.thresholds.reference_white_level_dn);
+    const ExposureThresholds t = limits.thresholds.scaled_to(
+        summary.white_level_dn > 0 ? summary.white_level_dn : limits.thresholds.reference_white_level_dn);
     const double median_dn_per_exposure = std::sqrt(summary.low_dn_per_exposure * summary.high_dn_per_exposure);
     return std::log2(median_dn_per_exposure * factor / t.underexposed_dn);
 }
 
-void TwilightPredictor::add(double sun_elevation_deg, double margin_stops, bool sun_setting) {
+void TwilightPredictor::add(double sun_elevation_deg, std::optional<double> margin_stops, bool sun_setting,
+                            bool measured) {
     if (!sun_setting) {
         samples_.clear();
+        unmeasured_in_a_row_ = 0;
         return;
     }
-    if (!std::isfinite(sun_elevation_deg) || !std::isfinite(margin_stops) || sun_elevation_deg > kMaxElevationDeg)
+    if (measured) {
+        unmeasured_in_a_row_ = 0;
+    } else if (std::isfinite(sun_elevation_deg)) {
+        ++unmeasured_in_a_row_;
+        last_unmeasured_deg_ = sun_elevation_deg;
+    }
+    if (!margin_stops || !std::isfinite(sun_elevation_deg) || !std::isfinite(*margin_stops) ||
+        sun_elevation_deg > kMaxElevationDeg)
         return;
-    samples_.push_back({sun_elevation_deg, margin_stops});
+    samples_.push_back({sun_elevation_deg, *margin_stops});
     while (samples_.size() > kMaxSamples) samples_.pop_front();
 }
 
 std::optional<double> TwilightPredictor::dusk_floor_deg() const {
+    std::optional<double> floor = fitted_floor_deg();
+    if (unmeasured_in_a_row_ >= kUnmeasurableInARow && (!floor || *floor < last_unmeasured_deg_)) {
+        floor = last_unmeasured_deg_;
+    }
+    return floor;
+}
+
+std::optional<double> TwilightPredictor::fitted_floor_deg() const {
     if (samples_.size() < 2) return std::nullopt;
     double se = 0.0, sm = 0.0;
     for (const auto& s : samples_) {

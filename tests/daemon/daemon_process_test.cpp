@@ -91,6 +91,8 @@ TEST(DaemonProcess, SigtermMidProbeThenRestartLeavesAConsistentArchive) {
 TEST(DaemonProcess, KillDashNineLoopNeverCorruptsTheArchive) {
     TempDir dir("kill9");
     DaemonConfig c = simulator_config(dir.path / "data", 10s, 600.0);
+    // Well after dawn: every round's few probes are of a sky bright enough to be archived.
+    c.clock.start = test_sunrise() + 60min;
     const fs::path config = write_config(dir.path, c);
     std::mt19937 rng(12345);
     std::uniform_int_distribution<int> delay_ms(100, 600);

@@ -108,9 +108,13 @@ TEST_F(ServiceHttp, CapturesOnlyAfterSunriseAndSaysItIsSimulated) {
         EXPECT_EQ(p.camera_backend, "sim");
         EXPECT_GE(p.frame_count, 1);
     }
-    // The first probe is the first slot after dawn (aligned to the minute).
+    // The first probe is the first slot after dawn (aligned to the minute) whose sky the frames could
+    // measure; every attempt before it is recorded as sky_unmeasurable.
     const auto first = std::chrono::floor<std::chrono::seconds>(all.front().capture_start);
-    EXPECT_LT(first - sunrise, 120s);
+    EXPECT_LT(first - sunrise, 40min);
+    const auto before = service_->catalog().failures(sunrise - 120s, all.front().capture_start, 1000);
+    for (const auto& f : before) EXPECT_EQ(f.reason.rfind("sky_unmeasurable:", 0), 0u) << f.reason;
+    EXPECT_FALSE(before.empty()) << "the sky at civil dawn is too dark for the frames";
 
     auto c = client();
     auto r = c.Get("/api/v1/status");

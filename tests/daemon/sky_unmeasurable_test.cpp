@@ -1,5 +1,6 @@
 // The daemon in-process on the simulator through a clock-sped dusk at ISO 100 and 2 s frames: the
-// probes it takes below about −4° measure almost none of the sky, and none of them is archived.
+// probes it takes with the sun below the horizon measure almost none of the sky, and none of them
+// is archived.
 // Each attempt is in the catalog's failures table and in /metrics, and the status says why.
 #include <httplib.h>
 
@@ -115,13 +116,13 @@ TEST(SkyUnmeasurable, AShareOfZeroArchivesEveryProbe) {
     service.stop();
 }
 
-// Through a clock-sped evening at ISO 100 and 2 s (the sky becomes unmeasurable near −4°, above
-// the −6° gate): the daemon predicts from its probes where the sky will be too dark, stops there
-// with few skipped attempts, says so, and wakes at the matching dawn elevation, the lowest at
-// which it archived a probe.
+// Through a clock-sped evening at ISO 100 and 2 s (the clear sky becomes unmeasurable a degree or
+// two above the horizon, far above the −6° gate): the daemon predicts from its probes where the sky
+// will be too dark, stops there with few skipped attempts, says so, and wakes at the matching dawn
+// elevation, the lowest at which it archived a probe.
 TEST(SkyUnmeasurable, TheEveningEndsWhereTheSkyStopsBeingMeasurableAndDawnStartsThere) {
     TempDir dir("evening");
-    const DaemonConfig config = dusk_config(dir.path / "data", 1.0);
+    const DaemonConfig config = dusk_config(dir.path / "data", 6.0);
     const auto running = started_service(config);
     Service& service = *running;
     const bool slept = wait_for(

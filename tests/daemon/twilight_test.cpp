@@ -1,6 +1,8 @@
 // The twilight prediction and the scheduler's measurability floor, as pure logic.
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "skyprobe/daemon/scheduler.hpp"
 #include "skyprobe/daemon/twilight.hpp"
 
@@ -11,35 +13,49 @@ TEST(TwilightPredictor, ALineThroughTheEveningsMarginsPredictsWhereItReachesZero
     TwilightPredictor p;
     EXPECT_FALSE(p.dusk_floor_deg().has_value());
     // 2 stops per degree, zero at −3.5°.
-    for (double e : {1.0, 0.6, 0.2, -0.2}) p.add(e, 2.0 * (e + 3.5), true);
+    for (double e : {1.0, 0.6, 0.2, -0.2}) p.add(e, 2.0 * (e + 3.5), true, true);
     ASSERT_TRUE(p.dusk_floor_deg().has_value());
     EXPECT_NEAR(*p.dusk_floor_deg(), -3.5, 1e-9);
     // Only the last kMaxSamples count; a morning probe starts afresh.
-    for (int k = 0; k < 10; ++k) p.add(-0.4 - 0.1 * k, 1.0 * (-0.4 - 0.1 * k + 4.0), true);
+    for (int k = 0; k < 10; ++k) p.add(-0.4 - 0.1 * k, 1.0 * (-0.4 - 0.1 * k + 4.0), true, true);
     EXPECT_EQ(p.samples(), TwilightPredictor::kMaxSamples);
     EXPECT_NEAR(*p.dusk_floor_deg(), -4.0, 1e-9);
-    p.add(-3.0, 2.0, false);
+    p.add(-3.0, 2.0, false, true);
     EXPECT_EQ(p.samples(), 0u);
     EXPECT_FALSE(p.dusk_floor_deg().has_value());
 }
 
 TEST(TwilightPredictor, FlatNarrowOrHighSamplesPredictNothingAndSteepOnesAreBounded) {
     TwilightPredictor flat;
-    for (double e : {2.0, 1.0, 0.0}) flat.add(e, 5.0, true);
+    for (double e : {2.0, 1.0, 0.0}) flat.add(e, 5.0, true, true);
     EXPECT_FALSE(flat.dusk_floor_deg().has_value());
     TwilightPredictor narrow;
-    narrow.add(1.0, 4.0, true);
-    narrow.add(0.9, 3.8, true);
+    narrow.add(1.0, 4.0, true, true);
+    narrow.add(0.9, 3.8, true, true);
     EXPECT_FALSE(narrow.dusk_floor_deg().has_value());
     TwilightPredictor high;
-    for (double e : {30.0, 20.0, 10.0}) high.add(e, e, true);
+    for (double e : {30.0, 20.0, 10.0}) high.add(e, e, true, true);
     EXPECT_EQ(high.samples(), 0u);
     // A cloud: 10 stops lost over half a degree. Taken at 4 stops per degree from the last sample.
     TwilightPredictor steep;
-    steep.add(3.0, 12.0, true);
-    steep.add(2.5, 2.0, true);
+    steep.add(3.0, 12.0, true, true);
+    steep.add(2.5, 2.0, true, true);
     ASSERT_TRUE(steep.dusk_floor_deg().has_value());
     EXPECT_NEAR(*steep.dusk_floor_deg(), 2.5 - 2.0 / TwilightPredictor::kMaxSlopeStopsPerDeg, 1e-9);
+}
+
+TEST(TwilightPredictor, TwoUnmeasuredProbesInARowEndTheEveningWhereTheLastWas) {
+    TwilightPredictor p;
+    for (double e : {3.0, 2.8}) p.add(e, 6.0 + e, true, true);  // too narrow a span for a line
+    p.add(2.6, std::nullopt, true, false);
+    EXPECT_FALSE(p.dusk_floor_deg().has_value() && *p.dusk_floor_deg() > 2.0) << "one may be a cloud";
+    p.add(2.4, std::nullopt, true, true);  // measured again: the count starts over
+    p.add(2.2, std::nullopt, true, false);
+    p.add(2.0, std::nullopt, true, false);
+    ASSERT_TRUE(p.dusk_floor_deg().has_value());
+    EXPECT_DOUBLE_EQ(*p.dusk_floor_deg(), 2.0);
+    p.add(-4.0, std::nullopt, false, false);  // dawn
+    EXPECT_FALSE(p.dusk_floor_deg().has_value());
 }
 
 TEST(TwilightMargin, TheLongestAllowedFrameSetsTheMargin) {

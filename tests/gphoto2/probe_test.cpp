@@ -96,12 +96,14 @@ TEST_F(ProbeThroughGphoto2, AMeterThatDoesNotMeterIsReplacedBySoftwareMetering) 
     EXPECT_EQ(frames[0].reason, "meter");
     EXPECT_GT(frames[0].underexposed_sky_fraction, 0.9) << "the fault did not reach the frame";
     EXPECT_EQ(frames[1].reason, "meter_trial");
-    // At most two trials and the metered frame before the sky's own frames: never a ×8 step from the
-    // unmetered frame.
-    int finding = 0;
-    for (const auto& f : frames) finding += f.reason == "meter" || f.reason == "meter_trial";
-    EXPECT_LE(finding, 4);
-    for (std::size_t i = 1; i < frames.size(); ++i) EXPECT_NE(frames[i].reason, "underexposed") << i;
+    // Trials (two at most) up to the software-metered frame, which becomes the paper's imageA: no ×8
+    // step from the unmetered frame.
+    std::size_t metered = 1;
+    while (metered < frames.size() && frames[metered].reason == "meter_trial") ++metered;
+    ASSERT_LT(metered, frames.size());
+    EXPECT_LE(metered, 3u);
+    EXPECT_EQ(frames[metered].reason, "meter");
+    EXPECT_LT(frames[metered].underexposed_sky_fraction, 0.5);
     const auto& flags = r.probe.metadata.flags;
     EXPECT_EQ(std::find(flags.begin(), flags.end(), "frame_limit_reached"), flags.end());
     expect_frames_from_the_camera(r);

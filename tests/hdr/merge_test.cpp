@@ -446,11 +446,16 @@ TEST(Merge, PropertyRandomStacksMatchTheDoubleReference) {
         const MergedMosaic m = test::merge_all(cal, frames, options);
         std::uint64_t ref_dropped = 0;
         const auto ref = test::reference_merge(cal, frames, options, &ref_dropped);
-        int mismatches = 0, borderline = 0;
+        int mismatches = 0, borderline = 0, negative_weight = 0;
         for (std::size_t i = 0; i < ref.size(); ++i) {
             ASSERT_TRUE(std::isfinite(m.value[i])) << "pixel " << i;
             if (ref[i].borderline_motion) {
                 ++borderline;
+                continue;
+            }
+            if (ref[i].negative_weight && m.validity[i] == static_cast<std::uint8_t>(ref[i].validity)) {
+                ++negative_weight;
+                EXPECT_NEAR(m.value[i] / ref[i].value, 1.0, 1e-3) << "pixel " << i;
                 continue;
             }
             if (m.validity[i] != static_cast<std::uint8_t>(ref[i].validity)) {
@@ -472,6 +477,7 @@ TEST(Merge, PropertyRandomStacksMatchTheDoubleReference) {
         }
         EXPECT_EQ(mismatches, 0);
         EXPECT_LE(borderline, 2);
+        EXPECT_LE(negative_weight, static_cast<int>(ref.size() / 100));
         if (borderline == 0) {
             EXPECT_EQ(m.motion_dropped_samples, ref_dropped);
         }

@@ -95,6 +95,10 @@ struct ReferencePixel {
     double value = 0.0;
     Validity validity = Validity::outside_image;
     bool borderline_motion = false;  // a motion decision within 1e-3 of its threshold
+    // A linearised weight below zero: a low-gain sample (high ISO) under the reference ISO's
+    // read-noise offset. The value then rests on a difference of sums, and float accumulation
+    // cannot match double to 1e-5 there.
+    bool negative_weight = false;
 };
 
 // Double-precision, two-pass evaluation of the estimator documented in merge.hpp, frame by frame in the
@@ -298,6 +302,7 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                                               : s.w * s.e - u;
                     num += weight * s.d / s.e;
                     den += weight;
+                    if (weight < 0.0) px.negative_weight = true;
                 }
                 px.value = num / den;
                 // A linearised weight below zero (a low-gain sample's read-noise offset taken at the

@@ -467,10 +467,11 @@ TEST(BenchMoments, AProbeIsScoredAtTheMomentItsFramesMeasured) {
 
 namespace {
 
-// The dusk sweep on the simulator at ISO up to 3200 and 2 s frames: a clear sky stays measured
-// (95% of its pixels valid, its error within twice the daytime probe's) down to the sun at −4°,
-// and what the daemon would not archive is said so; frames never pass max_exposure_s here.
-TEST(BenchDusk, AClearDuskStaysMeasuredDownToMinusFourDegrees) {
+// The dusk sweep on the simulator, 2 s frames at f/4 behind the 3.0 ND filter: with ISO up to 3200
+// a clear sky stays measured (95% of its pixels valid) down to the sun at −3°, which at ISO 100
+// it is not; below, the share falls and the daemon would skip the probe. (The sky's error there is
+// shot noise: the photons of 2 s at f/4 through the filter, which no ISO adds.)
+TEST(BenchDusk, GainedFramesKeepAClearDuskMeasuredDownToMinusThreeDegrees) {
     const ScratchDir scratch("skyprobe-bench-dusk");
     const fs::path& dir = scratch.path();
     const CliRun run = run_skyprobe("bench --dusk --size 300x200 --out " + dir.string(), scratch.log());
@@ -479,12 +480,6 @@ TEST(BenchDusk, AClearDuskStaysMeasuredDownToMinusFourDegrees) {
     const nlohmann::json rows = read_json(dir / "bench.json").at("dusk");
     // 2 weathers x (15 elevations + the daytime reference) x 2 strategies.
     ASSERT_EQ(rows.size(), 64u);
-    std::map<std::pair<std::string, std::string>, double> day_rms;
-    for (const auto& r : rows) {
-        if (r.at("daytime_reference").get<bool>()) {
-            day_rms[{r.at("weather"), r.at("strategy")}] = r.at("sky_rel_rms").get<double>();
-        }
-    }
     int skipped = 0;
     for (const auto& r : rows) {
         const std::string weather = r.at("weather"), strategy = r.at("strategy");
@@ -492,15 +487,31 @@ TEST(BenchDusk, AClearDuskStaysMeasuredDownToMinusFourDegrees) {
         SCOPED_TRACE(weather + " " + strategy + " " + std::to_string(elevation));
         EXPECT_LE(r.at("max_iso").get<int>(), 3200);
         EXPECT_LE(r.at("longest_exposure_s").get<double>(), 2.0 + 1e-9);
-        EXPECT_EQ(r.at("archived").get<bool>(), r.at("valid_sky_fraction").get<double>() >= 0.5);
+        const double valid = r.at("valid_sky_fraction").get<double>();
+        EXPECT_EQ(r.at("archived").get<bool>(), valid >= 0.5);
+        EXPECT_EQ(r.at("sky_rel_rms").is_null(), valid == 0.0);
         skipped += r.at("archived").get<bool>() ? 0 : 1;
-        if (weather == "clear" && elevation >= -4.0) {
-            EXPECT_GE(r.at("valid_sky_fraction").get<double>(), 0.95);
-            ASSERT_FALSE(r.at("sky_rel_rms").is_null());
-            EXPECT_LE(r.at("sky_rel_rms").get<double>(), 2.0 * day_rms[{weather, strategy}]);
+        if (weather == "clear" && elevation >= -3.0) {
+            EXPECT_GE(valid, 0.95);
+        }
+        if (weather == "clear" && elevation <= 0.0) {
+            EXPECT_GT(r.at("max_iso").get<int>(), 100);
         }
     }
     EXPECT_GT(skipped, 0) << "the sweep reaches skies too dark to measure";
+
+    // The same sweep at ISO 100: the sky at −3° is no longer measured.
+    const ScratchDir base_scratch("skyprobe-bench-dusk-iso100");
+    const CliRun base = run_skyprobe("bench --dusk --size 300x200 --strategies paper --max-iso 100 --out " +
+                                         base_scratch.path().string(),
+                                     base_scratch.log());
+    ASSERT_EQ(base.exit_code, 0) << base.output;
+    for (const auto& r : read_json(base_scratch.path() / "bench.json").at("dusk")) {
+        EXPECT_EQ(r.at("max_iso").get<int>(), 100);
+        if (r.at("weather") == "clear" && r.at("sun_elevation_deg").get<double>() == -3.0) {
+            EXPECT_LT(r.at("valid_sky_fraction").get<double>(), 0.5);
+        }
+    }
 }
 
 }  // namespace

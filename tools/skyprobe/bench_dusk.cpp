@@ -6,8 +6,8 @@
 #include <sstream>
 #include <stdexcept>
 
-#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include "skyprobe/hdr/pipeline.hpp"
 #include "skyprobe/hdr/sky_measure.hpp"
@@ -51,7 +51,7 @@ DuskRow dusk_probe(const SceneConfig& scene, UtcTime time, const std::string& st
     return row;
 }
 
-std::string fmt(const char* format, double v) {
+std::string printf_number(const char* format, double v) {
     char buf[64];
     std::snprintf(buf, sizeof buf, format, v);
     return buf;
@@ -84,7 +84,8 @@ std::vector<DuskRow> run_dusk(const DuskSettings& dusk, const SceneSetup& setup,
                     "event=bench_dusk weather={} strategy={} sun_elevation_deg={} frames={} max_iso={} "
                     "longest_exposure_s={} valid_sky_fraction={:.4f} sky_rel_rms={} archived={}",
                     weather_name, strategy, elevation_deg, row.frames, row.max_iso, row.longest_exposure_s,
-                    row.valid_sky_fraction, row.sky_rel_rms ? fmt("%.5f", *row.sky_rel_rms) : "n/a", row.archived);
+                    row.valid_sky_fraction, row.sky_rel_rms ? printf_number("%.5f", *row.sky_rel_rms) : "n/a",
+                    row.archived);
                 rows.push_back(std::move(row));
             }
         }
@@ -100,11 +101,12 @@ std::string markdown_table(const std::vector<DuskRow>& rows) {
     for (const auto& r : rows) {
         std::string flags;
         for (const auto& f : r.flags) flags += (flags.empty() ? "" : ",") + f;
-        out << "| " << r.weather << " | " << fmt("%+.0f", r.sun_elevation_deg) << (r.daytime_reference ? " (day)" : "")
-            << " | " << r.strategy << " | " << r.frames << " | " << r.max_iso << " | "
-            << fmt("%g", r.longest_exposure_s) << " | " << fmt("%.1f", 100.0 * r.valid_sky_fraction) << " | "
-            << (r.sky_rel_rms ? fmt("%.3f", 100.0 * *r.sky_rel_rms) : std::string("n/a")) << " | "
-            << fmt("%.3g", r.zenith_cd_m2) << " | " << (r.archived ? "archived" : "skipped") << " | "
+        out << "| " << r.weather << " | " << printf_number("%+.0f", r.sun_elevation_deg)
+            << (r.daytime_reference ? " (day)" : "") << " | " << r.strategy << " | " << r.frames << " | " << r.max_iso
+            << " | " << printf_number("%g", r.longest_exposure_s) << " | "
+            << printf_number("%.1f", 100.0 * r.valid_sky_fraction) << " | "
+            << (r.sky_rel_rms ? printf_number("%.3f", 100.0 * *r.sky_rel_rms) : std::string("n/a")) << " | "
+            << printf_number("%.3g", r.zenith_cd_m2) << " | " << (r.archived ? "archived" : "skipped") << " | "
             << (flags.empty() ? "none" : flags) << " |\n";
     }
     return out.str();

@@ -21,8 +21,8 @@ struct DuskSettings {
     double highest_deg = 6.0;
     double lowest_deg = -8.0;
     double step_deg = 1.0;
-    double daytime_reference_deg = 30.0;     // the daytime row each weather's errors are compared with
-    double min_valid_sky_fraction = 0.5;     // the daemon's default archive rule
+    double daytime_reference_deg = 30.0;  // the daytime row each weather's errors are compared with
+    double min_valid_sky_fraction = 0.5;  // the daemon's default archive rule
 };
 
 struct DuskRow {
@@ -33,10 +33,10 @@ struct DuskRow {
     int frames = 0;
     int max_iso = 0;
     double longest_exposure_s = 0.0;
-    double valid_sky_fraction = 0.0;        // the probe's own validity channel (hdr::measure_sky)
-    std::optional<double> sky_rel_rms;      // against the truth; empty without a valid sky sample
+    double valid_sky_fraction = 0.0;    // the probe's own validity channel (hdr::measure_sky)
+    std::optional<double> sky_rel_rms;  // against the truth; empty without a valid sky sample
     double zenith_cd_m2 = 0.0;
-    bool archived = false;                  // valid_sky_fraction at or above min_valid_sky_fraction
+    bool archived = false;  // valid_sky_fraction at or above min_valid_sky_fraction
     std::vector<std::string> flags;
 };
 

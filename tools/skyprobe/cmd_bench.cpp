@@ -14,11 +14,11 @@
 #include "skyprobe/bench_dusk.hpp"
 #include "skyprobe/bench_machine.hpp"
 #include "skyprobe/bench_plot.hpp"
-#include "skyprobe/gain_options.hpp"
 #include "skyprobe/bench_report.hpp"
 #include "skyprobe/bench_run.hpp"
 #include "skyprobe/bench_score.hpp"
 #include "skyprobe/commands.hpp"
+#include "skyprobe/gain_options.hpp"
 #include "skyprobe/options.hpp"
 
 namespace skyprobe::cli {

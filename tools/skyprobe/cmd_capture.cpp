@@ -22,9 +22,9 @@
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/gphoto2_camera.hpp"
 #include "skyprobe/capture/recovery.hpp"
-#include "skyprobe/gain_options.hpp"
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/commands.hpp"
+#include "skyprobe/gain_options.hpp"
 #include "skyprobe/hdr/pipeline.hpp"
 #include "skyprobe/hdr/probe.hpp"
 #include "skyprobe/options.hpp"
@@ -200,9 +200,8 @@ int cmd_capture(const Args& args) {
     // stdout carries exactly one JSON object: logs go to stderr.
     spdlog::set_default_logger(spdlog::stderr_color_mt("skyprobe-capture"));
     auto valued = scene_valued_options();
-    valued.insert(
-        {"--camera", "--strategy", "--previous", "--out", "--demosaic", "--max-exposure", "--max-iso",
-         "--long-exposure-cap", "--tolerance-pixels"});
+    valued.insert({"--camera", "--strategy", "--previous", "--out", "--demosaic", "--max-exposure", "--max-iso",
+                   "--long-exposure-cap", "--tolerance-pixels"});
     valued.insert(kGphoto2Only.begin(), kGphoto2Only.end());
     const auto parsed =
         parse_command_line(args, valued, scene_flag_options(), std::string(kUsage) + scene_options_usage());

@@ -8,7 +8,8 @@ namespace skyprobe::cli {
 void apply_gain_options(const Options& o, StrategyLimits& limits) {
     if (o.has("--max-iso")) {
         const long long iso = o.integer("--max-iso", limits.max_iso);
-        if (iso < 25 || iso > 409600) throw UsageError("--max-iso must be between 25 and 409600, not " + std::to_string(iso));
+        if (iso < 25 || iso > 409600)
+            throw UsageError("--max-iso must be between 25 and 409600, not " + std::to_string(iso));
         limits.max_iso = static_cast<int>(iso);
     }
     if (o.has("--long-exposure-cap")) {

@@ -193,8 +193,9 @@ private:
     void sample_camera_health();
     void set_state(ServiceState s, std::optional<UtcTime> until = {});
     void record_failure(FailureKind kind, const std::string& reason);
-    // Feeds the probe's sky level to the twilight prediction and the scheduler's floor.
-    void update_measurability(const PipelineResult& result, const DaemonConfig& config);
+    // Feeds the probe's sky level, and whether it was measured, to the twilight prediction and the
+    // scheduler's floor.
+    void update_measurability(const PipelineResult& result, const DaemonConfig& config, bool measured);
     // Remembers (and logs, when it changes) which rule ended the day and when the loop wakes.
     void note_night(const Plan& plan);
     // Records a probe whose sky was not measurable instead of archiving it.

@@ -33,9 +33,16 @@ public:
     // The samples must span at least this much elevation.
     static constexpr double kMinSpanDeg = 0.3;
 
-    // One probe of the evening (the sun setting); a probe at dawn starts a new evening.
-    void add(double sun_elevation_deg, double margin_stops, bool sun_setting);
-    // The elevation where the margin reaches 0; empty while the samples do not allow a prediction.
+    // This many unmeasurable probes in a row at dusk end the evening at the last one's elevation,
+    // whatever the line says (the sky only darkens from there; one could be a passing cloud).
+    static constexpr int kUnmeasurableInARow = 2;
+
+    // One probe of the evening (the sun setting), and whether its sky was measured (archived); a
+    // probe at dawn starts a new evening. A probe without a margin (no sky summary) counts only
+    // for `measured`.
+    void add(double sun_elevation_deg, std::optional<double> margin_stops, bool sun_setting, bool measured);
+    // The elevation where the margin reaches 0, or where kUnmeasurableInARow probes were not
+    // measured when that is higher; empty while neither allows a prediction.
     std::optional<double> dusk_floor_deg() const;
     std::size_t samples() const { return samples_.size(); }
 
@@ -44,7 +51,10 @@ private:
         double sun_elevation_deg;
         double margin_stops;
     };
+    std::optional<double> fitted_floor_deg() const;
     std::deque<Sample> samples_;
+    int unmeasured_in_a_row_ = 0;
+    double last_unmeasured_deg_ = 0.0;
 };
 
 }  // namespace skyprobe::daemon
