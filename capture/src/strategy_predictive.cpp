@@ -163,8 +163,9 @@ ExposurePlan plan_blocks(const SkyRadianceSummary& summary, const ExposureLadder
     plan.min_f = ladder.min_exposure_factor();
     // Gained ISO only as far as the noise target needs: the block's rounding slack at the long end
     // would otherwise climb to a higher ISO (more read noise) than the lowest that meets the target.
-    plan.max_f = std::min(ladder.max_gained_exposure_factor(),
-                          std::max(ladder.max_exposure_factor(), longest_needed_factor(summary, ladder, limits, white_level_dn)));
+    plan.max_f = std::min(
+        ladder.max_gained_exposure_factor(),
+        std::max(ladder.max_exposure_factor(), longest_needed_factor(summary, ladder, limits, white_level_dn)));
     const double brightest = std::max(summary.high_dn_per_exposure, summary.peak_dn_per_exposure);
     plan.sun_end =
         summary.peak_is_lower_bound ? plan.min_f : std::clamp(sat_dn / margin / brightest, plan.min_f, plan.max_f);

@@ -44,7 +44,7 @@ constexpr std::uint8_t kSaturatedSeen = 0x40;
 constexpr std::uint8_t kUnderexposedSeen = 0x80;
 
 struct FrameParams {
-    float factor = 0.0f;    // exposure_factor(settings)
+    float factor = 0.0f;  // exposure_factor(settings)
     // Electrons per DN of this frame's ISO over the calibration's reference ISO's: a sample's
     // accumulated d and e are scaled by it, so Σd/Σe weighs a mixed-ISO stack's samples by the
     // electrons they collected (1 for frames at the reference ISO).
@@ -80,7 +80,7 @@ struct NoiseParams {
     // reference ISO, and the read variance of this frame's ISO in the weighted units (r²·weight²).
     float est_inv_gain = 1.0f;
     float est_read_var = 0.0f;
-    float k2 = 16.0f;       // k_sigma²
+    float k2 = 16.0f;  // k_sigma²
     bool motion = true;
     bool hat = false;
 };

@@ -22,8 +22,8 @@ SkyMeasure measure_sky(const Probe& probe) {
     std::uint64_t zenith_pixels = 0;
     for (int y = 0; y < probe.height_px; ++y) {
         for (int x = 0; x < probe.width_px; ++x) {
-            const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(probe.width_px) +
-                                  static_cast<std::size_t>(x);
+            const std::size_t i =
+                static_cast<std::size_t>(y) * static_cast<std::size_t>(probe.width_px) + static_cast<std::size_t>(x);
             const auto v = static_cast<Validity>(probe.validity[i]);
             if (v == Validity::outside_image) continue;
             ++m.sky_pixels;
@@ -53,8 +53,8 @@ std::string describe_unmeasurable_sky(const SkyMeasure& measure, double sun_elev
     std::snprintf(elevation, sizeof elevation, "%s%.1f", e < 0.0 ? "\u2212" : "", std::fabs(e));
     char luminance[32];
     std::snprintf(luminance, sizeof luminance, measure.zenith_cd_m2 < 10.0 ? "%.2g" : "%.0f", measure.zenith_cd_m2);
-    return std::string(measure.too_dark() ? "too dark" : "too bright") + " to measure (sun " + elevation + "\u00b0, sky " +
-           luminance + " cd/m\u00b2 at the zenith)";
+    return std::string(measure.too_dark() ? "too dark" : "too bright") + " to measure (sun " + elevation +
+           "\u00b0, sky " + luminance + " cd/m\u00b2 at the zenith)";
 }
 
 }  // namespace skyprobe

@@ -83,9 +83,9 @@ std::vector<Taken> run(ExposureStrategy& strategy, const Scene& scene, const Cam
         // Uniform frame at the scene's low radiance, for software metering; a working Av meter's
         // frame at its target.
         const bool metered_frame = !r.shutter_s && scene.meter_works;
-        const double dn = metered_frame ? kSoftwareMeterTargetFraction * white_level_dn
-                                        : std::min(static_cast<double>(white_level_dn),
-                                                   scene.low * exposure_factor(frame.settings));
+        const double dn =
+            metered_frame ? kSoftwareMeterTargetFraction * white_level_dn
+                          : std::min(static_cast<double>(white_level_dn), scene.low * exposure_factor(frame.settings));
         frame.cfa_dn.assign(256, static_cast<std::uint16_t>(std::lround(dn)));
         taken.push_back({frame.settings, planned->reason, !r.shutter_s.has_value()});
         strategy.observe(frame, judge(scene, frame.settings, thresholds));

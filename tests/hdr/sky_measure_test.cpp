@@ -54,10 +54,12 @@ TEST(SkyMeasure, AProbeWithoutPixelsMeasuresNothing) {
 
 TEST(SkyMeasure, TheStatusLineNamesTheSunAndTheZenith) {
     const SkyMeasure dark = measure_sky(probe_with(0, 0.3f));
-    EXPECT_EQ(describe_unmeasurable_sky(dark, -5.23), "too dark to measure (sun \u22125.2\u00b0, sky 0.3 cd/m\u00b2 at the zenith)");
+    EXPECT_EQ(describe_unmeasurable_sky(dark, -5.23),
+              "too dark to measure (sun \u22125.2\u00b0, sky 0.3 cd/m\u00b2 at the zenith)");
     Probe bright = probe_with(0, 48000.0f);
     for (auto& v : bright.validity) {
-        if (v == static_cast<std::uint8_t>(Validity::underexposed_all)) v = static_cast<std::uint8_t>(Validity::saturated_all);
+        if (v == static_cast<std::uint8_t>(Validity::underexposed_all))
+            v = static_cast<std::uint8_t>(Validity::saturated_all);
     }
     EXPECT_EQ(describe_unmeasurable_sky(measure_sky(bright), 12.04),
               "too bright to measure (sun 12.0\u00b0, sky 48000 cd/m\u00b2 at the zenith)");

@@ -502,9 +502,9 @@ TEST(BenchDusk, GainedFramesKeepAClearDuskMeasuredDownToMinusThreeDegrees) {
 
     // The same sweep at ISO 100: the sky at −3° is no longer measured.
     const ScratchDir base_scratch("skyprobe-bench-dusk-iso100");
-    const CliRun base = run_skyprobe("bench --dusk --size 300x200 --strategies paper --max-iso 100 --out " +
-                                         base_scratch.path().string(),
-                                     base_scratch.log());
+    const CliRun base = run_skyprobe(
+        "bench --dusk --size 300x200 --strategies paper --max-iso 100 --out " + base_scratch.path().string(),
+        base_scratch.log());
     ASSERT_EQ(base.exit_code, 0) << base.output;
     for (const auto& r : read_json(base_scratch.path() / "bench.json").at("dusk")) {
         EXPECT_EQ(r.at("max_iso").get<int>(), 100);

@@ -113,7 +113,8 @@ FisheyeGeometry SimRigConfig::effective_fisheye() const {
 double SensorConfig::read_noise_dn_at(int iso) const {
     const double preamp_dn_at_100 = read_noise_preamp_electrons / gain_electrons_per_dn;
     const double gain_ratio = static_cast<double>(iso) / 100.0;
-    const double var_dn2 = read_noise_dn * read_noise_dn + preamp_dn_at_100 * preamp_dn_at_100 * (gain_ratio * gain_ratio - 1.0);
+    const double var_dn2 =
+        read_noise_dn * read_noise_dn + preamp_dn_at_100 * preamp_dn_at_100 * (gain_ratio * gain_ratio - 1.0);
     return std::sqrt(std::max(0.0, var_dn2));
 }
 
@@ -157,7 +158,8 @@ SimulatedCamera::SimulatedCamera(SceneConfig scene, SimRigConfig rig, Clock& clo
     c.noise.reference_iso = 100;
     for (int iso : caps_.isos) {
         const double read_dn = s.read_noise_dn_at(iso);
-        c.noise.per_iso.push_back({iso, s.gain_electrons_per_dn * 100.0 / iso, std::sqrt(read_dn * read_dn + q * q / 12.0)});
+        c.noise.per_iso.push_back(
+            {iso, s.gain_electrons_per_dn * 100.0 / iso, std::sqrt(read_dn * read_dn + q * q / 12.0)});
     }
     c.horizon_min_elevation_deg = rig_.horizon_min_elevation_deg;
     c.validate();
