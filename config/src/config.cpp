@@ -295,7 +295,11 @@ std::optional<std::filesystem::path> optional_path(ObjectReader& r, const std::s
 
 // An absent or null block leaves `out` empty (no MQTT).
 void read_mqtt(ObjectReader& root, std::optional<MqttConfig>& out) {
-    if (root.is_null("mqtt") || !root.present("mqtt")) {
+    if (root.is_null("mqtt")) {  // allowed, null
+        out.reset();
+        return;
+    }
+    if (!root.present("mqtt")) {
         root.child("mqtt");  // allowed, absent
         out.reset();
         return;
@@ -309,9 +313,9 @@ void read_mqtt(ObjectReader& root, std::optional<MqttConfig>& out) {
     r.boolean("home_assistant_discovery", m.home_assistant_discovery);
     r.optional_string("username", m.username);
     m.password_file = optional_path(r, "password_file");
-    if (r.is_null("tls") || !r.present("tls")) {
+    if (!r.present("tls")) {
         r.child("tls");  // allowed, absent: plain TCP
-    } else {
+    } else if (!r.is_null("tls")) {
         ObjectReader t = r.child("tls");
         MqttTlsConfig tls;
         t.require("ca_file");

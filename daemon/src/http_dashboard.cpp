@@ -49,15 +49,6 @@ std::vector<ProbeRow> probes_of_day(Service& svc, std::chrono::year_month_day da
     return rows;
 }
 
-ProbeRow probe_param(Service& svc, const std::string& text) {
-    const std::int64_t id = parse_id(text);
-    auto row = svc.catalog().by_id(id);
-    if (!row) throw ApiError{404, "unknown_probe", "no probe with id " + std::to_string(id)};
-    if (row->status == ProbeStatus::missing)
-        throw ApiError{410, "file_missing", "probe " + std::to_string(id) + "'s file is missing from the archive"};
-    return *row;
-}
-
 void send_jpeg(const httplib::Request& req, httplib::Response& res, const std::string& etag, std::string bytes,
                const char* cache_control) {
     res.set_header("ETag", etag);
@@ -108,7 +99,7 @@ void install_dashboard_routes(httplib::Server& s, Service& svc) {
           }));
     s.Get(R"(/api/v1/probes/([^/.]+)/view)", guard_api_errors([&svc](const httplib::Request& req, httplib::Response& res) {
               check_params(req, {});
-              const auto row = probe_param(svc, req.matches[1]);
+              const auto row = archived_row(svc, req.matches[1]);
               send_json(res, 200, svc.views().view(svc.archive(), row).json);
           }));
 }

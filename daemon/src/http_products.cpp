@@ -125,15 +125,6 @@ void append_measured(std::string& out, const MeasuredValue& m) {
     if (m.value) append_number(out, *m.value);
 }
 
-// The probe's catalog row when its file is in the archive.
-ProbeRow archived_row(Service& svc, const std::string& id_text) {
-    const std::int64_t id = parse_id(id_text);
-    auto row = svc.catalog().by_id(id);
-    if (!row) throw ApiError{404, "unknown_probe", "no probe with id " + std::to_string(id)};
-    if (row->status == ProbeStatus::missing)
-        throw ApiError{410, "file_missing", "probe " + std::to_string(id) + "'s file is missing from the archive"};
-    return *row;
-}
 
 // Probe geometries are costly at full size: the routes that read pixels share the last one built,
 // and take turns (they are CPU-bound, and the HTTP threads run below the capture loop).

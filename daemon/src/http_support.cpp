@@ -1,5 +1,6 @@
 #include "http_support.hpp"
 
+#include "skyprobe/daemon/service.hpp"
 #include "skyprobe/daemon/time_zone.hpp"
 
 #include <algorithm>
@@ -54,6 +55,15 @@ std::chrono::year_month_day parse_date_param(const std::string& text) {
     } catch (const std::invalid_argument& e) {
         throw ApiError{400, "bad_date", std::string("date: ") + e.what()};
     }
+}
+
+ProbeRow archived_row(Service& svc, const std::string& id_text) {
+    const std::int64_t id = parse_id(id_text);
+    auto row = svc.catalog().by_id(id);
+    if (!row) throw ApiError{404, "unknown_probe", "no probe with id " + std::to_string(id)};
+    if (row->status == ProbeStatus::missing)
+        throw ApiError{410, "file_missing", "probe " + std::to_string(id) + "'s file is missing from the archive"};
+    return *row;
 }
 
 }  // namespace skyprobe::daemon

@@ -36,6 +36,10 @@ inline constexpr std::size_t kMaxParamBytes = 256;
 void check_params(const httplib::Request& req, const std::set<std::string>& allowed);
 // A positive decimal probe id; 400 bad_id otherwise.
 std::int64_t parse_id(const std::string& text);
+class Service;
+// The probe's catalog row when its file is in the archive: 400 bad_id, 404 unknown_probe, 410
+// file_missing otherwise.
+ProbeRow archived_row(Service& svc, const std::string& id_text);
 // A local date YYYY-MM-DD; 400 bad_date otherwise.
 std::chrono::year_month_day parse_date_param(const std::string& text);
 

@@ -74,6 +74,14 @@ inline DaemonConfig simulator_config(const fs::path& data_dir, std::chrono::seco
     return c;
 }
 
+// A clear simulated morning, the sun three hours past civil dawn, on the 600x clock.
+inline DaemonConfig clear_morning_config(const fs::path& data_dir, const std::string& scene = "clear") {
+    DaemonConfig c = simulator_config(data_dir);
+    c.camera.simulator.scene = scene;
+    c.clock.start = test_sunrise() + std::chrono::hours(3);
+    return c;
+}
+
 inline void write_text(const fs::path& path, const std::string& text) {
     std::ofstream out(path);
     out << text;

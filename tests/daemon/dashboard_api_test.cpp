@@ -42,12 +42,8 @@ class Dashboard : public ::testing::Test {
 protected:
     static void SetUpTestSuite() {
         dir_ = new TempDir("dashboard");
-        DaemonConfig config = simulator_config(dir_->path / "data", 120s, 600.0);
-        config.camera.simulator.scene = "clear";
-        // A clear morning with the sun well up (the test site's dawn plus three hours).
-        config.clock.start = test_sunrise() + 3h;
         ServiceOptions options;
-        options.config = config;
+        options.config = clear_morning_config(dir_->path / "data");
         service_ = new Service(std::move(options));
         service_->start();
         ASSERT_TRUE(wait_for([] { return service_->catalog().totals().probes >= 3; }, 60s)) << "no probes in 60 s";
@@ -63,11 +59,7 @@ protected:
         return c;
     }
     static std::string today() {
-        const auto d = service_->time_zone().local_date(service_->catalog().latest()->capture_start);
-        char text[16];
-        std::snprintf(text, sizeof text, "%04d-%02u-%02u", static_cast<int>(d.year()), static_cast<unsigned>(d.month()),
-                      static_cast<unsigned>(d.day()));
-        return text;
+        return format_date(service_->time_zone().local_date(service_->catalog().latest()->capture_start));
     }
     static TempDir* dir_;
     static Service* service_;
@@ -185,7 +177,9 @@ TEST_F(Dashboard, ThumbnailsAreSmallCachedAndOnlyForPreviews) {
     const auto r = c.Get(base + ".jpg?size=thumb");
     ASSERT_TRUE(r);
     ASSERT_EQ(r->status, 200) << r->body;
-    EXPECT_EQ(decode_jpeg(r->body).width, kThumbnailWidthPx);
+    // kThumbnailWidthPx wide, or the preview's own width when it is narrower (never scaled up).
+    const int preview_width = decode_jpeg(c.Get(base + ".jpg")->body).width;
+    EXPECT_EQ(decode_jpeg(r->body).width, std::min(kThumbnailWidthPx, preview_width));
     EXPECT_NE(r->get_header_value("Cache-Control").find("max-age"), std::string::npos);
     const auto again = c.Get(base + ".jpg?size=thumb", {{"If-None-Match", r->get_header_value("ETag")}});
     ASSERT_TRUE(again);

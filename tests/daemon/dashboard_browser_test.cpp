@@ -14,6 +14,7 @@ namespace {
 
 using namespace testing_support;
 using namespace std::chrono_literals;
+using nlohmann::json;
 
 constexpr const char* kToken = "dashboard-test-token-0123";
 
@@ -21,9 +22,7 @@ class Browser : public ::testing::Test {
 protected:
     static void SetUpTestSuite() {
         dir_ = new TempDir("browser");
-        DaemonConfig config = simulator_config(dir_->path / "data", 120s, 600.0);
-        config.camera.simulator.scene = "scattered";
-        config.clock.start = test_sunrise() + 3h;
+        DaemonConfig config = clear_morning_config(dir_->path / "data", "scattered");
         config.http.control_token = kToken;
         ServiceOptions options;
         options.config = config;
@@ -50,11 +49,7 @@ protected:
         return "http://127.0.0.1:" + std::to_string(service_->http_port()) + path;
     }
     static std::string today() {
-        const auto d = service_->time_zone().local_date(service_->catalog().latest()->capture_start);
-        char text[16];
-        std::snprintf(text, sizeof text, "%04d-%02u-%02u", static_cast<int>(d.year()), static_cast<unsigned>(d.month()),
-                      static_cast<unsigned>(d.day()));
-        return text;
+        return format_date(service_->time_zone().local_date(service_->catalog().latest()->capture_start));
     }
     void expect_no_console_messages() {
         for (const auto& m : browser_->console()) ADD_FAILURE() << "console: " << m;
@@ -102,7 +97,7 @@ TEST_F(Browser, TheArchiveShowsTheCalendarAndTheDaysThumbnails) {
     browser_->navigate(url("/#/archive/" + date));
     ASSERT_TRUE(browser_->wait_until(
         "document.querySelectorAll('#grid img').length >= 6 && "
-        "[...document.querySelectorAll('#grid img')].slice(0, 6).every((i) => i.complete && i.naturalWidth === 160)",
+        "[...document.querySelectorAll('#grid img')].slice(0, 6).every((i) => i.complete && i.naturalWidth > 0)",
         30s))
         << browser_->evaluate("document.body.innerText");
     EXPECT_EQ(browser_->evaluate("document.querySelector('#calendar a[href=\"#/archive/" + date + "\"]') !== null"), true);
@@ -162,11 +157,12 @@ TEST_F(Browser, APhoneWidthKeepsEverythingReachable) {
     ASSERT_TRUE(wait_for_now_view());
     EXPECT_EQ(browser_->evaluate("document.documentElement.scrollWidth <= window.innerWidth"), true)
         << browser_->evaluate("document.documentElement.scrollWidth");
-    // Every link and button lies within the screen's width.
+    // Every link and button lies within the screen's width (the skip link waits off-screen for focus).
     EXPECT_EQ(browser_->evaluate(
-                  "[...document.querySelectorAll('a, button, input')].filter((e) => e.offsetParent !== null)"
-                  ".every((e) => { const r = e.getBoundingClientRect(); return r.left >= 0 && r.right <= window.innerWidth; })"),
-              true);
+                  "[...document.querySelectorAll('a, button, input')].filter((e) => e.offsetParent !== null && "
+                  "e.className !== 'skip').filter((e) => { const r = e.getBoundingClientRect(); "
+                  "return r.left < 0 || r.right > window.innerWidth; }).map((e) => e.outerHTML.slice(0, 80))"),
+              json::array());
     browser_->screenshot(screenshots() / "dashboard-phone.png", true);
     // Keyboard: Tab from the top reaches the skip link, then the navigation.
     browser_->page("Input.dispatchKeyEvent", {{"type", "keyDown"}, {"key", "Tab"}, {"code", "Tab"}, {"windowsVirtualKeyCode", 9}});

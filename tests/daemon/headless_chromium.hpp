@@ -85,10 +85,19 @@ public:
     bool wait_until(const std::string& expression, std::chrono::milliseconds timeout) {
         const auto deadline = std::chrono::steady_clock::now() + timeout;
         while (std::chrono::steady_clock::now() < deadline) {
-            if (evaluate("Boolean(" + expression + ")") == true) return true;
+            if (holds(expression)) return true;
             pump(std::chrono::milliseconds(200));
         }
-        return evaluate("Boolean(" + expression + ")") == true;
+        return holds(expression);
+    }
+    // The expression is true; false also while it throws (the page, or its element, is not there yet).
+    bool holds(const std::string& expression) {
+        try {
+            return evaluate("Boolean(" + expression + ")") == true;
+        } catch (const std::runtime_error& e) {
+            if (std::string(e.what()).find("script threw") == std::string::npos) throw;
+            return false;
+        }
     }
     void set_viewport(int width_px, int height_px, bool mobile) {
         page("Emulation.setDeviceMetricsOverride",

@@ -20,9 +20,7 @@ using nlohmann::json;
 using namespace std::chrono_literals;
 
 DaemonConfig clear_morning(const fs::path& data, int broker_port) {
-    DaemonConfig c = simulator_config(data, 120s, 600.0);
-    c.camera.simulator.scene = "clear";
-    c.clock.start = test_sunrise() + 3h;
+    DaemonConfig c = clear_morning_config(data);
     MqttConfig m;
     m.host = "127.0.0.1";
     m.port = broker_port;
@@ -69,6 +67,8 @@ TEST(Mqtt, EachProbeIsPublishedRetainedWithHomeAssistantDiscovery) {
     EXPECT_TRUE(pr["sun_visible"].get<bool>());  // a clear morning, the sun three hours up
     EXPECT_GT(pr["ghi_lx"].get<double>(), 10000.0);
     EXPECT_LT(pr["ghi_lx"].get<double>(), 150000.0);
+    EXPECT_GT(pr["dni_lx"].get<double>(), pr["dhi_lx"].get<double>());
+    EXPECT_LT(pr["cloud_fraction"].get<double>(), 0.05);
 
     const auto state = sub.wait_for("roof/sky/state", 5s);
     ASSERT_TRUE(state);
@@ -86,6 +86,9 @@ TEST(Mqtt, EachProbeIsPublishedRetainedWithHomeAssistantDiscovery) {
     EXPECT_EQ(g["unit_of_measurement"], "lx");
     EXPECT_EQ(g["device_class"], "illuminance");
     EXPECT_EQ(g["availability_topic"], "roof/sky/availability");
+    const auto clouds = sub.wait_for("homeassistant/sensor/skyprobe_roof_sky/cloud_cover/config", 5s);
+    ASSERT_TRUE(clouds);
+    EXPECT_EQ(json::parse(clouds->payload)["unit_of_measurement"], "%");
     const auto sun = sub.wait_for("homeassistant/binary_sensor/skyprobe_roof_sky/sun_visible/config", 5s);
     ASSERT_TRUE(sun);
     EXPECT_EQ(json::parse(sun->payload)["value_template"], "{{ 'ON' if value_json.sun_visible else 'OFF' }}");

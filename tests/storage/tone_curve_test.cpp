@@ -1,5 +1,7 @@
 // The preview's tone curve on its own: monotonic over a clear day's whole range, white exactly at
 // the peak, smooth at middle grey, and a bright pixel never clips into another hue.
+#include <cmath>
+
 #include <gtest/gtest.h>
 
 #include "skyprobe/storage/preview.hpp"
