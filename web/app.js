@@ -49,7 +49,7 @@ function renderNow(s) {
       (rec.next_retry_at ? `, next retry ${localTime(rec.next_retry_at)}` : '') : '; no recovery ladder');
   const rows = [
     ['State', el('span', { class: 'state-' + s.state, id: 'state' }, s.state_detail)],
-    ['Clock', s.clock.simulated ? `simulated clock (the simulator's sky), ${fmt(s.clock.offset_s / 3600, 3)} h from real time, ×${s.clock.speed}` : 'real clock'],
+    ['Clock', s.clock.simulated ? `simulated clock (the simulator's sky), ${Math.round(s.clock.offset_s / 3600)} h from real time, ×${s.clock.speed}` : 'real clock'],
     ['Camera', camText],
     ['Disk', `${bytes(s.disk.free_bytes)} free (floor ${bytes(s.disk.min_free_bytes)}), archive ${bytes(s.disk.archive_bytes)}`],
     ['Next probe', localTime(s.next_probe_at)],
@@ -80,13 +80,14 @@ async function poll() {
 function overlay(view) {
   const w = view.image.width_px, h = view.image.height_px;
   const svg = svgEl('svg', { viewBox: `0 0 ${w} ${h}`, 'aria-hidden': 'true' });
-  for (const c of view.compass) svg.append(svgEl('text', { x: c.u * w, y: c.v * h, 'text-anchor': 'middle', 'dominant-baseline': 'middle' }, c.label));
+  const size = (w / 22).toFixed(1);
+  for (const c of view.compass) svg.append(svgEl('text', { x: c.u * w, y: c.v * h, 'font-size': size, 'stroke-width': w / 200, 'text-anchor': 'middle', 'dominant-baseline': 'middle' }, c.label));
   const mark = (p, colour, shape) => {
     if (!p || p.u === null) return;
-    const x = p.u * w, y = p.v * h, r = Math.max(6, w / 60);
+    const x = p.u * w, y = p.v * h, r = w / 40;
     svg.append(shape === 'ring'
-      ? svgEl('circle', { cx: x, cy: y, r, fill: 'none', stroke: colour, 'stroke-width': 2 })
-      : svgEl('path', { d: `M${x - r} ${y}h${2 * r}M${x} ${y - r}v${2 * r}`, stroke: colour, 'stroke-width': 2 }));
+      ? svgEl('circle', { cx: x, cy: y, r, fill: 'none', stroke: colour, 'stroke-width': w / 250 })
+      : svgEl('path', { d: `M${x - r} ${y}h${2 * r}M${x} ${y - r}v${2 * r}`, stroke: colour, 'stroke-width': w / 250 }));
   };
   mark(view.sun.ephemeris, '#6cb6ff', 'ring');
   mark(view.sun.measured, '#e5a84b', 'cross');
@@ -97,7 +98,7 @@ async function showProbe(id, where) {
   const [p, view] = await Promise.all([api(`/api/v1/probes/${id}`), api(`/api/v1/probes/${id}/view`)]);
   const fig = el('figure', { class: 'preview' });
   const img = el('img', { src: p.jpeg ? p.jpeg.url : '', alt: `Probe ${p.id}, the whole sky at ${localTime(p.capture_start)}`, width: view.image.width_px, height: view.image.height_px });
-  fig.append(img, overlay(view));
+  fig.append(el('div', { class: 'frame' }, img, overlay(view)));
   const tc = view.tone_curve;
   fig.append(el('figcaption', {}, `Tone curve: ${tc.name}: middle grey ${fmt(tc.middle_grey_cd_m2)} cd/m², white ${fmt(tc.white_cd_m2)} cd/m²; ` +
     `frames ${p.frame_count}, shutters ${shutters(p)}. Ring: the sun's ephemeris position; cross: the sun as measured.`));

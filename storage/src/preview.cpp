@@ -90,9 +90,10 @@ double ToneCurve::display(double luminance_cd_m2) const {
 
 std::array<unsigned char, 3> ToneCurve::encode(const double rgb_cd_m2[3], double luminance_cd_m2) const {
     const double d = display(luminance_cd_m2);
-    // Toward white the colour blends to neutral (d^4: a clear sky keeps its blue, the sun's core
-    // turns white), so no channel of a bright pixel clips while the others go on rising.
-    const double neutral = d * d * d * d;
+    // Toward white the colour blends to neutral (d^2: a clear sky, at a fifth of white, keeps its
+    // blue; the sun's core and aureole turn white), so no channel of a bright pixel clips while
+    // the others go on rising, and a few-pixel disc's demosaic colour does not show as a ring.
+    const double neutral = d * d;
     std::array<unsigned char, 3> out{};
     for (std::size_t c = 0; c < 3; ++c) {
         const double ratio = luminance_cd_m2 > 0.0 ? rgb_cd_m2[c] / luminance_cd_m2 : 1.0;

@@ -152,7 +152,7 @@ TEST_F(Dashboard, ThePreviewShowsTheSunAsItsBrightestPixelAndTheSkyBlue) {
     const std::string id = std::to_string(latest.id);
     const json view = json::parse(c.Get("/api/v1/probes/" + id + "/view")->body);
     const Image preview = decode_jpeg(c.Get("/api/v1/probes/" + id + ".jpg")->body);
-    // The brightest preview pixel (sum of channels) is white and sits on the measured sun.
+    // The brightest preview pixel (sum of channels) sits on the measured sun.
     int best = -1, best_x = 0, best_y = 0;
     for (int y = 0; y < preview.height; ++y)
         for (int x = 0; x < preview.width; ++x) {
@@ -160,7 +160,8 @@ TEST_F(Dashboard, ThePreviewShowsTheSunAsItsBrightestPixelAndTheSkyBlue) {
             const int sum = p[0] + p[1] + p[2];
             if (sum > best) best = sum, best_x = x, best_y = y;
         }
-    EXPECT_GE(best, 3 * 250);
+    // Near white: the JPEG's 8x8 blocks soften a disc of one or two pixels.
+    EXPECT_GE(best, 3 * 215);
     const double sun_x = view["sun"]["measured"]["u"].get<double>() * preview.width;
     const double sun_y = view["sun"]["measured"]["v"].get<double>() * preview.height;
     EXPECT_LT(std::hypot(best_x + 0.5 - sun_x, best_y + 0.5 - sun_y), 2.5);

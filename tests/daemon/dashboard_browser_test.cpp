@@ -95,10 +95,13 @@ TEST_F(Browser, NowShowsTheLatestProbeTheChartAndTheStripWithNoConsoleError) {
 TEST_F(Browser, TheArchiveShowsTheCalendarAndTheDaysThumbnails) {
     const std::string date = today();
     browser_->navigate(url("/#/archive/" + date));
+    // The thumbnails load lazily: bring the grid into view first.
+    ASSERT_TRUE(browser_->wait_until("document.querySelectorAll('#grid img').length >= 6", 30s));
+    browser_->evaluate("document.getElementById('grid').scrollIntoView(); true");
     ASSERT_TRUE(browser_->wait_until(
         "document.querySelectorAll('#grid img').length >= 6 && "
         "[...document.querySelectorAll('#grid img')].slice(0, 6).every((i) => i.complete && i.naturalWidth > 0)",
-        30s))
+        60s))
         << browser_->evaluate("document.body.innerText");
     EXPECT_EQ(browser_->evaluate("document.querySelector('#calendar a[href=\"#/archive/" + date + "\"]') !== null"), true);
     browser_->screenshot(screenshots() / "dashboard-archive.png");
