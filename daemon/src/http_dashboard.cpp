@@ -65,7 +65,8 @@ void send_jpeg(const httplib::Request& req, httplib::Response& res, const std::s
 void serve_thumbnail(const httplib::Request& req, httplib::Response& res, Service& svc, const ProbeRow& row) {
     if (req.get_param_value("size") != "thumb")
         throw ApiError{400, "bad_size", "size must be 'thumb' (" + std::to_string(kThumbnailWidthPx) + " px wide)"};
-    const std::string etag = "\"thumb-" + (row.exr_sha256.empty() ? std::to_string(row.id) : row.exr_sha256.substr(0, 32)) + "\"";
+    const std::string etag =
+        "\"thumb-" + (row.exr_sha256.empty() ? std::to_string(row.id) : row.exr_sha256.substr(0, 32)) + "\"";
     // A probe's preview never changes: browsers keep its thumbnail for a day without asking.
     send_jpeg(req, res, etag, svc.views().thumbnail(svc.archive(), row), "public, max-age=86400");
 }
@@ -81,7 +82,8 @@ void install_dashboard_routes(httplib::Server& s, Service& svc) {
               if (!asset) throw ApiError{404, "not_found", "no such dashboard file"};
               serve_asset(req, res, *asset);
           }));
-    s.Get(R"(/api/v1/days/([^/]+)/sky-strip\.jpg)", guard_api_errors([&svc](const httplib::Request& req, httplib::Response& res) {
+    s.Get(R"(/api/v1/days/([^/]+)/sky-strip\.jpg)",
+          guard_api_errors([&svc](const httplib::Request& req, httplib::Response& res) {
               check_params(req, {});
               const std::string date = req.matches[1];
               const auto rows = probes_of_day(svc, parse_date_param(date));
@@ -97,7 +99,8 @@ void install_dashboard_routes(httplib::Server& s, Service& svc) {
               const auto jpeg = svc.views().sky_strip(svc.archive(), rows);
               send_jpeg(req, res, etag, std::string(jpeg.begin(), jpeg.end()), "no-cache");
           }));
-    s.Get(R"(/api/v1/probes/([^/.]+)/view)", guard_api_errors([&svc](const httplib::Request& req, httplib::Response& res) {
+    s.Get(R"(/api/v1/probes/([^/.]+)/view)",
+          guard_api_errors([&svc](const httplib::Request& req, httplib::Response& res) {
               check_params(req, {});
               const auto row = archived_row(svc, req.matches[1]);
               send_json(res, 200, svc.views().view(svc.archive(), row).json);

@@ -113,13 +113,16 @@ void MqttPublisher::run() {
     try {
         if (config_.username) {
             const std::string password = config_.password_file ? read_password(*config_.password_file) : "";
-            mosquitto_username_pw_set(mosq, config_.username->c_str(), config_.password_file ? password.c_str() : nullptr);
+            mosquitto_username_pw_set(mosq, config_.username->c_str(),
+                                      config_.password_file ? password.c_str() : nullptr);
         }
         if (config_.tls) {
             const auto& t = *config_.tls;
-            const int rc = mosquitto_tls_set(mosq, t.ca_file.c_str(), nullptr, t.cert_file ? t.cert_file->c_str() : nullptr,
-                                             t.key_file ? t.key_file->c_str() : nullptr, nullptr);
-            if (rc != MOSQ_ERR_SUCCESS) throw std::runtime_error(std::string("mqtt: TLS setup: ") + mosquitto_strerror(rc));
+            const int rc =
+                mosquitto_tls_set(mosq, t.ca_file.c_str(), nullptr, t.cert_file ? t.cert_file->c_str() : nullptr,
+                                  t.key_file ? t.key_file->c_str() : nullptr, nullptr);
+            if (rc != MOSQ_ERR_SUCCESS)
+                throw std::runtime_error(std::string("mqtt: TLS setup: ") + mosquitto_strerror(rc));
         }
     } catch (const std::exception& e) {
         spdlog::error("event=mqtt_disabled reason=\"{}\"", e.what());

@@ -15,8 +15,9 @@ std::string topic(const MqttPublisher& mqtt, const std::string& leaf) { return m
 // Home Assistant's object ids allow [a-zA-Z0-9_-]: the base topic with everything else as '_'.
 std::string node_id(const std::string& base_topic) {
     std::string id = "skyprobe_" + base_topic;
-    std::replace_if(id.begin(), id.end(), [](char c) { return !std::isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '-'; },
-                    '_');
+    std::replace_if(
+        id.begin(), id.end(),
+        [](char c) { return !std::isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '-'; }, '_');
     return id;
 }
 
@@ -29,7 +30,9 @@ void publish_json(MqttPublisher& mqtt, const std::string& t, const json& body) {
 void publish_home_assistant_discovery(MqttPublisher& mqtt) {
     if (!mqtt.config().home_assistant_discovery) return;
     const std::string node = node_id(mqtt.config().base_topic);
-    const json device{{"identifiers", {node}}, {"name", "skyprobe " + mqtt.config().base_topic}, {"manufacturer", "skyprobe"},
+    const json device{{"identifiers", {node}},
+                      {"name", "skyprobe " + mqtt.config().base_topic},
+                      {"manufacturer", "skyprobe"},
                       {"model", "all-sky HDR probe"}};
     auto config = [&](const std::string& name, const std::string& object, const std::string& state_leaf,
                       const std::string& value_template) {
@@ -46,8 +49,9 @@ void publish_home_assistant_discovery(MqttPublisher& mqtt) {
     ghi["device_class"] = "illuminance";
     ghi["state_class"] = "measurement";
     publish_json(mqtt, "homeassistant/sensor/" + node + "/ghi/config", ghi);
-    json clouds = config("Cloud cover", "cloud_cover", "products",
-                         "{{ none if value_json.cloud_fraction is none else (value_json.cloud_fraction * 100) | round(1) }}");
+    json clouds =
+        config("Cloud cover", "cloud_cover", "products",
+               "{{ none if value_json.cloud_fraction is none else (value_json.cloud_fraction * 100) | round(1) }}");
     clouds["unit_of_measurement"] = "%";
     clouds["state_class"] = "measurement";
     publish_json(mqtt, "homeassistant/sensor/" + node + "/cloud_cover/config", clouds);

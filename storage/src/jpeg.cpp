@@ -5,8 +5,8 @@
 #include <algorithm>
 #include <cmath>
 
-#include "skyprobe/storage/archive.hpp"
 #include "box_filter.hpp"
+#include "skyprobe/storage/archive.hpp"
 
 namespace skyprobe {
 
@@ -50,11 +50,15 @@ std::vector<unsigned char> thumbnail_jpeg(const std::string& jpeg, int width_px,
             for (int x = x0; x < x1; ++x)
                 for (std::size_t c = 0; c < 3; ++c)
                     sum[c] += pixels[(static_cast<std::size_t>(y) * static_cast<std::size_t>(spec.width) +
-                                      static_cast<std::size_t>(x)) * channels + c];
+                                      static_cast<std::size_t>(x)) *
+                                         channels +
+                                     c];
         const double n = static_cast<double>((y1 - y0) * (x1 - x0));
         for (std::size_t c = 0; c < 3; ++c)
             out[(static_cast<std::size_t>(oy) * static_cast<std::size_t>(box.out_width_px) +
-                 static_cast<std::size_t>(ox)) * 3 + c] = static_cast<unsigned char>(std::lround(sum[c] / n));
+                 static_cast<std::size_t>(ox)) *
+                    3 +
+                c] = static_cast<unsigned char>(std::lround(sum[c] / n));
     });
     return encode_rgb8_jpeg(out, box.out_width_px, box.out_height_px, quality);
 }

@@ -2,9 +2,9 @@
 #include <algorithm>
 #include <cmath>
 
+#include "box_filter.hpp"
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/storage/archive.hpp"
-#include "box_filter.hpp"
 
 namespace skyprobe {
 
@@ -114,8 +114,8 @@ std::vector<unsigned char> encode_preview_jpeg(const Probe& probe, int width_px,
         double sum[3] = {0, 0, 0};
         for (int y = y0; y < y1; ++y)
             for (int x = x0; x < x1; ++x) {
-                const std::size_t i =
-                    static_cast<std::size_t>(y) * static_cast<std::size_t>(probe.width_px) + static_cast<std::size_t>(x);
+                const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(probe.width_px) +
+                                      static_cast<std::size_t>(x);
                 if (!pixel_is_image(probe, i)) continue;  // black outside the image circle
                 double rgb[3];
                 pixel_rgb(probe, i, rgb);
@@ -127,7 +127,8 @@ std::vector<unsigned char> encode_preview_jpeg(const Probe& probe, int width_px,
         const auto px = curve.encode(rgb, luminance(probe.luminance_weights, rgb));
         std::copy(px.begin(), px.end(),
                   &rgb8[(static_cast<std::size_t>(oy) * static_cast<std::size_t>(box.out_width_px) +
-                         static_cast<std::size_t>(ox)) * 3]);
+                         static_cast<std::size_t>(ox)) *
+                        3]);
     });
     return encode_rgb8_jpeg(rgb8, box.out_width_px, box.out_height_px, quality);
 }
@@ -149,8 +150,8 @@ std::vector<std::array<unsigned char, 3>> meridian_column(const Probe& probe, in
         const int x = static_cast<int>(std::floor((*at)[0]));
         const int y = static_cast<int>(std::floor((*at)[1]));
         if (x < 0 || y < 0 || x >= probe.width_px || y >= probe.height_px) continue;
-        const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(probe.width_px) +
-                              static_cast<std::size_t>(x);
+        const std::size_t i =
+            static_cast<std::size_t>(y) * static_cast<std::size_t>(probe.width_px) + static_cast<std::size_t>(x);
         if (!pixel_is_image(probe, i)) continue;
         double rgb[3];
         pixel_rgb(probe, i, rgb);

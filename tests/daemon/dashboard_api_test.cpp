@@ -105,7 +105,8 @@ TEST_F(Dashboard, TheSkyStripHasOneColumnPerProbe) {
     const unsigned char* zenith = strip.at(0, kSkyStripHeightPx / 2);
     EXPECT_GT(zenith[2], zenith[0]);
     EXPECT_GT(zenith[2], 40);
-    const auto cached = c.Get("/api/v1/days/" + date + "/sky-strip.jpg", {{"If-None-Match", r->get_header_value("ETag")}});
+    const auto cached =
+        c.Get("/api/v1/days/" + date + "/sky-strip.jpg", {{"If-None-Match", r->get_header_value("ETag")}});
     ASSERT_TRUE(cached);
     EXPECT_EQ(cached->status, 304);
     const auto none = c.Get("/api/v1/days/1999-01-01/sky-strip.jpg");

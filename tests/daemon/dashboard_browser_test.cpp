@@ -86,7 +86,8 @@ TEST_F(Browser, NowShowsTheLatestProbeTheChartAndTheStripWithNoConsoleError) {
     EXPECT_NE(text.find("Sun (measured)"), std::string::npos);
     EXPECT_EQ(browser_->evaluate("document.querySelectorAll('#latest .preview svg text').length"), 4);  // N E S W
     for (const char* name : {"GHI", "DHI", "DNI", "cloud fraction", "sun elevation", "frames per probe"})
-        EXPECT_EQ(browser_->evaluate("document.querySelector('#chart-title').textContent.includes('" + std::string(name) + "')"),
+        EXPECT_EQ(browser_->evaluate("document.querySelector('#chart-title').textContent.includes('" +
+                                     std::string(name) + "')"),
                   true)
             << name;
     expect_no_console_messages();
@@ -103,7 +104,8 @@ TEST_F(Browser, TheArchiveShowsTheCalendarAndTheDaysThumbnails) {
         "[...document.querySelectorAll('#grid img')].slice(0, 6).every((i) => i.complete && i.naturalWidth > 0)",
         60s))
         << browser_->evaluate("document.body.innerText");
-    EXPECT_EQ(browser_->evaluate("document.querySelector('#calendar a[href=\"#/archive/" + date + "\"]') !== null"), true);
+    EXPECT_EQ(browser_->evaluate("document.querySelector('#calendar a[href=\"#/archive/" + date + "\"]') !== null"),
+              true);
     browser_->screenshot(screenshots() / "dashboard-archive.png");
     // One probe's page, from its thumbnail.
     browser_->evaluate("document.querySelector('#grid a').click()");
@@ -123,15 +125,18 @@ TEST_F(Browser, ControlWorksWithTheRightTokenAndIsRefusedWithAWrongOne) {
                            "'; document.getElementById('token-form').requestSubmit(); true");
     };
     auto press = [&](const std::string& action) {
-        browser_->evaluate("document.getElementById('control-result').textContent = '';"
-                           "document.querySelector('#controls [data-action=" + action + "]').click(); true");
+        browser_->evaluate(
+            "document.getElementById('control-result').textContent = '';"
+            "document.querySelector('#controls [data-action=" +
+            action + "]').click(); true");
         return browser_->wait_until("document.getElementById('control-result').textContent !== ''", 10s);
     };
     unlock("wrong-token-wrong-token");
     ASSERT_EQ(browser_->evaluate("document.getElementById('controls').hidden"), false);
     ASSERT_TRUE(press("pause"));
-    EXPECT_NE(browser_->evaluate("document.getElementById('control-result').textContent").get<std::string>().find("refused"),
-              std::string::npos);
+    EXPECT_NE(
+        browser_->evaluate("document.getElementById('control-result').textContent").get<std::string>().find("refused"),
+        std::string::npos);
     EXPECT_FALSE(service_->status().paused);
     EXPECT_EQ(browser_->evaluate("document.getElementById('controls').hidden"), true);  // a 401 forgets the token
 
@@ -142,8 +147,9 @@ TEST_F(Browser, ControlWorksWithTheRightTokenAndIsRefusedWithAWrongOne) {
     ASSERT_TRUE(press("resume"));
     EXPECT_TRUE(wait_for([] { return !service_->status().paused; }, 5s));
     ASSERT_TRUE(press("capture"));
-    EXPECT_NE(browser_->evaluate("document.getElementById('control-result').textContent").get<std::string>().find("capture"),
-              std::string::npos);
+    EXPECT_NE(
+        browser_->evaluate("document.getElementById('control-result').textContent").get<std::string>().find("capture"),
+        std::string::npos);
     // The token lives in the tab's sessionStorage only, never in the address.
     EXPECT_EQ(browser_->evaluate("sessionStorage.getItem('skyprobe.control_token')"), kToken);
     EXPECT_EQ(browser_->evaluate("location.href.includes('" + std::string(kToken) + "')"), false);
@@ -168,8 +174,10 @@ TEST_F(Browser, APhoneWidthKeepsEverythingReachable) {
               json::array());
     browser_->screenshot(screenshots() / "dashboard-phone.png", true);
     // Keyboard: Tab from the top reaches the skip link, then the navigation.
-    browser_->page("Input.dispatchKeyEvent", {{"type", "keyDown"}, {"key", "Tab"}, {"code", "Tab"}, {"windowsVirtualKeyCode", 9}});
-    browser_->page("Input.dispatchKeyEvent", {{"type", "keyUp"}, {"key", "Tab"}, {"code", "Tab"}, {"windowsVirtualKeyCode", 9}});
+    browser_->page("Input.dispatchKeyEvent",
+                   {{"type", "keyDown"}, {"key", "Tab"}, {"code", "Tab"}, {"windowsVirtualKeyCode", 9}});
+    browser_->page("Input.dispatchKeyEvent",
+                   {{"type", "keyUp"}, {"key", "Tab"}, {"code", "Tab"}, {"windowsVirtualKeyCode", 9}});
     EXPECT_EQ(browser_->evaluate("document.activeElement.className"), "skip");
     expect_no_console_messages();
 }

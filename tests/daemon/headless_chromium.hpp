@@ -46,8 +46,7 @@ public:
         out_ = to_browser[1];
         in_ = from_browser[0];
         const auto target = call("Target.createTarget", {{"url", "about:blank"}});
-        const auto attached =
-            call("Target.attachToTarget", {{"targetId", target["targetId"]}, {"flatten", true}});
+        const auto attached = call("Target.attachToTarget", {{"targetId", target["targetId"]}, {"flatten", true}});
         session_ = attached["sessionId"];
         page("Runtime.enable");
         page("Log.enable");
@@ -77,8 +76,10 @@ public:
     void navigate(const std::string& url) { page("Page.navigate", {{"url", url}}); }
     // The value of a script expression (a promise is awaited).
     nlohmann::json evaluate(const std::string& expression) {
-        const auto r = page("Runtime.evaluate", {{"expression", expression}, {"returnByValue", true}, {"awaitPromise", true}});
-        if (r.contains("exceptionDetails")) throw std::runtime_error("chromium: script threw: " + r["exceptionDetails"].dump());
+        const auto r =
+            page("Runtime.evaluate", {{"expression", expression}, {"returnByValue", true}, {"awaitPromise", true}});
+        if (r.contains("exceptionDetails"))
+            throw std::runtime_error("chromium: script threw: " + r["exceptionDetails"].dump());
         return r["result"].value("value", nlohmann::json());
     }
     // Polls `expression` until it is true or `timeout` passes; reads events meanwhile.
@@ -133,10 +134,12 @@ private:
                 if (it->value("id", -1) != id) continue;
                 nlohmann::json answer = std::move(*it);
                 pending_.erase(it);
-                if (answer.contains("error")) throw std::runtime_error("chromium: " + method + ": " + answer["error"].dump());
+                if (answer.contains("error"))
+                    throw std::runtime_error("chromium: " + method + ": " + answer["error"].dump());
                 return answer["result"];
             }
-            const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+            const auto left =
+                std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
             if (left.count() <= 0) throw std::runtime_error("chromium: no answer to " + method);
             pump(left);
         }
@@ -177,11 +180,16 @@ private:
         int bits = 0;
         for (const char ch : text) {
             int d = -1;
-            if (ch >= 'A' && ch <= 'Z') d = ch - 'A';
-            else if (ch >= 'a' && ch <= 'z') d = ch - 'a' + 26;
-            else if (ch >= '0' && ch <= '9') d = ch - '0' + 52;
-            else if (ch == '+') d = 62;
-            else if (ch == '/') d = 63;
+            if (ch >= 'A' && ch <= 'Z')
+                d = ch - 'A';
+            else if (ch >= 'a' && ch <= 'z')
+                d = ch - 'a' + 26;
+            else if (ch >= '0' && ch <= '9')
+                d = ch - '0' + 52;
+            else if (ch == '+')
+                d = 62;
+            else if (ch == '/')
+                d = 63;
             if (d < 0) continue;  // '=' padding
             value = (value << 6) | static_cast<unsigned>(d);
             bits += 6;

@@ -28,7 +28,8 @@ inline int free_loopback_port() {
     a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
     a.sin_port = 0;
     socklen_t len = sizeof a;
-    if (bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 || getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) != 0)
+    if (bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 ||
+        getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) != 0)
         throw std::runtime_error("no free port");
     close(fd);
     return ntohs(a.sin_port);
@@ -48,7 +49,8 @@ inline bool port_accepts(int port) {
 class MosquittoBroker {
 public:
     // `extra_config` lines are appended (e.g. "allow_anonymous false" and a password_file).
-    MosquittoBroker(const std::filesystem::path& dir, int port, const std::string& extra_config = "allow_anonymous true\n")
+    MosquittoBroker(const std::filesystem::path& dir, int port,
+                    const std::string& extra_config = "allow_anonymous true\n")
         : port_(port) {
         const auto conf = dir / ("mosquitto-" + std::to_string(port) + ".conf");
         std::ofstream(conf) << "listener " << port << " 127.0.0.1\npersistence false\n" << extra_config;
@@ -91,10 +93,11 @@ public:
         mosquitto_message_callback_set(mosq_, [](mosquitto*, void* self, const mosquitto_message* m) {
             auto* s = static_cast<Subscriber*>(self);
             std::lock_guard lock(s->mutex_);
-            s->messages_[m->topic] = Received{std::string(static_cast<const char*>(m->payload), static_cast<std::size_t>(m->payloadlen)),
-                                              m->retain};
+            s->messages_[m->topic] = Received{
+                std::string(static_cast<const char*>(m->payload), static_cast<std::size_t>(m->payloadlen)), m->retain};
         });
-        if (mosquitto_connect(mosq_, "127.0.0.1", port, 10) != MOSQ_ERR_SUCCESS) throw std::runtime_error("subscriber: cannot connect");
+        if (mosquitto_connect(mosq_, "127.0.0.1", port, 10) != MOSQ_ERR_SUCCESS)
+            throw std::runtime_error("subscriber: cannot connect");
         mosquitto_subscribe(mosq_, nullptr, "#", 1);
         mosquitto_loop_start(mosq_);
     }

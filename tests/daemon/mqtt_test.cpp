@@ -74,7 +74,8 @@ TEST(Mqtt, EachProbeIsPublishedRetainedWithHomeAssistantDiscovery) {
     ASSERT_TRUE(state);
     EXPECT_TRUE(state->retained);
     // The pause reaches the broker once the loop has taken it (after a probe in progress).
-    EXPECT_TRUE(wait_for([&] { return json::parse(sub.messages()["roof/sky/state"].payload)["state"] == "paused"; }, 20s));
+    EXPECT_TRUE(
+        wait_for([&] { return json::parse(sub.messages()["roof/sky/state"].payload)["state"] == "paused"; }, 20s));
     const auto online = sub.wait_for("roof/sky/availability", 5s);
     ASSERT_TRUE(online);
     EXPECT_EQ(online->payload, "online");
@@ -146,8 +147,10 @@ TEST(Mqtt, CredentialsFromThePasswordFile) {
     const std::string make = "mosquitto_passwd -b -c " + passwd.string() + " skyprobe correct-horse >/dev/null 2>&1";
     ASSERT_EQ(std::system(make.c_str()), 0);
     // Started as root, the broker reads the file as its own user "mosquitto".
-    fs::permissions(passwd, fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read | fs::perms::others_read);
-    MosquittoBroker broker(dir.path, free_loopback_port(), "allow_anonymous false\npassword_file " + passwd.string() + "\n");
+    fs::permissions(passwd,
+                    fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read | fs::perms::others_read);
+    MosquittoBroker broker(dir.path, free_loopback_port(),
+                           "allow_anonymous false\npassword_file " + passwd.string() + "\n");
     auto connect_with = [&](const std::string& password) {
         const fs::path file = dir.path / ("password-" + password);
         write_text(file, password + "\n");

@@ -30,7 +30,8 @@ TEST(ToneCurve, MiddleGreyAtTheLogAverageWithoutAKink) {
     EXPECT_NEAR(kClearDay.display(6000.0), ToneCurve::kMiddleGrey, 1e-12);
     const double h = 1e-4;
     const double below = (std::log(kClearDay.display(6000.0)) - std::log(kClearDay.display(6000.0 * (1 - h)))) / h;
-    const double above = (kClearDay.display(6000.0 * (1 + h)) - kClearDay.display(6000.0)) / (h * ToneCurve::kMiddleGrey);
+    const double above =
+        (kClearDay.display(6000.0 * (1 + h)) - kClearDay.display(6000.0)) / (h * ToneCurve::kMiddleGrey);
     EXPECT_NEAR(below, above, 1e-3);
 }
 

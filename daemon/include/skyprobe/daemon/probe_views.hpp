@@ -52,7 +52,7 @@ private:
     std::size_t max_views_;
     std::size_t max_thumbnails_;
     std::mutex mutex_;
-    std::map<std::int64_t, ProbeView> views_;      // the oldest (smallest id) evicted first
+    std::map<std::int64_t, ProbeView> views_;     // the oldest (smallest id) evicted first
     std::map<std::int64_t, std::string> thumbs_;  // likewise
 };
 
