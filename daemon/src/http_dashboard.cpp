@@ -49,15 +49,6 @@ std::vector<ProbeRow> probes_of_day(Service& svc, std::chrono::year_month_day da
     return rows;
 }
 
-ProbeRow probe_param(Service& svc, const std::string& text) {
-    const std::int64_t id = parse_id(text);
-    auto row = svc.catalog().by_id(id);
-    if (!row) throw ApiError{404, "unknown_probe", "no probe with id " + std::to_string(id)};
-    if (row->status == ProbeStatus::missing)
-        throw ApiError{410, "file_missing", "probe " + std::to_string(id) + "'s file is missing from the archive"};
-    return *row;
-}
-
 void send_jpeg(const httplib::Request& req, httplib::Response& res, const std::string& etag, std::string bytes,
                const char* cache_control) {
     res.set_header("ETag", etag);
@@ -74,7 +65,8 @@ void send_jpeg(const httplib::Request& req, httplib::Response& res, const std::s
 void serve_thumbnail(const httplib::Request& req, httplib::Response& res, Service& svc, const ProbeRow& row) {
     if (req.get_param_value("size") != "thumb")
         throw ApiError{400, "bad_size", "size must be 'thumb' (" + std::to_string(kThumbnailWidthPx) + " px wide)"};
-    const std::string etag = "\"thumb-" + (row.exr_sha256.empty() ? std::to_string(row.id) : row.exr_sha256.substr(0, 32)) + "\"";
+    const std::string etag =
+        "\"thumb-" + (row.exr_sha256.empty() ? std::to_string(row.id) : row.exr_sha256.substr(0, 32)) + "\"";
     // A probe's preview never changes: browsers keep its thumbnail for a day without asking.
     send_jpeg(req, res, etag, svc.views().thumbnail(svc.archive(), row), "public, max-age=86400");
 }
@@ -90,7 +82,8 @@ void install_dashboard_routes(httplib::Server& s, Service& svc) {
               if (!asset) throw ApiError{404, "not_found", "no such dashboard file"};
               serve_asset(req, res, *asset);
           }));
-    s.Get(R"(/api/v1/days/([^/]+)/sky-strip\.jpg)", guard_api_errors([&svc](const httplib::Request& req, httplib::Response& res) {
+    s.Get(R"(/api/v1/days/([^/]+)/sky-strip\.jpg)",
+          guard_api_errors([&svc](const httplib::Request& req, httplib::Response& res) {
               check_params(req, {});
               const std::string date = req.matches[1];
               const auto rows = probes_of_day(svc, parse_date_param(date));
@@ -106,9 +99,10 @@ void install_dashboard_routes(httplib::Server& s, Service& svc) {
               const auto jpeg = svc.views().sky_strip(svc.archive(), rows);
               send_jpeg(req, res, etag, std::string(jpeg.begin(), jpeg.end()), "no-cache");
           }));
-    s.Get(R"(/api/v1/probes/([^/.]+)/view)", guard_api_errors([&svc](const httplib::Request& req, httplib::Response& res) {
+    s.Get(R"(/api/v1/probes/([^/.]+)/view)",
+          guard_api_errors([&svc](const httplib::Request& req, httplib::Response& res) {
               check_params(req, {});
-              const auto row = probe_param(svc, req.matches[1]);
+              const auto row = archived_row(svc, req.matches[1]);
               send_json(res, 200, svc.views().view(svc.archive(), row).json);
           }));
 }

@@ -2,9 +2,9 @@
 #include <algorithm>
 #include <cmath>
 
+#include "box_filter.hpp"
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/storage/archive.hpp"
-#include "box_filter.hpp"
 
 namespace skyprobe {
 
@@ -90,9 +90,10 @@ double ToneCurve::display(double luminance_cd_m2) const {
 
 std::array<unsigned char, 3> ToneCurve::encode(const double rgb_cd_m2[3], double luminance_cd_m2) const {
     const double d = display(luminance_cd_m2);
-    // Toward white the colour blends to neutral (d^4: a clear sky keeps its blue, the sun's core
-    // turns white), so no channel of a bright pixel clips while the others go on rising.
-    const double neutral = d * d * d * d;
+    // Toward white the colour blends to neutral (d^2: a clear sky, at a fifth of white, keeps its
+    // blue; the sun's core and aureole turn white), so no channel of a bright pixel clips while
+    // the others go on rising, and a few-pixel disc's demosaic colour does not show as a ring.
+    const double neutral = d * d;
     std::array<unsigned char, 3> out{};
     for (std::size_t c = 0; c < 3; ++c) {
         const double ratio = luminance_cd_m2 > 0.0 ? rgb_cd_m2[c] / luminance_cd_m2 : 1.0;
@@ -113,8 +114,8 @@ std::vector<unsigned char> encode_preview_jpeg(const Probe& probe, int width_px,
         double sum[3] = {0, 0, 0};
         for (int y = y0; y < y1; ++y)
             for (int x = x0; x < x1; ++x) {
-                const std::size_t i =
-                    static_cast<std::size_t>(y) * static_cast<std::size_t>(probe.width_px) + static_cast<std::size_t>(x);
+                const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(probe.width_px) +
+                                      static_cast<std::size_t>(x);
                 if (!pixel_is_image(probe, i)) continue;  // black outside the image circle
                 double rgb[3];
                 pixel_rgb(probe, i, rgb);
@@ -126,7 +127,8 @@ std::vector<unsigned char> encode_preview_jpeg(const Probe& probe, int width_px,
         const auto px = curve.encode(rgb, luminance(probe.luminance_weights, rgb));
         std::copy(px.begin(), px.end(),
                   &rgb8[(static_cast<std::size_t>(oy) * static_cast<std::size_t>(box.out_width_px) +
-                         static_cast<std::size_t>(ox)) * 3]);
+                         static_cast<std::size_t>(ox)) *
+                        3]);
     });
     return encode_rgb8_jpeg(rgb8, box.out_width_px, box.out_height_px, quality);
 }
@@ -148,8 +150,8 @@ std::vector<std::array<unsigned char, 3>> meridian_column(const Probe& probe, in
         const int x = static_cast<int>(std::floor((*at)[0]));
         const int y = static_cast<int>(std::floor((*at)[1]));
         if (x < 0 || y < 0 || x >= probe.width_px || y >= probe.height_px) continue;
-        const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(probe.width_px) +
-                              static_cast<std::size_t>(x);
+        const std::size_t i =
+            static_cast<std::size_t>(y) * static_cast<std::size_t>(probe.width_px) + static_cast<std::size_t>(x);
         if (!pixel_is_image(probe, i)) continue;
         double rgb[3];
         pixel_rgb(probe, i, rgb);

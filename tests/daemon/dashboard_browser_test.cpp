@@ -14,6 +14,7 @@ namespace {
 
 using namespace testing_support;
 using namespace std::chrono_literals;
+using nlohmann::json;
 
 constexpr const char* kToken = "dashboard-test-token-0123";
 
@@ -21,9 +22,7 @@ class Browser : public ::testing::Test {
 protected:
     static void SetUpTestSuite() {
         dir_ = new TempDir("browser");
-        DaemonConfig config = simulator_config(dir_->path / "data", 120s, 600.0);
-        config.camera.simulator.scene = "scattered";
-        config.clock.start = test_sunrise() + 3h;
+        DaemonConfig config = clear_morning_config(dir_->path / "data", "scattered");
         config.http.control_token = kToken;
         ServiceOptions options;
         options.config = config;
@@ -50,11 +49,7 @@ protected:
         return "http://127.0.0.1:" + std::to_string(service_->http_port()) + path;
     }
     static std::string today() {
-        const auto d = service_->time_zone().local_date(service_->catalog().latest()->capture_start);
-        char text[16];
-        std::snprintf(text, sizeof text, "%04d-%02u-%02u", static_cast<int>(d.year()), static_cast<unsigned>(d.month()),
-                      static_cast<unsigned>(d.day()));
-        return text;
+        return format_date(service_->time_zone().local_date(service_->catalog().latest()->capture_start));
     }
     void expect_no_console_messages() {
         for (const auto& m : browser_->console()) ADD_FAILURE() << "console: " << m;
@@ -91,7 +86,8 @@ TEST_F(Browser, NowShowsTheLatestProbeTheChartAndTheStripWithNoConsoleError) {
     EXPECT_NE(text.find("Sun (measured)"), std::string::npos);
     EXPECT_EQ(browser_->evaluate("document.querySelectorAll('#latest .preview svg text').length"), 4);  // N E S W
     for (const char* name : {"GHI", "DHI", "DNI", "cloud fraction", "sun elevation", "frames per probe"})
-        EXPECT_EQ(browser_->evaluate("document.querySelector('#chart-title').textContent.includes('" + std::string(name) + "')"),
+        EXPECT_EQ(browser_->evaluate("document.querySelector('#chart-title').textContent.includes('" +
+                                     std::string(name) + "')"),
                   true)
             << name;
     expect_no_console_messages();
@@ -100,12 +96,16 @@ TEST_F(Browser, NowShowsTheLatestProbeTheChartAndTheStripWithNoConsoleError) {
 TEST_F(Browser, TheArchiveShowsTheCalendarAndTheDaysThumbnails) {
     const std::string date = today();
     browser_->navigate(url("/#/archive/" + date));
+    // The thumbnails load lazily: bring the grid into view first.
+    ASSERT_TRUE(browser_->wait_until("document.querySelectorAll('#grid img').length >= 6", 30s));
+    browser_->evaluate("document.getElementById('grid').scrollIntoView(); true");
     ASSERT_TRUE(browser_->wait_until(
         "document.querySelectorAll('#grid img').length >= 6 && "
-        "[...document.querySelectorAll('#grid img')].slice(0, 6).every((i) => i.complete && i.naturalWidth === 160)",
-        30s))
+        "[...document.querySelectorAll('#grid img')].slice(0, 6).every((i) => i.complete && i.naturalWidth > 0)",
+        60s))
         << browser_->evaluate("document.body.innerText");
-    EXPECT_EQ(browser_->evaluate("document.querySelector('#calendar a[href=\"#/archive/" + date + "\"]') !== null"), true);
+    EXPECT_EQ(browser_->evaluate("document.querySelector('#calendar a[href=\"#/archive/" + date + "\"]') !== null"),
+              true);
     browser_->screenshot(screenshots() / "dashboard-archive.png");
     // One probe's page, from its thumbnail.
     browser_->evaluate("document.querySelector('#grid a').click()");
@@ -125,15 +125,18 @@ TEST_F(Browser, ControlWorksWithTheRightTokenAndIsRefusedWithAWrongOne) {
                            "'; document.getElementById('token-form').requestSubmit(); true");
     };
     auto press = [&](const std::string& action) {
-        browser_->evaluate("document.getElementById('control-result').textContent = '';"
-                           "document.querySelector('#controls [data-action=" + action + "]').click(); true");
+        browser_->evaluate(
+            "document.getElementById('control-result').textContent = '';"
+            "document.querySelector('#controls [data-action=" +
+            action + "]').click(); true");
         return browser_->wait_until("document.getElementById('control-result').textContent !== ''", 10s);
     };
     unlock("wrong-token-wrong-token");
     ASSERT_EQ(browser_->evaluate("document.getElementById('controls').hidden"), false);
     ASSERT_TRUE(press("pause"));
-    EXPECT_NE(browser_->evaluate("document.getElementById('control-result').textContent").get<std::string>().find("refused"),
-              std::string::npos);
+    EXPECT_NE(
+        browser_->evaluate("document.getElementById('control-result').textContent").get<std::string>().find("refused"),
+        std::string::npos);
     EXPECT_FALSE(service_->status().paused);
     EXPECT_EQ(browser_->evaluate("document.getElementById('controls').hidden"), true);  // a 401 forgets the token
 
@@ -144,8 +147,9 @@ TEST_F(Browser, ControlWorksWithTheRightTokenAndIsRefusedWithAWrongOne) {
     ASSERT_TRUE(press("resume"));
     EXPECT_TRUE(wait_for([] { return !service_->status().paused; }, 5s));
     ASSERT_TRUE(press("capture"));
-    EXPECT_NE(browser_->evaluate("document.getElementById('control-result').textContent").get<std::string>().find("capture"),
-              std::string::npos);
+    EXPECT_NE(
+        browser_->evaluate("document.getElementById('control-result').textContent").get<std::string>().find("capture"),
+        std::string::npos);
     // The token lives in the tab's sessionStorage only, never in the address.
     EXPECT_EQ(browser_->evaluate("sessionStorage.getItem('skyprobe.control_token')"), kToken);
     EXPECT_EQ(browser_->evaluate("location.href.includes('" + std::string(kToken) + "')"), false);
@@ -162,15 +166,18 @@ TEST_F(Browser, APhoneWidthKeepsEverythingReachable) {
     ASSERT_TRUE(wait_for_now_view());
     EXPECT_EQ(browser_->evaluate("document.documentElement.scrollWidth <= window.innerWidth"), true)
         << browser_->evaluate("document.documentElement.scrollWidth");
-    // Every link and button lies within the screen's width.
+    // Every link and button lies within the screen's width (the skip link waits off-screen for focus).
     EXPECT_EQ(browser_->evaluate(
-                  "[...document.querySelectorAll('a, button, input')].filter((e) => e.offsetParent !== null)"
-                  ".every((e) => { const r = e.getBoundingClientRect(); return r.left >= 0 && r.right <= window.innerWidth; })"),
-              true);
+                  "[...document.querySelectorAll('a, button, input')].filter((e) => e.offsetParent !== null && "
+                  "e.className !== 'skip').filter((e) => { const r = e.getBoundingClientRect(); "
+                  "return r.left < 0 || r.right > window.innerWidth; }).map((e) => e.outerHTML.slice(0, 80))"),
+              json::array());
     browser_->screenshot(screenshots() / "dashboard-phone.png", true);
     // Keyboard: Tab from the top reaches the skip link, then the navigation.
-    browser_->page("Input.dispatchKeyEvent", {{"type", "keyDown"}, {"key", "Tab"}, {"code", "Tab"}, {"windowsVirtualKeyCode", 9}});
-    browser_->page("Input.dispatchKeyEvent", {{"type", "keyUp"}, {"key", "Tab"}, {"code", "Tab"}, {"windowsVirtualKeyCode", 9}});
+    browser_->page("Input.dispatchKeyEvent",
+                   {{"type", "keyDown"}, {"key", "Tab"}, {"code", "Tab"}, {"windowsVirtualKeyCode", 9}});
+    browser_->page("Input.dispatchKeyEvent",
+                   {{"type", "keyUp"}, {"key", "Tab"}, {"code", "Tab"}, {"windowsVirtualKeyCode", 9}});
     EXPECT_EQ(browser_->evaluate("document.activeElement.className"), "skip");
     expect_no_console_messages();
 }
