@@ -117,7 +117,9 @@ void fill_sun(SkyProducts& p, const SunMeasurement& m, const MeasuredValue& ghi,
     if (clear_lx > 0.0) {
         const double share = excess_lx / clear_lx;
         s.direct_share = MeasuredValue::of(share, m.excess_lx.lower_bound);
-        s.visible = MeasuredFlag::of(share >= kSunVisibleShare, m.excess_lx.lower_bound && share < kSunVisibleShare);
+        // A disc saturated even in the shortest frame is far brighter than any sky, so it shows,
+        // whatever share its lower-bound energy reaches.
+        s.visible = MeasuredFlag::of(share >= kSunVisibleShare || m.excess_lx.lower_bound);
     } else {
         s.direct_share = MeasuredValue::not_available("the clear-sky sun has no direct light at this elevation");
         s.visible = MeasuredFlag::of(excess_lx > 0.0);

@@ -55,7 +55,7 @@ struct SunProducts {
     MeasuredRgb rgb;  // ∫ RGB dΩ of the same pixels (linear Rec.709, luminance in lux)
     // Angle between the measured light and the ephemeris: a calibration health figure.
     MeasuredValue ephemeris_offset_deg;
-    MeasuredFlag visible;       // the disc shows: direct_share at least kSunVisibleShare
+    MeasuredFlag visible;       // the disc shows: direct_share at least kSunVisibleShare, or saturated
     MeasuredValue direct_share;  // measured DNI over the clear-sky model's DNI at this air mass
     // The ephemeris at the probe's sun reference time (always known, also below the horizon).
     double ephemeris_azimuth_deg = 0.0;
