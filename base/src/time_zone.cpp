@@ -191,6 +191,11 @@ TimeZone TimeZone::load(const std::string& iana_name, const std::filesystem::pat
     if (iana_name == "UTC" || iana_name == "Etc/UTC") return utc();
     if (!valid_zone_name(iana_name)) throw std::invalid_argument("time zone '" + iana_name + "' is not an IANA name");
     const auto path = zoneinfo_dir / iana_name;
+    // A region's directory ("Europe") opens as a stream but cannot be read: no zone of that name.
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(path, ec)) {
+        throw std::invalid_argument("time zone '" + iana_name + "' is unknown (no file " + path.string() + ")");
+    }
     std::ifstream in(path, std::ios::binary);
     if (!in) throw std::invalid_argument("time zone '" + iana_name + "' is unknown (no " + path.string() + ")");
     const std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());

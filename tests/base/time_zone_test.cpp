@@ -85,7 +85,7 @@ TEST(TimeZone, PosixRulesNorthAndSouth) {
 }
 
 TEST(TimeZone, RejectsUnknownZonesAndPathTricks) {
-    for (const char* name : {"Mars/Olympus_Mons", "../../etc/passwd", "/etc/passwd", "Europe/../../etc/passwd", ""}) {
+    for (const char* name : {"Mars/Olympus_Mons", "../../etc/passwd", "/etc/passwd", "Europe/../../etc/passwd", "", "Europe"}) {
         try {
             TimeZone::load(name);
             FAIL() << name;
