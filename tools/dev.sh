@@ -14,7 +14,7 @@ packages=(
   libgphoto2-dev libusb-1.0-0-dev libopenimageio-dev libopenexr-dev libraw-dev libtiff-dev
   libspdlog-dev nlohmann-json3-dev libcpp-httplib-dev libsqlite3-dev liberfa-dev libsystemd-dev
   libssl-dev zlib1g-dev libgtest-dev libgmock-dev libbenchmark-dev libmosquitto-dev
-  gphoto2 dcraw systemd openimageio-tools sqlite3 python3 mosquitto chromium
+  gphoto2 dcraw systemd openimageio-tools sqlite3 python3 mosquitto chromium ccache
 )
 
 as_root() {
@@ -35,7 +35,14 @@ install_packages() {
 
 configure() {  # configure DIR [cmake options...]
   local dir=$1; shift
-  cmake -S . -B "$dir" -G Ninja "$@" >/dev/null
+  # Compiles go through ccache, its paths taken relative to the tree's root, so a rebuild in any
+  # clone (CI's fresh one included) reuses what an earlier build of the same sources compiled.
+  local launcher=()
+  if command -v ccache >/dev/null; then
+    export CCACHE_BASEDIR="$here" CCACHE_NOHASHDIR=true
+    launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_C_COMPILER_LAUNCHER=ccache)
+  fi
+  cmake -S . -B "$dir" -G Ninja "${launcher[@]}" "$@" >/dev/null
 }
 
 case "${1:-}" in
