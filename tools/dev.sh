@@ -66,8 +66,8 @@ case "${1:-}" in
     # The unit-test areas (including the numerical stress tests) under ASan + UBSan.
     install_packages
     configure build-asan -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g" -DSKYPROBE_SANITIZE=ON \
-      -DSKYPROBE_BUILD_BENCH=OFF -DSKYPROBE_TEST_AREAS="base;config;capture;hdr;storage"
-    cmake --build build-asan -j "$(nproc)" --target test_base test_config test_capture test_hdr test_storage
+      -DSKYPROBE_BUILD_BENCH=OFF -DSKYPROBE_TEST_AREAS="base;config;capture;hdr;products;storage"
+    cmake --build build-asan -j "$(nproc)" --target test_base test_config test_capture test_hdr test_products test_storage
     ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
       ctest --test-dir build-asan --output-on-failure -j "$(nproc)" --timeout 900
     ;;
