@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "daemon/daemon_test_support.hpp"
+#include "daemon/started_service.hpp"
 #include "daemon/mosquitto_broker.hpp"
 #include "skyprobe/daemon/mqtt_publisher.hpp"
 #include "skyprobe/daemon/service.hpp"
@@ -35,18 +36,10 @@ std::string prometheus(Service& s) {
     return r ? r->body : "";
 }
 
-std::unique_ptr<Service> start_service(const DaemonConfig& c) {
-    ServiceOptions o;
-    o.config = c;
-    auto s = std::make_unique<Service>(std::move(o));
-    s->start();
-    return s;
-}
-
 TEST(Mqtt, EachProbeIsPublishedRetainedWithHomeAssistantDiscovery) {
     TempDir dir("mqtt");
     MosquittoBroker broker(dir.path, free_loopback_port());
-    auto service = start_service(clear_morning(dir.path / "data", broker.port()));
+    auto service = started_service(clear_morning(dir.path / "data", broker.port()));
     ASSERT_TRUE(wait_for([&] { return service->catalog().totals().probes >= 2; }, 60s));
     service->pause();
     ASSERT_TRUE(wait_for([&] { return service->mqtt_stats()->queued == 0 && service->mqtt_stats()->connected; }, 10s));
@@ -109,7 +102,7 @@ TEST(Mqtt, EachProbeIsPublishedRetainedWithHomeAssistantDiscovery) {
 TEST(Mqtt, ABrokerThatIsDownNeverStallsCaptureAndGetsTheProbesOnceUp) {
     TempDir dir("mqtt-down");
     const int port = free_loopback_port();
-    auto service = start_service(clear_morning(dir.path / "data", port));
+    auto service = started_service(clear_morning(dir.path / "data", port));
     ASSERT_TRUE(wait_for([&] { return service->catalog().totals().probes >= 4; }, 60s)) << "capture stalled";
     const MqttStats down = *service->mqtt_stats();
     EXPECT_FALSE(down.connected);

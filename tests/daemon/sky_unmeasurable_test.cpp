@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "daemon/daemon_test_support.hpp"
+#include "daemon/started_service.hpp"
 #include "skyprobe/daemon/service.hpp"
 #include "skyprobe/hdr/probe.hpp"
 #include "skyprobe/hdr/sky_measure.hpp"
@@ -44,14 +45,6 @@ DaemonConfig dusk_config(const fs::path& data_dir, double start_elevation_deg) {
     config.camera.long_exposure_cap_s = 2.0;
     config.clock.start = test_dusk(start_elevation_deg);
     return config;
-}
-
-std::unique_ptr<Service> started_service(const DaemonConfig& config) {
-    ServiceOptions options;
-    options.config = config;
-    auto service = std::make_unique<Service>(std::move(options));
-    service->start();
-    return service;
 }
 
 TEST(SkyUnmeasurable, ADuskTooDarkForTheFramesIsRecordedAndNeverArchived) {
