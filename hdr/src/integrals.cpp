@@ -113,9 +113,9 @@ double luminance_of(const float* rgb, const Rgb& lw) {
 
 }  // namespace
 
-std::optional<std::array<double, 3>> probe_pixel_direction(const Probe& probe, int i, int j) {
-    const double dx = i + 0.5 - probe.fisheye.center_x_px;
-    const double dy = j + 0.5 - probe.fisheye.center_y_px;
+std::optional<std::array<double, 3>> probe_point_direction(const Probe& probe, double x_px, double y_px) {
+    const double dx = x_px - probe.fisheye.center_x_px;
+    const double dy = y_px - probe.fisheye.center_y_px;
     const double r = std::hypot(dx, dy);
     if (!(r <= probe.fisheye.radius_px)) {
         return std::nullopt;
@@ -133,6 +133,10 @@ std::optional<std::array<double, 3>> probe_pixel_direction(const Probe& probe, i
     const double cos_az = cos_a * std::cos(n) - sin_a * std::sin(n);
     const double st = std::sin(theta);
     return std::array<double, 3>{st * sin_az, st * cos_az, std::cos(theta)};
+}
+
+std::optional<std::array<double, 3>> probe_pixel_direction(const Probe& probe, int i, int j) {
+    return probe_point_direction(probe, i + 0.5, j + 0.5);
 }
 
 double probe_pixel_solid_angle_sr(const Probe& probe, const Calibration& calibration, double rho) {

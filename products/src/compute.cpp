@@ -11,6 +11,8 @@
 #include <vector>
 
 #include "clear_sky_sun.hpp"
+#include "cloud_reference.hpp"
+#include "sky_pass.hpp"
 #include "sun_measure.hpp"
 #include "skyprobe/hdr/integrals.hpp"
 
@@ -29,20 +31,11 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr double kDifferenceMinElevationDeg = 2.0;
 // A probe merged without a site has no ephemeris: no sun to look for, no clear sky to compare with.
 constexpr const char* kSiteUnknown = "site unknown: the sun's position was not computed";
-// Clouds need daylight colour: civil twilight's end.
-constexpr double kCloudMinSunElevationDeg = -6.0;
 
 using Integral = products_detail::FlaggedSum;
 MeasuredValue measured(const Integral& i) { return MeasuredValue::of(i.sum.value(), i.lower_bound); }
 
-struct Pass {
-    Integral ghi;
-    std::array<Integral, 4> facade;  // N, E, S, W
-    std::vector<NearSun> near_sun;
-    std::size_t saturated_pixels = 0;
-};
-
-// Calls fn(k, luminance, luminance × solid angle, direction, saturated) for every sky pixel with a sample.
+// Calls fn(luminance × solid angle, direction, saturated) for every sky pixel with a sample.
 template <class Fn>
 void for_each_sky_pixel(const Probe& probe, const ProbeGeometry& g, Fn&& fn) {
     const Rgb& w = probe.luminance_weights;
@@ -50,25 +43,8 @@ void for_each_sky_pixel(const Probe& probe, const ProbeGeometry& g, Fn&& fn) {
         const std::size_t o = g.pixel_index(k);
         const auto v = static_cast<Validity>(probe.validity[o]);
         if (v == Validity::outside_image) continue;
-        const double l = luminance(&probe.rgb_cd_m2[3 * o], w);
-        fn(k, l, l * g.solid_angle_sr(k), g.direction(k), v == Validity::saturated_all);
+        fn(luminance(&probe.rgb_cd_m2[3 * o], w) * g.solid_angle_sr(k), g.direction(k), v == Validity::saturated_all);
     }
-}
-
-Pass main_pass(const Probe& probe, const ProbeGeometry& g, const std::array<double, 3>& ephemeris, bool sun_up) {
-    Pass pass;
-    const double cos_search = std::cos(products_detail::kSunSearchDeg * kDeg);
-    for_each_sky_pixel(probe, g, [&](std::size_t k, double l, double e, const float* d, bool saturated) {
-        pass.ghi.add(e * d[2], saturated);
-        if (saturated) ++pass.saturated_pixels;
-        const double north = d[1], east = d[0];
-        pass.facade[0].add(e * std::max(0.0, north), saturated && north > 0.0);
-        pass.facade[1].add(e * std::max(0.0, east), saturated && east > 0.0);
-        pass.facade[2].add(e * std::max(0.0, -north), saturated && north < 0.0);
-        pass.facade[3].add(e * std::max(0.0, -east), saturated && east < 0.0);
-        if (sun_up && dot(d, ephemeris) >= cos_search) pass.near_sun.push_back({k, l});
-    });
-    return pass;
 }
 
 void fill_sun_down(SkyProducts& p, const MeasuredValue& ghi, const std::string& reason) {
@@ -154,9 +130,22 @@ ProductsWithMask compute_products_with_mask(const Probe& probe, const ProbeGeome
     const bool site_known = std::find(flags.begin(), flags.end(), "site_unknown") == flags.end();
     const bool sun_up = site_known && ephemeris.apparent_elevation_deg > -0.265;
     const auto ephemeris_dir = to_unit_vector({ephemeris.azimuth_deg, ephemeris.apparent_elevation_deg});
-    const Pass pass = main_pass(probe, geometry, ephemeris_dir, sun_up);
-
     ProductsWithMask out;
+    products_detail::SkyPassRequest request;
+    request.sun_dir = ephemeris_dir;
+    request.collect_near_sun = sun_up;
+    std::optional<products_detail::CloudReference> clouds;
+    std::string clouds_why_not = kSiteUnknown;
+    if (site_known) clouds = products_detail::CloudReference::prepare(probe, geometry, ephemeris, clouds_why_not);
+    if (clouds) {
+        out.cloud_mask.width_px = probe.width_px;
+        out.cloud_mask.height_px = probe.height_px;
+        out.cloud_mask.classes.assign(probe.validity.size(), static_cast<std::uint8_t>(CloudClass::not_sky));
+        request.clouds = &*clouds;
+        request.mask = &out.cloud_mask;
+    }
+    const products_detail::SkyPass pass = products_detail::run_sky_pass(probe, geometry, request);
+
     SkyProducts& p = out.products;
     p.sun.ephemeris_azimuth_deg = ephemeris.azimuth_deg;
     p.sun.ephemeris_elevation_deg = ephemeris.apparent_elevation_deg;
@@ -169,15 +158,7 @@ ProductsWithMask compute_products_with_mask(const Probe& probe, const ProbeGeome
     } else {
         fill_sun_down(p, p.illuminance.ghi_lx, site_known ? "sun below the horizon" : kSiteUnknown);
     }
-    if (!site_known) {
-        p.clouds.fraction = MeasuredValue::not_available(kSiteUnknown);
-    } else if (ephemeris.apparent_elevation_deg >= kCloudMinSunElevationDeg) {
-        CloudDetection clouds = detect_clouds(probe, geometry, ephemeris);
-        p.clouds.fraction = clouds.fraction;
-        out.cloud_mask = std::move(clouds.mask);
-    } else {
-        p.clouds.fraction = MeasuredValue::not_available("sun more than 6 deg below the horizon: no daylight colour");
-    }
+    p.clouds.fraction = clouds ? products_detail::cloud_fraction(pass) : MeasuredValue::not_available(clouds_why_not);
     return out;
 }
 
@@ -195,7 +176,7 @@ MeasuredValue plane_illuminance(const Probe& probe, const ProbeGeometry& geometr
     const double st = std::sin(plane.tilt_deg * kDeg), ct = std::cos(plane.tilt_deg * kDeg);
     const std::array<double, 3> n{st * std::sin(plane.azimuth_deg * kDeg), st * std::cos(plane.azimuth_deg * kDeg), ct};
     Integral sky, ghi;
-    for_each_sky_pixel(probe, geometry, [&](std::size_t, double, double e, const float* d, bool saturated) {
+    for_each_sky_pixel(probe, geometry, [&](double e, const float* d, bool saturated) {
         const double c = dot(d, n);
         if (c > 0.0) sky.add(e * c, saturated);
         if (ground_albedo) ghi.add(e * d[2], saturated);

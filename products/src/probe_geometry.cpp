@@ -39,8 +39,14 @@ ProbeGeometry::ProbeGeometry(const Calibration& calibration, int width_px, int h
             if (!calibration.is_sky(from_unit_vector(*dir))) continue;
             const double rho = std::hypot(i + 0.5 - probe_fisheye.center_x_px, j + 0.5 - probe_fisheye.center_y_px) /
                                probe_fisheye.radius_px;
-            index_of_pixel_[static_cast<std::size_t>(j) * static_cast<std::size_t>(width_px) + static_cast<std::size_t>(i)] =
-                static_cast<std::uint32_t>(pixel_.size());
+            const auto k = static_cast<std::uint32_t>(pixel_.size());
+            index_of_pixel_[static_cast<std::size_t>(j) * static_cast<std::size_t>(width_px) + static_cast<std::size_t>(i)] = k;
+            Run* last = runs_.empty() ? nullptr : &runs_.back();
+            if (last && last->y == static_cast<std::uint32_t>(j) && last->x_begin + last->length == static_cast<std::uint32_t>(i)) {
+                ++last->length;
+            } else {
+                runs_.push_back({k, static_cast<std::uint32_t>(j), static_cast<std::uint32_t>(i), 1});
+            }
             pixel_.push_back(static_cast<std::uint32_t>(j * width_px + i));
             for (double c : *dir) direction_.push_back(static_cast<float>(c));
             solid_angle_sr_.push_back(probe_pixel_solid_angle_sr(shape, calibration, rho));

@@ -61,5 +61,21 @@ TEST(ProbeGeometryTables, AreBuiltOncePerCalibrationAndProbeSize) {
     EXPECT_THROW(ProbeGeometry(s.calibration, 0, 10, s.probe.fisheye), std::invalid_argument);
 }
 
+TEST(ProbeGeometryTables, RunsCoverEveryTableEntryInRowOrder) {
+    const test::SimProbe& s = test::shared_probe({});
+    const ProbeGeometry g = ProbeGeometry::of(s.probe, s.calibration);
+    ASSERT_FALSE(g.runs().empty());
+    std::size_t k = 0;
+    for (const ProbeGeometry::Run& run : g.runs()) {
+        ASSERT_EQ(run.k_begin, k);
+        ASSERT_GT(run.length, 0u);
+        for (std::uint32_t i = 0; i < run.length; ++i, ++k) {
+            ASSERT_EQ(g.pixel_index(k), static_cast<std::size_t>(run.y) * static_cast<std::size_t>(s.probe.width_px) +
+                                            run.x_begin + i);
+        }
+    }
+    EXPECT_EQ(k, g.size());
+}
+
 }  // namespace
 }  // namespace skyprobe

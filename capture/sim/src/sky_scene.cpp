@@ -569,6 +569,11 @@ Rgb SkySnapshot::radiance_rgb_cd_m2(const SkyDirection& direction) const {
     const sim::Rgbf c = impl_->kernel.point(to_vec(direction));
     return {c.r, c.g, c.b};
 }
+Rgb SkySnapshot::radiance_rgb_toward_cd_m2(const std::array<double, 3>& unit) const {
+    const sim::Rgbf c = impl_->kernel.point(
+        {static_cast<float>(unit[0]), static_cast<float>(unit[1]), static_cast<float>(unit[2])});
+    return {c.r, c.g, c.b};
+}
 double SkySnapshot::luminance_cd_m2(const SkyDirection& direction) const {
     const Rgb c = radiance_rgb_cd_m2(direction);
     return 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];

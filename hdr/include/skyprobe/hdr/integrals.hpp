@@ -45,6 +45,8 @@ struct ProbeIntegral {
 // Probe pixel (i, j) to a unit vector (x east, y north, z up), the probe's own fisheye geometry;
 // empty outside its image circle.
 std::optional<std::array<double, 3>> probe_pixel_direction(const Probe& probe, int i, int j);
+// The same for any point of the image, in pixel coordinates (pixel (i, j)'s centre is (i + 0.5, j + 0.5)).
+std::optional<std::array<double, 3>> probe_point_direction(const Probe& probe, double x_px, double y_px);
 // Solid angle of a probe pixel at normalised radius rho: Calibration::pixel_solid_angle_sr scaled by
 // the probe's pixel size (a half-size probe pixel covers four sensor pixels).
 double probe_pixel_solid_angle_sr(const Probe& probe, const Calibration& calibration, double rho);

@@ -41,6 +41,16 @@ public:
     std::size_t pixel_index(std::size_t k) const { return pixel_[k]; }  // y * width + x
     const float* direction(std::size_t k) const { return &direction_[3 * k]; }
     double solid_angle_sr(std::size_t k) const { return solid_angle_sr_[k]; }
+    const std::vector<double>& solid_angle_table_sr() const { return solid_angle_sr_; }
+    // The sky pixels as runs of consecutive pixels of one row: table entries [k_begin, k_begin + length)
+    // are probe pixels y * width + x_begin onward. Passes walk them without an index per pixel.
+    struct Run {
+        std::uint32_t k_begin;
+        std::uint32_t y;
+        std::uint32_t x_begin;
+        std::uint32_t length;
+    };
+    const std::vector<Run>& runs() const { return runs_; }
     // The table index of probe pixel y * width + x, or kNotSky.
     static constexpr std::uint32_t kNotSky = 0xFFFFFFFFu;
     std::uint32_t index_of_pixel(std::size_t pixel) const { return index_of_pixel_[pixel]; }
@@ -54,6 +64,7 @@ private:
     std::vector<float> direction_;  // 3 per pixel
     std::vector<double> solid_angle_sr_;
     std::vector<std::uint32_t> index_of_pixel_;
+    std::vector<Run> runs_;
 };
 
 // Keeps the last geometry built and rebuilds it only when a probe's size, fisheye or calibration

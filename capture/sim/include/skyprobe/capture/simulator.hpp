@@ -132,6 +132,8 @@ public:
     // Point radiance arriving from a direction, linear Rec.709 RGB in cd/m² (sun disc included);
     // zero below the horizon.
     Rgb radiance_rgb_cd_m2(const SkyDirection& direction) const;
+    // The same toward a unit vector (x east, y north, z up), without the angles' round trip.
+    Rgb radiance_rgb_toward_cd_m2(const std::array<double, 3>& unit) const;
     double luminance_cd_m2(const SkyDirection& direction) const;
     double zenith_luminance_cd_m2() const;  // clear-sky model's zenith, before clouds
     // Cloud transmittance toward the centre of the sun (1 clear, ~0 behind a thick cloud).
