@@ -16,6 +16,7 @@
 
 #include "skyprobe/base/atomic_file.hpp"
 #include "skyprobe/base/exr_rgb.hpp"
+#include "skyprobe/base/parallel_rows.hpp"
 #include "sun_measure.hpp"
 
 namespace skyprobe {
@@ -24,6 +25,8 @@ namespace {
 
 constexpr double kPi = std::numbers::pi;
 constexpr double kDeg = kPi / 180.0;
+// Threads of the export: as many as the merge uses. The sums are added band by band in order.
+constexpr int kBands = 2;
 
 double longitude_of_column(int width_px, double u) { return -2.0 * kPi * (u / (width_px - 1) - 0.5); }
 double latitude_of_row(int height_px, double v) { return -kPi * (v / (height_px - 1) - 0.5); }
@@ -51,16 +54,18 @@ double band_sin(double lat, double dlat) {
 }
 
 struct SubGrid {
-    int s = 1;          // sub-samples per axis
-    int columns = 0;    // width * s
-    int rows = 0;       // height * s
-    std::vector<double> row_sin;       // per sub-row: its latitude band's sin(top) − sin(bottom)
-    std::vector<double> row_radius;    // per sub-row: probe radius of its elevation (negative: below the horizon)
-    std::vector<double> column_dx;     // per sub-column: probe x offset per unit radius
+    int s = 1;                       // sub-samples per axis
+    int columns = 0;                 // width * s
+    int rows = 0;                    // height * s
+    std::vector<double> row_sin;     // per sub-row: its latitude band's sin(top) − sin(bottom)
+    std::vector<double> row_radius;  // per sub-row: probe radius of its elevation (negative: below the horizon)
+    std::vector<double> column_dx;   // per sub-column: probe x offset per unit radius
     std::vector<double> column_dy;
-    std::vector<double> column_dlon;   // per sub-column: longitude width
+    std::vector<double> column_dlon;  // per sub-column: longitude width
     std::vector<double> column_sin_lon, column_cos_lon;
     std::vector<double> row_sin_lat, row_cos_lat;
+    std::vector<int> column_u;  // per sub-column: its map column
+    std::vector<int> row_v;     // per sub-row: its map row
 };
 
 // Sub-sample centres of map pixel u: u + (a + 0.5)/s − 0.5 in pixel-index units (pixel u's centre at u).
@@ -79,6 +84,7 @@ SubGrid make_subgrid(int width_px, int height_px, const FisheyeGeometry& f) {
         g.row_radius.push_back(lat >= 0.0 ? zenith / (kPi / 2.0) * f.radius_px : -1.0);
         g.row_sin_lat.push_back(std::sin(lat));
         g.row_cos_lat.push_back(std::cos(lat));
+        g.row_v.push_back(std::clamp(static_cast<int>(std::lround(v)), 0, height_px - 1));
     }
     const double dlon = 2.0 * kPi / (width_px - 1) / g.s;
     const double north = f.north_azimuth_deg * kDeg;
@@ -95,6 +101,7 @@ SubGrid make_subgrid(int width_px, int height_px, const FisheyeGeometry& f) {
         // Calibration::direction_of_pixel's inverse: dx = −r sin a, dy = −r cos a (a from the image top).
         g.column_dx.push_back(-std::sin(relative));
         g.column_dy.push_back(-std::cos(relative));
+        g.column_u.push_back(std::clamp(static_cast<int>(std::lround(u)), 0, width_px - 1));
     }
     return g;
 }
@@ -106,13 +113,24 @@ std::uint32_t sky_index_at(const SubGrid& sg, const ProbeGeometry& g, int c, int
     const FisheyeGeometry& f = g.fisheye();
     const double x = f.center_x_px + radius * sg.column_dx[static_cast<std::size_t>(c)];
     const double y = f.center_y_px + radius * sg.column_dy[static_cast<std::size_t>(c)];
-    const auto i = static_cast<long>(std::floor(x)), j = static_cast<long>(std::floor(y));
-    if (i < 0 || j < 0 || i >= g.width_px() || j >= g.height_px()) return ProbeGeometry::kNotSky;
-    return g.index_of_pixel(static_cast<std::size_t>(j) * static_cast<std::size_t>(g.width_px()) + static_cast<std::size_t>(i));
+    // Truncation is the floor for the coordinates not refused here.
+    if (!(x >= 0.0 && y >= 0.0)) return ProbeGeometry::kNotSky;
+    const auto i = static_cast<long>(x), j = static_cast<long>(y);
+    if (i >= g.width_px() || j >= g.height_px()) return ProbeGeometry::kNotSky;
+    return g.index_of_pixel(static_cast<std::size_t>(j) * static_cast<std::size_t>(g.width_px()) +
+                            static_cast<std::size_t>(i));
+}
+
+// The leading sub-rows at or above the horizon.
+int sky_sub_rows(const SubGrid& sg) {
+    int r = 0;
+    while (r < sg.rows && sg.row_radius[static_cast<std::size_t>(r)] >= 0.0) ++r;
+    return r;
 }
 
 bool pixel_counts(const Probe& probe, const ProbeGeometry& g, std::uint32_t k) {
-    return k != ProbeGeometry::kNotSky && static_cast<Validity>(probe.validity[g.pixel_index(k)]) != Validity::outside_image;
+    return k != ProbeGeometry::kNotSky &&
+           static_cast<Validity>(probe.validity[g.pixel_index(k)]) != Validity::outside_image;
 }
 
 }  // namespace
@@ -170,7 +188,8 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
     const int w = options.width_px, h = options.width_px / 2;
     check_size(w, h);
     for (double c : options.ground_rgb_cd_m2) {
-        if (!(c >= 0.0 && std::isfinite(c))) throw std::invalid_argument("lat-long map: the ground colour must be finite and not negative");
+        if (!(c >= 0.0 && std::isfinite(c)))
+            throw std::invalid_argument("lat-long map: the ground colour must be finite and not negative");
     }
     const SubGrid sg = make_subgrid(w, h, geometry.fisheye());
 
@@ -180,81 +199,116 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
         const SunPosition& s = probe.metadata.sun;
         if (s.apparent_elevation_deg > -0.265) {
             const auto ephemeris = to_unit_vector({s.azimuth_deg, s.apparent_elevation_deg});
-            auto m = products_detail::measure_sun(probe, geometry, products_detail::pixels_near_sun(probe, geometry, ephemeris),
-                                                  ephemeris);
+            auto m = products_detail::measure_sun(
+                probe, geometry, products_detail::pixels_near_sun(probe, geometry, ephemeris), ephemeris);
             if (m.centroid_found && m.excess_lx.sum.value() > 0.0) sun = m;
         }
     }
     const auto sun_map_dir = sun ? to_map_frame(sun->centre) : std::array<double, 3>{0, 0, 0};
     const double cos_cone = std::cos(kDirectConeHalfAngleDeg * kDeg);
 
-    // Pass 1: the solid angle every probe pixel is given.
-    std::vector<double> given_sr(geometry.size(), 0.0);
-    for (int r = 0; r < sg.rows; ++r) {
-        for (int c = 0; c < sg.columns; ++c) {
-            const std::uint32_t k = sky_index_at(sg, geometry, c, r);
-            if (!pixel_counts(probe, geometry, k)) continue;
-            given_sr[k] += sg.row_sin[static_cast<std::size_t>(r)] * sg.column_dlon[static_cast<std::size_t>(c)];
+    // Pass 1: the solid angle every probe pixel is given, each band of sub-rows into its own table (a
+    // probe pixel on a band's edge takes sub-samples from both), added in band order.
+    const int sky_rows = sky_sub_rows(sg);
+    std::array<std::vector<double>, kBands> band_sr;
+    parallel_row_bands(sky_rows, kBands, [&](int r0, int r1, int band) {
+        std::vector<double>& given = band_sr[static_cast<std::size_t>(band)];
+        given.assign(geometry.size(), 0.0);
+        for (int r = r0; r < r1; ++r) {
+            for (int c = 0; c < sg.columns; ++c) {
+                const std::uint32_t k = sky_index_at(sg, geometry, c, r);
+                if (!pixel_counts(probe, geometry, k)) continue;
+                given[k] += sg.row_sin[static_cast<std::size_t>(r)] * sg.column_dlon[static_cast<std::size_t>(c)];
+            }
         }
+    });
+    std::vector<double> given_sr = std::move(band_sr[0]);
+    for (std::size_t b = 1; b < kBands; ++b) {
+        for (std::size_t k = 0; k < given_sr.size(); ++k) given_sr[k] += band_sr[b][k];
     }
-    // Pass 2: each sub-sample's share of its probe pixel's energy, summed per map pixel.
+    // Pass 2: each sub-sample's share of its probe pixel's energy, summed per map pixel; bands of whole
+    // map rows, so no two threads add into one pixel. Rows wholly below the horizon are the ground.
     LatLongMap map;
     map.width_px = w;
     map.height_px = h;
     map.rgb.assign(static_cast<std::size_t>(w) * static_cast<std::size_t>(h) * 3, 0.0f);
     std::vector<double> energy(map.rgb.size(), 0.0);
-    std::array<NeumaierSum, 3> removed;
-    NeumaierSum removed_l;
+    std::vector<int> first_sub_row(static_cast<std::size_t>(h) + 1, sg.rows);
+    for (int r = sg.rows - 1; r >= 0; --r)
+        first_sub_row[static_cast<std::size_t>(sg.row_v[static_cast<std::size_t>(r)])] = r;
+    const int map_sky_rows = sg.row_v[static_cast<std::size_t>(sky_rows - 1)] + 1;
+    struct Removed {
+        std::array<NeumaierSum, 3> rgb;
+        NeumaierSum luminance;
+    };
+    std::array<Removed, kBands> removed_in_band;
     const Rgb& lw = probe.luminance_weights;
-    for (int r = 0; r < sg.rows; ++r) {
-        const int v = std::clamp(static_cast<int>(std::lround((r + 0.5) / sg.s - 0.5)), 0, h - 1);
-        const bool below_horizon = sg.row_radius[static_cast<std::size_t>(r)] < 0.0;
-        const double sin_lat = sg.row_sin_lat[static_cast<std::size_t>(r)], cos_lat = sg.row_cos_lat[static_cast<std::size_t>(r)];
-        for (int c = 0; c < sg.columns; ++c) {
-            const double sub_sr = sg.row_sin[static_cast<std::size_t>(r)] * sg.column_dlon[static_cast<std::size_t>(c)];
-            if (sub_sr == 0.0) continue;
-            const int u = std::clamp(static_cast<int>(std::lround((c + 0.5) / sg.s - 0.5)), 0, w - 1);
-            const std::size_t o = 3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
-            const std::uint32_t k = sky_index_at(sg, geometry, c, r);
-            if (!pixel_counts(probe, geometry, k)) {
-                if (below_horizon) {
-                    for (std::size_t ch = 0; ch < 3; ++ch) energy[o + ch] += options.ground_rgb_cd_m2[ch] * sub_sr;
+    parallel_row_bands(map_sky_rows, kBands, [&](int v0, int v1, int band) {
+        Removed& removed = removed_in_band[static_cast<std::size_t>(band)];
+        for (int r = first_sub_row[static_cast<std::size_t>(v0)]; r < first_sub_row[static_cast<std::size_t>(v1)];
+             ++r) {
+            const int v = sg.row_v[static_cast<std::size_t>(r)];
+            const bool below_horizon = sg.row_radius[static_cast<std::size_t>(r)] < 0.0;
+            const double sin_lat = sg.row_sin_lat[static_cast<std::size_t>(r)],
+                         cos_lat = sg.row_cos_lat[static_cast<std::size_t>(r)];
+            for (int c = 0; c < sg.columns; ++c) {
+                const double sub_sr =
+                    sg.row_sin[static_cast<std::size_t>(r)] * sg.column_dlon[static_cast<std::size_t>(c)];
+                if (sub_sr == 0.0) continue;
+                const int u = sg.column_u[static_cast<std::size_t>(c)];
+                const std::size_t o =
+                    3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
+                const std::uint32_t k = sky_index_at(sg, geometry, c, r);
+                if (!pixel_counts(probe, geometry, k)) {
+                    if (below_horizon) {
+                        for (std::size_t ch = 0; ch < 3; ++ch) energy[o + ch] += options.ground_rgb_cd_m2[ch] * sub_sr;
+                    }
+                    continue;
                 }
-                continue;
-            }
-            const float* rgb = &probe.rgb_cd_m2[3 * geometry.pixel_index(k)];
-            const double share = geometry.solid_angle_sr(k) / given_sr[k] * sub_sr;
-            bool in_sun = false;
-            if (sun) {
-                const auto cc = static_cast<std::size_t>(c);
-                const double dx = sg.column_sin_lon[cc] * cos_lat, dz = sg.column_cos_lon[cc] * cos_lat;
-                in_sun = dx * sun_map_dir[0] + sin_lat * sun_map_dir[1] + dz * sun_map_dir[2] >= cos_cone;
-            }
-            double excess_l = 0.0;
-            for (std::size_t ch = 0; ch < 3; ++ch) {
-                const double e = static_cast<double>(rgb[ch]) * share;
-                if (in_sun) {
-                    // The cone takes its surround's radiance; the rest moves into the light.
-                    const double fill = sun->surround_rgb[ch] * sub_sr;
-                    energy[o + ch] += fill;
-                    removed[ch].add(e - fill);
-                    excess_l += lw[ch] * (e - fill);
-                } else {
-                    energy[o + ch] += e;
+                const float* rgb = &probe.rgb_cd_m2[3 * geometry.pixel_index(k)];
+                const double share = geometry.solid_angle_sr(k) / given_sr[k] * sub_sr;
+                bool in_sun = false;
+                if (sun) {
+                    const auto cc = static_cast<std::size_t>(c);
+                    const double dx = sg.column_sin_lon[cc] * cos_lat, dz = sg.column_cos_lon[cc] * cos_lat;
+                    in_sun = dx * sun_map_dir[0] + sin_lat * sun_map_dir[1] + dz * sun_map_dir[2] >= cos_cone;
                 }
+                double excess_l = 0.0;
+                for (std::size_t ch = 0; ch < 3; ++ch) {
+                    const double e = static_cast<double>(rgb[ch]) * share;
+                    if (in_sun) {
+                        // The cone takes its surround's radiance; the rest moves into the light.
+                        const double fill = sun->surround_rgb[ch] * sub_sr;
+                        energy[o + ch] += fill;
+                        removed.rgb[ch].add(e - fill);
+                        excess_l += lw[ch] * (e - fill);
+                    } else {
+                        energy[o + ch] += e;
+                    }
+                }
+                if (in_sun) removed.luminance.add(excess_l);
             }
-            if (in_sun) removed_l.add(excess_l);
         }
-    }
+    });
     for (int v = 0; v < h; ++v) {
         for (int u = 0; u < w; ++u) {
             const double sr = latlong_pixel_solid_angle_sr(w, h, u, v);
-            const std::size_t o = 3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
+            const std::size_t o =
+                3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
             for (std::size_t ch = 0; ch < 3; ++ch) {
-                const double value = sr > 0.0 ? energy[o + ch] / sr : 0.0;
-                map.rgb[o + ch] = static_cast<float>(std::min(value, static_cast<double>(std::numeric_limits<float>::max())));
+                const double value = v >= map_sky_rows ? options.ground_rgb_cd_m2[ch]
+                                     : sr > 0.0        ? energy[o + ch] / sr
+                                                       : 0.0;
+                map.rgb[o + ch] =
+                    static_cast<float>(std::min(value, static_cast<double>(std::numeric_limits<float>::max())));
             }
         }
+    }
+    std::array<NeumaierSum, 3> removed;
+    NeumaierSum removed_l;
+    for (const Removed& b : removed_in_band) {
+        for (std::size_t ch = 0; ch < 3; ++ch) removed[ch].add(b.rgb[ch]);
+        removed_l.add(b.luminance);
     }
     if (sun) {
         SunLight light;
@@ -272,13 +326,14 @@ void write_latlong_exr(const LatLongMap& map, const Probe& probe, const std::fil
     const std::string name = path.string();
     try {
         replace_file_atomically(path, [&](const std::filesystem::path& temporary) {
-            write_exr_rgb(temporary, map.width_px, map.height_px, map.rgb,
-                          {{"skyprobe:units", "linear Rec.709 RGB, luminance in cd/m2"},
-                           {"skyprobe:frame", "+x east, +y up (zenith), +z south; north is -z (the left and right edges)"},
-                           {"skyprobe:sun", map.sun_light ? "removed (disc and 2.5 deg cone filled from the surround)" : "kept"},
-                           {"skyprobe:capture_start", format_iso8601_utc(probe.metadata.capture_start)},
-                           {"skyprobe:calibration_id", probe.metadata.calibration_id}},
-                          ExrEnvmap::latlong);
+            write_exr_rgb(
+                temporary, map.width_px, map.height_px, map.rgb,
+                {{"skyprobe:units", "linear Rec.709 RGB, luminance in cd/m2"},
+                 {"skyprobe:frame", "+x east, +y up (zenith), +z south; north is -z (the left and right edges)"},
+                 {"skyprobe:sun", map.sun_light ? "removed (disc and 2.5 deg cone filled from the surround)" : "kept"},
+                 {"skyprobe:capture_start", format_iso8601_utc(probe.metadata.capture_start)},
+                 {"skyprobe:calibration_id", probe.metadata.calibration_id}},
+                ExrEnvmap::latlong);
         });
     } catch (const std::exception& e) {
         throw ProbeFileError("cannot write lat-long map '" + name + "': " + e.what());
