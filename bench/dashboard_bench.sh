@@ -53,12 +53,18 @@ latest=$(curl -sf "$base/api/v1/probes/latest" | python3 -c 'import json,sys; pr
 date=$(curl -sf "$base/api/v1/status" | python3 -c 'import json,sys; d=json.load(sys.stdin); print(d["last_probe"]["capture_start"][:10])')
 total=0
 for path in / /ui/app.css /ui/app.js /api/v1/status "/api/v1/probes/$latest" "/api/v1/probes/$latest/view" \
-    "/api/v1/probes?date=$date&limit=1000"; do
+    "/api/v1/days/$date?format=series"; do
   n=$(curl -sf -o /dev/null -w '%{size_download}' "$base$path")
   printf '  %-40s %8d bytes\n' "$path" "$n"
   total=$((total + n))
 done
 echo "first load before images: $total bytes ($((total / 1024)) KiB; the budget is 300 KB)"
+# What the day's probes add to it: the series' bytes per probe (a full day at one probe a minute is
+# about 1000 probes; bench/micro/products_bench measures such a day's series directly).
+count=$(curl -sf "$base/api/v1/days/$date?format=series" | python3 -c 'import json,sys; print(json.load(sys.stdin)["count"])')
+empty=$(curl -sf -o /dev/null -w '%{size_download}' "$base/api/v1/days/1970-01-01?format=series")
+series=$(curl -sf -o /dev/null -w '%{size_download}' "$base/api/v1/days/$date?format=series")
+python3 -c "import sys; n,e,s=map(int,sys.argv[1:]); print(f'day series: {n} probes, {(s-e)/max(n,1):.0f} bytes per probe')" "$count" "$empty" "$series"
 
 # 2. Lateness with and without pollers.
 lateness() {  # prints "sum count" of the lateness summary
@@ -78,7 +84,7 @@ tab() {  # one open page
     if [ -n "$id" ] && [ "$id" != "$last" ]; then
       last=$id
       for path in "/api/v1/probes/$id" "/api/v1/probes/$id/view" "/api/v1/probes/$id.jpg" \
-          "/api/v1/probes?date=$date&limit=1000" "/api/v1/days/$date/sky-strip.jpg"; do
+          "/api/v1/days/$date?format=series" "/api/v1/days/$date/sky-strip.jpg"; do
         curl -sf -o /dev/null "$base$path" || true
       done
     fi

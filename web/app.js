@@ -144,9 +144,10 @@ async function dayProbes(date) {
 async function loadToday() {
   if (!state.status) return;
   const date = localDate(state.status.clock.now);
-  const [probes, day] = await Promise.all([dayProbes(date), api(`/api/v1/days/${date}`)]);
-  drawChart(probes, day.probes);
-  if (probes.length) {
+  // The day's compact series: a few numbers per probe, so the page stays small on a long day.
+  const day = await api(`/api/v1/days/${date}?format=series`);
+  drawChart(day.columns);
+  if (day.count) {
     // Revalidated by its ETag (the day's count and last probe), so a new probe shows without a reload.
     const r = await fetch(`/api/v1/days/${date}/sky-strip.jpg`, { cache: 'no-cache' });
     if (r.ok) {
@@ -158,28 +159,26 @@ async function loadToday() {
   $('h-today').textContent = `Today (${date})`;
 }
 
-const value = (m) => (m && m.value !== undefined ? m.value : null);
 const klx = (v) => `${(v / 1000).toFixed(0)} klx`;
 
 // Each series on its own scale (stated in the legend), against local time.
-function drawChart(probes, rows) {
+function drawChart(columns) {
   const svg = $('chart');
   svg.replaceChildren();
   const W = 640, H = 220, L = 10, R = 10, T = 10, B = 24;
-  if (!probes.length) { svg.append(svgEl('text', { x: W / 2, y: H / 2, 'text-anchor': 'middle' }, 'no probes yet today')); return; }
-  const frames = new Map(probes.map((p) => [p.id, p.frame_count]));
-  const t = rows.map((r) => Date.parse(r.time));
+  if (!columns.time_utc.length) { svg.append(svgEl('text', { x: W / 2, y: H / 2, 'text-anchor': 'middle' }, 'no probes yet today')); return; }
+  const t = columns.time_utc.map((s) => Date.parse(s));
   const t0 = Math.min(...t), t1 = Math.max(...t, t0 + 60000);
   const x = (v) => L + ((v - t0) / (t1 - t0)) * (W - L - R);
-  const lux = rows.flatMap((r) => [value(r.illuminance.ghi_lx), value(r.illuminance.dni_lx)]).filter((v) => v !== null);
+  const lux = [...columns['illuminance.ghi_lx'], ...columns['illuminance.dni_lx']].filter((v) => v !== null);
   const luxMax = Math.max(1000, ...lux);
   const series = [
-    { name: `GHI (0–${klx(luxMax)})`, colour: '#e5a84b', values: rows.map((r) => value(r.illuminance.ghi_lx)), lo: 0, hi: luxMax },
-    { name: `DHI (0–${klx(luxMax)})`, colour: '#6cb6ff', values: rows.map((r) => value(r.illuminance.dhi_lx)), lo: 0, hi: luxMax },
-    { name: `DNI (0–${klx(luxMax)})`, colour: '#f07178', values: rows.map((r) => value(r.illuminance.dni_lx)), lo: 0, hi: luxMax },
-    { name: 'cloud fraction (0–1)', colour: '#c3c9d6', values: rows.map((r) => value(r.clouds.fraction)), lo: 0, hi: 1 },
-    { name: 'sun elevation (−10–90°)', colour: '#7fc97f', values: rows.map((r) => r.sun.ephemeris_elevation_deg), lo: -10, hi: 90 },
-    { name: 'frames per probe (0–16)', colour: '#b48ead', values: rows.map((r) => frames.get(r.id) ?? null), lo: 0, hi: 16 },
+    { name: `GHI (0–${klx(luxMax)})`, colour: '#e5a84b', values: columns['illuminance.ghi_lx'], lo: 0, hi: luxMax },
+    { name: `DHI (0–${klx(luxMax)})`, colour: '#6cb6ff', values: columns['illuminance.dhi_lx'], lo: 0, hi: luxMax },
+    { name: `DNI (0–${klx(luxMax)})`, colour: '#f07178', values: columns['illuminance.dni_lx'], lo: 0, hi: luxMax },
+    { name: 'cloud fraction (0–1)', colour: '#c3c9d6', values: columns['clouds.fraction'], lo: 0, hi: 1 },
+    { name: 'sun elevation (−10–90°)', colour: '#7fc97f', values: columns['sun.ephemeris_elevation_deg'], lo: -10, hi: 90 },
+    { name: 'frames per probe (0–16)', colour: '#b48ead', values: columns.frame_count, lo: 0, hi: 16 },
   ];
   for (const s of series) {
     const y = (v) => H - B - ((Math.min(Math.max(v, s.lo), s.hi) - s.lo) / (s.hi - s.lo)) * (H - T - B);

@@ -1,7 +1,8 @@
 // Serving a day's products: GET /api/v1/days/{date}?format=csv of a day with 1000 probes, read
 // from the catalog alone (no EXR is opened) — target <= 50 ms — against GET /api/v1/status
 // measured in the same run on the same daemon, alternating request by request. The JSON form of
-// the same day (with its summary) is timed beside them.
+// the same day (with its summary) and its series form (what the dashboard's chart loads) are timed
+// and weighed beside them.
 #include <httplib.h>
 
 #include <chrono>
@@ -104,14 +105,15 @@ void BM_DaySeriesCsv(benchmark::State& state) {
     httplib::Client client("127.0.0.1", service->http_port());
     client.set_keep_alive(true);
     client.set_tcp_nodelay(true);
-    double csv_ms = 0.0, json_ms = 0.0, status_ms = 0.0;
-    std::size_t csv_bytes = 0, json_bytes = 0, status_bytes = 0;
+    double csv_ms = 0.0, json_ms = 0.0, series_ms = 0.0, status_ms = 0.0;
+    std::size_t csv_bytes = 0, json_bytes = 0, series_bytes = 0, status_bytes = 0;
     std::int64_t failures = 0;
     const std::string day = std::string("/api/v1/days/") + kDate;
     for (auto _ : state) {
         status_ms += get_ms(client, "/api/v1/status", status_bytes, failures);
         csv_ms += get_ms(client, day + "?format=csv", csv_bytes, failures);
         json_ms += get_ms(client, day, json_bytes, failures);
+        series_ms += get_ms(client, day + "?format=series", series_bytes, failures);
     }
     const double n = static_cast<double>(state.iterations());
     state.counters["csv_ms"] = csv_ms / n;
@@ -120,6 +122,9 @@ void BM_DaySeriesCsv(benchmark::State& state) {
     state.counters["csv_over_status"] = csv_ms / status_ms;
     state.counters["csv_pct_of_50ms_target"] = 100.0 * (csv_ms / n) / 50.0;
     state.counters["csv_bytes"] = static_cast<double>(csv_bytes);
+    state.counters["series_ms"] = series_ms / n;
+    state.counters["json_bytes"] = static_cast<double>(json_bytes);
+    state.counters["series_bytes"] = static_cast<double>(series_bytes);
     state.counters["failures"] = static_cast<double>(failures);
     service.reset();
     fs::remove_all(dir);

@@ -4,6 +4,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -130,7 +131,6 @@ void append_measured(std::string& out, const MeasuredValue& m) {
     if (m.value) append_number(out, *m.value);
 }
 
-
 // Probe geometries are costly at full size: the routes that read pixels share the last one built,
 // and take turns (they are CPU-bound, and the HTTP threads run below the capture loop).
 class GeometryShare {
@@ -250,6 +250,45 @@ std::string day_series_csv(const std::vector<ProductsSeriesRow>& rows) {
     return out;
 }
 
+namespace {
+
+// Six significant digits: a chart's resolution many times over, and a third of the bytes.
+double series_value(double v) {
+    char buf[32];
+    const auto [ptr, ec] = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::general, 6);
+    return ec == std::errc{} ? std::strtod(std::string(buf, ptr).c_str(), nullptr) : v;
+}
+
+json series_value(const MeasuredValue& m) { return m.value ? json(series_value(*m.value)) : json(nullptr); }
+
+}  // namespace
+
+json day_series_columns(const std::vector<ProductsSeriesRow>& rows) {
+    json id = json::array(), time = json::array(), elevation = json::array(), ghi = json::array(), dhi = json::array(),
+         dni = json::array(), clouds = json::array(), visible = json::array(), frames = json::array();
+    for (const ProductsSeriesRow& r : rows) {
+        const SkyProducts& p = r.products;
+        id.push_back(r.probe_id);
+        time.push_back(format_iso8601_utc(r.capture_start));
+        elevation.push_back(series_value(p.sun.ephemeris_elevation_deg));
+        ghi.push_back(series_value(p.illuminance.ghi_lx));
+        dhi.push_back(series_value(p.illuminance.dhi_lx));
+        dni.push_back(series_value(p.illuminance.dni_lx));
+        clouds.push_back(series_value(p.clouds.fraction));
+        visible.push_back(p.sun.visible.value ? json(*p.sun.visible.value) : json(nullptr));
+        frames.push_back(r.frame_count);
+    }
+    return {{"id", std::move(id)},
+            {"time_utc", std::move(time)},
+            {"sun.ephemeris_elevation_deg", std::move(elevation)},
+            {"illuminance.ghi_lx", std::move(ghi)},
+            {"illuminance.dhi_lx", std::move(dhi)},
+            {"illuminance.dni_lx", std::move(dni)},
+            {"clouds.fraction", std::move(clouds)},
+            {"sun.visible", std::move(visible)},
+            {"frame_count", std::move(frames)}};
+}
+
 void install_product_routes(httplib::Server& s, Service& svc) {
     const auto geometry = std::make_shared<GeometryShare>();
 
@@ -260,8 +299,9 @@ void install_product_routes(httplib::Server& s, Service& svc) {
     s.Get(R"(/api/v1/days/([^/]+))", guard_api_errors([&svc](const httplib::Request& req, httplib::Response& res) {
               check_params(req, {"format"});
               const std::string format = req.has_param("format") ? req.get_param_value("format") : "json";
-              if (format != "json" && format != "csv")
-                  throw ApiError{400, "bad_parameter", "format: '" + format.substr(0, 40) + "' is not json or csv"};
+              if (format != "json" && format != "csv" && format != "series")
+                  throw ApiError{400, "bad_parameter",
+                                 "format: '" + format.substr(0, 40) + "' is not json, csv or series"};
               const std::string date = req.matches[1];
               const auto day = parse_date_param(date);
               const auto rows = day_rows(svc, day);
@@ -271,6 +311,16 @@ void install_product_routes(httplib::Server& s, Service& svc) {
                   return;
               }
               const auto [begin, end] = svc.time_zone().local_day_utc(day);
+              if (format == "series") {
+                  send_json(res, 200,
+                            {{"date", date},
+                             {"time_zone", svc.time_zone().name()},
+                             {"from", format_iso8601_utc(begin)},
+                             {"to", format_iso8601_utc(end)},
+                             {"count", rows.size()},
+                             {"columns", day_series_columns(rows)}});
+                  return;
+              }
               json list = json::array();
               for (const auto& r : rows) list.push_back(row_json(r));
               send_json(res, 200,

@@ -28,5 +28,8 @@ nlohmann::json probe_products_json(const Catalog& catalog, std::int64_t probe_id
 
 // A day's series as CSV: one header line (units in the column names), one line per probe.
 std::string day_series_csv(const std::vector<ProductsSeriesRow>& rows);
+// The chart's series of a day, one array per column (the CSV's names, and frame_count), figures to six significant
+// digits, null where not available: GET /api/v1/days/{date}?format=series.
+nlohmann::json day_series_columns(const std::vector<ProductsSeriesRow>& rows);
 
 }  // namespace skyprobe::daemon

@@ -197,7 +197,7 @@ std::optional<ProductsRecord> Catalog::products_of(std::int64_t probe_id) const 
 }
 
 std::vector<ProductsSeriesRow> Catalog::products_series(UtcTime from, UtcTime to) const {
-    const std::string sql = "SELECT p.id, p.capture_start_ns, p.flags, x.sun_apparent_elevation_deg, " +
+    const std::string sql = "SELECT p.id, p.capture_start_ns, p.flags, p.frame_count, x.sun_apparent_elevation_deg, " +
                             figure_columns("x.") +
                             ", x.lower_bounds, x.not_available FROM products x JOIN probes p ON p.id = x.probe_id "
                             "WHERE x.products_json IS NOT NULL AND p.capture_start_ns >= ? AND p.capture_start_ns < ? "
@@ -211,8 +211,9 @@ std::vector<ProductsSeriesRow> Catalog::products_series(UtcTime from, UtcTime to
         r.probe_id = s.int64(0);
         r.capture_start = from_ns(s.int64(1));
         r.flags = parse_flags(s.text(2));
-        r.sun_apparent_elevation_deg = s.real(3);
-        r.products = read_figures(s, 4);
+        r.frame_count = static_cast<int>(s.int64(3));
+        r.sun_apparent_elevation_deg = s.real(4);
+        r.products = read_figures(s, 5);
         out.push_back(std::move(r));
     }
     return out;

@@ -183,6 +183,35 @@ TEST_F(ProductsHttp, DaySeriesHasOneRowPerProbeInJsonAndCsv) {
     EXPECT_EQ(rows, probes.size());
 }
 
+TEST_F(ProductsHttp, DaySeriesFormIsOneArrayPerColumnWithTheRowsFiguresToSixDigits) {
+    const json rows = get_json("/api/v1/days/" + today())["probes"];
+    const json j = get_json("/api/v1/days/" + today() + "?format=series");
+    const auto probes = service_->catalog().all_probes();
+    EXPECT_EQ(j["count"], probes.size());
+    EXPECT_EQ(j["time_zone"], "Europe/Zurich");
+    const json& c = j["columns"];
+    for (const char* name : {"id", "time_utc", "sun.ephemeris_elevation_deg", "illuminance.ghi_lx", "illuminance.dhi_lx",
+                             "illuminance.dni_lx", "clouds.fraction", "sun.visible", "frame_count"}) {
+        ASSERT_TRUE(c.contains(name)) << name;
+        ASSERT_EQ(c[name].size(), probes.size()) << name;
+    }
+    for (std::size_t i = 0; i < probes.size(); ++i) {
+        EXPECT_EQ(c["id"][i].get<std::int64_t>(), probes[i].id);
+        EXPECT_EQ(c["time_utc"][i], rows[i]["time"]);
+        EXPECT_EQ(c["frame_count"][i].get<int>(), probes[i].frame_count);
+        EXPECT_EQ(c["sun.visible"][i], rows[i]["sun"]["visible"]["value"]);
+        for (const char* figure : {"ghi_lx", "dhi_lx", "dni_lx"}) {
+            const double full = rows[i]["illuminance"][figure]["value"].get<double>();
+            EXPECT_NEAR(c[std::string("illuminance.") + figure][i].get<double>(), full, 5e-6 * full) << figure;
+        }
+    }
+    // The point of the form: a long day's chart costs a few dozen bytes per probe, not kilobytes.
+    auto full = client().Get("/api/v1/days/" + today());
+    auto series = client().Get("/api/v1/days/" + today() + "?format=series");
+    ASSERT_TRUE(full && series);
+    EXPECT_LT(series->body.size() * 5, full->body.size());
+}
+
 TEST_F(ProductsHttp, DaySummaryIntegratesTheSeries) {
     const json j = get_json("/api/v1/days/" + today());
     const json& rows = j["probes"];
@@ -296,6 +325,9 @@ TEST_F(ProductsHttp, ADayWithoutProbesIsAnEmptySeries) {
     auto r = client().Get("/api/v1/days/2020-01-01?format=csv");
     ASSERT_TRUE(r);
     EXPECT_EQ(std::count(r->body.begin(), r->body.end(), '\n'), 1);  // the header alone
+    const json series = get_json("/api/v1/days/2020-01-01?format=series");
+    EXPECT_EQ(series["count"], 0);
+    EXPECT_TRUE(series["columns"]["time_utc"].empty());
 }
 
 }  // namespace

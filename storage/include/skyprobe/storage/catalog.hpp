@@ -135,6 +135,7 @@ struct ProductsSeriesRow {
     std::int64_t probe_id = 0;
     UtcTime capture_start{};
     std::vector<std::string> flags;  // the probe's
+    int frame_count = 0;              // the probe's
     double sun_apparent_elevation_deg = 0.0;
     SkyProducts products;
 };
