@@ -38,12 +38,13 @@ void check_size(int width_px, int height_px) {
     }
 }
 
-// Sub-samples per map pixel and axis: one and a half per probe pixel's radial size (its smallest: the
-// fisheye stretches it tangentially) where the map is coarser, so every probe pixel takes some.
+// Sub-samples per map pixel and axis: at least one per probe pixel's radial size (its largest side:
+// the fisheye shrinks it tangentially toward the horizon) where the map is coarser. The few probe
+// pixels no sub-sample falls in give their energy to the map pixel of their centre.
 int subsamples_per_axis(int height_px, const FisheyeGeometry& probe) {
     const double map_deg = 180.0 / (height_px - 1);
     const double probe_deg = 90.0 / probe.radius_px;
-    return std::clamp(static_cast<int>(std::ceil(1.5 * map_deg / probe_deg)), 1, 16);
+    return std::clamp(static_cast<int>(std::ceil(map_deg / probe_deg)), 1, 16);
 }
 
 // The band of latitude a sub-row (or row) centred at `lat` with height `dlat` covers, clipped at the poles:
@@ -290,9 +291,38 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
             }
         }
     });
+    // The probe pixels no sub-sample fell in: their energy into the map pixel of their centre (into
+    // the light when it lies in the removed cone), so the map keeps the probe's energy.
+    Removed& missed = removed_in_band[0];
+    for (std::size_t k = 0; k < geometry.size(); ++k) {
+        if (given_sr[k] > 0.0 || !pixel_counts(probe, geometry, static_cast<std::uint32_t>(k))) continue;
+        const float* d = geometry.direction(k);
+        const auto map_dir = to_map_frame({d[0], d[1], d[2]});
+        const float* rgb = &probe.rgb_cd_m2[3 * geometry.pixel_index(k)];
+        const double omega = geometry.solid_angle_sr(k);
+        const bool in_sun =
+            sun && map_dir[0] * sun_map_dir[0] + map_dir[1] * sun_map_dir[1] + map_dir[2] * sun_map_dir[2] >= cos_cone;
+        const auto [u, v] = latlong_pixel_of(w, h, map_dir);
+        const std::size_t o =
+            3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
+        double excess_l = 0.0;
+        for (std::size_t ch = 0; ch < 3; ++ch) {
+            const double e = static_cast<double>(rgb[ch]) * omega;
+            if (in_sun) {
+                missed.rgb[ch].add(e);
+                excess_l += lw[ch] * e;
+            } else {
+                energy[o + ch] += e;
+            }
+        }
+        if (in_sun) missed.luminance.add(excess_l);
+    }
     for (int v = 0; v < h; ++v) {
+        // A row's pixels have one solid angle, its two edge pixels another.
+        const double inner_sr = latlong_pixel_solid_angle_sr(w, h, 1, v),
+                     edge_sr = latlong_pixel_solid_angle_sr(w, h, 0, v);
         for (int u = 0; u < w; ++u) {
-            const double sr = latlong_pixel_solid_angle_sr(w, h, u, v);
+            const double sr = u == 0 || u == w - 1 ? edge_sr : inner_sr;
             const std::size_t o =
                 3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
             for (std::size_t ch = 0; ch < 3; ++ch) {
