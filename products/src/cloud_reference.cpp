@@ -15,6 +15,9 @@ namespace {
 // The clear skies compared with: Preetham's turbidities from a very clean to a hazy atmosphere. The one
 // that matches the most clear-looking part of the sky best is used (so haze is not read as cloud).
 constexpr std::array<double, 7> kCandidateTurbidities{2.0, 2.5, 3.0, 4.0, 5.0, 6.5, 8.0};
+// The best candidate is refined between its neighbours by golden-section search, this many steps
+// (the bracket shrinks to 0.618^n of its width: to about 0.1 in turbidity).
+constexpr int kTurbidityRefinements = 8;
 // The share of the sky the turbidity is fitted to: the best-matching fifth (a sky at least that clear
 // is matched by its own turbidity; an overcast is white whichever is chosen).
 constexpr double kTurbidityFitQuantile = 0.2;
@@ -83,6 +86,44 @@ double turbidity_misfit(const SkySnapshot& model, const ProbeGeometry& g, const 
     return *q;
 }
 
+// The turbidity whose clear sky matches the sample best: the best of the candidates, refined between
+// its neighbours (the misfit has one minimum there: haze whitens the sky steadily).
+double fit_turbidity(const Probe& probe, const ProbeGeometry& g, const std::vector<FitPixel>& sample) {
+    const auto misfit_at = [&](double t) { return turbidity_misfit(clear_sky(probe, t), g, sample); };
+    std::size_t best = 0;
+    double best_misfit = std::numeric_limits<double>::infinity();
+    for (std::size_t i = 0; i < kCandidateTurbidities.size(); ++i) {
+        const double m = misfit_at(kCandidateTurbidities[i]);
+        if (m < best_misfit) {
+            best_misfit = m;
+            best = i;
+        }
+    }
+    double lo = kCandidateTurbidities[best == 0 ? 0 : best - 1];
+    double hi = kCandidateTurbidities[std::min(best + 1, kCandidateTurbidities.size() - 1)];
+    const double ratio = (std::sqrt(5.0) - 1.0) / 2.0;
+    double a = hi - ratio * (hi - lo), b = lo + ratio * (hi - lo);
+    double fa = misfit_at(a), fb = misfit_at(b);
+    for (int i = 0; i < kTurbidityRefinements; ++i) {
+        if (fa < fb) {
+            hi = b;
+            b = a;
+            fb = fa;
+            a = hi - ratio * (hi - lo);
+            fa = misfit_at(a);
+        } else {
+            lo = a;
+            a = b;
+            fa = fb;
+            b = lo + ratio * (hi - lo);
+            fb = misfit_at(b);
+        }
+    }
+    // The candidate itself when the refinement found nothing better (a misfit flat at its floor).
+    const double refined = fa < fb ? a : b;
+    return std::min(fa, fb) < best_misfit ? refined : kCandidateTurbidities[best];
+}
+
 // The colour of the clear sky's light on a horizontal plane: what lights the cloud bases from above
 // (the sun above a cloud is not occluded by it). The sun's part from the radiance at its centre over
 // the disc's solid angle (limb darkening changes the level, not the colour).
@@ -134,15 +175,7 @@ std::optional<CloudReference> CloudReference::prepare(const Probe& probe, const 
         return std::nullopt;
     }
     CloudReference ref;
-    double best_misfit = std::numeric_limits<double>::infinity();
-    ref.turbidity_ = kCandidateTurbidities[0];
-    for (double t : kCandidateTurbidities) {
-        const double misfit = turbidity_misfit(clear_sky(probe, t), geometry, sample);
-        if (misfit < best_misfit) {
-            best_misfit = misfit;
-            ref.turbidity_ = t;
-        }
-    }
+    ref.turbidity_ = fit_turbidity(probe, geometry, sample);
     const SkySnapshot model = clear_sky(probe, ref.turbidity_);
     const double log_white = illuminant_log_blue_to_red(model, geometry, sun, stride);
     ref.white_ratio_ = std::exp(log_white);

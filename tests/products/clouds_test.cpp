@@ -68,6 +68,14 @@ TEST(Clouds, ScatteredAndBrokenSkiesMatchTheSimulatorsMask) {
     }
 }
 
+TEST(Clouds, AHazySkyIsClearBecauseTheTurbidityIsFittedToIt) {
+    for (std::uint64_t seed : {3u, 11u}) {
+        const CloudScore hazy = score(test::shared_probe(spec_of(WeatherPreset::hazy, seed)));
+        EXPECT_EQ(hazy.truth_fraction, 0.0);
+        EXPECT_LT(hazy.fraction, 0.02) << "seed " << seed;  // haze whitens the horizon: it is not cloud
+    }
+}
+
 TEST(Clouds, AClearSkyIsClearAndAnOvercastCloudedEvenAroundTheSun) {
     const CloudScore clear = score(test::shared_probe(spec_of(WeatherPreset::clear, 3)));
     EXPECT_EQ(clear.truth_fraction, 0.0);
