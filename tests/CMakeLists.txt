@@ -60,3 +60,7 @@ if(TARGET test_reliability)
     SKYPROBE_IO_FAULT_SHIM="$<TARGET_FILE:skyprobe_io_fault_shim>")
 endif()
 
+if(TARGET test_products)
+  # The sky pass's two kernels are compared directly (products/src/sky_pass_kernel.hpp).
+  target_include_directories(test_products PRIVATE ${PROJECT_SOURCE_DIR}/products/src)
+endif()

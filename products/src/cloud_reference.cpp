@@ -5,6 +5,7 @@
 #include <limits>
 #include <numbers>
 
+#include "skyprobe/base/parallel_rows.hpp"
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/hdr/integrals.hpp"
 
@@ -31,6 +32,8 @@ constexpr double kNodesPerRadius = 64.0;
 constexpr double kWhiteningShare = 0.5;
 constexpr double kSunDiscRadiusDeg = 0.265;
 constexpr double kDeg = std::numbers::pi / 180.0;
+// The reference's share of threads: as many as the sky pass uses.
+constexpr int kThreads = 2;
 // Grid nodes outside the image circle take the direction just above the horizon at their azimuth.
 constexpr double kNodeRadiusLimit = 1.0 - 1e-3;
 
@@ -90,12 +93,18 @@ double turbidity_misfit(const SkySnapshot& model, const ProbeGeometry& g, const 
 // its neighbours (the misfit has one minimum there: haze whitens the sky steadily).
 double fit_turbidity(const Probe& probe, const ProbeGeometry& g, const std::vector<FitPixel>& sample) {
     const auto misfit_at = [&](double t) { return turbidity_misfit(clear_sky(probe, t), g, sample); };
+    // The candidates two at a time, one per thread.
+    std::array<double, kCandidateTurbidities.size()> misfits{};
+    run_in_bands(kThreads, [&](int band) {
+        for (std::size_t i = static_cast<std::size_t>(band); i < misfits.size(); i += kThreads) {
+            misfits[i] = misfit_at(kCandidateTurbidities[i]);
+        }
+    });
     std::size_t best = 0;
     double best_misfit = std::numeric_limits<double>::infinity();
-    for (std::size_t i = 0; i < kCandidateTurbidities.size(); ++i) {
-        const double m = misfit_at(kCandidateTurbidities[i]);
-        if (m < best_misfit) {
-            best_misfit = m;
+    for (std::size_t i = 0; i < misfits.size(); ++i) {
+        if (misfits[i] < best_misfit) {
+            best_misfit = misfits[i];
             best = i;
         }
     }
@@ -189,20 +198,22 @@ std::optional<CloudReference> CloudReference::prepare(const Probe& probe, const 
     const Rgb& w = probe.luminance_weights;
     // A node farther than a cell's diagonal outside the image circle takes part in no sky pixel's value.
     const double reach_px = probe.fisheye.radius_px + 1.5 * spacing;
-    for (std::size_t j = 0; j < nodes_y; ++j) {
-        for (std::size_t i = 0; i < ref.nodes_x_; ++i) {
-            const double x = static_cast<double>(i) * spacing + 0.5, y = static_cast<double>(j) * spacing + 0.5;
-            if (std::hypot(x - probe.fisheye.center_x_px, y - probe.fisheye.center_y_px) > reach_px) continue;
-            const auto d = node_direction(probe, x, y);
-            const Rgb clear_rgb = model.radiance_rgb_toward_cd_m2(d);
-            const double log_clear = log_blue_to_red(clear_rgb[0], clear_rgb[2]);
-            const std::size_t n = j * ref.nodes_x_ + i;
-            ref.threshold_ratio_[n] =
-                static_cast<float>(std::exp(log_clear + kWhiteningShare * (log_white - log_clear)));
-            ref.clear_luminance_cd_m2_[n] =
-                static_cast<float>(w[0] * clear_rgb[0] + w[1] * clear_rgb[1] + w[2] * clear_rgb[2]);
+    parallel_row_bands(static_cast<int>(nodes_y), kThreads, [&](int j0, int j1, int) {
+        for (auto j = static_cast<std::size_t>(j0); j < static_cast<std::size_t>(j1); ++j) {
+            for (std::size_t i = 0; i < ref.nodes_x_; ++i) {
+                const double x = static_cast<double>(i) * spacing + 0.5, y = static_cast<double>(j) * spacing + 0.5;
+                if (std::hypot(x - probe.fisheye.center_x_px, y - probe.fisheye.center_y_px) > reach_px) continue;
+                const auto d = node_direction(probe, x, y);
+                const Rgb clear_rgb = model.radiance_rgb_toward_cd_m2(d);
+                const double log_clear = log_blue_to_red(clear_rgb[0], clear_rgb[2]);
+                const std::size_t n = j * ref.nodes_x_ + i;
+                ref.threshold_ratio_[n] =
+                    static_cast<float>(std::exp(log_clear + kWhiteningShare * (log_white - log_clear)));
+                ref.clear_luminance_cd_m2_[n] =
+                    static_cast<float>(w[0] * clear_rgb[0] + w[1] * clear_rgb[1] + w[2] * clear_rgb[2]);
+            }
         }
-    }
+    });
     return ref;
 }
 

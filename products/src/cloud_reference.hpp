@@ -53,6 +53,12 @@ public:
             return whiter | (luminance_cd_m2 < kDarkerThanClearShare * clear_l);
         }
 
+        // The same figures for a vectorised kernel: per node of the row, and the grid's spacing.
+        const double* threshold_ratio() const { return threshold_ratio_.data(); }
+        const double* clear_luminance_cd_m2() const { return clear_luminance_cd_m2_.data(); }
+        double inv_spacing_px() const { return inv_spacing_px_; }
+        double white_ratio() const { return white_ratio_; }
+
     private:
         friend class CloudReference;
         double inv_spacing_px_ = 1.0;
