@@ -20,10 +20,21 @@ __attribute__((target("avx2"))) double lane_sum(V v) {
     return _mm_cvtsd_f64(_mm_add_sd(pair, _mm_unpackhi_pd(pair, pair)));
 }
 
-// Lane j of the result is p[3 j + c]: one channel of four interleaved triples.
-__attribute__((target("avx2"))) V channel(const float* p, int c) {
-    const __m128i idx = _mm_setr_epi32(c, 3 + c, 6 + c, 9 + c);
-    return _mm256_cvtps_pd(_mm_mask_i32gather_ps(_mm_setzero_ps(), p, idx, _mm_castsi128_ps(_mm_set1_epi32(-1)), 4));
+// Four interleaved triples p[0..11] as three vectors of one channel each (shuffles, not gathers:
+// a gather costs several times a load here).
+struct Triples {
+    V c0, c1, c2;
+};
+__attribute__((target("avx2"))) Triples deinterleave(const float* p) {
+    const __m128 a = _mm_loadu_ps(p), b = _mm_loadu_ps(p + 4), c = _mm_loadu_ps(p + 8);
+    // a = x0 y0 z0 x1, b = y1 z1 x2 y2, c = z2 x3 y3 z3
+    const __m128 x = _mm_shuffle_ps(_mm_shuffle_ps(a, a, _MM_SHUFFLE(0, 3, 0, 0)),
+                                    _mm_shuffle_ps(b, c, _MM_SHUFFLE(0, 1, 0, 2)), _MM_SHUFFLE(2, 0, 2, 0));
+    const __m128 y = _mm_shuffle_ps(_mm_shuffle_ps(a, b, _MM_SHUFFLE(0, 0, 0, 1)),
+                                    _mm_shuffle_ps(b, c, _MM_SHUFFLE(0, 2, 0, 3)), _MM_SHUFFLE(2, 0, 2, 0));
+    const __m128 z = _mm_shuffle_ps(_mm_shuffle_ps(a, b, _MM_SHUFFLE(0, 1, 0, 2)),
+                                    _mm_shuffle_ps(c, c, _MM_SHUFFLE(0, 3, 0, 0)), _MM_SHUFFLE(2, 0, 2, 0));
+    return {_mm256_cvtps_pd(x), _mm256_cvtps_pd(y), _mm256_cvtps_pd(z)};
 }
 
 // Four validity codes, one per 64-bit lane.
@@ -37,8 +48,13 @@ __attribute__((target("avx2"))) V is_code(__m256i codes, Validity v) {
     return _mm256_castsi256_pd(_mm256_cmpeq_epi64(codes, _mm256_set1_epi64x(static_cast<std::int64_t>(v))));
 }
 
-// Nodes ix and ix + 1 of a row's grid, interpolated at fx.
-__attribute__((target("avx2"))) V lerp_nodes(const double* nodes, __m128i ix, V fx) {
+// Nodes ix and ix + 1 of a row's grid, interpolated at fx; `same` when the four lanes share one ix
+// (the nodes are a dozen pixels apart: most of the time), which needs no gather.
+__attribute__((target("avx2"))) V lerp_nodes(const double* nodes, __m128i ix, V fx, bool same, int ix0) {
+    if (same) {
+        const V a = _mm256_set1_pd(nodes[ix0]), c = _mm256_set1_pd(nodes[ix0 + 1]);
+        return _mm256_add_pd(a, _mm256_mul_pd(fx, _mm256_sub_pd(c, a)));
+    }
     // The masked gathers: GCC 12 warns of the unmasked ones' undefined source operand.
     const V all = _mm256_castsi256_pd(_mm256_set1_epi64x(-1)), none = _mm256_setzero_pd();
     const V a = _mm256_mask_i32gather_pd(none, nodes, ix, all, 8),
@@ -66,13 +82,13 @@ __attribute__((target("avx2"))) RunSums kernel(const RunInputs& in) {
         const __m256i v = codes(in.validity + i);
         const float* rgb = in.rgb + 3 * i;
         const float* d = in.direction + 3 * i;
-        const V r = channel(rgb, 0), g = channel(rgb, 1), b = channel(rgb, 2);
+        const auto [r, g, b] = deinterleave(rgb);
         const V l = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(w0, r), _mm256_mul_pd(w1, g)), _mm256_mul_pd(w2, b));
         const V inside =
             _mm256_xor_pd(is_code(v, Validity::outside_image), _mm256_castsi256_pd(_mm256_set1_epi64x(-1)));
         const V omega = _mm256_and_pd(_mm256_loadu_pd(in.omega_sr + i), inside);
         const V e = _mm256_mul_pd(l, omega);
-        const V east = channel(d, 0), north = channel(d, 1), up = channel(d, 2);
+        const auto [east, north, up] = deinterleave(d);
         ghi = _mm256_add_pd(ghi, _mm256_mul_pd(e, up));
         fn = _mm256_add_pd(fn, _mm256_mul_pd(e, _mm256_max_pd(zero, north)));
         fe = _mm256_add_pd(fe, _mm256_mul_pd(e, _mm256_max_pd(zero, east)));
@@ -89,8 +105,9 @@ __attribute__((target("avx2"))) RunSums kernel(const RunInputs& in) {
             const V gx = _mm256_mul_pd(_mm256_add_pd(_mm256_set1_pd(in.x_begin + i), lane_x), inv_spacing);
             const __m128i ix = _mm256_cvttpd_epi32(gx);
             const V fx = _mm256_sub_pd(gx, _mm256_cvtepi32_pd(ix));
-            const V threshold = lerp_nodes(row->threshold_ratio(), ix, fx);
-            const V clear_l = lerp_nodes(row->clear_luminance_cd_m2(), ix, fx);
+            const int ix0 = _mm_cvtsi128_si32(ix), ix3 = _mm_extract_epi32(ix, 3);
+            const V threshold = lerp_nodes(row->threshold_ratio(), ix, fx, ix0 == ix3, ix0);
+            const V clear_l = lerp_nodes(row->clear_luminance_cd_m2(), ix, fx, ix0 == ix3, ix0);
             const V below = _mm256_cmp_pd(_mm256_max_pd(b, min_channel),
                                           _mm256_mul_pd(threshold, _mm256_max_pd(r, min_channel)), _CMP_LT_OQ);
             const V bluer_clear = _mm256_cmp_pd(threshold, white, _CMP_GT_OQ);
