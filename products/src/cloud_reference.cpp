@@ -17,16 +17,16 @@ namespace {
 // that matches the most clear-looking part of the sky best is used (so haze is not read as cloud).
 constexpr std::array<double, 7> kCandidateTurbidities{2.0, 2.5, 3.0, 4.0, 5.0, 6.5, 8.0};
 // The best candidate is refined between its neighbours by golden-section search, this many steps
-// (the bracket shrinks to 0.618^n of its width: to about 0.1 in turbidity).
-constexpr int kTurbidityRefinements = 8;
+// (the bracket shrinks to 0.618^n of its width: to a twentieth, 0.2 in turbidity at most).
+constexpr int kTurbidityRefinements = 6;
 // The share of the sky the turbidity is fitted to: the best-matching fifth (a sky at least that clear
 // is matched by its own turbidity; an overcast is white whichever is chosen).
 constexpr double kTurbidityFitQuantile = 0.2;
 // About this many sky pixels, spread evenly over the sky, take part in the turbidity fit and the
 // illuminant's colour: enough that the fit's quantile moves by far less than a class boundary.
-constexpr std::size_t kFitSamples = 1000;
-// The clear-sky grid's spacing: this many nodes per fisheye radius (about 1.4° of sky apart).
-constexpr double kNodesPerRadius = 64.0;
+constexpr std::size_t kFitSamples = 500;
+// The clear-sky grid's spacing: this many nodes per fisheye radius (about 1.9° of sky apart).
+constexpr double kNodesPerRadius = 48.0;
 // A pixel is cloud when its log blue-to-red ratio has moved this share of the way from the clear sky's
 // toward the colour of the light on the cloud bases.
 constexpr double kWhiteningShare = 0.5;
