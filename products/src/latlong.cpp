@@ -27,6 +27,8 @@ constexpr double kPi = std::numbers::pi;
 constexpr double kDeg = kPi / 180.0;
 // Threads of the export: as many as the merge uses. The sums are added band by band in order.
 constexpr int kBands = 2;
+// Sub-rows this far apart (in probe pixels) never fall in one probe pixel (its diagonal is 1.4 px).
+constexpr double kBandMarginPx = 3.0;
 
 double longitude_of_column(int width_px, double u) { return -2.0 * kPi * (u / (width_px - 1) - 0.5); }
 double latitude_of_row(int height_px, double v) { return -kPi * (v / (height_px - 1) - 0.5); }
@@ -208,24 +210,28 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
     const auto sun_map_dir = sun ? to_map_frame(sun->centre) : std::array<double, 3>{0, 0, 0};
     const double cos_cone = std::cos(kDirectConeHalfAngleDeg * kDeg);
 
-    // Pass 1: the solid angle every probe pixel is given, each band of sub-rows into its own table (a
-    // probe pixel on a band's edge takes sub-samples from both), added in band order.
+    // Pass 1: the solid angle every probe pixel is given. Two bands of sub-rows on two threads, apart
+    // by a margin of sub-rows wider than a probe pixel's diagonal, so no probe pixel takes sub-samples
+    // from both; the margin's rows after them.
     const int sky_rows = sky_sub_rows(sg);
-    std::array<std::vector<double>, kBands> band_sr;
-    parallel_row_bands(sky_rows, kBands, [&](int r0, int r1, int band) {
-        std::vector<double>& given = band_sr[static_cast<std::size_t>(band)];
-        given.assign(geometry.size(), 0.0);
+    std::vector<double> given_sr(geometry.size(), 0.0);
+    const auto give = [&](int r0, int r1) {
         for (int r = r0; r < r1; ++r) {
             for (int c = 0; c < sg.columns; ++c) {
                 const std::uint32_t k = sky_index_at(sg, geometry, c, r);
                 if (!pixel_counts(probe, geometry, k)) continue;
-                given[k] += sg.row_sin[static_cast<std::size_t>(r)] * sg.column_dlon[static_cast<std::size_t>(c)];
+                given_sr[k] += sg.row_sin[static_cast<std::size_t>(r)] * sg.column_dlon[static_cast<std::size_t>(c)];
             }
         }
-    });
-    std::vector<double> given_sr = std::move(band_sr[0]);
-    for (std::size_t b = 1; b < kBands; ++b) {
-        for (std::size_t k = 0; k < given_sr.size(); ++k) given_sr[k] += band_sr[b][k];
+    };
+    const double sub_row_px = 2.0 * geometry.fisheye().radius_px / ((h - 1) * sg.s);
+    const int margin = static_cast<int>(std::ceil(kBandMarginPx / sub_row_px)) + 1;
+    const int split = sky_rows / 2;
+    if (split > margin && split + margin < sky_rows) {
+        run_in_bands(2, [&](int band) { band == 0 ? give(0, split) : give(split + margin, sky_rows); });
+        give(split, split + margin);
+    } else {
+        give(0, sky_rows);
     }
     // Pass 2: each sub-sample's share of its probe pixel's energy, summed per map pixel; bands of whole
     // map rows, so no two threads add into one pixel. Rows wholly below the horizon are the ground.
@@ -233,11 +239,12 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
     map.width_px = w;
     map.height_px = h;
     map.rgb.assign(static_cast<std::size_t>(w) * static_cast<std::size_t>(h) * 3, 0.0f);
-    std::vector<double> energy(map.rgb.size(), 0.0);
     std::vector<int> first_sub_row(static_cast<std::size_t>(h) + 1, sg.rows);
     for (int r = sg.rows - 1; r >= 0; --r)
         first_sub_row[static_cast<std::size_t>(sg.row_v[static_cast<std::size_t>(r)])] = r;
     const int map_sky_rows = sg.row_v[static_cast<std::size_t>(sky_rows - 1)] + 1;
+    // The energy of the rows at or above the horizon (the others are the ground colour).
+    std::vector<double> energy(static_cast<std::size_t>(map_sky_rows) * static_cast<std::size_t>(w) * 3, 0.0);
     struct Removed {
         std::array<NeumaierSum, 3> rgb;
         NeumaierSum luminance;
