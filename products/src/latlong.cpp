@@ -109,19 +109,29 @@ SubGrid make_subgrid(int width_px, int height_px, const FisheyeGeometry& f) {
     return g;
 }
 
-// The probe pixel sub-sample (c, r) falls in, or kNotSky.
-std::uint32_t sky_index_at(const SubGrid& sg, const ProbeGeometry& g, int c, int r) {
+// The probe pixel a sub-sample falls in: its table index (kNotSky when none or when the probe has no
+// value there) and its index in the probe's arrays.
+struct SkyPixelAt {
+    std::uint32_t k = ProbeGeometry::kNotSky;
+    std::size_t pixel = 0;
+};
+
+SkyPixelAt sky_pixel_at(const SubGrid& sg, const ProbeGeometry& g, const Probe& probe, int c, int r) {
     const double radius = sg.row_radius[static_cast<std::size_t>(r)];
-    if (radius < 0.0) return ProbeGeometry::kNotSky;
+    if (radius < 0.0) return {};
     const FisheyeGeometry& f = g.fisheye();
     const double x = f.center_x_px + radius * sg.column_dx[static_cast<std::size_t>(c)];
     const double y = f.center_y_px + radius * sg.column_dy[static_cast<std::size_t>(c)];
     // Truncation is the floor for the coordinates not refused here.
-    if (!(x >= 0.0 && y >= 0.0)) return ProbeGeometry::kNotSky;
+    if (!(x >= 0.0 && y >= 0.0)) return {};
     const auto i = static_cast<long>(x), j = static_cast<long>(y);
-    if (i >= g.width_px() || j >= g.height_px()) return ProbeGeometry::kNotSky;
-    return g.index_of_pixel(static_cast<std::size_t>(j) * static_cast<std::size_t>(g.width_px()) +
-                            static_cast<std::size_t>(i));
+    if (i >= g.width_px() || j >= g.height_px()) return {};
+    const std::size_t pixel =
+        static_cast<std::size_t>(j) * static_cast<std::size_t>(g.width_px()) + static_cast<std::size_t>(i);
+    const std::uint32_t k = g.index_of_pixel(pixel);
+    if (k == ProbeGeometry::kNotSky || static_cast<Validity>(probe.validity[pixel]) == Validity::outside_image)
+        return {};
+    return {k, pixel};
 }
 
 // The leading sub-rows at or above the horizon.
@@ -218,8 +228,8 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
     const auto give = [&](int r0, int r1) {
         for (int r = r0; r < r1; ++r) {
             for (int c = 0; c < sg.columns; ++c) {
-                const std::uint32_t k = sky_index_at(sg, geometry, c, r);
-                if (!pixel_counts(probe, geometry, k)) continue;
+                const std::uint32_t k = sky_pixel_at(sg, geometry, probe, c, r).k;
+                if (k == ProbeGeometry::kNotSky) continue;
                 given_sr[k] += sg.row_sin[static_cast<std::size_t>(r)] * sg.column_dlon[static_cast<std::size_t>(c)];
             }
         }
@@ -232,6 +242,12 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
         give(split, split + margin);
     } else {
         give(0, sky_rows);
+    }
+    // Each probe pixel's energy per steradian of sub-sample: its solid angle over what it was given
+    // (none for the pixels no sub-sample fell in).
+    std::vector<double> share_per_sr = std::move(given_sr);
+    for (std::size_t k = 0; k < share_per_sr.size(); ++k) {
+        share_per_sr[k] = share_per_sr[k] > 0.0 ? geometry.solid_angle_sr(k) / share_per_sr[k] : 0.0;
     }
     // Pass 2: each sub-sample's share of its probe pixel's energy, summed per map pixel; bands of whole
     // map rows, so no two threads add into one pixel. Rows wholly below the horizon are the ground.
@@ -266,15 +282,15 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
                 const int u = sg.column_u[static_cast<std::size_t>(c)];
                 const std::size_t o =
                     3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
-                const std::uint32_t k = sky_index_at(sg, geometry, c, r);
-                if (!pixel_counts(probe, geometry, k)) {
+                const SkyPixelAt at = sky_pixel_at(sg, geometry, probe, c, r);
+                if (at.k == ProbeGeometry::kNotSky) {
                     if (below_horizon) {
                         for (std::size_t ch = 0; ch < 3; ++ch) energy[o + ch] += options.ground_rgb_cd_m2[ch] * sub_sr;
                     }
                     continue;
                 }
-                const float* rgb = &probe.rgb_cd_m2[3 * geometry.pixel_index(k)];
-                const double share = geometry.solid_angle_sr(k) / given_sr[k] * sub_sr;
+                const float* rgb = &probe.rgb_cd_m2[3 * at.pixel];
+                const double share = share_per_sr[at.k] * sub_sr;
                 bool in_sun = false;
                 if (sun) {
                     const auto cc = static_cast<std::size_t>(c);
@@ -302,7 +318,7 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
     // the light when it lies in the removed cone), so the map keeps the probe's energy.
     Removed& missed = removed_in_band[0];
     for (std::size_t k = 0; k < geometry.size(); ++k) {
-        if (given_sr[k] > 0.0 || !pixel_counts(probe, geometry, static_cast<std::uint32_t>(k))) continue;
+        if (share_per_sr[k] > 0.0 || !pixel_counts(probe, geometry, static_cast<std::uint32_t>(k))) continue;
         const float* d = geometry.direction(k);
         const auto map_dir = to_map_frame({d[0], d[1], d[2]});
         const float* rgb = &probe.rgb_cd_m2[3 * geometry.pixel_index(k)];
