@@ -188,6 +188,8 @@ public:
     ProbeViews& views() { return views_; }
     std::optional<MqttStats> mqtt_stats() const;  // empty without an mqtt block  // the dashboard's per-probe views, thumbnails, sky strips
     Metrics& metrics() { return metrics_; }
+    // What /metrics reports beside the counters: the service's state, queues and camera now.
+    Metrics::Gauges gauges() const;
     Clock& clock() { return *clock_; }
     // The bound HTTP port (useful with port 0), 0 when not serving.
     int http_port() const;
@@ -226,8 +228,6 @@ private:
     void maybe_enforce_retention(UtcTime now);
     void notify_status() const;
     void publish_mqtt_state() const;  // BASE/state, when MQTT is configured
-    Metrics::Gauges gauges() const;
-    friend class HttpApi;
 
     ServiceOptions options_;
     std::unique_ptr<Clock> clock_;
