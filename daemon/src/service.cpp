@@ -118,27 +118,6 @@ std::vector<std::string> restart_only_changes(const DaemonConfig& a, const Daemo
     return keys;
 }
 
-// A configured ISO or ISO ceiling the camera does not list: frames get the nearest listed ISO
-// (the highest listed below the ceiling), and the log says which.
-void log_iso_choice(const CameraConfig& c, const CameraCapabilities& caps) {
-    if (caps.isos.empty()) return;
-    const int base = nearest_listed_iso(caps.isos, c.iso);
-    if (base != c.iso) {
-        spdlog::warn(
-            "event=iso_unavailable key=camera.iso requested={} used={} note=\"the camera's nearest listed ISO\"", c.iso,
-            base);
-    }
-    const int ceiling = c.max_iso.value_or(kDefaultMaxIso);
-    const int highest = highest_listed_iso(caps.isos, base, ceiling);
-    if (c.max_iso && highest != *c.max_iso) {
-        spdlog::warn(
-            "event=iso_unavailable key=camera.max_iso requested={} used={} note=\"the camera's highest listed ISO "
-            "at or below it\"",
-            *c.max_iso, highest);
-    }
-    spdlog::info("event=iso_range base_iso={} max_iso={} long_exposure_cap_s={}", base, highest, c.long_exposure_cap_s);
-}
-
 // The lowest sun elevation of this site's archived probes over the last days: where the sky was
 // still measurable, the dawn floor the schedule wakes at.
 constexpr auto kDawnLearningPeriod = std::chrono::hours(24 * 7);
@@ -198,7 +177,7 @@ std::string ServiceStatus::summary() const {
 Service::Service(ServiceOptions options)
     : options_(std::move(options)),
       clock_(checked_clock(options_)),
-      camera_factory_(options_.camera_factory ? options_.camera_factory : CameraFactory(make_configured_camera)),
+      camera_(options_.camera_factory, *clock_),
       started_real_(std::chrono::steady_clock::now()),
       config_(options_.config),
       scheduler_(schedule_options(options_.config, *clock_)) {
@@ -392,19 +371,20 @@ std::string Service::base_url() const {
 
 ServiceStatus Service::status() const {
     ServiceStatus s;
+    const CameraSnapshot camera = camera_.snapshot();
     {
         std::lock_guard lock(mutex_);
         s.paused = paused_;
         s.sleeping_until = sleeping_until_;
-        s.camera = camera_identity_;
-        s.camera_connected = camera_connected_;
-        s.camera_recovery = camera_recovery_;
-        if (camera_recovery_.ladder && !camera_recovery_.health.available) {
+        s.camera = camera.identity;
+        s.camera_connected = camera.connected;
+        s.camera_recovery = camera.recovery;
+        if (camera.recovery.ladder && !camera.recovery.health.available) {
             // The loop wakes at the backoff's end to reconnect (when it can: the ladder has a
             // reconnect and the day's next slot is later); otherwise the next probe slot tries.
-            const auto backoff = camera_recovery_.health.next_attempt;
+            const auto backoff = camera.recovery.health.next_attempt;
             // The loop wakes at the backoff's end unless it sleeps through the night.
-            const bool loop_wakes = camera_reconnect_ && !paused_ && backoff && state_ != ServiceState::sleeping;
+            const bool loop_wakes = camera.can_reconnect && !paused_ && backoff && state_ != ServiceState::sleeping;
             if (!next_probe_at_ || paused_) {
                 s.camera_recovery.next_retry_at = backoff;
             } else if (!backoff) {
@@ -429,7 +409,7 @@ ServiceStatus Service::status() const {
         if (storage_health_.degraded)
             s.degraded_reasons.push_back(storage_health_.reason.empty() ? "disk_full" : storage_health_.reason);
         if (storage_error_) s.degraded_reasons.push_back("storage_error");
-        if (!camera_connected_ && state_ != ServiceState::starting) s.degraded_reasons.push_back("camera_unavailable");
+        if (!camera.connected && state_ != ServiceState::starting) s.degraded_reasons.push_back("camera_unavailable");
         s.state = state_;
         if (paused_ && state_ != ServiceState::stopping)
             s.state = ServiceState::paused;
@@ -574,7 +554,7 @@ void Service::update_measurability(const PipelineResult& result, const DaemonCon
     const StrategyLimits limits = pipeline_options(config, std::nullopt).limits;
     std::optional<double> margin;
     try {
-        margin = measurability_margin_stops(result.summary, camera_->capabilities(), limits);
+        margin = measurability_margin_stops(result.summary, camera_.camera().capabilities(), limits);
     } catch (const std::exception& e) {
         // A camera that went away right after its probe: this probe does not feed the prediction.
         spdlog::warn("event=measurability_skipped reason=\"{}\"", e.what());
@@ -651,147 +631,16 @@ void Service::maybe_enforce_retention(UtcTime now) {
 }
 
 bool Service::ensure_camera() {
-    {
-        std::lock_guard lock(mutex_);
-        if (camera_) return true;
-    }
+    if (camera_.is_open()) return true;
     const DaemonConfig config = this->config();
     try {
-        CameraSetup setup = camera_factory_(config, *clock_);
-        const CameraIdentity identity = setup.camera->identity();
-        // A real camera behind the recovery ladder may start unavailable: it has capabilities
-        // only once it has been opened.
-        bool connected = true;
-        try {
-            log_iso_choice(config.camera, setup.camera->capabilities());
-        } catch (const CameraError&) {
-            connected = false;
-        }
-        std::function<CameraHealth()> health = std::move(setup.health);
-        std::function<bool()> reconnect = std::move(setup.reconnect);
-        if (auto* ladder = dynamic_cast<RecoveringCamera*>(setup.camera.get())) {
-            if (!health) health = [ladder] { return ladder->health(); };
-            if (!reconnect) reconnect = [ladder] { return ladder->poll_recovery(); };
-        }
-        {
-            std::lock_guard lock(mutex_);
-            camera_identity_ = identity;
-            camera_connected_ = connected;
-            calibration_ = std::move(setup.calibration);
-            camera_ = std::move(setup.camera);
-            camera_health_source_ = std::move(health);
-            camera_reconnect_ = std::move(reconnect);
-            camera_recovery_ = CameraRecoveryStatus{};
-            camera_recovery_.ladder = static_cast<bool>(camera_health_source_);
-            spdlog::info(
-                "event=camera_open backend={} make=\"{}\" model=\"{}\" simulated={} calibration={} "
-                "recovery_ladder={}",
-                identity.backend, identity.make, identity.model, identity.simulated, calibration_->id,
-                camera_recovery_.ladder);
-        }
-        sample_camera_health();
+        camera_.open(config);
         return true;
     } catch (const std::exception& e) {
-        {
-            std::lock_guard lock(mutex_);
-            camera_connected_ = false;
-            camera_identity_.backend = config.camera.backend;
-            camera_identity_.simulated = config.camera.simulated();
-        }
+        camera_.note_open_failed(config);
         record_failure(FailureKind::camera, std::string("camera_unavailable: ") + e.what());
         return false;
     }
-}
-
-namespace {
-
-// The highest rung whose count grew between two samples of the ladder's health.
-std::optional<RecoveryStep> highest_rung_climbed(const CameraHealth& before, const CameraHealth& after) {
-    if (after.unavailable_episodes > before.unavailable_episodes) return RecoveryStep::unavailable;
-    // A reconnect attempt while unavailable (reopen, autodetect) that failed ends where it began.
-    if (!after.available && (after.reopens > before.reopens || after.autodetects > before.autodetects))
-        return RecoveryStep::unavailable;
-    if (after.autodetects > before.autodetects) return RecoveryStep::autodetect;
-    if (after.usb_resets > before.usb_resets) return RecoveryStep::usb_reset;
-    if (after.reopens > before.reopens) return RecoveryStep::reopen;
-    if (after.retries > before.retries) return RecoveryStep::retry_frame;
-    return std::nullopt;
-}
-
-}  // namespace
-
-void Service::sample_camera_health() {
-    std::function<CameraHealth()> source;
-    {
-        std::lock_guard lock(mutex_);
-        source = camera_health_source_;
-    }
-    if (!source) return;  // no ladder: connected is what the last probe said
-    CameraHealth health;
-    try {
-        health = source();  // outside mutex_: it waits for a frame in progress
-    } catch (const std::exception& e) {
-        spdlog::error("event=camera_health_failed reason=\"{}\"", e.what());
-        return;
-    }
-    const UtcTime now = clock_->now();
-    std::lock_guard lock(mutex_);
-    CameraRecoveryStatus& r = camera_recovery_;
-    const auto climbed = highest_rung_climbed(r.health, health);
-    if (climbed) {
-        r.last_step = climbed;
-        r.last_step_at = now;
-    }
-    const bool new_failure = health.consecutive_failures > r.health.consecutive_failures ||
-                             health.frames_failed > r.health.frames_failed ||
-                             (!health.last_error.empty() && health.last_error != r.health.last_error);
-    if (new_failure) r.last_failure_at = now;
-    r.health = health;
-    r.sampled_at = now;
-    if (!health.available) {
-        r.step = to_string(RecoveryStep::unavailable);
-    } else if (health.consecutive_failures > 0) {
-        r.step = r.last_step ? to_string(*r.last_step) : to_string(RecoveryStep::retry_frame);
-    } else {
-        r.step = "none";
-    }
-    camera_connected_ = health.available;
-}
-
-std::optional<UtcTime> Service::reconnect_due_before(UtcTime plan_at) const {
-    std::lock_guard lock(mutex_);
-    if (!camera_reconnect_ || !camera_recovery_.ladder || camera_recovery_.health.available) return std::nullopt;
-    const auto backoff = camera_recovery_.health.next_attempt;
-    if (!backoff || *backoff >= plan_at) return std::nullopt;
-    return backoff;
-}
-
-void Service::attempt_reconnect() {
-    std::function<bool()> reconnect;
-    {
-        std::lock_guard lock(mutex_);
-        reconnect = camera_reconnect_;
-        ++camera_recovery_.reconnect_attempts;
-    }
-    if (!reconnect) return;
-    bool available = false;
-    try {
-        available = reconnect();  // outside mutex_: opening a camera can take seconds
-    } catch (const std::exception& e) {
-        spdlog::error("event=camera_reconnect_failed reason=\"{}\"", e.what());
-    }
-    spdlog::log(available ? spdlog::level::info : spdlog::level::warn, "event=camera_reconnect_attempt result={} at={}",
-                available ? "available" : "unavailable", format_iso8601_utc(clock_->now()));
-    sample_camera_health();
-    if (available) {
-        const CameraIdentity identity = [this] {
-            std::lock_guard lock(mutex_);
-            return camera_ ? camera_->identity() : camera_identity_;
-        }();
-        std::lock_guard lock(mutex_);
-        camera_identity_ = identity;
-    }
-    notify_status();
 }
 
 bool Service::sleep_until_interruptible(UtcTime t) {
@@ -868,8 +717,11 @@ void Service::loop() {
         if (night) notify_status();
         // A camera waiting out its backoff is retried when the backoff ends, not at the next slot,
         // so `connected` follows the cable within the backoff. Nights keep their single wake-up.
-        if (const auto reconnect_at = night ? std::nullopt : reconnect_due_before(plan.at)) {
-            if (sleep_until_interruptible(*reconnect_at)) attempt_reconnect();
+        if (const auto reconnect_at = night ? std::nullopt : camera_.reconnect_due_before(plan.at)) {
+            if (sleep_until_interruptible(*reconnect_at)) {
+                camera_.attempt_reconnect();
+                notify_status();
+            }
             continue;  // re-plan: the slot is unchanged unless a stop, control or reload came in
         }
         if (!sleep_until_interruptible(plan.at)) continue;  // woken: stop, control or reload
@@ -916,23 +768,16 @@ void Service::capture_once(std::optional<UtcTime> slot) {
     // Whatever the probe's outcome, the status shows the ladder as it left it.
     struct HealthSample {
         Service& s;
-        ~HealthSample() { s.sample_camera_health(); }
+        ~HealthSample() { s.camera_.sample_health(); }
     } health_sample{*this};
     try {
-        result = capture_probe(*camera_, *calibration_, pipeline_options(config, previous), *clock_);
+        result = capture_probe(camera_.camera(), camera_.camera_calibration(), pipeline_options(config, previous), *clock_);
     } catch (const CameraError& e) {
         if (stopping()) {
             spdlog::info("event=probe_abandoned reason=stopping detail=\"{}\"", e.what());
             return;
         }
-        {
-            std::lock_guard lock(mutex_);
-            // A camera behind the ladder says itself whether it is connected (sampled below).
-            if (!camera_health_source_ &&
-                (e.kind() == CameraError::Kind::disconnected || e.kind() == CameraError::Kind::timeout)) {
-                camera_connected_ = false;
-            }
-        }
+        camera_.note_probe_failed(e.kind());
         record_failure(FailureKind::camera, std::string("camera ") + to_string(e.kind()) + ": " + e.what());
         return;
     } catch (const std::exception& e) {
@@ -943,12 +788,7 @@ void Service::capture_once(std::optional<UtcTime> slot) {
         record_failure(FailureKind::pipeline, std::string("pipeline: ") + e.what());
         return;
     }
-    {
-        const CameraIdentity identity = camera_->identity();
-        std::lock_guard lock(mutex_);
-        if (!camera_health_source_) camera_connected_ = true;
-        camera_identity_ = identity;
-    }
+    camera_.note_probe_taken();
     {
         std::lock_guard lock(mutex_);
         // The next plan depends on the sky this probe measured, not on whether it is archived yet.
@@ -975,10 +815,7 @@ void Service::capture_once(std::optional<UtcTime> slot) {
     notify_status();
 }
 
-std::optional<Calibration> Service::calibration() const {
-    std::lock_guard lock(mutex_);
-    return calibration_;
-}
+std::optional<Calibration> Service::calibration() const { return camera_.calibration(); }
 
 StoreOutcome Service::store_with_products(Probe& probe) {
     const std::optional<Calibration> calibration = this->calibration();

@@ -21,6 +21,7 @@
 #include "skyprobe/capture/strategy.hpp"
 #include "skyprobe/config/config.hpp"
 #include "skyprobe/daemon/archive_writer.hpp"
+#include "skyprobe/daemon/camera_supervisor.hpp"
 #include "skyprobe/daemon/http_api.hpp"
 #include "skyprobe/daemon/metrics.hpp"
 #include "skyprobe/daemon/mqtt_publisher.hpp"
@@ -39,30 +40,6 @@ namespace skyprobe::daemon {
 enum class ServiceState { starting, capturing, sleeping, paused, degraded, stopping };
 const char* to_string(ServiceState s);
 
-struct CameraSetup {
-    CameraSetup() = default;
-    CameraSetup(std::unique_ptr<Camera> camera_in, Calibration calibration_in,
-                std::function<CameraHealth()> health_in = {}, std::function<bool()> reconnect_in = {})
-        : camera(std::move(camera_in)),
-          calibration(std::move(calibration_in)),
-          health(std::move(health_in)),
-          reconnect(std::move(reconnect_in)) {}
-    std::unique_ptr<Camera> camera;
-    Calibration calibration;
-    // The recovery ladder's state for a camera behind one (RecoveringCamera::health()). The
-    // capture loop calls it only between probes, because health() waits while a frame is taken;
-    // HTTP handlers see the loop's last sample. Empty: the camera's own health() when it is a
-    // RecoveringCamera, else the camera has no ladder and counts as always connected (the simulator).
-    std::function<CameraHealth()> health;
-    // One reconnect attempt when the ladder's backoff has run out (RecoveringCamera::poll_recovery());
-    // returns whether the camera is available. The loop calls it at the backoff's end rather than
-    // waiting for the next probe slot. Empty: the camera's own poll_recovery() when it is a
-    // RecoveringCamera, else none.
-    std::function<bool()> reconnect;
-};
-// Builds the configured camera (simulated for backend "sim"). May throw: the service retries later.
-using CameraFactory = std::function<CameraSetup(const DaemonConfig&, Clock&)>;
-CameraSetup make_configured_camera(const DaemonConfig& config, Clock& clock);
 // The system clock for a real camera. For the simulator a clock at clock.speed from clock.start,
 // or when no clock.start is given, from next_simulated_daylight (the system clock when that is now
 // and the speed is 1).
@@ -89,24 +66,6 @@ struct ServiceOptions {
 struct LastError {
     UtcTime time{};
     std::string message;
-};
-
-// The camera's recovery ladder as the capture loop last saw it.
-struct CameraRecoveryStatus {
-    bool ladder = false;  // false: no recovery ladder (the simulator: always connected)
-    CameraHealth health;  // the ladder's counters and state at `sampled_at`
-    std::optional<UtcTime> sampled_at;
-    // "none" (working), "unavailable" (waiting out the backoff), or while failures are
-    // outstanding on an available camera, the highest rung the last attempt climbed.
-    std::string step = "none";
-    std::optional<RecoveryStep> last_step;  // the highest rung of the latest attempt that climbed one
-    std::optional<UtcTime> last_step_at;
-    std::optional<UtcTime> last_failure_at;  // when health.last_error was last seen to change
-    // While unavailable: the first probe attempt at or after the ladder's backoff, when the
-    // reconnect will actually be tried (the ladder only tries when a frame is asked for).
-    std::optional<UtcTime> next_retry_at;
-    // While unavailable: the loop wakes at the backoff's end to try to reconnect.
-    std::uint64_t reconnect_attempts = 0;  // made by the loop between probes
 };
 
 // A probe taken but not archived: too little of its sky had a valid sample
@@ -205,16 +164,11 @@ private:
     void run_backfill();
     // On the writer thread once a handed-off probe's outcome is known.
     void on_probe_archived(const ArchiveJob& job, const StoreOutcome& outcome, double write_real_s);
-    // While the ladder waits out a backoff that ends before `plan_at`: when it ends (empty: no
-    // reconnect is due before then).
-    std::optional<UtcTime> reconnect_due_before(UtcTime plan_at) const;
-    void attempt_reconnect();
     bool sleep_until_interruptible(UtcTime t);
     // After a sleep to `expected`: logs a clock jump when the wake-up is far off.
     void check_wake_up(UtcTime expected);
+    // Opens the camera unless it is open; a failure is recorded and answered false.
     bool ensure_camera();
-    // Takes the ladder's health (loop thread only, never while a frame is being taken).
-    void sample_camera_health();
     void set_state(ServiceState s, std::optional<UtcTime> until = {});
     void record_failure(FailureKind kind, const std::string& reason);
     // Feeds the probe's sky level, and whether it was measured, to the twilight prediction and the
@@ -231,7 +185,7 @@ private:
 
     ServiceOptions options_;
     std::unique_ptr<Clock> clock_;
-    CameraFactory camera_factory_;
+    CameraSupervisor camera_;
     std::unique_ptr<Archive> archive_;
     std::unique_ptr<ArchiveWriter> writer_;  // after archive_: it is closed before the archive goes
     ProbeProductsMaker writer_products_;     // the writer thread's
@@ -248,13 +202,6 @@ private:
     mutable std::mutex mutex_;  // everything below
     DaemonConfig config_;
     Scheduler scheduler_;
-    std::unique_ptr<Camera> camera_;
-    std::optional<Calibration> calibration_;
-    CameraIdentity camera_identity_;
-    bool camera_connected_ = false;
-    std::function<CameraHealth()> camera_health_source_;  // set with camera_, called by the loop only
-    std::function<bool()> camera_reconnect_;              // set with camera_, called by the loop only
-    CameraRecoveryStatus camera_recovery_;
     std::optional<SkyRadianceSummary> previous_summary_;
     ServiceState state_ = ServiceState::starting;
     std::optional<UtcTime> sleeping_until_;
