@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "skyprobe/base/atomic_file.hpp"
+#include "skyprobe/base/json_reader.hpp"
 
 namespace skyprobe {
 
@@ -343,167 +344,101 @@ void Calibration::validate() const {
 
 namespace {
 
-// Reads one JSON object strictly: every key must be consumed, so a typo is an error, not a default.
-class ObjectReader {
-public:
-    ObjectReader(const nlohmann::json& j, std::string path) : j_(j), path_(std::move(path)) {
-        if (!j_.is_object()) {
-            invalid(path_.empty() ? "(root)" : path_, "expected a JSON object");
-        }
-    }
+// The first problem the strict reader found, as the calibration's error.
+void throw_first(const std::vector<JsonProblem>& problems) {
+    if (problems.empty()) return;
+    const JsonProblem& p = problems.front();
+    invalid(p.key_path.empty() ? "(root)" : p.key_path, p.message);
+}
 
-    std::string key(const std::string& name) const { return path_.empty() ? name : path_ + "." + name; }
-    bool has(const std::string& name) const { return j_.contains(name); }
+// Counts and sizes in a calibration are small non-negative integers.
+void check_count(JsonObjectReader& in, const std::string& key, int value) {
+    if (value < 0 || value > 1'000'000) in.problem(in.key_path(key), "must be between 0 and 1000000");
+}
 
-    const nlohmann::json& get(const std::string& name) {
-        const auto it = j_.find(name);
-        if (it == j_.end()) {
-            invalid(key(name), "is missing");
-        }
-        used_.insert(name);
-        return *it;
-    }
-
-    double number(const std::string& name) { return as_number(get(name), key(name)); }
-
-    int integer(const std::string& name) {
-        const auto& v = get(name);
-        if (!v.is_number_integer()) {
-            invalid(key(name), "expected an integer");
-        }
-        const auto value = v.get<long long>();
-        if (value < 0 || value > 1'000'000) {
-            invalid(key(name), "out of range");
-        }
-        return static_cast<int>(value);
-    }
-
-    std::string string(const std::string& name) {
-        const auto& v = get(name);
-        if (!v.is_string()) {
-            invalid(key(name), "expected a string");
-        }
-        return v.get<std::string>();
-    }
-
-    std::vector<double> numbers(const std::string& name) {
-        const auto& v = get(name);
-        if (!v.is_array()) {
-            invalid(key(name), "expected an array of numbers");
-        }
-        std::vector<double> out;
-        for (std::size_t i = 0; i < v.size(); ++i) {
-            out.push_back(as_number(v[i], key(name) + "[" + std::to_string(i) + "]"));
-        }
-        return out;
-    }
-
-    template <std::size_t N>
-    std::array<double, N> fixed(const std::string& name) {
-        const auto values = numbers(name);
-        if (values.size() != N) {
-            invalid(key(name), "expected " + std::to_string(N) + " numbers, got " + std::to_string(values.size()));
-        }
-        std::array<double, N> out{};
-        std::copy(values.begin(), values.end(), out.begin());
-        return out;
-    }
-
-    // Call after reading: names the first key nobody asked for.
-    void reject_unknown() const {
-        for (auto it = j_.begin(); it != j_.end(); ++it) {
-            if (!used_.count(it.key())) {
-                invalid(key(it.key()), "unknown key");
-            }
-        }
-    }
-
-    static double as_number(const nlohmann::json& v, const std::string& key) {
-        if (!v.is_number()) {
-            invalid(key, "expected a number");
-        }
-        return v.get<double>();
-    }
-
-private:
-    const nlohmann::json& j_;
-    std::string path_;
-    std::set<std::string> used_;
-};
-
-VignettingPolynomial vignetting_from_json(const nlohmann::json& j, const std::string& path) {
-    ObjectReader in(j, path);
+VignettingPolynomial vignetting_from_json(const nlohmann::json* j, const std::string& path,
+                                          std::vector<JsonProblem>& problems) {
+    JsonObjectReader in(j, path, problems);
+    in.require({"f_number", "coefficients"});
     VignettingPolynomial p;
-    p.f_number = in.number("f_number");
-    p.coefficients = in.numbers("coefficients");
-    in.reject_unknown();
+    in.number("f_number", p.f_number);
+    in.numbers("coefficients", p.coefficients);
+    in.finish();
     return p;
 }
 
-std::vector<IsoNoise> iso_noise_from_json(const nlohmann::json& list) {
-    if (!list.is_array()) invalid("noise.per_iso", "expected an array of {iso, gain_electrons_per_dn, read_noise_dn}");
-    std::vector<IsoNoise> out;
-    for (std::size_t i = 0; i < list.size(); ++i) {
-        ObjectReader m(list[i], "noise.per_iso[" + std::to_string(i) + "]");
-        IsoNoise n;
-        n.iso = m.integer("iso");
-        n.gain_electrons_per_dn = m.number("gain_electrons_per_dn");
-        n.read_noise_dn = m.number("read_noise_dn");
-        m.reject_unknown();
-        out.push_back(n);
+IsoNoise iso_noise_from_json(const nlohmann::json* j, const std::string& path, std::vector<JsonProblem>& problems) {
+    JsonObjectReader m(j, path, problems);
+    m.require({"iso", "gain_electrons_per_dn", "read_noise_dn"});
+    IsoNoise n;
+    m.integer("iso", n.iso);
+    check_count(m, "iso", n.iso);
+    m.number("gain_electrons_per_dn", n.gain_electrons_per_dn);
+    m.number("read_noise_dn", n.read_noise_dn);
+    m.finish();
+    return n;
+}
+
+void read_fisheye(JsonObjectReader fe, Calibration& c) {
+    fe.require({"projection", "center_x_px", "center_y_px", "radius_px", "north_azimuth_deg"});
+    std::string projection = "equidistant";
+    fe.string("projection", projection);
+    if (projection != "equidistant") {
+        fe.problem(fe.key_path("projection"), "'" + projection + "' is not supported (allowed: equidistant)");
     }
-    return out;
+    fe.number("center_x_px", c.fisheye.center_x_px);
+    fe.number("center_y_px", c.fisheye.center_y_px);
+    fe.number("radius_px", c.fisheye.radius_px);
+    fe.number("north_azimuth_deg", c.fisheye.north_azimuth_deg);
+    fe.finish();
+}
+
+void read_noise(JsonObjectReader noise, Calibration& c) {
+    noise.require({"gain_electrons_per_dn", "read_noise_dn"});
+    noise.number("gain_electrons_per_dn", c.noise.gain_electrons_per_dn);
+    noise.number("read_noise_dn", c.noise.read_noise_dn);
+    noise.integer("reference_iso", c.noise.reference_iso);
+    check_count(noise, "reference_iso", c.noise.reference_iso);
+    const auto per_iso = noise.array("per_iso", "{iso, gain_electrons_per_dn, read_noise_dn}");
+    for (std::size_t i = 0; i < per_iso.size(); ++i) {
+        c.noise.per_iso.push_back(
+            iso_noise_from_json(per_iso[i], "noise.per_iso[" + std::to_string(i) + "]", noise.problems()));
+    }
+    noise.finish();
 }
 
 }  // namespace
 
 Calibration calibration_from_json(const nlohmann::json& j) {
-    ObjectReader in(j, "");
+    std::vector<JsonProblem> problems;
+    JsonObjectReader in(&j, "", problems);
+    throw_first(problems);
+    in.require({"id", "width_px", "height_px", "fisheye", "vignetting", "nd_filter", "camera_to_rgb_cd_m2",
+                "luminance_weights", "noise"});
     Calibration c;
-    c.id = in.string("id");
-    c.width_px = in.integer("width_px");
-    c.height_px = in.integer("height_px");
-    {
-        ObjectReader fe(in.get("fisheye"), "fisheye");
-        const auto projection = fe.string("projection");
-        if (projection != "equidistant") {
-            invalid("fisheye.projection", "'" + projection + "' is not supported (allowed: equidistant)");
-        }
-        c.fisheye.center_x_px = fe.number("center_x_px");
-        c.fisheye.center_y_px = fe.number("center_y_px");
-        c.fisheye.radius_px = fe.number("radius_px");
-        c.fisheye.north_azimuth_deg = fe.number("north_azimuth_deg");
-        fe.reject_unknown();
+    in.string("id", c.id);
+    in.integer("width_px", c.width_px);
+    check_count(in, "width_px", c.width_px);
+    in.integer("height_px", c.height_px);
+    check_count(in, "height_px", c.height_px);
+    read_fisheye(in.child("fisheye"), c);
+    const auto vignetting = in.array("vignetting", "{f_number, coefficients}");
+    for (std::size_t i = 0; i < vignetting.size(); ++i) {
+        c.vignetting.push_back(vignetting_from_json(vignetting[i], "vignetting[" + std::to_string(i) + "]", problems));
     }
     {
-        const auto& list = in.get("vignetting");
-        if (!list.is_array()) {
-            invalid("vignetting", "expected an array of {f_number, coefficients}");
-        }
-        for (std::size_t i = 0; i < list.size(); ++i) {
-            c.vignetting.push_back(vignetting_from_json(list[i], "vignetting[" + std::to_string(i) + "]"));
-        }
+        JsonObjectReader nd = in.child("nd_filter");
+        nd.require({"transmission", "correction_matrix"});
+        nd.number("transmission", c.nd_transmission);
+        nd.fixed_numbers("correction_matrix", c.nd_correction);
+        nd.finish();
     }
-    {
-        ObjectReader nd(in.get("nd_filter"), "nd_filter");
-        c.nd_transmission = nd.number("transmission");
-        c.nd_correction = nd.fixed<9>("correction_matrix");
-        nd.reject_unknown();
-    }
-    c.camera_to_rgb_cd_m2 = in.fixed<9>("camera_to_rgb_cd_m2");
-    c.luminance_weights = in.fixed<3>("luminance_weights");
-    {
-        ObjectReader noise(in.get("noise"), "noise");
-        c.noise.gain_electrons_per_dn = noise.number("gain_electrons_per_dn");
-        c.noise.read_noise_dn = noise.number("read_noise_dn");
-        if (noise.has("reference_iso")) c.noise.reference_iso = noise.integer("reference_iso");
-        if (noise.has("per_iso")) c.noise.per_iso = iso_noise_from_json(noise.get("per_iso"));
-        noise.reject_unknown();
-    }
-    if (in.has("horizon_min_elevation_deg")) {
-        c.horizon_min_elevation_deg = in.numbers("horizon_min_elevation_deg");
-    }
-    in.reject_unknown();
+    in.fixed_numbers("camera_to_rgb_cd_m2", c.camera_to_rgb_cd_m2);
+    in.fixed_numbers("luminance_weights", c.luminance_weights);
+    read_noise(in.child("noise"), c);
+    in.numbers("horizon_min_elevation_deg", c.horizon_min_elevation_deg);
+    in.finish();
+    throw_first(problems);
     c.validate();
     return c;
 }
@@ -554,11 +489,12 @@ Calibration load_calibration(const std::filesystem::path& path) {
     }
     nlohmann::json j;
     try {
-        j = nlohmann::json::parse(text.str());
-    } catch (const nlohmann::json::parse_error& e) {
+        j = parse_json_text(text.str());
+    } catch (const JsonSyntaxError& e) {
         throw std::invalid_argument("calibration file '" + path.string() + "' is not valid JSON: " + e.what());
     }
     try {
+        throw_first(find_duplicate_keys(text.str()));
         return calibration_from_json(j);
     } catch (const std::invalid_argument& e) {
         throw std::invalid_argument("calibration file '" + path.string() + "': " + e.what());

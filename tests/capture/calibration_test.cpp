@@ -324,6 +324,31 @@ TEST(Calibration, LoadErrorsNameTheFile) {
     std::filesystem::remove_all(dir);
 }
 
+TEST(Calibration, AKeyGivenTwiceInTheFileIsAnErrorNamingIt) {
+    const auto dir = temp_dir();
+    const auto twice = dir / "twice.json";
+    std::string text = to_json(sample_calibration()).dump(2);
+    // A second "id" at the end of the top-level object.
+    text.insert(text.rfind('}'), ",\n  \"id\": \"other\"\n");
+    std::ofstream(twice) << text;
+    try {
+        load_calibration(twice);
+        FAIL();
+    } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find(twice.string()), std::string::npos) << e.what();
+        EXPECT_NE(std::string(e.what()).find("'id': appears more than once"), std::string::npos) << e.what();
+    }
+    const auto broken = dir / "broken.json";
+    std::ofstream(broken) << "{\n  \"id\": \"x\",\n  oops\n}";
+    try {
+        load_calibration(broken);
+        FAIL();
+    } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("line 3"), std::string::npos) << e.what();
+    }
+    std::filesystem::remove_all(dir);
+}
+
 TEST(NoiseModel, PerIsoEntriesRoundTripAndUnmeasuredIsosScaleFromTheNearest) {
     Calibration c = sample_calibration();
     c.noise.per_iso = {{400, 0.7, 4.0}, {1600, 0.16, 9.0}};
