@@ -17,7 +17,7 @@ TARGETS = {
     "capture_sim": ("capture/sim", "capture/sim/include", ["capture", "base"]),
     "capture_gphoto2": ("capture/gphoto2", "capture/gphoto2/include", ["capture", "base"]),
     "capture_emulator": ("capture/emulator", "capture/emulator/include", ["capture_sim", "capture", "base"]),
-    "config": ("config", "config/include", ["capture", "base"]),
+    "config": ("config", "config/include", ["capture_gphoto2", "capture", "base"]),
     "hdr": ("hdr", "hdr/include", ["capture", "base"]),
     "products": ("products", "products/include", ["hdr", "capture_sim", "capture", "base"]),
     "storage": ("storage", "storage/include", ["products", "hdr", "capture", "base"]),

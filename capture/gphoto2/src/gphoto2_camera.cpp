@@ -13,6 +13,7 @@
 #include <spdlog/spdlog.h>
 
 #include "gphoto2_internal.hpp"
+#include "skyprobe/capture/camera_port.hpp"
 #include "skyprobe/capture/raw_io.hpp"
 #include "skyprobe/capture/recovery.hpp"
 
@@ -34,8 +35,6 @@ std::string lower(std::string s) {
     for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
     return s;
 }
-
-bool starts_with(const std::string& s, const char* prefix) { return s.rfind(prefix, 0) == 0; }
 
 // Which widget holds which control, per family. Empty names: the camera has no such control.
 struct WidgetMap {
@@ -198,11 +197,13 @@ struct Gphoto2Camera::Impl {
         port = options.port;
         model = options.model;
         const bool is_auto = port.empty() || port == "auto";
-        if (!is_auto && !starts_with(port, "usb:") && !starts_with(port, "ptpip:")) {
-            throw CameraError(CameraError::Kind::unsupported,
-                              "camera port '" + port + "' is not usb:BUS,DEV, ptpip:HOST[:PORT] or auto");
+        CameraPort parsed;
+        try {
+            if (!is_auto) parsed = parse_camera_port(port);
+        } catch (const std::invalid_argument& e) {
+            throw CameraError(CameraError::Kind::unsupported, e.what());
         }
-        if (starts_with(port, "ptpip:")) {
+        if (parsed.kind == CameraPort::Kind::ptpip) {
             if (model.empty()) model = "PTP/IP Camera";
             return;
         }

@@ -11,6 +11,7 @@
 #include <spdlog/spdlog.h>
 
 #include "gphoto2_internal.hpp"
+#include "skyprobe/capture/camera_port.hpp"
 #include "skyprobe/capture/recovery.hpp"
 
 namespace skyprobe {
@@ -182,13 +183,16 @@ public:
 std::unique_ptr<UsbResetter> make_libusb_resetter() { return std::make_unique<LibusbResetter>(); }
 
 void reset_usb_device(const std::string& port, UsbResetter& usb) {
-    unsigned bus = 0;
-    unsigned address = 0;
-    char rest = 0;
-    if (std::sscanf(port.c_str(), "usb:%u,%u%c", &bus, &address, &rest) != 2) {
+    CameraPort parsed;
+    try {
+        parsed = parse_camera_port(port);
+    } catch (const std::invalid_argument&) {
+    }
+    if (parsed.kind != CameraPort::Kind::usb) {
         throw CameraError(CameraError::Kind::unsupported, "cannot USB-reset port '" + port + "': not usb:BUS,DEV");
     }
-    const UsbResetter::Outcome outcome = usb.reset(bus, address);
+    const UsbResetter::Outcome outcome = usb.reset(static_cast<unsigned>(parsed.usb_bus),
+                                                   static_cast<unsigned>(parsed.usb_device));
     const std::string detail = outcome.detail.empty() ? "" : " (" + outcome.detail + ")";
     switch (outcome.result) {
         case UsbResetter::Result::reset:

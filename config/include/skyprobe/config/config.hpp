@@ -14,6 +14,8 @@
 #include <nlohmann/json.hpp>
 
 #include "skyprobe/base/clock.hpp"
+#include "skyprobe/base/json_reader.hpp"
+#include "skyprobe/capture/camera_port.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
 #include "skyprobe/capture/strategy.hpp"
 
@@ -31,20 +33,6 @@ struct SimulatorConfig {
     int height_px = 800;
     std::string timing = "paper";  // paper (seven frames in about 50 s) | modern (fast transfers)
 };
-
-// A parsed camera.port: "auto", "usb:BUS,DEV" or "ptpip:HOST[:PORT[:EVENTPORT]]".
-struct CameraPort {
-    enum class Kind { automatic, usb, ptpip };
-    Kind kind = Kind::automatic;
-    int usb_bus = 0;
-    int usb_device = 0;
-    std::string host;
-    int port = 15740;               // PTP/IP command/data connection
-    int event_port = 15740;         // PTP/IP event connection
-    std::string to_string() const;  // canonical form; parses back to the same value
-};
-// Throws std::invalid_argument naming the text and the accepted forms.
-CameraPort parse_camera_port(const std::string& text);
 
 struct CameraConfig {
     std::string backend = "sim";          // sim | gphoto2 (an empty string in the file means sim)
@@ -153,10 +141,8 @@ struct DaemonConfig {
     LoggingConfig logging;
 };
 
-struct ConfigProblem {
-    std::string key_path;  // e.g. "schedule.interval_s"; "" for the document itself
-    std::string message;   // what is wrong and what is allowed
-};
+// A key path ("schedule.interval_s"; "" for the document itself) and what is wrong there.
+using ConfigProblem = JsonProblem;
 
 // Every problem found, not just the first. what() lists them one per line, each as
 // "SOURCE: KEY: MESSAGE" (SOURCE is the file name, or "config" for an in-memory document).
