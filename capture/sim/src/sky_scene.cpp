@@ -481,7 +481,7 @@ WeatherPreset weather_preset_from_name(const std::string& name) {
     throw std::invalid_argument("unknown scene '" + name + "' (valid: clear, hazy, scattered, broken, overcast)");
 }
 
-std::shared_ptr<const sim::EnvMapData> load_environment_map(const EnvironmentMapSource& source);  // env_map.cpp
+std::shared_ptr<const sim::EnvMapData> load_environment_map(const EnvironmentMapSource& source);  // truth_io.cpp
 
 SkyScene::SkyScene(SceneConfig config) : impl_(std::make_unique<Impl>()) {
     const Site& site = config.site;
@@ -540,7 +540,6 @@ SkyScene& SkyScene::operator=(SkyScene&&) noexcept = default;
 
 const SceneConfig& SkyScene::config() const { return impl_->config; }
 double SkyScene::turbidity() const { return impl_->turbidity; }
-double SkyScene::cloud_coverage() const { return impl_->coverage; }
 Rgb SkyScene::sun_extinction_per_air_mass() const {
     const double scale = impl_->turbidity / kReferenceTurbidity;
     return {kSunBeta[0] * scale, kSunBeta[1] * scale, kSunBeta[2] * scale};
@@ -573,7 +572,6 @@ double SkySnapshot::luminance_cd_m2(const SkyDirection& direction) const {
     const Rgb c = radiance_rgb_cd_m2(direction);
     return 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
 }
-double SkySnapshot::zenith_luminance_cd_m2() const { return impl_->kernel.zenith_Y; }
 double SkySnapshot::sun_transmission() const {
     const auto& k = impl_->kernel;
     if (!k.procedural || k.sun_dir.z <= 0.f) return k.procedural ? 0.0 : 1.0;

@@ -41,7 +41,6 @@ public:
     std::uint64_t skipped_slots() const { return skipped_slots_; }
     std::uint64_t unmeasurable_probes() const { return unmeasurable_probes_; }
     std::uint64_t archive_handoffs() const { return handoffs_; }
-    double archive_handoff_seconds_sum() const { return static_cast<double>(handoff_us_sum_) / 1e6; }
     struct Lateness {
         std::uint64_t count = 0;
         double mean_s = 0.0;

@@ -133,7 +133,6 @@ public:
     // zero below the horizon.
     Rgb radiance_rgb_cd_m2(const SkyDirection& direction) const;
     double luminance_cd_m2(const SkyDirection& direction) const;
-    double zenith_luminance_cd_m2() const;  // clear-sky model's zenith, before clouds
     // Cloud transmittance toward the centre of the sun (1 clear, ~0 behind a thick cloud).
     double sun_transmission() const;
     // Mean luminance of the unobstructed disc (after air mass).
@@ -159,7 +158,6 @@ public:
 
     const SceneConfig& config() const;
     double turbidity() const;
-    double cloud_coverage() const;  // fraction of the cloud plane covered (0 clear/hazy)
     // The sun disc's extinction beta per RGB channel: its radiance is alpha * exp(-beta * m) in
     // the Kasten-Young air mass m of the apparent zenith angle (Lalonde et al. eqs. 4-5).
     Rgb sun_extinction_per_air_mass() const;
