@@ -51,7 +51,7 @@ struct Converter {
     // solar disc seen by one CFA colour of a block) is brought to zero by desaturating the pixel
     // towards the grey of the same luminance, so its luminance -- and every lux integral of the
     // probe -- stays exactly what the linear develop gives; clipping the channel alone would add
-    // energy (+0.5% on the sun's disc at full resolution). Only a pixel whose luminance itself is
+    // energy on the sun's disc. Only a pixel whose luminance itself is
     // not positive goes to black.
     void convert(const std::array<double, 3>& cam, float* out, DevelopStats& st) const {
         std::array<double, 3> v{};

@@ -82,8 +82,8 @@ nlohmann::json frames_json(const std::vector<FrameRecord>& frames) {
 Imf::Header make_header(const Probe& p) {
     Imf::Header h(p.width_px, p.height_px);
     h.compression() = Imf::ZIP_COMPRESSION;
-    // zlib's fastest level: on float32 sky probes it costs 0.6% in size against the default level 4
-    // and saves about 10% of the write's CPU (measured on a 2808x1872 probe, 31.4 vs 31.2 MB).
+    // zlib's fastest level: on float32 sky probes nearly the default level's size for less of the
+    // write's CPU (bench/micro/merge_bench.cpp measures the write).
     h.zipCompressionLevel() = kZipCompressionLevel;
     const ProbeMetadata& m = p.metadata;
     Imf::addChromaticities(h, Imf::Chromaticities());  // Rec.709 primaries, D65
@@ -302,7 +302,7 @@ void write_probe_exr(const Probe& probe, const std::filesystem::path& path, ExrP
         header.channels().insert("R", Imf::Channel(pt));
         header.channels().insert("G", Imf::Channel(pt));
         header.channels().insert("B", Imf::Channel(pt));
-        // The codes are small integers, exact in half; a float channel cost 12% more write time.
+        // The codes are small integers, exact in half, which writes faster than a float channel.
         header.channels().insert("validity", Imf::Channel(Imf::HALF));
 
         std::vector<Imath::half> validity(n);

@@ -671,7 +671,7 @@ MergedMosaic StreamingMerger::finish() {
     m.outside_pixels = s.pixels - inside;
     // The sky's moment: the frames' middles weighted by the signal each contributed outside the sun's
     // region (SpanResult), counted per frame as it streams, so the kernels carry no per-pixel clock
-    // (one more accumulator costs the merge ~20%: it is bound by the accumulators' memory traffic).
+    // (the merge is bound by the accumulators' memory traffic: one more accumulator would slow it).
     // Without a valid sample anywhere the sky is the longest frame's underexposed estimate, shown at
     // that frame's middle.
     std::size_t reference = 0;  // nearest the reference time (the keep rank), the earliest of equals

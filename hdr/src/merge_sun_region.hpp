@@ -81,8 +81,7 @@ struct AuthorityReading {
 // makes noise look like motion. A reading above the prediction counts only when it stands 2·k·σ_read
 // clear of black itself: a reading of a few DN then passes k·σ by read noise alone often enough,
 // over hundreds of region pixels and every shorter frame, to replace valid sky by reading/e of a
-// 1/8000 s frame (simulated day at 600 s steps, fixed bracket: mean sun error 23.7% with the bare
-// test, 4.96% with this one; paper 0.670% -> 0.661%, predictive 0.672% -> 0.669%).
+// 1/8000 s frame.
 // Saturated: the prediction clearly (k·σ) below the threshold.
 inline bool contradicts(const AuthorityReading& r, float predicted_dn, float est_var_dn2, const NoiseParams& np) {
     if (r.seen == SampleClass::underexposed) {
@@ -116,9 +115,8 @@ inline std::uint64_t drop_contradicted(const Accumulators& a, std::size_t i, flo
 // (SunState::under_w). A region pixel whose valid samples all turned out to be other moments is left
 // with these readings as its only view of the sun's moment. The shortest frame's reading alone is
 // hopeless there: at 1/8000 s a circumsolar pixel reads a few DN against 6 DN of read noise, and
-// clamped at zero its mean is biased high by up to 0.4·σ_read over that tiny exposure (fast_clouds
-// at 1200x800: the ring 1.2-2.7 deg from the sun came out at 2.8x its truth, +1.4% of the sun's
-// energy). Longer underexposed frames read the same pixel with a far better ratio of signal to read
+// clamped at zero its mean is biased high by up to 0.4·σ_read over that tiny exposure, which over
+// the circumsolar ring is a visible share of the sun's energy. Longer underexposed frames read the same pixel with a far better ratio of signal to read
 // noise; those that agree with the moment within k·σ join it, as agreeing samples do everywhere in
 // the merge. A new authority whose reading disagrees starts the combination afresh (its moment is
 // the sun's); a longer frame that disagrees saw another moment and is left out. Shot noise is taken

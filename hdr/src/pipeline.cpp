@@ -84,13 +84,9 @@ SaturationSplit split_saturated(const MergedMosaic& mosaic, const Calibration& c
 
 // Above this the sun region's value depends on which moment it shows, where the shortest frame
 // could not measure that moment, by more than the sun's energy promise allows (1%): no single
-// moment describes it (MergedMosaic::sun_region_moment_disagreement). Measured at 1200x800, paper
-// and predictive: clear_high_sun, clear_low_sun, hazy, scattered_sun_out and overcast 0 to 2.5e-4;
-// fast_clouds 0.0064-0.0074 (its sun energy within 0.05%); sun_behind_cloud 0.064-0.068. The former
-// criterion, less than half of the region's value resting on the shortest frame's valid samples
-// (sun_region_shortest_share), also fired on a sky standing still wherever the circumsolar sky is
-// valid only in the longer frames (the frozen full-resolution end-to-end probe, overcast through
-// the fixed bracket).
+// moment describes it (MergedMosaic::sun_region_moment_disagreement). The disagreement, not the
+// share of the region resting on the shortest frame, is the criterion: a sky standing still whose
+// circumsolar sky is valid only in the longer frames has a small share but no disagreement.
 constexpr double kSunMomentMixedAboveDisagreement = 0.01;
 
 // Flags the merged data itself supports, beyond what the strategy concluded from its counts.
@@ -272,11 +268,9 @@ UtcTime shortest_frame_middle(const std::vector<FrameRecord>& frames) {
 // would move the ephemeris disc off the recorded one). Where it measured little, the part is as the
 // frames that did measure it saw it, and the merge's measured moment (MergedMosaic::sky_time,
 // sun_region_time) says when: a bracket from 1/8000 s to 2 s under a moving overcast records its sky
-// and the sun's region in its last frames, two minutes after the first (1200x800: sky RMS 7.19% ->
-// 0.66%, sun energy 8.01% -> 0.10% against the truth at the reported moments). The measured moment
-// alone would describe a sky of moving clouds far worse than the reference frame does (scattered
-// clouds, paper: sky RMS 1.56% -> 16.6%): its bright clouds come from the short frames, its
-// disagreeing pixels from the first.
+// and the sun's region in its last frames, two minutes after the first. The measured moment alone
+// would describe a sky of moving clouds worse than the reference frame does: its bright clouds come
+// from the short frames, its disagreeing pixels from the first.
 void set_reference_times(ProbeMetadata& m, const MergedMosaic& mosaic, bool sun_in_view) {
     if (m.frames.empty()) throw std::invalid_argument("set_reference_times: no frames");
     auto moment = [](UtcTime reference_frame_middle, const std::optional<double>& reference_share,

@@ -23,8 +23,8 @@ void log_context_status(GPContext*, const char* text, void*) {
 // libgphoto2_port 2.5.30's gp_log_data formats a hexdump of every buffer it is given (up to 1 MB
 // each) before it looks at whether anyone listens: gp_log then drops it, as this process registers
 // no libgphoto2 log function. The PTP/IP and USB drivers hand it every packet they read, so a
-// 5 MB raw cost ~25 MB of page-faulted hexdump memory and about 50 ms per frame on the benchmark
-// machine (bench/gphoto2_bench.cpp). This definition, linked into the executable, takes
+// 5 MB raw costs several times its size in page-faulted hexdump memory and tens of milliseconds per
+// frame (bench/micro/gphoto2_bench.cpp measures it). This definition, linked into the executable, takes
 // precedence over the library's (ELF symbol interposition): the message still goes to gp_log
 // (which checks for listeners first), only the hexdump is left out. libgphoto2's current source
 // checks the log level before formatting, so with a fixed library nothing is lost either.
