@@ -144,7 +144,7 @@ std::vector<PlotPoint> plot_points(const std::vector<BenchRow>& rows) {
     for (const auto& r : rows) {
         if (!r.metrics.sky_error_defined()) continue;  // no valid sky sample: no error to plot
         const std::string series = r.merge == "inverse_variance" ? r.strategy : r.strategy + "+" + r.merge;
-        points.push_back({series, r.scene, r.capture_seconds + r.cpu_ms.total() / 1000.0, r.metrics.sky_rel_rms});
+        points.push_back({series, r.scene, r.capture_s + r.cpu_ms.total() / 1000.0, r.metrics.sky_rel_rms});
     }
     return points;
 }

@@ -66,11 +66,11 @@ int cmd_emulate_camera(const Args& args) {
     emulator::EmulatorOptions emu_options;
     emu_options.port = static_cast<std::uint16_t>(port);
     emu_options.real_seconds_per_exposure_second = options.number("--exposure-scale", 1.0);
-    emu_options.transfer_seconds = options.number("--transfer-seconds", 0.0);
-    emu_options.stall_seconds = options.number("--stall-seconds", 4.0);
+    emu_options.transfer_s = options.number("--transfer-seconds", 0.0);
+    emu_options.stall_s = options.number("--stall-seconds", 4.0);
     emu_options.aperture_priority = !options.flag("--no-aperture-priority");
-    if (emu_options.real_seconds_per_exposure_second < 0 || emu_options.transfer_seconds < 0 ||
-        emu_options.stall_seconds < 0) {
+    if (emu_options.real_seconds_per_exposure_second < 0 || emu_options.transfer_s < 0 ||
+        emu_options.stall_s < 0) {
         throw UsageError("--exposure-scale, --transfer-seconds and --stall-seconds must be >= 0");
     }
     const int width_px = static_cast<int>(options.integer("--width", 600));

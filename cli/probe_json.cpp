@@ -20,7 +20,7 @@ nlohmann::json probe_result_json(const PipelineResult& result) {
         {"strategy", m.strategy},
         {"frames", frames},
         {"flags", m.flags},
-        {"capture_seconds", result.capture_seconds},
+        {"capture_s", result.capture_s},
         {"capture_start", format_iso8601_utc(m.capture_start)},
         {"capture_end", format_iso8601_utc(m.capture_end)},
         // The sun's region is as seen at sun_reference_time, the rest of the sky at sky_reference_time.

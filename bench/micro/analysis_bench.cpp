@@ -66,25 +66,25 @@ std::uint16_t memory_pass(const std::vector<std::uint16_t>& data) {
 }
 
 // This thread's CPU time: the machine is shared, and wall time would charge us for other processes.
-double thread_cpu_seconds() {
+double thread_cpu_s() {
     timespec ts{};
     clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
     return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
-double min_seconds(int repeats, auto&& fn) {
+double min_time_s(int repeats, auto&& fn) {
     double best = 1e30;
     for (int r = 0; r < repeats; ++r) {
-        const double t0 = thread_cpu_seconds();
+        const double t0 = thread_cpu_s();
         fn();
-        best = std::min(best, thread_cpu_seconds() - t0);
+        best = std::min(best, thread_cpu_s() - t0);
     }
     return best;
 }
 
 void report(benchmark::State& state, double seconds_per_frame) {
     const auto& frame = bench_frame();
-    const double memory_s = min_seconds(10, [&] { benchmark::DoNotOptimize(memory_pass(frame.cfa_dn)); });
+    const double memory_s = min_time_s(10, [&] { benchmark::DoNotOptimize(memory_pass(frame.cfa_dn)); });
     state.counters["ms_per_frame"] = seconds_per_frame * 1e3;
     state.counters["memory_pass_ms"] = memory_s * 1e3;
     state.counters["x_memory_pass"] = seconds_per_frame / memory_s;
@@ -98,7 +98,7 @@ void BM_AnalyzeFrame(benchmark::State& state) {
     const auto& mask = bench_mask();
     const skyprobe::ExposureThresholds thresholds;
     for (auto _ : state) benchmark::DoNotOptimize(skyprobe::analyze_frame(frame, mask, thresholds));
-    const double per_frame = min_seconds(10, [&] { benchmark::DoNotOptimize(analyze_frame(frame, mask, thresholds)); });
+    const double per_frame = min_time_s(10, [&] { benchmark::DoNotOptimize(analyze_frame(frame, mask, thresholds)); });
     report(state, per_frame);
 }
 BENCHMARK(BM_AnalyzeFrame)->Unit(benchmark::kMillisecond);

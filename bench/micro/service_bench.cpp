@@ -76,9 +76,9 @@ void BM_ServiceOverheadPerProbe(benchmark::State& state) {
     }
     const double per_probe_s = store_s / static_cast<double>(state.iterations());
     state.counters["store_ms"] = per_probe_s * 1e3;
-    state.counters["camera_cycle_s"] = result.capture_seconds;
+    state.counters["camera_cycle_s"] = result.capture_s;
     state.counters["probe_px"] = static_cast<double>(probe.width_px) * probe.height_px;
-    state.counters["overhead_pct_of_camera_cycle"] = 100.0 * per_probe_s / result.capture_seconds;
+    state.counters["overhead_pct_of_camera_cycle"] = 100.0 * per_probe_s / result.capture_s;
     state.counters["overhead_pct_of_interval"] = 100.0 * per_probe_s / 60.0;
     state.counters["pipeline_cpu_ms"] = result.cpu.analysis_ms + result.cpu.merge_ms + result.cpu.demosaic_ms;
     fs::remove_all(dir);
@@ -116,7 +116,7 @@ void BM_ArchiveOnVersusOffTheLoop(benchmark::State& state) {
         probe.metadata.capture_start += std::chrono::minutes(1);
         probe.metadata.capture_end += std::chrono::minutes(1);
         state.PauseTiming();
-        ArchiveJob job{probe, probe.metadata.capture_start, result.capture_seconds};  // the loop's own probe
+        ArchiveJob job{probe, probe.metadata.capture_start, result.capture_s};  // the loop's own probe
         state.ResumeTiming();
         t0 = std::chrono::steady_clock::now();
         benchmark::DoNotOptimize(writer.submit(std::move(job)));  // after: only the hand-off
@@ -133,10 +133,10 @@ void BM_ArchiveOnVersusOffTheLoop(benchmark::State& state) {
     state.counters["loop_after_handoff_us"] = after * 1e6;
     state.counters["writer_ms"] = writer_s / n * 1e3;
     state.counters["after_over_before"] = after / before;
-    state.counters["before_pct_of_camera_cycle"] = 100.0 * before / result.capture_seconds;
-    state.counters["after_pct_of_camera_cycle"] = 100.0 * after / result.capture_seconds;
+    state.counters["before_pct_of_camera_cycle"] = 100.0 * before / result.capture_s;
+    state.counters["after_pct_of_camera_cycle"] = 100.0 * after / result.capture_s;
     state.counters["writer_pct_of_interval"] = 100.0 * writer_s / n / 60.0;
-    state.counters["camera_cycle_s"] = result.capture_seconds;
+    state.counters["camera_cycle_s"] = result.capture_s;
     state.counters["stored"] = static_cast<double>(stored);
     fs::remove_all(dir);
 }

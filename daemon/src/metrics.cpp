@@ -28,12 +28,12 @@ std::uint64_t to_us(double seconds) {
 }
 }  // namespace
 
-void Metrics::record_probe(int frames, double probe_seconds, double camera_seconds, double archive_write_seconds) {
+void Metrics::record_probe(int frames, double probe_s, double camera_s, double archive_write_s) {
     ++probes_;
     frames_ += static_cast<std::uint64_t>(frames > 0 ? frames : 0);
-    probe_us_sum_ += to_us(probe_seconds);
-    camera_us_sum_ += to_us(camera_seconds);
-    write_us_sum_ += to_us(archive_write_seconds);
+    probe_us_sum_ += to_us(probe_s);
+    camera_us_sum_ += to_us(camera_s);
+    write_us_sum_ += to_us(archive_write_s);
 }
 
 void Metrics::record_archive_handoff(double seconds) {

@@ -806,11 +806,11 @@ void Service::capture_once(std::optional<UtcTime> slot) {
     const auto handoff_begin = std::chrono::steady_clock::now();
     const UtcTime capture_start = result.probe.metadata.capture_start;
     const int frames = static_cast<int>(result.probe.metadata.frames.size());
-    const Handoff handoff = writer_->submit(ArchiveJob{std::move(result.probe), started, result.capture_seconds});
+    const Handoff handoff = writer_->submit(ArchiveJob{std::move(result.probe), started, result.capture_s});
     const double handoff_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - handoff_begin).count();
     metrics_.record_archive_handoff(handoff_s);
     spdlog::info("event=probe_handed_off capture_start={} frames={} camera_s={:.2f} handoff={} handoff_ms={:.3f}",
-                 format_iso8601_utc(capture_start), frames, result.capture_seconds, to_string(handoff),
+                 format_iso8601_utc(capture_start), frames, result.capture_s, to_string(handoff),
                  handoff_s * 1e3);
     notify_status();
 }
@@ -845,7 +845,7 @@ void Service::on_probe_archived(const ArchiveJob& job, const StoreOutcome& outco
     switch (outcome.status) {
         case StoreStatus::stored: {
             metrics_.record_probe(static_cast<int>(job.probe.metadata.frames.size()),
-                                  duration_to_seconds(committed - job.capture_started), job.camera_seconds,
+                                  duration_to_seconds(committed - job.capture_started), job.camera_s,
                                   write_real_s);
             try {
                 // On the writer thread, from the probe still in memory: the dashboard's view of it
@@ -876,7 +876,7 @@ void Service::on_probe_archived(const ArchiveJob& job, const StoreOutcome& outco
                 "event=probe_archived id={} path={} frames={} flags={} camera_s={:.2f} write_ms={:.1f} "
                 "simulated={}",
                 outcome.row->id, outcome.row->exr_path, outcome.row->frame_count, join_flags(outcome.row->flags),
-                job.camera_seconds, write_real_s * 1e3, outcome.row->simulated);
+                job.camera_s, write_real_s * 1e3, outcome.row->simulated);
             break;
         }
         case StoreStatus::disk_full:

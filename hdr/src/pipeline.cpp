@@ -227,12 +227,12 @@ public:
             StageTimer t(cpu_.demosaic_ms);
             result.probe = develop(mosaic, calibration_, options_.demosaic, meta_);
         }
-        result.capture_seconds = duration_to_seconds(meta_.capture_end - meta_.capture_start);
+        result.capture_s = duration_to_seconds(meta_.capture_end - meta_.capture_start);
         result.cpu = cpu_;
         spdlog::info(
             "event=probe_assembled strategy={} frames={} capture_s={:.3f} analysis_ms={:.2f} merge_ms={:.2f} "
             "demosaic_ms={:.2f} flags={}",
-            meta_.strategy, meta_.frames.size(), result.capture_seconds, cpu_.analysis_ms, cpu_.merge_ms,
+            meta_.strategy, meta_.frames.size(), result.capture_s, cpu_.analysis_ms, cpu_.merge_ms,
             cpu_.demosaic_ms, fmt_flags(meta_.flags));
         return result;
     }

@@ -124,7 +124,7 @@ TEST_F(BenchQuick, JsonRowsHaveFiniteMetrics) {
             EXPECT_TRUE(row["sky_rel_p99"].is_null());
         }
         EXPECT_GT(row["sky_pixels"].get<long long>(), 0);
-        std::vector<const char*> keys{"ghi_err", "no_sample_fraction", "capture_seconds", "peak_memory_mib"};
+        std::vector<const char*> keys{"ghi_err", "no_sample_fraction", "capture_s", "peak_memory_mib"};
         if (row["scored_pixels"].get<long long>() > 0) keys.insert(keys.end(), {"sky_rel_rms", "sky_rel_p99"});
         for (const char* key : keys) {
             ASSERT_TRUE(row[key].is_number()) << key;

@@ -444,10 +444,10 @@ TEST(EndToEnd, MetadataDescribesTheCapture) {
     ASSERT_TRUE(m.planning.has_value());
     EXPECT_TRUE(m.planning->valid());
     EXPECT_EQ(m.planning->white_level_dn, SimRigConfig{}.sensor.white_level_dn);  // plans for this camera's range
-    EXPECT_NEAR(run.result.capture_seconds, duration_to_seconds(m.capture_end - m.capture_start), 1e-9);
+    EXPECT_NEAR(run.result.capture_s, duration_to_seconds(m.capture_end - m.capture_start), 1e-9);
     // Seven frames on the paper's rig: about 50 s (lag + exposure + transfer each; the last transfer is not counted).
-    EXPECT_GT(run.result.capture_seconds, 40.0);
-    EXPECT_LT(run.result.capture_seconds, 55.0);
+    EXPECT_GT(run.result.capture_s, 40.0);
+    EXPECT_LT(run.result.capture_s, 55.0);
     for (const auto& f : m.frames) {
         EXPECT_EQ(f.reason, "table_3_1");
         EXPECT_GE(f.saturated_sky_fraction, 0.0);

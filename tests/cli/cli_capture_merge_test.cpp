@@ -141,7 +141,7 @@ TEST_F(CliTest, CaptureWritesTheProbeTruthAndCalibrationAndPrintsOneJsonObject) 
     }
     EXPECT_EQ(f0.at("reason"), "meter");
     EXPECT_TRUE(j.at("flags").is_array());
-    EXPECT_GT(j.at("capture_seconds").get<double>(), 0.0);
+    EXPECT_GT(j.at("capture_s").get<double>(), 0.0);
     for (const char* stage : {"analysis", "merge", "demosaic", "write"}) EXPECT_TRUE(j.at("cpu_ms").contains(stage));
     EXPECT_GT(j.at("cpu_ms").at("write").get<double>(), 0.0);
 
@@ -253,7 +253,7 @@ TEST_F(CliGphoto2Test, CapturesAProbeFromAPtpIpCamera) {
     const auto j = nlohmann::json::parse(r.out);
     ASSERT_GE(j.at("frames").size(), 2u);  // the strategy decides how many
     EXPECT_EQ(j.at("frames")[0].at("reason"), "meter");
-    EXPECT_GT(j.at("capture_seconds").get<double>(), 0.0);
+    EXPECT_GT(j.at("capture_s").get<double>(), 0.0);
     // The backend's dark frame at open (to learn the frame size), then the probe's.
     EXPECT_EQ(emulator_->stats().captures, static_cast<int>(j.at("frames").size()) + 1);
     EXPECT_EQ(emulator_->stats().objects_on_card, 0);

@@ -36,7 +36,7 @@ inline Gphoto2Context& shared_gphoto2_context() {
 inline emulator::EmulatorOptions fast_emulator_options() {
     emulator::EmulatorOptions o;
     o.real_seconds_per_exposure_second = 0.0;  // no waiting for the shutter in unit tests
-    o.stall_seconds = 3.0;                     // just past libgphoto2's 2.5 s PTP/IP read timeout
+    o.stall_s = 3.0;                     // just past libgphoto2's 2.5 s PTP/IP read timeout
     return o;
 }
 

@@ -243,7 +243,7 @@ class RawEmulatorTest : public ::testing::Test {
 protected:
     void SetUp() override {
         emulator::EmulatorOptions o = fast_emulator_options();
-        o.stall_seconds = 0.6;
+        o.stall_s = 0.6;
         emulator_ = std::make_unique<emulator::PtpIpEmulator>(o, emulator::test_pattern_source({}));
         emulator_->start();
         host_ = std::make_unique<RawInitiator>(emulator_->port());

@@ -41,7 +41,7 @@ DayProbe day_probe(const std::string& strategy, UtcTime slot, const Site& site, 
     p.slot_utc = format_iso8601_utc(slot);
     p.sun_elevation_deg = sun_position(site, slot).elevation_deg;
     p.frames = static_cast<int>(r.probe.metadata.frames.size());
-    p.capture_seconds = r.capture_seconds;
+    p.capture_s = r.capture_s;
     if (m.sky_error_defined()) p.sky_rel_rms = m.sky_rel_rms;
     p.sun_energy_err = m.sun_energy_err;
     p.ghi_err = m.ghi_err;
@@ -90,7 +90,7 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
             summary.probes.push_back(day_probe(run.row.strategy, slot, day.scene.site, r, m));
             ++run.row.probes;
             run.row.total_frames += static_cast<int>(r.probe.metadata.frames.size());
-            run.row.total_capture_seconds += r.capture_seconds;
+            run.row.total_capture_s += r.capture_s;
             run.row.total_cpu_ms += r.cpu.analysis_ms + r.cpu.merge_ms + r.cpu.demosaic_ms;
             // A probe without any valid sky sample has no sky error: it is counted, not averaged as 0.
             if (m.sky_error_defined()) {
@@ -133,7 +133,7 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
             "event=bench_day_strategy strategy={} probes={} frames={} capture_s={:.1f} mean_sky_rel_rms={:.6f} "
             "probes_without_valid_sky={} mean_no_sample_fraction={:.6f} mean_sun_energy_err={} "
             "mean_sun_sampling_abs_err={} mean_ghi_err={:.6f} mean_ghi_sampling_abs_err={}",
-            run.row.strategy, run.row.probes, run.row.total_frames, run.row.total_capture_seconds,
+            run.row.strategy, run.row.probes, run.row.total_frames, run.row.total_capture_s,
             run.row.mean_sky_rel_rms, run.row.probes_without_valid_sky, run.row.mean_no_sample_fraction,
             run.row.mean_sun_energy_err ? std::to_string(*run.row.mean_sun_energy_err) : "n/a",
             run.row.mean_sun_sampling_abs_err ? std::to_string(*run.row.mean_sun_sampling_abs_err) : "n/a",

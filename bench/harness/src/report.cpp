@@ -53,7 +53,7 @@ std::string markdown_table(const std::vector<BenchRow>& rows) {
         << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
     for (const auto& r : rows) {
         out << "| " << r.scene << " | " << r.strategy << " | " << r.merge << " | " << r.frames << " | "
-            << fmt("%.2f", r.capture_seconds) << " | " << fmt("%.1f", r.cpu_ms.analysis) << " | "
+            << fmt("%.2f", r.capture_s) << " | " << fmt("%.1f", r.cpu_ms.analysis) << " | "
             << fmt("%.1f", r.cpu_ms.merge) << " | " << fmt("%.1f", r.cpu_ms.demosaic) << " | "
             << fmt("%.1f", r.cpu_ms.write) << " | " << fmt("%.1f", r.cpu_ms.total()) << " | "
             << fmt("%.0f", r.peak_memory_mib) << " | " << optional_pct(sky_rms(r.metrics)) << " | "
@@ -78,7 +78,7 @@ std::string markdown_table(const DaySummary& day) {
     for (const auto& r : day.rows) {
         const bool rms_defined = r.probes > r.probes_without_valid_sky;
         out << "| " << r.strategy << " | " << r.probes << " | " << r.total_frames << " | "
-            << fmt("%.1f", r.total_capture_seconds) << " | "
+            << fmt("%.1f", r.total_capture_s) << " | "
             << (rms_defined ? fmt("%.3f", 100.0 * r.mean_sky_rel_rms) : std::string("n/a")) << " | "
             << r.probes_without_valid_sky << " | " << fmt("%.3f", 100.0 * r.mean_no_sample_fraction) << " | "
             << optional_pct(r.mean_sun_energy_err) << " | " << optional_pct(r.mean_sun_sampling_abs_err) << " | "
@@ -90,14 +90,14 @@ std::string markdown_table(const DaySummary& day) {
 
 std::string csv(const std::vector<BenchRow>& rows) {
     std::ostringstream out;
-    out << "scene,strategy,merge,frames,capture_seconds,cpu_ms_analysis,cpu_ms_merge,cpu_ms_demosaic,cpu_ms_write,"
+    out << "scene,strategy,merge,frames,capture_s,cpu_ms_analysis,cpu_ms_merge,cpu_ms_demosaic,cpu_ms_write,"
            "cpu_ms_total,peak_memory_mib,sky_rel_rms,sky_sampling_rel_rms,sky_rel_p99,sun_energy_err,sun_sampling_err,"
            "ghi_err,"
            "ghi_sampling_err,no_sample_fraction,"
            "no_sample_rel_rms,sky_pixels,saturated_pixels,underexposed_pixels,non_finite_pixels,flags\n";
     for (const auto& r : rows) {
         out << r.scene << ',' << r.strategy << ',' << r.merge << ',' << r.frames << ','
-            << fmt("%.6g", r.capture_seconds) << ',' << fmt("%.6g", r.cpu_ms.analysis) << ','
+            << fmt("%.6g", r.capture_s) << ',' << fmt("%.6g", r.cpu_ms.analysis) << ','
             << fmt("%.6g", r.cpu_ms.merge) << ',' << fmt("%.6g", r.cpu_ms.demosaic) << ','
             << fmt("%.6g", r.cpu_ms.write) << ',' << fmt("%.6g", r.cpu_ms.total()) << ','
             << fmt("%.6g", r.peak_memory_mib) << ',' << optional_csv(sky_rms(r.metrics)) << ','
@@ -113,11 +113,11 @@ std::string csv(const std::vector<BenchRow>& rows) {
 
 std::string csv(const std::vector<DayProbe>& probes) {
     std::ostringstream out;
-    out << "slot_utc,strategy,sun_elevation_deg,frames,capture_seconds,sky_rel_rms,sun_energy_err,ghi_err,exposures,"
+    out << "slot_utc,strategy,sun_elevation_deg,frames,capture_s,sky_rel_rms,sun_energy_err,ghi_err,exposures,"
            "flags\n";
     for (const auto& p : probes) {
         out << p.slot_utc << ',' << p.strategy << ',' << fmt("%.4f", p.sun_elevation_deg) << ',' << p.frames << ','
-            << fmt("%.6g", p.capture_seconds) << ',' << optional_csv(p.sky_rel_rms) << ','
+            << fmt("%.6g", p.capture_s) << ',' << optional_csv(p.sky_rel_rms) << ','
             << optional_csv(p.sun_energy_err) << ',' << fmt("%.9g", p.ghi_err) << ',' << p.exposures << ','
             << join(p.flags, ";") << '\n';
     }
@@ -130,7 +130,7 @@ nlohmann::json to_json(const BenchRow& r) {
             {"strategy", r.strategy},
             {"merge", r.merge},
             {"frames", r.frames},
-            {"capture_seconds", r.capture_seconds},
+            {"capture_s", r.capture_s},
             {"cpu_ms",
              {{"analysis", r.cpu_ms.analysis},
               {"merge", r.cpu_ms.merge},
@@ -173,7 +173,7 @@ nlohmann::json to_json(const DaySummary& day) {
         rows.push_back({{"strategy", r.strategy},
                         {"probes", r.probes},
                         {"total_frames", r.total_frames},
-                        {"total_capture_seconds", r.total_capture_seconds},
+                        {"total_capture_s", r.total_capture_s},
                         {"mean_sky_rel_rms",
                          r.probes > r.probes_without_valid_sky ? nlohmann::json(r.mean_sky_rel_rms) : nlohmann::json()},
                         {"probes_without_valid_sky", r.probes_without_valid_sky},

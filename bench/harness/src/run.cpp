@@ -168,7 +168,7 @@ BenchRow run_production_row(const BenchScene& scene, const std::string& strategy
     result.cpu.write_ms = write_timed(result.probe, probe_path(settings, scene.name, strategy), settings.keep_probes);
     row.peak_memory_mib = memory.peak_mib();
     row.frames = static_cast<int>(result.probe.metadata.frames.size());
-    row.capture_seconds = result.capture_seconds;
+    row.capture_s = result.capture_s;
     row.cpu_ms = {result.cpu.analysis_ms, result.cpu.merge_ms, result.cpu.demosaic_ms, result.cpu.write_ms};
     row.flags = result.probe.metadata.flags;
     row.metrics = score_against_truth(result.probe, camera);
@@ -198,10 +198,10 @@ DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibra
         on_frame(frame, analysis);
     }
     out.flags = strategy.flags();
-    // Camera-bound, defined as the pipeline does (PipelineResult::capture_seconds): from the first
+    // Camera-bound, defined as the pipeline does (PipelineResult::capture_s): from the first
     // frame's exposure start to the last frame's exposure end, on the camera's clock.
     if (!out.frames.empty()) {
-        out.capture_seconds = duration_to_seconds(out.frames.back().exposure_end - out.frames.front().exposure_start);
+        out.capture_s = duration_to_seconds(out.frames.back().exposure_end - out.frames.front().exposure_start);
     }
     return out;
 }
@@ -259,7 +259,7 @@ int dump_frames(const BenchScene& scene, const std::string& strategy_name, const
         {"sun_elevation_deg", sun.elevation_deg},
         {"width_px", settings.width_px},
         {"height_px", settings.height_px},
-        {"capture_seconds", capture.capture_seconds},
+        {"capture_s", capture.capture_s},
         {"flags", capture.flags},
         {"frames", frames}};
     write_text_file(dir / "scene.json", scene_json.dump(2) + "\n");
@@ -313,7 +313,7 @@ BenchRow run_hat_row(const BenchScene& scene, const RunSettings& settings) {
         row.cpu_ms.write = write_timed(probe, probe_path(settings, scene.name, "bracket1_hat"), settings.keep_probes);
         row.peak_memory_mib = memory.peak_mib();
         row.frames = static_cast<int>(capture.frames.size());
-        row.capture_seconds = capture.capture_seconds;
+        row.capture_s = capture.capture_s;
         row.flags = capture.flags;
     }
     row.metrics = score_against_truth(probe, camera);

@@ -597,8 +597,8 @@ struct PtpIpEmulator::Impl {
     // The device's data phase. GetObject is where the transfer faults strike.
     bool send_data(Session& session, std::uint32_t transaction, const Bytes& data, std::uint16_t op) {
         const bool is_object = op == ptp::kGetObject;
-        if (is_object && options.transfer_seconds > 0.0) {
-            if (!wait_real(options.transfer_seconds, session)) return false;
+        if (is_object && options.transfer_s > 0.0) {
+            if (!wait_real(options.transfer_s, session)) return false;
         }
         const bool drop = is_object && take_fault(Fault::drop_mid_transfer);
         const bool stall = is_object && !drop && take_fault(Fault::stall_transfer);
@@ -616,8 +616,8 @@ struct PtpIpEmulator::Impl {
                     return false;
                 }
                 spdlog::info("event=emulator_stalled at_byte={} of={} seconds={}", offset, data.size(),
-                             options.stall_seconds);
-                if (!wait_real(options.stall_seconds, session)) return false;
+                             options.stall_s);
+                if (!wait_real(options.stall_s, session)) return false;
             }
             const std::size_t chunk = std::min(kChunkBytes, data.size() - offset);
             // Faulting transfers cut at half, so the first piece ends there.
@@ -635,7 +635,7 @@ struct PtpIpEmulator::Impl {
         if (is_object) {
             std::lock_guard lock(mutex);
             ++stats.downloads;
-            stats.last_transfer_delay_s = options.transfer_seconds;
+            stats.last_transfer_delay_s = options.transfer_s;
         }
         return true;
     }

@@ -359,7 +359,7 @@ struct Gphoto2Camera::Impl {
 
     // --- capture ------------------------------------------------------------------------------
 
-    double clock_seconds(double real_seconds) const { return real_seconds / clock.real_seconds_per_clock_second(); }
+    double clock_s(double real_s) const { return real_s / clock.real_seconds_per_clock_second(); }
     double real_seconds_since(UtcTime t0) const {
         return duration_to_seconds(clock.now() - t0) * clock.real_seconds_per_clock_second();
     }
@@ -386,7 +386,7 @@ struct Gphoto2Camera::Impl {
     Captured trigger_and_download(double expected_exposure_s) {
         const double deadline_real_s = 2.0 * expected_exposure_s + options.transfer_budget_s;
         const UtcTime start = clock.now();
-        const UtcTime deadline = start + seconds_to_duration(clock_seconds(deadline_real_s));
+        const UtcTime deadline = start + seconds_to_duration(clock_s(deadline_real_s));
         check_gphoto2(gp_camera_trigger_capture(camera, gp()), "triggering a capture at " + port);
         timing.trigger_s = real_seconds_since(start);
         const UtcTime wait_start = clock.now();
@@ -415,7 +415,7 @@ struct Gphoto2Camera::Impl {
                                       (added ? std::string("report the capture complete") : "deliver the frame") +
                                       " within " + std::to_string(deadline_real_s) + " s");
             }
-            if (type == GP_EVENT_TIMEOUT) clock.sleep_for(seconds_to_duration(clock_seconds(options.event_poll_s)));
+            if (type == GP_EVENT_TIMEOUT) clock.sleep_for(seconds_to_duration(clock_s(options.event_poll_s)));
         }
         timing.wait_s = real_seconds_since(wait_start);
         Captured out;

@@ -28,7 +28,7 @@ namespace skyprobe::daemon {
 struct ArchiveJob {
     Probe probe;
     UtcTime capture_started{};  // clock time the probe's capture began
-    double camera_seconds = 0.0;
+    double camera_s = 0.0;
 };
 
 enum class Handoff {

@@ -17,9 +17,9 @@ const char* to_string(FailureKind kind);
 
 class Metrics {
 public:
-    // A probe whose catalog row is committed: `probe_seconds` from capture start to the commit
-    // (clock), `archive_write_seconds` the writer thread's time for files and row (real).
-    void record_probe(int frames, double probe_seconds, double camera_seconds, double archive_write_seconds);
+    // A probe whose catalog row is committed: `probe_s` from capture start to the commit
+    // (clock), `archive_write_s` the writer thread's time for files and row (real).
+    void record_probe(int frames, double probe_s, double camera_s, double archive_write_s);
     // The capture loop's own archiving cost: handing a probe to the writer (real seconds, including
     // any wait at the queue's bound).
     void record_archive_handoff(double seconds);

@@ -61,7 +61,7 @@ struct PipelineResult {
     Probe probe;
     SkyRadianceSummary summary;  // for the next probe's plan
     StageTimings cpu;
-    double capture_seconds = 0.0;  // camera-bound: from the first frame's start to the last frame's end, camera clock
+    double capture_s = 0.0;  // camera-bound: from the first frame's start to the last frame's end, camera clock
 };
 
 // Throws CameraError when the camera fails (the probe is abandoned: nothing is returned).

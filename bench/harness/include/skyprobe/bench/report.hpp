@@ -26,7 +26,7 @@ struct BenchRow {
     std::string strategy;  // fixed | paper | predictive | bracket1 | a peer tool's name
     std::string merge;     // inverse_variance | hat | the peer's own
     int frames = 0;
-    double capture_seconds = 0.0;  // camera-bound, simulated clock
+    double capture_s = 0.0;  // camera-bound, simulated clock
     CpuMs cpu_ms;
     double peak_memory_mib = 0.0;
     SkyMetrics metrics;
@@ -38,7 +38,7 @@ struct DayRow {
     std::string strategy;
     int probes = 0;
     int total_frames = 0;
-    double total_capture_seconds = 0.0;
+    double total_capture_s = 0.0;
     double mean_sky_rel_rms = 0.0;     // over the probes with a valid sky sample (sky_error_defined)
     int probes_without_valid_sky = 0;  // every sky pixel flagged (e.g. twilight through the ND filter)
     double mean_no_sample_fraction = 0.0;
@@ -56,7 +56,7 @@ struct DayProbe {
     std::string slot_utc;  // ISO 8601, the slot the probe was scheduled at
     double sun_elevation_deg = 0.0;
     int frames = 0;
-    double capture_seconds = 0.0;
+    double capture_s = 0.0;
     std::optional<double> sky_rel_rms;     // empty: no valid sky sample
     std::optional<double> sun_energy_err;  // empty: no sun above the horizon
     double ghi_err = 0.0;

@@ -51,7 +51,7 @@ struct DrivenCapture {
     std::vector<FrameRecord> frames;
     std::vector<std::string> flags;
     double analysis_ms = 0.0;
-    double capture_seconds = 0.0;
+    double capture_s = 0.0;
 };
 DrivenCapture drive_strategy(SimulatedCamera& camera, const Calibration& calibration, const Site& site,
                              ExposureStrategy& strategy, const StrategyLimits& limits,

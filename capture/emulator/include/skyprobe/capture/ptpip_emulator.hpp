@@ -43,7 +43,7 @@ enum class Fault {
     drop_mid_transfer,    // GetObject: half the data, then both connections are closed
     no_capture_complete,  // InitiateCapture: ObjectAdded is sent, CaptureComplete never is
     device_busy,          // InitiateCapture answers DeviceBusy
-    stall_transfer,       // GetObject: half the data, then silence for `stall_seconds`
+    stall_transfer,       // GetObject: half the data, then silence for `stall_s`
     refuse_property,      // SetDevicePropValue answers InvalidDevicePropValue
     ignore_property,      // SetDevicePropValue answers OK but keeps the old value
     av_not_metered,       // InitiateCapture in aperture priority exposes at the held shutter (no metering)
@@ -70,9 +70,9 @@ struct EmulatorOptions {
     // Real seconds the emulator waits per second of exposure (0: no wait).
     double real_seconds_per_exposure_second = 1.0;
     // Real seconds added before each GetObject's data, like a camera's card/USB latency.
-    double transfer_seconds = 0.0;
+    double transfer_s = 0.0;
     // How long stall_transfer stays silent; longer than libgphoto2's 2.5 s PTP/IP read timeout.
-    double stall_seconds = 4.0;
+    double stall_s = 4.0;
 };
 
 struct EmulatorStats {
