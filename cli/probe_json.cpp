@@ -1,20 +1,13 @@
 #include "probe_json.hpp"
 
+#include "skyprobe/hdr/probe_json.hpp"
+
 namespace skyprobe::cli {
 
 nlohmann::json probe_result_json(const PipelineResult& result) {
     const ProbeMetadata& m = result.probe.metadata;
     nlohmann::json frames = nlohmann::json::array();
-    for (const auto& f : m.frames) {
-        frames.push_back({{"f_number", f.settings.f_number},
-                          {"shutter_s", f.settings.shutter_s},
-                          {"iso", f.settings.iso},
-                          {"start", format_iso8601_utc(f.exposure_start)},
-                          {"end", format_iso8601_utc(f.exposure_end)},
-                          {"saturated_sky_fraction", f.saturated_sky_fraction},
-                          {"underexposed_sky_fraction", f.underexposed_sky_fraction},
-                          {"reason", f.reason}});
-    }
+    for (const auto& f : m.frames) frames.push_back(frame_json(f));
     const StageTimings& c = result.cpu;
     nlohmann::json j{
         {"strategy", m.strategy},

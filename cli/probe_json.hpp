@@ -7,7 +7,8 @@
 
 namespace skyprobe::cli {
 
-// frames (f_number, shutter_s, iso, start, end, saturated/underexposed sky fractions, reason),
+// frames (frame_json: f_number, shutter_s, iso, exposure_start, exposure_end, saturated/underexposed
+// sky fractions, reason),
 // flags, capture_s, cpu_ms by stage (analysis, merge, demosaic, write, total), strategy,
 // sun, the planning summary and the probe's size.
 nlohmann::json probe_result_json(const PipelineResult& result);

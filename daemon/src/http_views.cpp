@@ -4,6 +4,7 @@
 #include <string>
 
 #include "skyprobe/daemon/service.hpp"
+#include "skyprobe/hdr/probe_json.hpp"
 
 namespace skyprobe::daemon {
 
@@ -92,16 +93,10 @@ json probe_json(const ProbeRow& p, bool with_frames) {
     if (with_frames) {
         json frames = json::array();
         for (const auto& f : p.frames) {
-            frames.push_back({{"index", f.index},
-                              {"f_number", f.settings.f_number},
-                              {"shutter_s", f.settings.shutter_s},
-                              {"iso", f.settings.iso},
-                              {"exposure_start", iso(f.exposure_start)},
-                              {"exposure_end", iso(f.exposure_end)},
-                              {"saturated_sky_fraction", f.saturated_sky_fraction},
-                              {"underexposed_sky_fraction", f.underexposed_sky_fraction},
-                              {"reason", f.reason},
-                              {"raw_kept", f.raw_path.has_value()}});
+            json frame = frame_json(f);
+            frame["index"] = f.index;
+            frame["raw_kept"] = f.raw_path.has_value();
+            frames.push_back(std::move(frame));
         }
         j["frames"] = std::move(frames);
     }

@@ -32,6 +32,7 @@
 
 #include "skyprobe/base/atomic_file.hpp"
 #include "skyprobe/hdr/probe.hpp"
+#include "skyprobe/hdr/probe_json.hpp"
 
 namespace skyprobe {
 
@@ -65,16 +66,11 @@ void put_double(Imf::Header& h, const std::string& name, double value) { h.inser
 nlohmann::json frames_json(const std::vector<FrameRecord>& frames) {
     nlohmann::json list = nlohmann::json::array();
     for (const auto& f : frames) {
-        list.push_back({{"f_number", f.settings.f_number},
-                        {"shutter_s", f.settings.shutter_s},
-                        {"iso", f.settings.iso},
-                        {"start", format_iso8601_utc(f.exposure_start)},
-                        {"end", format_iso8601_utc(f.exposure_end)},
-                        {"start_ns", ns_string(f.exposure_start)},
-                        {"end_ns", ns_string(f.exposure_end)},
-                        {"saturated_sky_fraction", f.saturated_sky_fraction},
-                        {"underexposed_sky_fraction", f.underexposed_sky_fraction},
-                        {"reason", f.reason}});
+        nlohmann::json j = frame_json(f);
+        // Exactly, for reading back: the ISO-8601 forms round to milliseconds.
+        j["exposure_start_ns"] = ns_string(f.exposure_start);
+        j["exposure_end_ns"] = ns_string(f.exposure_end);
+        list.push_back(std::move(j));
     }
     return list;
 }
@@ -229,8 +225,12 @@ ProbeMetadata metadata_from_header(const Imf::Header& h) {
             r.settings.f_number = f.at("f_number").get<double>();
             r.settings.shutter_s = f.at("shutter_s").get<double>();
             r.settings.iso = f.at("iso").get<int>();
-            r.exposure_start = from_ns_string(f.at("start_ns").get<std::string>());
-            r.exposure_end = from_ns_string(f.at("end_ns").get<std::string>());
+            // Files written before the frame times took the API's names say start_ns and end_ns.
+            const auto ns = [&f](const char* key, const char* earlier_key) {
+                return from_ns_string((f.contains(key) ? f.at(key) : f.at(earlier_key)).get<std::string>());
+            };
+            r.exposure_start = ns("exposure_start_ns", "start_ns");
+            r.exposure_end = ns("exposure_end_ns", "end_ns");
             r.saturated_sky_fraction = f.at("saturated_sky_fraction").get<double>();
             r.underexposed_sky_fraction = f.at("underexposed_sky_fraction").get<double>();
             r.reason = f.at("reason").get<std::string>();

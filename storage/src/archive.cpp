@@ -65,13 +65,8 @@ ProbeRow row_from_metadata(const ProbeMetadata& m) {
     for (std::size_t i = 0; i < m.frames.size(); ++i) {
         const FrameRecord& f = m.frames[i];
         FrameRow fr;
+        static_cast<FrameRecord&>(fr) = f;
         fr.index = static_cast<int>(i);
-        fr.settings = f.settings;
-        fr.exposure_start = f.exposure_start;
-        fr.exposure_end = f.exposure_end;
-        fr.saturated_sky_fraction = f.saturated_sky_fraction;
-        fr.underexposed_sky_fraction = f.underexposed_sky_fraction;
-        fr.reason = f.reason;
         r.frames.push_back(std::move(fr));
     }
     return r;

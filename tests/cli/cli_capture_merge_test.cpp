@@ -135,7 +135,8 @@ TEST_F(CliTest, CaptureWritesTheProbeTruthAndCalibrationAndPrintsOneJsonObject) 
     ASSERT_TRUE(j.at("frames").is_array());
     ASSERT_GE(j.at("frames").size(), 2u);
     const auto& f0 = j.at("frames")[0];
-    for (const char* key : {"f_number", "shutter_s", "iso", "start", "end", "saturated_sky_fraction",
+    for (const char* key : {"f_number", "shutter_s", "iso", "exposure_start", "exposure_end",
+                            "saturated_sky_fraction",
                             "underexposed_sky_fraction", "reason"}) {
         EXPECT_TRUE(f0.contains(key)) << key;
     }

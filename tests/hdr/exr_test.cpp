@@ -4,6 +4,7 @@
 #include <OpenEXR/ImfInputFile.h>
 #include <OpenEXR/ImfOutputFile.h>
 #include <OpenEXR/ImfStandardAttributes.h>
+#include <OpenEXR/ImfStringAttribute.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -12,6 +13,8 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+
+#include <nlohmann/json.hpp>
 
 #include "skyprobe/hdr/probe.hpp"
 
@@ -276,6 +279,47 @@ TEST_F(ExrTest, ReferenceTimesAreInTheHeaderAndOlderFilesReadAsTheCaptureMidpoin
     EXPECT_EQ(q.metadata.sky_reference_time, mid);
     EXPECT_EQ(q.metadata.sun_reference_time, mid);
     EXPECT_EQ(q.rgb_cd_m2, p.rgb_cd_m2);
+}
+
+TEST_F(ExrTest, FrameTimesTakeTheApisNamesAndFilesWithTheEarlierNamesStillRead) {
+    const Probe p = extreme_probe(64, 48, 1.0, 1e5);
+    const fs::path file = dir_ / "probe.exr";
+    write_probe_exr(p, file);
+    nlohmann::json frames;
+    {
+        Imf::InputFile in(file.c_str());
+        frames = nlohmann::json::parse(in.header().findTypedAttribute<Imf::StringAttribute>("skyprobe:frames")->value());
+    }
+    ASSERT_FALSE(frames.empty());
+    for (const char* key : {"exposure_start", "exposure_end", "exposure_start_ns", "exposure_end_ns"}) {
+        EXPECT_TRUE(frames[0].contains(key)) << key;
+    }
+    // The same frames under the names files were written with before: start_ns, end_ns.
+    nlohmann::json earlier = nlohmann::json::array();
+    for (const auto& f : frames) {
+        nlohmann::json e = f;
+        e["start_ns"] = e["exposure_start_ns"];
+        e["end_ns"] = e["exposure_end_ns"];
+        e.erase("exposure_start_ns");
+        e.erase("exposure_end_ns");
+        earlier.push_back(e);
+    }
+    const fs::path without = dir_ / "without.exr";
+    copy_without(file, without, {"skyprobe:frames"});
+    const fs::path old = dir_ / "old_frames.exr";
+    {
+        Imf::InputFile in(without.c_str());
+        Imf::Header header = in.header();
+        header.insert("skyprobe:frames", Imf::StringAttribute(earlier.dump()));
+        Imf::OutputFile out(old.c_str(), header);
+        out.copyPixels(in);
+    }
+    const ProbeMetadata m = read_probe_metadata(old);
+    ASSERT_EQ(m.frames.size(), p.metadata.frames.size());
+    for (std::size_t k = 0; k < m.frames.size(); ++k) {
+        EXPECT_EQ(m.frames[k].exposure_start, p.metadata.frames[k].exposure_start);
+        EXPECT_EQ(m.frames[k].exposure_end, p.metadata.frames[k].exposure_end);
+    }
 }
 
 TEST_F(ExrTest, CorruptTruncatedAndMissingFilesRaiseProbeFileErrorNamingTheFile) {

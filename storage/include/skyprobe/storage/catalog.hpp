@@ -15,6 +15,7 @@
 #include "skyprobe/capture/camera.hpp"
 #include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
+#include "skyprobe/hdr/probe.hpp"
 #include "skyprobe/products/sky_products.hpp"
 
 struct sqlite3;
@@ -44,14 +45,9 @@ public:
 enum class ProbeStatus { ok, missing };
 const char* to_string(ProbeStatus s);  // "ok", "missing"
 
-struct FrameRow {
+// A frame as the catalog holds it: the probe's frame record, its place and its kept raw file.
+struct FrameRow : FrameRecord {
     int index = 0;  // 0-based, in capture order
-    ExposureSettings settings;
-    UtcTime exposure_start{};
-    UtcTime exposure_end{};
-    double saturated_sky_fraction = 0.0;
-    double underexposed_sky_fraction = 0.0;
-    std::string reason;
     std::optional<std::string> raw_path;  // relative to the data directory, when kept
     std::uint64_t raw_byte_size = 0;
 };
