@@ -119,9 +119,6 @@ double SequenceRecord::stops_below_shortest(double factor) const {
     return frames_ == 0 ? INFINITY : std::log2(shortest_factor_ / factor);
 }
 
-void add_flag(std::vector<std::string>& flags, const std::string& flag) {
-    if (std::find(flags.begin(), flags.end(), flag) == flags.end()) flags.push_back(flag);
-}
 
 SoftwareMeter::SoftwareMeter(const ExposureLadder& ladder, int max_trials) : ladder_(ladder), max_trials_(max_trials) {
     // First guess: 1/60 s at f/4, the order of a daylight sky through a 3.0 ND filter.

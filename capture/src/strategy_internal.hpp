@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "skyprobe/capture/probe_flag.hpp"
 #include "skyprobe/capture/strategy.hpp"
 
 namespace skyprobe::strategy_detail {
@@ -87,7 +88,6 @@ private:
     bool longest_underexposed_ = false;
 };
 
-void add_flag(std::vector<std::string>& flags, const std::string& flag);
 
 // Chooses the next f/4 exposure when a camera cannot meter itself (no Av mode): trial frames at a
 // guessed shutter, read with centre_weighted_mean_dn(), until one is readable; then the shutter that

@@ -22,8 +22,8 @@ void ListStrategy::observe(const RawFrame& frame, const FrameAnalysis& analysis)
 std::vector<std::string> ListStrategy::flags() const {
     std::vector<std::string> flags;
     if (record_.frames() == 0) return flags;
-    if (record_.shortest_saturated()) add_flag(flags, "sun_clipped");
-    if (record_.longest_underexposed()) add_flag(flags, "shadows_underexposed");
+    if (record_.shortest_saturated()) add_flag(flags, ProbeFlag::sun_clipped);
+    if (record_.longest_underexposed()) add_flag(flags, ProbeFlag::shadows_underexposed);
     return flags;
 }
 

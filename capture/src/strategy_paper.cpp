@@ -89,7 +89,7 @@ std::optional<PlannedFrame> PaperStrategy::dark_step() {
     const auto step = ladder_.at(ladder_.wide_f_number(), dark_ideal_factor_);
     if (record_.stops_beyond_longest(step.exposure_factor) < kMinUsefulExtensionStops) {
         // The camera (or max_exposure_s) cannot go meaningfully longer, and the sky is still dark.
-        add_flag(flags_, "shadows_underexposed");
+        add_flag(flags_, ProbeFlag::shadows_underexposed);
         spdlog::debug("event=strategy_limit strategy=paper end=long factor={}", step.exposure_factor);
         too_dark_ = false;
         return std::nullopt;
@@ -101,7 +101,7 @@ std::optional<PlannedFrame> PaperStrategy::bright_step() {
     if (!too_bright_) return std::nullopt;
     const auto step = ladder_.at(ladder_.narrow_f_number(), bright_ideal_factor_);
     if (record_.stops_below_shortest(step.exposure_factor) < kMinUsefulExtensionStops) {
-        add_flag(flags_, "sun_clipped");
+        add_flag(flags_, ProbeFlag::sun_clipped);
         spdlog::debug("event=strategy_limit strategy=paper end=short factor={}", step.exposure_factor);
         too_bright_ = false;
         return std::nullopt;
@@ -159,9 +159,9 @@ void PaperStrategy::observe_image_a(const RawFrame& frame, const FrameAnalysis& 
 
 void PaperStrategy::finish_at_frame_limit() {
     if (phase_ != Phase::done && (too_dark_ || too_bright_ || phase_ == Phase::meter)) {
-        add_flag(flags_, "frame_limit_reached");
-        if (too_dark_) add_flag(flags_, "shadows_underexposed");
-        if (too_bright_) add_flag(flags_, "sun_clipped");
+        add_flag(flags_, ProbeFlag::frame_limit_reached);
+        if (too_dark_) add_flag(flags_, ProbeFlag::shadows_underexposed);
+        if (too_bright_) add_flag(flags_, ProbeFlag::sun_clipped);
     }
     phase_ = Phase::done;
 }

@@ -362,7 +362,7 @@ PredictiveStrategy::PredictiveStrategy(const CameraCapabilities& caps, const Str
     if (why) {
         spdlog::info("event=strategy_fallback strategy=predictive to=paper reason={}", why);
         fallback_ = std::make_unique<PaperStrategy>(caps, limits);
-        add_flag(flags_, "fell_back_to_paper");
+        add_flag(flags_, ProbeFlag::fell_back_to_paper);
         return;
     }
     summary_ = *previous;
@@ -391,10 +391,10 @@ std::optional<PlannedFrame> PredictiveStrategy::next() {
     const bool sun_side_open = extending_short_ || !shorter_.empty();
     const bool shadow_side_open = extending_long_ || !longer_.empty();
     if ((!first_taken_ || sun_side_open || shadow_side_open) && record_.frames() >= limits_.max_frames) {
-        add_flag(flags_, "frame_limit_reached");
-        if (record_.frames() > 0 && sun_side_open && record_.shortest_saturated()) add_flag(flags_, "sun_clipped");
+        add_flag(flags_, ProbeFlag::frame_limit_reached);
+        if (record_.frames() > 0 && sun_side_open && record_.shortest_saturated()) add_flag(flags_, ProbeFlag::sun_clipped);
         if (record_.frames() > 0 && shadow_side_open && record_.longest_underexposed()) {
-            add_flag(flags_, "shadows_underexposed");
+            add_flag(flags_, ProbeFlag::shadows_underexposed);
         }
         done_ = true;
         return std::nullopt;
@@ -407,7 +407,7 @@ std::optional<PlannedFrame> PredictiveStrategy::next() {
             pending_ = Pending::long_extension;
             return PlannedFrame{step.request, "underexposed"};
         }
-        add_flag(flags_, "shadows_underexposed");
+        add_flag(flags_, ProbeFlag::shadows_underexposed);
         extending_long_ = false;
     }
     if (!shorter_.empty()) return planned_frame(shorter_.front(), Pending::shorter);
@@ -417,7 +417,7 @@ std::optional<PlannedFrame> PredictiveStrategy::next() {
             pending_ = Pending::short_extension;
             return PlannedFrame{step.request, "saturated"};
         }
-        add_flag(flags_, "sun_clipped");
+        add_flag(flags_, ProbeFlag::sun_clipped);
         extending_short_ = false;
     }
     done_ = true;
@@ -481,7 +481,7 @@ void PredictiveStrategy::close_sun_side(bool saturated, double ideal_factor) {
         // The plan expected this, its shortest frame, to hold the brightest sky: brighter than planned.
         extending_short_ = true;
         short_ideal_factor_ = ideal_factor / 8.0;
-        add_flag(flags_, "plan_extended");
+        add_flag(flags_, ProbeFlag::plan_extended);
     }
 }
 
@@ -508,7 +508,7 @@ void PredictiveStrategy::close_shadow_side(bool underexposed, double ideal_facto
     } else if (longer_.empty()) {
         extending_long_ = true;
         long_ideal_factor_ = ideal_factor * 8.0;
-        add_flag(flags_, "plan_extended");
+        add_flag(flags_, ProbeFlag::plan_extended);
     }
 }
 

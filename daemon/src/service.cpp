@@ -4,9 +4,11 @@
 #include <cmath>
 #include <sstream>
 
+#include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
+#include "skyprobe/capture/probe_flag.hpp"
 #include "skyprobe/daemon/http_api.hpp"
 #include "skyprobe/daemon/mqtt_reports.hpp"
 #include "skyprobe/hdr/pipeline.hpp"
@@ -145,10 +147,9 @@ std::optional<double> lowest_archived_elevation_deg(const Catalog& catalog, cons
     return lowest;
 }
 
-std::string join_flags(const std::vector<std::string>& flags) {
-    std::string out;
-    for (const auto& f : flags) out += (out.empty() ? "" : ",") + f;
-    return out.empty() ? "none" : out;
+// The config keys a reload could not apply, for the log.
+std::string join_keys(const std::vector<std::string>& keys) {
+    return keys.empty() ? "none" : fmt::format("{}", fmt::join(keys, ","));
 }
 
 }  // namespace
@@ -326,7 +327,7 @@ bool Service::apply_config(const DaemonConfig& incoming) {
     config_ = next;
     spdlog::info("event=config_reloaded interval_s={} min_sun_elevation_deg={} strategy={} needs_restart={}",
                  config_.schedule.interval_s, config_.schedule.min_sun_elevation_deg, config_.camera.strategy,
-                 join_flags(needs_restart));
+                 join_keys(needs_restart));
     if (!probing_) clock_->interrupt();  // re-plan with the new schedule now
     return true;
 }

@@ -11,6 +11,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "skyprobe/capture/probe_flag.hpp"
 #include "skyprobe/hdr/develop.hpp"
 #include "skyprobe/hdr/integrals.hpp"
 #include "skyprobe/hdr/merge.hpp"
@@ -38,9 +39,6 @@ private:
     std::chrono::steady_clock::time_point start_;
 };
 
-void add_flag(std::vector<std::string>& flags, const std::string& flag) {
-    if (std::find(flags.begin(), flags.end(), flag) == flags.end()) flags.push_back(flag);
-}
 
 void check_geometry(const CameraCapabilities& caps, const Calibration& calibration) {
     if (caps.width_px != calibration.width_px || caps.height_px != calibration.height_px) {
@@ -93,16 +91,16 @@ constexpr double kSunMomentMixedAboveDisagreement = 0.01;
 void add_merge_flags(const MergedMosaic& mosaic, const Calibration& calibration, const SunPosition& sun,
                      const ExposureThresholds& thresholds, std::vector<std::string>& flags) {
     const SaturationSplit split = split_saturated(mosaic, calibration, sun);
-    if (split.near_sun > 0) add_flag(flags, "sun_clipped");
+    if (split.near_sun > 0) add_flag(flags, ProbeFlag::sun_clipped);
     // The same area-scaled tolerance the strategies judged each frame by.
     const std::uint64_t tolerance_px = thresholds.tolerance_for(static_cast<std::uint64_t>(mosaic.width_px) *
                                                                 static_cast<std::uint64_t>(mosaic.height_px));
-    if (split.elsewhere > tolerance_px) add_flag(flags, "sky_saturated");
-    if (mosaic.underexposed_all_pixels > tolerance_px) add_flag(flags, "shadows_underexposed");
-    if (mosaic.numeric_fallback_pixels > 0) add_flag(flags, "numeric_fallback");
+    if (split.elsewhere > tolerance_px) add_flag(flags, ProbeFlag::sky_saturated);
+    if (mosaic.underexposed_all_pixels > tolerance_px) add_flag(flags, ProbeFlag::shadows_underexposed);
+    if (mosaic.numeric_fallback_pixels > 0) add_flag(flags, ProbeFlag::numeric_fallback);
     if (mosaic.sun_region_moment_disagreement &&
         *mosaic.sun_region_moment_disagreement > kSunMomentMixedAboveDisagreement) {
-        add_flag(flags, "sun_moment_mixed");
+        add_flag(flags, ProbeFlag::sun_moment_mixed);
     }
 }
 
@@ -125,17 +123,12 @@ void add_long_exposure_flag(const std::vector<FrameRecord>& frames, const Strate
                             std::vector<std::string>& flags) {
     for (const auto& f : frames) {
         if (f.settings.shutter_s > limits.max_exposure_s * (1.0 + 1e-6)) {
-            add_flag(flags, "long_exposure");
+            add_flag(flags, ProbeFlag::long_exposure);
             return;
         }
     }
 }
 
-std::string fmt_flags(const std::vector<std::string>& flags) {
-    std::string out;
-    for (const auto& f : flags) out += (out.empty() ? "" : ",") + f;
-    return out.empty() ? "none" : out;
-}
 
 // Merges frames as they arrive and turns them into a probe: shared by capture_probe and merge_probe.
 class ProbeAssembler {
@@ -211,7 +204,7 @@ public:
             add_merge_flags(mosaic, calibration_, meta_.sun, options_.limits.thresholds, meta_.flags);
         } else {
             // No site, no ephemeris: the sun's position stays unknown rather than made up.
-            add_flag(meta_.flags, "site_unknown");
+            add_flag(meta_.flags, ProbeFlag::site_unknown);
             SunPosition nowhere;
             nowhere.elevation_deg = -90.0;
             add_merge_flags(mosaic, calibration_, nowhere, options_.limits.thresholds, meta_.flags);
@@ -233,7 +226,7 @@ public:
             "event=probe_assembled strategy={} frames={} capture_s={:.3f} analysis_ms={:.2f} merge_ms={:.2f} "
             "demosaic_ms={:.2f} flags={}",
             meta_.strategy, meta_.frames.size(), result.capture_s, cpu_.analysis_ms, cpu_.merge_ms,
-            cpu_.demosaic_ms, fmt_flags(meta_.flags));
+            cpu_.demosaic_ms, join_flags(meta_.flags));
         return result;
     }
 

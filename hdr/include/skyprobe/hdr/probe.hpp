@@ -59,10 +59,10 @@ struct ProbeMetadata {
     UtcTime sky_reference_time{};
     UtcTime sun_reference_time{};
     SunPosition sun;  // ephemeris at sun_reference_time, so it matches the disc in the image
-    // "sun_clipped", "shadows_underexposed", ...; "sun_moment_mixed": the sun region's longer frames
-    // disagreed where the shortest frame had no valid sample to say which moment is right, by more
-    // than 1% of the region's value (MergedMosaic::sun_region_moment_disagreement), so no single
-    // time, sun_reference_time included, describes it.
+    // By name; ProbeFlag (capture/probe_flag.hpp) lists them. "sun_moment_mixed": the sun region's
+    // longer frames disagreed where the shortest frame had no valid sample to say which moment is
+    // right, by more than 1% of the region's value (MergedMosaic::sun_region_moment_disagreement),
+    // so no single time, sun_reference_time included, describes it.
     std::vector<std::string> flags;
     std::uint64_t motion_dropped_samples = 0;
     std::string software_version;
