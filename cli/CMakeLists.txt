@@ -1,5 +1,5 @@
 # skyprobe: the command-line tool, one cmd_*.cpp per subcommand. It does not link OpenImageIO:
-# on Debian that library pulls in ~220 more shared libraries and ~0.4 s of CPU at every start.
+# on Debian that library pulls in hundreds more shared libraries, loaded at every start.
 # --as-needed drops libraries the static libraries name but the CLI never calls.
 file(GLOB SKYPROBE_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(skyprobe ${SKYPROBE_CLI_SOURCES})
