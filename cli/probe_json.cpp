@@ -1,26 +1,19 @@
 #include "probe_json.hpp"
 
+#include "skyprobe/hdr/probe_json.hpp"
+
 namespace skyprobe::cli {
 
 nlohmann::json probe_result_json(const PipelineResult& result) {
     const ProbeMetadata& m = result.probe.metadata;
     nlohmann::json frames = nlohmann::json::array();
-    for (const auto& f : m.frames) {
-        frames.push_back({{"f_number", f.settings.f_number},
-                          {"shutter_s", f.settings.shutter_s},
-                          {"iso", f.settings.iso},
-                          {"start", format_iso8601_utc(f.exposure_start)},
-                          {"end", format_iso8601_utc(f.exposure_end)},
-                          {"saturated_sky_fraction", f.saturated_sky_fraction},
-                          {"underexposed_sky_fraction", f.underexposed_sky_fraction},
-                          {"reason", f.reason}});
-    }
+    for (const auto& f : m.frames) frames.push_back(frame_json(f));
     const StageTimings& c = result.cpu;
     nlohmann::json j{
         {"strategy", m.strategy},
         {"frames", frames},
         {"flags", m.flags},
-        {"capture_seconds", result.capture_seconds},
+        {"capture_s", result.capture_s},
         {"capture_start", format_iso8601_utc(m.capture_start)},
         {"capture_end", format_iso8601_utc(m.capture_end)},
         // The sun's region is as seen at sun_reference_time, the rest of the sky at sky_reference_time.

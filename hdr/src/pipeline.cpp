@@ -11,6 +11,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "skyprobe/capture/probe_flag.hpp"
 #include "skyprobe/hdr/develop.hpp"
 #include "skyprobe/hdr/integrals.hpp"
 #include "skyprobe/hdr/merge.hpp"
@@ -38,9 +39,6 @@ private:
     std::chrono::steady_clock::time_point start_;
 };
 
-void add_flag(std::vector<std::string>& flags, const std::string& flag) {
-    if (std::find(flags.begin(), flags.end(), flag) == flags.end()) flags.push_back(flag);
-}
 
 void check_geometry(const CameraCapabilities& caps, const Calibration& calibration) {
     if (caps.width_px != calibration.width_px || caps.height_px != calibration.height_px) {
@@ -84,29 +82,25 @@ SaturationSplit split_saturated(const MergedMosaic& mosaic, const Calibration& c
 
 // Above this the sun region's value depends on which moment it shows, where the shortest frame
 // could not measure that moment, by more than the sun's energy promise allows (1%): no single
-// moment describes it (MergedMosaic::sun_region_moment_disagreement). Measured at 1200x800, paper
-// and predictive: clear_high_sun, clear_low_sun, hazy, scattered_sun_out and overcast 0 to 2.5e-4;
-// fast_clouds 0.0064-0.0074 (its sun energy within 0.05%); sun_behind_cloud 0.064-0.068. The former
-// criterion, less than half of the region's value resting on the shortest frame's valid samples
-// (sun_region_shortest_share), also fired on a sky standing still wherever the circumsolar sky is
-// valid only in the longer frames (the frozen full-resolution end-to-end probe, overcast through
-// the fixed bracket).
+// moment describes it (MergedMosaic::sun_region_moment_disagreement). The disagreement, not the
+// share of the region resting on the shortest frame, is the criterion: a sky standing still whose
+// circumsolar sky is valid only in the longer frames has a small share but no disagreement.
 constexpr double kSunMomentMixedAboveDisagreement = 0.01;
 
 // Flags the merged data itself supports, beyond what the strategy concluded from its counts.
 void add_merge_flags(const MergedMosaic& mosaic, const Calibration& calibration, const SunPosition& sun,
                      const ExposureThresholds& thresholds, std::vector<std::string>& flags) {
     const SaturationSplit split = split_saturated(mosaic, calibration, sun);
-    if (split.near_sun > 0) add_flag(flags, "sun_clipped");
+    if (split.near_sun > 0) add_flag(flags, ProbeFlag::sun_clipped);
     // The same area-scaled tolerance the strategies judged each frame by.
     const std::uint64_t tolerance_px = thresholds.tolerance_for(static_cast<std::uint64_t>(mosaic.width_px) *
                                                                 static_cast<std::uint64_t>(mosaic.height_px));
-    if (split.elsewhere > tolerance_px) add_flag(flags, "sky_saturated");
-    if (mosaic.underexposed_all_pixels > tolerance_px) add_flag(flags, "shadows_underexposed");
-    if (mosaic.numeric_fallback_pixels > 0) add_flag(flags, "numeric_fallback");
+    if (split.elsewhere > tolerance_px) add_flag(flags, ProbeFlag::sky_saturated);
+    if (mosaic.underexposed_all_pixels > tolerance_px) add_flag(flags, ProbeFlag::shadows_underexposed);
+    if (mosaic.numeric_fallback_pixels > 0) add_flag(flags, ProbeFlag::numeric_fallback);
     if (mosaic.sun_region_moment_disagreement &&
         *mosaic.sun_region_moment_disagreement > kSunMomentMixedAboveDisagreement) {
-        add_flag(flags, "sun_moment_mixed");
+        add_flag(flags, ProbeFlag::sun_moment_mixed);
     }
 }
 
@@ -129,17 +123,12 @@ void add_long_exposure_flag(const std::vector<FrameRecord>& frames, const Strate
                             std::vector<std::string>& flags) {
     for (const auto& f : frames) {
         if (f.settings.shutter_s > limits.max_exposure_s * (1.0 + 1e-6)) {
-            add_flag(flags, "long_exposure");
+            add_flag(flags, ProbeFlag::long_exposure);
             return;
         }
     }
 }
 
-std::string fmt_flags(const std::vector<std::string>& flags) {
-    std::string out;
-    for (const auto& f : flags) out += (out.empty() ? "" : ",") + f;
-    return out.empty() ? "none" : out;
-}
 
 // Merges frames as they arrive and turns them into a probe: shared by capture_probe and merge_probe.
 class ProbeAssembler {
@@ -215,7 +204,7 @@ public:
             add_merge_flags(mosaic, calibration_, meta_.sun, options_.limits.thresholds, meta_.flags);
         } else {
             // No site, no ephemeris: the sun's position stays unknown rather than made up.
-            add_flag(meta_.flags, "site_unknown");
+            add_flag(meta_.flags, ProbeFlag::site_unknown);
             SunPosition nowhere;
             nowhere.elevation_deg = -90.0;
             add_merge_flags(mosaic, calibration_, nowhere, options_.limits.thresholds, meta_.flags);
@@ -231,13 +220,13 @@ public:
             StageTimer t(cpu_.demosaic_ms);
             result.probe = develop(mosaic, calibration_, options_.demosaic, meta_);
         }
-        result.capture_seconds = duration_to_seconds(meta_.capture_end - meta_.capture_start);
+        result.capture_s = duration_to_seconds(meta_.capture_end - meta_.capture_start);
         result.cpu = cpu_;
         spdlog::info(
             "event=probe_assembled strategy={} frames={} capture_s={:.3f} analysis_ms={:.2f} merge_ms={:.2f} "
             "demosaic_ms={:.2f} flags={}",
-            meta_.strategy, meta_.frames.size(), result.capture_seconds, cpu_.analysis_ms, cpu_.merge_ms,
-            cpu_.demosaic_ms, fmt_flags(meta_.flags));
+            meta_.strategy, meta_.frames.size(), result.capture_s, cpu_.analysis_ms, cpu_.merge_ms,
+            cpu_.demosaic_ms, join_flags(meta_.flags));
         return result;
     }
 
@@ -272,11 +261,9 @@ UtcTime shortest_frame_middle(const std::vector<FrameRecord>& frames) {
 // would move the ephemeris disc off the recorded one). Where it measured little, the part is as the
 // frames that did measure it saw it, and the merge's measured moment (MergedMosaic::sky_time,
 // sun_region_time) says when: a bracket from 1/8000 s to 2 s under a moving overcast records its sky
-// and the sun's region in its last frames, two minutes after the first (1200x800: sky RMS 7.19% ->
-// 0.66%, sun energy 8.01% -> 0.10% against the truth at the reported moments). The measured moment
-// alone would describe a sky of moving clouds far worse than the reference frame does (scattered
-// clouds, paper: sky RMS 1.56% -> 16.6%): its bright clouds come from the short frames, its
-// disagreeing pixels from the first.
+// and the sun's region in its last frames, two minutes after the first. The measured moment alone
+// would describe a sky of moving clouds worse than the reference frame does: its bright clouds come
+// from the short frames, its disagreeing pixels from the first.
 void set_reference_times(ProbeMetadata& m, const MergedMosaic& mosaic, bool sun_in_view) {
     if (m.frames.empty()) throw std::invalid_argument("set_reference_times: no frames");
     auto moment = [](UtcTime reference_frame_middle, const std::optional<double>& reference_share,

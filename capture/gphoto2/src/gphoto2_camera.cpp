@@ -13,6 +13,7 @@
 #include <spdlog/spdlog.h>
 
 #include "gphoto2_internal.hpp"
+#include "skyprobe/capture/camera_port.hpp"
 #include "skyprobe/capture/raw_io.hpp"
 #include "skyprobe/capture/recovery.hpp"
 
@@ -34,8 +35,6 @@ std::string lower(std::string s) {
     for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
     return s;
 }
-
-bool starts_with(const std::string& s, const char* prefix) { return s.rfind(prefix, 0) == 0; }
 
 // Which widget holds which control, per family. Empty names: the camera has no such control.
 struct WidgetMap {
@@ -198,11 +197,13 @@ struct Gphoto2Camera::Impl {
         port = options.port;
         model = options.model;
         const bool is_auto = port.empty() || port == "auto";
-        if (!is_auto && !starts_with(port, "usb:") && !starts_with(port, "ptpip:")) {
-            throw CameraError(CameraError::Kind::unsupported,
-                              "camera port '" + port + "' is not usb:BUS,DEV, ptpip:HOST[:PORT] or auto");
+        CameraPort parsed;
+        try {
+            if (!is_auto) parsed = parse_camera_port(port);
+        } catch (const std::invalid_argument& e) {
+            throw CameraError(CameraError::Kind::unsupported, e.what());
         }
-        if (starts_with(port, "ptpip:")) {
+        if (parsed.kind == CameraPort::Kind::ptpip) {
             if (model.empty()) model = "PTP/IP Camera";
             return;
         }
@@ -358,7 +359,7 @@ struct Gphoto2Camera::Impl {
 
     // --- capture ------------------------------------------------------------------------------
 
-    double clock_seconds(double real_seconds) const { return real_seconds / clock.real_seconds_per_clock_second(); }
+    double clock_s(double real_s) const { return real_s / clock.real_seconds_per_clock_second(); }
     double real_seconds_since(UtcTime t0) const {
         return duration_to_seconds(clock.now() - t0) * clock.real_seconds_per_clock_second();
     }
@@ -385,7 +386,7 @@ struct Gphoto2Camera::Impl {
     Captured trigger_and_download(double expected_exposure_s) {
         const double deadline_real_s = 2.0 * expected_exposure_s + options.transfer_budget_s;
         const UtcTime start = clock.now();
-        const UtcTime deadline = start + seconds_to_duration(clock_seconds(deadline_real_s));
+        const UtcTime deadline = start + seconds_to_duration(clock_s(deadline_real_s));
         check_gphoto2(gp_camera_trigger_capture(camera, gp()), "triggering a capture at " + port);
         timing.trigger_s = real_seconds_since(start);
         const UtcTime wait_start = clock.now();
@@ -414,7 +415,7 @@ struct Gphoto2Camera::Impl {
                                       (added ? std::string("report the capture complete") : "deliver the frame") +
                                       " within " + std::to_string(deadline_real_s) + " s");
             }
-            if (type == GP_EVENT_TIMEOUT) clock.sleep_for(seconds_to_duration(clock_seconds(options.event_poll_s)));
+            if (type == GP_EVENT_TIMEOUT) clock.sleep_for(seconds_to_duration(clock_s(options.event_poll_s)));
         }
         timing.wait_s = real_seconds_since(wait_start);
         Captured out;

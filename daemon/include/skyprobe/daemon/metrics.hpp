@@ -17,9 +17,9 @@ const char* to_string(FailureKind kind);
 
 class Metrics {
 public:
-    // A probe whose catalog row is committed: `probe_seconds` from capture start to the commit
-    // (clock), `archive_write_seconds` the writer thread's time for files and row (real).
-    void record_probe(int frames, double probe_seconds, double camera_seconds, double archive_write_seconds);
+    // A probe whose catalog row is committed: `probe_s` from capture start to the commit
+    // (clock), `archive_write_s` the writer thread's time for files and row (real).
+    void record_probe(int frames, double probe_s, double camera_s, double archive_write_s);
     // The capture loop's own archiving cost: handing a probe to the writer (real seconds, including
     // any wait at the queue's bound).
     void record_archive_handoff(double seconds);
@@ -41,7 +41,6 @@ public:
     std::uint64_t skipped_slots() const { return skipped_slots_; }
     std::uint64_t unmeasurable_probes() const { return unmeasurable_probes_; }
     std::uint64_t archive_handoffs() const { return handoffs_; }
-    double archive_handoff_seconds_sum() const { return static_cast<double>(handoff_us_sum_) / 1e6; }
     struct Lateness {
         std::uint64_t count = 0;
         double mean_s = 0.0;
