@@ -14,7 +14,7 @@
 #include <spdlog/spdlog.h>
 
 #include "skyprobe/base/parallel_rows.hpp"
-#include "skyprobe/hdr/integrals.hpp"
+#include "skyprobe/hdr/solar_disc.hpp"
 
 #if defined(__linux__)
 #include <sys/mman.h>

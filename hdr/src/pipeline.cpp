@@ -12,7 +12,7 @@
 #include <spdlog/spdlog.h>
 
 #include "skyprobe/hdr/develop.hpp"
-#include "skyprobe/hdr/integrals.hpp"
+#include "skyprobe/hdr/planning_summary.hpp"
 #include "skyprobe/hdr/merge.hpp"
 
 #ifndef SKYPROBE_VERSION_STRING

@@ -6,6 +6,7 @@
 
 #include "hdr/synthetic.hpp"
 #include "skyprobe/hdr/integrals.hpp"
+#include "skyprobe/hdr/planning_summary.hpp"
 
 namespace skyprobe {
 namespace {

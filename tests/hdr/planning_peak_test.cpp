@@ -11,7 +11,8 @@
 
 #include "hdr/synthetic.hpp"
 #include "skyprobe/hdr/develop.hpp"
-#include "skyprobe/hdr/integrals.hpp"
+#include "skyprobe/hdr/planning_summary.hpp"
+#include "skyprobe/hdr/solar_disc.hpp"
 
 namespace skyprobe {
 namespace {

@@ -12,6 +12,7 @@
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/camera.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
+#include "skyprobe/capture/sky_radiance_summary.hpp"
 
 namespace skyprobe {
 
@@ -175,26 +176,6 @@ double centre_weighted_mean_dn(const RawFrame& frame);
 // Where a software meter places that average: mid-grey about 3 stops below raw clipping, as
 // DSLR meters do (12.5% of white − black).
 constexpr double kSoftwareMeterTargetFraction = 0.125;
-
-// What the previous probe saw, in raw-referred units (DN above black per unit exposure_factor,
-// vignetting included), over sky pixels: enough to plan the next bracket without metering.
-struct SkyRadianceSummary {
-    UtcTime captured_at{};
-    double low_dn_per_exposure = 0.0;   // a low percentile of sky radiance
-    double high_dn_per_exposure = 0.0;  // a high percentile of sky radiance (excluding the sun)
-    // The brightest single raw site the next probe can record: when the sun's disc is the brightest
-    // thing, the brightest colour's disc flux centred on one site (a small disc's brightest recorded
-    // site jitters with its sub-pixel position and CFA colour), never below brightest_site.
-    double peak_dn_per_exposure = 0.0;
-    bool peak_is_lower_bound = false;  // a sky pixel saturated every frame
-    // The brightest sky site as this probe recorded it (what peak_dn_per_exposure was before it
-    // became a prediction); 0 when unknown.
-    double brightest_site_dn_per_exposure = 0.0;
-    // The white level of the camera whose DN these are; 0 when unknown (then the thresholds'
-    // reference_white_level_dn is assumed until the first frame tells).
-    int white_level_dn = 0;
-    bool valid() const { return high_dn_per_exposure > 0.0; }
-};
 
 struct PlannedFrame {
     CaptureRequest request;
