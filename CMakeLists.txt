@@ -41,7 +41,7 @@ target_compile_options(skyprobe_warnings INTERFACE -Wall -Wextra -Werror -Wno-er
   $<$<CXX_COMPILER_ID:GNU>:-Wno-error=stringop-overflow>)
 
 # Portable baseline: no host-specific -march flag (the roof PC is another CPU); SIMD kernels are
-# dispatched at run time (hdr/src/merge.cpp, capture/src/strategy_analysis.cpp).
+# dispatched at run time (hdr/src/merge.cpp, capture/strategies/src/strategy_analysis.cpp).
 if(SKYPROBE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)

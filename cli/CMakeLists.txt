@@ -5,7 +5,7 @@ file(GLOB SKYPROBE_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.c
 add_executable(skyprobe ${SKYPROBE_CLI_SOURCES})
 target_include_directories(skyprobe PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(skyprobe PRIVATE skyprobe_bench skyprobe_products skyprobe_hdr skyprobe_config skyprobe_capture_emulator
-  skyprobe_capture_gphoto2 skyprobe_capture_sim skyprobe_capture skyprobe_base skyprobe_version skyprobe_warnings
+  skyprobe_capture_gphoto2 skyprobe_capture_sim skyprobe_capture_strategies skyprobe_capture skyprobe_base skyprobe_version skyprobe_warnings
   ${CMAKE_DL_LIBS})
 target_link_options(skyprobe PRIVATE LINKER:--as-needed)
 set_target_properties(skyprobe PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${SKYPROBE_PROGRAM_DIR})

@@ -3,7 +3,7 @@
 # skyprobed/ wires them.
 skyprobe_library(daemon)
 target_link_libraries(skyprobe_daemon PUBLIC skyprobe_storage skyprobe_products skyprobe_hdr skyprobe_config
-  skyprobe_capture_sim skyprobe_capture_gphoto2 skyprobe_capture skyprobe_base
+  skyprobe_capture_sim skyprobe_capture_gphoto2 skyprobe_capture_strategies skyprobe_capture skyprobe_base
   PRIVATE PkgConfig::HTTPLIB PkgConfig::SYSTEMD PkgConfig::OIIO PkgConfig::MOSQUITTO)
 
 # The dashboard (web/) is compiled in: GET / works with no files beside the binary.

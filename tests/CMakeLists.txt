@@ -26,7 +26,7 @@ endfunction()
 
 skyprobe_test_area(base skyprobe_base PkgConfig::OPENEXR PkgConfig::OIIO)
 skyprobe_test_area(config skyprobe_config)
-skyprobe_test_area(capture skyprobe_capture_sim skyprobe_capture PkgConfig::OIIO)
+skyprobe_test_area(capture skyprobe_capture_sim skyprobe_capture_strategies skyprobe_capture PkgConfig::OIIO)
 skyprobe_test_area(hdr skyprobe_hdr skyprobe_capture_sim PkgConfig::OIIO PkgConfig::OPENEXR)
 skyprobe_test_area(products skyprobe_products skyprobe_hdr skyprobe_capture_sim skyprobe_capture PkgConfig::OPENEXR)
 skyprobe_test_area(storage skyprobe_storage skyprobe_capture_sim SQLite::SQLite3 PkgConfig::OIIO)

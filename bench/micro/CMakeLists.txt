@@ -5,7 +5,7 @@ file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cp
 foreach(src ${bench_sources})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE skyprobe_storage skyprobe_hdr skyprobe_capture_sim skyprobe_capture
+  target_link_libraries(${name} PRIVATE skyprobe_storage skyprobe_hdr skyprobe_capture_sim skyprobe_capture_strategies skyprobe_capture
     skyprobe_base skyprobe_warnings benchmark::benchmark)
 endforeach()
 target_link_libraries(gphoto2_bench PRIVATE skyprobe_capture_emulator skyprobe_capture_gphoto2)
