@@ -18,16 +18,10 @@
 //    noise is lowest nearest saturation).
 // Over max_frames the noise target gives way first, down to the underexposure rule.
 //
-// Measured with `skyprobe bench --day 2026-06-21` (600x400, clear; predictive ÷ paper, both from
-// one build), against the earlier plan (one block, 3-stop gaps from the sun up, noise-only frames
-// left out of a plan that filled the budget). At 600 s steps (92 probes each): frames 0.968 →
-// 0.884, capture time 0.934 → 0.864, sky RMS 1.153 → 0.958, sun energy error 1.012 → 0.911, GHI
-// error 0.950 → 0.855. At 60 s steps (924 probes each): frames 0.879 (5150/5858), capture time
-// 0.859, sky RMS 0.954 (0.657/0.689%), sun energy error 0.867 (0.684/0.789%), GHI error 0.858; no
-// predictive probe clipped the sun (paper: 1). The frames saved are sun-block frames: `paper`, 3
-// stops apart from its metering frame to the sun, needs one more whenever the sun sits 12–15 stops
-// above the sky's bright end. The sun's prediction (hdr::summarize_for_planning's disc estimate,
-// which bounds every sub-pixel position of the disc) keeps the extensions few: 118 of 924 probes.
+// Why two blocks: 3-stop gaps from the sun up (as `paper` steps from its metering frame) need one
+// frame more whenever the sun sits 12-15 stops above the sky's bright end, and between the two only
+// the disc and its aureole need a sample. The sun's prediction bounds every sub-pixel position of the
+// disc, so the sun block is seldom extended by the frame-by-frame verification.
 //
 // Order: the first frame is the planned one whose usable window is centred nearest the sky's bulk
 // (the geometric mean of the summary's low and high percentiles), then the longer frames toward
@@ -37,10 +31,8 @@
 // that holds most of the sky (as `paper`'s metering frame does) keeps the sky from one instant,
 // and the dim sky comes from the frames right after it; the sun's frames hold almost no sky and
 // come last (the merge's sun region takes the disc from the shortest frame whenever it comes).
-// Measured with the bench at 1200x800, sky RMS: shortest first → bulk, shorter, longer → bulk,
-// longer, shorter (this order), against paper: scattered clouds 29.7% → 2.24% → 1.62% (1.56%),
-// fast clouds 69.8% → 3.85% → 3.85% (5.26%), clear low sun 2.58% → 0.944% → 0.944% (0.945%).
-// On a clear day the shorter-first order left the dim sky to a 2 s frame 43 s after the first.
+// A plan taken shortest first would leave the dim sky to the last, longest frame, tens of seconds
+// after the first on a clear day, and every cloud that moved in between to the motion rule.
 //
 // Frames are checked as they arrive, with the `paper` rules:
 //  * a frame no longer underexposed where the summary expected underexposure → the sky is brighter
@@ -450,9 +442,7 @@ void PredictiveStrategy::replan_for_white_level(int white_level_dn) {
     // limit, and no side takes more frames than the new plan has beyond the frames taken.
     // The frame budget counts the frames taken: over it the noise target gives way first, as in
     // the main plan (plan_blocks with a smaller budget), down to the underexposure rule; what still
-    // does not fit is cut by the frame limit in next(), with its flags. (The old rule here, which
-    // left out noise-only longer frames whenever the total merely filled the budget, is gone with
-    // it from the main plan.)
+    // does not fit is cut by the frame limit in next(), with its flags.
     StrategyLimits budgeted = limits_;
     Extension extension;
     for (;; --budgeted.max_frames) {

@@ -76,7 +76,7 @@ struct StrategyLimits {
     // underexposed_dn), so the dim sky is no noisier than the worst pixel between two frames. Still
     // capped by max_exposure_s and the camera's range. A value at or above
     // log2(saturated_dn / (underexposed_dn·2^predictive_margin_stops)) (3.92 with the defaults) leaves
-    // only the underexposure rule in the plan, as before this target existed.
+    // only the underexposure rule in the plan.
     double predictive_shadow_target_stops_below_saturation = 3.0;
     // predictive: a previous summary older than this is stale and the strategy falls back to `paper`.
     std::chrono::seconds predictive_max_gap{600};
