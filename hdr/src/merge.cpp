@@ -4,7 +4,8 @@
 // Per in-circle pixel state (packed row by row: pixels outside the circle have none):
 //   sum_d  Σ dᵢ over accepted samples (hat: Σ wᵢ·xᵢ)
 //   sum_e  Σ eᵢ                        (hat: Σ wᵢ)
-//   sum_x  Σ dᵢ/eᵢ                     (the read-noise correction term)
+//   sum_x  Σ kᵢ·dᵢ/eᵢ                  (the read-noise correction term; kᵢ = FrameParams::read_weight)
+//   sum_k  Σ kᵢ, allocated only once a frame has kᵢ ≠ 1 (a mixed-ISO stack); n stands for it before
 //   nflags bits 0-5: accepted samples n; bit 6: saturated in some frame; bit 7: underexposed in some frame
 //   keep   index of the accepted frame that wins motion decisions: nearest the reference time, or
 //          inside the sun's region the one with the smallest exposure factor
@@ -51,6 +52,10 @@ struct FrameParams {
     // accumulated d and e are scaled by it, so Σd/Σe weighs a mixed-ISO stack's samples by the
     // electrons they collected (1 for frames at the reference ISO).
     float weight = 1.0f;
+    // This frame's read-noise coefficient r²g·weight over the reference ISO's r²g: the share of the
+    // weights' read-noise offset (merge.hpp) its samples carry, (rᵢgᵢ)² over the reference's in
+    // electrons (1 for frames at the reference ISO).
+    float read_weight = 1.0f;
     float middle_s = 0.0f;  // the frame's middle, seconds from the merge's reference time
     const float* lut = nullptr;
     int black_dn = 0;
@@ -61,10 +66,11 @@ struct FrameParams {
     std::uint8_t index = 0;
 };
 
-// The linearised read-noise offset of the weights e - u (merge.hpp) for a pixel's accumulators: u = r²g
-// over the shot-noise pilot Σd/Σe, capped at half the mean e so every weight stays positive.
-inline double read_noise_offset(double read_coefficient, double sum_d, double sum_e, int n) {
-    return std::min(read_coefficient / (sum_d / sum_e), 0.5 * sum_e / n);
+// The linearised read-noise offset of the weights e - u·k (merge.hpp) for a pixel's accumulators: u = r²g
+// of the reference ISO over the shot-noise pilot Σd/Σe, capped so that Σe − u·Σk keeps half of Σe
+// (sum_k: Σk, the sample count n for a stack at one ISO).
+inline double read_noise_offset(double read_coefficient, double sum_d, double sum_e, double sum_k) {
+    return std::min(read_coefficient / (sum_d / sum_e), 0.5 * sum_e / sum_k);
 }
 
 // Which side of a motion disagreement survives: the frame of lower rank (ties: the earlier frame).
@@ -95,6 +101,7 @@ struct Accumulators {
     std::uint8_t* keep = nullptr;
     float* fb_x = nullptr;
     float* fb_f = nullptr;
+    float* sum_k = nullptr;  // null while every frame merged has read_weight 1
 };
 
 struct RowGeometry {
@@ -125,7 +132,8 @@ inline std::uint64_t resolve_conflict(const Accumulators& a, std::size_t i, floa
     if (kr.rank < kr.table[a.keep[i] & kCountMask]) {
         a.sum_d[i] = d;
         a.sum_e[i] = e;
-        a.sum_x[i] = xi;
+        a.sum_x[i] = xi * fp.read_weight;
+        if (a.sum_k) a.sum_k[i] = fp.read_weight;
         a.nflags[i] = static_cast<std::uint8_t>((nf & ~kCountMask) | 1);
         a.keep[i] = fp.index;
         return n;
@@ -174,10 +182,12 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
     }
     const float dw = d * fp.weight;
     const float ew = e * fp.weight;
+    const float xk = xi * fp.read_weight;
     if (n == 0) {
         a.sum_d[i] = dw;
         a.sum_e[i] = ew;
-        a.sum_x[i] = xi;
+        a.sum_x[i] = xk;
+        if (a.sum_k) a.sum_k[i] = fp.read_weight;
         a.keep[i] = fp.index;
         a.nflags[i] = static_cast<std::uint8_t>(nf + 1);
         return 0;
@@ -195,7 +205,8 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
     }
     a.sum_d[i] = sd + dw;
     a.sum_e[i] = se + ew;
-    a.sum_x[i] = a.sum_x[i] + xi;
+    a.sum_x[i] = a.sum_x[i] + xk;
+    if (a.sum_k) a.sum_k[i] = a.sum_k[i] + fp.read_weight;
     if (kr.rank < kr.table[a.keep[i] & kCountMask]) {
         a.keep[i] = fp.index;
     }
@@ -475,6 +486,7 @@ __attribute__((target("avx2"))) SpanResult avx2_row(const Accumulators& a, const
     const __m256 v_est_inv_gain = _mm256_set1_ps(np.est_inv_gain);
     const __m256 v_est_read_var = _mm256_set1_ps(np.est_read_var);
     const __m256 v_weight = _mm256_set1_ps(fp.weight);
+    const __m256 v_read_weight = _mm256_set1_ps(fp.read_weight);
     const __m256 v_k2 = _mm256_set1_ps(np.k2);
     const __m256 v_rank = _mm256_set1_ps(kr.rank);
     const __m256i v_index = _mm256_set1_epi32(fp.index);
@@ -539,10 +551,16 @@ __attribute__((target("avx2"))) SpanResult avx2_row(const Accumulators& a, const
             const __m256 ew = _mm256_mul_ps(e, v_weight);
             const __m256 sd_new = _mm256_blendv_ps(dw, _mm256_add_ps(sd, dw), hasf);
             const __m256 se_new = _mm256_blendv_ps(ew, _mm256_add_ps(se, ew), hasf);
-            const __m256 sx_new = _mm256_blendv_ps(xi, _mm256_add_ps(sx, xi), hasf);
+            const __m256 xk = _mm256_mul_ps(xi, v_read_weight);
+            const __m256 sx_new = _mm256_blendv_ps(xk, _mm256_add_ps(sx, xk), hasf);
             _mm256_storeu_ps(a.sum_d + i, _mm256_blendv_ps(sd, sd_new, acc));
             _mm256_storeu_ps(a.sum_e + i, _mm256_blendv_ps(se, se_new, acc));
             _mm256_storeu_ps(a.sum_x + i, _mm256_blendv_ps(sx, sx_new, acc));
+            if (a.sum_k) {
+                const __m256 sk = _mm256_loadu_ps(a.sum_k + i);
+                const __m256 sk_new = _mm256_blendv_ps(v_read_weight, _mm256_add_ps(sk, v_read_weight), hasf);
+                _mm256_storeu_ps(a.sum_k + i, _mm256_blendv_ps(sk, sk_new, acc));
+            }
             nf_new = _mm256_add_epi32(nf_new, _mm256_and_si256(accept, v_one));
             v_accepted_dn = _mm256_add_epi32(v_accepted_dn, _mm256_and_si256(_mm256_sub_epi32(y, v_black), accept));
             accepted += static_cast<std::uint64_t>(
@@ -703,7 +721,7 @@ struct StreamingMerger::State {
     std::vector<std::size_t> row_start;  // accumulator index of each row's first in-circle pixel
     std::size_t inside = 0;
     std::vector<int> band_rows;  // row boundaries of the thread bands (threads + 1 entries)
-    Buffer<float> sum_d, sum_e, sum_x, fb_x, fb_f;
+    Buffer<float> sum_d, sum_e, sum_x, fb_x, fb_f, sum_k;
     Buffer<std::uint8_t> nflags, keep;
     std::map<double, std::vector<float>> luts;  // per f-number
     std::array<float, 64> dt_table{};           // per frame index: |middle - reference time|, seconds
@@ -721,8 +739,10 @@ struct StreamingMerger::State {
     std::vector<std::uint8_t> sun_moved;
     std::vector<float> sun_dropped_x;
     std::vector<double> sun_sum_et;
-    std::array<float, 64> middle_table{};     // per frame index: middle - reference time, seconds
-    std::array<float, 64> saturated_table{};  // per frame index, DN above black
+    std::array<float, 64> middle_table{};       // per frame index: middle - reference time, seconds
+    std::array<float, 64> saturated_table{};    // per frame index, DN above black
+    std::array<float, 64> weight_table{};       // per frame index: FrameParams::weight
+    std::array<float, 64> read_weight_table{};  // per frame index: FrameParams::read_weight
     // Per frame index: its samples accepted outside the sun's region and their signal (SpanResult).
     std::array<std::uint64_t, 64> accepted_table{};
     std::array<std::int64_t, 64> accepted_dn_table{};
@@ -735,7 +755,7 @@ struct StreamingMerger::State {
     bool finished = false;
 
     Accumulators accumulators() const {
-        return {sum_d.get(), sum_e.get(), sum_x.get(), nflags.get(), keep.get(), fb_x.get(), fb_f.get()};
+        return {sum_d.get(), sum_e.get(), sum_x.get(), nflags.get(), keep.get(), fb_x.get(), fb_f.get(), sum_k.get()};
     }
 
     const std::vector<float>& lut_for(double f_number) {
@@ -1053,6 +1073,21 @@ void StreamingMerger::add(const RawFrame& frame) {
     np.inv_gain = static_cast<float>(1.0 / frame_noise.gain_electrons_per_dn);
     np.read_var = static_cast<float>(frame_noise.read_noise_dn * frame_noise.read_noise_dn);
     np.est_read_var = np.read_var * fp.weight * fp.weight;
+    const double reference_read = s.calibration.noise.read_noise_dn * s.calibration.noise.read_noise_dn *
+                                  s.calibration.noise.gain_electrons_per_dn;
+    const double frame_read =
+        fp.weight * frame_noise.read_noise_dn * frame_noise.read_noise_dn * frame_noise.gain_electrons_per_dn;
+    fp.read_weight =
+        frame_read == reference_read ? 1.0f : static_cast<float>(frame_read / std::max(reference_read, 1e-30));
+    s.weight_table[fp.index] = fp.weight;
+    s.read_weight_table[fp.index] = fp.read_weight;
+    if (fp.read_weight != 1.0f && !s.sum_k) {
+        // Until now every sample carried k = 1: Σk is the count.
+        s.sum_k = uninitialised<float>(std::max<std::size_t>(s.inside, 1));
+        for (std::size_t i = 0; i < s.inside; ++i) {
+            s.sum_k[i] = static_cast<float>(s.nflags[i] & kCountMask);
+        }
+    }
     const bool has_sun = !s.sun_begin.empty();
     s.frames.push_back({frame.settings, exposure_factor(frame.settings), th.underexposed_dn, th.saturated_dn});
 
@@ -1167,8 +1202,9 @@ MergedMosaic StreamingMerger::finish() {
                     if (hat) {
                         value = sd / se;
                     } else {
-                        const double u = read_noise_offset(read_coefficient, sd, se, n);
-                        value = (sd - u * static_cast<double>(s.sum_x[i])) / (se - u * n);
+                        const double sk = s.sum_k ? static_cast<double>(s.sum_k[i]) : n;
+                        const double u = read_noise_offset(read_coefficient, sd, se, sk);
+                        value = (sd - u * static_cast<double>(s.sum_x[i])) / (se - u * sk);
                         if (!std::isfinite(value) || !(value > 0.0)) {
                             value = sd / se;  // the shot-noise pilot
                             ++c.fallback;
@@ -1259,8 +1295,11 @@ MergedMosaic StreamingMerger::finish() {
                 const double sd = s.sum_d[i];
                 const double se = s.sum_e[i];
                 const double ea = s.sun_e[j];
-                const double u = read_noise_offset(read_coefficient, sd, se, n);
-                double part = (ea - u) * (static_cast<double>(s.sun_d[j]) / ea) / (se - u * n);
+                const double sk = s.sum_k ? static_cast<double>(s.sum_k[i]) : n;
+                const double u = read_noise_offset(read_coefficient, sd, se, sk);
+                const double wa = s.weight_table[s.sun_frame[j]];
+                const double ka = s.read_weight_table[s.sun_frame[j]];
+                double part = (wa * ea - u * ka) * (static_cast<double>(s.sun_d[j]) / ea) / (se - u * sk);
                 if (!std::isfinite(part)) part = s.sun_d[j] / se;  // the shot-noise weights, as the value's fallback
                 region_shortest += part;
             }
@@ -1322,6 +1361,7 @@ MergedMosaic StreamingMerger::finish() {
     s.sum_x.reset();
     s.fb_x.reset();
     s.fb_f.reset();
+    s.sum_k.reset();
     s.nflags.reset();
     s.keep.reset();
     return m;

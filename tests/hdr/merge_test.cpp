@@ -125,9 +125,8 @@ TEST(Merge, NoisyErrorIsNearTheInverseVarianceBoundAndBelowHatWeights) {
 
 // A stack whose frames differ in ISO: the same exposure at ISO 800 holds an eighth of the electrons
 // of ISO 100's, and its read noise in DN is larger. Weighted by each frame's electrons, the merge
-// stays near the Cramér–Rao bound of the per-ISO noise model. The bound is looser than the
-// single-ISO test's 1.10: the weights' read-noise offset (merge.hpp) is the reference ISO's for
-// every sample, which weighs the dim end of a high-ISO frame a little below its worth.
+// stays near the Cramér–Rao bound of the per-ISO noise model, as near as a single-ISO stack: each
+// sample's read-noise offset (merge.hpp) is its own ISO's.
 TEST(Merge, MixedIsoStacksStayNearTheirInverseVarianceBound) {
     auto c = test::synthetic_calibration(480, 360, 2.0, 8.0);
     c.noise.per_iso = {{800, 0.25, 14.0}, {1600, 0.125, 22.0}};
@@ -164,7 +163,7 @@ TEST(Merge, MixedIsoStacksStayNearTheirInverseVarianceBound) {
         }
     }
     ASSERT_GT(n, 20000u);
-    EXPECT_LE(std::sqrt(sum_ours / n), 1.20 * std::sqrt(sum_bound / n));
+    EXPECT_LE(std::sqrt(sum_ours / n), 1.10 * std::sqrt(sum_bound / n));
     EXPECT_LT(ours.motion_dropped_samples, n / 1000) << "noise taken for motion";
 }
 

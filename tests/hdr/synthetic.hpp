@@ -119,14 +119,18 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
     // the reference ISO's (w), and the running estimate's noise is taken from those weighted sums.
     const double g_ref = c.noise.gain_electrons_per_dn;
     const double k2 = o.motion_k_sigma * o.motion_k_sigma;
-    double g = g_ref, r2 = c.noise.read_noise_dn * c.noise.read_noise_dn, w = 1.0;  // of the frame at hand
+    // A frame's share of the read-noise offset (kr): its read noise in electrons, squared, over the
+    // reference ISO's.
+    const double u_coefficient = c.noise.read_noise_dn * c.noise.read_noise_dn * g_ref;
+    double g = g_ref, r2 = c.noise.read_noise_dn * c.noise.read_noise_dn, w = 1.0, kr = 1.0;  // of the frame at hand
     auto use_frame_noise = [&](const RawFrame& f) {
         const NoiseModel n = c.noise.at_iso(f.settings.iso);
         g = n.gain_electrons_per_dn;
         r2 = n.read_noise_dn * n.read_noise_dn;
         w = g / g_ref;
+        const double frame_read = w * r2 * g;
+        kr = frame_read == u_coefficient ? 1.0 : frame_read / std::max(u_coefficient, 1e-30);
     };
-    const double u_coefficient = c.noise.read_noise_dn * c.noise.read_noise_dn * g_ref;
     std::uint64_t total_dropped = 0;
     for (int y = 0; y < c.height_px; ++y) {
         for (int x = 0; x < c.width_px; ++x) {
@@ -144,7 +148,8 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                 double d, e;  // e: exposure factor · vignetting (unweighted)
                 std::size_t frame;
                 double lo, hi;
-                double w;  // the frame's ISO weight
+                double w;   // the frame's ISO weight
+                double kr;  // the frame's share of the read-noise offset
             };
             std::vector<Sample> kept;
             bool under_seen = false;
@@ -255,7 +260,7 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                     continue;
                 }
                 if (kept.empty() || !o.motion_rejection) {
-                    kept.push_back({d, e, k, double(th.underexposed_dn), double(th.saturated_dn), w});
+                    kept.push_back({d, e, k, double(th.underexposed_dn), double(th.saturated_dn), w, kr});
                     continue;
                 }
                 double sd = 0, se = 0;
@@ -277,12 +282,12 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                 if (stat > 1.0) {
                     if (rank(k) < rank(nearest)) {
                         total_dropped += kept.size();
-                        kept.assign(1, {d, e, k, double(th.underexposed_dn), double(th.saturated_dn), w});
+                        kept.assign(1, {d, e, k, double(th.underexposed_dn), double(th.saturated_dn), w, kr});
                     } else {
                         total_dropped += 1;
                     }
                 } else {
-                    kept.push_back({d, e, k, double(th.underexposed_dn), double(th.saturated_dn), w});
+                    kept.push_back({d, e, k, double(th.underexposed_dn), double(th.saturated_dn), w, kr});
                 }
             }
             auto& px = out[i];
@@ -294,19 +299,21 @@ inline std::vector<ReferencePixel> reference_merge(const Calibration& c, const s
                     se += s.w * s.e;
                 }
                 const double pilot = sd / se;
-                const double u = std::min(u_coefficient / pilot, 0.5 * se / static_cast<double>(kept.size()));
+                double sk = 0;
+                for (const auto& s : kept) sk += s.kr;
+                const double u = std::min(u_coefficient / pilot, 0.5 * se / sk);
                 double num = 0, den = 0;
                 for (const auto& s : kept) {
                     const double weight = o.weighting == MergeWeighting::hat
                                               ? std::min(s.d - s.lo, s.hi - 1.0 - s.d) + 1.0
-                                              : s.w * s.e - u;
+                                              : s.w * s.e - u * s.kr;
                     num += weight * s.d / s.e;
                     den += weight;
                     if (weight < 0.0) px.negative_weight = true;
                 }
                 px.value = num / den;
-                // A linearised weight below zero (a low-gain sample's read-noise offset taken at the
-                // reference ISO's) can leave a non-positive value: the shot-noise pilot instead, as
+                // A linearised weight below zero (a sample whose read noise outweighs its signal) can
+                // leave a non-positive value: the shot-noise pilot instead, as
                 // the merge does (MergedMosaic::numeric_fallback_pixels).
                 if (o.weighting != MergeWeighting::hat && (!std::isfinite(px.value) || !(px.value > 0.0)))
                     px.value = pilot;

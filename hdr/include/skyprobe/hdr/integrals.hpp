@@ -1,4 +1,5 @@
-// Integrals over a probe (illuminance, sun energy, the sun as a directional light). Sums are compensated (Neumaier) in double.
+// Integrals over a probe (illuminance, sun energy, the sun as a directional light). Sums are compensated (Neumaier) in
+// double.
 #pragma once
 
 #include <array>
@@ -6,8 +7,8 @@
 #include <cstdint>
 #include <optional>
 
-#include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/base/clock.hpp"
+#include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/hdr/merge.hpp"
 #include "skyprobe/hdr/probe.hpp"
 

@@ -11,6 +11,9 @@
 // noise: wᵢ ∝ eᵢ − u with u = r²g/p. That streams exactly with four accumulators (Σd, Σe, Σd/e, n):
 //   pilot p = Σd/Σe (the shot-noise-optimal estimate, which needs no pilot itself),
 //   x = (Σd − u·Σd/e) / (Σe − u·n).
+// A frame at another ISO has its own g and r: its d and e are scaled by gᵢ/g (its electrons), and
+// its offset by kᵢ = (rᵢgᵢ)²/(rg)² (its read noise in electrons against the reference ISO's), so
+// x = (Σd − u·Σkd/e) / (Σe − u·Σk); a fifth accumulator Σk exists only for a stack that mixes them.
 // The linearisation changes each weight by a relative aᵢ²/(1+aᵢ) (≤ 0.8% for aᵢ ≤ 0.1), which
 // costs only second order in efficiency; u is capped at half the mean eᵢ so weights stay positive
 // for any noise model. The tests check the streamed result against a double-precision two-pass
@@ -22,9 +25,9 @@
 #include <optional>
 #include <vector>
 
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/camera.hpp"
-#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/strategy.hpp"
 #include "skyprobe/hdr/probe.hpp"
 
