@@ -1,5 +1,7 @@
 #include "skyprobe/bench/day.hpp"
 
+#include "skyprobe/bench/coverage.hpp"
+
 #include <spdlog/spdlog.h>
 #include <cmath>
 #include <cstdio>
@@ -77,6 +79,8 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
             ++summary.night_skipped;
             continue;
         }
+        // One scene for every strategy: the bound is the scene's at the slot.
+        const int bound_frames = coverage_bound_at(*runs.front().camera, slot, settings.limits).frames;
         for (auto& run : runs) {
             run.clock->sleep_until(slot);  // a probe that overran its slot starts late, as the daemon would
             PipelineOptions options;
@@ -88,6 +92,8 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
             run.previous = r.summary;
             const SkyMetrics m = score_against_truth(r.probe, *run.camera);
             summary.probes.push_back(day_probe(run.row.strategy, slot, day.scene.site, r, m));
+            summary.probes.back().bound_frames = bound_frames;
+            run.row.total_bound_frames += bound_frames;
             ++run.row.probes;
             run.row.total_frames += static_cast<int>(r.probe.metadata.frames.size());
             run.row.total_capture_seconds += r.capture_seconds;
@@ -130,11 +136,13 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
         if (run.ghi_sampling_probes > 0)
             run.row.mean_ghi_sampling_abs_err = run.sum_ghi_sampling / run.ghi_sampling_probes;
         spdlog::info(
-            "event=bench_day_strategy strategy={} probes={} frames={} capture_s={:.1f} mean_sky_rel_rms={:.6f} "
+            "event=bench_day_strategy strategy={} probes={} frames={} bound_frames={} capture_s={:.1f} "
+            "mean_sky_rel_rms={:.6f} "
             "probes_without_valid_sky={} mean_no_sample_fraction={:.6f} mean_sun_energy_err={} "
             "mean_sun_sampling_abs_err={} mean_ghi_err={:.6f} mean_ghi_sampling_abs_err={}",
-            run.row.strategy, run.row.probes, run.row.total_frames, run.row.total_capture_seconds,
-            run.row.mean_sky_rel_rms, run.row.probes_without_valid_sky, run.row.mean_no_sample_fraction,
+            run.row.strategy, run.row.probes, run.row.total_frames, run.row.total_bound_frames,
+            run.row.total_capture_seconds, run.row.mean_sky_rel_rms, run.row.probes_without_valid_sky,
+            run.row.mean_no_sample_fraction,
             run.row.mean_sun_energy_err ? std::to_string(*run.row.mean_sun_energy_err) : "n/a",
             run.row.mean_sun_sampling_abs_err ? std::to_string(*run.row.mean_sun_sampling_abs_err) : "n/a",
             run.row.mean_ghi_err,

@@ -45,14 +45,18 @@ std::string optional_csv(const std::optional<double>& v) { return v ? fmt("%.9g"
 
 std::string markdown_table(const std::vector<BenchRow>& rows) {
     std::ostringstream out;
-    out << "| scene | strategy | merge | frames | capture s | analysis ms | merge ms | demosaic ms | write ms | cpu ms "
+    out << "| scene | strategy | merge | frames | bound frames | excess frames | capture s | analysis ms | merge ms | "
+           "demosaic ms | write ms | cpu ms "
            "| peak MiB | sky rel RMS % | sky sampling RMS % | sky rel p99 % | sun energy err % | sun sampling err % | "
            "GHI err % "
            "| GHI sampling err % | no-sample % "
            "| no-sample RMS % | flags |\n"
-        << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
+        << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:"
+           "|---|\n";
     for (const auto& r : rows) {
         out << "| " << r.scene << " | " << r.strategy << " | " << r.merge << " | " << r.frames << " | "
+            << (r.bound_frames ? std::to_string(*r.bound_frames) : std::string("n/a")) << " | "
+            << (r.bound_frames ? std::to_string(r.frames - *r.bound_frames) : std::string("n/a")) << " | "
             << fmt("%.2f", r.capture_seconds) << " | " << fmt("%.1f", r.cpu_ms.analysis) << " | "
             << fmt("%.1f", r.cpu_ms.merge) << " | " << fmt("%.1f", r.cpu_ms.demosaic) << " | "
             << fmt("%.1f", r.cpu_ms.write) << " | " << fmt("%.1f", r.cpu_ms.total()) << " | "
@@ -71,14 +75,16 @@ std::string markdown_table(const DaySummary& day) {
     out << "Day " << day.date << " at " << fmt("%.4f", day.latitude_deg) << ", " << fmt("%.4f", day.longitude_deg)
         << ", every " << fmt("%.0f", day.interval_s) << " s: " << day.slots << " slots, " << day.night_skipped
         << " skipped at night (sun below -6 deg).\n\n"
-        << "| strategy | probes | total frames | total capture s | mean sky rel RMS % | probes without a valid "
+        << "| strategy | probes | total frames | mean bound frames | mean frames | mean excess frames | total capture "
+           "s | mean sky rel RMS % | probes without a valid "
            "sky sample | mean no-sample % | mean sun energy err % | mean abs sun sampling err % | mean GHI err % "
            "| mean abs GHI sampling err % | total cpu s |\n"
-        << "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+        << "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
     for (const auto& r : day.rows) {
         const bool rms_defined = r.probes > r.probes_without_valid_sky;
         out << "| " << r.strategy << " | " << r.probes << " | " << r.total_frames << " | "
-            << fmt("%.1f", r.total_capture_seconds) << " | "
+            << fmt("%.3f", r.mean_bound_frames()) << " | " << fmt("%.3f", r.mean_frames()) << " | "
+            << fmt("%.3f", r.mean_excess_frames()) << " | " << fmt("%.1f", r.total_capture_seconds) << " | "
             << (rms_defined ? fmt("%.3f", 100.0 * r.mean_sky_rel_rms) : std::string("n/a")) << " | "
             << r.probes_without_valid_sky << " | " << fmt("%.3f", 100.0 * r.mean_no_sample_fraction) << " | "
             << optional_pct(r.mean_sun_energy_err) << " | " << optional_pct(r.mean_sun_sampling_abs_err) << " | "
@@ -113,11 +119,12 @@ std::string csv(const std::vector<BenchRow>& rows) {
 
 std::string csv(const std::vector<DayProbe>& probes) {
     std::ostringstream out;
-    out << "slot_utc,strategy,sun_elevation_deg,frames,capture_seconds,sky_rel_rms,sun_energy_err,ghi_err,exposures,"
+    out << "slot_utc,strategy,sun_elevation_deg,frames,bound_frames,capture_seconds,sky_rel_rms,sun_energy_err,ghi_err,"
+           "exposures,"
            "flags\n";
     for (const auto& p : probes) {
         out << p.slot_utc << ',' << p.strategy << ',' << fmt("%.4f", p.sun_elevation_deg) << ',' << p.frames << ','
-            << fmt("%.6g", p.capture_seconds) << ',' << optional_csv(p.sky_rel_rms) << ','
+            << p.bound_frames << ',' << fmt("%.6g", p.capture_seconds) << ',' << optional_csv(p.sky_rel_rms) << ','
             << optional_csv(p.sun_energy_err) << ',' << fmt("%.9g", p.ghi_err) << ',' << p.exposures << ','
             << join(p.flags, ";") << '\n';
     }
@@ -128,6 +135,7 @@ nlohmann::json to_json(const BenchRow& r) {
     const auto& m = r.metrics;
     return {{"scene", r.scene},
             {"strategy", r.strategy},
+            {"bound_frames", r.bound_frames ? nlohmann::json(*r.bound_frames) : nlohmann::json()},
             {"merge", r.merge},
             {"frames", r.frames},
             {"capture_seconds", r.capture_seconds},
@@ -173,6 +181,8 @@ nlohmann::json to_json(const DaySummary& day) {
         rows.push_back({{"strategy", r.strategy},
                         {"probes", r.probes},
                         {"total_frames", r.total_frames},
+                        {"mean_bound_frames", r.mean_bound_frames()},
+                        {"mean_excess_frames", r.mean_excess_frames()},
                         {"total_capture_seconds", r.total_capture_seconds},
                         {"mean_sky_rel_rms",
                          r.probes > r.probes_without_valid_sky ? nlohmann::json(r.mean_sky_rel_rms) : nlohmann::json()},

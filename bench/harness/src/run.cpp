@@ -6,9 +6,10 @@
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
+#include "skyprobe/base/exr_rgb.hpp"
+#include "skyprobe/bench/coverage.hpp"
 #include "skyprobe/bench/machine.hpp"
 #include "skyprobe/bench/score.hpp"
-#include "skyprobe/base/exr_rgb.hpp"
 #include "skyprobe/capture/raw_io.hpp"
 #include "skyprobe/hdr/develop.hpp"
 #include "skyprobe/hdr/merge.hpp"
@@ -168,6 +169,7 @@ BenchRow run_production_row(const BenchScene& scene, const std::string& strategy
     result.cpu.write_ms = write_timed(result.probe, probe_path(settings, scene.name, strategy), settings.keep_probes);
     row.peak_memory_mib = memory.peak_mib();
     row.frames = static_cast<int>(result.probe.metadata.frames.size());
+    row.bound_frames = coverage_bound_at(camera, scene.time, settings.limits).frames;
     row.capture_seconds = result.capture_seconds;
     row.cpu_ms = {result.cpu.analysis_ms, result.cpu.merge_ms, result.cpu.demosaic_ms, result.cpu.write_ms};
     row.flags = result.probe.metadata.flags;

@@ -23,8 +23,8 @@
 #include <spdlog/spdlog.h>
 
 #include "nonfinite.hpp"
-#include "skyprobe/base/parallel_rows.hpp"
 #include "sky_model.hpp"
+#include "skyprobe/base/parallel_rows.hpp"
 
 namespace skyprobe {
 namespace {
@@ -292,6 +292,38 @@ double SimulatedCamera::meter_shutter_s(double f_number, int iso, UtcTime t) con
     }
     shutter = std::clamp(shutter, caps_.shutter_speeds_s.front(), caps_.shutter_speeds_s.back());
     return snap_shutter(caps_, shutter).value;
+}
+
+std::vector<float> SimulatedCamera::render_raw_radiance(UtcTime t) const {
+    const SkySnapshot snap = scene_.at(t);
+    const sim::SkyKernel& k = snap.impl().kernel;
+    const sim::FisheyeMapper mapper(calibration_.fisheye);
+    const sim::HorizonMask mask(calibration_.horizon_min_elevation_deg);
+    const sim::SunFootprint sun = sim::sun_footprint(k, mapper);
+    const SensorRows rows = sensor_rows(rig_, 1.0);
+    const int w = rig_.width_px;
+    std::vector<float> out(static_cast<std::size_t>(w) * static_cast<std::size_t>(rig_.height_px), 0.f);
+    std::vector<std::uint64_t> bad_rows(static_cast<std::size_t>(rig_.height_px), 0);
+    parallel_rows(rig_.height_px, rig_.render_threads, [&](int y) {
+        float* row = out.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(w);
+        std::uint64_t bad = 0;
+        for (int x = 0; x < w; ++x) {
+            sim::Vec3f d;
+            float rho;
+            if (!mapper.direction(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f, d, rho)) continue;
+            const sim::Rgbf c = sim::pixel_radiance(k, mapper, mask, sun, x, y, d);
+            const float* r = rows.row[static_cast<int>(rig_.sensor.cfa.color(x, y))];
+            const float v = r[0] * c.r + r[1] * c.g + r[2] * c.b;
+            if (!std::isfinite(v)) {
+                ++bad;
+                continue;
+            }
+            row[x] = v;
+        }
+        bad_rows[static_cast<std::size_t>(y)] = bad;
+    });
+    sim::throw_if_nonfinite(bad_rows, "sim_nonfinite_signal", "raw radiance");
+    return out;
 }
 
 RawFrame SimulatedCamera::render_frame(const ExposureSettings& settings, UtcTime exposure_start,

@@ -26,7 +26,8 @@ struct BenchRow {
     std::string strategy;  // fixed | paper | predictive | bracket1 | a peer tool's name
     std::string merge;     // inverse_variance | hat | the peer's own
     int frames = 0;
-    double capture_seconds = 0.0;  // camera-bound, simulated clock
+    std::optional<int> bound_frames;  // the scene's coverage bound (coverage.hpp); empty for peer tools
+    double capture_seconds = 0.0;     // camera-bound, simulated clock
     CpuMs cpu_ms;
     double peak_memory_mib = 0.0;
     SkyMetrics metrics;
@@ -38,6 +39,11 @@ struct DayRow {
     std::string strategy;
     int probes = 0;
     int total_frames = 0;
+    // The coverage bound (coverage.hpp) summed over the probes, and the frames taken beyond it.
+    int total_bound_frames = 0;
+    double mean_bound_frames() const { return probes > 0 ? static_cast<double>(total_bound_frames) / probes : 0.0; }
+    double mean_frames() const { return probes > 0 ? static_cast<double>(total_frames) / probes : 0.0; }
+    double mean_excess_frames() const { return mean_frames() - mean_bound_frames(); }
     double total_capture_seconds = 0.0;
     double mean_sky_rel_rms = 0.0;     // over the probes with a valid sky sample (sky_error_defined)
     int probes_without_valid_sky = 0;  // every sky pixel flagged (e.g. twilight through the ND filter)
@@ -56,6 +62,7 @@ struct DayProbe {
     std::string slot_utc;  // ISO 8601, the slot the probe was scheduled at
     double sun_elevation_deg = 0.0;
     int frames = 0;
+    int bound_frames = 0;  // the coverage bound of the scene at the slot (coverage.hpp)
     double capture_seconds = 0.0;
     std::optional<double> sky_rel_rms;     // empty: no valid sky sample
     std::optional<double> sun_energy_err;  // empty: no sun above the horizon

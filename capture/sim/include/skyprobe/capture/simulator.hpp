@@ -10,9 +10,9 @@
 #include <string>
 #include <vector>
 
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/camera.hpp"
-#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
 
 namespace skyprobe {
@@ -54,11 +54,11 @@ struct SceneConfig {
 struct SensorConfig {
     CfaPattern cfa = CfaPattern::rggb();
     int black_level_dn = 128;
-    int white_level_dn = 16380;     // hard clip, reported in steps of quantisation_step_dn
-    int linear_limit_dn = 12000;    // absolute value; above it the response compresses softly
-    int quantisation_step_dn = 4;   // 12-bit data on a 0..16380 scale
+    int white_level_dn = 16380;          // hard clip, reported in steps of quantisation_step_dn
+    int linear_limit_dn = 12000;         // absolute value; above it the response compresses softly
+    int quantisation_step_dn = 4;        // 12-bit data on a 0..16380 scale
     double gain_electrons_per_dn = 2.5;  // at ISO 100; scales as 100/ISO
-    double read_noise_dn = 6.0;  // at ISO 100
+    double read_noise_dn = 6.0;          // at ISO 100
     // The part of the read noise before the analogue gain, in electrons: in DN it grows with ISO
     // (read_noise_dn_at), while the part after the gain (the rest of read_noise_dn) stays.
     double read_noise_preamp_electrons = 3.0;
@@ -212,6 +212,11 @@ public:
     Calibration true_calibration() const;
     // The truth of a frame is render_truth(scene_time(frame)).
     TruthImage render_truth(UtcTime t) const;
+    // The expected raw signal of every CFA site at `t`, in DN above black per unit exposure factor,
+    // vignetting excluded (it depends on the aperture: multiply by true_calibration().vignetting_at);
+    // row-major, 0 outside the image circle. No noise, no clip: a frame of exposure factor E at
+    // aperture N reads black + this · E · V_N(ρ) on average, up to the sensor's linear limit.
+    std::vector<float> render_raw_radiance(UtcTime t) const;
     TruthCloudMask render_truth_cloud_mask(UtcTime t) const;
     static UtcTime scene_time(const RawFrame& frame);
 
