@@ -25,15 +25,21 @@ struct StrategyDay {
     int sun_probes = 0, sampling_probes = 0, ghi_sampling_probes = 0;
 };
 
-std::string describe_exposures(const std::vector<FrameRecord>& frames) {
+std::string describe_exposures(const std::vector<ExposureSettings>& settings) {
     std::string out;
     char f_number[16];
-    for (const auto& f : frames) {
-        std::snprintf(f_number, sizeof f_number, "f/%g ", f.settings.f_number);
+    for (const auto& s : settings) {
+        std::snprintf(f_number, sizeof f_number, "f/%g ", s.f_number);
         if (!out.empty()) out += ';';
-        out += f_number + format_shutter(f.settings.shutter_s) + "s";
+        out += f_number + format_shutter(s.shutter_s) + "s";
     }
     return out;
+}
+
+std::string describe_exposures(const std::vector<FrameRecord>& frames) {
+    std::vector<ExposureSettings> settings;
+    for (const auto& f : frames) settings.push_back(f.settings);
+    return describe_exposures(settings);
 }
 
 DayProbe day_probe(const std::string& strategy, UtcTime slot, const Site& site, const PipelineResult& r,
@@ -80,7 +86,7 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
             continue;
         }
         // One scene for every strategy: the bound is the scene's at the slot.
-        const int bound_frames = coverage_bound_at(*runs.front().camera, slot, settings.limits).frames;
+        const CoverageBound bound = coverage_bound_at(*runs.front().camera, slot, settings.limits);
         for (auto& run : runs) {
             run.clock->sleep_until(slot);  // a probe that overran its slot starts late, as the daemon would
             PipelineOptions options;
@@ -92,8 +98,9 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
             run.previous = r.summary;
             const SkyMetrics m = score_against_truth(r.probe, *run.camera);
             summary.probes.push_back(day_probe(run.row.strategy, slot, day.scene.site, r, m));
-            summary.probes.back().bound_frames = bound_frames;
-            run.row.total_bound_frames += bound_frames;
+            summary.probes.back().bound_frames = bound.frames;
+            summary.probes.back().bound_exposures = describe_exposures(bound.chosen);
+            run.row.total_bound_frames += bound.frames;
             ++run.row.probes;
             run.row.total_frames += static_cast<int>(r.probe.metadata.frames.size());
             run.row.total_capture_seconds += r.capture_seconds;

@@ -120,13 +120,12 @@ std::string csv(const std::vector<BenchRow>& rows) {
 std::string csv(const std::vector<DayProbe>& probes) {
     std::ostringstream out;
     out << "slot_utc,strategy,sun_elevation_deg,frames,bound_frames,capture_seconds,sky_rel_rms,sun_energy_err,ghi_err,"
-           "exposures,"
-           "flags\n";
+           "exposures,bound_exposures,flags\n";
     for (const auto& p : probes) {
         out << p.slot_utc << ',' << p.strategy << ',' << fmt("%.4f", p.sun_elevation_deg) << ',' << p.frames << ','
             << p.bound_frames << ',' << fmt("%.6g", p.capture_seconds) << ',' << optional_csv(p.sky_rel_rms) << ','
             << optional_csv(p.sun_energy_err) << ',' << fmt("%.9g", p.ghi_err) << ',' << p.exposures << ','
-            << join(p.flags, ";") << '\n';
+            << p.bound_exposures << ',' << join(p.flags, ";") << '\n';
     }
     return out.str();
 }

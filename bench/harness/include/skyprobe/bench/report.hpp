@@ -62,7 +62,8 @@ struct DayProbe {
     std::string slot_utc;  // ISO 8601, the slot the probe was scheduled at
     double sun_elevation_deg = 0.0;
     int frames = 0;
-    int bound_frames = 0;  // the coverage bound of the scene at the slot (coverage.hpp)
+    int bound_frames = 0;         // the coverage bound of the scene at the slot (coverage.hpp)
+    std::string bound_exposures;  // one set of frames that reaches it, as `exposures`
     double capture_seconds = 0.0;
     std::optional<double> sky_rel_rms;     // empty: no valid sky sample
     std::optional<double> sun_energy_err;  // empty: no sun above the horizon
