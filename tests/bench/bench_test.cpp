@@ -402,8 +402,9 @@ TEST(BenchDay, SummaryAndPerProbeCsvAgree) {
         return static_cast<std::size_t>(it - header.begin());
     };
     const std::size_t strategy_col = column("strategy"), frames_col = column("frames"),
-                      exposures_col = column("exposures"), slot_col = column("slot_utc");
-    std::map<std::string, int> probes, frames;
+                      exposures_col = column("exposures"), slot_col = column("slot_utc"),
+                      bound_col = column("bound_frames"), bound_exposures_col = column("bound_exposures");
+    std::map<std::string, int> probes, frames, bound;
     std::string previous_slot;
     for (std::size_t i = 1; i < rows.size(); ++i) {
         ASSERT_EQ(rows[i].size(), header.size()) << "row " << i;
@@ -413,6 +414,14 @@ TEST(BenchDay, SummaryAndPerProbeCsvAgree) {
         const int n = std::stoi(rows[i][frames_col]);
         frames[rows[i][strategy_col]] += n;
         EXPECT_EQ(std::count(rows[i][exposures_col].begin(), rows[i][exposures_col].end(), ';'), n - 1) << "row " << i;
+        // The coverage bound of the slot's scene, with the frames that reach it.
+        const int b = std::stoi(rows[i][bound_col]);
+        bound[rows[i][strategy_col]] += b;
+        // (0 when the sky lies beyond the camera's reach, a twilight sky through the ND filter.)
+        EXPECT_EQ(std::count(rows[i][bound_exposures_col].begin(), rows[i][bound_exposures_col].end(), ';'),
+                  std::max(b - 1, 0))
+            << "row " << i;
+        EXPECT_EQ(rows[i][bound_exposures_col].empty(), b == 0) << "row " << i;
     }
     ASSERT_EQ(day.at("strategies").size(), 3u);
     for (const auto& s : day.at("strategies")) {
@@ -420,6 +429,11 @@ TEST(BenchDay, SummaryAndPerProbeCsvAgree) {
         EXPECT_EQ(s.at("probes").get<int>(), 24 - night) << name;
         EXPECT_EQ(probes[name], 24 - night) << name;
         EXPECT_EQ(s.at("total_frames").get<int>(), frames[name]) << name;
+        EXPECT_NEAR(s.at("mean_bound_frames").get<double>(), static_cast<double>(bound[name]) / probes[name], 1e-9)
+            << name;
+        EXPECT_NEAR(s.at("mean_excess_frames").get<double>(),
+                    static_cast<double>(frames[name] - bound[name]) / probes[name], 1e-9)
+            << name;
     }
 }
 
