@@ -4,7 +4,8 @@
 // Per in-circle pixel state (packed row by row: pixels outside the circle have none):
 //   sum_d  Σ dᵢ over accepted samples (hat: Σ wᵢ·xᵢ)
 //   sum_e  Σ eᵢ                        (hat: Σ wᵢ)
-//   sum_x  Σ dᵢ/eᵢ                     (the read-noise correction term)
+//   sum_x  Σ kᵢ·dᵢ/eᵢ                  (the read-noise correction term; kᵢ = FrameParams::read_weight)
+//   sum_k  Σ kᵢ, allocated only once a frame has kᵢ ≠ 1 (a mixed-ISO stack); n stands for it before
 //   nflags bits 0-5: accepted samples n; bit 6: saturated in some frame; bit 7: underexposed in some frame
 //   keep   index of the accepted frame that wins motion decisions: nearest the reference time, or
 //          inside the sun's region the one with the smallest exposure factor
@@ -128,7 +129,7 @@ struct StreamingMerger::State {
     std::vector<std::size_t> row_start;  // accumulator index of each row's first in-circle pixel
     std::size_t inside = 0;
     std::vector<int> band_rows;  // row boundaries of the thread bands (threads + 1 entries)
-    Buffer<float> sum_d, sum_e, sum_x, fb_x, fb_f;
+    Buffer<float> sum_d, sum_e, sum_x, fb_x, fb_f, sum_k;
     Buffer<std::uint8_t> nflags, keep;
     std::map<double, std::vector<float>> luts;  // per f-number
     std::array<float, 64> dt_table{};           // per frame index: |middle - reference time|, seconds
@@ -146,8 +147,10 @@ struct StreamingMerger::State {
     std::vector<std::uint8_t> sun_moved;
     std::vector<float> sun_dropped_x;
     std::vector<double> sun_sum_et;
-    std::array<float, 64> middle_table{};     // per frame index: middle - reference time, seconds
-    std::array<float, 64> saturated_table{};  // per frame index, DN above black
+    std::array<float, 64> middle_table{};       // per frame index: middle - reference time, seconds
+    std::array<float, 64> saturated_table{};    // per frame index, DN above black
+    std::array<float, 64> weight_table{};       // per frame index: FrameParams::weight
+    std::array<float, 64> read_weight_table{};  // per frame index: FrameParams::read_weight
     // Per frame index: its samples accepted outside the sun's region and their signal (SpanResult).
     std::array<std::uint64_t, 64> accepted_table{};
     std::array<std::int64_t, 64> accepted_dn_table{};
@@ -160,7 +163,7 @@ struct StreamingMerger::State {
     bool finished = false;
 
     Accumulators accumulators() const {
-        return {sum_d.get(), sum_e.get(), sum_x.get(), nflags.get(), keep.get(), fb_x.get(), fb_f.get()};
+        return {sum_d.get(), sum_e.get(), sum_x.get(), nflags.get(), keep.get(), fb_x.get(), fb_f.get(), sum_k.get()};
     }
 
     const std::vector<float>& lut_for(double f_number) {
@@ -439,6 +442,21 @@ void StreamingMerger::add(const RawFrame& frame) {
     np.inv_gain = static_cast<float>(1.0 / frame_noise.gain_electrons_per_dn);
     np.read_var = static_cast<float>(frame_noise.read_noise_dn * frame_noise.read_noise_dn);
     np.est_read_var = np.read_var * fp.weight * fp.weight;
+    const double reference_read = s.calibration.noise.read_noise_dn * s.calibration.noise.read_noise_dn *
+                                  s.calibration.noise.gain_electrons_per_dn;
+    const double frame_read =
+        fp.weight * frame_noise.read_noise_dn * frame_noise.read_noise_dn * frame_noise.gain_electrons_per_dn;
+    fp.read_weight =
+        frame_read == reference_read ? 1.0f : static_cast<float>(frame_read / std::max(reference_read, 1e-30));
+    s.weight_table[fp.index] = fp.weight;
+    s.read_weight_table[fp.index] = fp.read_weight;
+    if (fp.read_weight != 1.0f && !s.sum_k) {
+        // Until now every sample carried k = 1: Σk is the count.
+        s.sum_k = uninitialised<float>(std::max<std::size_t>(s.inside, 1));
+        for (std::size_t i = 0; i < s.inside; ++i) {
+            s.sum_k[i] = static_cast<float>(s.nflags[i] & kCountMask);
+        }
+    }
     const bool has_sun = !s.sun_begin.empty();
     s.frames.push_back({frame.settings, exposure_factor(frame.settings), th.underexposed_dn, th.saturated_dn});
 
@@ -553,8 +571,9 @@ MergedMosaic StreamingMerger::finish() {
                     if (hat) {
                         value = sd / se;
                     } else {
-                        const double u = read_noise_offset(read_coefficient, sd, se, n);
-                        value = (sd - u * static_cast<double>(s.sum_x[i])) / (se - u * n);
+                        const double sk = s.sum_k ? static_cast<double>(s.sum_k[i]) : n;
+                        const double u = read_noise_offset(read_coefficient, sd, se, sk);
+                        value = (sd - u * static_cast<double>(s.sum_x[i])) / (se - u * sk);
                         if (!std::isfinite(value) || !(value > 0.0)) {
                             value = sd / se;  // the shot-noise pilot
                             ++c.fallback;
@@ -645,8 +664,11 @@ MergedMosaic StreamingMerger::finish() {
                 const double sd = s.sum_d[i];
                 const double se = s.sum_e[i];
                 const double ea = s.sun_e[j];
-                const double u = read_noise_offset(read_coefficient, sd, se, n);
-                double part = (ea - u) * (static_cast<double>(s.sun_d[j]) / ea) / (se - u * n);
+                const double sk = s.sum_k ? static_cast<double>(s.sum_k[i]) : n;
+                const double u = read_noise_offset(read_coefficient, sd, se, sk);
+                const double wa = s.weight_table[s.sun_frame[j]];
+                const double ka = s.read_weight_table[s.sun_frame[j]];
+                double part = (wa * ea - u * ka) * (static_cast<double>(s.sun_d[j]) / ea) / (se - u * sk);
                 if (!std::isfinite(part)) part = s.sun_d[j] / se;  // the shot-noise weights, as the value's fallback
                 region_shortest += part;
             }
@@ -708,6 +730,7 @@ MergedMosaic StreamingMerger::finish() {
     s.sum_x.reset();
     s.fb_x.reset();
     s.fb_f.reset();
+    s.sum_k.reset();
     s.nflags.reset();
     s.keep.reset();
     return m;

@@ -13,7 +13,7 @@
 
 #include "skyprobe/capture/probe_flag.hpp"
 #include "skyprobe/hdr/develop.hpp"
-#include "skyprobe/hdr/integrals.hpp"
+#include "skyprobe/hdr/planning_summary.hpp"
 #include "skyprobe/hdr/merge.hpp"
 
 #ifndef SKYPROBE_VERSION_STRING

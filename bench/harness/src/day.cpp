@@ -1,5 +1,7 @@
 #include "skyprobe/bench/day.hpp"
 
+#include "skyprobe/bench/coverage.hpp"
+
 #include <spdlog/spdlog.h>
 #include <cmath>
 #include <cstdio>
@@ -23,15 +25,21 @@ struct StrategyDay {
     int sun_probes = 0, sampling_probes = 0, ghi_sampling_probes = 0;
 };
 
-std::string describe_exposures(const std::vector<FrameRecord>& frames) {
+std::string describe_exposures(const std::vector<ExposureSettings>& settings) {
     std::string out;
     char f_number[16];
-    for (const auto& f : frames) {
-        std::snprintf(f_number, sizeof f_number, "f/%g ", f.settings.f_number);
+    for (const auto& s : settings) {
+        std::snprintf(f_number, sizeof f_number, "f/%g ", s.f_number);
         if (!out.empty()) out += ';';
-        out += f_number + format_shutter(f.settings.shutter_s) + "s";
+        out += f_number + format_shutter(s.shutter_s) + "s";
     }
     return out;
+}
+
+std::string describe_exposures(const std::vector<FrameRecord>& frames) {
+    std::vector<ExposureSettings> settings;
+    for (const auto& f : frames) settings.push_back(f.settings);
+    return describe_exposures(settings);
 }
 
 DayProbe day_probe(const std::string& strategy, UtcTime slot, const Site& site, const PipelineResult& r,
@@ -77,6 +85,8 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
             ++summary.night_skipped;
             continue;
         }
+        // One scene for every strategy: the bound is the scene's at the slot.
+        const CoverageBound bound = coverage_bound_at(*runs.front().camera, slot, settings.limits);
         for (auto& run : runs) {
             run.clock->sleep_until(slot);  // a probe that overran its slot starts late, as the daemon would
             PipelineOptions options;
@@ -88,6 +98,9 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
             run.previous = r.summary;
             const SkyMetrics m = score_against_truth(r.probe, *run.camera);
             summary.probes.push_back(day_probe(run.row.strategy, slot, day.scene.site, r, m));
+            summary.probes.back().bound_frames = bound.frames;
+            summary.probes.back().bound_exposures = describe_exposures(bound.chosen);
+            run.row.total_bound_frames += bound.frames;
             ++run.row.probes;
             run.row.total_frames += static_cast<int>(r.probe.metadata.frames.size());
             run.row.total_capture_s += r.capture_s;
@@ -130,11 +143,13 @@ DaySummary run_day(const DaySettings& day, const RunSettings& settings) {
         if (run.ghi_sampling_probes > 0)
             run.row.mean_ghi_sampling_abs_err = run.sum_ghi_sampling / run.ghi_sampling_probes;
         spdlog::info(
-            "event=bench_day_strategy strategy={} probes={} frames={} capture_s={:.1f} mean_sky_rel_rms={:.6f} "
+            "event=bench_day_strategy strategy={} probes={} frames={} bound_frames={} capture_s={:.1f} "
+            "mean_sky_rel_rms={:.6f} "
             "probes_without_valid_sky={} mean_no_sample_fraction={:.6f} mean_sun_energy_err={} "
             "mean_sun_sampling_abs_err={} mean_ghi_err={:.6f} mean_ghi_sampling_abs_err={}",
-            run.row.strategy, run.row.probes, run.row.total_frames, run.row.total_capture_s,
-            run.row.mean_sky_rel_rms, run.row.probes_without_valid_sky, run.row.mean_no_sample_fraction,
+            run.row.strategy, run.row.probes, run.row.total_frames, run.row.total_bound_frames,
+            run.row.total_capture_s, run.row.mean_sky_rel_rms, run.row.probes_without_valid_sky,
+            run.row.mean_no_sample_fraction,
             run.row.mean_sun_energy_err ? std::to_string(*run.row.mean_sun_energy_err) : "n/a",
             run.row.mean_sun_sampling_abs_err ? std::to_string(*run.row.mean_sun_sampling_abs_err) : "n/a",
             run.row.mean_ghi_err,
