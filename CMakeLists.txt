@@ -12,6 +12,7 @@ endif()
 option(SKYPROBE_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(SKYPROBE_BUILD_TESTS "Build the test suite" ON)
 option(SKYPROBE_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(SKYPROBE_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only; ASan + UBSan)" OFF)
 
 include(GNUInstallDirs)
 find_package(PkgConfig REQUIRED)
@@ -44,6 +45,17 @@ target_compile_options(skyprobe_warnings INTERFACE -Wall -Wextra -Werror -Wno-er
 # dispatched at run time (hdr/src/merge.cpp, capture/src/strategy_analysis.cpp).
 if(SKYPROBE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# Fuzzing: every library is built with libFuzzer's coverage and the sanitizers, so the targets of
+# tests/fuzz explore the parsers' own branches and stop at the first memory or UB error.
+if(SKYPROBE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "SKYPROBE_FUZZ needs clang (libFuzzer): configure with -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+    -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
@@ -86,4 +98,8 @@ endif()
 
 if(SKYPROBE_BUILD_BENCH)
   add_subdirectory(bench/micro)
+endif()
+
+if(SKYPROBE_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

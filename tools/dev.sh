@@ -2,7 +2,8 @@
 # The project's two entry points on a fresh Debian 12 machine (see README):
 #   tools/dev.sh run    install what is needed, build, run the daemon on the simulated camera
 #   tools/dev.sh test   install what is needed, build, run the whole test suite
-# and, for CI, `tools/dev.sh sanitize` (the unit tests under ASan + UBSan).
+# and, for CI, `tools/dev.sh sanitize` (the unit tests under ASan + UBSan) and
+# `tools/dev.sh fuzz [SECONDS]` (the parsers' libFuzzer targets, SECONDS each, 30 by default).
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -14,7 +15,7 @@ packages=(
   libgphoto2-dev libusb-1.0-0-dev libopenimageio-dev libopenexr-dev libraw-dev libtiff-dev
   libspdlog-dev nlohmann-json3-dev libcpp-httplib-dev libsqlite3-dev liberfa-dev libsystemd-dev
   libssl-dev zlib1g-dev libgtest-dev libgmock-dev libbenchmark-dev libmosquitto-dev
-  gphoto2 dcraw systemd openimageio-tools sqlite3 python3 mosquitto chromium ccache
+  gphoto2 dcraw systemd openimageio-tools sqlite3 python3 mosquitto chromium ccache clang
 )
 
 as_root() {
@@ -71,8 +72,16 @@ case "${1:-}" in
     ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
       ctest --test-dir build-asan --output-on-failure -j "$(nproc)" --timeout 900
     ;;
+  fuzz)
+    # The libFuzzer targets of tests/fuzz under ASan + UBSan, each for SECONDS (tests/fuzz/run.sh).
+    install_packages
+    CC=clang CXX=clang++ configure build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g" \
+      -DSKYPROBE_FUZZ=ON -DSKYPROBE_BUILD_TESTS=OFF -DSKYPROBE_BUILD_BENCH=OFF
+    cmake --build build-fuzz -j "$(nproc)" --target fuzz
+    tests/fuzz/run.sh --build build-fuzz --out out/fuzz --seconds "${2:-30}"
+    ;;
   *)
-    echo "usage: tools/dev.sh run|test|sanitize" >&2
+    echo "usage: tools/dev.sh run|test|sanitize|fuzz [SECONDS]" >&2
     exit 2
     ;;
 esac

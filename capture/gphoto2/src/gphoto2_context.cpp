@@ -29,11 +29,13 @@ void log_context_status(GPContext*, const char* text, void*) {
 // (which checks for listeners first), only the hexdump is left out. libgphoto2's current source
 // checks the log level before formatting, so with a fixed library nothing is lost either.
 extern "C" void gp_log_data(const char* domain, const char* data, unsigned int size, const char* format, ...) {
-    char message[256];
-    va_list args;
-    va_start(args, format);
-    std::vsnprintf(message, sizeof message, format ? format : "", args);
-    va_end(args);
+    char message[256] = "";
+    if (format) {
+        va_list args;
+        va_start(args, format);
+        std::vsnprintf(message, sizeof message, format, args);
+        va_end(args);
+    }
     gp_log(GP_LOG_DATA, domain, "%s (%u bytes at %p; hexdump left out)", message, size,
            static_cast<const void*>(data));
 }

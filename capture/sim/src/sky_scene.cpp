@@ -119,8 +119,6 @@ inline sim::Rgbf xyY_to_rgb(float x, float y, float Y) {
     return c;
 }
 
-inline float luminance(const sim::Rgbf& c) { return 0.2126f * c.r + 0.7152f * c.g + 0.0722f * c.b; }
-
 inline float lattice(std::uint64_t seed, std::int64_t ix, std::int64_t iy) {
     const std::uint64_t h = sim::mix64(seed ^ (static_cast<std::uint64_t>(ix) * 0x9E3779B97F4A7C15ULL) ^
                                        (static_cast<std::uint64_t>(iy) * 0xC2B2AE3D27D4EB4FULL + 0x165667B19E3779F9ULL));
