@@ -24,6 +24,9 @@ std::int64_t days_from_civil(int year, unsigned month, unsigned day) {
         .count();
 }
 
+constexpr std::int64_t kMinUtOffsetS = -89999;
+constexpr std::int64_t kMaxUtOffsetS = 93599;
+
 bool is_leap(int year) { return std::chrono::year{year}.is_leap(); }
 
 int year_of(std::int64_t unix_s) {
@@ -56,12 +59,12 @@ public:
     TimeZone::Rule parse() {
         TimeZone::Rule rule;
         skip_name();
-        rule.std_offset_s = -parse_hms();
+        rule.std_offset_s = -parse_hms(kMaxOffsetHours);
         if (at_end()) return rule;
         rule.has_dst = true;
         skip_name();
         rule.dst_offset_s = rule.std_offset_s + 3600;
-        if (!at_end() && peek() != ',') rule.dst_offset_s = -parse_hms();
+        if (!at_end() && peek() != ',') rule.dst_offset_s = -parse_hms(kMaxOffsetHours);
         if (at_end()) throw error("DST without transition rules");
         expect(',');
         rule.start = parse_date();
@@ -105,16 +108,24 @@ private:
         if (i_ == begin) throw error("expected a number");
         return v;
     }
-    std::int64_t parse_hms() {
+    // POSIX bounds an offset's hours by 24 and RFC 8536 a transition time's by 167; minutes and
+    // seconds are below 60. Past these a "zone" would put a local day days away from UTC.
+    static constexpr int kMaxOffsetHours = 24;
+    static constexpr int kMaxTransitionHours = 167;
+    std::int64_t parse_hms(int max_hours) {
         int sign = 1;
         if (!at_end() && (peek() == '+' || peek() == '-')) {
             sign = peek() == '-' ? -1 : 1;
             ++i_;
         }
-        std::int64_t seconds = static_cast<std::int64_t>(parse_int()) * 3600;
+        const int hours = parse_int();
+        if (hours > max_hours) throw error("hours beyond " + std::to_string(max_hours));
+        std::int64_t seconds = static_cast<std::int64_t>(hours) * 3600;
         for (int part = 0; part < 2 && !at_end() && peek() == ':'; ++part) {
             ++i_;
-            seconds += static_cast<std::int64_t>(parse_int()) * (part == 0 ? 60 : 1);
+            const int value = parse_int();
+            if (value > 59) throw error(part == 0 ? "minutes beyond 59" : "seconds beyond 59");
+            seconds += static_cast<std::int64_t>(value) * (part == 0 ? 60 : 1);
         }
         return sign * seconds;
     }
@@ -143,7 +154,7 @@ private:
         }
         if (!at_end() && peek() == '/') {
             ++i_;
-            d.time_s = parse_hms();
+            d.time_s = parse_hms(kMaxTransitionHours);
         }
         return d;
     }
@@ -232,11 +243,22 @@ TimeZone TimeZone::load(const std::string& iana_name, const std::filesystem::pat
         const std::size_t idx_at = times_at + timecnt * static_cast<std::size_t>(time_bytes);
         const std::size_t types_at = idx_at + timecnt;
         std::vector<std::int64_t> type_offsets(typecnt);
-        for (std::size_t k = 0; k < typecnt; ++k) type_offsets[k] = read_be(data, types_at + 6 * k, 4);
+        for (std::size_t k = 0; k < typecnt; ++k) {
+            type_offsets[k] = read_be(data, types_at + 6 * k, 4);
+            // RFC 8536 section 3.2: utoff lies in (-25 h, +26 h).
+            if (type_offsets[k] < kMinUtOffsetS || type_offsets[k] > kMaxUtOffsetS) {
+                throw std::invalid_argument("UT offset " + std::to_string(type_offsets[k]) + " s out of range");
+            }
+        }
         for (std::size_t k = 0; k < timecnt; ++k) {
             const auto type = static_cast<std::size_t>(static_cast<unsigned char>(data.at(idx_at + k)));
             if (type >= typecnt) throw std::invalid_argument("bad type index");
-            zone.transitions_utc_s_.push_back(read_be(data, times_at + k * static_cast<std::size_t>(time_bytes), time_bytes));
+            const std::int64_t at_s = read_be(data, times_at + k * static_cast<std::size_t>(time_bytes), time_bytes);
+            // Offsets are looked up by bisection: the times must ascend (RFC 8536 section 3.2).
+            if (!zone.transitions_utc_s_.empty() && at_s <= zone.transitions_utc_s_.back()) {
+                throw std::invalid_argument("transition times not ascending");
+            }
+            zone.transitions_utc_s_.push_back(at_s);
             zone.offsets_after_s_.push_back(type_offsets[type]);
         }
         zone.initial_offset_s_ = type_offsets[0];

@@ -7,6 +7,7 @@
 #include <array>
 #include <filesystem>
 #include <fstream>
+#include <vector>
 
 namespace skyprobe {
 namespace {
@@ -120,6 +121,58 @@ TEST(TimeZone, RejectsTzifWithNegativeCounts) {
         }
     }
     std::filesystem::remove_all(dir);
+}
+
+// A version-1 TZif of `transitions_s` (each to ttinfo 0) and ttinfos of `offsets_s`.
+std::string tzif_v1(const std::vector<std::int32_t>& transitions_s, const std::vector<std::int32_t>& offsets_s) {
+    auto be32 = [](std::int32_t v) {
+        const auto u = static_cast<std::uint32_t>(v);
+        return std::string{static_cast<char>(u >> 24), static_cast<char>(u >> 16), static_cast<char>(u >> 8),
+                           static_cast<char>(u)};
+    };
+    std::string file = "TZif" + std::string(16, '\0');
+    for (const auto c : {0, 0, 0, static_cast<int>(transitions_s.size()), static_cast<int>(offsets_s.size()), 4}) {
+        file += be32(c);
+    }
+    for (const auto t : transitions_s) file += be32(t);
+    file += std::string(transitions_s.size(), '\0');
+    for (const auto o : offsets_s) file += be32(o) + std::string{'\0', '\0'};
+    return file + "UTC" + std::string(1, '\0');
+}
+
+// Offsets beyond RFC 8536's (-25 h, +26 h) and transition times out of order are malformed: a
+// zone so far from UTC would put the site's local day days away, and lookups bisect the times.
+TEST(TimeZone, RejectsTzifOffsetsOutOfRangeAndUnorderedTransitions) {
+    const auto dir = std::filesystem::temp_directory_path() / ("skyprobe-tzif-range-" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir / "Test");
+    const auto load = [&](const std::string& file) {
+        std::ofstream(dir / "Test" / "Zone", std::ios::binary | std::ios::trunc) << file;
+        return TimeZone::load("Test/Zone", dir);
+    };
+    EXPECT_EQ(load(tzif_v1({0}, {93599})).offset_at(utc("2026-01-01T00:00:00Z")), seconds(93599));
+    EXPECT_EQ(load(tzif_v1({0}, {-89999})).offset_at(utc("2026-01-01T00:00:00Z")), seconds(-89999));
+    for (const auto& file : {tzif_v1({0}, {93600}), tzif_v1({0}, {-90000}), tzif_v1({0}, {2147483647}),
+                             tzif_v1({100, 100}, {3600}), tzif_v1({200, 100}, {3600})}) {
+        try {
+            load(file);
+            ADD_FAILURE() << "accepted a zone " << file.size() << " bytes long";
+        } catch (const std::invalid_argument& e) {
+            EXPECT_NE(std::string(e.what()).find("malformed"), std::string::npos) << e.what();
+        }
+    }
+    std::filesystem::remove_all(dir);
+}
+
+// POSIX bounds a rule's offsets to 24 hours and RFC 8536 its transition times to 167; minutes
+// and seconds stay below 60.
+TEST(TimeZone, PosixRulesRefuseOffsetsAndTimesOutOfRange) {
+    EXPECT_EQ(TimeZone::parse_posix_rule("XXX-24:59:59").std_offset_s, 24 * 3600 + 59 * 60 + 59);
+    EXPECT_EQ(TimeZone::parse_posix_rule("IST-2IDT,M3.4.4/26,M10.5.0").start.time_s, 26 * 3600);
+    EXPECT_EQ(TimeZone::parse_posix_rule("XXX3YYY,M3.2.0/-167,M11.1.0/167").start.time_s, -167 * 3600);
+    for (const char* rule : {"XXX-25", "XXX9999", "XXX1:60", "XXX1:00:60", "XXX-1YYY-25,M3.5.0,M10.5.0",
+                             "XXX-1YYY,M3.5.0/168,M10.5.0", "XXX-1YYY,M3.5.0,M10.5.0/1:99"}) {
+        EXPECT_THROW(TimeZone::parse_posix_rule(rule), std::invalid_argument) << rule;
+    }
 }
 
 TEST(ParseDate, StrictCalendarDates) {
