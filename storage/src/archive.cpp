@@ -47,6 +47,17 @@ void create_directories_durably(const fs::path& dir) {
     for (const auto& p : created) fsync_directory(p.parent_path());
 }
 
+// root/relative, refused (StorageError) when a symlink on the way leads out of the data directory.
+fs::path beneath_or_throw(const fs::path& root, const std::string& relative) {
+    fs::path p = root / relative;
+    if (!resolves_beneath(root, p)) {
+        spdlog::error("event=archive_symlink_refused path={}", relative);
+        throw StorageError("archive: " + relative + " resolves outside the data directory " + root.string() +
+                           " (a symlink on the way leads out of it); not followed");
+    }
+    return p;
+}
+
 ProbeRow row_from_metadata(const ProbeMetadata& m) {
     ProbeRow r;
     r.capture_start = m.capture_start;
@@ -135,7 +146,7 @@ Archive::~Archive() {
 fs::path Archive::absolute_path(const std::string& relative_path) const {
     if (!is_safe_relative_path(relative_path))
         throw std::invalid_argument("not an archive path: \"" + relative_path.substr(0, 200) + "\"");
-    return options_.data_dir / relative_path;
+    return beneath_or_throw(options_.data_dir, relative_path);
 }
 
 void Archive::remove_quietly(const fs::path& p) const {
@@ -371,8 +382,8 @@ ProbeRow Archive::store_locked(const Probe& probe, const std::vector<RawFrame>* 
     ProbeRow row = row_from_metadata(m);
     row.exr_path = exr_relative;
     row.jpeg_path = preview_relative_path(exr_relative);
-    const fs::path exr = options_.data_dir / row.exr_path;
-    const fs::path jpeg = options_.data_dir / row.jpeg_path;
+    const fs::path exr = beneath_or_throw(options_.data_dir, row.exr_path);
+    const fs::path jpeg = beneath_or_throw(options_.data_dir, row.jpeg_path);
 
     std::vector<fs::path> written;
     bool files_durable = false;
@@ -391,7 +402,7 @@ ProbeRow Archive::store_locked(const Probe& probe, const std::vector<RawFrame>* 
         if (keep_raws) {
             for (std::size_t i = 0; i < raws->size(); ++i) {
                 const std::string raw_relative = raw_relative_path_for(exr_relative, static_cast<int>(i));
-                const fs::path raw = options_.data_dir / raw_relative;
+                const fs::path raw = beneath_or_throw(options_.data_dir, raw_relative);
                 if (i == 0) create_directories_durably(raw.parent_path());
                 const auto bytes = encode_dng((*raws)[i]);
                 written.push_back(raw);
@@ -481,7 +492,7 @@ void Archive::record_failure(UtcTime time, const std::string& reason) noexcept {
 
 bool Archive::verify_checksum(const ProbeRow& row) const {
     const fs::path exr = options_.data_dir / row.exr_path;
-    if (!fs::exists(exr)) return false;
+    if (!resolves_beneath(options_.data_dir, exr) || !fs::exists(exr)) return false;
     return sha256_file_hex(exr) == row.exr_sha256;
 }
 
@@ -496,6 +507,10 @@ void Archive::delete_probe_files(const ProbeRow& row, std::uint64_t& bytes_freed
             if (f.raw_path) paths.push_back(*f.raw_path);
     for (const auto& rel : paths) {
         if (rel.empty()) continue;
+        if (!resolves_beneath(root, root / rel)) {
+            spdlog::error("event=archive_symlink_refused path={} action=delete", rel);
+            continue;  // never delete a file outside the data directory
+        }
         bytes_freed += file_size_or_zero(root / rel);
         remove_quietly(root / rel);
         std::error_code ec;

@@ -103,4 +103,21 @@ int open_beneath(const std::filesystem::path& root, const std::string& relative_
     return fd;
 }
 
+bool resolves_beneath(const std::filesystem::path& root, const std::filesystem::path& path) {
+    std::error_code ec;
+    const auto real_root = std::filesystem::canonical(root, ec);
+    if (ec) return false;
+    std::filesystem::path existing = path;
+    std::filesystem::path rest;
+    // The nearest ancestor that exists (a symlink counts as existing, whatever it points at).
+    while (!existing.empty() && !std::filesystem::exists(std::filesystem::symlink_status(existing, ec))) {
+        rest = existing.filename() / rest;
+        existing = existing.parent_path();
+    }
+    const auto real = std::filesystem::canonical(existing, ec);
+    if (ec) return false;  // a dangling symlink, a loop: not followed
+    const auto rel = (real / rest).lexically_normal().lexically_relative(real_root);
+    return !rel.empty() && *rel.begin() != "..";
+}
+
 }  // namespace skyprobe

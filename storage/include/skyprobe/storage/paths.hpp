@@ -29,4 +29,10 @@ bool is_safe_relative_path(const std::string& relative_path);
 // one, fails with errno EXDEV or ELOOP. Returns the descriptor, or -1 with errno set.
 int open_beneath(const std::filesystem::path& root, const std::string& relative_path);
 
+// Whether `path` (existing or not) resolves inside `root` once every symlink on the way is
+// followed: its nearest existing ancestor, made canonical, lies under root's canonical path. The
+// archive checks this before it creates, writes, reads or deletes a file, so a day directory
+// that is a symlink out of the data directory is never followed.
+bool resolves_beneath(const std::filesystem::path& root, const std::filesystem::path& path);
+
 }  // namespace skyprobe
