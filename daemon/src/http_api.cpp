@@ -262,7 +262,12 @@ json status_json(const ServiceStatus& s, const Service& service) {
              {"speed", s.clock_speed},
              {"simulated", s.clock_simulated},
              {"offset_s", s.clock_offset_s},
-             {"description", s.clock_simulated ? "simulated clock" : "real clock"}}},
+             {"description", s.clock_simulated ? "simulated clock" : "real clock"},
+             {"steps",
+              {{"count", s.clock_steps.count},
+               {"last_seen_at", optional_time(s.clock_steps.last_seen_at)},
+               {"last_amount_s", s.clock_steps.last_amount_s},
+               {"captures_resume_at", optional_time(s.clock_steps.captures_resume_at)}}}}},
            {"uptime_s", s.uptime_s},
            {"consecutive_failures", s.consecutive_failures},
            {"last_error", s.last_error ? json{{"time", iso(s.last_error->time)}, {"message", s.last_error->message}}

@@ -91,10 +91,7 @@ void Scheduler::mark_done(UtcTime slot) { last_slot_ = slot; }
 
 std::optional<ClockJump> Scheduler::check_clock(UtcTime expected, UtcTime now) {
     const Duration delta = now - expected;
-    if (delta > options_.clock_jump_tolerance || -delta > options_.clock_jump_tolerance) {
-        if (delta < Duration::zero()) last_slot_.reset();
-        return ClockJump{delta};
-    }
+    if (delta > options_.clock_jump_tolerance || -delta > options_.clock_jump_tolerance) return ClockJump{delta};
     return std::nullopt;
 }
 

@@ -41,6 +41,8 @@ constexpr auto kRetentionPeriod = std::chrono::minutes(15);
 // complete probes (the one being written and the one waiting), and a writer slower than the
 // interval makes the loop wait (event=archive_backlog) instead of growing a queue of ~250 MB probes.
 constexpr std::size_t kArchiveMaxWaiting = 1;
+// The longest real time the loop sleeps without reading the clock (clock_steps.hpp).
+constexpr std::chrono::seconds kClockWatchSlice{5};
 
 ScheduleOptions schedule_options(const DaemonConfig& c, const Clock& clock) {
     ScheduleOptions o;
@@ -426,6 +428,7 @@ ServiceStatus Service::status() const {
         s.storage = storage_health_;
         s.last_error = last_error_;
         s.consecutive_failures = consecutive_failures_;
+        s.clock_steps = clock_watch_.steps();
         if (storage_health_.degraded)
             s.degraded_reasons.push_back(storage_health_.reason.empty() ? "disk_full" : storage_health_.reason);
         if (storage_error_) s.degraded_reasons.push_back("storage_error");
@@ -800,16 +803,35 @@ bool Service::sleep_until_interruptible(UtcTime t) {
     const auto watchdog = notifier_.watchdog_interval();
     const double real_per_clock = clock_->real_seconds_per_clock_second();
     Duration slice = std::chrono::hours(24);
-    if (watchdog && real_per_clock > 0.0) {
-        slice = seconds_to_duration(std::chrono::duration<double>(*watchdog).count() / real_per_clock);
+    if (real_per_clock > 0.0) {
+        // Slices of at most kClockWatchSlice real, so a step of the clock is seen within one.
+        double slice_real_s = std::chrono::duration<double>(kClockWatchSlice).count();
+        if (watchdog) slice_real_s = std::min(slice_real_s, std::chrono::duration<double>(*watchdog).count());
+        slice = seconds_to_duration(slice_real_s / real_per_clock);
     }
     while (true) {
         notifier_.watchdog();
+        watch_clock();
         const UtcTime now = clock_->now();
         if (now >= t) return true;
         const UtcTime until = std::min(t, now + slice);
         if (!clock_->sleep_until(until)) return false;
     }
+}
+
+void Service::watch_clock() {
+    const UtcTime now = clock_->now();
+    std::lock_guard lock(mutex_);
+    clock_watch_.set_tolerance(schedule_options(config_, *clock_).clock_jump_tolerance);
+    const auto step = clock_watch_.observe(now, std::chrono::steady_clock::now(), clock_->real_seconds_per_clock_second());
+    if (!step) return;
+    std::optional<UtcTime> resume;
+    if (const auto last = scheduler_.last_slot(); last && *last + scheduler_.options().interval > now) {
+        resume = *last + scheduler_.options().interval;
+    }
+    clock_watch_.record(*step, now, resume);
+    spdlog::warn("event=clock_step amount_s={:.3f} now={} captures_resume_at={}", duration_to_seconds(*step),
+                 format_iso8601_utc(now), resume ? format_iso8601_utc(*resume) : std::string("next_slot"));
 }
 
 void Service::check_wake_up(UtcTime expected) {
@@ -839,6 +861,7 @@ void Service::loop() {
             paused = paused_;
         }
         notifier_.watchdog();
+        watch_clock();
         const UtcTime now = clock_->now();
         maybe_enforce_retention(now);
         if (capture_now) {

@@ -109,8 +109,10 @@ TEST(Scheduler, ClockJumps) {
     const auto backward = s.check_clock(utc("2026-06-21T10:02:00Z"), utc("2026-06-21T09:02:00Z"));
     ASSERT_TRUE(backward);
     EXPECT_TRUE(backward->backwards());
-    EXPECT_FALSE(s.last_slot());  // forgotten, so the schedule re-aligns instead of waiting an hour
-    EXPECT_EQ(s.plan(utc("2026-06-21T09:02:00Z")).at, utc("2026-06-21T09:02:00Z"));
+    // Kept: the next slot is the first after the last one used, never one an hour back that the
+    // archive already holds a probe for.
+    EXPECT_EQ(s.last_slot(), utc("2026-06-21T10:01:00Z"));
+    EXPECT_EQ(s.plan(utc("2026-06-21T09:02:00Z")).at, utc("2026-06-21T10:02:00Z"));
 }
 
 // A whole day on a ManualClock, driven like the service drives it: every daylight minute gets

@@ -63,8 +63,9 @@ public:
     Plan plan(UtcTime now);
     // Records that the slot `at` has been used (captured or failed).
     void mark_done(UtcTime slot);
-    // After a sleep to `expected` returned at `now`: a jump beyond the tolerance, or empty. A
-    // backwards jump forgets the last slot so the schedule re-aligns to the new time.
+    // After a sleep to `expected` returned at `now`: a jump beyond the tolerance, or empty. The
+    // last slot is kept either way: after a jump back the next slot is still the first after it,
+    // so no probe is recorded twice or before one already recorded (clock_steps.hpp).
     std::optional<ClockJump> check_clock(UtcTime expected, UtcTime now);
 
     // Raises the threshold to the floor where it is above min_sun_elevation_deg: at dusk (the sun

@@ -21,6 +21,7 @@
 #include "skyprobe/capture/strategy.hpp"
 #include "skyprobe/config/config.hpp"
 #include "skyprobe/daemon/archive_writer.hpp"
+#include "skyprobe/daemon/clock_steps.hpp"
 #include "skyprobe/daemon/http_api.hpp"
 #include "skyprobe/daemon/metrics.hpp"
 #include "skyprobe/daemon/mqtt_publisher.hpp"
@@ -146,6 +147,7 @@ struct ServiceStatus {
     // The simulator's clock, not the real time (another start or speed): the status says so plainly.
     bool clock_simulated = false;
     double clock_offset_s = 0.0;  // clock_now minus the system's real time
+    ClockSteps clock_steps;       // steps of the clock the loop has seen since start
     UtcTime started_at{};
     double uptime_s = 0.0;  // real seconds
     std::optional<LastError> last_error;
@@ -210,6 +212,8 @@ private:
     bool sleep_until_interruptible(UtcTime t);
     // After a sleep to `expected`: logs a clock jump when the wake-up is far off.
     void check_wake_up(UtcTime expected);
+    // Compares the clock's progress with the steady time's since the last call; records a step.
+    void watch_clock();
     bool ensure_camera();
     // Takes the ladder's health (loop thread only, never while a frame is being taken).
     void sample_camera_health();
@@ -258,6 +262,7 @@ private:
     std::optional<SkyRadianceSummary> previous_summary_;
     ServiceState state_ = ServiceState::starting;
     std::optional<UtcTime> sleeping_until_;
+    ClockStepWatch clock_watch_{std::chrono::seconds(5)};
     std::optional<UtcTime> next_probe_at_;
     std::optional<ProbeRow> last_probe_;
     std::optional<UnmeasurableSky> sky_unmeasurable_;
