@@ -7,6 +7,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
@@ -51,6 +52,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     std::size_t sent = 0;
     while (sent < size) {
         const ssize_t n = ::send(fd, data + sent, size - sent, MSG_NOSIGNAL);
+        if (n < 0 && errno == EINTR) continue;  // libFuzzer's -timeout alarm
         if (n <= 0) break;  // the emulator ended the connection early: that is an answer
         sent += static_cast<std::size_t>(n);
     }
@@ -62,12 +64,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         const auto left_ms =
             std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
         pollfd p{fd, POLLIN, 0};
-        if (left_ms <= 0 || ::poll(&p, 1, static_cast<int>(left_ms)) <= 0) {
+        const int ready = left_ms > 0 ? ::poll(&p, 1, static_cast<int>(left_ms)) : 0;
+        if (ready < 0 && errno == EINTR) continue;
+        if (ready <= 0) {
             std::fprintf(stderr, "fuzz_ptpip: the emulator kept the connection open 5 s after the input ended\n");
-            if (const char* dump = std::getenv("FUZZ_PTPIP_HANG_COMMAND")) std::system(dump);
             std::abort();
         }
         const ssize_t n = ::recv(fd, buffer, sizeof buffer, 0);
+        if (n < 0 && errno == EINTR) continue;
         if (n <= 0) break;
     }
     ::close(fd);
