@@ -274,7 +274,14 @@ struct PtpIpEmulator::Impl {
     int wake_fd = -1;
     std::uint16_t bound_port = 0;
     std::thread accept_thread;
-    std::vector<std::thread> connection_threads;
+    // One per accepted connection, with the flag it sets as its last act: the accept loop joins
+    // the finished ones, so an initiator that reconnects for days does not pile up dead threads
+    // (each holds its stack until joined).
+    struct ConnectionThread {
+        std::thread thread;
+        std::shared_ptr<std::atomic<bool>> done;
+    };
+    std::vector<ConnectionThread> connection_threads;
 
     mutable std::mutex mutex;  // everything below
     std::condition_variable cv;
@@ -407,7 +414,7 @@ struct PtpIpEmulator::Impl {
         }
         if (session) session->shut();
         for (auto& t : connection_threads) {
-            if (t.joinable()) t.join();
+            if (t.thread.joinable()) t.thread.join();
         }
         connection_threads.clear();
         session.reset();
@@ -434,8 +441,25 @@ struct PtpIpEmulator::Impl {
                 ::close(fd);
                 return;
             }
-            connection_threads.emplace_back([this, fd] { serve_connection(fd); });
+            reap_finished_connections();
+            auto done = std::make_shared<std::atomic<bool>>(false);
+            connection_threads.push_back({std::thread([this, fd, done] {
+                                              serve_connection(fd);
+                                              *done = true;
+                                          }),
+                                          done});
         }
+    }
+
+    // Joins the connection threads that have finished (called with `mutex` held).
+    void reap_finished_connections() {
+        const auto finished = [](ConnectionThread& t) {
+            if (!*t.done) return false;
+            t.thread.join();
+            return true;
+        };
+        connection_threads.erase(std::remove_if(connection_threads.begin(), connection_threads.end(), finished),
+                                 connection_threads.end());
     }
 
     // The first packet decides whether a connection is a command or an event channel.
