@@ -35,7 +35,7 @@ if(TARGET test_daemon)
   # The process tests run skyprobed; the install test installs it and the CLI.
   add_dependencies(test_daemon skyprobed skyprobe)
 endif()
-skyprobe_test_area(gphoto2 skyprobe_capture_gphoto2 skyprobe_capture_emulator skyprobe_hdr skyprobe_config
+skyprobe_test_area(gphoto2 skyprobe_capture_gphoto2 skyprobe_capture_emulator skyprobe_hdr skyprobe_config skyprobe_storage
   PkgConfig::GPHOTO2 PkgConfig::HTTPLIB)
 if(TARGET test_gphoto2)
   add_dependencies(test_gphoto2 skyprobed)  # the end-to-end test runs the daemon binary

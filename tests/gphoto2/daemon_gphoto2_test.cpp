@@ -26,16 +26,6 @@ using namespace skyprobe::daemon::testing_support;
 using nlohmann::json;
 using namespace std::chrono_literals;
 
-// Where it is about 09:00 local solar time now, on the equator (the sun well up all year).
-Site morning_site_now(UtcTime now) {
-    const auto since_midnight = now - std::chrono::floor<std::chrono::days>(now);
-    const double utc_hours = duration_to_seconds(since_midnight) / 3600.0;
-    double longitude_deg = (9.0 - utc_hours) * 15.0;
-    while (longitude_deg > 180.0) longitude_deg -= 360.0;
-    while (longitude_deg <= -180.0) longitude_deg += 360.0;
-    return Site{0.5, longitude_deg, 10.0};
-}
-
 std::optional<json> get_json(httplib::Client& client, const std::string& path) {
     auto r = client.Get(path);
     if (!r || r->status != 200) return std::nullopt;
@@ -46,7 +36,7 @@ TEST(DaemonOnGphoto2, AMorningOfProbesThroughLibgphoto2ShowsInTheApi) {
     TempDir dir("gphoto2-e2e");
     auto clock = make_system_clock();
     SceneConfig scene;
-    scene.site = morning_site_now(clock->now());
+    scene.site = site_at_local_solar_time(clock->now(), 9.0);
     scene.weather = WeatherPreset::scattered;
     SimulatedCamera simulator(scene, SimRigConfig::with_size(240, 160), *clock);
     const fs::path calibration = dir.path / "calibration.json";

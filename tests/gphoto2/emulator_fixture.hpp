@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
@@ -10,6 +11,7 @@
 
 #include "skyprobe/capture/ptpip_emulator.hpp"
 #include "skyprobe/base/clock.hpp"
+#include "skyprobe/capture/ephemeris.hpp"
 #include "skyprobe/capture/gphoto2_camera.hpp"
 
 namespace skyprobe::test {
@@ -24,6 +26,16 @@ inline const std::filesystem::path& temporary_home() {
         return std::filesystem::path(pattern);
     }();
     return home;
+}
+
+// A site on the equator (the sun well up all year) where it is `local_solar_hours` now: a real
+// camera runs in real time, so a test that needs daylight picks the longitude that has it.
+inline Site site_at_local_solar_time(UtcTime now, double local_solar_hours) {
+    const auto since_midnight = now - std::chrono::floor<std::chrono::days>(now);
+    double longitude_deg = (local_solar_hours - duration_to_seconds(since_midnight) / 3600.0) * 15.0;
+    while (longitude_deg > 180.0) longitude_deg -= 360.0;
+    while (longitude_deg <= -180.0) longitude_deg += 360.0;
+    return Site{0.5, longitude_deg, 10.0};
 }
 
 // One libgphoto2 context per test process, as in the daemon.
