@@ -17,11 +17,8 @@
 #include <nlohmann/json.hpp>
 
 #include "daemon/archive_checks.hpp"
-#include "daemon/daemon_test_support.hpp"
-#include "emulator_fixture.hpp"
+#include "daemon_on_emulator.hpp"
 #include "reliability/reliability_support.hpp"
-#include "skyprobe/capture/calibration.hpp"
-#include "skyprobe/capture/simulator.hpp"
 
 namespace skyprobe::test {
 namespace {
@@ -45,33 +42,14 @@ TEST(CameraChaos, EveryRandomFaultAndVanishingCameraEndsRecoveredWithNoHalfRecor
     const unsigned seed = static_cast<unsigned>(reliability::run_size("SKYPROBE_RELIABILITY_SEED", 1));
     TempDir dir("camera-chaos");
     auto clock = make_system_clock();
-    SceneConfig scene;
-    scene.site = site_at_local_solar_time(clock->now(), 10.0);
-    scene.weather = WeatherPreset::scattered;
-    SimulatedCamera simulator(scene, SimRigConfig::with_size(160, 120), *clock);
-    const fs::path calibration = dir.path / "calibration.json";
-    save_calibration(simulator.true_calibration(), calibration);
-
+    const EmulatedSky sky = emulated_sky(dir.path, *clock, 10.0, 160, 120);
     emulator::EmulatorOptions emu_options = fast_emulator_options();
     auto emu = std::make_unique<emulator::PtpIpEmulator>(emu_options,
-                                                          emulator::simulator_source(simulator, *clock));
+                                                          emulator::simulator_source(*sky.simulator, *clock));
     emu->start();
     emu_options.port = emu->port();  // a camera that comes back comes back at the same address
-    const std::string port = emu->gphoto2_port();
-
     DaemonConfig c;
-    c.site.site = scene.site;
-    c.camera.backend = "gphoto2";
-    c.camera.port = port;
-    c.camera.max_exposure_s = 0.25;
-    c.calibration_file = calibration;
-    c.schedule.interval_s = 2.0;
-    c.storage.data_dir = dir.path / "data";
-    c.storage.min_free_bytes = 1;
-    c.http.listen = "127.0.0.1:0";
-    ASSERT_TRUE(validate_config(c).empty());
-    const fs::path config = dir.path / "skyprobed.json";
-    write_text(config, to_json(c).dump(2));
+    const fs::path config = write_gphoto2_daemon_config(dir.path, sky, emu->gphoto2_port(), &c);
     temporary_home();
     Daemon d({"--config", config.string()}, dir.path / "skyprobed.log");
     ASSERT_TRUE(wait_for([&] { return d.port().has_value(); }, 10s)) << d.log();
@@ -96,7 +74,7 @@ TEST(CameraChaos, EveryRandomFaultAndVanishingCameraEndsRecoveredWithNoHalfRecor
             emu->stop();
             emu.reset();
             std::this_thread::sleep_for(std::chrono::seconds(vanish_s));
-            emu = std::make_unique<emulator::PtpIpEmulator>(emu_options, emulator::simulator_source(simulator, *clock));
+            emu = std::make_unique<emulator::PtpIpEmulator>(emu_options, emulator::simulator_source(*sky.simulator, *clock));
             emu->start();
         } else {
             emu->inject(emulator::parse_fault(kind), 1);

@@ -14,10 +14,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "daemon/daemon_test_support.hpp"
-#include "emulator_fixture.hpp"
-#include "skyprobe/capture/calibration.hpp"
-#include "skyprobe/capture/simulator.hpp"
+#include "daemon_on_emulator.hpp"
 
 namespace skyprobe::test {
 namespace {
@@ -35,34 +32,14 @@ std::optional<json> get_json(httplib::Client& client, const std::string& path) {
 TEST(DaemonOnGphoto2, AMorningOfProbesThroughLibgphoto2ShowsInTheApi) {
     TempDir dir("gphoto2-e2e");
     auto clock = make_system_clock();
-    SceneConfig scene;
-    scene.site = site_at_local_solar_time(clock->now(), 9.0);
-    scene.weather = WeatherPreset::scattered;
-    SimulatedCamera simulator(scene, SimRigConfig::with_size(240, 160), *clock);
-    const fs::path calibration = dir.path / "calibration.json";
-    save_calibration(simulator.true_calibration(), calibration);
+    const EmulatedSky sky = emulated_sky(dir.path, *clock, 9.0, 240, 160);
 
     // Real time for the shutter too: a 0.25 s exposure keeps the emulator busy for 0.25 s.
     emulator::EmulatorOptions emu_options = fast_emulator_options();
     emu_options.real_seconds_per_exposure_second = 1.0;
-    emulator::PtpIpEmulator emu(emu_options, emulator::simulator_source(simulator, *clock));
+    emulator::PtpIpEmulator emu(emu_options, emulator::simulator_source(*sky.simulator, *clock));
     emu.start();
-
-    DaemonConfig c;
-    c.site.site = scene.site;
-    c.camera.backend = "gphoto2";
-    c.camera.port = emu.gphoto2_port();
-    c.camera.strategy = "predictive";
-    c.camera.max_exposure_s = 0.25;
-    c.calibration_file = calibration;
-    c.schedule.interval_s = 2.0;
-    c.storage.data_dir = dir.path / "data";
-    c.storage.min_free_bytes = 1;
-    c.http.listen = "127.0.0.1:0";
-    c.logging.level = "info";
-    ASSERT_TRUE(validate_config(c).empty()) << validate_config(c).front().key_path;
-    const fs::path config = dir.path / "skyprobed.json";
-    write_text(config, to_json(c).dump(2));
+    const fs::path config = write_gphoto2_daemon_config(dir.path, sky, emu.gphoto2_port());
 
     temporary_home();  // libgphoto2 in the daemon keeps its settings under $HOME: it inherits the test's
     Daemon d({"--config", config.string()}, dir.path / "skyprobed.log");
