@@ -98,7 +98,7 @@ RunSums run_kernel(const RunInputs& in) {
         fw += e * std::max(0.0, -east);
         saturated += v == static_cast<std::uint8_t>(Validity::saturated_all) ? 1 : 0;
         const double to_sun = east * s0 + north * s1 + up * s2;
-        near_sun += (to_sun >= cos_search) & (inside > 0.0) ? 1 : 0;
+        near_sun += ((to_sun >= cos_search) & (inside > 0.0)) ? 1 : 0;
         if constexpr (kClassify) {
             const bool classified = (v == static_cast<std::uint8_t>(Validity::valid)) & (to_sun < cos_exclusion);
             const bool cloud = clouds->is_cloud(x0 + i, &rgb[3 * i], l);
