@@ -22,6 +22,7 @@
 #include "skyprobe/config/config.hpp"
 #include "skyprobe/daemon/archive_writer.hpp"
 #include "skyprobe/daemon/camera_supervisor.hpp"
+#include "skyprobe/daemon/clock_steps.hpp"
 #include "skyprobe/daemon/http_api.hpp"
 #include "skyprobe/daemon/metrics.hpp"
 #include "skyprobe/daemon/mqtt_publisher.hpp"
@@ -105,6 +106,7 @@ struct ServiceStatus {
     // The simulator's clock, not the real time (another start or speed): the status says so plainly.
     bool clock_simulated = false;
     double clock_offset_s = 0.0;  // clock_now minus the system's real time
+    ClockSteps clock_steps;       // steps of the clock the loop has seen since start
     UtcTime started_at{};
     double uptime_s = 0.0;  // real seconds
     std::optional<LastError> last_error;
@@ -167,6 +169,8 @@ private:
     bool sleep_until_interruptible(UtcTime t);
     // After a sleep to `expected`: logs a clock jump when the wake-up is far off.
     void check_wake_up(UtcTime expected);
+    // Compares the clock's progress with the steady time's since the last call; records a step.
+    void watch_clock();
     // Opens the camera unless it is open; a failure is recorded and answered false.
     bool ensure_camera();
     void set_state(ServiceState s, std::optional<UtcTime> until = {});
@@ -205,6 +209,7 @@ private:
     std::optional<SkyRadianceSummary> previous_summary_;
     ServiceState state_ = ServiceState::starting;
     std::optional<UtcTime> sleeping_until_;
+    ClockStepWatch clock_watch_{std::chrono::seconds(5)};
     std::optional<UtcTime> next_probe_at_;
     std::optional<ProbeRow> last_probe_;
     std::optional<UnmeasurableSky> sky_unmeasurable_;
