@@ -65,6 +65,7 @@ __attribute__((target("avx2"))) SpanResult avx2_row(const Accumulators& a, const
     const __m256 v_est_inv_gain = _mm256_set1_ps(np.est_inv_gain);
     const __m256 v_est_read_var = _mm256_set1_ps(np.est_read_var);
     const __m256 v_weight = _mm256_set1_ps(fp.weight);
+    const __m256 v_read_weight = _mm256_set1_ps(fp.read_weight);
     const __m256 v_k2 = _mm256_set1_ps(np.k2);
     const __m256 v_rank = _mm256_set1_ps(kr.rank);
     const __m256i v_index = _mm256_set1_epi32(fp.index);
@@ -129,10 +130,16 @@ __attribute__((target("avx2"))) SpanResult avx2_row(const Accumulators& a, const
             const __m256 ew = _mm256_mul_ps(e, v_weight);
             const __m256 sd_new = _mm256_blendv_ps(dw, _mm256_add_ps(sd, dw), hasf);
             const __m256 se_new = _mm256_blendv_ps(ew, _mm256_add_ps(se, ew), hasf);
-            const __m256 sx_new = _mm256_blendv_ps(xi, _mm256_add_ps(sx, xi), hasf);
+            const __m256 xk = _mm256_mul_ps(xi, v_read_weight);
+            const __m256 sx_new = _mm256_blendv_ps(xk, _mm256_add_ps(sx, xk), hasf);
             _mm256_storeu_ps(a.sum_d + i, _mm256_blendv_ps(sd, sd_new, acc));
             _mm256_storeu_ps(a.sum_e + i, _mm256_blendv_ps(se, se_new, acc));
             _mm256_storeu_ps(a.sum_x + i, _mm256_blendv_ps(sx, sx_new, acc));
+            if (a.sum_k) {
+                const __m256 sk = _mm256_loadu_ps(a.sum_k + i);
+                const __m256 sk_new = _mm256_blendv_ps(v_read_weight, _mm256_add_ps(sk, v_read_weight), hasf);
+                _mm256_storeu_ps(a.sum_k + i, _mm256_blendv_ps(sk, sk_new, acc));
+            }
             nf_new = _mm256_add_epi32(nf_new, _mm256_and_si256(accept, v_one));
             v_accepted_dn = _mm256_add_epi32(v_accepted_dn, _mm256_and_si256(_mm256_sub_epi32(y, v_black), accept));
             accepted += static_cast<std::uint64_t>(

@@ -24,6 +24,10 @@ struct FrameParams {
     // accumulated d and e are scaled by it, so Σd/Σe weighs a mixed-ISO stack's samples by the
     // electrons they collected (1 for frames at the reference ISO).
     float weight = 1.0f;
+    // This frame's read-noise coefficient r²g·weight over the reference ISO's r²g: the share of the
+    // weights' read-noise offset (merge.hpp) its samples carry, (rᵢgᵢ)² over the reference's in
+    // electrons (1 for frames at the reference ISO).
+    float read_weight = 1.0f;
     float middle_s = 0.0f;  // the frame's middle, seconds from the merge's reference time
     const float* lut = nullptr;
     int black_dn = 0;
@@ -34,10 +38,11 @@ struct FrameParams {
     std::uint8_t index = 0;
 };
 
-// The linearised read-noise offset of the weights e - u (merge.hpp) for a pixel's accumulators: u = r²g
-// over the shot-noise pilot Σd/Σe, capped at half the mean e so every weight stays positive.
-inline double read_noise_offset(double read_coefficient, double sum_d, double sum_e, int n) {
-    return std::min(read_coefficient / (sum_d / sum_e), 0.5 * sum_e / n);
+// The linearised read-noise offset of the weights e - u·k (merge.hpp) for a pixel's accumulators: u = r²g
+// of the reference ISO over the shot-noise pilot Σd/Σe, capped so that Σe − u·Σk keeps half of Σe
+// (sum_k: Σk, the sample count n for a stack at one ISO).
+inline double read_noise_offset(double read_coefficient, double sum_d, double sum_e, double sum_k) {
+    return std::min(read_coefficient / (sum_d / sum_e), 0.5 * sum_e / sum_k);
 }
 
 // Which side of a motion disagreement survives: the frame of lower rank (ties: the earlier frame).
@@ -68,6 +73,7 @@ struct Accumulators {
     std::uint8_t* keep = nullptr;
     float* fb_x = nullptr;
     float* fb_f = nullptr;
+    float* sum_k = nullptr;  // null while every frame merged has read_weight 1
 };
 
 struct RowGeometry {
@@ -98,7 +104,8 @@ inline std::uint64_t resolve_conflict(const Accumulators& a, std::size_t i, floa
     if (kr.rank < kr.table[a.keep[i] & kCountMask]) {
         a.sum_d[i] = d;
         a.sum_e[i] = e;
-        a.sum_x[i] = xi;
+        a.sum_x[i] = xi * fp.read_weight;
+        if (a.sum_k) a.sum_k[i] = fp.read_weight;
         a.nflags[i] = static_cast<std::uint8_t>((nf & ~kCountMask) | 1);
         a.keep[i] = fp.index;
         return n;
@@ -147,10 +154,12 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
     }
     const float dw = d * fp.weight;
     const float ew = e * fp.weight;
+    const float xk = xi * fp.read_weight;
     if (n == 0) {
         a.sum_d[i] = dw;
         a.sum_e[i] = ew;
-        a.sum_x[i] = xi;
+        a.sum_x[i] = xk;
+        if (a.sum_k) a.sum_k[i] = fp.read_weight;
         a.keep[i] = fp.index;
         a.nflags[i] = static_cast<std::uint8_t>(nf + 1);
         return 0;
@@ -168,7 +177,8 @@ inline std::uint64_t step_pixel(const Accumulators& a, std::size_t i, int y_raw,
     }
     a.sum_d[i] = sd + dw;
     a.sum_e[i] = se + ew;
-    a.sum_x[i] = a.sum_x[i] + xi;
+    a.sum_x[i] = a.sum_x[i] + xk;
+    if (a.sum_k) a.sum_k[i] = a.sum_k[i] + fp.read_weight;
     if (kr.rank < kr.table[a.keep[i] & kCountMask]) {
         a.keep[i] = fp.index;
     }
