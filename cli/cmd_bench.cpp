@@ -1,7 +1,6 @@
 // `skyprobe bench`: scenes x strategies on the simulator with ground truth, printed as a Markdown
 // table and written as CSV, JSON and a run-time-against-error plot; `--day` a whole simulated day;
 // `--frames-out` a scene's raw frames for the peer tools; `--score` one file against a truth.
-#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <cstdio>
 #include <filesystem>
@@ -19,6 +18,7 @@
 #include "skyprobe/bench/score.hpp"
 #include "skyprobe/capture/strategy.hpp"
 #include "commands.hpp"
+#include "log_to_stderr.hpp"
 #include "skyprobe/base/options.hpp"
 #include "gain_options.hpp"
 
@@ -98,9 +98,6 @@ void validate_strategies(const std::vector<std::string>& names) {
         }
     }
 }
-
-// Logs go to stderr so stdout carries only the tables (or the score's JSON).
-void log_to_stderr() { spdlog::set_default_logger(spdlog::stderr_color_mt("skyprobe-bench")); }
 
 int run_score(const Options& o) {
     const Calibration cal = load_calibration(o.require("--calibration"));
@@ -184,7 +181,7 @@ int cmd_bench(const Args& args) {
                                            {"--quick", "--no-hat", "--keep-probes", "--fit-scale", "--dusk"}, kUsage);
     if (!parsed) return 0;
     const Options& o = *parsed;
-    log_to_stderr();
+    log_to_stderr("skyprobe-bench");
     if (o.has("--score")) return run_score(o);
 
     const bool quick = o.flag("--quick");

@@ -15,8 +15,6 @@
 #include <system_error>
 #include <vector>
 
-#include <spdlog/sinks/stdout_color_sinks.h>
-#include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
 #include "skyprobe/capture/calibration.hpp"
@@ -25,6 +23,7 @@
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/capture/strategy.hpp"
 #include "commands.hpp"
+#include "log_to_stderr.hpp"
 #include "gain_options.hpp"
 #include "skyprobe/hdr/pipeline.hpp"
 #include "skyprobe/hdr/probe.hpp"
@@ -199,7 +198,7 @@ int capture_gphoto2(const Options& o, const std::filesystem::path& out) {
 
 int cmd_capture(const Args& args) {
     // stdout carries exactly one JSON object: logs go to stderr.
-    spdlog::set_default_logger(spdlog::stderr_color_mt("skyprobe-capture"));
+    log_to_stderr("skyprobe-capture");
     auto valued = scene_valued_options();
     valued.insert({"--camera", "--strategy", "--previous", "--out", "--demosaic", "--max-exposure", "--max-iso",
                    "--long-exposure-cap", "--tolerance-pixels"});

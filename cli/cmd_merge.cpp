@@ -13,13 +13,12 @@
 #include <string>
 #include <vector>
 
-#include <spdlog/sinks/stdout_color_sinks.h>
-#include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/capture/raw_io.hpp"
 #include "commands.hpp"
+#include "log_to_stderr.hpp"
 #include "skyprobe/hdr/pipeline.hpp"
 #include "skyprobe/hdr/probe.hpp"
 #include "skyprobe/base/options.hpp"
@@ -110,7 +109,7 @@ void check_matches(const std::filesystem::path& path, const RawFileInfo& f, cons
 
 int cmd_merge(const Args& args) {
     // stdout carries exactly one JSON object: logs go to stderr.
-    spdlog::set_default_logger(spdlog::stderr_color_mt("skyprobe-merge"));
+    log_to_stderr("skyprobe-merge");
     const auto parsed =
         parse_command_line(args, {"--calibration", "--out", "--lat", "--lon", "--elevation", "--demosaic"}, {}, kUsage,
                            PositionalArguments::allowed);
