@@ -1,7 +1,7 @@
 # The bench harness behind `skyprobe bench`: scenes, the capture-and-merge run, scoring against
 # the simulator's truth, reports and the simulated day; and the plot module it loads.
 skyprobe_library(bench)
-target_link_libraries(skyprobe_bench PUBLIC skyprobe_hdr skyprobe_capture_sim skyprobe_capture skyprobe_base
+target_link_libraries(skyprobe_bench PUBLIC skyprobe_products skyprobe_hdr skyprobe_capture_sim skyprobe_capture skyprobe_base
   PRIVATE skyprobe_version ${CMAKE_DL_LIBS})
 # The report names the build it ran on.
 string(TOUPPER "${CMAKE_BUILD_TYPE}" SKYPROBE_BUILD_TYPE_UPPER)

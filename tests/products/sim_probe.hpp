@@ -7,6 +7,7 @@
 #include <string>
 #include <tuple>
 
+#include "skyprobe/bench/products_score.hpp"
 #include "skyprobe/capture/calibration.hpp"
 #include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/simulator.hpp"
@@ -52,18 +53,7 @@ inline SimProbe simulate_probe(const SimSpec& spec) {
     const UtcTime t = *scene.frozen_at;
     const TruthImage truth = camera.render_truth(t);
     out.cloud_mask = camera.render_truth_cloud_mask(t);
-    Probe& p = out.truth;
-    p.width_px = truth.width_px;
-    p.height_px = truth.height_px;
-    p.rgb_cd_m2 = truth.rgb;
-    p.fisheye = out.calibration.fisheye;
-    p.luminance_weights = out.calibration.luminance_weights;
-    p.metadata = out.probe.metadata;
-    p.validity.assign(static_cast<std::size_t>(p.width_px) * static_cast<std::size_t>(p.height_px),
-                      static_cast<std::uint8_t>(Validity::outside_image));
-    for (std::size_t i = 0; i < p.validity.size(); ++i) {
-        if (out.cloud_mask.cloud[i] != kTruthCloudNotSky) p.validity[i] = static_cast<std::uint8_t>(Validity::valid);
-    }
+    out.truth = bench::truth_as_probe(truth, out.cloud_mask, out.calibration, out.probe.metadata);
     return out;
 }
 
