@@ -14,6 +14,7 @@ int cmd_capture(const Args& args);
 int cmd_merge(const Args& args);
 int cmd_products(const Args& args);
 int cmd_export(const Args& args);
+int cmd_backfill(const Args& args);
 int cmd_bench(const Args& args);
 int cmd_config(const Args& args);
 int cmd_emulate_camera(const Args& args);

@@ -22,6 +22,7 @@ constexpr Command kCommands[] = {
     {"merge", skyprobe::cli::cmd_merge, "merge raw files from disk into a probe"},
     {"products", skyprobe::cli::cmd_products, "print a probe's sky products (illuminance, sun, clouds) as JSON"},
     {"export", skyprobe::cli::cmd_export, "export a probe as a lat-long environment map and a sun light"},
+    {"backfill", skyprobe::cli::cmd_backfill, "give an archive's old probes their sky products (EXR header and catalog)"},
     {"bench", skyprobe::cli::cmd_bench, "benchmark run time against error on simulated scenes"},
     {"config", skyprobe::cli::cmd_config, "config check FILE: print the effective config or its errors"},
     {"emulate-camera", skyprobe::cli::cmd_emulate_camera, "run the PTP/IP camera emulator on 127.0.0.1"},

@@ -990,7 +990,7 @@ StoreOutcome Service::store_with_products(Probe& probe) {
     } else {
         computed.error = "no calibration to compute the products with";
     }
-    if (computed.products) probe.metadata.products_json = nlohmann::json(*computed.products).dump();
+    if (computed.products) set_products_in_metadata(probe.metadata, *computed.products);
     StoreOutcome outcome = archive_->try_store_probe(probe);
     if (outcome.status == StoreStatus::stored && outcome.row)
         record_products(archive_->catalog(), outcome.row->id, computed, clock_->now());

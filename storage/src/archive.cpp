@@ -1,9 +1,5 @@
 #include "skyprobe/storage/archive.hpp"
 
-#include <fcntl.h>
-#include <sys/file.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <cerrno>
 #include <limits>
@@ -13,14 +9,13 @@
 #include <spdlog/spdlog.h>
 
 #include "skyprobe/capture/raw_io.hpp"
+#include "skyprobe/storage/exr_rewrite.hpp"
 
 namespace skyprobe {
 
 namespace fs = std::filesystem;
 
 namespace {
-
-constexpr const char* kLockFileName = "archive.lock";
 
 bool is_disk_full_errno(int e) { return e == ENOSPC || e == EDQUOT || e == EFBIG; }
 
@@ -106,30 +101,13 @@ Archive::Archive(ArchiveOptions options) : options_(std::move(options)) {
     } catch (const std::exception& e) {
         throw StorageError("archive: cannot create data directory " + options_.data_dir.string() + ": " + e.what());
     }
-    const fs::path lock_path = options_.data_dir / kLockFileName;
-    lock_fd_ = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-    if (lock_fd_ < 0)
-        throw StorageError("archive: cannot open " + lock_path.string() + ": " +
-                           std::generic_category().message(errno));
-    if (::flock(lock_fd_, LOCK_EX | LOCK_NB) != 0) {
-        const int err = errno;
-        ::close(lock_fd_);
-        lock_fd_ = -1;
-        throw StorageError("archive: " + options_.data_dir.string() + " is in use by another process (" +
-                           lock_path.string() + ": " + std::generic_category().message(err) + ")");
-    }
-    try {
-        recovery_ = recover();
-    } catch (...) {
-        ::close(lock_fd_);
-        lock_fd_ = -1;
-        throw;
-    }
+    lock_ = std::make_unique<ArchiveLock>(options_.data_dir);
+    recovery_ = recover();
 }
 
 Archive::~Archive() {
     catalog_.reset();
-    if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the flock
+    lock_.reset();  // after the catalog is closed
 }
 
 fs::path Archive::absolute_path(const std::string& relative_path) const {
@@ -328,14 +306,16 @@ RecoveryReport Archive::recover() {
     } else {
         report.quick_check = catalog_->quick_check();
     }
+    // Before reconcile removes temporary files: an interrupted rewrite's new file may be one.
+    report.exr_rewrite = resolve_exr_rewrite_journal(*catalog_, options_.data_dir, *options_.io);
     reconcile(report);
     spdlog::log(report.repaired_anything() ? spdlog::level::warn : spdlog::level::info,
                 "event=archive_recovered data_dir={} quick_check=\"{}\" catalog_was_corrupt={} reindexed={} "
                 "reindex_failed={} marked_missing={} restored={} temp_files_removed={} previews_regenerated={} "
-                "raws_forgotten={} orphan_raws_removed={}",
+                "raws_forgotten={} orphan_raws_removed={} exr_rewrite={}",
                 options_.data_dir.string(), report.quick_check, report.catalog_was_corrupt, report.reindexed,
                 report.reindex_failed, report.marked_missing, report.restored, report.temp_files_removed,
-                report.previews_regenerated, report.raws_forgotten, report.orphan_raws_removed);
+                report.previews_regenerated, report.raws_forgotten, report.orphan_raws_removed, to_string(report.exr_rewrite));
     return report;
 }
 

@@ -519,6 +519,13 @@ void Catalog::set_status(std::int64_t id, ProbeStatus status) {
     s.run();
 }
 
+void Catalog::set_exr_file(std::int64_t id, std::uint64_t exr_byte_size, const std::string& exr_sha256) {
+    std::lock_guard lock(mutex_);
+    Statement s(db_, "UPDATE probes SET exr_byte_size = ?, exr_sha256 = ? WHERE id = ?", path_);
+    s.bind(1, static_cast<std::int64_t>(exr_byte_size)).bind(2, exr_sha256).bind(3, id);
+    s.run();
+}
+
 void Catalog::delete_probe(std::int64_t id) {
     std::lock_guard lock(mutex_);
     Statement s(db_, "DELETE FROM probes WHERE id = ?", path_);

@@ -57,6 +57,16 @@ public:
     }
 };
 
+}  // namespace
+
+void StorageIo::replace_file(const std::filesystem::path& from, const std::filesystem::path& to) {
+    if (::rename(from.c_str(), to.c_str()) != 0)
+        throw_errno(errno, "renaming " + from.string() + " over " + to.string());
+    fsync_directory(to.parent_path());
+}
+
+namespace {
+
 class StatvfsFreeSpaceProbe final : public FreeSpaceProbe {
 public:
     std::uint64_t free_bytes(const std::filesystem::path& dir) override {

@@ -22,38 +22,12 @@
 #include "skyprobe/base/exr_rgb.hpp"
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/hdr/probe.hpp"
+#include "cli/run_skyprobe.hpp"
 
 namespace skyprobe {
 namespace {
 
 namespace fs = std::filesystem;
-
-struct Result {
-    int exit_code = -1;
-    std::string out;
-    std::string err;
-};
-
-std::string quote(const std::string& s) { return "'" + s + "'"; }
-
-// `env` is prepended to the command line as VAR=value assignments.
-Result skyprobe(const std::string& args, const fs::path& scratch, const std::string& env = "") {
-    const fs::path binary = fs::path(SKYPROBE_BINARY_DIR) / "bin" / "skyprobe";
-    const fs::path err_file = scratch / "stderr.txt";
-    const std::string cmd = env + " " + quote(binary.string()) + " " + args + " 2>" + quote(err_file.string());
-    Result r;
-    FILE* pipe = popen(cmd.c_str(), "r");
-    if (!pipe) return r;
-    char buf[4096];
-    while (std::size_t n = std::fread(buf, 1, sizeof buf, pipe)) r.out.append(buf, n);
-    const int status = pclose(pipe);
-    r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    std::ifstream e(err_file);
-    std::stringstream ss;
-    ss << e.rdbuf();
-    r.err = ss.str();
-    return r;
-}
 
 constexpr std::uint16_t kExifExposureTime = 0x829A;
 constexpr std::uint16_t kExifFNumber = 0x829D;

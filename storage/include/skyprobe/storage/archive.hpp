@@ -16,7 +16,9 @@
 
 #include "skyprobe/capture/camera.hpp"
 #include "skyprobe/hdr/probe.hpp"
+#include "skyprobe/storage/archive_lock.hpp"
 #include "skyprobe/storage/catalog.hpp"
+#include "skyprobe/storage/exr_rewrite.hpp"
 #include "skyprobe/storage/io.hpp"
 #include "skyprobe/storage/paths.hpp"
 #include "skyprobe/storage/preview.hpp"
@@ -47,9 +49,10 @@ struct RecoveryReport {
     int previews_regenerated = 0;  // missing JPEG previews rebuilt from the EXR
     int raws_forgotten = 0;        // raw paths in rows whose file is gone
     int orphan_raws_removed = 0;   // raw files no row refers to
+    RewriteResolution exr_rewrite = RewriteResolution::none;  // an interrupted EXR rewrite's outcome
     bool repaired_anything() const {
         return catalog_was_corrupt || reindexed || marked_missing || restored || temp_files_removed ||
-               previews_regenerated || raws_forgotten || orphan_raws_removed;
+               previews_regenerated || raws_forgotten || orphan_raws_removed || exr_rewrite != RewriteResolution::none;
     }
 };
 
@@ -140,7 +143,7 @@ private:
     mutable std::mutex write_mutex_;  // one writer: store, retention, recovery
     mutable std::mutex health_mutex_;
     bool last_store_full_ = false;  // the last store failed for lack of space
-    int lock_fd_ = -1;
+    std::unique_ptr<ArchiveLock> lock_;
 };
 
 }  // namespace skyprobe

@@ -197,6 +197,8 @@ public:
     // Maintenance used by the archive (reconcile, retention).
     std::vector<ProbeRow> all_probes() const;  // without frames, ascending
     void set_status(std::int64_t id, ProbeStatus status);
+    // The EXR's size and checksum after its file was replaced (rewrite_probe_exr).
+    void set_exr_file(std::int64_t id, std::uint64_t exr_byte_size, const std::string& exr_sha256);
     void delete_probe(std::int64_t id);  // frames go with it (ON DELETE CASCADE)
     // Oldest probes first (capture_start, id).
     std::vector<ProbeRow> oldest_probes(int limit) const;

@@ -24,6 +24,9 @@ public:
     // Temporary file beside `path`, write, fsync, rename, fsync the directory.
     virtual void write_file_atomic(const std::filesystem::path& path, const std::vector<unsigned char>& bytes) = 0;
     virtual void remove_file(const std::filesystem::path& path) = 0;  // missing is not an error
+    // Renames a complete, durable file over `to` and fsyncs the directory (rewrite_probe_exr).
+    // Throws std::system_error naming both.
+    virtual void replace_file(const std::filesystem::path& from, const std::filesystem::path& to);
 };
 
 // The real thing: write_probe_exr (float32, ZIP) and write_file_atomically.
