@@ -200,6 +200,65 @@ TEST_F(BenchQuick, SunAndGhiAreScoredAgainstTheScenesTruthWithTheSamplingInItsOw
     EXPECT_GE(with_sun, 4);
 }
 
+// The sky products' columns: the same list in the table, the CSV and the JSON, each figure against
+// the same products of the scene's truth.
+TEST_F(BenchQuick, ProductsAreScoredAgainstTheTruthsProductsInEveryOutput) {
+    ASSERT_EQ(run_->exit_code, 0) << run_->output;
+    const std::vector<std::string> keys{"products_ghi_err",        "products_dhi_err",
+                                        "products_dni_err",        "products_vertical_n_err",
+                                        "products_vertical_e_err", "products_vertical_s_err",
+                                        "products_vertical_w_err", "products_sun_direction_err_deg",
+                                        "products_cloud_fraction_err"};
+    EXPECT_NE(run_->output.find("| products ms | peak MiB |"), std::string::npos) << run_->output;
+    EXPECT_NE(run_->output.find("| products GHI err % | DHI err % | DNI err % | vertical N err % | vertical E err % "
+                                "| vertical S err % | vertical W err % | sun direction err deg | cloud fraction "
+                                "err pp | flags |"),
+              std::string::npos)
+        << run_->output;
+    const auto csv_rows = read_csv(*dir_ / "bench.csv");
+    const auto& header = csv_rows.front();
+    const auto column = [&](const std::string& key) {
+        const auto it = std::find(header.begin(), header.end(), key);
+        EXPECT_NE(it, header.end()) << key;
+        return static_cast<std::size_t>(it - header.begin());
+    };
+    const auto j = report();
+    ASSERT_EQ(csv_rows.size(), j["rows"].size() + 1);
+    std::map<std::string, nlohmann::json> clear;  // strategy -> the clear_high_sun inverse-variance row
+    for (std::size_t r = 0; r < j["rows"].size(); ++r) {
+        const auto& row = j["rows"][r];
+        SCOPED_TRACE(row.dump());
+        EXPECT_TRUE(std::isfinite(row["cpu_ms"]["products"].get<double>()));
+        EXPECT_GT(row["cpu_ms"]["products"].get<double>(), 0.0);
+        EXPECT_NEAR(std::stod(csv_rows[r + 1][column("cpu_ms_products")]), row["cpu_ms"]["products"].get<double>(),
+                    1e-3 * row["cpu_ms"]["products"].get<double>());
+        for (const auto& key : keys) {
+            const std::string cell = csv_rows[r + 1][column(key)];
+            if (row[key].is_null()) {
+                EXPECT_TRUE(cell.empty()) << key;
+                continue;
+            }
+            ASSERT_TRUE(std::isfinite(row[key].get<double>())) << key;
+            EXPECT_NEAR(std::stod(cell), row[key].get<double>(), 1e-6 * (1.0 + std::abs(row[key].get<double>())))
+                << key;
+        }
+        // Illuminance is defined on every scene the quick run has (twilight included: the sky is lit).
+        EXPECT_TRUE(row["products_ghi_err"].is_number());
+        if (row["scene"] == "clear_high_sun" && row["merge"] == "inverse_variance")
+            clear[row["strategy"].get<std::string>()] = row;
+    }
+    ASSERT_TRUE(clear.count("paper"));
+    for (const auto& [strategy, row] : clear) {
+        SCOPED_TRACE(strategy);
+        // A clear high sun: the measured light and the clear sky are both there to score.
+        ASSERT_TRUE(row["products_sun_direction_err_deg"].is_number());
+        EXPECT_LT(row["products_sun_direction_err_deg"].get<double>(), 2.0);
+        EXPECT_LT(std::abs(row["products_dhi_err"].get<double>()), 0.05);
+        ASSERT_TRUE(row["products_cloud_fraction_err"].is_number());
+        EXPECT_LT(std::abs(row["products_cloud_fraction_err"].get<double>()), 0.05);
+    }
+}
+
 TEST_F(BenchQuick, PlotIsAReadablePng) {
     ASSERT_EQ(run_->exit_code, 0) << run_->output;
     auto in = OIIO::ImageInput::open((*dir_ / "time_vs_error.png").string());

@@ -41,27 +41,75 @@ std::optional<double> no_sample_rms(const SkyMetrics& m) {
 }
 std::string optional_csv(const std::optional<double>& v) { return v ? fmt("%.9g", *v) : std::string(); }
 
+// The sky products' columns, in the order every output lists them: the Markdown header, the CSV and
+// JSON key (the value as measured), and the factor and format of the Markdown figure.
+struct ProductColumn {
+    const char* markdown;
+    const char* key;
+    std::optional<double> ProductsMetrics::* value;
+    double markdown_scale;
+    const char* markdown_format;
+};
+
+constexpr ProductColumn kProductColumns[] = {
+    {"products GHI err %", "products_ghi_err", &ProductsMetrics::ghi_err, 100.0, "%.3f"},
+    {"DHI err %", "products_dhi_err", &ProductsMetrics::dhi_err, 100.0, "%.3f"},
+    {"DNI err %", "products_dni_err", &ProductsMetrics::dni_err, 100.0, "%.3f"},
+    {"vertical N err %", "products_vertical_n_err", &ProductsMetrics::vertical_n_err, 100.0, "%.3f"},
+    {"vertical E err %", "products_vertical_e_err", &ProductsMetrics::vertical_e_err, 100.0, "%.3f"},
+    {"vertical S err %", "products_vertical_s_err", &ProductsMetrics::vertical_s_err, 100.0, "%.3f"},
+    {"vertical W err %", "products_vertical_w_err", &ProductsMetrics::vertical_w_err, 100.0, "%.3f"},
+    {"sun direction err deg", "products_sun_direction_err_deg", &ProductsMetrics::sun_direction_err_deg, 1.0,
+     "%.3f"},
+    {"cloud fraction err pp", "products_cloud_fraction_err", &ProductsMetrics::cloud_fraction_err, 100.0, "%.2f"},
+};
+
+std::string product_markdown_headers() {
+    std::string out;
+    for (const auto& c : kProductColumns) out += std::string(" ") + c.markdown + " |";
+    return out;
+}
+std::string product_markdown_cells(const ProductsMetrics& m) {
+    std::string out;
+    for (const auto& c : kProductColumns) {
+        const auto& v = m.*c.value;
+        out += " " + (v ? fmt(c.markdown_format, c.markdown_scale * *v) : std::string("n/a")) + " |";
+    }
+    return out;
+}
+std::string product_csv_headers() {
+    std::string out;
+    for (const auto& c : kProductColumns) out += std::string(c.key) + ",";
+    return out;
+}
+std::string product_csv_cells(const ProductsMetrics& m) {
+    std::string out;
+    for (const auto& c : kProductColumns) out += optional_csv(m.*c.value) + ",";
+    return out;
+}
+
 }  // namespace
 
 std::string markdown_table(const std::vector<BenchRow>& rows) {
     std::ostringstream out;
+    std::string alignment = "|---|---|---|";
+    for (int i = 0; i < 18 + static_cast<int>(std::size(kProductColumns)); ++i) alignment += "---:|";
     out << "| scene | strategy | merge | frames | capture s | analysis ms | merge ms | demosaic ms | write ms | cpu ms "
-           "| peak MiB | sky rel RMS % | sky sampling RMS % | sky rel p99 % | sun energy err % | sun sampling err % | "
-           "GHI err % "
-           "| GHI sampling err % | no-sample % "
-           "| no-sample RMS % | flags |\n"
-        << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
+           "| products ms | peak MiB | sky rel RMS % | sky sampling RMS % | sky rel p99 % | sun energy err % | sun "
+           "sampling err % | GHI err % | GHI sampling err % | no-sample % | no-sample RMS % |"
+        << product_markdown_headers() << " flags |\n"
+        << alignment << "---|\n";
     for (const auto& r : rows) {
         out << "| " << r.scene << " | " << r.strategy << " | " << r.merge << " | " << r.frames << " | "
             << fmt("%.2f", r.capture_seconds) << " | " << fmt("%.1f", r.cpu_ms.analysis) << " | "
             << fmt("%.1f", r.cpu_ms.merge) << " | " << fmt("%.1f", r.cpu_ms.demosaic) << " | "
             << fmt("%.1f", r.cpu_ms.write) << " | " << fmt("%.1f", r.cpu_ms.total()) << " | "
-            << fmt("%.0f", r.peak_memory_mib) << " | " << optional_pct(sky_rms(r.metrics)) << " | "
+            << fmt("%.1f", r.cpu_ms.products) << " | " << fmt("%.0f", r.peak_memory_mib) << " | " << optional_pct(sky_rms(r.metrics)) << " | "
             << optional_pct(r.metrics.sky_sampling_rel_rms) << " | " << optional_pct(sky_p99(r.metrics)) << " | "
             << optional_pct(r.metrics.sun_energy_err) << " | " << optional_pct(r.metrics.sun_sampling_err) << " | "
             << fmt("%.3f", 100.0 * r.metrics.ghi_err) << " | " << optional_pct(r.metrics.ghi_sampling_err) << " | "
             << fmt("%.4f", 100.0 * r.metrics.no_sample_fraction) << " | " << optional_pct(no_sample_rms(r.metrics))
-            << " | " << join(r.flags, " ") << " |\n";
+            << " |" << product_markdown_cells(r.products) << " " << join(r.flags, " ") << " |\n";
     }
     return out.str();
 }
@@ -91,22 +139,22 @@ std::string markdown_table(const DaySummary& day) {
 std::string csv(const std::vector<BenchRow>& rows) {
     std::ostringstream out;
     out << "scene,strategy,merge,frames,capture_seconds,cpu_ms_analysis,cpu_ms_merge,cpu_ms_demosaic,cpu_ms_write,"
-           "cpu_ms_total,peak_memory_mib,sky_rel_rms,sky_sampling_rel_rms,sky_rel_p99,sun_energy_err,sun_sampling_err,"
-           "ghi_err,"
-           "ghi_sampling_err,no_sample_fraction,"
-           "no_sample_rel_rms,sky_pixels,saturated_pixels,underexposed_pixels,non_finite_pixels,flags\n";
+           "cpu_ms_total,cpu_ms_products,peak_memory_mib,sky_rel_rms,sky_sampling_rel_rms,sky_rel_p99,sun_energy_err,"
+           "sun_sampling_err,ghi_err,ghi_sampling_err,no_sample_fraction,no_sample_rel_rms,sky_pixels,saturated_pixels,"
+           "underexposed_pixels,non_finite_pixels,"
+        << product_csv_headers() << "flags\n";
     for (const auto& r : rows) {
         out << r.scene << ',' << r.strategy << ',' << r.merge << ',' << r.frames << ','
             << fmt("%.6g", r.capture_seconds) << ',' << fmt("%.6g", r.cpu_ms.analysis) << ','
             << fmt("%.6g", r.cpu_ms.merge) << ',' << fmt("%.6g", r.cpu_ms.demosaic) << ','
             << fmt("%.6g", r.cpu_ms.write) << ',' << fmt("%.6g", r.cpu_ms.total()) << ','
-            << fmt("%.6g", r.peak_memory_mib) << ',' << optional_csv(sky_rms(r.metrics)) << ','
+            << fmt("%.6g", r.cpu_ms.products) << ',' << fmt("%.6g", r.peak_memory_mib) << ',' << optional_csv(sky_rms(r.metrics)) << ','
             << optional_csv(r.metrics.sky_sampling_rel_rms) << ',' << optional_csv(sky_p99(r.metrics)) << ','
             << optional_csv(r.metrics.sun_energy_err) << ',' << optional_csv(r.metrics.sun_sampling_err) << ','
             << fmt("%.9g", r.metrics.ghi_err) << ',' << optional_csv(r.metrics.ghi_sampling_err) << ','
             << fmt("%.9g", r.metrics.no_sample_fraction) << ',' << optional_csv(no_sample_rms(r.metrics)) << ','
             << r.metrics.sky_pixels << ',' << r.metrics.saturated_pixels << ',' << r.metrics.underexposed_pixels << ','
-            << r.metrics.non_finite_pixels << ',' << join(r.flags, ";") << '\n';
+            << r.metrics.non_finite_pixels << ',' << product_csv_cells(r.products) << join(r.flags, ";") << '\n';
     }
     return out.str();
 }
@@ -126,7 +174,7 @@ std::string csv(const std::vector<DayProbe>& probes) {
 
 nlohmann::json to_json(const BenchRow& r) {
     const auto& m = r.metrics;
-    return {{"scene", r.scene},
+    nlohmann::json j = {{"scene", r.scene},
             {"strategy", r.strategy},
             {"merge", r.merge},
             {"frames", r.frames},
@@ -136,7 +184,8 @@ nlohmann::json to_json(const BenchRow& r) {
               {"merge", r.cpu_ms.merge},
               {"demosaic", r.cpu_ms.demosaic},
               {"write", r.cpu_ms.write},
-              {"total", r.cpu_ms.total()}}},
+              {"total", r.cpu_ms.total()},
+              {"products", r.cpu_ms.products}}},
             {"peak_memory_mib", r.peak_memory_mib},
             {"sky_rel_rms", optional_json(sky_rms(m))},
             {"sky_sampling_rel_rms", optional_json(m.sky_sampling_rel_rms)},
@@ -164,7 +213,10 @@ nlohmann::json to_json(const BenchRow& r) {
             {"sun_energy_sampled_lux", m.sun_energy_sampled_lux},
             {"ghi_sampled_lux", m.ghi_sampled_lux},
             {"scale_applied", m.scale_applied},
+            {"products_lower_bound", r.products.lower_bound},
             {"flags", r.flags}};
+    for (const auto& c : kProductColumns) j[c.key] = optional_json(r.products.*c.value);
+    return j;
 }
 
 nlohmann::json to_json(const DaySummary& day) {

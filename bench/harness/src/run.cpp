@@ -7,11 +7,13 @@
 #include <stdexcept>
 
 #include "skyprobe/bench/machine.hpp"
+#include "skyprobe/bench/products_score.hpp"
 #include "skyprobe/bench/score.hpp"
 #include "skyprobe/base/exr_rgb.hpp"
 #include "skyprobe/capture/raw_io.hpp"
 #include "skyprobe/hdr/develop.hpp"
 #include "skyprobe/hdr/merge.hpp"
+#include "skyprobe/products/compute.hpp"
 
 namespace skyprobe::bench {
 namespace {
@@ -56,6 +58,7 @@ double write_timed(const Probe& probe, const std::filesystem::path& path, bool k
 void add_score_flags(BenchRow& row) {
     if (row.metrics.ghi_lower_bound) row.flags.emplace_back("ghi_lower_bound");
     if (row.metrics.sun_energy_lower_bound) row.flags.emplace_back("sun_energy_lower_bound");
+    if (row.products.lower_bound) row.flags.emplace_back("products_lower_bound");
 }
 
 // The full-size truth for the peers, composed like score_against_truth's on the half-size grid
@@ -89,6 +92,30 @@ TruthImage composed_sensor_truth(const SimulatedCamera& camera, const Calibratio
         }
     }
     return truth;
+}
+
+}  // namespace
+
+namespace {
+
+// The probe's products (timed: the products stage; the geometry tables, which the daemon builds once
+// per calibration, beforehand) against the same products of the scene's truth at full sensor size,
+// composed at the probe's two reference times as the luminance score composes it.
+void add_products_score(BenchRow& row, const Probe& probe, const SimulatedCamera& camera) {
+    const ProbeMetadata& m = probe.metadata;
+    const Calibration cal = camera.true_calibration();
+    const ProbeGeometry geometry = ProbeGeometry::of(probe, cal);
+    const Stopwatch w;
+    const SkyProducts products = compute_products(probe, geometry);
+    row.cpu_ms.products = w.ms();
+    const SkyDirection region = camera.scene().at(m.capture_start).sun().direction();
+    const TruthImage truth = composed_sensor_truth(camera, cal, m.sky_reference_time, m.sun_reference_time, region);
+    const TruthCloudMask mask = camera.render_truth_cloud_mask(m.sky_reference_time);
+    const Probe truth_probe = truth_as_probe(truth, mask, cal, m);
+    const ProbeGeometry truth_geometry = ProbeGeometry::of(truth_probe, cal);
+    row.products = score_products(products, compute_products(truth_probe, truth_geometry),
+                                  camera.scene().at(m.sun_reference_time).sun().direction(),
+                                  truth_cloud_fraction(mask, truth_geometry));
 }
 
 }  // namespace
@@ -172,6 +199,7 @@ BenchRow run_production_row(const BenchScene& scene, const std::string& strategy
     row.cpu_ms = {result.cpu.analysis_ms, result.cpu.merge_ms, result.cpu.demosaic_ms, result.cpu.write_ms};
     row.flags = result.probe.metadata.flags;
     row.metrics = score_against_truth(result.probe, camera);
+    add_products_score(row, result.probe, camera);
     add_score_flags(row);
     return row;
 }
@@ -317,6 +345,7 @@ BenchRow run_hat_row(const BenchScene& scene, const RunSettings& settings) {
         row.flags = capture.flags;
     }
     row.metrics = score_against_truth(probe, camera);
+    add_products_score(row, probe, camera);
     add_score_flags(row);
     return row;
 }

@@ -10,6 +10,7 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include "skyprobe/bench/metrics.hpp"
+#include "skyprobe/bench/products_score.hpp"
 
 namespace skyprobe::bench {
 
@@ -18,6 +19,9 @@ struct CpuMs {
     double merge = 0.0;
     double demosaic = 0.0;
     double write = 0.0;
+    // The probe's sky products (geometry tables built beforehand). Not in total(): the capture's
+    // stages are what a peer tool's time compares with.
+    double products = 0.0;
     double total() const { return analysis + merge + demosaic + write; }
 };
 
@@ -30,6 +34,7 @@ struct BenchRow {
     CpuMs cpu_ms;
     double peak_memory_mib = 0.0;
     SkyMetrics metrics;
+    ProductsMetrics products;  // empty for a peer tool's output
     std::vector<std::string> flags;
 };
 
