@@ -85,10 +85,7 @@ private:
 class BackfillCommand : public ::testing::Test {
 protected:
     void SetUp() override {
-        ArchiveOptions options;
-        options.data_dir = data_;
-        options.min_free_bytes = 0;
-        Archive archive(options);
+        Archive archive(archive_options());
         // The first probe was stored by a build that computed products: its header and the catalog
         // have them. The others are old: neither has.
         for (std::size_t k = 0; k < sim_probes().size(); ++k) {
@@ -113,6 +110,12 @@ protected:
         fs::remove_all(dir_, ec);
     }
 
+    ArchiveOptions archive_options() const {
+        ArchiveOptions options;
+        options.data_dir = data_;
+        options.min_free_bytes = 0;
+        return options;
+    }
     Result backfill(const std::string& extra = "") {
         return skyprobe("backfill --data-dir " + quote(data_.string()) + " --calibration " +
                             quote(calibration_file_.string()) + " " + extra,
@@ -121,10 +124,7 @@ protected:
     fs::path exr(std::size_t k) const { return data_ / rows_[k].exr_path; }
     // The catalog and the files as one consistent archive: each ok row's checksum and size are its file's.
     void expect_consistent() {
-        ArchiveOptions options;
-        options.data_dir = data_;
-        options.min_free_bytes = 0;
-        Archive archive(options);
+        Archive archive(archive_options());
         for (const ProbeRow& row : archive.catalog().all_probes()) {
             EXPECT_TRUE(archive.verify_checksum(row)) << row.exr_path;
             EXPECT_EQ(row.exr_byte_size, fs::file_size(data_ / row.exr_path)) << row.exr_path;
@@ -217,10 +217,7 @@ TEST_F(BackfillCommand, ForceRewritesEveryProbe) {
 }
 
 TEST_F(BackfillCommand, RefusesWhileAnotherProcessHoldsTheArchive) {
-    ArchiveOptions options;
-    options.data_dir = data_;
-    options.min_free_bytes = 0;
-    Archive daemon_side(options);
+    Archive daemon_side(archive_options());
     const Result r = backfill();
     EXPECT_EQ(r.exit_code, 1);
     EXPECT_NE(r.err.find("in use by another process"), std::string::npos) << r.err;
@@ -265,10 +262,7 @@ TEST_F(BackfillCommand, KilledBeforeTheRenameTheOldFileStaysAndRecoveryForgetsTh
     EXPECT_EQ(sha256_file_hex(exr(1)), rows_[1].exr_sha256);
     expect_same_pixels(read_probe_exr(exr(1)), sim_probes()[1].probe);
     {
-        ArchiveOptions options;
-        options.data_dir = data_;
-        options.min_free_bytes = 0;
-        Archive archive(options);
+        Archive archive(archive_options());
         EXPECT_EQ(archive.recovery_report().exr_rewrite, RewriteResolution::rolled_back);
     }
     expect_consistent();
