@@ -93,6 +93,8 @@ const char* to_string(RewriteResolution r) {
 
 ProbeRow rewrite_probe_exr(Catalog& catalog, const fs::path& data_dir, const ProbeRow& row, const Probe& probe,
                            StorageIo& io) {
+    // One journal at a time: an earlier rewrite the catalog refused to finish is finished first.
+    if (fs::exists(journal_path(data_dir))) resolve_exr_rewrite_journal(catalog, data_dir, io);
     const fs::path target = archive_file(data_dir, row.exr_path);
     const std::string old_sha256 = sha256_file_hex(target);
     if (old_sha256 != row.exr_sha256)

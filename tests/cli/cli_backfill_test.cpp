@@ -296,6 +296,28 @@ TEST_F(BackfillCommand, KilledAfterTheRenameTheNextRunGivesTheCatalogTheNewCheck
     expect_same_pixels(read_probe_exr(exr(1)), sim_probes()[1].probe);
 }
 
+TEST_F(BackfillCommand, ARewriteFirstFinishesTheOneAnEarlierProcessLeft) {
+    SeamIo real;
+    ASSERT_EQ(rewrite_in_child(1,
+                               [&real](const fs::path& from, const fs::path& to) {
+                                   real.replace_file(from, to);
+                                   raise(SIGKILL);
+                               }),
+              -SIGKILL);
+    const ArchiveLock lock(data_);
+    Catalog catalog(data_ / kCatalogFileName);
+    Probe probe = read_probe_exr(exr(2));
+    ProbeProductsMaker maker;
+    set_products_in_metadata(probe.metadata, *maker.compute(probe, sim_probes()[2].calibration, {}).products);
+    const ProbeRow rewritten = rewrite_probe_exr(catalog, data_, rows_[2], probe, real);
+    EXPECT_EQ(rewritten.exr_sha256, sha256_file_hex(exr(2)));
+    EXPECT_EQ(catalog.by_id(rows_[2].id)->exr_sha256, rewritten.exr_sha256);
+    // The interrupted rewrite of the other probe was finished, not overwritten by the new journal.
+    EXPECT_EQ(catalog.by_id(rows_[1].id)->exr_sha256, sha256_file_hex(exr(1)));
+    EXPECT_NE(catalog.by_id(rows_[1].id)->exr_sha256, rows_[1].exr_sha256);
+    EXPECT_FALSE(fs::exists(data_ / kExrRewriteJournalFileName));
+}
+
 TEST_F(BackfillCommand, AFailedRenameOrAWrongReadBackLeavesTheOldFileAndTheCatalogAsTheyWere) {
     const ArchiveLock lock(data_);
     Catalog catalog(data_ / kCatalogFileName);

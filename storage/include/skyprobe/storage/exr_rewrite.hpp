@@ -24,8 +24,9 @@ inline constexpr const char* kExrRewriteJournalFileName = "exr_rewrite.journal";
 // Replaces `row`'s EXR by `probe`, which must carry the file's pixels as read_probe_exr gave them;
 // returns the row with the new size and checksum. Refused (StorageError, nothing changed) when the
 // file in place does not have the catalog's checksum, or the file written reads back with other
-// pixels or another header. A failure after the journal is written is resolved before this throws.
-// The caller holds the archive's lock (ArchiveLock; the Archive's own write lock inside the daemon).
+// pixels or another header. A failure after the journal is written is resolved before this throws;
+// a journal an earlier call left (killed, or the catalog refused its update) is resolved first. The
+// caller holds the archive's lock (ArchiveLock).
 ProbeRow rewrite_probe_exr(Catalog& catalog, const std::filesystem::path& data_dir, const ProbeRow& row,
                            const Probe& probe, StorageIo& io);
 
