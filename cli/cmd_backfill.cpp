@@ -50,7 +50,7 @@ struct Counts {
 enum class Outcome { rewritten, already_had };
 
 ComputedProducts compute_for(const Probe& probe, const Settings& s, ProbeProductsMaker& maker) {
-    const ProductOptions options;  // the stored figures do not depend on the plane options
+    const ProductOptions options;  // no stored figure depends on the ground albedo (facades: the sky part)
     return s.calibration ? maker.compute(probe, *s.calibration, options) : maker.compute(probe, options);
 }
 

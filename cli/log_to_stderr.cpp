@@ -5,8 +5,6 @@
 
 namespace skyprobe::cli {
 
-void log_to_stderr(const std::string& logger_name) {
-    spdlog::set_default_logger(spdlog::stderr_color_mt(logger_name));
-}
+void log_to_stderr(const std::string& logger_name) { spdlog::set_default_logger(spdlog::stderr_color_mt(logger_name)); }
 
 }  // namespace skyprobe::cli

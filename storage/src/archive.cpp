@@ -315,7 +315,8 @@ RecoveryReport Archive::recover() {
                 "raws_forgotten={} orphan_raws_removed={} exr_rewrite={}",
                 options_.data_dir.string(), report.quick_check, report.catalog_was_corrupt, report.reindexed,
                 report.reindex_failed, report.marked_missing, report.restored, report.temp_files_removed,
-                report.previews_regenerated, report.raws_forgotten, report.orphan_raws_removed, to_string(report.exr_rewrite));
+                report.previews_regenerated, report.raws_forgotten, report.orphan_raws_removed,
+                to_string(report.exr_rewrite));
     return report;
 }
 

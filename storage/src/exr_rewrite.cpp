@@ -33,12 +33,12 @@ fs::path journal_path(const fs::path& data_dir) { return data_dir / kExrRewriteJ
 
 void write_journal(const fs::path& data_dir, const Journal& journal) {
     const std::string text = nlohmann::json(journal).dump();
-    write_file_atomically(journal_path(data_dir),
-                          {reinterpret_cast<const unsigned char*>(text.data()), text.size()});
+    write_file_atomically(journal_path(data_dir), {reinterpret_cast<const unsigned char*>(text.data()), text.size()});
 }
 
 fs::path archive_file(const fs::path& data_dir, const std::string& relative) {
-    if (!is_safe_relative_path(relative)) throw StorageError("not an archive path: \"" + relative.substr(0, 200) + "\"");
+    if (!is_safe_relative_path(relative))
+        throw StorageError("not an archive path: \"" + relative.substr(0, 200) + "\"");
     return data_dir / relative;
 }
 
@@ -157,9 +157,10 @@ RewriteResolution resolve_exr_rewrite_journal(Catalog& catalog, const fs::path& 
         spdlog::error("event=exr_rewrite_unresolved journal={} error=\"{}\"", path.string(), e.what());
     }
     if (resolution == RewriteResolution::unresolved)
-        spdlog::error("event=exr_rewrite_unresolved id={} path={} file_sha256={} note=\"neither the old nor the new "
-                      "file is in place; the catalog's checksum is left as it was\"",
-                      journal.probe_id, journal.exr_path, in_place);
+        spdlog::error(
+            "event=exr_rewrite_unresolved id={} path={} file_sha256={} note=\"neither the old nor the new "
+            "file is in place; the catalog's checksum is left as it was\"",
+            journal.probe_id, journal.exr_path, in_place);
     else
         spdlog::warn("event=exr_rewrite_resolved id={} path={} outcome={}", journal.probe_id, journal.exr_path,
                      to_string(resolution));

@@ -204,10 +204,10 @@ TEST_F(BenchQuick, SunAndGhiAreScoredAgainstTheScenesTruthWithTheSamplingInItsOw
 // the same products of the scene's truth.
 TEST_F(BenchQuick, ProductsAreScoredAgainstTheTruthsProductsInEveryOutput) {
     ASSERT_EQ(run_->exit_code, 0) << run_->output;
-    const std::vector<std::string> keys{"products_ghi_err",        "products_dhi_err",
-                                        "products_dni_err",        "products_vertical_n_err",
-                                        "products_vertical_e_err", "products_vertical_s_err",
-                                        "products_vertical_w_err", "products_sun_direction_err_deg",
+    const std::vector<std::string> keys{"products_ghi_err",           "products_dhi_err",
+                                        "products_dni_err",           "products_vertical_n_err",
+                                        "products_vertical_e_err",    "products_vertical_s_err",
+                                        "products_vertical_w_err",    "products_sun_direction_err_deg",
                                         "products_cloud_fraction_err"};
     EXPECT_NE(run_->output.find("| products ms | peak MiB |"), std::string::npos) << run_->output;
     EXPECT_NE(run_->output.find("| products GHI err % | DHI err % | DNI err % | vertical N err % | vertical E err % "

@@ -34,8 +34,8 @@ using nlohmann::json;
 
 fs::path fresh_dir(const std::string& tag) {
     std::random_device rd;
-    const fs::path dir =
-        fs::temp_directory_path() / ("skyprobe-backfill-" + tag + "-" + std::to_string(getpid()) + "-" + std::to_string(rd()));
+    const fs::path dir = fs::temp_directory_path() /
+                         ("skyprobe-backfill-" + tag + "-" + std::to_string(getpid()) + "-" + std::to_string(rd()));
     fs::create_directories(dir);
     return dir;
 }
@@ -147,7 +147,8 @@ protected:
                 io.at_replace = at_replace;
                 Probe probe = read_probe_exr(exr(k));
                 ProbeProductsMaker maker;
-                set_products_in_metadata(probe.metadata, *maker.compute(probe, sim_probes()[k].calibration, {}).products);
+                set_products_in_metadata(probe.metadata,
+                                         *maker.compute(probe, sim_probes()[k].calibration, {}).products);
                 rewrite_probe_exr(catalog, data_, *catalog.by_id(rows_[k].id), probe, io);
             } catch (...) {
                 _exit(3);
@@ -286,8 +287,8 @@ TEST_F(BackfillCommand, KilledAfterTheRenameTheNextRunGivesTheCatalogTheNewCheck
     ASSERT_EQ(r.exit_code, 0) << r.err;
     const json report = json::parse(r.out);
     EXPECT_EQ(report["interrupted_rewrite"], "completed");
-    EXPECT_EQ(report["rewritten"], 1);     // the third probe
-    EXPECT_EQ(report["already_had"], 2);   // the first, and the second from its new header
+    EXPECT_EQ(report["rewritten"], 1);    // the third probe
+    EXPECT_EQ(report["already_had"], 2);  // the first, and the second from its new header
     expect_consistent();
     Catalog catalog(data_ / kCatalogFileName);
     const auto record = catalog.products_of(rows_[1].id);

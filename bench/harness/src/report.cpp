@@ -46,7 +46,7 @@ std::string optional_csv(const std::optional<double>& v) { return v ? fmt("%.9g"
 struct ProductColumn {
     const char* markdown;
     const char* key;
-    std::optional<double> ProductsMetrics::* value;
+    std::optional<double> ProductsMetrics::*value;
     double markdown_scale;
     const char* markdown_format;
 };
@@ -59,8 +59,7 @@ constexpr ProductColumn kProductColumns[] = {
     {"vertical E err %", "products_vertical_e_err", &ProductsMetrics::vertical_e_err, 100.0, "%.3f"},
     {"vertical S err %", "products_vertical_s_err", &ProductsMetrics::vertical_s_err, 100.0, "%.3f"},
     {"vertical W err %", "products_vertical_w_err", &ProductsMetrics::vertical_w_err, 100.0, "%.3f"},
-    {"sun direction err deg", "products_sun_direction_err_deg", &ProductsMetrics::sun_direction_err_deg, 1.0,
-     "%.3f"},
+    {"sun direction err deg", "products_sun_direction_err_deg", &ProductsMetrics::sun_direction_err_deg, 1.0, "%.3f"},
     {"cloud fraction err pp", "products_cloud_fraction_err", &ProductsMetrics::cloud_fraction_err, 100.0, "%.2f"},
 };
 
@@ -104,12 +103,13 @@ std::string markdown_table(const std::vector<BenchRow>& rows) {
             << fmt("%.2f", r.capture_seconds) << " | " << fmt("%.1f", r.cpu_ms.analysis) << " | "
             << fmt("%.1f", r.cpu_ms.merge) << " | " << fmt("%.1f", r.cpu_ms.demosaic) << " | "
             << fmt("%.1f", r.cpu_ms.write) << " | " << fmt("%.1f", r.cpu_ms.total()) << " | "
-            << fmt("%.1f", r.cpu_ms.products) << " | " << fmt("%.0f", r.peak_memory_mib) << " | " << optional_pct(sky_rms(r.metrics)) << " | "
-            << optional_pct(r.metrics.sky_sampling_rel_rms) << " | " << optional_pct(sky_p99(r.metrics)) << " | "
-            << optional_pct(r.metrics.sun_energy_err) << " | " << optional_pct(r.metrics.sun_sampling_err) << " | "
-            << fmt("%.3f", 100.0 * r.metrics.ghi_err) << " | " << optional_pct(r.metrics.ghi_sampling_err) << " | "
-            << fmt("%.4f", 100.0 * r.metrics.no_sample_fraction) << " | " << optional_pct(no_sample_rms(r.metrics))
-            << " |" << product_markdown_cells(r.products) << " " << join(r.flags, " ") << " |\n";
+            << fmt("%.1f", r.cpu_ms.products) << " | " << fmt("%.0f", r.peak_memory_mib) << " | "
+            << optional_pct(sky_rms(r.metrics)) << " | " << optional_pct(r.metrics.sky_sampling_rel_rms) << " | "
+            << optional_pct(sky_p99(r.metrics)) << " | " << optional_pct(r.metrics.sun_energy_err) << " | "
+            << optional_pct(r.metrics.sun_sampling_err) << " | " << fmt("%.3f", 100.0 * r.metrics.ghi_err) << " | "
+            << optional_pct(r.metrics.ghi_sampling_err) << " | " << fmt("%.4f", 100.0 * r.metrics.no_sample_fraction)
+            << " | " << optional_pct(no_sample_rms(r.metrics)) << " |" << product_markdown_cells(r.products) << " "
+            << join(r.flags, " ") << " |\n";
     }
     return out.str();
 }
@@ -148,13 +148,14 @@ std::string csv(const std::vector<BenchRow>& rows) {
             << fmt("%.6g", r.capture_seconds) << ',' << fmt("%.6g", r.cpu_ms.analysis) << ','
             << fmt("%.6g", r.cpu_ms.merge) << ',' << fmt("%.6g", r.cpu_ms.demosaic) << ','
             << fmt("%.6g", r.cpu_ms.write) << ',' << fmt("%.6g", r.cpu_ms.total()) << ','
-            << fmt("%.6g", r.cpu_ms.products) << ',' << fmt("%.6g", r.peak_memory_mib) << ',' << optional_csv(sky_rms(r.metrics)) << ','
-            << optional_csv(r.metrics.sky_sampling_rel_rms) << ',' << optional_csv(sky_p99(r.metrics)) << ','
-            << optional_csv(r.metrics.sun_energy_err) << ',' << optional_csv(r.metrics.sun_sampling_err) << ','
-            << fmt("%.9g", r.metrics.ghi_err) << ',' << optional_csv(r.metrics.ghi_sampling_err) << ','
-            << fmt("%.9g", r.metrics.no_sample_fraction) << ',' << optional_csv(no_sample_rms(r.metrics)) << ','
-            << r.metrics.sky_pixels << ',' << r.metrics.saturated_pixels << ',' << r.metrics.underexposed_pixels << ','
-            << r.metrics.non_finite_pixels << ',' << product_csv_cells(r.products) << join(r.flags, ";") << '\n';
+            << fmt("%.6g", r.cpu_ms.products) << ',' << fmt("%.6g", r.peak_memory_mib) << ','
+            << optional_csv(sky_rms(r.metrics)) << ',' << optional_csv(r.metrics.sky_sampling_rel_rms) << ','
+            << optional_csv(sky_p99(r.metrics)) << ',' << optional_csv(r.metrics.sun_energy_err) << ','
+            << optional_csv(r.metrics.sun_sampling_err) << ',' << fmt("%.9g", r.metrics.ghi_err) << ','
+            << optional_csv(r.metrics.ghi_sampling_err) << ',' << fmt("%.9g", r.metrics.no_sample_fraction) << ','
+            << optional_csv(no_sample_rms(r.metrics)) << ',' << r.metrics.sky_pixels << ','
+            << r.metrics.saturated_pixels << ',' << r.metrics.underexposed_pixels << ',' << r.metrics.non_finite_pixels
+            << ',' << product_csv_cells(r.products) << join(r.flags, ";") << '\n';
     }
     return out.str();
 }
@@ -175,46 +176,46 @@ std::string csv(const std::vector<DayProbe>& probes) {
 nlohmann::json to_json(const BenchRow& r) {
     const auto& m = r.metrics;
     nlohmann::json j = {{"scene", r.scene},
-            {"strategy", r.strategy},
-            {"merge", r.merge},
-            {"frames", r.frames},
-            {"capture_seconds", r.capture_seconds},
-            {"cpu_ms",
-             {{"analysis", r.cpu_ms.analysis},
-              {"merge", r.cpu_ms.merge},
-              {"demosaic", r.cpu_ms.demosaic},
-              {"write", r.cpu_ms.write},
-              {"total", r.cpu_ms.total()},
-              {"products", r.cpu_ms.products}}},
-            {"peak_memory_mib", r.peak_memory_mib},
-            {"sky_rel_rms", optional_json(sky_rms(m))},
-            {"sky_sampling_rel_rms", optional_json(m.sky_sampling_rel_rms)},
-            {"sky_rel_p99", optional_json(sky_p99(m))},
-            {"sun_energy_err", optional_json(m.sun_energy_err)},
-            {"sun_sampling_err", optional_json(m.sun_sampling_err)},
-            {"sun_merge_err", optional_json(m.sun_merge_err)},
-            {"sun_energy_lower_bound", m.sun_energy_lower_bound},
-            {"ghi_err", m.ghi_err},
-            {"ghi_sampling_err", optional_json(m.ghi_sampling_err)},
-            {"ghi_merge_err", optional_json(m.ghi_merge_err)},
-            {"ghi_lower_bound", m.ghi_lower_bound},
-            {"no_sample_fraction", m.no_sample_fraction},
-            {"no_sample_rel_rms", optional_json(no_sample_rms(m))},
-            {"no_sample_scored_pixels", m.no_sample_scored_pixels},
-            {"sky_pixels", m.sky_pixels},
-            {"saturated_pixels", m.saturated_pixels},
-            {"underexposed_pixels", m.underexposed_pixels},
-            {"non_finite_pixels", m.non_finite_pixels},
-            {"scored_pixels", m.scored_pixels},
-            {"ghi_probe_lux", m.ghi_probe_lux},
-            {"ghi_truth_lux", m.ghi_truth_lux},
-            {"sun_energy_probe_lux", m.sun_energy_probe_lux},
-            {"sun_energy_truth_lux", m.sun_energy_truth_lux},
-            {"sun_energy_sampled_lux", m.sun_energy_sampled_lux},
-            {"ghi_sampled_lux", m.ghi_sampled_lux},
-            {"scale_applied", m.scale_applied},
-            {"products_lower_bound", r.products.lower_bound},
-            {"flags", r.flags}};
+                        {"strategy", r.strategy},
+                        {"merge", r.merge},
+                        {"frames", r.frames},
+                        {"capture_seconds", r.capture_seconds},
+                        {"cpu_ms",
+                         {{"analysis", r.cpu_ms.analysis},
+                          {"merge", r.cpu_ms.merge},
+                          {"demosaic", r.cpu_ms.demosaic},
+                          {"write", r.cpu_ms.write},
+                          {"total", r.cpu_ms.total()},
+                          {"products", r.cpu_ms.products}}},
+                        {"peak_memory_mib", r.peak_memory_mib},
+                        {"sky_rel_rms", optional_json(sky_rms(m))},
+                        {"sky_sampling_rel_rms", optional_json(m.sky_sampling_rel_rms)},
+                        {"sky_rel_p99", optional_json(sky_p99(m))},
+                        {"sun_energy_err", optional_json(m.sun_energy_err)},
+                        {"sun_sampling_err", optional_json(m.sun_sampling_err)},
+                        {"sun_merge_err", optional_json(m.sun_merge_err)},
+                        {"sun_energy_lower_bound", m.sun_energy_lower_bound},
+                        {"ghi_err", m.ghi_err},
+                        {"ghi_sampling_err", optional_json(m.ghi_sampling_err)},
+                        {"ghi_merge_err", optional_json(m.ghi_merge_err)},
+                        {"ghi_lower_bound", m.ghi_lower_bound},
+                        {"no_sample_fraction", m.no_sample_fraction},
+                        {"no_sample_rel_rms", optional_json(no_sample_rms(m))},
+                        {"no_sample_scored_pixels", m.no_sample_scored_pixels},
+                        {"sky_pixels", m.sky_pixels},
+                        {"saturated_pixels", m.saturated_pixels},
+                        {"underexposed_pixels", m.underexposed_pixels},
+                        {"non_finite_pixels", m.non_finite_pixels},
+                        {"scored_pixels", m.scored_pixels},
+                        {"ghi_probe_lux", m.ghi_probe_lux},
+                        {"ghi_truth_lux", m.ghi_truth_lux},
+                        {"sun_energy_probe_lux", m.sun_energy_probe_lux},
+                        {"sun_energy_truth_lux", m.sun_energy_truth_lux},
+                        {"sun_energy_sampled_lux", m.sun_energy_sampled_lux},
+                        {"ghi_sampled_lux", m.ghi_sampled_lux},
+                        {"scale_applied", m.scale_applied},
+                        {"products_lower_bound", r.products.lower_bound},
+                        {"flags", r.flags}};
     for (const auto& c : kProductColumns) j[c.key] = optional_json(r.products.*c.value);
     return j;
 }
