@@ -30,7 +30,7 @@ skyprobe_test_area(capture skyprobe_capture_sim skyprobe_capture PkgConfig::OIIO
 skyprobe_test_area(hdr skyprobe_hdr skyprobe_capture_sim PkgConfig::OIIO PkgConfig::OPENEXR)
 skyprobe_test_area(products skyprobe_bench skyprobe_products skyprobe_hdr skyprobe_capture_sim skyprobe_capture PkgConfig::OPENEXR)
 skyprobe_test_area(storage skyprobe_storage skyprobe_capture_sim SQLite::SQLite3 PkgConfig::OIIO)
-skyprobe_test_area(daemon skyprobe_daemon PkgConfig::HTTPLIB PkgConfig::OIIO PkgConfig::MOSQUITTO)
+skyprobe_test_area(daemon skyprobe_daemon skyprobe_bench PkgConfig::HTTPLIB PkgConfig::OIIO PkgConfig::MOSQUITTO)
 if(TARGET test_daemon)
   # The process tests run skyprobed; the install test installs it and the CLI.
   add_dependencies(test_daemon skyprobed skyprobe)
