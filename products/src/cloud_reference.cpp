@@ -5,6 +5,7 @@
 #include <limits>
 #include <numbers>
 
+#include "skyprobe/base/parallel_rows.hpp"
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/hdr/integrals.hpp"
 
@@ -15,19 +16,24 @@ namespace {
 // The clear skies compared with: Preetham's turbidities from a very clean to a hazy atmosphere. The one
 // that matches the most clear-looking part of the sky best is used (so haze is not read as cloud).
 constexpr std::array<double, 7> kCandidateTurbidities{2.0, 2.5, 3.0, 4.0, 5.0, 6.5, 8.0};
+// The best candidate is refined between its neighbours by golden-section search, this many steps
+// (the bracket shrinks to 0.618^n of its width: to a twentieth, 0.2 in turbidity at most).
+constexpr int kTurbidityRefinements = 6;
 // The share of the sky the turbidity is fitted to: the best-matching fifth (a sky at least that clear
 // is matched by its own turbidity; an overcast is white whichever is chosen).
 constexpr double kTurbidityFitQuantile = 0.2;
 // About this many sky pixels, spread evenly over the sky, take part in the turbidity fit and the
 // illuminant's colour: enough that the fit's quantile moves by far less than a class boundary.
-constexpr std::size_t kFitSamples = 1000;
-// The clear-sky grid's spacing: this many nodes per fisheye radius (about 1.4° of sky apart).
-constexpr double kNodesPerRadius = 64.0;
+constexpr std::size_t kFitSamples = 500;
+// The clear-sky grid's spacing: this many nodes per fisheye radius (about 1.9° of sky apart).
+constexpr double kNodesPerRadius = 48.0;
 // A pixel is cloud when its log blue-to-red ratio has moved this share of the way from the clear sky's
 // toward the colour of the light on the cloud bases.
 constexpr double kWhiteningShare = 0.5;
 constexpr double kSunDiscRadiusDeg = 0.265;
 constexpr double kDeg = std::numbers::pi / 180.0;
+// The reference's share of threads: as many as the sky pass uses.
+constexpr int kThreads = 2;
 // Grid nodes outside the image circle take the direction just above the horizon at their azimuth.
 constexpr double kNodeRadiusLimit = 1.0 - 1e-3;
 
@@ -83,6 +89,50 @@ double turbidity_misfit(const SkySnapshot& model, const ProbeGeometry& g, const 
     return *q;
 }
 
+// The turbidity whose clear sky matches the sample best: the best of the candidates, refined between
+// its neighbours (the misfit has one minimum there: haze whitens the sky steadily).
+double fit_turbidity(const Probe& probe, const ProbeGeometry& g, const std::vector<FitPixel>& sample) {
+    const auto misfit_at = [&](double t) { return turbidity_misfit(clear_sky(probe, t), g, sample); };
+    // The candidates two at a time, one per thread.
+    std::array<double, kCandidateTurbidities.size()> misfits{};
+    run_in_bands(kThreads, [&](int band) {
+        for (std::size_t i = static_cast<std::size_t>(band); i < misfits.size(); i += kThreads) {
+            misfits[i] = misfit_at(kCandidateTurbidities[i]);
+        }
+    });
+    std::size_t best = 0;
+    double best_misfit = std::numeric_limits<double>::infinity();
+    for (std::size_t i = 0; i < misfits.size(); ++i) {
+        if (misfits[i] < best_misfit) {
+            best_misfit = misfits[i];
+            best = i;
+        }
+    }
+    double lo = kCandidateTurbidities[best == 0 ? 0 : best - 1];
+    double hi = kCandidateTurbidities[std::min(best + 1, kCandidateTurbidities.size() - 1)];
+    const double ratio = (std::sqrt(5.0) - 1.0) / 2.0;
+    double a = hi - ratio * (hi - lo), b = lo + ratio * (hi - lo);
+    double fa = misfit_at(a), fb = misfit_at(b);
+    for (int i = 0; i < kTurbidityRefinements; ++i) {
+        if (fa < fb) {
+            hi = b;
+            b = a;
+            fb = fa;
+            a = hi - ratio * (hi - lo);
+            fa = misfit_at(a);
+        } else {
+            lo = a;
+            a = b;
+            fa = fb;
+            b = lo + ratio * (hi - lo);
+            fb = misfit_at(b);
+        }
+    }
+    // The candidate itself when the refinement found nothing better (a misfit flat at its floor).
+    const double refined = fa < fb ? a : b;
+    return std::min(fa, fb) < best_misfit ? refined : kCandidateTurbidities[best];
+}
+
 // The colour of the clear sky's light on a horizontal plane: what lights the cloud bases from above
 // (the sun above a cloud is not occluded by it). The sun's part from the radiance at its centre over
 // the disc's solid angle (limb darkening changes the level, not the colour).
@@ -134,15 +184,7 @@ std::optional<CloudReference> CloudReference::prepare(const Probe& probe, const 
         return std::nullopt;
     }
     CloudReference ref;
-    double best_misfit = std::numeric_limits<double>::infinity();
-    ref.turbidity_ = kCandidateTurbidities[0];
-    for (double t : kCandidateTurbidities) {
-        const double misfit = turbidity_misfit(clear_sky(probe, t), geometry, sample);
-        if (misfit < best_misfit) {
-            best_misfit = misfit;
-            ref.turbidity_ = t;
-        }
-    }
+    ref.turbidity_ = fit_turbidity(probe, geometry, sample);
     const SkySnapshot model = clear_sky(probe, ref.turbidity_);
     const double log_white = illuminant_log_blue_to_red(model, geometry, sun, stride);
     ref.white_ratio_ = std::exp(log_white);
@@ -156,20 +198,22 @@ std::optional<CloudReference> CloudReference::prepare(const Probe& probe, const 
     const Rgb& w = probe.luminance_weights;
     // A node farther than a cell's diagonal outside the image circle takes part in no sky pixel's value.
     const double reach_px = probe.fisheye.radius_px + 1.5 * spacing;
-    for (std::size_t j = 0; j < nodes_y; ++j) {
-        for (std::size_t i = 0; i < ref.nodes_x_; ++i) {
-            const double x = static_cast<double>(i) * spacing + 0.5, y = static_cast<double>(j) * spacing + 0.5;
-            if (std::hypot(x - probe.fisheye.center_x_px, y - probe.fisheye.center_y_px) > reach_px) continue;
-            const auto d = node_direction(probe, x, y);
-            const Rgb clear_rgb = model.radiance_rgb_toward_cd_m2(d);
-            const double log_clear = log_blue_to_red(clear_rgb[0], clear_rgb[2]);
-            const std::size_t n = j * ref.nodes_x_ + i;
-            ref.threshold_ratio_[n] =
-                static_cast<float>(std::exp(log_clear + kWhiteningShare * (log_white - log_clear)));
-            ref.clear_luminance_cd_m2_[n] =
-                static_cast<float>(w[0] * clear_rgb[0] + w[1] * clear_rgb[1] + w[2] * clear_rgb[2]);
+    parallel_row_bands(static_cast<int>(nodes_y), kThreads, [&](int j0, int j1, int) {
+        for (auto j = static_cast<std::size_t>(j0); j < static_cast<std::size_t>(j1); ++j) {
+            for (std::size_t i = 0; i < ref.nodes_x_; ++i) {
+                const double x = static_cast<double>(i) * spacing + 0.5, y = static_cast<double>(j) * spacing + 0.5;
+                if (std::hypot(x - probe.fisheye.center_x_px, y - probe.fisheye.center_y_px) > reach_px) continue;
+                const auto d = node_direction(probe, x, y);
+                const Rgb clear_rgb = model.radiance_rgb_toward_cd_m2(d);
+                const double log_clear = log_blue_to_red(clear_rgb[0], clear_rgb[2]);
+                const std::size_t n = j * ref.nodes_x_ + i;
+                ref.threshold_ratio_[n] =
+                    static_cast<float>(std::exp(log_clear + kWhiteningShare * (log_white - log_clear)));
+                ref.clear_luminance_cd_m2_[n] =
+                    static_cast<float>(w[0] * clear_rgb[0] + w[1] * clear_rgb[1] + w[2] * clear_rgb[2]);
+            }
         }
-    }
+    });
     return ref;
 }
 

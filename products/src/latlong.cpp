@@ -27,6 +27,8 @@ constexpr double kPi = std::numbers::pi;
 constexpr double kDeg = kPi / 180.0;
 // Threads of the export: as many as the merge uses. The sums are added band by band in order.
 constexpr int kBands = 2;
+// Sub-rows this far apart (in probe pixels) never fall in one probe pixel (its diagonal is 1.4 px).
+constexpr double kBandMarginPx = 3.0;
 
 double longitude_of_column(int width_px, double u) { return -2.0 * kPi * (u / (width_px - 1) - 0.5); }
 double latitude_of_row(int height_px, double v) { return -kPi * (v / (height_px - 1) - 0.5); }
@@ -38,12 +40,13 @@ void check_size(int width_px, int height_px) {
     }
 }
 
-// Sub-samples per map pixel and axis: one and a half per probe pixel's radial size (its smallest: the
-// fisheye stretches it tangentially) where the map is coarser, so every probe pixel takes some.
+// Sub-samples per map pixel and axis: at least one per probe pixel's radial size (its largest side:
+// the fisheye shrinks it tangentially toward the horizon) where the map is coarser. The few probe
+// pixels no sub-sample falls in give their energy to the map pixel of their centre.
 int subsamples_per_axis(int height_px, const FisheyeGeometry& probe) {
     const double map_deg = 180.0 / (height_px - 1);
     const double probe_deg = 90.0 / probe.radius_px;
-    return std::clamp(static_cast<int>(std::ceil(1.5 * map_deg / probe_deg)), 1, 16);
+    return std::clamp(static_cast<int>(std::ceil(map_deg / probe_deg)), 1, 16);
 }
 
 // The band of latitude a sub-row (or row) centred at `lat` with height `dlat` covers, clipped at the poles:
@@ -106,19 +109,29 @@ SubGrid make_subgrid(int width_px, int height_px, const FisheyeGeometry& f) {
     return g;
 }
 
-// The probe pixel sub-sample (c, r) falls in, or kNotSky.
-std::uint32_t sky_index_at(const SubGrid& sg, const ProbeGeometry& g, int c, int r) {
+// The probe pixel a sub-sample falls in: its table index (kNotSky when none or when the probe has no
+// value there) and its index in the probe's arrays.
+struct SkyPixelAt {
+    std::uint32_t k = ProbeGeometry::kNotSky;
+    std::size_t pixel = 0;
+};
+
+SkyPixelAt sky_pixel_at(const SubGrid& sg, const ProbeGeometry& g, const Probe& probe, int c, int r) {
     const double radius = sg.row_radius[static_cast<std::size_t>(r)];
-    if (radius < 0.0) return ProbeGeometry::kNotSky;
+    if (radius < 0.0) return {};
     const FisheyeGeometry& f = g.fisheye();
     const double x = f.center_x_px + radius * sg.column_dx[static_cast<std::size_t>(c)];
     const double y = f.center_y_px + radius * sg.column_dy[static_cast<std::size_t>(c)];
     // Truncation is the floor for the coordinates not refused here.
-    if (!(x >= 0.0 && y >= 0.0)) return ProbeGeometry::kNotSky;
+    if (!(x >= 0.0 && y >= 0.0)) return {};
     const auto i = static_cast<long>(x), j = static_cast<long>(y);
-    if (i >= g.width_px() || j >= g.height_px()) return ProbeGeometry::kNotSky;
-    return g.index_of_pixel(static_cast<std::size_t>(j) * static_cast<std::size_t>(g.width_px()) +
-                            static_cast<std::size_t>(i));
+    if (i >= g.width_px() || j >= g.height_px()) return {};
+    const std::size_t pixel =
+        static_cast<std::size_t>(j) * static_cast<std::size_t>(g.width_px()) + static_cast<std::size_t>(i);
+    const std::uint32_t k = g.index_of_pixel(pixel);
+    if (k == ProbeGeometry::kNotSky || static_cast<Validity>(probe.validity[pixel]) == Validity::outside_image)
+        return {};
+    return {k, pixel};
 }
 
 // The leading sub-rows at or above the horizon.
@@ -207,24 +220,34 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
     const auto sun_map_dir = sun ? to_map_frame(sun->centre) : std::array<double, 3>{0, 0, 0};
     const double cos_cone = std::cos(kDirectConeHalfAngleDeg * kDeg);
 
-    // Pass 1: the solid angle every probe pixel is given, each band of sub-rows into its own table (a
-    // probe pixel on a band's edge takes sub-samples from both), added in band order.
+    // Pass 1: the solid angle every probe pixel is given. Two bands of sub-rows on two threads, apart
+    // by a margin of sub-rows wider than a probe pixel's diagonal, so no probe pixel takes sub-samples
+    // from both; the margin's rows after them.
     const int sky_rows = sky_sub_rows(sg);
-    std::array<std::vector<double>, kBands> band_sr;
-    parallel_row_bands(sky_rows, kBands, [&](int r0, int r1, int band) {
-        std::vector<double>& given = band_sr[static_cast<std::size_t>(band)];
-        given.assign(geometry.size(), 0.0);
+    std::vector<double> given_sr(geometry.size(), 0.0);
+    const auto give = [&](int r0, int r1) {
         for (int r = r0; r < r1; ++r) {
             for (int c = 0; c < sg.columns; ++c) {
-                const std::uint32_t k = sky_index_at(sg, geometry, c, r);
-                if (!pixel_counts(probe, geometry, k)) continue;
-                given[k] += sg.row_sin[static_cast<std::size_t>(r)] * sg.column_dlon[static_cast<std::size_t>(c)];
+                const std::uint32_t k = sky_pixel_at(sg, geometry, probe, c, r).k;
+                if (k == ProbeGeometry::kNotSky) continue;
+                given_sr[k] += sg.row_sin[static_cast<std::size_t>(r)] * sg.column_dlon[static_cast<std::size_t>(c)];
             }
         }
-    });
-    std::vector<double> given_sr = std::move(band_sr[0]);
-    for (std::size_t b = 1; b < kBands; ++b) {
-        for (std::size_t k = 0; k < given_sr.size(); ++k) given_sr[k] += band_sr[b][k];
+    };
+    const double sub_row_px = 2.0 * geometry.fisheye().radius_px / ((h - 1) * sg.s);
+    const int margin = static_cast<int>(std::ceil(kBandMarginPx / sub_row_px)) + 1;
+    const int split = sky_rows / 2;
+    if (split > margin && split + margin < sky_rows) {
+        run_in_bands(2, [&](int band) { band == 0 ? give(0, split) : give(split + margin, sky_rows); });
+        give(split, split + margin);
+    } else {
+        give(0, sky_rows);
+    }
+    // Each probe pixel's energy per steradian of sub-sample: its solid angle over what it was given
+    // (none for the pixels no sub-sample fell in).
+    std::vector<double> share_per_sr = std::move(given_sr);
+    for (std::size_t k = 0; k < share_per_sr.size(); ++k) {
+        share_per_sr[k] = share_per_sr[k] > 0.0 ? geometry.solid_angle_sr(k) / share_per_sr[k] : 0.0;
     }
     // Pass 2: each sub-sample's share of its probe pixel's energy, summed per map pixel; bands of whole
     // map rows, so no two threads add into one pixel. Rows wholly below the horizon are the ground.
@@ -232,11 +255,12 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
     map.width_px = w;
     map.height_px = h;
     map.rgb.assign(static_cast<std::size_t>(w) * static_cast<std::size_t>(h) * 3, 0.0f);
-    std::vector<double> energy(map.rgb.size(), 0.0);
     std::vector<int> first_sub_row(static_cast<std::size_t>(h) + 1, sg.rows);
     for (int r = sg.rows - 1; r >= 0; --r)
         first_sub_row[static_cast<std::size_t>(sg.row_v[static_cast<std::size_t>(r)])] = r;
     const int map_sky_rows = sg.row_v[static_cast<std::size_t>(sky_rows - 1)] + 1;
+    // The energy of the rows at or above the horizon (the others are the ground colour).
+    std::vector<double> energy(static_cast<std::size_t>(map_sky_rows) * static_cast<std::size_t>(w) * 3, 0.0);
     struct Removed {
         std::array<NeumaierSum, 3> rgb;
         NeumaierSum luminance;
@@ -258,15 +282,15 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
                 const int u = sg.column_u[static_cast<std::size_t>(c)];
                 const std::size_t o =
                     3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
-                const std::uint32_t k = sky_index_at(sg, geometry, c, r);
-                if (!pixel_counts(probe, geometry, k)) {
+                const SkyPixelAt at = sky_pixel_at(sg, geometry, probe, c, r);
+                if (at.k == ProbeGeometry::kNotSky) {
                     if (below_horizon) {
                         for (std::size_t ch = 0; ch < 3; ++ch) energy[o + ch] += options.ground_rgb_cd_m2[ch] * sub_sr;
                     }
                     continue;
                 }
-                const float* rgb = &probe.rgb_cd_m2[3 * geometry.pixel_index(k)];
-                const double share = geometry.solid_angle_sr(k) / given_sr[k] * sub_sr;
+                const float* rgb = &probe.rgb_cd_m2[3 * at.pixel];
+                const double share = share_per_sr[at.k] * sub_sr;
                 bool in_sun = false;
                 if (sun) {
                     const auto cc = static_cast<std::size_t>(c);
@@ -290,9 +314,38 @@ LatLongMap make_latlong(const Probe& probe, const ProbeGeometry& geometry, const
             }
         }
     });
+    // The probe pixels no sub-sample fell in: their energy into the map pixel of their centre (into
+    // the light when it lies in the removed cone), so the map keeps the probe's energy.
+    Removed& missed = removed_in_band[0];
+    for (std::size_t k = 0; k < geometry.size(); ++k) {
+        if (share_per_sr[k] > 0.0 || !pixel_counts(probe, geometry, static_cast<std::uint32_t>(k))) continue;
+        const float* d = geometry.direction(k);
+        const auto map_dir = to_map_frame({d[0], d[1], d[2]});
+        const float* rgb = &probe.rgb_cd_m2[3 * geometry.pixel_index(k)];
+        const double omega = geometry.solid_angle_sr(k);
+        const bool in_sun =
+            sun && map_dir[0] * sun_map_dir[0] + map_dir[1] * sun_map_dir[1] + map_dir[2] * sun_map_dir[2] >= cos_cone;
+        const auto [u, v] = latlong_pixel_of(w, h, map_dir);
+        const std::size_t o =
+            3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
+        double excess_l = 0.0;
+        for (std::size_t ch = 0; ch < 3; ++ch) {
+            const double e = static_cast<double>(rgb[ch]) * omega;
+            if (in_sun) {
+                missed.rgb[ch].add(e);
+                excess_l += lw[ch] * e;
+            } else {
+                energy[o + ch] += e;
+            }
+        }
+        if (in_sun) missed.luminance.add(excess_l);
+    }
     for (int v = 0; v < h; ++v) {
+        // A row's pixels have one solid angle, its two edge pixels another.
+        const double inner_sr = latlong_pixel_solid_angle_sr(w, h, 1, v),
+                     edge_sr = latlong_pixel_solid_angle_sr(w, h, 0, v);
         for (int u = 0; u < w; ++u) {
-            const double sr = latlong_pixel_solid_angle_sr(w, h, u, v);
+            const double sr = u == 0 || u == w - 1 ? edge_sr : inner_sr;
             const std::size_t o =
                 3 * (static_cast<std::size_t>(v) * static_cast<std::size_t>(w) + static_cast<std::size_t>(u));
             for (std::size_t ch = 0; ch < 3; ++ch) {
