@@ -13,6 +13,7 @@
 #include "clear_sky_sun.hpp"
 #include "cloud_reference.hpp"
 #include "sky_pass.hpp"
+#include "skyprobe/capture/probe_flag.hpp"
 #include "sun_measure.hpp"
 #include "skyprobe/hdr/integrals.hpp"
 
@@ -127,7 +128,7 @@ ProductsWithMask compute_products_with_mask(const Probe& probe, const ProbeGeome
     check_albedo(options.ground_albedo);
     const SunPosition ephemeris = probe_sun_ephemeris(probe);
     const auto& flags = probe.metadata.flags;
-    const bool site_known = std::find(flags.begin(), flags.end(), "site_unknown") == flags.end();
+    const bool site_known = !has_flag(flags, ProbeFlag::site_unknown);
     const bool sun_up = site_known && ephemeris.apparent_elevation_deg > -0.265;
     const auto ephemeris_dir = to_unit_vector({ephemeris.azimuth_deg, ephemeris.apparent_elevation_deg});
     ProductsWithMask out;
