@@ -311,27 +311,21 @@ void install_product_routes(httplib::Server& s, Service& svc) {
                   return;
               }
               const auto [begin, end] = svc.time_zone().local_day_utc(day);
+              json body = {{"date", date},
+                           {"time_zone", svc.time_zone().name()},
+                           {"from", format_iso8601_utc(begin)},
+                           {"to", format_iso8601_utc(end)},
+                           {"count", rows.size()}};
               if (format == "series") {
-                  send_json(res, 200,
-                            {{"date", date},
-                             {"time_zone", svc.time_zone().name()},
-                             {"from", format_iso8601_utc(begin)},
-                             {"to", format_iso8601_utc(end)},
-                             {"count", rows.size()},
-                             {"columns", day_series_columns(rows)}});
-                  return;
+                  body["columns"] = day_series_columns(rows);
+              } else {
+                  json list = json::array();
+                  for (const auto& r : rows) list.push_back(row_json(r));
+                  body["probes"] = std::move(list);
+                  body["summary"] = summarise_day(rows, summary_options(svc.config().products));
+                  body["csv"] = "/api/v1/days/" + date + "?format=csv";
               }
-              json list = json::array();
-              for (const auto& r : rows) list.push_back(row_json(r));
-              send_json(res, 200,
-                        {{"date", date},
-                         {"time_zone", svc.time_zone().name()},
-                         {"from", format_iso8601_utc(begin)},
-                         {"to", format_iso8601_utc(end)},
-                         {"count", rows.size()},
-                         {"probes", std::move(list)},
-                         {"summary", summarise_day(rows, summary_options(svc.config().products))},
-                         {"csv", "/api/v1/days/" + date + "?format=csv"}});
+              send_json(res, 200, body);
           }));
     s.Get(
         R"(/api/v1/probes/([^/]+)/products)",
