@@ -15,6 +15,19 @@ namespace skyprobe::products_detail {
 struct RunSums {
     double ghi = 0.0, north = 0.0, east = 0.0, south = 0.0, west = 0.0, classified_sr = 0.0, cloud_sr = 0.0;
     int saturated = 0, near_sun = 0;
+
+    RunSums& operator+=(const RunSums& o) {
+        ghi += o.ghi;
+        north += o.north;
+        east += o.east;
+        south += o.south;
+        west += o.west;
+        classified_sr += o.classified_sr;
+        cloud_sr += o.cloud_sr;
+        saturated += o.saturated;
+        near_sun += o.near_sun;
+        return *this;
+    }
 };
 
 struct RunInputs {

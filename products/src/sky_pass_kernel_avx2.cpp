@@ -140,16 +140,7 @@ __attribute__((target("avx2"))) RunSums kernel(const RunInputs& in) {
         if (tail.mask) tail.mask += n4;
         tail.x_begin += n4;
         tail.length -= n4;
-        const RunSums t = run_kernel(tail);
-        sums.ghi += t.ghi;
-        sums.north += t.north;
-        sums.east += t.east;
-        sums.south += t.south;
-        sums.west += t.west;
-        sums.classified_sr += t.classified_sr;
-        sums.cloud_sr += t.cloud_sr;
-        sums.saturated += t.saturated;
-        sums.near_sun += t.near_sun;
+        sums += run_kernel(tail);
     }
     return sums;
 }
