@@ -32,10 +32,7 @@ nlohmann::json probe_result_json(const PipelineResult& result) {
         {"height_px", result.probe.height_px},
     };
     if (result.summary.valid()) {
-        j["planning"] = {{"low_dn_per_exposure", result.summary.low_dn_per_exposure},
-                         {"high_dn_per_exposure", result.summary.high_dn_per_exposure},
-                         {"peak_dn_per_exposure", result.summary.peak_dn_per_exposure},
-                         {"peak_is_lower_bound", result.summary.peak_is_lower_bound}};
+        j["planning"] = planning_json(result.summary);
     }
     return j;
 }

@@ -17,8 +17,8 @@
 #include <OpenEXR/ImfStringAttribute.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -119,14 +119,7 @@ Imf::Header make_header(const Probe& p) {
     put_string(h, "skyprobe:softwareVersion", m.software_version);
     put_string(h, "skyprobe:frames", frames_json(m.frames).dump());
     if (m.planning) {
-        put_string(h, "skyprobe:planning",
-                   nlohmann::json{{"captured_at_ns", ns_string(m.planning->captured_at)},
-                                  {"low_dn_per_exposure", m.planning->low_dn_per_exposure},
-                                  {"high_dn_per_exposure", m.planning->high_dn_per_exposure},
-                                  {"peak_dn_per_exposure", m.planning->peak_dn_per_exposure},
-                                  {"peak_is_lower_bound", m.planning->peak_is_lower_bound},
-                                  {"white_level_dn", m.planning->white_level_dn}}
-                       .dump());
+        put_string(h, "skyprobe:planning", planning_json(*m.planning).dump());
     }
     if (!m.products_json.empty()) put_string(h, "skyprobe:products", m.products_json);
     h.insert("skyprobe:frameCount", Imf::IntAttribute(static_cast<int>(m.frames.size())));
@@ -206,16 +199,7 @@ ProbeMetadata metadata_from_header(const Imf::Header& h) {
     m.motion_dropped_samples = dropped.empty() ? 0 : std::stoull(dropped);
     m.software_version = get_string(h, "skyprobe:softwareVersion");
     if (const std::string planning = get_string(h, "skyprobe:planning"); !planning.empty()) {
-        const auto j = nlohmann::json::parse(planning);
-        SkyRadianceSummary p;
-        p.captured_at = from_ns_string(j.at("captured_at_ns").get<std::string>());
-        p.low_dn_per_exposure = j.at("low_dn_per_exposure").get<double>();
-        p.high_dn_per_exposure = j.at("high_dn_per_exposure").get<double>();
-        p.peak_dn_per_exposure = j.at("peak_dn_per_exposure").get<double>();
-        p.peak_is_lower_bound = j.at("peak_is_lower_bound").get<bool>();
-        // Absent in probes written before it was recorded: 0 means unknown to the planner.
-        p.white_level_dn = j.value("white_level_dn", 0);
-        m.planning = p;
+        m.planning = planning_from_json(nlohmann::json::parse(planning));
     }
     m.products_json = get_string(h, "skyprobe:products");
     const std::string frames = get_string(h, "skyprobe:frames");

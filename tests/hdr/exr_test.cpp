@@ -17,6 +17,7 @@
 #include <nlohmann/json.hpp>
 
 #include "skyprobe/hdr/probe.hpp"
+#include "skyprobe/hdr/probe_json.hpp"
 
 namespace skyprobe {
 namespace {
@@ -175,6 +176,8 @@ TEST_F(ExrTest, ThePlanningSummaryRoundTripsWithTheCamerasWhiteLevel) {
     plan.high_dn_per_exposure = 3.25e6;
     plan.peak_dn_per_exposure = 7.5e9;
     plan.peak_is_lower_bound = true;
+    plan.beyond_disc_dn_per_exposure = 3.25e7;
+    plan.brightest_site_dn_per_exposure = 4.5e9;
     plan.white_level_dn = 4095;
     p.metadata.planning = plan;
     const fs::path file = dir_ / "planned.exr";
@@ -186,7 +189,29 @@ TEST_F(ExrTest, ThePlanningSummaryRoundTripsWithTheCamerasWhiteLevel) {
     EXPECT_EQ(q->high_dn_per_exposure, plan.high_dn_per_exposure);
     EXPECT_EQ(q->peak_dn_per_exposure, plan.peak_dn_per_exposure);
     EXPECT_TRUE(q->peak_is_lower_bound);
+    EXPECT_EQ(q->beyond_disc_dn_per_exposure, plan.beyond_disc_dn_per_exposure);
+    EXPECT_EQ(q->brightest_site_dn_per_exposure, plan.brightest_site_dn_per_exposure);
     EXPECT_EQ(q->white_level_dn, 4095);
+}
+
+// A summary written before the fields beyond the disc and the brightest site were recorded reads
+// them as 0, unknown to the planner; a recorded field of the wrong type is an error.
+TEST(PlanningJson, FieldsAbsentFromAnOlderSummaryReadAsUnknown) {
+    nlohmann::json j = {{"captured_at_ns", "1782000000000000000"},
+                        {"low_dn_per_exposure", 2.0e4},
+                        {"high_dn_per_exposure", 2.0e6},
+                        {"peak_dn_per_exposure", 1.5e10},
+                        {"peak_is_lower_bound", false}};
+    const SkyRadianceSummary s = planning_from_json(j);
+    EXPECT_EQ(s.captured_at.time_since_epoch().count(), 1782000000000000000);
+    EXPECT_EQ(s.beyond_disc_dn_per_exposure, 0.0);
+    EXPECT_EQ(s.brightest_site_dn_per_exposure, 0.0);
+    EXPECT_EQ(s.white_level_dn, 0);
+    EXPECT_EQ(planning_from_json(planning_json(s)).peak_dn_per_exposure, 1.5e10);
+    j["high_dn_per_exposure"] = "bright";
+    EXPECT_THROW(planning_from_json(j), nlohmann::json::exception);
+    j.erase("high_dn_per_exposure");
+    EXPECT_THROW(planning_from_json(j), nlohmann::json::exception);
 }
 
 TEST_F(ExrTest, HalfWithinRangeRoundTripsWithinATenthOfAPercent) {
@@ -288,7 +313,8 @@ TEST_F(ExrTest, FrameTimesTakeTheApisNamesAndFilesWithTheEarlierNamesStillRead) 
     nlohmann::json frames;
     {
         Imf::InputFile in(file.c_str());
-        frames = nlohmann::json::parse(in.header().findTypedAttribute<Imf::StringAttribute>("skyprobe:frames")->value());
+        frames =
+            nlohmann::json::parse(in.header().findTypedAttribute<Imf::StringAttribute>("skyprobe:frames")->value());
     }
     ASSERT_FALSE(frames.empty());
     for (const char* key : {"exposure_start", "exposure_end", "exposure_start_ns", "exposure_end_ns"}) {

@@ -316,8 +316,9 @@ DevelopedDiscRange developed_disc_range(int width_px, int height_px, double aure
                 const int bx = static_cast<int>(scene.centre_x_px / 2), by = static_cast<int>(scene.centre_y_px / 2);
                 for (int j = by - 12; j <= by + 12; ++j) {
                     for (int i = bx - 12; i <= bx + 12; ++i) {
-                        const float* rgb = &p.rgb_cd_m2[3 * (static_cast<std::size_t>(j) * static_cast<std::size_t>(p.width_px) +
-                                                             static_cast<std::size_t>(i))];
+                        const float* rgb =
+                            &p.rgb_cd_m2[3 * (static_cast<std::size_t>(j) * static_cast<std::size_t>(p.width_px) +
+                                              static_cast<std::size_t>(i))];
                         for (std::size_t ch = 0; ch < 3; ++ch) flux[ch] += 4.0 * (rgb[ch] - scene.sky[ch]);
                     }
                 }
@@ -359,6 +360,49 @@ TEST(PlanningPeak, HalfSizeDevelopKeepsAnUnresolvedDiscsFluxWithinAFewPercent) {
         EXPECT_LT(r.hi[ch] / r.lo[ch], 1.08) << "colour " << ch << ": " << r.lo[ch] << ".." << r.hi[ch];
         EXPECT_GT(r.hi_plain[ch] / r.lo_plain[ch], 2.0) << "colour " << ch << ": the block's own sites alone";
     }
+}
+
+// The brightest site the next probe's disc cannot reach, as the summary predicts it from the probe
+// before: at least every such site of the next disc wherever it lands (a Bayer period of sub-pixel
+// offsets, a pixel and a half away along both axes: the sun's motion in a minute or two), and far
+// below the disc's peak (the plan's frames between them need cover nothing but the disc).
+void expect_beyond_disc_bounds_the_next_discs_surroundings(int width_px, int height_px) {
+    SCOPED_TRACE(std::to_string(width_px) + "x" + std::to_string(height_px));
+    const Calibration c = test::synthetic_calibration(width_px, height_px);
+    const auto at = corner_at_zenith(c, 30.0);
+    const SkyRadianceSummary s =
+        summarize_for_planning(render(c, high_sun_over_blue_sky(at[0] + 0.3, at[1] + 0.6)), c, UtcTime{});
+    ASSERT_GT(s.beyond_disc_dn_per_exposure, s.high_dn_per_exposure);
+    EXPECT_LT(s.beyond_disc_dn_per_exposure, s.peak_dn_per_exposure / 64.0);
+    double nearest_ratio = 0.0;  // the next discs' brightest unreachable site over the prediction
+    for (double oy = 0.0; oy < 3.5; oy += 0.5) {
+        for (double ox = 0.0; ox < 3.5; ox += 0.5) {
+            const DiscScene next = high_sun_over_blue_sky(at[0] + ox, at[1] + oy);
+            const MergedMosaic m = render(c, next);
+            const SolarDiscImage disc = solar_disc_image(c, next.centre_x_px, next.centre_y_px);
+            // A site the disc reaches: its centre within the larger semi-axis plus half a diagonal.
+            const double reach_px = std::max(disc.radial_semi_axis_px, disc.tangential_semi_axis_px) + std::sqrt(0.5);
+            double unreachable = 0.0;
+            for (int y = 0; y < m.height_px; ++y) {
+                for (int x = 0; x < m.width_px; ++x) {
+                    if (m.validity_at(x, y) == Validity::outside_image) continue;
+                    if (std::hypot(x + 0.5 - next.centre_x_px, y + 0.5 - next.centre_y_px) <= reach_px) continue;
+                    unreachable = std::max(unreachable, static_cast<double>(m.value_at(x, y)));
+                }
+            }
+            nearest_ratio = std::max(nearest_ratio, unreachable / s.beyond_disc_dn_per_exposure);
+        }
+    }
+    EXPECT_LE(nearest_ratio, 1.0);
+    EXPECT_GT(nearest_ratio, 0.25) << "the prediction lies more than two stops above every next disc's surroundings";
+}
+
+TEST(PlanningPeak, BeyondTheDiscBoundsTheNextDiscsSurroundingsUnresolved) {
+    expect_beyond_disc_bounds_the_next_discs_surroundings(600, 400);
+}
+
+TEST(PlanningPeak, BeyondTheDiscBoundsTheNextDiscsSurroundingsResolved) {
+    expect_beyond_disc_bounds_the_next_discs_surroundings(1200, 800);
 }
 
 // namespace skyprobe

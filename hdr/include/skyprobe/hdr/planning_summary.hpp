@@ -16,6 +16,10 @@ namespace skyprobe {
 // saturated every frame. brightest_site is the brightest sky site as recorded; peak is the larger of it
 // and estimate_disc_peak around it (the brightest site the next probe's disc can give wherever it
 // lands: stable against the disc's sub-pixel position and colour, where the recorded one jitters).
+// beyond_disc is, with a disc found, the brightest the next probe can record outside its disc's zone
+// (the sites within the disc's larger semi-axis plus a pixel of its centre): the brightest sky site
+// beyond the zone, and the aureole's brightest just outside it extrapolated a pixel nearer the disc
+// at the aureole's own slope (the next disc's centre estimate may sit that much nearer a site).
 SkyRadianceSummary summarize_for_planning(const MergedMosaic& mosaic, const Calibration& calibration,
                                           UtcTime captured_at);
 inline constexpr double kPlanningLowPercentile = 0.001;

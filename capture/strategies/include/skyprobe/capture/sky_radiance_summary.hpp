@@ -17,6 +17,10 @@ struct SkyRadianceSummary {
     // site jitters with its sub-pixel position and CFA colour), never below brightest_site.
     double peak_dn_per_exposure = 0.0;
     bool peak_is_lower_bound = false;  // a sky pixel saturated every frame
+    // The brightest site the next probe can record outside the solar disc's zone (the sites its disc
+    // can reach wherever it lands): the aureole just beyond the disc, or the brightest cloud or sky
+    // elsewhere. Between it and peak_dn_per_exposure lies only the disc. 0 when unknown (no disc found).
+    double beyond_disc_dn_per_exposure = 0.0;
     // The brightest sky site as this probe recorded it (the floor of peak_dn_per_exposure); 0 when
     // unknown.
     double brightest_site_dn_per_exposure = 0.0;
