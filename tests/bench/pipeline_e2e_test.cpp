@@ -8,9 +8,9 @@
 #include <string>
 #include <vector>
 
+#include "skyprobe/base/clock.hpp"
 #include "skyprobe/bench/metrics.hpp"
 #include "skyprobe/capture/calibration.hpp"
-#include "skyprobe/base/clock.hpp"
 #include "skyprobe/capture/ephemeris.hpp"
 #include "skyprobe/capture/simulator.hpp"
 #include "skyprobe/hdr/develop.hpp"
@@ -289,6 +289,18 @@ Probe truth_probe(const ProbeRun& run, const TruthImage& truth) {
 
 SkyDirection apparent_sun(const ProbeMetadata& m) { return {m.sun.azimuth_deg, m.sun.apparent_elevation_deg}; }
 
+// The probe's sun energy (disc + 5°) against `truth`'s, the scene at the capture's middle or at the
+// probe's sun reference time: within 1% and not a lower bound.
+void expect_sun_energy_within_one_percent(const ProbeRun& run, const TruthImage& truth) {
+    const auto& m = run.result.probe.metadata;
+    const auto got = sun_energy(run.result.probe, run.calibration, apparent_sun(m), 5.0);
+    const auto want = sun_energy(truth_probe(run, truth), run.calibration, apparent_sun(m), 5.0);
+    ASSERT_GT(want.luminance_lx, 0.0);
+    EXPECT_FALSE(got.lower_bound);
+    EXPECT_NEAR(got.luminance_lx / want.luminance_lx, 1.0, 0.01)
+        << "probe " << got.luminance_lx << " lx, truth " << want.luminance_lx << " lx";
+}
+
 TEST(EndToEnd, SunEnergyWithinOnePercentWhenTheShortestFrameHoldsIt) {
     // At full resolution (a crop around the sun) the disc spans ~11 px; the probe and the truth are
     // integrated by the same sun_energy() over the same disc + 5° cone (~100 px, inside the crop).
@@ -301,12 +313,7 @@ TEST(EndToEnd, SunEnergyWithinOnePercentWhenTheShortestFrameHoldsIt) {
     ASSERT_GT(m.sun.elevation_deg, 60.0);
     ASSERT_FALSE(has_flag(m, "sun_clipped")) << "the shortest frame should hold the high sun";
     EXPECT_FALSE(has_flag(m, "sun_moment_mixed")) << "a clear sky's sun region is one moment";
-    const auto got = sun_energy(run.result.probe, run.calibration, apparent_sun(m), 5.0);
-    const auto want = sun_energy(truth_probe(run, run.truth), run.calibration, apparent_sun(m), 5.0);
-    ASSERT_GT(want.luminance_lx, 0.0);
-    EXPECT_FALSE(got.lower_bound);
-    EXPECT_NEAR(got.luminance_lx / want.luminance_lx, 1.0, 0.01)
-        << "probe " << got.luminance_lx << " lx, truth " << want.luminance_lx << " lx";
+    expect_sun_energy_within_one_percent(run, run.truth);
 }
 
 TEST(EndToEnd, SunEnergyWithinOnePercentWithTheSunMovingOnAModernBody) {
@@ -320,11 +327,7 @@ TEST(EndToEnd, SunEnergyWithinOnePercentWithTheSunMovingOnAModernBody) {
     const auto& m = run.result.probe.metadata;
     ASSERT_FALSE(has_flag(m, "sun_clipped"));
     EXPECT_FALSE(has_flag(m, "sun_moment_mixed")) << "the 1% holds for an unflagged probe";
-    const auto got = sun_energy(run.result.probe, run.calibration, apparent_sun(m), 5.0);
-    const auto want = sun_energy(truth_probe(run, run.sun_truth), run.calibration, apparent_sun(m), 5.0);
-    ASSERT_GT(want.luminance_lx, 0.0);
-    EXPECT_NEAR(got.luminance_lx / want.luminance_lx, 1.0, 0.01)
-        << "probe " << got.luminance_lx << " lx, truth " << want.luminance_lx << " lx";
+    expect_sun_energy_within_one_percent(run, run.sun_truth);
 }
 
 TEST(EndToEnd, SunEnergyWithTheSunMovingOnThePaperRigMatchesTheSunReferenceTime) {
@@ -348,12 +351,7 @@ TEST(EndToEnd, SunEnergyWithTheSunMovingOnThePaperRigMatchesTheSunReferenceTime)
     EXPECT_GT(duration_to_seconds(m.sun_reference_time - frame_middle(m.frames.front())), 20.0);
     const SunPosition at_sun_time = sun_position(m.site, m.sun_reference_time);
     EXPECT_EQ(m.sun.azimuth_deg, at_sun_time.azimuth_deg);  // the header's sun is the disc in the image
-    const auto got = sun_energy(run.result.probe, run.calibration, apparent_sun(m), 5.0);
-    const auto want = sun_energy(truth_probe(run, run.sun_truth), run.calibration, apparent_sun(m), 5.0);
-    ASSERT_GT(want.luminance_lx, 0.0);
-    EXPECT_FALSE(got.lower_bound);
-    EXPECT_NEAR(got.luminance_lx / want.luminance_lx, 1.0, 0.01)  // within 1% when unsaturated
-        << "probe " << got.luminance_lx << " lx, truth " << want.luminance_lx << " lx";
+    expect_sun_energy_within_one_percent(run, run.sun_truth);
 }
 
 TEST(EndToEnd, NoiseFreeProbesSunErrorDecomposesIntoSamplingAndMerge) {
@@ -431,6 +429,39 @@ TEST(EndToEnd, PredictivePlansFromThePreviousProbeAndSkipsTheMeter) {
     setup.freeze_scene = false;
     const ProbeRun stale = capture({"2026-06-21T20:30:00Z"}, setup);
     EXPECT_TRUE(has_flag(stale.result.probe.metadata, "fell_back_to_paper"));
+}
+
+// At full resolution (a crop around the sun, the disc ~11 px across) the previous probe's summary says
+// how bright the sky gets beyond the disc's reach: predictive's sun block stops there and the disc has
+// a frame of its own, more than a valid window below the one before it. The sites between (the disc's
+// edge) are read from that frame, and the sun's energy is the truth's within 1%.
+TEST(EndToEnd, PredictivesOwnFrameForTheDiscHoldsTheSunWithinOnePercent) {
+    CaptureSetup setup;
+    setup.strategy = "paper";
+    setup.freeze_scene = true;
+    setup.sun_crop_px = 1024;  // the disc a hundredth of a percent of the sky: the percentiles are the sky's
+    const ProbeRun first = capture({"2026-06-21T19:50:00Z"}, setup);
+    ASSERT_GT(first.result.summary.beyond_disc_dn_per_exposure, 0.0);
+    setup.strategy = "predictive";
+    setup.previous = first.result.summary;
+    const ProbeRun second = capture({"2026-06-21T19:51:00Z"}, setup);
+    const auto& m = second.result.probe.metadata;
+    ASSERT_FALSE(has_flag(m, "fell_back_to_paper"));
+    ASSERT_FALSE(has_flag(m, "sun_clipped"));
+    std::string shot;
+    for (const auto& f : m.frames)
+        shot +=
+            " f/" + std::to_string(f.settings.f_number) + " " + std::to_string(f.settings.shutter_s) + " " + f.reason;
+    for (const auto& f : m.flags) shot += " " + f;
+    EXPECT_LT(m.frames.size(), first.result.probe.metadata.frames.size())
+        << shot << " beyond " << first.result.summary.beyond_disc_dn_per_exposure << " peak "
+        << first.result.summary.peak_dn_per_exposure << " high " << first.result.summary.high_dn_per_exposure;
+    std::vector<double> factors;
+    for (const auto& f : m.frames) factors.push_back(exposure_factor(f.settings));
+    std::sort(factors.begin(), factors.end());
+    ASSERT_GE(factors.size(), 2u);
+    EXPECT_GT(std::log2(factors[1] / factors[0]), std::log2(9000.0 / 500.0));
+    expect_sun_energy_within_one_percent(second, second.truth);
 }
 
 TEST(EndToEnd, MetadataDescribesTheCapture) {

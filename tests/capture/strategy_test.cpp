@@ -104,7 +104,10 @@ struct Expected {
 };
 
 void expect_sequence(const std::vector<Taken>& taken, const std::vector<Expected>& expected) {
-    ASSERT_EQ(taken.size(), expected.size());
+    std::string shot;
+    for (const auto& t : taken)
+        shot += " f/" + std::to_string(t.settings.f_number) + " " + std::to_string(t.settings.shutter_s) + " s";
+    ASSERT_EQ(taken.size(), expected.size()) << "shot:" << shot;
     for (std::size_t i = 0; i < expected.size(); ++i) {
         SCOPED_TRACE("frame " + std::to_string(i));
         EXPECT_DOUBLE_EQ(taken[i].settings.f_number, expected[i].f_number);
@@ -438,28 +441,71 @@ TEST(PredictiveStrategy, PlansTheFewestFramesFromTheSummary) {
 }
 
 // Sky from 2e4 to 2e6 (the bulk at their geometric mean, 2e5), sun 1.5e10. Planned: the sky block
-// from 3.78e-3 (2e6 under 9000/2^0.25) to the noise target's 0.056 (2e4 at 1125 DN) needs 2 gaps;
-// 3 stops each would overshoot max_exposure_s, so they narrow to 2.5 stops and the block ends at the
-// longest allowed, f/4 2 s (0.125): f/4 1/15 s, 0.4 s, 2 s. The sun block, 12.9 stops down to 5.0e-7,
-// takes 4 even gaps. The window of a frame at E is centred at sqrt(500·9000)/E = 2121/E: nearest
-// 2e5 is f/4 0.4 s (1.3 stops off).
+// from 3.78e-3 (2e6 under 9000/2^0.25) to the noise target's 0.056 (2e4 at 1125 DN) needs 2 gaps of
+// 3 stops, which reach 2.1 stops beyond the target: the block sits that much lower where it spares
+// a sun frame. From f/16 1/4 s (9.8e-4, 1.95 stops lower) its top is f/4 1 s (0.0625, 2e4 at 1250
+// DN), and the sun block, 10.9 stops down to 5.0e-7, takes 3 even gaps: f/16 1/4 s, f/4 1/8 s, 1 s;
+// f/16 1/50, 1/640, 1/8000 s. The window of a frame at E is centred at sqrt(500·9000)/E = 2121/E:
+// nearest 2e5 is f/4 1/8 s (0.44 stops off).
 const SkyRadianceSummary kWideSky = summary_of({2.0e4, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1));
 
 TEST(PredictiveStrategy, ShootsFirstTheFrameThatHoldsTheSkysBulkThenTowardTheShadowsThenTheSun) {
     const auto caps = standard_camera();
     auto s = predictive(kWideSky);
     const auto taken = run(*s, {2.0e4, 1.5e10}, caps);
-    expect_sequence(taken, {{4, 0.4, "plan"},
-                            {4, 2.0, "plan"},
-                            {4, 1.0 / 15, "plan"},
-                            {16, 1.0 / 10, "plan"},
-                            {16, 1.0 / 80, "plan"},
-                            {16, 1.0 / 800, "plan"},
+    expect_sequence(taken, {{4, 1.0 / 8, "plan"},
+                            {4, 1.0, "plan"},
+                            {16, 1.0 / 4, "plan"},
+                            {16, 1.0 / 50, "plan"},
+                            {16, 1.0 / 640, "plan"},
                             {16, 1.0 / 8000, "plan"}});
     // The first frame holds the bulk of the sky: 2e5 lands inside [500, 9000] DN.
     const Scene bulk{2.0e5, 2.0e5};
     EXPECT_FALSE(judge(bulk, taken[0].settings, {}).saturated);
     EXPECT_FALSE(judge(bulk, taken[0].settings, {}).underexposed);
+    EXPECT_TRUE(s->flags().empty());
+}
+
+// kWideSky where the previous probe saw nothing beyond its disc's zone above 2e7 (the aureole): the
+// sun block ends at the frame that holds 2e7 under saturation with the margin (3.78e-4, one gap below
+// the sky block) and the disc gets a frame of its own at its limit, 9.6 stops further: between the
+// two lie only the sites the disc reaches. A frame fewer than the sun block down to the disc.
+SkyRadianceSummary with_beyond_disc(SkyRadianceSummary s, double beyond_disc_dn_per_exposure) {
+    s.beyond_disc_dn_per_exposure = beyond_disc_dn_per_exposure;
+    return s;
+}
+const SkyRadianceSummary kWideSkyWithAureole = with_beyond_disc(kWideSky, 2.0e7);
+
+TEST(PredictiveStrategy, GivesTheDiscAFrameOfItsOwnBelowWhatLiesBeyondIt) {
+    const auto caps = standard_camera();
+    const Scene scene{2.0e4, 1.5e10};
+    auto s = predictive(kWideSkyWithAureole);
+    const auto taken = run(*s, scene, caps);
+    auto without = predictive(kWideSky);
+    EXPECT_EQ(taken.size() + 1, run(*without, scene, caps).size());
+    ASSERT_EQ(taken.size(), 5u);
+    for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
+    const Taken& aureole = taken[taken.size() - 2];
+    const Taken& disc = taken.back();
+    EXPECT_LE(2.0e7 * exposure_factor(aureole.settings), 9000.0 * std::exp2(-0.25 + 0.15));  // the camera's snapping
+    EXPECT_GE(2.0e7 * exposure_factor(aureole.settings), 500.0);
+    EXPECT_GT(-stops_between(aureole, disc), 4.17);  // wider than a valid window
+    EXPECT_FALSE(judge(scene, disc.settings, {}).saturated);
+    EXPECT_DOUBLE_EQ(disc.settings.shutter_s, 1.0 / 8000);
+    EXPECT_GE(scene.low * exposure_factor(longest_of(taken).settings), 9000.0 / 8.0);  // the noise target
+    EXPECT_TRUE(s->flags().empty());
+}
+
+// The same plan under a cloud that hides the disc: the sun block's last frame saturates nothing, so the
+// disc's frame is not taken.
+TEST(PredictiveStrategy, SkipsTheDiscsOwnFrameWhenTheDiscIsHidden) {
+    const auto caps = standard_camera();
+    const Scene hidden{2.0e4, 1.5e7};
+    auto s = predictive(kWideSkyWithAureole);
+    const auto taken = run(*s, hidden, caps);
+    ASSERT_EQ(taken.size(), 4u);
+    EXPECT_FALSE(judge(hidden, shortest_of(taken).settings, {}).saturated);
+    EXPECT_GT(exposure_factor(shortest_of(taken).settings), 1e-4);
     EXPECT_TRUE(s->flags().empty());
 }
 
@@ -640,24 +686,28 @@ TEST(StrategyLimits, ValidationNamesTheNoiseTargetField) {
 
 TEST(PredictiveStrategy, OverTheFrameBudgetTheNoiseTargetGivesWayFirst) {
     const auto caps = standard_camera();
-    // kWideSky takes 7 frames: a sky block of 3 (the noise target's f/4 2 s at the top) and a sun
-    // block of 4. In 6, the sky block keeps 2: its top lifts 2e4 above the underexposure rule
-    // (595 DN) but not to the noise target (1125 DN), and the sun keeps every frame it needs.
-    const Scene scene{2.0e4, 1.5e10};
+    // kWideSky's sky under a sun of 4e9 takes 6 frames: a sky block of 3 (the noise target's frame
+    // at the top) and a sun block of 3, 11 stops down to 1.9e-6. In 5, the sky block keeps 2: its top
+    // lifts 2e4 above the underexposure rule (595 DN) but not to the noise target (1125 DN), and the
+    // sun keeps every frame it needs.
+    const Scene scene{2.0e4, 4.0e9};
+    const SkyRadianceSummary wide_sky_dimmer_sun = summary_of({2.0e4, 2.0e6}, 4.0e9, kNow - std::chrono::minutes(1));
     StrategyLimits limits;
-    limits.max_frames = 6;
-    auto s = predictive(kWideSky, limits);
+    limits.max_frames = 5;
+    auto s = predictive(wide_sky_dimmer_sun, limits);
     const auto taken = run(*s, scene, caps);
-    ASSERT_EQ(taken.size(), 6u);
+    ASSERT_EQ(taken.size(), 5u);
     for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
     const double dim_dn = scene.low * exposure_factor(longest_of(taken).settings);
     EXPECT_GE(dim_dn, 500.0 * std::exp2(StrategyLimits{}.predictive_margin_stops));
     EXPECT_LT(dim_dn, 9000.0 / 8.0);
     EXPECT_FALSE(judge(scene, shortest_of(taken).settings, {}).saturated);
     EXPECT_TRUE(s->flags().empty());
-    // With its 7, the noise target is met.
-    auto full = predictive(kWideSky);
-    EXPECT_GE(scene.low * exposure_factor(longest_of(run(*full, scene, caps)).settings), 9000.0 / 8.0);
+    // With its 6, the noise target is met.
+    auto full = predictive(wide_sky_dimmer_sun);
+    const auto all = run(*full, scene, caps);
+    EXPECT_EQ(all.size(), 6u);
+    EXPECT_GE(scene.low * exposure_factor(longest_of(all).settings), 9000.0 / 8.0);
 }
 
 TEST(PredictiveStrategy, ExtendsShorterWhenTheSunComesOut) {
@@ -693,12 +743,15 @@ TEST(PredictiveStrategy, ExtendsLongerWhenTheSkyDarkens) {
 
 TEST(PredictiveStrategy, ShadowsUnderexposedWhenEvenTheLongestAllowedFrameIsDarkThenTheSunSide) {
     const auto caps = standard_camera();
-    // kWideSky's plan, but the low sky has dimmed to 1e3: f/4 2 s (the longest allowed) leaves it
-    // at 125 DN, and no longer frame is possible, so the probe says so; the sun's side follows.
+    // kWideSky's plan, but the low sky has dimmed to 1e3: its f/4 1 s leaves it at 62 DN, and the
+    // extension stops at f/4 2 s (the longest allowed, 125 DN), so the probe says so; the sun's side
+    // follows.
     auto s = predictive(kWideSky);
     const auto taken = run(*s, {1.0e3, 1.5e10}, caps);
     ASSERT_EQ(taken.size(), 7u);
-    EXPECT_DOUBLE_EQ(taken[1].settings.shutter_s, 2.0);
+    EXPECT_DOUBLE_EQ(taken[1].settings.shutter_s, 1.0);
+    EXPECT_DOUBLE_EQ(taken[2].settings.shutter_s, 2.0);
+    EXPECT_EQ(taken[2].reason, "underexposed");
     EXPECT_DOUBLE_EQ(taken.back().settings.shutter_s, 1.0 / 8000);
     EXPECT_TRUE(has_flag(*s, "plan_extended"));
     EXPECT_TRUE(has_flag(*s, "shadows_underexposed"));
@@ -786,8 +839,34 @@ std::vector<ExposureSettings> settings_of(const std::vector<Taken>& taken) {
     return all;
 }
 
-TEST(PredictiveStrategy, ReplansWhenTheFirstFrameRevealsAnotherWhiteLevel) {
+// A summary that does not say which camera, shot by a 12-bit one (the strategy replans after its
+// first frame), beside the same summary told the camera's white level from the start.
+struct TwelveBitRun {
+    std::unique_ptr<ExposureStrategy> strategy;
+    std::vector<Taken> taken;
+    std::vector<Taken> planned_for_twelve_bits;
+};
+
+TwelveBitRun on_a_twelve_bit_camera(const SkyRadianceSummary& unknown) {
     const auto caps = standard_camera();
+    const ExposureThresholds scaled = ExposureThresholds{}.scaled_to(4095);
+    TwelveBitRun r;
+    r.strategy = predictive(unknown);
+    r.taken = run(*r.strategy, kTwelveBitScene, caps, scaled, 4095);
+    auto known = unknown;
+    known.white_level_dn = 4095;
+    auto reference = predictive(known);
+    r.planned_for_twelve_bits = run(*reference, kTwelveBitScene, caps, scaled, 4095);
+    return r;
+}
+
+std::vector<ExposureSettings> after_the_first(const std::vector<Taken>& taken) {
+    auto settings = settings_of(taken);
+    settings.erase(settings.begin());
+    return settings;
+}
+
+TEST(PredictiveStrategy, ReplansWhenTheFirstFrameRevealsAnotherWhiteLevel) {
     // The summary does not say which camera: the plan assumes the reference 16380, whose bulk frame
     // is f/4 1/4 s. The 12-bit camera's first frame saturates the bright sky (its thresholds are a
     // quarter). The frames after it are the plan for 4095 from the start, every one shorter than the
@@ -795,26 +874,37 @@ TEST(PredictiveStrategy, ReplansWhenTheFirstFrameRevealsAnotherWhiteLevel) {
     // reaches beyond them toward the shadows and needs nothing longer. All planned, none an extension.
     const auto unknown = summary_of({1.0e5, 5.0e5}, 3.75e9, kNow - std::chrono::minutes(1));
     ASSERT_EQ(unknown.white_level_dn, 0);
-    auto s = predictive(unknown);
+    const TwelveBitRun r = on_a_twelve_bit_camera(unknown);
+    const auto& [s, taken, planned_for_twelve_bits] = r;
     const ExposureThresholds scaled = ExposureThresholds{}.scaled_to(4095);
-    const auto taken = run(*s, kTwelveBitScene, caps, scaled, 4095);
-    auto known = unknown;
-    known.white_level_dn = 4095;
-    auto reference = predictive(known);
-    const auto planned_for_twelve_bits = run(*reference, kTwelveBitScene, caps, scaled, 4095);
     expect_sequence(planned_for_twelve_bits, {{4, 1.0 / 15, "plan"},
                                               {16, 1.0 / 10, "plan"},
                                               {16, 1.0 / 80, "plan"},
                                               {16, 1.0 / 800, "plan"},
                                               {16, 1.0 / 8000, "plan"}});
     EXPECT_DOUBLE_EQ(taken.front().settings.shutter_s, 1.0 / 4);
-    auto after_the_first = settings_of(taken);
-    after_the_first.erase(after_the_first.begin());
-    EXPECT_EQ(after_the_first, settings_of(planned_for_twelve_bits));
+    EXPECT_EQ(after_the_first(taken), settings_of(planned_for_twelve_bits));
     for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
     EXPECT_TRUE(judge(kTwelveBitScene, taken.front().settings, scaled).saturated);
     EXPECT_FALSE(judge(kTwelveBitScene, taken.front().settings, scaled).underexposed);
     EXPECT_FALSE(judge(kTwelveBitScene, taken.back().settings, scaled).saturated);
+    EXPECT_FALSE(has_flag(*s, "sun_clipped"));
+    EXPECT_FALSE(has_flag(*s, "plan_extended"));
+}
+
+// As above with the aureole known (nothing beyond the disc's zone above 2.5e7): the plan for 4095 ends
+// its sun block at the aureole and gives the disc a frame of its own, and the replan after the first
+// frame shoots exactly that plan's frames, the disc's included.
+TEST(PredictiveStrategy, AReplanKeepsTheDiscsOwnFrame) {
+    const TwelveBitRun r = on_a_twelve_bit_camera(
+        with_beyond_disc(summary_of({1.0e5, 5.0e5}, 3.75e9, kNow - std::chrono::minutes(1)), 2.5e7));
+    const auto& [s, taken, planned_for_twelve_bits] = r;
+    ASSERT_GE(planned_for_twelve_bits.size(), 2u);
+    const Taken& disc = planned_for_twelve_bits.back();
+    EXPECT_GT(-stops_between(planned_for_twelve_bits[planned_for_twelve_bits.size() - 2], disc), 4.17);
+    EXPECT_EQ(after_the_first(taken), settings_of(planned_for_twelve_bits));
+    for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
+    EXPECT_FALSE(judge(kTwelveBitScene, taken.back().settings, ExposureThresholds{}.scaled_to(4095)).saturated);
     EXPECT_FALSE(has_flag(*s, "sun_clipped"));
     EXPECT_FALSE(has_flag(*s, "plan_extended"));
 }

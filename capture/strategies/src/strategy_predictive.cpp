@@ -16,12 +16,22 @@
 //    window less the margin at both edges (3.67 stops with the defaults), evenly spread, the last
 //    frame exactly at the sun's limit (the disc's energy is read in that frame alone, and its shot
 //    noise is lowest nearest saturation).
+//    Where the summary says what the sky holds beyond the disc's zone (the sites the next disc can
+//    reach: SkyRadianceSummary::beyond_disc_dn_per_exposure, the aureole just outside it or the
+//    brightest cloud), the sun block stops at the frame that keeps that under the margin and the
+//    disc gets a frame of its own at the sun's limit, whenever that takes fewer frames: between the
+//    two lie only the sites the disc covers, and the merge reads those from the shortest frame (its
+//    sun region) whatever their level, so no valid window need cover them.
+//  * where the sky block's 3-stop gaps reach beyond the noise target, the block may sit up to that
+//    much lower when that spares a sun frame.
 // Over max_frames the noise target gives way first, down to the underexposure rule.
 //
 // Why two blocks: 3-stop gaps from the sun up (as `paper` steps from its metering frame) need one
 // frame more whenever the sun sits 12-15 stops above the sky's bright end, and between the two only
 // the disc and its aureole need a sample. The sun's prediction bounds every sub-pixel position of the
-// disc, so the sun block is seldom extended by the frame-by-frame verification.
+// disc, so the sun block is seldom extended by the frame-by-frame verification. Why the disc's own
+// frame: on a clear day the aureole beyond the disc's reach ends 6-10 stops below the disc's peak,
+// and covering that empty span with overlapping windows costs one or two frames that sample nothing.
 //
 // Order: the first frame is the planned one whose usable window is centred nearest the sky's bulk
 // (the geometric mean of the summary's low and high percentiles), then the longer frames toward
@@ -89,39 +99,63 @@ int gaps_needed(double hi, double lo, double max_gap_stops) {
 // in gaps of at most 3 stops; the sun block goes on from the sky block's shortest frame down to the
 // sun (sun_end) in even gaps of at most sun_block_max_gap_stops, its last frame exactly at sun_end
 // (the disc's energy is read in that frame alone, and its shot noise is lowest nearest saturation).
+// Where the summary says what lies beyond the disc's zone (the aureole and the brightest clouds),
+// the sun block may stop there (aureole_end) and the disc get a frame of its own at sun_end: between
+// the two lie only the sites the disc itself reaches, which the merge reads from the shortest frame
+// whatever their level (its sun region), so no window need cover them.
 struct Blocks {
     double sky_shortest = 0.0;
     int sky_gaps = 0;
     double sky_gap_stops = 3.0;
     int sun_gaps = 0;
-    int frames() const { return sky_gaps + 1 + sun_gaps; }
-    // Ascending exposure factors: the sun block's gaps spread evenly down to sun_end.
+    double aureole_end = 0.0;  // with disc_frame: where the sun block's gaps end
+    bool disc_frame = false;   // the sun's frame stands apart, below the sun block
+    int sun_frames() const { return sun_gaps + (disc_frame ? 1 : 0); }
+    int frames() const { return sky_gaps + 1 + sun_frames(); }
+    // Ascending exposure factors: the sun block's gaps spread evenly down to sun_end (to aureole_end,
+    // then the disc's frame at sun_end).
     std::vector<double> factors(double sun_end, double min_f) const {
         std::vector<double> f;
-        const double sun_step_stops = sun_gaps > 0 ? std::log2(sky_shortest / sun_end) / sun_gaps : 0.0;
+        const double block_end = disc_frame ? aureole_end : sun_end;
+        const double sun_step_stops = sun_gaps > 0 ? std::log2(sky_shortest / block_end) / sun_gaps : 0.0;
+        if (disc_frame) f.push_back(std::max(min_f, sun_end));
         for (int j = sun_gaps; j >= 1; --j) f.push_back(std::max(min_f, sky_shortest * std::exp2(-sun_step_stops * j)));
         for (int k = 0; k <= sky_gaps; ++k) f.push_back(sky_shortest * std::exp2(sky_gap_stops * k));
         return f;
     }
 };
 
-Blocks place_blocks(double sky_end, double sun_end, double noise_end, double max_f, double sun_gap_stops) {
+// The two blocks with the sun block's gaps reaching `block_end` (sun_end, or aureole_end before a
+// frame of the disc's own).
+Blocks place_blocks_to(double sky_end, double block_end, double noise_end, double max_f, double sun_gap_stops) {
     Blocks b;
     b.sky_gaps = gaps_needed(noise_end, sky_end, 3.0);
-    // Where max_f caps the sky block, its frames may sit lower than sky_end (up to `room_below`
-    // stops) and still reach the cap: lower saves a sun frame at times, higher gives the sky more
-    // light. The block goes only as low as the fewest sun frames need.
-    const double room_below = std::max(0.0, 3.0 * b.sky_gaps - std::log2(max_f / sky_end));
-    const double sun_span_stops = std::log2(sky_end / sun_end);
-    b.sun_gaps = gaps_needed(sky_end * std::exp2(-room_below), sun_end, sun_gap_stops);
+    // The sky block's frames may sit lower than sky_end (up to `room_below` stops) and still reach
+    // the dim sky's target (or the cap, max_f, short of it): lower saves a sun frame at times, higher
+    // gives the sky more light. The block goes only as low as the fewest sun frames need.
+    const double room_below = std::max(0.0, 3.0 * b.sky_gaps - std::log2(std::min(noise_end, max_f) / sky_end));
+    const double sun_span_stops = std::log2(sky_end / block_end);
+    b.sun_gaps = gaps_needed(sky_end * std::exp2(-room_below), block_end, sun_gap_stops);
     const double shift = std::clamp(sun_span_stops - sun_gap_stops * b.sun_gaps, 0.0, room_below);
     b.sky_shortest = sky_end * std::exp2(-shift);
     if (b.sky_gaps > 0) b.sky_gap_stops = std::min(3.0, std::log2(max_f / b.sky_shortest) / b.sky_gaps);
+    return b;
+}
+
+Blocks place_blocks(double sky_end, double sun_end, double aureole_end, double noise_end, double max_f,
+                    double sun_gap_stops) {
+    Blocks b = place_blocks_to(sky_end, sun_end, noise_end, max_f, sun_gap_stops);
     if (b.sun_gaps == 1 && std::log2(b.sky_shortest / sun_end) < kMinUsefulExtensionStops) {
         // The sun needs a hair more than the sky block's shortest frame leaves it: move the block down
         // (the sky loses under 0.3 stops of light) rather than add a near-duplicate frame.
         b.sky_shortest = sun_end;
         b.sun_gaps = 0;
+    }
+    if (aureole_end > sun_end) {
+        Blocks split = place_blocks_to(sky_end, std::min(aureole_end, sky_end), noise_end, max_f, sun_gap_stops);
+        split.aureole_end = std::min(aureole_end, split.sky_shortest);
+        split.disc_frame = true;
+        if (split.frames() < b.frames()) return split;
     }
     return b;
 }
@@ -132,7 +166,10 @@ const double kFactorTolerance = std::exp2(1e-6);
 // A plan with what a replan needs to know of it.
 struct ExposurePlan {
     Blocks blocks;
-    double sun_end = 0.0;    // the shortest frame: the sun's peak under saturation with the margin
+    double sun_end = 0.0;  // the shortest frame: the sun's peak under saturation with the margin
+    // The longest factor that keeps everything beyond the disc's zone under saturation with the
+    // margin; sun_end when the summary does not say.
+    double aureole_end = 0.0;
     double sky_end = 0.0;    // the longest factor that keeps the sky's high percentile under saturation
     double noise_end = 0.0;  // where the dim sky is planned: the noise target, or less over the budget
     double sun_gap_stops = 0.0;
@@ -140,9 +177,10 @@ struct ExposurePlan {
     double max_f = 0.0;
     std::vector<double> factors() const { return blocks.factors(sun_end, min_f); }
     // The widest gap the plan allows above a frame at `lower`: 3 stops in the sky block, the sun
-    // block's gap below it.
+    // block's gap below it, any above a disc's frame of its own (only the disc lies there).
     double allowed_gap_stops(double lower) const {
-        return lower * kFactorTolerance >= blocks.sky_shortest ? 3.0 : sun_gap_stops;
+        if (lower * kFactorTolerance >= blocks.sky_shortest) return 3.0;
+        return blocks.disc_frame && lower <= sun_end * kFactorTolerance ? INFINITY : sun_gap_stops;
     }
 };
 
@@ -163,6 +201,10 @@ ExposurePlan plan_blocks(const SkyRadianceSummary& summary, const ExposureLadder
         summary.peak_is_lower_bound ? plan.min_f : std::clamp(sat_dn / margin / brightest, plan.min_f, plan.max_f);
     plan.sky_end =
         std::clamp(sat_dn / margin / std::max(summary.high_dn_per_exposure, 1e-300), plan.sun_end, plan.max_f);
+    plan.aureole_end =
+        summary.beyond_disc_dn_per_exposure > 0.0 && !summary.peak_is_lower_bound
+            ? std::clamp(sat_dn / margin / summary.beyond_disc_dn_per_exposure, plan.sun_end, plan.sky_end)
+            : plan.sun_end;
     plan.sun_gap_stops = sun_block_max_gap_stops(limits, thresholds);
     plan.noise_end = longest_needed_factor(summary, ladder, limits, white_level_dn);
     if (plan.noise_end <= plan.sun_end) {
@@ -171,14 +213,16 @@ ExposurePlan plan_blocks(const SkyRadianceSummary& summary, const ExposureLadder
         plan.blocks.sky_shortest = plan.sun_end;
         return plan;
     }
-    plan.blocks = place_blocks(plan.sky_end, plan.sun_end, plan.noise_end, plan.max_f, plan.sun_gap_stops);
+    plan.blocks =
+        place_blocks(plan.sky_end, plan.sun_end, plan.aureole_end, plan.noise_end, plan.max_f, plan.sun_gap_stops);
     if (plan.blocks.frames() > limits.max_frames) {
         // Over the frame budget the noise target gives way first, down to the underexposure rule.
         const double cover = factor_lifting_low_to(summary, ladder, underexposure_end_dn(limits, thresholds));
-        const int room = std::max(0, limits.max_frames - 1 - plan.blocks.sun_gaps);
+        const int room = std::max(0, limits.max_frames - 1 - plan.blocks.sun_frames());
         plan.noise_end =
             std::max(std::min(plan.noise_end, plan.sky_end * std::exp2(3.0 * room)), std::min(cover, plan.noise_end));
-        plan.blocks = place_blocks(plan.sky_end, plan.sun_end, plan.noise_end, plan.max_f, plan.sun_gap_stops);
+        plan.blocks =
+            place_blocks(plan.sky_end, plan.sun_end, plan.aureole_end, plan.noise_end, plan.max_f, plan.sun_gap_stops);
     }
     return plan;
 }
@@ -247,7 +291,8 @@ Side planned_beyond(const ExposurePlan& plan, double taken, bool toward_sun, con
 Side relaid_toward_sun(const ExposurePlan& plan, double shortest_taken, const ExposureLadder& ladder) {
     const bool holds_bright_end = repeats(plan.blocks.sky_shortest, shortest_taken, ladder);
     const double bright_end = holds_bright_end ? shortest_taken : std::min(plan.sky_end, shortest_taken);
-    const Blocks b = place_blocks(bright_end, plan.sun_end, shortest_taken, shortest_taken, plan.sun_gap_stops);
+    const Blocks b =
+        place_blocks(bright_end, plan.sun_end, plan.aureole_end, shortest_taken, shortest_taken, plan.sun_gap_stops);
     const std::vector<double> f = b.factors(plan.sun_end, plan.min_f);
     Side side;
     for (auto it = f.rbegin(); it != f.rend(); ++it) {
@@ -256,7 +301,9 @@ Side relaid_toward_sun(const ExposurePlan& plan, double shortest_taken, const Ex
     }
     // By construction the first gap is the block's, except where place_blocks moved the block down
     // to the sun's limit to spare a repeat (under 0.3 stops): then it is checked.
-    side.fits = first_gap_fits(shortest_taken, side.frames, b.sky_gaps > 0 ? 3.0 : plan.sun_gap_stops);
+    const bool only_the_disc = b.disc_frame && b.sun_gaps == 0;
+    side.fits = first_gap_fits(shortest_taken, side.frames,
+                               b.sky_gaps > 0 ? 3.0 : (only_the_disc ? INFINITY : plan.sun_gap_stops));
     return side;
 }
 
@@ -384,7 +431,8 @@ std::optional<PlannedFrame> PredictiveStrategy::next() {
     const bool shadow_side_open = extending_long_ || !longer_.empty();
     if ((!first_taken_ || sun_side_open || shadow_side_open) && record_.frames() >= limits_.max_frames) {
         add_flag(flags_, ProbeFlag::frame_limit_reached);
-        if (record_.frames() > 0 && sun_side_open && record_.shortest_saturated()) add_flag(flags_, ProbeFlag::sun_clipped);
+        if (record_.frames() > 0 && sun_side_open && record_.shortest_saturated())
+            add_flag(flags_, ProbeFlag::sun_clipped);
         if (record_.frames() > 0 && shadow_side_open && record_.longest_underexposed()) {
             add_flag(flags_, ProbeFlag::shadows_underexposed);
         }
