@@ -91,9 +91,14 @@ constexpr double kMaxAureoleRisePerPx = 4.0;
 // `high_hist` (the sky's vignetted values, modified: the zone's sites are taken out) beyond the zone
 // around `disc`, and the aureole's brightest just outside the zone, where the next probe's disc may
 // put a site: the first ring's brightest extrapolated to the zone's edge at the slope between the
-// first and the second ring (each a pixel wide).
-double brightest_beyond_disc(const MergedMosaic& m, const SkySites& sites, const SolarDiscImage& disc,
-                             std::vector<std::uint64_t>& high_hist) {
+// first and the second ring (each a pixel wide). With it, how many sky sites the zone holds.
+struct BeyondDisc {
+    double brightest = 0.0;
+    std::uint64_t zone_sites = 0;
+};
+
+BeyondDisc brightest_beyond_disc(const MergedMosaic& m, const SkySites& sites, const SolarDiscImage& disc,
+                                 std::vector<std::uint64_t>& high_hist) {
     const double zone_px = std::max(disc.radial_semi_axis_px, disc.tangential_semi_axis_px) + kDiscZoneGuardPx;
     const int reach = static_cast<int>(std::ceil(zone_px + 2.0));
     const int x0 = std::max(0, static_cast<int>(std::floor(disc.centre_x_px)) - reach);
@@ -101,6 +106,7 @@ double brightest_beyond_disc(const MergedMosaic& m, const SkySites& sites, const
     const int y0 = std::max(0, static_cast<int>(std::floor(disc.centre_y_px)) - reach);
     const int y1 = std::min(m.height_px - 1, static_cast<int>(std::floor(disc.centre_y_px)) + reach);
     double ring1 = 0.0, ring1_distance_px = zone_px, ring2 = 0.0;
+    std::uint64_t zone_sites = 0;
     for (int y = y0; y <= y1; ++y) {
         for (int x = x0; x <= x1; ++x) {
             if (!sites.is_sky(x, y)) continue;
@@ -108,6 +114,7 @@ double brightest_beyond_disc(const MergedMosaic& m, const SkySites& sites, const
             const double d_px = std::hypot(x + 0.5 - disc.centre_x_px, y + 0.5 - disc.centre_y_px);
             if (d_px < zone_px) {
                 --high_hist[bin_of(high)];
+                ++zone_sites;
             } else if (d_px < zone_px + 1.0) {
                 if (high > ring1) {
                     ring1 = high;
@@ -127,7 +134,8 @@ double brightest_beyond_disc(const MergedMosaic& m, const SkySites& sites, const
     }
     const double rise_per_px =
         ring2 > 0.0 ? std::clamp(ring1 / ring2, 1.0, kMaxAureoleRisePerPx) : kMaxAureoleRisePerPx;
-    return std::max(beyond, ring1 * std::pow(rise_per_px, ring1_distance_px - zone_px + kCentreUncertaintyPx));
+    return {std::max(beyond, ring1 * std::pow(rise_per_px, ring1_distance_px - zone_px + kCentreUncertaintyPx)),
+            zone_sites};
 }
 
 }  // namespace
@@ -196,8 +204,9 @@ SkyRadianceSummary summarize_for_planning(const MergedMosaic& m, const Calibrati
     if (disc) {
         // Only ever raised: the brightest site as recorded is a floor the next probe's can reach.
         s.peak_dn_per_exposure = std::max(s.peak_dn_per_exposure, disc->centred_peak * brightest_vignetting);
-        s.beyond_disc_dn_per_exposure =
-            std::min(s.peak_dn_per_exposure, brightest_beyond_disc(m, sites, disc->disc, high_hist));
+        const BeyondDisc beyond = brightest_beyond_disc(m, sites, disc->disc, high_hist);
+        s.beyond_disc_dn_per_exposure = std::min(s.peak_dn_per_exposure, beyond.brightest);
+        s.disc_zone_sites = beyond.zone_sites;
         spdlog::debug(
             "event=planning_peak recorded={:.4g} centred={:.4g} beyond_disc={:.4g} flux_rgb={:.4g},{:.4g},{:.4g} "
             "share={:.4f} centre_px={:.3f},{:.3f} residual={:.4f}",

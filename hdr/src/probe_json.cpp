@@ -22,6 +22,7 @@ nlohmann::json planning_json(const SkyRadianceSummary& s) {
             {"peak_dn_per_exposure", s.peak_dn_per_exposure},
             {"peak_is_lower_bound", s.peak_is_lower_bound},
             {"beyond_disc_dn_per_exposure", s.beyond_disc_dn_per_exposure},
+            {"disc_zone_sites", s.disc_zone_sites},
             {"brightest_site_dn_per_exposure", s.brightest_site_dn_per_exposure},
             {"white_level_dn", s.white_level_dn}};
 }
@@ -34,6 +35,7 @@ SkyRadianceSummary planning_from_json(const nlohmann::json& j) {
     s.peak_dn_per_exposure = j.at("peak_dn_per_exposure").get<double>();
     s.peak_is_lower_bound = j.at("peak_is_lower_bound").get<bool>();
     s.beyond_disc_dn_per_exposure = j.value("beyond_disc_dn_per_exposure", 0.0);
+    s.disc_zone_sites = j.value("disc_zone_sites", std::uint64_t{0});
     s.brightest_site_dn_per_exposure = j.value("brightest_site_dn_per_exposure", 0.0);
     s.white_level_dn = j.value("white_level_dn", 0);
     return s;

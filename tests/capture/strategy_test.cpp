@@ -470,8 +470,12 @@ TEST(PredictiveStrategy, ShootsFirstTheFrameThatHoldsTheSkysBulkThenTowardTheSha
 // sun block ends at the frame that holds 2e7 under saturation with the margin (3.78e-4, one gap below
 // the sky block) and the disc gets a frame of its own at its limit, 9.6 stops further: between the
 // two lie only the sites the disc reaches. A frame fewer than the sun block down to the disc.
-SkyRadianceSummary with_beyond_disc(SkyRadianceSummary s, double beyond_disc_dn_per_exposure) {
+// A summary that knows what lies beyond its disc's zone, and how many sites the zone holds (judge()
+// reports 100 sites saturated in a saturated frame: by default, only the disc).
+SkyRadianceSummary with_beyond_disc(SkyRadianceSummary s, double beyond_disc_dn_per_exposure,
+                                    std::uint64_t disc_zone_sites = 100) {
     s.beyond_disc_dn_per_exposure = beyond_disc_dn_per_exposure;
+    s.disc_zone_sites = disc_zone_sites;
     return s;
 }
 const SkyRadianceSummary kWideSkyWithAureole = with_beyond_disc(kWideSky, 2.0e7);
@@ -506,6 +510,26 @@ TEST(PredictiveStrategy, SkipsTheDiscsOwnFrameWhenTheDiscIsHidden) {
     ASSERT_EQ(taken.size(), 4u);
     EXPECT_FALSE(judge(hidden, shortest_of(taken).settings, {}).saturated);
     EXPECT_GT(exposure_factor(shortest_of(taken).settings), 1e-4);
+    EXPECT_TRUE(s->flags().empty());
+}
+
+// The same plan where the frame before the disc's own saturates more sites than the disc's zone holds
+// (a cloud the sun lights): the gap down to the disc is filled at the sun block's gap.
+TEST(PredictiveStrategy, FillsTheGapAboveTheDiscsFrameWhenMoreThanTheDiscSaturates) {
+    const auto caps = standard_camera();
+    const Scene scene{2.0e4, 1.5e10};
+    auto s = predictive(with_beyond_disc(kWideSky, 2.0e7, 50));
+    const auto taken = run(*s, scene, caps);
+    auto without = predictive(kWideSky);
+    // The sun block is filled from where it stood (the plan without the disc's frame lays its blocks
+    // for the whole span, a frame fewer here).
+    EXPECT_EQ(taken.size(), run(*without, scene, caps).size() + 1);
+    ASSERT_EQ(taken.size(), 7u);
+    for (std::size_t i = 3; i < taken.size(); ++i) {
+        EXPECT_LE(-stops_between(taken[i - 1], taken[i]), std::log2(9000.0 / 500.0) - 0.5 + 0.15) << i;
+    }
+    EXPECT_DOUBLE_EQ(taken.back().settings.shutter_s, 1.0 / 8000);
+    EXPECT_FALSE(judge(scene, taken.back().settings, {}).saturated);
     EXPECT_TRUE(s->flags().empty());
 }
 

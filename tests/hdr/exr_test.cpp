@@ -177,6 +177,7 @@ TEST_F(ExrTest, ThePlanningSummaryRoundTripsWithTheCamerasWhiteLevel) {
     plan.peak_dn_per_exposure = 7.5e9;
     plan.peak_is_lower_bound = true;
     plan.beyond_disc_dn_per_exposure = 3.25e7;
+    plan.disc_zone_sites = 113;
     plan.brightest_site_dn_per_exposure = 4.5e9;
     plan.white_level_dn = 4095;
     p.metadata.planning = plan;
@@ -190,6 +191,7 @@ TEST_F(ExrTest, ThePlanningSummaryRoundTripsWithTheCamerasWhiteLevel) {
     EXPECT_EQ(q->peak_dn_per_exposure, plan.peak_dn_per_exposure);
     EXPECT_TRUE(q->peak_is_lower_bound);
     EXPECT_EQ(q->beyond_disc_dn_per_exposure, plan.beyond_disc_dn_per_exposure);
+    EXPECT_EQ(q->disc_zone_sites, 113u);
     EXPECT_EQ(q->brightest_site_dn_per_exposure, plan.brightest_site_dn_per_exposure);
     EXPECT_EQ(q->white_level_dn, 4095);
 }
@@ -205,6 +207,7 @@ TEST(PlanningJson, FieldsAbsentFromAnOlderSummaryReadAsUnknown) {
     const SkyRadianceSummary s = planning_from_json(j);
     EXPECT_EQ(s.captured_at.time_since_epoch().count(), 1782000000000000000);
     EXPECT_EQ(s.beyond_disc_dn_per_exposure, 0.0);
+    EXPECT_EQ(s.disc_zone_sites, 0u);
     EXPECT_EQ(s.brightest_site_dn_per_exposure, 0.0);
     EXPECT_EQ(s.white_level_dn, 0);
     EXPECT_EQ(planning_from_json(planning_json(s)).peak_dn_per_exposure, 1.5e10);

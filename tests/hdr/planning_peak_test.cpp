@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <numbers>
 #include <vector>
 
 #include "hdr/synthetic.hpp"
@@ -374,6 +375,11 @@ void expect_beyond_disc_bounds_the_next_discs_surroundings(int width_px, int hei
         summarize_for_planning(render(c, high_sun_over_blue_sky(at[0] + 0.3, at[1] + 0.6)), c, UtcTime{});
     ASSERT_GT(s.beyond_disc_dn_per_exposure, s.high_dn_per_exposure);
     EXPECT_LT(s.beyond_disc_dn_per_exposure, s.peak_dn_per_exposure / 64.0);
+    // The zone's sites: those within the disc's larger semi-axis plus a pixel of its centre.
+    const SolarDiscImage seen = solar_disc_image(c, at[0] + 0.3, at[1] + 0.6);
+    const double zone_px = std::max(seen.radial_semi_axis_px, seen.tangential_semi_axis_px) + 1.0;
+    EXPECT_NEAR(static_cast<double>(s.disc_zone_sites), std::numbers::pi * zone_px * zone_px,
+                2.0 * std::numbers::pi * zone_px + 2.0);
     double nearest_ratio = 0.0;  // the next discs' brightest unreachable site over the prediction
     for (double oy = 0.0; oy < 3.5; oy += 0.5) {
         for (double ox = 0.0; ox < 3.5; ox += 0.5) {

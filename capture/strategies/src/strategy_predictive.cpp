@@ -51,7 +51,9 @@
 //    not measure);
 //  * the longest frame still underexposed → extend longer in ×8 steps;
 //  * a frame not saturated → the shorter frames planned after it are not needed;
-//  * the shortest frame still saturated → extend shorter at the narrow aperture in ÷8 steps.
+//  * the shortest frame still saturated → extend shorter at the narrow aperture in ÷8 steps;
+//  * the frame before a disc's own saturating more sites than the disc's zone holds (a cloud the sun
+//    lights lies between them) → the gap down to the disc's frame is filled at the sun block's gap.
 // Limits (camera range, max_exposure_s, max_frames) end an extension with the same flags as `paper`.
 //
 // The thresholds are scaled to the camera's white level (ExposureThresholds::scaled_to), taken
@@ -523,6 +525,28 @@ void PredictiveStrategy::close_sun_side(bool saturated, double ideal_factor) {
     }
 }
 
+void PredictiveStrategy::fill_the_discs_gap_unless_only_the_disc_saturates(const FrameAnalysis& analysis,
+                                                                           double ideal_factor) {
+    if (!analysis.saturated || shorter_.empty()) return;
+    const double gap_stops = sun_block_max_gap_stops(limits_, limits_.thresholds.scaled_to(planned_white_level_dn_));
+    const double disc_factor = shorter_.front();
+    const double span_stops = std::log2(ideal_factor / disc_factor);
+    // Only the gap above a disc's own frame is wider than the sun block's; and a frame that saturated
+    // no more sites than the disc's zone holds saturated nothing else.
+    if (span_stops <= gap_stops + 1e-6 ||
+        (summary_->disc_zone_sites > 0 && analysis.saturated_pixels <= summary_->disc_zone_sites)) {
+        return;
+    }
+    // Something besides the disc (a cloud the sun lights) lies between: the frames down to the disc's
+    // are spread at the sun block's gap, as the plan would have them without a frame of the disc's own.
+    const int gaps = gaps_needed(ideal_factor, disc_factor, gap_stops);
+    std::deque<double> filled;
+    for (int j = 1; j < gaps; ++j) filled.push_back(ideal_factor * std::exp2(-span_stops * j / gaps));
+    spdlog::debug("event=strategy_fill strategy=predictive saturated_sites={} disc_zone_sites={} added={}",
+                  analysis.saturated_pixels, summary_->disc_zone_sites, filled.size());
+    shorter_.insert(shorter_.begin(), filled.begin(), filled.end());
+}
+
 bool PredictiveStrategy::plan_expected_underexposed(double exposure_factor) const {
     // Against the threshold itself, not with the plan's headroom: a frame whose dim sky the summary
     // puts just above underexposed_dn (592 DN at a clear noon, f/4 1/2 s) is expected to come out
@@ -569,12 +593,14 @@ void PredictiveStrategy::observe(const RawFrame& frame, const FrameAnalysis& ana
         case Pending::first:
             first_taken_ = true;
             close_sun_side(analysis.saturated, pending_ideal_factor_);
+            fill_the_discs_gap_unless_only_the_disc_saturates(analysis, pending_ideal_factor_);
             close_shadow_side(analysis.underexposed, pending_ideal_factor_,
                               plan_expected_underexposed(exposure_factor(frame.settings)));
             break;
         case Pending::shorter:
             // Toward the sun only: this frame's underexposure is the longer frames' business.
             close_sun_side(analysis.saturated, pending_ideal_factor_);
+            fill_the_discs_gap_unless_only_the_disc_saturates(analysis, pending_ideal_factor_);
             break;
         case Pending::longer:
             // Away from the sun only: its saturation (the sun, bright clouds) the shorter frames hold.

@@ -55,6 +55,10 @@ private:
     // `expected_underexposed`: the summary's low percentile falls below underexposed_dn at that frame.
     void close_shadow_side(bool underexposed, double ideal_factor, bool expected_underexposed);
     bool plan_expected_underexposed(double exposure_factor) const;
+    // After a saturated frame toward the sun whose next planned frame is the disc's own (further below
+    // than the sun block's gap): when it saturated more sites than the disc's zone holds, frames at
+    // the sun block's gap are added down to the disc's.
+    void fill_the_discs_gap_unless_only_the_disc_saturates(const FrameAnalysis& analysis, double ideal_factor);
 
     std::optional<SkyRadianceSummary> summary_;
     int planned_white_level_dn_ = 0;  // the white level the plan's thresholds were scaled to

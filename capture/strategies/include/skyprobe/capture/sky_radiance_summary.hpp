@@ -2,6 +2,8 @@
 // (produced from a merged mosaic by hdr's summarize_for_planning).
 #pragma once
 
+#include <cstdint>
+
 #include "skyprobe/base/clock.hpp"
 
 namespace skyprobe {
@@ -21,6 +23,9 @@ struct SkyRadianceSummary {
     // can reach wherever it lands): the aureole just beyond the disc, or the brightest cloud or sky
     // elsewhere. Between it and peak_dn_per_exposure lies only the disc. 0 when unknown (no disc found).
     double beyond_disc_dn_per_exposure = 0.0;
+    // The sites of the disc's zone (those it can reach wherever it lands): a frame that saturates more
+    // saturates something besides the disc. 0 when unknown.
+    std::uint64_t disc_zone_sites = 0;
     // The brightest sky site as this probe recorded it (the floor of peak_dn_per_exposure); 0 when
     // unknown.
     double brightest_site_dn_per_exposure = 0.0;
