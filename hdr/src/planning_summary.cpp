@@ -113,7 +113,9 @@ BeyondDisc brightest_beyond_disc(const MergedMosaic& m, const SkySites& sites, c
             const double high = sites.vignetted(x, y).high;
             const double d_px = std::hypot(x + 0.5 - disc.centre_x_px, y + 0.5 - disc.centre_y_px);
             if (d_px < zone_px) {
-                --high_hist[bin_of(high)];
+                // The first pass counted this site with the same test and value, in the same bin.
+                std::uint64_t& in_bin = high_hist[bin_of(high)];
+                if (in_bin > 0) --in_bin;
                 ++zone_sites;
             } else if (d_px < zone_px + 1.0) {
                 if (high > ring1) {

@@ -531,8 +531,9 @@ void PredictiveStrategy::fill_the_discs_gap_unless_only_the_disc_saturates(const
     const double gap_stops = sun_block_max_gap_stops(limits_, limits_.thresholds.scaled_to(planned_white_level_dn_));
     const double disc_factor = shorter_.front();
     const double span_stops = std::log2(ideal_factor / disc_factor);
-    // Only the gap above a disc's own frame is wider than the sun block's; and a frame that saturated
-    // no more sites than the disc's zone holds saturated nothing else.
+    // Only the gap above a disc's own frame is wider than the sun block's. A frame that saturated no
+    // more sites than the disc's zone holds is taken to have saturated the disc alone (the frame's
+    // analysis counts its saturated sites, not where they lie).
     if (span_stops <= gap_stops + 1e-6 ||
         (summary_->disc_zone_sites > 0 && analysis.saturated_pixels <= summary_->disc_zone_sites)) {
         return;
