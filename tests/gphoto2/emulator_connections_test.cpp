@@ -1,6 +1,7 @@
 // An initiator that connects and disconnects again and again (a daemon whose camera reconnects
 // for days) leaves the emulator no dead connection threads: each finished one is joined, so its
 // stack is given back.
+#include <malloc.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -54,6 +55,10 @@ void connect_once(std::uint16_t port) {
 }
 
 TEST(EmulatorConnections, FinishedConnectionThreadsAreJoined) {
+    // Threads that meet in malloc get an arena each, 64 MB of address space apiece up to eight per
+    // core: on a loaded machine they would swamp the stacks this measures. One arena keeps the
+    // measure to the stacks.
+    ::mallopt(M_ARENA_MAX, 1);
     emulator::EmulatorOptions options;
     options.real_seconds_per_exposure_second = 0.0;
     emulator::PtpIpEmulator camera(options, emulator::test_pattern_source({}));
