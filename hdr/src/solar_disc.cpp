@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <numbers>
+#include <optional>
 #include <vector>
 
 namespace skyprobe {
@@ -122,15 +123,62 @@ int ring_of(const DiscWindow& win, std::size_t o) {
     return std::max(std::abs(i), std::abs(j));
 }
 
+// A colour's aureole amplitude counts as measured when its standard error, from the fit's own
+// residuals, is under this share of it. A clear sky's aureole is fitted to a few percent; behind a
+// cloud the rings hold the cloud's own structure, read through a short frame's noise, and the
+// amplitudes' errors are as large as they are: a red strength of 0.05 so fitted turns the disc's red
+// site into a disc five times too bright.
+constexpr double kAureoleAmplitudeMaxRelativeError = 0.25;
+
+// Per colour, the least-squares line excess = amplitude·profile + offset over the aureole's sites.
+struct AureoleLine {
+    double n = 0, g = 0, gg = 0, e = 0, ge = 0, ee = 0;
+    void add(double profile, double excess) {
+        n += 1.0;
+        g += profile;
+        gg += profile * profile;
+        e += excess;
+        ge += profile * excess;
+        ee += excess * excess;
+    }
+    // The amplitude when it is positive and clear of its standard error (kAureoleAmplitudeMaxRelativeError).
+    std::optional<double> measured_amplitude() const {
+        const double det = n * gg - g * g;
+        if (!(det > 0.0) || n <= 2.0) return std::nullopt;
+        const double amplitude = (n * ge - g * e) / det;
+        const double offset = (e - amplitude * g) / n;
+        const double residual = std::max(0.0, ee - amplitude * ge - offset * e);
+        const double standard_error = std::sqrt(residual / (n - 2.0) * n / det);
+        if (!(amplitude > 0.0) || !(standard_error < kAureoleAmplitudeMaxRelativeError * amplitude)) {
+            return std::nullopt;
+        }
+        return amplitude;
+    }
+};
+
+// Each colour's strength relative to the strongest of `level` (all positive), or empty.
+std::optional<std::array<double, 3>> relative_colour(const std::array<double, 3>& level) {
+    const double strongest = std::max({level[0], level[1], level[2]});
+    std::array<double, 3> relative{};
+    for (std::size_t c = 0; c < 3; ++c) {
+        if (!(level[c] > 0.0)) return std::nullopt;
+        relative[c] = level[c] / strongest;
+    }
+    return relative;
+}
+
 // A disc smaller than about two pixels across lands on one to four sites of two or three colours: its
 // position and its three colours' fluxes are not all determined by them (fits of very different colours
 // explain the window equally well). Its colour is taken instead from the circumsolar aureole around it
 // (forward scattering, the sun's own colour): the five rings between the core and the border, above
 // the border's level. On the simulator's 600x400 day its red/green still jitters between about 0.75
-// and 1.0 from probe to probe (the true disc's is ~0.87 at high sun): the main limit of this estimate. With the colour
-// known the flux needs no position: every site's share of the disc sums to one, so the flux in a reference colour is
-// the core's excess, each site's divided by its colour's relative strength. Without a measurable aureole (excess not
-// positive in every colour) the colours are taken as equal: each colour's flux is then the core's whole excess, a
+// and 1.0 from probe to probe (the true disc's is ~0.87 at high sun): the main limit of this estimate.
+// With the colour known the flux needs no position: every site's share of the disc sums to one, so the
+// flux in a reference colour is the core's excess, each site's divided by its colour's relative
+// strength. Without a measured aureole in every colour (AureoleLine::measured_amplitude) the colour is
+// the border's: what surrounds a disc whose aureole cannot be measured is mostly its light scattered by
+// the cloud or haze before it, of the sun's own colour. Where the border is dark in a colour as well,
+// the colours are taken as equal: each colour's flux is then the core's whole excess, a
 // coverage-weighted mean of them.
 std::optional<DiscPeakEstimate> unresolved_disc_peak(const DiscWindow& win, const SolarDiscImage& shape, int core_half,
                                                      double recorded) {
@@ -151,36 +199,24 @@ std::optional<DiscPeakEstimate> unresolved_disc_peak(const DiscWindow& win, cons
     cy /= weight;
     // Per colour, excess = amplitude·profile + offset by least squares (the sky's own level and the
     // border's share of the aureole are the offset).
-    struct Line {
-        double n = 0, g = 0, gg = 0, e = 0, ge = 0;
-    };
-    std::array<Line, 3> line{};
+    std::array<AureoleLine, 3> line{};
     for (std::size_t o = 0; o < win.excess.size(); ++o) {
         const int ring = ring_of(win, o);
         if (ring <= core_half || ring > core_half + 5) continue;
         const double r2 = std::pow(static_cast<double>(o % w) - cx, 2) + std::pow(static_cast<double>(o / w) - cy, 2);
-        const double profile = 1.0 / std::max(r2, 0.25);
-        Line& l = line[win.colour[o]];
-        l.n += 1.0;
-        l.g += profile;
-        l.gg += profile * profile;
-        l.e += win.excess[o];
-        l.ge += profile * win.excess[o];
+        line[win.colour[o]].add(1.0 / std::max(r2, 0.25), win.excess[o]);
     }
-    std::array<double, 3> relative{1.0, 1.0, 1.0};  // each colour's strength relative to the strongest
+    std::array<double, 3> amplitude{};
     bool aureole = true;
     for (std::size_t c = 0; c < 3; ++c) {
-        const Line& l = line[c];
-        const double det = l.n * l.gg - l.g * l.g;
-        relative[c] = det > 0.0 ? (l.n * l.ge - l.g * l.e) / det : 0.0;
-        aureole = aureole && relative[c] > 0.0;
+        const auto a = line[c].measured_amplitude();
+        aureole = aureole && a.has_value();
+        amplitude[c] = a.value_or(0.0);
     }
-    if (aureole) {
-        const double strongest = std::max({relative[0], relative[1], relative[2]});
-        for (double& r : relative) r /= strongest;
-    } else {
-        relative = {1.0, 1.0, 1.0};
-    }
+    // Each colour's strength relative to the strongest.
+    std::optional<std::array<double, 3>> colour = aureole ? relative_colour(amplitude) : std::nullopt;
+    if (!colour) colour = relative_colour(win.background);
+    const std::array<double, 3> relative = colour.value_or(std::array<double, 3>{1.0, 1.0, 1.0});
     double strongest_flux = 0.0;
     for (std::size_t o = 0; o < win.excess.size(); ++o) {
         if (ring_of(win, o) <= core_half) strongest_flux += win.excess[o] / relative[win.colour[o]];
@@ -261,8 +297,11 @@ std::optional<DiscPeakEstimate> estimate_disc_peak(const MergedMosaic& m, const 
     const std::size_t n = static_cast<std::size_t>(win.w) * static_cast<std::size_t>(win.h);
     std::vector<double> value(n);
     win.colour.resize(n);
-    std::array<double, 3> border_sum{};
-    std::array<int, 3> border_count{};
+    // The border's level per colour. The outermost ring of an odd window lies on one row parity and one
+    // column parity and misses one of the Bayer tile's four sites: a colour it misses (red or blue) is
+    // taken from the ring inside it, so its sky is never counted as disc.
+    std::array<std::array<double, 3>, 2> border_sum{};
+    std::array<std::array<int, 3>, 2> border_count{};
     double recorded = 0.0;
     for (int j = 0; j < win.h; ++j) {
         for (int i = 0; i < win.w; ++i) {
@@ -278,15 +317,18 @@ std::optional<DiscPeakEstimate> estimate_disc_peak(const MergedMosaic& m, const 
             recorded = std::max(recorded, val);
             const auto c = static_cast<std::uint8_t>(m.cfa.color(x, y));
             win.colour[o] = c;
-            if (i == 0 || j == 0 || i == win.w - 1 || j == win.h - 1) {
-                border_sum[c] += val;
-                ++border_count[c];
+            const int from_edge = std::min({i, j, win.w - 1 - i, win.h - 1 - j});
+            if (from_edge <= 1) {
+                border_sum[static_cast<std::size_t>(from_edge)][c] += val;
+                ++border_count[static_cast<std::size_t>(from_edge)][c];
             }
         }
     }
     for (std::size_t c = 0; c < 3; ++c) {
-        win.background[c] = border_count[c] > 0 ? border_sum[c] / border_count[c] : 0.0;
+        const std::size_t ring = border_count[0][c] > 0 ? 0 : 1;
+        win.background[c] = border_count[ring][c] > 0 ? border_sum[ring][c] / border_count[ring][c] : 0.0;
     }
+
     win.excess.resize(n);
     double weight = 0.0, cx = 0.0, cy = 0.0;
     for (std::size_t o = 0; o < n; ++o) {

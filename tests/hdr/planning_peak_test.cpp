@@ -8,6 +8,7 @@
 #include <array>
 #include <cmath>
 #include <numbers>
+#include <random>
 #include <vector>
 
 #include "hdr/synthetic.hpp"
@@ -361,6 +362,103 @@ TEST(PlanningPeak, HalfSizeDevelopKeepsAnUnresolvedDiscsFluxWithinAFewPercent) {
         EXPECT_LT(r.hi[ch] / r.lo[ch], 1.08) << "colour " << ch << ": " << r.lo[ch] << ".." << r.hi[ch];
         EXPECT_GT(r.hi_plain[ch] / r.lo_plain[ch], 2.0) << "colour " << ch << ": the block's own sites alone";
     }
+}
+
+// The window's background is the sky's in every colour wherever the disc lands: the outermost ring of
+// the odd window misses one of the Bayer tile's four sites, and a colour left dark there would count
+// its sky as the disc's.
+TEST(PlanningPeak, TheWindowsBackgroundIsTheSkysInEveryColour) {
+    for (const auto size : {std::array<int, 2>{600, 400}, std::array<int, 2>{1200, 800}}) {
+        const Calibration c = test::synthetic_calibration(size[0], size[1]);
+        const auto at = corner_at_zenith(c, 30.0);
+        for (double oy = 0.0; oy < 2.0; oy += 0.5) {
+            for (double ox = 0.0; ox < 2.0; ox += 0.5) {
+                DiscScene scene;
+                scene.centre_x_px = at[0] + ox;
+                scene.centre_y_px = at[1] + oy;
+                scene.disc_mean = kHighSun;
+                scene.sky = {6000.0, 9000.0, 8000.0};
+                scene.aureole = 0.0;
+                const MergedMosaic m = render(c, scene);
+                const BrightSite b = brightest_in(m);
+                const auto e = estimate_disc_peak(m, c, b.x, b.y);
+                ASSERT_TRUE(e.has_value());
+                for (std::size_t ch = 0; ch < 3; ++ch) {
+                    EXPECT_NEAR(e->background[ch], scene.sky[ch], 1e-3 * scene.sky[ch])
+                        << size[0] << "x" << size[1] << " offset " << ox << ", " << oy << " colour " << ch;
+                }
+            }
+        }
+    }
+}
+
+// A disc dimmed fifty times by a cloud it shines through (600x400, unresolved). The cloud's glow hides
+// its aureole: a site holds about 1% of the disc's flux, the glow brightens by 4% a site toward the
+// cloud's edge and is read with 12% noise, as a short frame reads it. No colour can be fitted to that
+// aureole; the disc takes the colour of the cloud around it (the sun's, scattered) and its luminance
+// stays within 10% of the truth wherever it lands.
+TEST(PlanningPeak, HalfSizeDevelopKeepsADiscBehindACloudWithinTenPercent) {
+    const Calibration c = test::synthetic_calibration(600, 400);
+    const auto at = corner_at_zenith(c, 30.0);
+    std::array<double, 3> dimmed{};
+    for (std::size_t ch = 0; ch < 3; ++ch) dimmed[ch] = kHighSun[ch] / 50.0;
+    const Rgb w{0.2126, 0.7152, 0.0722};
+    std::mt19937 rng(7);
+    std::normal_distribution<double> noise(0.0, 0.12);
+    std::vector<double> glow_noise(static_cast<std::size_t>(c.width_px) * static_cast<std::size_t>(c.height_px));
+    for (double& v : glow_noise) v = noise(rng);
+    double worst = 0.0;
+    for (double oy = 0.0; oy < 2.0; oy += 0.5) {
+        for (double ox = 0.0; ox < 2.0; ox += 0.5) {
+            DiscScene scene;
+            scene.centre_x_px = at[0] + ox;
+            scene.centre_y_px = at[1] + oy;
+            scene.sky = {0.0, 0.0, 0.0};
+            scene.aureole = 0.0;
+            scene.disc_mean = {1.0, 1.0, 1.0};
+            double area_sites = 0.0;  // the disc's solid angle in sites: a disc of unit radiance's sum
+            for (const float v : render(c, scene).value) area_sites += v;
+            scene.disc_mean = dimmed;
+            MergedMosaic with_disc = render(c, scene);
+            MergedMosaic cloud_only = with_disc;
+            for (int y = 0; y < c.height_px; ++y) {
+                for (int x = 0; x < c.width_px; ++x) {
+                    const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) +
+                                          static_cast<std::size_t>(x);
+                    if (with_disc.validity[i] == static_cast<std::uint8_t>(Validity::outside_image)) continue;
+                    const double edge = std::max(0.0, 1.0 + 0.04 * (x - scene.centre_x_px));
+                    const auto glow =
+                        static_cast<float>(0.012 * dimmed[static_cast<std::size_t>(with_disc.cfa.color(x, y))] * edge *
+                                           (1.0 + glow_noise[i]));
+                    with_disc.value[i] += glow;
+                    cloud_only.value[i] = glow;
+                }
+            }
+            ProbeMetadata with_sun;
+            const auto sun = c.direction_of_pixel(scene.centre_x_px - 0.5, scene.centre_y_px - 0.5);
+            ASSERT_TRUE(sun.has_value());
+            with_sun.sun.azimuth_deg = sun->azimuth_deg;
+            with_sun.sun.elevation_deg = with_sun.sun.apparent_elevation_deg = sun->elevation_deg;
+            ProbeMetadata sun_down = with_sun;
+            sun_down.sun.elevation_deg = sun_down.sun.apparent_elevation_deg = -10.0;
+            const Probe p = develop(with_disc, c, DemosaicMode::half_size, with_sun);
+            const Probe cloud = develop(cloud_only, c, DemosaicMode::half_size, sun_down);
+            double luminance = 0.0;
+            const int bx = static_cast<int>(scene.centre_x_px / 2), by = static_cast<int>(scene.centre_y_px / 2);
+            for (int j = by - 12; j <= by + 12; ++j) {
+                for (int i = bx - 12; i <= bx + 12; ++i) {
+                    const std::size_t o = 3 * (static_cast<std::size_t>(j) * static_cast<std::size_t>(p.width_px) +
+                                               static_cast<std::size_t>(i));
+                    for (std::size_t ch = 0; ch < 3; ++ch)
+                        luminance += 4.0 * w[ch] * (p.rgb_cd_m2[o + ch] - cloud.rgb_cd_m2[o + ch]);
+                }
+            }
+            const double truth = area_sites * (w[0] * dimmed[0] + w[1] * dimmed[1] + w[2] * dimmed[2]);
+            worst = std::max(worst, std::abs(luminance / truth - 1.0));
+            EXPECT_NEAR(luminance / truth, 1.0, 0.10) << "offset " << ox << ", " << oy;
+        }
+    }
+    RecordProperty("worst_luminance_error", std::to_string(worst));
 }
 
 // The brightest site the next probe's disc cannot reach, as the summary predicts it from the probe

@@ -45,19 +45,19 @@ double solar_disc_largest_pixel_share(const SolarDiscImage& disc);
 // give, wherever it lands on the sensor. A disc of a pixel or two spreads over a few sites at random
 // sub-pixel offsets, of three colours: the brightest recorded site jitters by up to two stops from probe
 // to probe. The prediction is, for the disc's brightest colour, its flux times the largest pixel share
-// plus the background (the window border's per-colour mean). A disc at least two pixels across: its
-// position and flux per CFA colour are fitted to the window's values above the background (least
-// squares, the fluxes linear for each position; position by grid and pattern search to 1/64 px). A
-// smaller one: its colour from the aureole around it, its flux from the sum of its sites (see
-// solar_disc.cpp, unresolved_disc_peak). Units: the mosaic's (DN above black per unit
-// exposure factor, vignetting removed). Empty when the window holds a site saturated in every frame
-// (its value is only a lower bound), when the window reaches outside the image circle, or when the
-// window shows no positive excess.
+// plus the background (the window border's per-colour mean; a colour its outermost ring misses, from
+// the ring inside it). A disc at least two pixels across: its position and flux per CFA colour are
+// fitted to the window's values above the background (least squares, the fluxes linear for each
+// position; position by grid and pattern search to 1/64 px). A smaller one: its colour from the
+// aureole around it, its flux from the sum of its sites (see solar_disc.cpp, unresolved_disc_peak).
+// Units: the mosaic's (DN above black per unit exposure factor, vignetting removed). Empty when the
+// window holds a site saturated in every frame (its value is only a lower bound), when the window
+// reaches outside the image circle, or when the window shows no positive excess.
 struct DiscPeakEstimate {
     double recorded_peak = 0.0;          // the window's brightest site, as recorded
     double centred_peak = 0.0;           // the brightest colour's flux x largest share + its background
     std::array<double, 3> flux{};        // the disc's flux per colour (red, green, blue) above background
-    std::array<double, 3> background{};  // per colour, the window border's mean
+    std::array<double, 3> background{};  // per colour, the window border's mean (see above)
     double largest_pixel_share = 0.0;
     SolarDiscImage disc;             // as fitted
     double residual_fraction = 0.0;  // the fit's residual sum of squares over the excess's
