@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "skyprobe/base/atomic_file.hpp"
+#include "skyprobe/bench/paired.hpp"
 
 namespace skyprobe::bench {
 namespace {
@@ -138,6 +139,27 @@ std::string markdown_table(const DaySummary& day) {
             << fmt("%.3f", 100.0 * r.mean_ghi_err) << " | " << optional_pct(r.mean_ghi_sampling_abs_err) << " | "
             << fmt("%.1f", r.total_cpu_ms / 1000.0) << " |\n";
     }
+    const std::vector<PairedComparison> paired = paired_comparisons(day);
+    if (paired.empty()) return out.str();
+    out << "\nEach strategy against " << paired.front().baseline
+        << " at the same slots: the mean of its error minus the baseline's, in percentage points, with half its 95% "
+           "interval (1.96 standard errors of the differences), and the probes where its error is the lower.\n\n"
+        << "| strategy | against | sky RMS diff pp | lower | sun energy err diff pp | lower | GHI err diff pp | "
+           "lower |\n"
+        << "|---|---|---:|---:|---:|---:|---:|---:|\n";
+    auto cells = [](std::ostream& o, const PairedDifference& d) {
+        o << fmt("%+.3f", 100.0 * d.mean) << " ± " << fmt("%.3f", 100.0 * d.half_interval_95) << " | " << d.lower
+          << " of " << d.pairs;
+    };
+    for (const auto& c : paired) {
+        out << "| " << c.strategy << " | " << c.baseline << " | ";
+        cells(out, c.sky_rel_rms);
+        out << " | ";
+        cells(out, c.sun_energy_err);
+        out << " | ";
+        cells(out, c.ghi_err);
+        out << " |\n";
+    }
     return out.str();
 }
 
@@ -245,13 +267,26 @@ nlohmann::json to_json(const DaySummary& day) {
                         {"mean_ghi_sampling_abs_err", optional_json(r.mean_ghi_sampling_abs_err)},
                         {"total_cpu_ms", r.total_cpu_ms}});
     }
+    auto difference = [](const PairedDifference& d) {
+        return nlohmann::json{
+            {"pairs", d.pairs}, {"mean", d.mean}, {"half_interval_95", d.half_interval_95}, {"lower", d.lower}};
+    };
+    nlohmann::json paired = nlohmann::json::array();
+    for (const auto& c : paired_comparisons(day)) {
+        paired.push_back({{"strategy", c.strategy},
+                          {"baseline", c.baseline},
+                          {"sky_rel_rms", difference(c.sky_rel_rms)},
+                          {"sun_energy_err", difference(c.sun_energy_err)},
+                          {"ghi_err", difference(c.ghi_err)}});
+    }
     return {{"date", day.date},
             {"interval_s", day.interval_s},
             {"latitude_deg", day.latitude_deg},
             {"longitude_deg", day.longitude_deg},
             {"slots", day.slots},
             {"night_skipped", day.night_skipped},
-            {"strategies", rows}};
+            {"strategies", rows},
+            {"paired", paired}};
 }
 
 void write_text_file(const std::filesystem::path& path, const std::string& text) {
