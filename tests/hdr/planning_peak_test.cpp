@@ -121,9 +121,11 @@ struct Sweep {
 const std::array<double, 3> kHighSun{0.87e9, 1e9, 0.6e9};  // the simulator's high sun through the ND, camera RGB
 const std::array<double, 3> kLowSun{1.6e9, 1e9, 0.4e9};    // a low, reddened sun: red is its brightest colour
 
-// The disc at offsets `step` px apart over a whole 2x2 Bayer period from (x, y).
-Sweep sweep(const Calibration& c, std::array<double, 2> at, const std::array<double, 3>& colour, double step) {
-    Sweep s;
+// A disc of `colour` over the tests' sky at offsets `step` px apart over a whole 2x2 Bayer period
+// from `at`.
+std::vector<DiscScene> discs_over_a_bayer_period(std::array<double, 2> at, const std::array<double, 3>& colour,
+                                                 double aureole, double step = 0.5) {
+    std::vector<DiscScene> scenes;
     for (double oy = 0.0; oy < 2.0; oy += step) {
         for (double ox = 0.0; ox < 2.0; ox += step) {
             DiscScene scene;
@@ -131,17 +133,26 @@ Sweep sweep(const Calibration& c, std::array<double, 2> at, const std::array<dou
             scene.centre_y_px = at[1] + oy;
             scene.disc_mean = colour;
             scene.sky = {6000.0, 9000.0, 8000.0};
-            const MergedMosaic m = render(c, scene);
-            const BrightSite b = brightest_in(m);
-            const auto e = estimate_disc_peak(m, c, b.x, b.y);
-            EXPECT_TRUE(e.has_value());
-            if (!e) continue;
-            EXPECT_EQ(e->recorded_peak, b.value);
-            s.recorded_min = std::min(s.recorded_min, b.value);
-            s.recorded_max = std::max(s.recorded_max, b.value);
-            s.estimate_min = std::min(s.estimate_min, e->centred_peak);
-            s.estimate_max = std::max(s.estimate_max, e->centred_peak);
+            scene.aureole = aureole;
+            scenes.push_back(scene);
         }
+    }
+    return scenes;
+}
+
+Sweep sweep(const Calibration& c, std::array<double, 2> at, const std::array<double, 3>& colour, double step) {
+    Sweep s;
+    for (const DiscScene& scene : discs_over_a_bayer_period(at, colour, DiscScene{}.aureole, step)) {
+        const MergedMosaic m = render(c, scene);
+        const BrightSite b = brightest_in(m);
+        const auto e = estimate_disc_peak(m, c, b.x, b.y);
+        EXPECT_TRUE(e.has_value());
+        if (!e) continue;
+        EXPECT_EQ(e->recorded_peak, b.value);
+        s.recorded_min = std::min(s.recorded_min, b.value);
+        s.recorded_max = std::max(s.recorded_max, b.value);
+        s.estimate_min = std::min(s.estimate_min, e->centred_peak);
+        s.estimate_max = std::max(s.estimate_max, e->centred_peak);
     }
     return s;
 }
@@ -282,6 +293,39 @@ TEST(PlanningPeak, ASkyWithNoSignalGivesASummaryWithoutADisc) {
     EXPECT_EQ(s.peak_dn_per_exposure, 0.0);
 }
 
+// What develop() is given for a disc: the ephemeris pointing at it (the disc is resampled), and the
+// sun below the horizon (each block keeps its own sites).
+struct DevelopMetadata {
+    ProbeMetadata with_sun, sun_down;
+};
+DevelopMetadata develop_metadata(const Calibration& c, const DiscScene& scene) {
+    DevelopMetadata m;
+    const auto sun = c.direction_of_pixel(scene.centre_x_px - 0.5, scene.centre_y_px - 0.5);
+    EXPECT_TRUE(sun.has_value());
+    if (sun) {
+        m.with_sun.sun.azimuth_deg = sun->azimuth_deg;
+        m.with_sun.sun.elevation_deg = m.with_sun.sun.apparent_elevation_deg = sun->elevation_deg;
+    }
+    m.sun_down = m.with_sun;
+    m.sun_down.sun.elevation_deg = m.sun_down.sun.apparent_elevation_deg = -10.0;
+    return m;
+}
+
+// A developed probe's RGB summed over the 25x25 blocks around the disc, in sites (four a block), less
+// `level` per site.
+std::array<double, 3> sum_around_disc(const Probe& p, const DiscScene& scene, const std::array<double, 3>& level) {
+    std::array<double, 3> sum{0, 0, 0};
+    const int bx = static_cast<int>(scene.centre_x_px / 2), by = static_cast<int>(scene.centre_y_px / 2);
+    for (int j = by - 12; j <= by + 12; ++j) {
+        for (int i = bx - 12; i <= bx + 12; ++i) {
+            const float* rgb = &p.rgb_cd_m2[3 * (static_cast<std::size_t>(j) * static_cast<std::size_t>(p.width_px) +
+                                                 static_cast<std::size_t>(i))];
+            for (std::size_t ch = 0; ch < 3; ++ch) sum[ch] += 4.0 * (rgb[ch] - level[ch]);
+        }
+    }
+    return sum;
+}
+
 // The developed disc's flux per colour (over its colour's mean radiance: its solid angle in sites,
 // aureole included) at offsets half a site apart over a whole Bayer period, with the disc resampled
 // (the ephemeris points at it) and without (the sun below the horizon: each block's own sites alone).
@@ -295,47 +339,23 @@ DevelopedDiscRange developed_disc_range(int width_px, int height_px, double aure
     const Calibration c = test::synthetic_calibration(width_px, height_px);
     const auto at = corner_at_zenith(c, 30.0);
     DevelopedDiscRange r;
-    for (double oy = 0.0; oy < 2.0; oy += 0.5) {
-        for (double ox = 0.0; ox < 2.0; ox += 0.5) {
-            DiscScene scene;
-            scene.centre_x_px = at[0] + ox;
-            scene.centre_y_px = at[1] + oy;
-            scene.disc_mean = kHighSun;
-            scene.sky = {6000.0, 9000.0, 8000.0};
-            scene.aureole = aureole;
-            const MergedMosaic m = render(c, scene);
-            ProbeMetadata with_sun;
-            const auto sun = c.direction_of_pixel(scene.centre_x_px - 0.5, scene.centre_y_px - 0.5);
-            EXPECT_TRUE(sun.has_value());
-            if (!sun) continue;
-            with_sun.sun.azimuth_deg = sun->azimuth_deg;
-            with_sun.sun.elevation_deg = with_sun.sun.apparent_elevation_deg = sun->elevation_deg;
-            ProbeMetadata sun_down = with_sun;
-            sun_down.sun.elevation_deg = sun_down.sun.apparent_elevation_deg = -10.0;
-            for (const bool resampled : {true, false}) {
-                const Probe p = develop(m, c, DemosaicMode::half_size, resampled ? with_sun : sun_down);
-                std::array<double, 3> flux{0, 0, 0};
-                const int bx = static_cast<int>(scene.centre_x_px / 2), by = static_cast<int>(scene.centre_y_px / 2);
-                for (int j = by - 12; j <= by + 12; ++j) {
-                    for (int i = bx - 12; i <= bx + 12; ++i) {
-                        const float* rgb =
-                            &p.rgb_cd_m2[3 * (static_cast<std::size_t>(j) * static_cast<std::size_t>(p.width_px) +
-                                              static_cast<std::size_t>(i))];
-                        for (std::size_t ch = 0; ch < 3; ++ch) flux[ch] += 4.0 * (rgb[ch] - scene.sky[ch]);
-                    }
-                }
-                if (resampled) {
-                    const Rgb w{0.2126, 0.7152, 0.0722};
-                    const double l = (w[0] * flux[0] + w[1] * flux[1] + w[2] * flux[2]) /
-                                     (w[0] * kHighSun[0] + w[1] * kHighSun[1] + w[2] * kHighSun[2]);
-                    r.luminance_lo = std::min(r.luminance_lo, l);
-                    r.luminance_hi = std::max(r.luminance_hi, l);
-                }
-                for (std::size_t ch = 0; ch < 3; ++ch) {
-                    const double f = flux[ch] / kHighSun[ch];
-                    (resampled ? r.lo : r.lo_plain)[ch] = std::min((resampled ? r.lo : r.lo_plain)[ch], f);
-                    (resampled ? r.hi : r.hi_plain)[ch] = std::max((resampled ? r.hi : r.hi_plain)[ch], f);
-                }
+    for (const DiscScene& scene : discs_over_a_bayer_period(at, kHighSun, aureole)) {
+        const MergedMosaic m = render(c, scene);
+        const DevelopMetadata meta = develop_metadata(c, scene);
+        for (const bool resampled : {true, false}) {
+            const Probe p = develop(m, c, DemosaicMode::half_size, resampled ? meta.with_sun : meta.sun_down);
+            const std::array<double, 3> flux = sum_around_disc(p, scene, scene.sky);
+            if (resampled) {
+                const Rgb w{0.2126, 0.7152, 0.0722};
+                const double l = (w[0] * flux[0] + w[1] * flux[1] + w[2] * flux[2]) /
+                                 (w[0] * kHighSun[0] + w[1] * kHighSun[1] + w[2] * kHighSun[2]);
+                r.luminance_lo = std::min(r.luminance_lo, l);
+                r.luminance_hi = std::max(r.luminance_hi, l);
+            }
+            for (std::size_t ch = 0; ch < 3; ++ch) {
+                const double f = flux[ch] / kHighSun[ch];
+                (resampled ? r.lo : r.lo_plain)[ch] = std::min((resampled ? r.lo : r.lo_plain)[ch], f);
+                (resampled ? r.hi : r.hi_plain)[ch] = std::max((resampled ? r.hi : r.hi_plain)[ch], f);
             }
         }
     }
@@ -370,23 +390,15 @@ TEST(PlanningPeak, HalfSizeDevelopKeepsAnUnresolvedDiscsFluxWithinAFewPercent) {
 TEST(PlanningPeak, TheWindowsBackgroundIsTheSkysInEveryColour) {
     for (const auto size : {std::array<int, 2>{600, 400}, std::array<int, 2>{1200, 800}}) {
         const Calibration c = test::synthetic_calibration(size[0], size[1]);
-        const auto at = corner_at_zenith(c, 30.0);
-        for (double oy = 0.0; oy < 2.0; oy += 0.5) {
-            for (double ox = 0.0; ox < 2.0; ox += 0.5) {
-                DiscScene scene;
-                scene.centre_x_px = at[0] + ox;
-                scene.centre_y_px = at[1] + oy;
-                scene.disc_mean = kHighSun;
-                scene.sky = {6000.0, 9000.0, 8000.0};
-                scene.aureole = 0.0;
-                const MergedMosaic m = render(c, scene);
-                const BrightSite b = brightest_in(m);
-                const auto e = estimate_disc_peak(m, c, b.x, b.y);
-                ASSERT_TRUE(e.has_value());
-                for (std::size_t ch = 0; ch < 3; ++ch) {
-                    EXPECT_NEAR(e->background[ch], scene.sky[ch], 1e-3 * scene.sky[ch])
-                        << size[0] << "x" << size[1] << " offset " << ox << ", " << oy << " colour " << ch;
-                }
+        for (const DiscScene& scene : discs_over_a_bayer_period(corner_at_zenith(c, 30.0), kHighSun, 0.0)) {
+            const MergedMosaic m = render(c, scene);
+            const BrightSite b = brightest_in(m);
+            const auto e = estimate_disc_peak(m, c, b.x, b.y);
+            ASSERT_TRUE(e.has_value());
+            for (std::size_t ch = 0; ch < 3; ++ch) {
+                EXPECT_NEAR(e->background[ch], scene.sky[ch], 1e-3 * scene.sky[ch])
+                    << size[0] << "x" << size[1] << " disc at " << scene.centre_x_px << ", " << scene.centre_y_px
+                    << " colour " << ch;
             }
         }
     }
@@ -399,7 +411,6 @@ TEST(PlanningPeak, TheWindowsBackgroundIsTheSkysInEveryColour) {
 // stays within 10% of the truth wherever it lands.
 TEST(PlanningPeak, HalfSizeDevelopKeepsADiscBehindACloudWithinTenPercent) {
     const Calibration c = test::synthetic_calibration(600, 400);
-    const auto at = corner_at_zenith(c, 30.0);
     std::array<double, 3> dimmed{};
     for (std::size_t ch = 0; ch < 3; ++ch) dimmed[ch] = kHighSun[ch] / 50.0;
     const Rgb w{0.2126, 0.7152, 0.0722};
@@ -408,55 +419,37 @@ TEST(PlanningPeak, HalfSizeDevelopKeepsADiscBehindACloudWithinTenPercent) {
     std::vector<double> glow_noise(static_cast<std::size_t>(c.width_px) * static_cast<std::size_t>(c.height_px));
     for (double& v : glow_noise) v = noise(rng);
     double worst = 0.0;
-    for (double oy = 0.0; oy < 2.0; oy += 0.5) {
-        for (double ox = 0.0; ox < 2.0; ox += 0.5) {
-            DiscScene scene;
-            scene.centre_x_px = at[0] + ox;
-            scene.centre_y_px = at[1] + oy;
-            scene.sky = {0.0, 0.0, 0.0};
-            scene.aureole = 0.0;
-            scene.disc_mean = {1.0, 1.0, 1.0};
-            double area_sites = 0.0;  // the disc's solid angle in sites: a disc of unit radiance's sum
-            for (const float v : render(c, scene).value) area_sites += v;
-            scene.disc_mean = dimmed;
-            MergedMosaic with_disc = render(c, scene);
-            MergedMosaic cloud_only = with_disc;
-            for (int y = 0; y < c.height_px; ++y) {
-                for (int x = 0; x < c.width_px; ++x) {
-                    const std::size_t i = static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) +
-                                          static_cast<std::size_t>(x);
-                    if (with_disc.validity[i] == static_cast<std::uint8_t>(Validity::outside_image)) continue;
-                    const double edge = std::max(0.0, 1.0 + 0.04 * (x - scene.centre_x_px));
-                    const auto glow =
-                        static_cast<float>(0.012 * dimmed[static_cast<std::size_t>(with_disc.cfa.color(x, y))] * edge *
-                                           (1.0 + glow_noise[i]));
-                    with_disc.value[i] += glow;
-                    cloud_only.value[i] = glow;
-                }
+    for (DiscScene scene : discs_over_a_bayer_period(corner_at_zenith(c, 30.0), {1.0, 1.0, 1.0}, 0.0)) {
+        scene.sky = {0.0, 0.0, 0.0};
+        double area_sites = 0.0;  // the disc's solid angle in sites: a disc of unit radiance's sum
+        for (const float v : render(c, scene).value) area_sites += v;
+        scene.disc_mean = dimmed;
+        MergedMosaic with_disc = render(c, scene);
+        MergedMosaic cloud_only = with_disc;
+        for (int y = 0; y < c.height_px; ++y) {
+            for (int x = 0; x < c.width_px; ++x) {
+                const std::size_t i =
+                    static_cast<std::size_t>(y) * static_cast<std::size_t>(c.width_px) + static_cast<std::size_t>(x);
+                if (with_disc.validity[i] == static_cast<std::uint8_t>(Validity::outside_image)) continue;
+                const double edge = std::max(0.0, 1.0 + 0.04 * (x - scene.centre_x_px));
+                const auto glow = static_cast<float>(
+                    0.012 * dimmed[static_cast<std::size_t>(with_disc.cfa.color(x, y))] * edge * (1.0 + glow_noise[i]));
+                with_disc.value[i] += glow;
+                cloud_only.value[i] = glow;
             }
-            ProbeMetadata with_sun;
-            const auto sun = c.direction_of_pixel(scene.centre_x_px - 0.5, scene.centre_y_px - 0.5);
-            ASSERT_TRUE(sun.has_value());
-            with_sun.sun.azimuth_deg = sun->azimuth_deg;
-            with_sun.sun.elevation_deg = with_sun.sun.apparent_elevation_deg = sun->elevation_deg;
-            ProbeMetadata sun_down = with_sun;
-            sun_down.sun.elevation_deg = sun_down.sun.apparent_elevation_deg = -10.0;
-            const Probe p = develop(with_disc, c, DemosaicMode::half_size, with_sun);
-            const Probe cloud = develop(cloud_only, c, DemosaicMode::half_size, sun_down);
-            double luminance = 0.0;
-            const int bx = static_cast<int>(scene.centre_x_px / 2), by = static_cast<int>(scene.centre_y_px / 2);
-            for (int j = by - 12; j <= by + 12; ++j) {
-                for (int i = bx - 12; i <= bx + 12; ++i) {
-                    const std::size_t o = 3 * (static_cast<std::size_t>(j) * static_cast<std::size_t>(p.width_px) +
-                                               static_cast<std::size_t>(i));
-                    for (std::size_t ch = 0; ch < 3; ++ch)
-                        luminance += 4.0 * w[ch] * (p.rgb_cd_m2[o + ch] - cloud.rgb_cd_m2[o + ch]);
-                }
-            }
-            const double truth = area_sites * (w[0] * dimmed[0] + w[1] * dimmed[1] + w[2] * dimmed[2]);
-            worst = std::max(worst, std::abs(luminance / truth - 1.0));
-            EXPECT_NEAR(luminance / truth, 1.0, 0.10) << "offset " << ox << ", " << oy;
         }
+        const DevelopMetadata meta = develop_metadata(c, scene);
+        const std::array<double, 3> with =
+            sum_around_disc(develop(with_disc, c, DemosaicMode::half_size, meta.with_sun), scene, scene.sky);
+        const std::array<double, 3> without =
+            sum_around_disc(develop(cloud_only, c, DemosaicMode::half_size, meta.sun_down), scene, scene.sky);
+        double luminance = 0.0, truth = 0.0;
+        for (std::size_t ch = 0; ch < 3; ++ch) {
+            luminance += w[ch] * (with[ch] - without[ch]);
+            truth += w[ch] * dimmed[ch] * area_sites;
+        }
+        worst = std::max(worst, std::abs(luminance / truth - 1.0));
+        EXPECT_NEAR(luminance / truth, 1.0, 0.10) << "disc at " << scene.centre_x_px << ", " << scene.centre_y_px;
     }
     RecordProperty("worst_luminance_error", std::to_string(worst));
 }
