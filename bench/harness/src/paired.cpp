@@ -1,18 +1,19 @@
 #include "skyprobe/bench/paired.hpp"
 
 #include <cmath>
-#include <functional>
 #include <map>
+#include <optional>
 
 #include "skyprobe/hdr/integrals.hpp"
 
 namespace skyprobe::bench {
 namespace {
 
-using Error = std::function<std::optional<double>(const DayProbe&)>;
+// Which error of a probe is compared (empty where the probe has none).
+using Error = std::optional<double> (*)(const DayProbe&);
 
 PairedDifference paired(const std::map<std::string, const DayProbe*>& baseline,
-                        const std::vector<const DayProbe*>& probes, const Error& error) {
+                        const std::vector<const DayProbe*>& probes, Error error) {
     std::vector<double> differences;
     PairedDifference d;
     for (const DayProbe* p : probes) {

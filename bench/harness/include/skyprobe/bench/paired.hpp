@@ -4,7 +4,6 @@
 // its spread; the paired difference cancels what the slot's scene does to both.
 #pragma once
 
-#include <optional>
 #include <string>
 #include <vector>
 
