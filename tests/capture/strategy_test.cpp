@@ -386,6 +386,9 @@ SkyRadianceSummary summary_of(const Scene& scene, double peak, UtcTime at) {
     return s;
 }
 
+// The plan's headroom at both ends (the default limits').
+const double kMarginStops = StrategyLimits{}.predictive_margin_stops;
+
 std::unique_ptr<ExposureStrategy> predictive(const std::optional<SkyRadianceSummary>& previous,
                                              const StrategyLimits& limits = {}) {
     return make_strategy("predictive", standard_camera(), limits, previous, kNow);
@@ -408,17 +411,18 @@ double stops_between(const Taken& from, const Taken& to) {
 
 TEST(PredictiveStrategy, PlansTheFewestFramesFromTheSummary) {
     const auto caps = standard_camera();
-    // Sky from 4e5 to 2e6, sun 1.5e10, a quarter stop of margin at both ends. The sky block: one
-    // frame keeps 2e6 under 9000/2^0.25 (factor 3.78e-3, snapped to f/4 1/15 s) and already lifts 4e5
-    // to the noise target 9000/8 = 1125 DN (1667 DN). The sun block: from there to the factor that
-    // keeps the sun under 9000/2^0.25 (5.0e-7) is 12.9 stops, in gaps of at most 3.67 stops (the
-    // 4.17-stop valid window less the margin at both edges): 4 even gaps of 3.2 stops. 5 frames;
+    // Sky from 4e5 to 2e6, sun 1.5e10, an eighth of a stop of margin at both ends. The sky block:
+    // one frame keeps 2e6 under 9000/2^0.125 (factor 4.13e-3, snapped to f/4 1/15 s) and already
+    // lifts 4e5 to the noise target 9000/8 = 1125 DN (1651 DN). The sun block: from there to the
+    // factor that keeps the sun under 9000/2^0.125 (5.5e-7) is 12.9 stops, in gaps of at most 3.92
+    // stops (the 4.17-stop valid window less the margin at both edges): 4 even gaps of 3.2 stops,
+    // f/16 1/8, 1/80, 1/800 s, and the sun's limit (1/7100 s) taken no longer: 1/8000 s. 5 frames;
     // with 3-stop gaps all the way (as `paper` goes) it would be 6.
     const Scene scene{4.0e5, 1.5e10};
     auto s = predictive(summary_of({4.0e5, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1)));
     const auto taken = run(*s, scene, caps);
     expect_sequence(taken, {{4, 1.0 / 15, "plan"},
-                            {16, 1.0 / 10, "plan"},
+                            {16, 1.0 / 8, "plan"},
                             {16, 1.0 / 80, "plan"},
                             {16, 1.0 / 800, "plan"},
                             {16, 1.0 / 8000, "plan"}});
@@ -429,7 +433,8 @@ TEST(PredictiveStrategy, PlansTheFewestFramesFromTheSummary) {
     // Every radiance between the sky and the sun has a valid sample: adjacent windows overlap.
     const double snap_stops = 1.0 / 3.0 + 0.01;
     for (std::size_t i = 2; i < taken.size(); ++i) {
-        EXPECT_LE(-stops_between(taken[i - 1], taken[i]), std::log2(9000.0 / 500.0) - 0.5 + snap_stops) << i;
+        EXPECT_LE(-stops_between(taken[i - 1], taken[i]), std::log2(9000.0 / 500.0) - 2 * kMarginStops + snap_stops)
+            << i;
     }
     // and the sun block spans more than 3 stops a gap: 13.1 stops in 4.
     EXPECT_GT(-stops_between(taken.front(), taken.back()), 3.0 * static_cast<double>(taken.size() - 1));
@@ -441,23 +446,24 @@ TEST(PredictiveStrategy, PlansTheFewestFramesFromTheSummary) {
 }
 
 // Sky from 2e4 to 2e6 (the bulk at their geometric mean, 2e5), sun 1.5e10. Planned: the sky block
-// from 3.78e-3 (2e6 under 9000/2^0.25) to the noise target's 0.056 (2e4 at 1125 DN) needs 2 gaps of
-// 3 stops, which reach 2.1 stops beyond the target: the block sits that much lower where it spares
-// a sun frame. From f/16 1/4 s (9.8e-4, 1.95 stops lower) its top is f/4 1 s (0.0625, 2e4 at 1250
-// DN), and the sun block, 10.9 stops down to 5.0e-7, takes 3 even gaps: f/16 1/4 s, f/4 1/8 s, 1 s;
-// f/16 1/50, 1/640, 1/8000 s. The window of a frame at E is centred at sqrt(500·9000)/E = 2121/E:
-// nearest 2e5 is f/4 1/8 s (0.44 stops off).
+// from 4.13e-3 (2e6 under 9000/2^0.125) to the noise target's 0.056 (2e4 at 1125 DN) needs 2 gaps of
+// 3 stops, which reach 2.2 stops beyond the target: the block sits up to that much lower where it
+// spares a sun frame. The sun block's 12.9 stops down to 5.5e-7 take 4 gaps of at most 3.92 stops
+// from 4.13e-3, 3 from 1.1 stops lower: f/16 1/2 s (1.9e-3), f/4 1/4 s, 2 s (0.125, the longest
+// allowed; 2e4 at 2500 DN); f/16 1/30, 1/500 s and the sun's limit taken no longer, 1/8000 s. The
+// window of a frame at E is centred at sqrt(500·9000)/E = 2121/E: nearest 2e5 is f/4 1/4 s (0.53
+// stops off).
 const SkyRadianceSummary kWideSky = summary_of({2.0e4, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1));
 
 TEST(PredictiveStrategy, ShootsFirstTheFrameThatHoldsTheSkysBulkThenTowardTheShadowsThenTheSun) {
     const auto caps = standard_camera();
     auto s = predictive(kWideSky);
     const auto taken = run(*s, {2.0e4, 1.5e10}, caps);
-    expect_sequence(taken, {{4, 1.0 / 8, "plan"},
-                            {4, 1.0, "plan"},
-                            {16, 1.0 / 4, "plan"},
-                            {16, 1.0 / 50, "plan"},
-                            {16, 1.0 / 640, "plan"},
+    expect_sequence(taken, {{4, 1.0 / 4, "plan"},
+                            {4, 2.0, "plan"},
+                            {16, 1.0 / 2, "plan"},
+                            {16, 1.0 / 30, "plan"},
+                            {16, 1.0 / 500, "plan"},
                             {16, 1.0 / 8000, "plan"}});
     // The first frame holds the bulk of the sky: 2e5 lands inside [500, 9000] DN.
     const Scene bulk{2.0e5, 2.0e5};
@@ -467,7 +473,7 @@ TEST(PredictiveStrategy, ShootsFirstTheFrameThatHoldsTheSkysBulkThenTowardTheSha
 }
 
 // kWideSky where the previous probe saw nothing beyond its disc's zone above 2e7 (the aureole): the
-// sun block ends at the frame that holds 2e7 under saturation with the margin (3.78e-4, one gap below
+// sun block ends at the frame that holds 2e7 under saturation with the margin (4.13e-4, one gap below
 // the sky block) and the disc gets a frame of its own at its limit, 9.6 stops further: between the
 // two lie only the sites the disc reaches. A frame fewer than the sun block down to the disc.
 // A summary that knows what lies beyond its disc's zone, and how many sites the zone holds (judge()
@@ -491,7 +497,8 @@ TEST(PredictiveStrategy, GivesTheDiscAFrameOfItsOwnBelowWhatLiesBeyondIt) {
     for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
     const Taken& aureole = taken[taken.size() - 2];
     const Taken& disc = taken.back();
-    EXPECT_LE(2.0e7 * exposure_factor(aureole.settings), 9000.0 * std::exp2(-0.25 + 0.15));  // the camera's snapping
+    EXPECT_LE(2.0e7 * exposure_factor(aureole.settings),
+              9000.0 * std::exp2(-kMarginStops + 0.17));  // the camera's snapping
     EXPECT_GE(2.0e7 * exposure_factor(aureole.settings), 500.0);
     EXPECT_GT(-stops_between(aureole, disc), 4.17);  // wider than a valid window
     EXPECT_FALSE(judge(scene, disc.settings, {}).saturated);
@@ -526,7 +533,7 @@ TEST(PredictiveStrategy, FillsTheGapAboveTheDiscsFrameWhenMoreThanTheDiscSaturat
     EXPECT_EQ(taken.size(), run(*without, scene, caps).size() + 1);
     ASSERT_EQ(taken.size(), 7u);
     for (std::size_t i = 3; i < taken.size(); ++i) {
-        EXPECT_LE(-stops_between(taken[i - 1], taken[i]), std::log2(9000.0 / 500.0) - 0.5 + 0.15) << i;
+        EXPECT_LE(-stops_between(taken[i - 1], taken[i]), std::log2(9000.0 / 500.0) - 2 * kMarginStops + 0.15) << i;
     }
     EXPECT_DOUBLE_EQ(taken.back().settings.shutter_s, 1.0 / 8000);
     EXPECT_FALSE(judge(scene, taken.back().settings, {}).saturated);
@@ -539,10 +546,12 @@ TEST(PredictiveStrategy, FrameLimitSaysWhichEndIsMissing) {
     limits.max_frames = 4;
     auto s = predictive(kWideSky, limits);
     auto taken = run(*s, {2.0e4, 1.5e10}, caps);
-    // Seven frames do not fit in four: the noise target gives way to the underexposure rule (2e4 above
-    // 595 DN: f/4 0.5 s), a sky block of two. The bulk (f/4 1/15 s, 1.35 stops off 2e5), the
-    // shadows, then toward the sun until the limit: the sun still saturates f/16 1/80 s.
-    expect_sequence(taken, {{4, 1.0 / 15, "plan"}, {4, 0.5, "plan"}, {16, 1.0 / 10, "plan"}, {16, 1.0 / 80, "plan"}});
+    // Six frames do not fit in four: the noise target gives way to the underexposure rule (2e4 above
+    // 545 DN at 0.027, 2.7 stops above the sky's bright end), a sky block of two 3 stops apart: f/4
+    // 1/15 s and 0.53 s (taken at 0.5 s, which still lifts 2e4 to 625 DN). The bulk (f/4 1/15 s, 1.35
+    // stops off 2e5), the shadows, then toward the sun until the limit: the sun still saturates
+    // f/16 1/80 s.
+    expect_sequence(taken, {{4, 1.0 / 15, "plan"}, {4, 0.5, "plan"}, {16, 1.0 / 8, "plan"}, {16, 1.0 / 80, "plan"}});
     EXPECT_TRUE(has_flag(*s, "frame_limit_reached"));
     EXPECT_TRUE(has_flag(*s, "sun_clipped"));
     EXPECT_FALSE(has_flag(*s, "shadows_underexposed"));
@@ -613,8 +622,8 @@ TEST(PredictiveStrategy, GivesEveryFrameAsMuchLightAsItsWindowAllows) {
     EXPECT_GT(bright_dn, saturation_limit_dn * std::exp2(-snap_stops));
 }
 
-// Sky 2e4–2e5 (3.3 stops), no sun. One frame keeps 2e5 under 9000/2^0.25 (factor 0.0378, f/4
-// 0.6 s) and lifts 2e4 to 757 DN: above the underexposure rule's 500·2^0.25 = 595, but below
+// Sky 2e4–2e5 (3.3 stops), no sun. One frame keeps 2e5 under 9000/2^0.125 (factor 0.0413, f/4
+// 0.6 s) and lifts 2e4 to 750 DN: above the underexposure rule's 500·2^0.125 = 545, but below
 // 9000/8 = 1125, the best sample every pixel between two frames 3 stops apart gets. The noise
 // target adds the frame that lifts the dim sky to it: f/4 2 s (3 stops longer, capped at 2 s).
 const SkyRadianceSummary kThreeStopSky = summary_of({2.0e4, 2.0e5}, 2.0e5, kNow - std::chrono::minutes(1));
@@ -629,8 +638,8 @@ TEST(PredictiveStrategy, LiftsTheDimSkyToTheNoiseTargetNotJustAboveUnderexposure
     EXPECT_GE(scene.low * exposure_factor(longest_of(taken).settings), kNoiseTargetDn);
     EXPECT_FALSE(judge(scene, shortest_of(taken).settings, {}).saturated);
     EXPECT_TRUE(s->flags().empty());
-    // Without the target (at 4 stops below saturation it is under the underexposure rule's 595 DN)
-    // the plan is the one frame, which leaves the dim sky at 757 DN.
+    // Without the target (at 4 stops below saturation it is under the underexposure rule's 545 DN)
+    // the plan is the one frame, which leaves the dim sky at 750 DN.
     StrategyLimits without;
     without.predictive_shadow_target_stops_below_saturation = 4.0;
     auto old = predictive(kThreeStopSky, without);
@@ -643,7 +652,7 @@ TEST(PredictiveStrategy, LiftsTheDimSkyToTheNoiseTargetNotJustAboveUnderexposure
 TEST(PredictiveStrategy, KeepsTheNoiseFrameWhenTheFirstFrameComesOutAsThePlanExpected) {
     const auto caps = standard_camera();
     // Sky 1.4e4–2e5: the first frame (f/4 0.6 s) puts 1.4e4 at 525 DN, above underexposed_dn (so the
-    // summary expects no underexposure) but under its margin (595) and the target (1125). The frame
+    // summary expects no underexposure) but under its margin (545) and the target (1125). The frame
     // comes out just so: as expected, so the noise target's 2 s frame is still taken. Had the summary
     // expected underexposure there, a frame without any would mean a brighter sky than planned.
     const Scene scene{1.4e4, 2.0e5};
@@ -657,8 +666,8 @@ TEST(PredictiveStrategy, KeepsTheNoiseFrameWhenTheFirstFrameComesOutAsThePlanExp
 TEST(PredictiveStrategy, TheNoiseTargetScalesWithTheThresholds) {
     const auto caps = standard_camera();
     const Scene scene{2.0e4, 2.0e5};
-    // Saturation at 4500 DN: the same sky in one frame (f/4 0.3 s, factor 0.01875 under 4500/2^0.25)
-    // leaves 2e4 at 375 DN, above 250·2^0.25 = 297 but below 4500/8 = 562.5: a second frame again.
+    // Saturation at 4500 DN: the same sky in one frame (f/4 0.3 s, factor 0.01875 under 4500/2^0.125)
+    // leaves 2e4 at 375 DN, above 250·2^0.125 = 273 but below 4500/8 = 562.5: a second frame again.
     StrategyLimits limits;
     limits.thresholds.underexposed_dn = 250;
     limits.thresholds.saturated_dn = 4500;
@@ -711,8 +720,8 @@ TEST(StrategyLimits, ValidationNamesTheNoiseTargetField) {
 TEST(PredictiveStrategy, OverTheFrameBudgetTheNoiseTargetGivesWayFirst) {
     const auto caps = standard_camera();
     // kWideSky's sky under a sun of 4e9 takes 6 frames: a sky block of 3 (the noise target's frame
-    // at the top) and a sun block of 3, 11 stops down to 1.9e-6. In 5, the sky block keeps 2: its top
-    // lifts 2e4 above the underexposure rule (595 DN) but not to the noise target (1125 DN), and the
+    // at the top) and a sun block of 3, 11 stops down to 2.1e-6. In 5, the sky block keeps 2: its top
+    // lifts 2e4 above the underexposure rule (545 DN) but not to the noise target (1125 DN), and the
     // sun keeps every frame it needs.
     const Scene scene{2.0e4, 4.0e9};
     const SkyRadianceSummary wide_sky_dimmer_sun = summary_of({2.0e4, 2.0e6}, 4.0e9, kNow - std::chrono::minutes(1));
@@ -767,13 +776,13 @@ TEST(PredictiveStrategy, ExtendsLongerWhenTheSkyDarkens) {
 
 TEST(PredictiveStrategy, ShadowsUnderexposedWhenEvenTheLongestAllowedFrameIsDarkThenTheSunSide) {
     const auto caps = standard_camera();
-    // kWideSky's plan, but the low sky has dimmed to 1e3: its f/4 1 s leaves it at 62 DN, and the
-    // extension stops at f/4 2 s (the longest allowed, 125 DN), so the probe says so; the sun's side
-    // follows.
-    auto s = predictive(kWideSky);
+    // Planned for a sky of 4e4 to 2e6 (f/4 1/15 s, 0.5 s, and four f/16 frames down to the sun), but
+    // the low sky has dimmed to 1e3: f/4 0.5 s leaves it at 31 DN, and the extension stops at f/4 2 s
+    // (the longest allowed, 125 DN), so the probe says so; the sun's side follows.
+    auto s = predictive(summary_of({4.0e4, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1)));
     const auto taken = run(*s, {1.0e3, 1.5e10}, caps);
     ASSERT_EQ(taken.size(), 7u);
-    EXPECT_DOUBLE_EQ(taken[1].settings.shutter_s, 1.0);
+    EXPECT_DOUBLE_EQ(taken[1].settings.shutter_s, 0.5);
     EXPECT_DOUBLE_EQ(taken[2].settings.shutter_s, 2.0);
     EXPECT_EQ(taken[2].reason, "underexposed");
     EXPECT_DOUBLE_EQ(taken.back().settings.shutter_s, 1.0 / 8000);
@@ -795,6 +804,39 @@ TEST(PredictiveStrategy, SkipsPlannedFramesTheSkyNoLongerNeeds) {
     EXPECT_FALSE(judge(now, longest_of(taken).settings, {}).underexposed);
     EXPECT_FALSE(judge(now, shortest_of(taken).settings, {}).saturated);
     EXPECT_FALSE(has_flag(*s, "plan_extended"));
+}
+
+// The plan's margin (an eighth of a stop) is less than half a camera step (1/6 stop): at the
+// nearest listed shutter, a scene exactly as the summary says would for some brightnesses saturate
+// the sun in the plan's shortest frame, or leave the dim sky underexposed in its longest, and take
+// an extension frame. Swept over two stops in twelfths of a stop (finer than the camera's steps),
+// such a scene takes the planned frames only: the sun's frame is taken no longer than planned, and
+// the longest no shorter than the dim sky needs. The second sky is 144/2^(2·margin) = 121 times
+// brighter at its bright end than at its dim end, so the longest of its two frames, 3 stops above
+// the shortest, puts the dim sky exactly at the underexposure rule's 545 DN (the noise target set
+// below it): no slack is left there.
+TEST(PredictiveStrategy, TheCamerasSnappingTakesNoneOfTheMargin) {
+    const auto caps = standard_camera();
+    StrategyLimits coverage_only;
+    coverage_only.predictive_shadow_target_stops_below_saturation = 4.5;
+    for (int i = 0; i < 24; ++i) {
+        // Down from a sun the camera's shortest frame just holds (1/8000 s at f/16).
+        const double k = std::exp2(-i / 12.0);
+        const Scene sunny{4.0e5 * k, 1.5e10 * k};
+        auto s = predictive(summary_of({sunny.low, 2.0e6 * k}, sunny.high, kNow - std::chrono::minutes(1)));
+        const auto taken = run(*s, sunny, caps);
+        for (const auto& t : taken) EXPECT_EQ(t.reason, "plan") << "sun " << sunny.high;
+        EXPECT_FALSE(judge(sunny, shortest_of(taken).settings, {}).saturated) << "sun " << sunny.high;
+        EXPECT_TRUE(s->flags().empty()) << "sun " << sunny.high;
+
+        const Scene wide{2.0e4 * k, 2.0e4 * k * 144.0 / std::exp2(2 * kMarginStops)};
+        auto w = predictive(summary_of(wide, wide.high, kNow - std::chrono::minutes(1)), coverage_only);
+        const auto frames = run(*w, wide, caps);
+        ASSERT_EQ(frames.size(), 2u) << "sky " << wide.low;
+        for (const auto& t : frames) EXPECT_EQ(t.reason, "plan") << "sky " << wide.low;
+        EXPECT_FALSE(judge(wide, longest_of(frames).settings, {}).underexposed) << "sky " << wide.low;
+        EXPECT_TRUE(w->flags().empty()) << "sky " << wide.low;
+    }
 }
 
 TEST(PredictiveStrategy, SunClippedWhenEvenTheShortestPlannedFrameSaturates) {
@@ -902,7 +944,7 @@ TEST(PredictiveStrategy, ReplansWhenTheFirstFrameRevealsAnotherWhiteLevel) {
     const auto& [s, taken, planned_for_twelve_bits] = r;
     const ExposureThresholds scaled = ExposureThresholds{}.scaled_to(4095);
     expect_sequence(planned_for_twelve_bits, {{4, 1.0 / 15, "plan"},
-                                              {16, 1.0 / 10, "plan"},
+                                              {16, 1.0 / 8, "plan"},
                                               {16, 1.0 / 80, "plan"},
                                               {16, 1.0 / 800, "plan"},
                                               {16, 1.0 / 8000, "plan"}});
@@ -959,7 +1001,7 @@ TEST(PredictiveStrategy, OverTheFrameBudgetAReplanGivesUpTheNoiseTargetFirst) {
     // A 12-bit camera behind a summary that does not say so (planned at 16380), sky 1e4–5e5 and sun
     // 3.75e9 in its DN. The plan for 4095 is f/4 1/15 s and f/4 0.5 s (the dim sky at the noise
     // target 2250/8 = 281 DN: 312) and a sun block of 4; the first frame, f/4 1/4 s, is not one of
-    // them and leaves the dim sky at 156 DN: above the underexposure rule (125·2^0.25 = 149), under
+    // them and leaves the dim sky at 156 DN: above the underexposure rule (125·2^0.125 = 136), under
     // the target.
     const Scene scene{1.0e4, 3.75e9};
     const auto unknown = summary_of({1.0e4, 5.0e5}, 3.75e9, kNow - std::chrono::minutes(1));
@@ -971,23 +1013,24 @@ TEST(PredictiveStrategy, OverTheFrameBudgetAReplanGivesUpTheNoiseTargetFirst) {
     expect_sequence(taken, {{4, 1.0 / 4, "plan"},
                             {4, 0.5, "plan"},
                             {4, 1.0 / 15, "plan"},
-                            {16, 1.0 / 10, "plan"},
+                            {16, 1.0 / 8, "plan"},
                             {16, 1.0 / 80, "plan"},
                             {16, 1.0 / 800, "plan"},
                             {16, 1.0 / 8000, "plan"}});
     EXPECT_GE(scene.low * exposure_factor(longest_of(taken).settings), 2250.0 / 8.0);
     EXPECT_TRUE(s->flags().empty());
     // In six, the noise target gives way (the first frame already clears the underexposure rule)
-    // and the sun keeps every frame it needs: nothing is clipped or cut.
+    // and the plan's sky block sits 1.1 stops lower to spare a sun frame: f/16 1/2 s (5e5 at 977 DN)
+    // and f/4 1/4 s, which the first frame stands in for, then the sun block's three gaps. Five
+    // frames; nothing is clipped or cut.
     StrategyLimits six;
     six.max_frames = 6;
     auto tight = predictive(unknown, six);
     const auto fewer = run(*tight, scene, caps, scaled, 4095);
     expect_sequence(fewer, {{4, 1.0 / 4, "plan"},
-                            {4, 1.0 / 15, "plan"},
-                            {16, 1.0 / 10, "plan"},
-                            {16, 1.0 / 80, "plan"},
-                            {16, 1.0 / 800, "plan"},
+                            {16, 1.0 / 2, "plan"},
+                            {16, 1.0 / 30, "plan"},
+                            {16, 1.0 / 500, "plan"},
                             {16, 1.0 / 8000, "plan"}});
     const double dim_dn = scene.low * exposure_factor(longest_of(fewer).settings);
     EXPECT_GE(dim_dn, 125.0 * std::exp2(StrategyLimits{}.predictive_margin_stops));
@@ -1001,23 +1044,24 @@ TEST(PredictiveStrategy, AReplanLaysASideAgainWhereTheFrameTakenWouldWidenItsGap
     CameraCapabilities caps = standard_camera();
     caps.shutter_speeds_s.clear();
     for (int k = 0; k <= 180; ++k) caps.shutter_speeds_s.push_back(std::exp2(0.1 * k - 13.0));
-    // Sky 1e5–2e6, sun 1.5e10. The summary says 15000 but the camera is at 16380: the new plan is
-    // 0.13 stops longer than the old, whose first frame (the sky's bright end, f/4 2^-4.2 s) now
+    // Sky 1e5–2e6, sun 6.5e9: the sun block's 11.7 stops from the sky's bright end take 3 gaps there,
+    // so the sky block stays at the bright end. The summary says 15000 but the camera is at 16380:
+    // the new plan is 0.13 stops longer than the old, whose first frame (the sky's bright end) now
     // sits just under the new plan's bright-end frame. The new plan's sky block is that frame and
     // one exactly 3 stops above it (which lifts the dim sky past the noise target, 1125 DN). After
     // the first frame that longer frame would be more than 3 stops away; shooting the new
     // bright-end frame as well would repeat the first within a fifth of a stop. Laid again from
     // the first frame, the sky block's longer frame sits 3 stops above it: as many frames as the
     // new plan, every gap within its block's.
-    const Scene scene{1.0e5, 1.5e10};
-    auto previous = summary_of({1.0e5, 2.0e6}, 1.5e10, kNow - std::chrono::minutes(1));
+    const Scene scene{1.0e5, 6.5e9};
+    auto previous = summary_of({1.0e5, 2.0e6}, 6.5e9, kNow - std::chrono::minutes(1));
     previous.white_level_dn = 15000;
     auto s = make_strategy("predictive", caps, {}, previous, kNow);
     const auto taken = run(*s, scene, caps);
     previous.white_level_dn = 16380;
     auto reference = make_strategy("predictive", caps, {}, previous, kNow);
     const auto planned_for_it = run(*reference, scene, caps);
-    ASSERT_EQ(planned_for_it.size(), 6u);
+    ASSERT_EQ(planned_for_it.size(), 5u);
     ASSERT_EQ(taken.size(), planned_for_it.size());
     EXPECT_NEAR(stops_between(taken[0], taken[1]), 3.0, 1e-9);
     // After the longer frame, the new plan's sun block as planned.

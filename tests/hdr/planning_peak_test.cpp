@@ -190,20 +190,20 @@ TEST(PlanningPeak, DiscSharesSumToOneAndTheCentredShareMatchesBruteForce) {
 }
 
 // 600x400: the disc (1.15 px) lands on one to four sites; the brightest of them jitters by up to two
-// and a half stops with the offset, the estimate by a third of a stop, and never falls short of what
-// the disc gives centred on its brightest colour (the plan's margin is a quarter stop).
+// and a half stops with the offset, the estimate by a third of a stop, and never falls short of the
+// brightest of those by more than a tenth of a stop (the plan's margin is an eighth).
 TEST(PlanningPeak, UnresolvedDiscEstimateIsStableAndBoundsEveryOffsetsRecordedPeak) {
     const Calibration c = test::synthetic_calibration(600, 400);
     for (const auto& colour : {kHighSun, kLowSun}) {
         const Sweep s = sweep(c, corner_at_zenith(c, 30.0), colour, 0.5);
         EXPECT_GT(s.stops(s.recorded_min, s.recorded_max), 1.5);
         EXPECT_LT(s.stops(s.estimate_min, s.estimate_max), 0.35);
-        EXPECT_GT(s.estimate_min, s.recorded_max * std::exp2(-0.15));
+        EXPECT_GT(s.estimate_min, s.recorded_max * std::exp2(-0.1));
         EXPECT_LT(s.estimate_max, s.recorded_max * std::exp2(0.25));
     }
     const Sweep low = sweep(c, corner_at_zenith(c, 80.0), kHighSun, 0.5);
     EXPECT_LT(low.stops(low.estimate_min, low.estimate_max), 0.25);
-    EXPECT_GT(low.estimate_min, low.recorded_max * std::exp2(-0.15));
+    EXPECT_GT(low.estimate_min, low.recorded_max * std::exp2(-0.1));
 }
 
 // 1200x800: the disc (2.3 px) is fitted; its estimate is as good as fixed.

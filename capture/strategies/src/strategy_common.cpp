@@ -1,5 +1,6 @@
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <stdexcept>
 
 #include "strategy_internal.hpp"
@@ -26,6 +27,23 @@ std::vector<double> speeds_up_to(const std::vector<double>& listed_s, double lon
 // Relative slack of a sixth of a stop: a snap to the end value is not a clamp.
 constexpr double kSlack = 1.1225;  // 2^(1/6)
 
+// The listed speed for `shutter_s` (within the list's range) by `rounding`; `speeds` lists them
+// ascending.
+double rounded_shutter_s(const CameraCapabilities& speeds, double shutter_s, ExposureLadder::Rounding rounding) {
+    const double nearest_s = snap_shutter(speeds, shutter_s).value;
+    const std::vector<double>& listed = speeds.shutter_speeds_s;
+    // A hair of tolerance: a listed 1/125 stored as 0.008000001 still counts as 1/125.
+    if (rounding == ExposureLadder::Rounding::no_longer && nearest_s > shutter_s * (1.0 + 1e-6)) {
+        const auto above = std::upper_bound(listed.begin(), listed.end(), shutter_s * (1.0 + 1e-6));
+        return above == listed.begin() ? nearest_s : *std::prev(above);
+    }
+    if (rounding == ExposureLadder::Rounding::no_shorter && nearest_s < shutter_s * (1.0 - 1e-6)) {
+        const auto at_or_above = std::lower_bound(listed.begin(), listed.end(), shutter_s * (1.0 - 1e-6));
+        return at_or_above == listed.end() ? nearest_s : *at_or_above;
+    }
+    return nearest_s;
+}
+
 }  // namespace
 
 ExposureLadder::ExposureLadder(const CameraCapabilities& caps, const StrategyLimits& limits)
@@ -51,7 +69,7 @@ ExposureLadder::ExposureLadder(const CameraCapabilities& caps, const StrategyLim
     }
 }
 
-ExposureLadder::Step ExposureLadder::at(double f_number, double ideal_exposure_factor) const {
+ExposureLadder::Step ExposureLadder::at(double f_number, double ideal_exposure_factor, Rounding rounding) const {
     const double lo = shortest_shutter_s(), hi = longest_shutter_s();
     auto shutter_at = [&](int iso) { return ideal_exposure_factor * f_number * f_number * 100.0 / iso; };
     // The lowest ISO whose shutter fits the motion budget; beyond the highest, a long exposure.
@@ -69,7 +87,7 @@ ExposureLadder::Step ExposureLadder::at(double f_number, double ideal_exposure_f
     const double t = std::clamp(ideal_shutter_s, lo, longest);
     step.request.f_number = f_number;
     step.request.iso = iso;
-    step.request.shutter_s = snap_shutter(speeds, t).value;
+    step.request.shutter_s = rounded_shutter_s(speeds, t, rounding);
     step.exposure_factor = exposure_factor_of(step.request);
     return step;
 }

@@ -28,13 +28,20 @@ class ExposureLadder {
 public:
     ExposureLadder(const CameraCapabilities& caps, const StrategyLimits& limits);
 
+    // How an ideal shutter becomes a listed one: the nearest (in stops), or the nearest that does
+    // not expose more (a frame whose job is to keep something under saturation) or less (one whose
+    // job is to lift something above underexposure) than the ideal. Where no listed speed lies on
+    // the asked side, the nearest.
+    enum class Rounding { nearest, no_longer, no_shorter };
+
     struct Step {
         CaptureRequest request;
         double exposure_factor = 0.0;  // of the snapped request
         bool clamped = false;          // the ideal shutter lay outside [shortest, longest]
     };
-    // The request nearest to `ideal_exposure_factor` at aperture `f_number` (snapped to the camera).
-    Step at(double f_number, double ideal_exposure_factor) const;
+    // The request for `ideal_exposure_factor` at aperture `f_number`, snapped to the camera by
+    // `rounding`.
+    Step at(double f_number, double ideal_exposure_factor, Rounding rounding = Rounding::nearest) const;
     // predictive / bracket1: the aperture for an exposure, wide unless that needs a shutter shorter
     // than limits.shortest_wide_shutter_s (or narrow cannot reach it within the longest shutter).
     double aperture_for(double ideal_exposure_factor) const;

@@ -13,7 +13,7 @@
 //    of the brightest site the disc can give, hdr::summarize_for_planning) under the same margin.
 //    Between the sky's high percentile and the sun lie only the disc and its aureole, a tiny share
 //    of the sky: there frames need only overlap in their valid windows, so their gaps may reach the
-//    window less the margin at both edges (3.67 stops with the defaults), evenly spread, the last
+//    window less the margin at both edges (3.92 stops with the defaults), evenly spread, the last
 //    frame exactly at the sun's limit (the disc's energy is read in that frame alone, and its shot
 //    noise is lowest nearest saturation).
 //    Where the summary says what the sky holds beyond the disc's zone (the sites the next disc can
@@ -43,6 +43,10 @@
 // come last (the merge's sun region takes the disc from the shortest frame whenever it comes).
 // A plan taken shortest first would leave the dim sky to the last, longest frame, tens of seconds
 // after the first on a clear day, and every cloud that moved in between to the motion rule.
+//
+// Each frame is taken at the camera's nearest listed shutter, but the plan's shortest no longer than
+// planned and its longest no shorter than the dim sky needs (planned_step): half a camera step is
+// more than the margin.
 //
 // Frames are checked as they arrive, with the `paper` rules:
 //  * a frame no longer underexposed where the summary expected underexposure → the sky is brighter
@@ -85,7 +89,7 @@ double factor_lifting_low_to(const SkyRadianceSummary& summary, const ExposureLa
 
 // Between the sky's bright end (the summary's high percentile) and the sun lie only the solar disc
 // and its aureole, a tiny share of the sky: there frames need only overlap in their valid windows
-// (underexposed_dn to saturated_dn, with the plan's margin at both edges: 3.67 stops with the
+// (underexposed_dn to saturated_dn, with the plan's margin at both edges: 3.92 stops with the
 // defaults), not the 3 stops that hold the sky to its noise target.
 double sun_block_max_gap_stops(const StrategyLimits& limits, const ExposureThresholds& scaled) {
     const double window_stops = std::log2(static_cast<double>(scaled.saturated_dn) / scaled.underexposed_dn);
@@ -165,6 +169,24 @@ Blocks place_blocks(double sky_end, double sun_end, double aureole_end, double n
 // Factors this close (2^1e-6) are the same frame: what rounding in the stops arithmetic leaves.
 const double kFactorTolerance = std::exp2(1e-6);
 
+// The camera's nearest listed shutter can lie up to half a step (1/6 stop) from the planned one,
+// more than the plan's margin. The plan's shortest frame keeps the sun under saturation: it is
+// taken no longer than planned. Its longest lifts the dim sky to where the plan puts it
+// (`dim_sky_factor`): where the nearest shutter falls short of that, it is taken no shorter. Every
+// other frame (and the longest where the nearest still reaches the dim sky's factor) the nearest.
+// A plan of one frame is both ends, and the sun comes first: its saturation costs an extension
+// frame, the dim sky a little noise.
+ExposureLadder::Step planned_step(const ExposureLadder& ladder, double factor, bool shortest, bool longest,
+                                  double dim_sky_factor) {
+    const double f_number = ladder.aperture_for(factor);
+    if (shortest) return ladder.at(f_number, factor, ExposureLadder::Rounding::no_longer);
+    const ExposureLadder::Step nearest = ladder.at(f_number, factor);
+    if (longest && nearest.exposure_factor * kFactorTolerance < dim_sky_factor) {
+        return ladder.at(f_number, factor, ExposureLadder::Rounding::no_shorter);
+    }
+    return nearest;
+}
+
 // A plan with what a replan needs to know of it.
 struct ExposurePlan {
     Blocks blocks;
@@ -178,6 +200,12 @@ struct ExposurePlan {
     double min_f = 0.0;
     double max_f = 0.0;
     std::vector<double> factors() const { return blocks.factors(sun_end, min_f); }
+    // What the camera takes for one of the plan's frames (planned_step).
+    ExposureLadder::Step step_for(const ExposureLadder& ladder, double factor) const {
+        const std::vector<double> f = factors();
+        return planned_step(ladder, factor, factor <= f.front() * kFactorTolerance,
+                            factor * kFactorTolerance >= f.back(), std::min(noise_end, f.back()));
+    }
     // The widest gap the plan allows above a frame at `lower`: 3 stops in the sky block, the sun
     // block's gap below it, any above a disc's frame of its own (only the disc lies there).
     double allowed_gap_stops(double lower) const {
@@ -236,15 +264,15 @@ struct Extension {
     int frames() const { return static_cast<int>(shorter.size() + longer.size()); }
 };
 
-// The exposure factor the camera takes for a planned one.
-double snapped(double planned_factor, const ExposureLadder& ladder) {
-    return ladder.at(ladder.aperture_for(planned_factor), planned_factor).exposure_factor;
+// The exposure factor the camera takes for one of the plan's.
+double snapped(const ExposurePlan& plan, double planned_factor, const ExposureLadder& ladder) {
+    return plan.step_for(ladder, planned_factor).exposure_factor;
 }
 
 // A planned frame that the camera would take within kMinUsefulExtensionStops of a frame already
 // taken repeats it: the taken frame stands in for it.
-bool repeats(double planned_factor, double taken_factor, const ExposureLadder& ladder) {
-    return std::abs(std::log2(snapped(planned_factor, ladder) / taken_factor)) < kMinUsefulExtensionStops;
+bool repeats(const ExposurePlan& plan, double planned_factor, double taken_factor, const ExposureLadder& ladder) {
+    return std::abs(std::log2(snapped(plan, planned_factor, ladder) / taken_factor)) < kMinUsefulExtensionStops;
 }
 
 // One side of a replan: the frames beyond a frame taken, ordered away from it, and whether the
@@ -273,14 +301,14 @@ Side planned_beyond(const ExposurePlan& plan, double taken, bool toward_sun, con
             if (f > taken * kFactorTolerance) side.frames.push_back(f);
         }
     }
-    if (side.frames.empty() || !repeats(side.frames.front(), taken, ladder)) return side;
+    if (side.frames.empty() || !repeats(plan, side.frames.front(), taken, ladder)) return side;
     side.left_out = side.frames.front();
     side.frames.erase(side.frames.begin());
     if (!side.frames.empty()) {
         // Measured as the plan measures its gaps, between ideal factors: the frame taken sits where
         // the left-out one would, moved by what separates it from that one as the camera takes it.
         // The camera's own snapping of a planned frame widens no gap the plan did not.
-        const double in_plan = *side.left_out * (taken / snapped(*side.left_out, ladder));
+        const double in_plan = *side.left_out * (taken / snapped(plan, *side.left_out, ladder));
         const double lower = toward_sun ? side.frames.front() : *side.left_out;
         side.fits = first_gap_fits(in_plan, side.frames, plan.allowed_gap_stops(lower));
     }
@@ -291,14 +319,14 @@ Side planned_beyond(const ExposurePlan& plan, double taken, bool toward_sun, con
 // block's top; at or below the sky's bright end (or standing in for the plan's frame there) as the
 // frame the sun block spreads from.
 Side relaid_toward_sun(const ExposurePlan& plan, double shortest_taken, const ExposureLadder& ladder) {
-    const bool holds_bright_end = repeats(plan.blocks.sky_shortest, shortest_taken, ladder);
+    const bool holds_bright_end = repeats(plan, plan.blocks.sky_shortest, shortest_taken, ladder);
     const double bright_end = holds_bright_end ? shortest_taken : std::min(plan.sky_end, shortest_taken);
     const Blocks b =
         place_blocks(bright_end, plan.sun_end, plan.aureole_end, shortest_taken, shortest_taken, plan.sun_gap_stops);
     const std::vector<double> f = b.factors(plan.sun_end, plan.min_f);
     Side side;
     for (auto it = f.rbegin(); it != f.rend(); ++it) {
-        if (*it * kFactorTolerance < shortest_taken && !repeats(*it, shortest_taken, ladder))
+        if (*it * kFactorTolerance < shortest_taken && !repeats(plan, *it, shortest_taken, ladder))
             side.frames.push_back(*it);
     }
     // By construction the first gap is the block's, except where place_blocks moved the block down
@@ -352,8 +380,8 @@ Extension frames_beyond(const ExposurePlan& plan, double shortest_taken, double 
 
 double shadow_end_dn(const StrategyLimits& limits, const ExposureThresholds& scaled) {
     // The underexposure rule keeps its margin: missing it costs an extension frame. The noise target
-    // does not: a sky a quarter stop dimmer than planned lands a quarter stop below it, no frame is
-    // added, and the noise rises by an eighth of a stop.
+    // does not: a sky dimmer than planned by the margin lands that much below it, no frame is added,
+    // and the noise rises by half as many stops.
     const double noise_target_dn =
         scaled.saturated_dn * std::exp2(-limits.predictive_shadow_target_stops_below_saturation);
     return std::max(underexposure_end_dn(limits, scaled), noise_target_dn);
@@ -362,11 +390,6 @@ double shadow_end_dn(const StrategyLimits& limits, const ExposureThresholds& sca
 double longest_needed_factor(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
                              const StrategyLimits& limits, int white_level_dn) {
     return factor_lifting_low_to(summary, ladder, shadow_end_dn(limits, limits.thresholds.scaled_to(white_level_dn)));
-}
-
-std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
-                                          const StrategyLimits& limits, int white_level_dn) {
-    return plan_blocks(summary, ladder, limits, white_level_dn).factors();
 }
 
 std::size_t first_frame_index(const SkyRadianceSummary& summary, const std::vector<double>& factors,
@@ -409,7 +432,9 @@ PredictiveStrategy::PredictiveStrategy(const CameraCapabilities& caps, const Str
     summary_ = *previous;
     planned_white_level_dn_ =
         previous->white_level_dn > 0 ? previous->white_level_dn : limits_.thresholds.reference_white_level_dn;
-    const std::vector<double> plan = plan_exposure_factors(*previous, ladder_, limits_, planned_white_level_dn_);
+    const ExposurePlan planned = plan_blocks(*previous, ladder_, limits_, planned_white_level_dn_);
+    const std::vector<double> plan = planned.factors();
+    dim_sky_factor_ = std::min(planned.noise_end, plan.back());
     const std::size_t first = first_frame_index(*previous, plan, limits_.thresholds.scaled_to(planned_white_level_dn_));
     first_factor_ = plan[first];
     shorter_.assign(plan.rbegin() + static_cast<std::ptrdiff_t>(plan.size() - first), plan.rend());
@@ -420,10 +445,18 @@ PredictiveStrategy::PredictiveStrategy(const CameraCapabilities& caps, const Str
         plan.size(), plan.front(), plan.back(), first_factor_);
 }
 
+double PredictiveStrategy::sun_block_gap_stops() const {
+    return sun_block_max_gap_stops(limits_, limits_.thresholds.scaled_to(planned_white_level_dn_));
+}
+
 PlannedFrame PredictiveStrategy::planned_frame(double ideal_factor, Pending kind) {
     pending_ = kind;
     pending_ideal_factor_ = ideal_factor;
-    return PlannedFrame{ladder_.at(ladder_.aperture_for(ideal_factor), ideal_factor).request, "plan"};
+    // The plan's shortest frame is the last planned toward the sun, its longest the last toward the
+    // shadows (the first frame is either when no frame is planned beyond it on that side).
+    const bool shortest = kind == Pending::shorter ? shorter_.size() == 1 : kind == Pending::first && shorter_.empty();
+    const bool longest = kind == Pending::longer ? longer_.size() == 1 : kind == Pending::first && longer_.empty();
+    return PlannedFrame{planned_step(ladder_, ideal_factor, shortest, longest, dim_sky_factor_).request, "plan"};
 }
 
 std::optional<PlannedFrame> PredictiveStrategy::next() {
@@ -498,6 +531,7 @@ void PredictiveStrategy::replan_for_white_level(int white_level_dn) {
     for (;; --budgeted.max_frames) {
         const ExposurePlan plan = plan_blocks(*summary_, ladder_, budgeted, white_level_dn);
         extension = frames_beyond(plan, record_.shortest_factor(), record_.longest_factor(), ladder_);
+        dim_sky_factor_ = std::min(plan.noise_end, plan.factors().back());
         if (record_.frames() + extension.frames() <= limits_.max_frames || budgeted.max_frames <= 1) break;
     }
     spdlog::info(
@@ -528,7 +562,7 @@ void PredictiveStrategy::close_sun_side(bool saturated, double ideal_factor) {
 void PredictiveStrategy::fill_the_discs_gap_unless_only_the_disc_saturates(const FrameAnalysis& analysis,
                                                                            double ideal_factor) {
     if (!analysis.saturated || shorter_.empty()) return;
-    const double gap_stops = sun_block_max_gap_stops(limits_, limits_.thresholds.scaled_to(planned_white_level_dn_));
+    const double gap_stops = sun_block_gap_stops();
     const double disc_factor = shorter_.front();
     const double span_stops = std::log2(ideal_factor / disc_factor);
     // Only the gap above a disc's own frame is wider than the sun block's. A frame that saturated no

@@ -21,11 +21,6 @@ double shadow_end_dn(const StrategyLimits& limits, const ExposureThresholds& sca
 double longest_needed_factor(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
                              const StrategyLimits& limits, int white_level_dn);
 
-// The planned exposure factors, ascending (see strategy_predictive.cpp for the rule), for a
-// camera with `white_level_dn`: the thresholds are limits.thresholds.scaled_to(white_level_dn).
-std::vector<double> plan_exposure_factors(const SkyRadianceSummary& summary, const ExposureLadder& ladder,
-                                          const StrategyLimits& limits, int white_level_dn);
-
 // The index into `factors` (a plan, ascending) of the frame shot first: the one whose usable
 // window [underexposed_dn/E, saturated_dn/E] is centred, in stops, nearest the geometric mean of
 // the summary's low and high percentiles (on a tie the shorter). `thresholds` already scaled.
@@ -50,6 +45,8 @@ private:
     // A frame showed another white level than planned: the frames still to come follow a plan for it.
     void replan_for_white_level(int white_level_dn);
     PlannedFrame planned_frame(double ideal_factor, Pending kind);
+    // The widest gap of the sun block at the planned white level: the disc's gap is filled at it.
+    double sun_block_gap_stops() const;
     // After a frame at `ideal_factor`: what it says about the frames still planned on its side.
     void close_sun_side(bool saturated, double ideal_factor);
     // `expected_underexposed`: the summary's low percentile falls below underexposed_dn at that frame.
@@ -63,6 +60,7 @@ private:
     std::optional<SkyRadianceSummary> summary_;
     int planned_white_level_dn_ = 0;  // the white level the plan's thresholds were scaled to
     double first_factor_ = 0.0;       // the plan's frame nearest the sky's bulk, shot first
+    double dim_sky_factor_ = 0.0;     // where the plan's longest frame puts the dim sky (planned_step)
     std::deque<double> shorter_;      // planned frames still to shoot toward the sun, descending
     std::deque<double> longer_;       // planned frames still to shoot toward the shadows, ascending
     bool first_taken_ = false;

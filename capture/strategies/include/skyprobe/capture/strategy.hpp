@@ -67,15 +67,17 @@ struct StrategyLimits {
     double narrow_f_number = 16.0;
     int max_frames = 7;  // fixed | paper | predictive; bracket1 is a reference and takes its whole range
     // predictive: headroom kept at both ends of the planned bracket, in stops (the sky changes a
-    // little between probes; a bigger surprise is caught by the frame-by-frame verification).
-    double predictive_margin_stops = 0.25;
+    // little between probes; a bigger surprise is caught by the frame-by-frame verification). The
+    // camera's snapping takes none of it: the plan's shortest frame is taken no longer than planned,
+    // its longest no shorter than the dim sky needs.
+    double predictive_margin_stops = 0.125;
     // predictive: the noise target at the shadow end, in stops below thresholds.saturated_dn (so it
     // scales with the thresholds to the camera's white level). 3-stop spacing gives every sky pixel
     // between the shortest and the longest frame a best sample at or above saturated_dn/8; the plan's
     // longest frame lifts the summary's low percentile to that same level (not merely above
     // underexposed_dn), so the dim sky is no noisier than the worst pixel between two frames. Still
     // capped by max_exposure_s and the camera's range. A value at or above
-    // log2(saturated_dn / (underexposed_dn·2^predictive_margin_stops)) (3.92 with the defaults) leaves
+    // log2(saturated_dn / (underexposed_dn·2^predictive_margin_stops)) (4.04 with the defaults) leaves
     // only the underexposure rule in the plan.
     double predictive_shadow_target_stops_below_saturation = 3.0;
     // predictive: a previous summary older than this is stale and the strategy falls back to `paper`.
