@@ -745,18 +745,23 @@ TEST(PredictiveStrategy, OverTheFrameBudgetTheNoiseTargetGivesWayFirst) {
 
 TEST(PredictiveStrategy, ExtendsShorterWhenTheSunComesOut) {
     const auto caps = standard_camera();
-    // Planned for an overcast sky; now the sun is out at 1.5e10.
+    // Planned for an overcast sky (one frame, f/4 0.6 s); now the sun is out at 1.5e10. Between the
+    // sky's bright end and the sun only the disc and what it lights need a sample, so the frames go
+    // down at the sun block's gap (3.92 stops, the valid window less the margin at both edges):
+    // f/16 0.8, 1/20, 1/320, 1/5000 s, and 1/8000 s (a clamp) holds the sun. In 3-stop steps, as
+    // `paper` goes, it would take a frame more.
     const Scene now{4.0e4, 1.5e10};
     auto s = predictive(summary_of({4.0e4, 2.0e5}, 2.0e5, kNow - std::chrono::minutes(1)));
     const auto taken = run(*s, now, caps);
-    ASSERT_GE(taken.size(), 2u);
+    ASSERT_EQ(taken.size(), 6u);
     EXPECT_EQ(taken[0].reason, "plan");
     for (std::size_t i = 1; i < taken.size(); ++i) EXPECT_EQ(taken[i].reason, "saturated") << i;
     EXPECT_FALSE(judge(now, taken.back().settings, {}).saturated);
+    const double snap_stops = 1.0 / 3.0 + 0.01;
     for (std::size_t i = 2; i < taken.size(); ++i) {
         const double step = -stops_between(taken[i - 1], taken[i]);
         EXPECT_GE(step, 0.3) << i;  // the last may be a clamp to 1/8000 s
-        EXPECT_LE(step, 3.5) << i;
+        EXPECT_LE(step, std::log2(9000.0 / 500.0) - 2 * kMarginStops + snap_stops) << i;
     }
     EXPECT_TRUE(has_flag(*s, "plan_extended"));
     EXPECT_FALSE(has_flag(*s, "sun_clipped"));

@@ -55,7 +55,10 @@
 //    not measure);
 //  * the longest frame still underexposed → extend longer in ×8 steps;
 //  * a frame not saturated → the shorter frames planned after it are not needed;
-//  * the shortest frame still saturated → extend shorter at the narrow aperture in ÷8 steps;
+//  * the shortest frame still saturated → extend shorter at the narrow aperture in steps of the sun
+//    block's gap (what lies beyond the plan's shortest frame is the sun and what it lights, where
+//    frames need only overlap in their valid windows; `paper`'s ÷8 takes a frame more over most of
+//    the 9 to 12 stops a sun emerging from a cloud can need);
 //  * the frame before a disc's own saturating more sites than the disc's zone holds (a cloud the sun
 //    lights lies between them) → the gap down to the disc's frame is filled at the sun block's gap.
 // Limits (camera range, max_exposure_s, max_frames) end an extension with the same flags as `paper`.
@@ -554,7 +557,7 @@ void PredictiveStrategy::close_sun_side(bool saturated, double ideal_factor) {
     } else if (shorter_.empty()) {
         // The plan expected this, its shortest frame, to hold the brightest sky: brighter than planned.
         extending_short_ = true;
-        short_ideal_factor_ = ideal_factor / 8.0;
+        short_ideal_factor_ = ideal_factor / std::exp2(sun_block_gap_stops());
         add_flag(flags_, ProbeFlag::plan_extended);
     }
 }
@@ -643,7 +646,7 @@ void PredictiveStrategy::observe(const RawFrame& frame, const FrameAnalysis& ana
                               plan_expected_underexposed(exposure_factor(frame.settings)));
             break;
         case Pending::short_extension:
-            short_ideal_factor_ /= 8.0;
+            short_ideal_factor_ /= std::exp2(sun_block_gap_stops());
             extending_short_ = analysis.saturated;
             break;
         case Pending::long_extension:

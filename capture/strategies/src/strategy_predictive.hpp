@@ -45,7 +45,8 @@ private:
     // A frame showed another white level than planned: the frames still to come follow a plan for it.
     void replan_for_white_level(int white_level_dn);
     PlannedFrame planned_frame(double ideal_factor, Pending kind);
-    // The widest gap of the sun block at the planned white level: the disc's gap is filled at it.
+    // The widest gap of the sun block at the planned white level: the disc's gap is filled at it and
+    // the sun's extension steps by it.
     double sun_block_gap_stops() const;
     // After a frame at `ideal_factor`: what it says about the frames still planned on its side.
     void close_sun_side(bool saturated, double ideal_factor);
