@@ -887,7 +887,7 @@ TEST(PredictiveStrategy, FallsBackAfterALongGapButNotAShortOne) {
 }
 
 // A 12-bit camera (white level 4095): the thresholds scale to 125 / 2250 DN. The scene is the one
-// of PlansTheFewestFramesThreeStopsApartFromTheSummary in this camera's DN (a quarter of them).
+// of PlansTheFewestFramesFromTheSummary in this camera's DN (a quarter of them).
 const Scene kTwelveBitScene{1.0e5, 3.75e9};
 
 TEST(PredictiveStrategy, PlansWithThresholdsScaledToTheCamerasWhiteLevel) {
