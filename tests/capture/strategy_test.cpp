@@ -388,6 +388,8 @@ SkyRadianceSummary summary_of(const Scene& scene, double peak, UtcTime at) {
 
 // The plan's headroom at both ends (the default limits').
 const double kMarginStops = StrategyLimits{}.predictive_margin_stops;
+// What the camera's 1/3-stop shutter steps can add to a gap between two frames.
+constexpr double kSnapStops = 1.0 / 3.0 + 0.01;
 
 std::unique_ptr<ExposureStrategy> predictive(const std::optional<SkyRadianceSummary>& previous,
                                              const StrategyLimits& limits = {}) {
@@ -431,9 +433,8 @@ TEST(PredictiveStrategy, PlansTheFewestFramesFromTheSummary) {
     EXPECT_FALSE(judge({4.0e5, 2.0e6}, taken.front().settings, {}).saturated);
     EXPECT_GE(scene.low * exposure_factor(taken.front().settings), 9000.0 / 8.0);
     // Every radiance between the sky and the sun has a valid sample: adjacent windows overlap.
-    const double snap_stops = 1.0 / 3.0 + 0.01;
     for (std::size_t i = 2; i < taken.size(); ++i) {
-        EXPECT_LE(-stops_between(taken[i - 1], taken[i]), std::log2(9000.0 / 500.0) - 2 * kMarginStops + snap_stops)
+        EXPECT_LE(-stops_between(taken[i - 1], taken[i]), std::log2(9000.0 / 500.0) - 2 * kMarginStops + kSnapStops)
             << i;
     }
     // and the sun block spans more than 3 stops a gap: 13.1 stops in 4.
@@ -602,24 +603,25 @@ TEST(PredictiveStrategy, OvercastNeedsOneFrameAndNoMeter) {
 // sits just under saturation for the brightest sky rather than midway in its window.
 TEST(PredictiveStrategy, GivesEveryFrameAsMuchLightAsItsWindowAllows) {
     const auto caps = standard_camera();
-    const double margin = std::exp2(StrategyLimits{}.predictive_margin_stops);
+    const double margin = std::exp2(kMarginStops);
     const double saturation_limit_dn = 9000.0 / margin;
-    const double snap_stops = 1.0 / 3.0 + 0.01;  // the ladder's shutter steps
-    // Sky 7.7e4–2e6, sun 1e9: 10 stops from the sun's limit to the sky's, planned as 12 (2 of slack).
+    // Sky 7.7e4–2e6, sun 1e9: 10.79 stops from the sun's limit to where the dim sky meets its target,
+    // planned as 10.84 (two sun gaps of 3.92 stops under a sky block lowered 1.13 stops, then one of
+    // 3): the slack goes to the long end.
     const Scene sunny{7.7e4, 1.0e9};
     auto s = predictive(summary_of({7.7e4, 2.0e6}, 1.0e9, kNow - std::chrono::minutes(1)));
     const auto taken = run(*s, sunny, caps);
     const double sun_dn = sunny.high * exposure_factor(shortest_of(taken).settings);
     EXPECT_LT(sun_dn, 9000.0);
-    EXPECT_GT(sun_dn, saturation_limit_dn * std::exp2(-snap_stops)) << "the slack went to the sun's frame";
-    // Overcast, one frame: the brightest sky just under the limit (was the window's middle, 0.7 stop lower).
+    EXPECT_GT(sun_dn, saturation_limit_dn * std::exp2(-kSnapStops)) << "the slack went to the sun's frame";
+    // Overcast, one frame: the brightest sky just under the limit, not at the window's middle 0.7 stop lower.
     const Scene overcast{4.0e4, 2.0e5};
     auto o = predictive(summary_of(overcast, 2.0e5, kNow - std::chrono::minutes(1)));
     const auto one = run(*o, overcast, caps);
     ASSERT_EQ(one.size(), 1u);
     const double bright_dn = overcast.high * exposure_factor(one[0].settings);
     EXPECT_LT(bright_dn, 9000.0);
-    EXPECT_GT(bright_dn, saturation_limit_dn * std::exp2(-snap_stops));
+    EXPECT_GT(bright_dn, saturation_limit_dn * std::exp2(-kSnapStops));
 }
 
 // Sky 2e4–2e5 (3.3 stops), no sun. One frame keeps 2e5 under 9000/2^0.125 (factor 0.0413, f/4
@@ -732,7 +734,7 @@ TEST(PredictiveStrategy, OverTheFrameBudgetTheNoiseTargetGivesWayFirst) {
     ASSERT_EQ(taken.size(), 5u);
     for (const auto& t : taken) EXPECT_EQ(t.reason, "plan");
     const double dim_dn = scene.low * exposure_factor(longest_of(taken).settings);
-    EXPECT_GE(dim_dn, 500.0 * std::exp2(StrategyLimits{}.predictive_margin_stops));
+    EXPECT_GE(dim_dn, 500.0 * std::exp2(kMarginStops));
     EXPECT_LT(dim_dn, 9000.0 / 8.0);
     EXPECT_FALSE(judge(scene, shortest_of(taken).settings, {}).saturated);
     EXPECT_TRUE(s->flags().empty());
@@ -757,11 +759,10 @@ TEST(PredictiveStrategy, ExtendsShorterWhenTheSunComesOut) {
     EXPECT_EQ(taken[0].reason, "plan");
     for (std::size_t i = 1; i < taken.size(); ++i) EXPECT_EQ(taken[i].reason, "saturated") << i;
     EXPECT_FALSE(judge(now, taken.back().settings, {}).saturated);
-    const double snap_stops = 1.0 / 3.0 + 0.01;
     for (std::size_t i = 2; i < taken.size(); ++i) {
         const double step = -stops_between(taken[i - 1], taken[i]);
         EXPECT_GE(step, 0.3) << i;  // the last may be a clamp to 1/8000 s
-        EXPECT_LE(step, std::log2(9000.0 / 500.0) - 2 * kMarginStops + snap_stops) << i;
+        EXPECT_LE(step, std::log2(9000.0 / 500.0) - 2 * kMarginStops + kSnapStops) << i;
     }
     EXPECT_TRUE(has_flag(*s, "plan_extended"));
     EXPECT_FALSE(has_flag(*s, "sun_clipped"));
@@ -1038,7 +1039,7 @@ TEST(PredictiveStrategy, OverTheFrameBudgetAReplanGivesUpTheNoiseTargetFirst) {
                             {16, 1.0 / 500, "plan"},
                             {16, 1.0 / 8000, "plan"}});
     const double dim_dn = scene.low * exposure_factor(longest_of(fewer).settings);
-    EXPECT_GE(dim_dn, 125.0 * std::exp2(StrategyLimits{}.predictive_margin_stops));
+    EXPECT_GE(dim_dn, 125.0 * std::exp2(kMarginStops));
     EXPECT_LT(dim_dn, 2250.0 / 8.0);
     EXPECT_FALSE(judge(scene, shortest_of(fewer).settings, scaled).saturated);
     EXPECT_TRUE(tight->flags().empty());

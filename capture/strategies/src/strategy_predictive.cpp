@@ -203,11 +203,14 @@ struct ExposurePlan {
     double min_f = 0.0;
     double max_f = 0.0;
     std::vector<double> factors() const { return blocks.factors(sun_end, min_f); }
+    // Where the plan's longest frame puts the dim sky: the noise end, or the longest frame where
+    // the camera's range stops it short of that.
+    double dim_sky_factor() const { return std::min(noise_end, factors().back()); }
     // What the camera takes for one of the plan's frames (planned_step).
     ExposureLadder::Step step_for(const ExposureLadder& ladder, double factor) const {
         const std::vector<double> f = factors();
         return planned_step(ladder, factor, factor <= f.front() * kFactorTolerance,
-                            factor * kFactorTolerance >= f.back(), std::min(noise_end, f.back()));
+                            factor * kFactorTolerance >= f.back(), dim_sky_factor());
     }
     // The widest gap the plan allows above a frame at `lower`: 3 stops in the sky block, the sun
     // block's gap below it, any above a disc's frame of its own (only the disc lies there).
@@ -437,7 +440,7 @@ PredictiveStrategy::PredictiveStrategy(const CameraCapabilities& caps, const Str
         previous->white_level_dn > 0 ? previous->white_level_dn : limits_.thresholds.reference_white_level_dn;
     const ExposurePlan planned = plan_blocks(*previous, ladder_, limits_, planned_white_level_dn_);
     const std::vector<double> plan = planned.factors();
-    dim_sky_factor_ = std::min(planned.noise_end, plan.back());
+    dim_sky_factor_ = planned.dim_sky_factor();
     const std::size_t first = first_frame_index(*previous, plan, limits_.thresholds.scaled_to(planned_white_level_dn_));
     first_factor_ = plan[first];
     shorter_.assign(plan.rbegin() + static_cast<std::ptrdiff_t>(plan.size() - first), plan.rend());
@@ -534,7 +537,7 @@ void PredictiveStrategy::replan_for_white_level(int white_level_dn) {
     for (;; --budgeted.max_frames) {
         const ExposurePlan plan = plan_blocks(*summary_, ladder_, budgeted, white_level_dn);
         extension = frames_beyond(plan, record_.shortest_factor(), record_.longest_factor(), ladder_);
-        dim_sky_factor_ = std::min(plan.noise_end, plan.factors().back());
+        dim_sky_factor_ = plan.dim_sky_factor();
         if (record_.frames() + extension.frames() <= limits_.max_frames || budgeted.max_frames <= 1) break;
     }
     spdlog::info(
